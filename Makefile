@@ -1,0 +1,39 @@
+# pipevision: `make demo` runs the main job, `make test` runs every check.
+# Both set up what they need on a fresh machine: the Debian package libusb-1.0-0
+# (open3d cannot import without it), a .venv, and the package with its dev extras.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint typecheck pytest setup clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@ldconfig -p | grep -q 'libusb-1.0.so.0' || \
+		{ echo "installing libusb-1.0-0 (needed by open3d)"; \
+		  (apt-get update -qq && apt-get install -y -qq libusb-1.0-0) >/dev/null || \
+		  { echo "could not install libusb-1.0-0: run 'sudo apt-get install libusb-1.0-0'"; exit 1; }; }
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q -e '.[dev]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/pipevision demo
+
+lint: $(STAMP)
+	$(BIN)/ruff check pipevision tests tools
+	$(BIN)/ruff format --check pipevision tests tools
+
+typecheck: $(STAMP)
+	$(BIN)/mypy pipevision
+
+pytest: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+test: lint typecheck pytest
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

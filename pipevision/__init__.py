@@ -1,0 +1,1 @@
+"""pipevision: stereo vision and task-priority control for underwater pipe grasping."""

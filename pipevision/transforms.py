@@ -1,0 +1,94 @@
+"""Rigid transforms as (4, 4) numpy arrays: build, invert, check, rotate.
+
+`T_a_b` is the pose of frame `b` in frame `a`; it maps `b` coordinates into `a`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def make_T(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Build a (4, 4) homogeneous transform from a (3, 3) rotation and a (3,) translation [m]."""
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = np.asarray(t, dtype=float).reshape(3)
+    return T
+
+
+def invert_T(T: np.ndarray) -> np.ndarray:
+    """Invert a rigid transform: `invert_T(T_a_b)` is `T_b_a`."""
+    R = T[:3, :3]
+    Ti = np.eye(4)
+    Ti[:3, :3] = R.T
+    Ti[:3, 3] = -R.T @ T[:3, 3]
+    return Ti
+
+
+def transform_points(T_a_b: np.ndarray, P_b: np.ndarray) -> np.ndarray:
+    """Map (N, 3) points from frame b into frame a."""
+    P_b = np.asarray(P_b, dtype=float)
+    return P_b @ T_a_b[:3, :3].T + T_a_b[:3, 3]
+
+
+def check_T(T: np.ndarray, name: str = "T", tol: float = 1e-6) -> np.ndarray:
+    """Return T as a float (4, 4) array, or raise ValueError if it is not a rigid transform."""
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4):
+        raise ValueError(f"{name} must be a (4, 4) transform, got shape {T.shape}")
+    R = T[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=tol) or np.linalg.det(R) < 0:
+        raise ValueError(f"{name} rotation part is not orthonormal and right-handed")
+    if not np.allclose(T[3], [0, 0, 0, 1], atol=tol):
+        raise ValueError(f"{name} last row must be [0, 0, 0, 1], got {T[3]}")
+    return T
+
+
+def rot_x(angle: float) -> np.ndarray:
+    """(3, 3) rotation about x by `angle` [rad]."""
+    return Rotation.from_rotvec([angle, 0.0, 0.0]).as_matrix()
+
+
+def rot_y(angle: float) -> np.ndarray:
+    """(3, 3) rotation about y by `angle` [rad]."""
+    return Rotation.from_rotvec([0.0, angle, 0.0]).as_matrix()
+
+
+def rot_z(angle: float) -> np.ndarray:
+    """(3, 3) rotation about z by `angle` [rad]."""
+    return Rotation.from_rotvec([0.0, 0.0, angle]).as_matrix()
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """(3, 3) cross-product matrix of a (3,) vector: skew(a) @ b == cross(a, b)."""
+    x, y, z = np.asarray(v, dtype=float).reshape(3)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """Angle [rad] of the relative rotation between two (3, 3) rotations."""
+    c = (np.trace(R_a.T @ R_b) - 1.0) / 2.0
+    return float(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def frame_from_axis_and_gravity(d: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """(3, 3) right-handed rotation with x along `d` and z along gravity made orthogonal to `d`.
+
+    Args:
+        d: (3,) axis direction (need not be unit).
+        g: (3,) gravity direction in the same frame; must not be parallel to `d`.
+
+    Returns:
+        R whose columns are the frame's x, y, z axes expressed in the input frame.
+    """
+    x = np.asarray(d, dtype=float)
+    x = x / np.linalg.norm(x)
+    g = np.asarray(g, dtype=float)
+    z = g - (g @ x) * x
+    nz = np.linalg.norm(z)
+    if nz < 1e-9:
+        raise ValueError("gravity is parallel to the axis: the roll about the axis is undefined")
+    z = z / nz
+    y = np.cross(z, x)
+    return np.column_stack([x, y, z])
