@@ -6,13 +6,14 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 
-def make_T(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+def make_T(R: ArrayLike, t: ArrayLike) -> np.ndarray:
     """Build a (4, 4) homogeneous transform from a (3, 3) rotation and a (3,) translation [m]."""
     T = np.eye(4)
-    T[:3, :3] = R
+    T[:3, :3] = np.asarray(R, dtype=float)
     T[:3, 3] = np.asarray(t, dtype=float).reshape(3)
     return T
 
@@ -26,13 +27,13 @@ def invert_T(T: np.ndarray) -> np.ndarray:
     return Ti
 
 
-def transform_points(T_a_b: np.ndarray, P_b: np.ndarray) -> np.ndarray:
+def transform_points(T_a_b: np.ndarray, P_b: ArrayLike) -> np.ndarray:
     """Map (N, 3) points from frame b into frame a."""
     P_b = np.asarray(P_b, dtype=float)
     return P_b @ T_a_b[:3, :3].T + T_a_b[:3, 3]
 
 
-def check_T(T: np.ndarray, name: str = "T", tol: float = 1e-6) -> np.ndarray:
+def check_T(T: ArrayLike, name: str = "T", tol: float = 1e-6) -> np.ndarray:
     """Return T as a float (4, 4) array, or raise ValueError if it is not a rigid transform."""
     T = np.asarray(T, dtype=float)
     if T.shape != (4, 4):
@@ -60,8 +61,8 @@ def rot_z(angle: float) -> np.ndarray:
     return Rotation.from_rotvec([0.0, 0.0, angle]).as_matrix()
 
 
-def skew(v: np.ndarray) -> np.ndarray:
-    """(3, 3) cross-product matrix of a (3,) vector: skew(a) @ b == cross(a, b)."""
+def skew(v: ArrayLike) -> np.ndarray:
+    """Cross-product matrix S (3, 3) of a (3,) vector a: S @ b == cross(a, b)."""
     x, y, z = np.asarray(v, dtype=float).reshape(3)
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
@@ -72,7 +73,7 @@ def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
     return float(np.arccos(np.clip(c, -1.0, 1.0)))
 
 
-def frame_from_axis_and_gravity(d: np.ndarray, g: np.ndarray) -> np.ndarray:
+def frame_from_axis_and_gravity(d: ArrayLike, g: ArrayLike) -> np.ndarray:
     """(3, 3) right-handed rotation with x along `d` and z along gravity made orthogonal to `d`.
 
     Args:

@@ -1,0 +1,96 @@
+"""The camera's side of image formation: blur, vignetting, binning, noise, ADC and gamma.
+
+Forward-scatter blur growing with range, the lens PSF, cos^4 vignetting (applied by the
+renderer), 2x2 charge binning, shot and read noise, 12-bit quantisation and display gamma.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numba
+import numpy as np
+
+from pipevision.sim.conditions import WaterCondition
+
+_F32 = np.float32
+_GAMMA_LUT = (255.0 * np.linspace(0.0, 1.0, 4096) ** (1 / 2.2) + 0.5).astype(np.uint8)
+
+
+def scatter_blur(img: np.ndarray, depth: np.ndarray, cond: WaterCondition) -> np.ndarray:
+    """Gaussian blur whose sigma grows with range (blur_px_per_m * z), then the lens PSF.
+
+    Args:
+        img: (H, W, 3) float32 linear radiance.
+        depth: (H, W) range proxy per pixel [m] (inf where the ray hit nothing).
+        cond: the water condition.
+    """
+    if cond.blur_px_per_m > 0:
+        sig = cond.blur_px_per_m * np.where(np.isfinite(depth), depth, 8.0)
+        levels = np.array([0.0, 1.0, 2.0, 4.0, 8.0]) * cond.blur_px_per_m
+        out = np.zeros_like(img)
+        eye = np.eye(len(levels))
+        for k, level in enumerate(levels):
+            # Piecewise-linear interpolation between blur levels: the weights sum to one.
+            w = np.interp(sig, levels, eye[k]).astype(_F32)[..., None]
+            out += w * (img if level == 0 else cv2.GaussianBlur(img, (0, 0), float(level)))
+        img = out
+    if cond.psf_sigma_px > 0:
+        img = cv2.GaussianBlur(img, (0, 0), cond.psf_sigma_px)
+    return img
+
+
+def bin2x2(img: np.ndarray) -> np.ndarray:
+    """Average 2x2 pixel blocks (charge binning before read-out): (H, W, C) -> (H//2, W//2, C)."""
+    h, w = img.shape[0] // 2 * 2, img.shape[1] // 2 * 2
+    return cv2.resize(img[:h, :w], (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+
+
+def expose(
+    img: np.ndarray, cond: WaterCondition, rng: np.random.Generator, binning: int = 1
+) -> np.ndarray:
+    """Sensor read-out of a linear RGB image in [0, 1]: noise, 12-bit ADC, gamma -> BGR uint8.
+
+    Shot noise has variance I / full_well (binned pixels collect 4x the charge), read noise
+    a constant sigma; values are clipped at full scale.
+    """
+    full_well = cond.full_well_e * (4.0 if binning == 2 else 1.0)
+    seed = int(rng.integers(1, 2**63 - 1))
+    return _read_out(img, seed, full_well, cond.read_noise, _GAMMA_LUT)
+
+
+@numba.njit(cache=True)
+def _read_out(
+    img: np.ndarray, seed: int, full_well: float, read_noise: float, lut: np.ndarray
+) -> np.ndarray:
+    """Noise, 12-bit ADC and gamma per pixel; RGB float (H, W, 3) -> BGR uint8 (H, W, 3).
+
+    The unit Gaussian per sample is the Irwin-Hall sum of four 16-bit uniforms (one xorshift64*
+    step), rescaled to unit variance: within 0.01 of a normal CDF and bounded at 3.46 sigma,
+    several times cheaper than an exact normal on 3.7 million samples.
+    """
+    h, w = img.shape[0], img.shape[1]
+    out = np.empty((h, w, 3), np.uint8)
+    r2 = read_noise * read_noise
+    state = np.uint64(seed)
+    scale = math.sqrt(3.0) / 65536.0
+    for i in range(h):
+        for j in range(w):
+            for k in range(3):
+                state ^= state >> np.uint64(12)
+                state ^= state << np.uint64(25)
+                state ^= state >> np.uint64(27)
+                b = state * np.uint64(2685821657736338717)
+                u = (
+                    (b & np.uint64(0xFFFF))
+                    + ((b >> np.uint64(16)) & np.uint64(0xFFFF))
+                    + ((b >> np.uint64(32)) & np.uint64(0xFFFF))
+                    + (b >> np.uint64(48))
+                )
+                g = (float(u) - 131070.0) * scale
+                x = min(max(img[i, j, k], 0.0), 1.0)
+                x += math.sqrt(x / full_well + r2) * g
+                q = int(x * 4095.0 + 0.5)
+                out[i, j, 2 - k] = lut[min(max(q, 0), 4095)]
+    return out

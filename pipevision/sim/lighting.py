@@ -1,0 +1,139 @@
+"""Light sources of a condition in `world`, and the cast shadows of pipes, boards and the arm."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import cv2
+import numpy as np
+
+from pipevision.sim.conditions import WaterCondition
+from pipevision.sim.meshes import cast_rays
+from pipevision.sim.shading import floor_points_in_rects
+from pipevision.sim.truth import LABEL_FLOOR, LABEL_VEHICLE, LABEL_WATER
+
+_F32 = np.float32
+
+
+def light_arrays(
+    cond: WaterCondition, T_world_vehicle: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The `light` (5,) and `lamps` (L, 8) arrays of `shading.shade` for a vehicle pose."""
+    sun = np.asarray(cond.sun_dir_world, float)
+    light = np.array([cond.ambient, cond.sun, *(sun / np.linalg.norm(sun))])
+    R, p = T_world_vehicle[:3, :3], T_world_vehicle[:3, 3]
+    lamps = np.zeros((len(cond.lamps), 8))
+    for i, lamp in enumerate(cond.lamps):
+        axis = R @ np.asarray(lamp.direction_vehicle, float)
+        lamps[i, :3] = R @ np.asarray(lamp.position_vehicle, float) + p
+        lamps[i, 3:6] = axis / np.linalg.norm(axis)
+        lamps[i, 6] = lamp.intensity
+        lamps[i, 7] = np.radians(lamp.beam_half_angle_deg)
+    return light, lamps
+
+
+def _footprints(
+    casters: list[np.ndarray], z_floor: float, travel: np.ndarray | None, lamp: np.ndarray | None
+) -> np.ndarray | None:
+    """(R, 4) world (x0, x1, y0, y1) rectangles holding each caster and its shadow on the floor.
+
+    None when some caster is at or above a lamp (its shadow is unbounded): test the whole floor.
+    """
+    rects = []
+    for V in casters:
+        if lamp is None:
+            assert travel is not None
+            s = V + travel * ((z_floor - V[:, 2]) / travel[2])[:, None]
+        else:
+            dz = V[:, 2] - lamp[2]
+            if np.any(dz <= 1e-3):
+                return None
+            s = lamp + (V - lamp) * ((z_floor - lamp[2]) / dz)[:, None]
+        pts = np.concatenate([V[:, :2], s[:, :2]])
+        lo, hi = pts.min(axis=0) - 0.02, pts.max(axis=0) + 0.02
+        rects.append([lo[0], hi[0], lo[1], hi[1]])
+    return np.asarray(rects, float).reshape(-1, 4)
+
+
+def shadow_mask(
+    o: np.ndarray,
+    d: np.ndarray,
+    t: np.ndarray,
+    label: np.ndarray,
+    normal: np.ndarray,
+    rc: Any,
+    geometry_labels: np.ndarray,
+    geometry_vertices: list[np.ndarray],
+    light: np.ndarray,
+    lamps: np.ndarray,
+    z_floor: float,
+    image_shape: tuple[int, int] | None = None,
+) -> np.ndarray:
+    """(1 + L, N) float32: 1 where the sun (row 0) or lamp l reaches the hit point of each ray.
+
+    Shadow rays are cast only from object points and from floor points inside the footprint of
+    some caster's shadow; the vehicle hull casts none (it would darken the floor below the
+    vehicle, outside the cameras' view, and its huge footprint would cost many rays).
+    When the rays are the pixels of an image (`image_shape` = (H, W)), floor points are tested
+    on every second row and column and the result interpolated and blurred by 1 px: a soft
+    penumbra, as the diffuse underwater light gives, for a quarter of the rays.
+    """
+    n = len(t)
+    lit = np.ones((1 + len(lamps), n), _F32)
+    casters = [
+        V for V, lab in zip(geometry_vertices, geometry_labels, strict=True) if lab != LABEL_VEHICLE
+    ]
+    if not casters:
+        return lit
+    objects = (label != LABEL_FLOOR) & (label != LABEL_WATER)
+    sources: list[tuple[int, np.ndarray | None]] = []
+    if light[1] > 0:
+        sources.append((0, None))
+    sources += [(1 + i, lamps[i, :3]) for i in range(len(lamps))]
+    for row, lamp in sources:
+        travel = light[2:5] if lamp is None else None
+        rects = _footprints(casters, z_floor, travel, lamp)
+        floor_cand = label == LABEL_FLOOR
+        if rects is not None:
+            floor_cand = floor_points_in_rects(o, d, t, label, rects)
+        if image_shape is not None:
+            floor_cand &= _every_second(image_shape)
+        idx = np.flatnonzero(objects | floor_cand)
+        if not len(idx):
+            continue
+        P = o + t[idx, None] * d[idx]
+        rays = np.empty((len(idx), 6), _F32)
+        rays[:, :3] = P + 2e-3 * normal[idx]
+        rays[:, 3:] = -travel if lamp is None else lamp - P  # type: ignore[operator]
+        th, gid, _ = cast_rays(rc, rays)
+        blocker = geometry_labels[np.minimum(gid, len(geometry_labels) - 1)]
+        limit = np.inf if lamp is None else 1.0
+        blocked = np.isfinite(th) & (th < limit) & (blocker != LABEL_VEHICLE)
+        lit[row, idx[blocked]] = 0.0
+        if image_shape is not None and floor_cand.any():
+            lit[row] = _interpolate_floor(lit[row], label == LABEL_FLOOR, image_shape)
+    return lit
+
+
+def _every_second(shape: tuple[int, int]) -> np.ndarray:
+    grid = np.zeros(shape, bool)
+    grid[::2, ::2] = True
+    return grid.ravel()
+
+
+def _interpolate_floor(lit: np.ndarray, floor: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Fill the floor pixels of `lit` from its values on the every-second-pixel grid.
+
+    Interpolation is normalised by the floor mask, so objects' values do not leak onto it.
+    """
+    h, w = shape
+    f = floor.reshape(h, w)[::2, ::2].astype(np.float32)
+    v = lit.reshape(h, w)[::2, ::2] * f
+
+    def up(a: np.ndarray) -> np.ndarray:
+        a = cv2.resize(a, (w, h), interpolation=cv2.INTER_LINEAR)
+        return cv2.GaussianBlur(a, (0, 0), 1.0)
+
+    num, den = up(v), up(f)
+    filled = np.where(den > 1e-3, num / np.maximum(den, 1e-3), 1.0).ravel()
+    return np.where(floor, filled, lit).astype(np.float32)

@@ -1,0 +1,86 @@
+"""Triangle meshes of the scene objects, as open3d tensor meshes in the world frame."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import open3d as o3d
+
+from pipevision.errors import ConfigError
+from pipevision.sim.scene import Board, Pipe
+from pipevision.transforms import make_T
+
+
+def _to_tensor(mesh: o3d.geometry.TriangleMesh, T_world_mesh: np.ndarray) -> Any:
+    mesh.transform(T_world_mesh)
+    return o3d.t.geometry.TriangleMesh.from_legacy(mesh)
+
+
+def _frame_with_z(z: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation whose third column is the unit vector `z`."""
+    z = z / np.linalg.norm(z)
+    a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(a, z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def pipe_mesh(pipe: Pipe, segments: int = 256) -> Any:
+    """Closed cylinder mesh of `pipe` with flat end caps, in `world`."""
+    mesh = o3d.geometry.TriangleMesh.create_cylinder(
+        radius=pipe.radius_m, height=pipe.length_m, resolution=segments, split=1
+    )
+    T = make_T(_frame_with_z(pipe.direction_world), pipe.center_world)
+    return _to_tensor(mesh, T)
+
+
+def board_mesh(board: Board, T_world_board: np.ndarray, thickness_m: float = 0.005) -> Any:
+    """Thin box of the checkerboard, its printed face on the board's z = 0 plane, in `world`."""
+    s, m = board.square_m, board.margin_squares * board.square_m
+    x0, y0 = -s - m, -s - m
+    ex, ey = (board.cols + 1) * s + 2 * m, (board.rows + 1) * s + 2 * m
+    mesh = o3d.geometry.TriangleMesh.create_box(ex, ey, thickness_m)
+    return _to_tensor(mesh, T_world_board @ make_T(np.eye(3), (x0, y0, 0.0)))
+
+
+def board_extent(board: Board) -> tuple[float, float, float, float]:
+    """(x_min, x_max, y_min, y_max) of the squares (without margin) in the board frame [m]."""
+    s = board.square_m
+    return -s, board.cols * s, -s, board.rows * s
+
+
+def shape_mesh(kind: str, size: tuple[float, ...], T_world_shape: np.ndarray) -> Any:
+    """Mesh of a URDF collision primitive (box, cylinder along z, sphere), centred on its frame."""
+    if kind == "box":
+        mesh = o3d.geometry.TriangleMesh.create_box(width=size[0], height=size[1], depth=size[2])
+        T = T_world_shape @ make_T(np.eye(3), -np.asarray(size) / 2.0)
+    elif kind == "cylinder":
+        mesh = o3d.geometry.TriangleMesh.create_cylinder(
+            radius=size[0], height=size[1], resolution=48, split=1
+        )
+        T = T_world_shape
+    elif kind == "sphere":
+        mesh = o3d.geometry.TriangleMesh.create_sphere(radius=size[0], resolution=16)
+        T = T_world_shape
+    else:
+        raise ConfigError(
+            f"unknown collision shape kind {kind!r}; expected box, cylinder or sphere"
+        )
+    return _to_tensor(mesh, T)
+
+
+def mesh_vertices(mesh: Any) -> np.ndarray:
+    """(N, 3) float64 vertices of an open3d tensor mesh."""
+    return np.asarray(mesh.vertex.positions.numpy(), dtype=float)
+
+
+def cast_rays(rc: Any, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cast rays (N, 6) float32 [origin, direction] on one core: t_hit, geometry ids, normals.
+
+    t_hit is in units of the direction's length (inf on a miss); an id of a miss is invalid.
+    """
+    hit = rc.cast_rays(
+        o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, np.float32)), nthreads=1
+    )
+    return hit["t_hit"].numpy(), hit["geometry_ids"].numpy(), hit["primitive_normals"].numpy()

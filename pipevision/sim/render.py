@@ -1,0 +1,383 @@
+"""Synthetic underwater stereo renderer: open3d ray casting, water optics, sensor noise.
+
+Per pixel, a ray through the exact (distorted) camera model is cast against the scene's triangle
+meshes (pipes, boards, the arm and gripper, the vehicle) with open3d's RaycastingScene, only where
+some mesh's image can be (its bounding rectangle); the floor is the analytic plane z = depth,
+which is what a two-triangle floor mesh gives, at no cost. Pixels on a silhouette are
+super-sampled with 2x2 rays; textures are box-filtered over the pixel footprint. Shading, light
+and water are in `shading`, shadows in `lighting`, the camera's optics and noise in `imaging`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import open3d as o3d
+
+from pipevision.camera import CameraModel
+from pipevision.sim.conditions import WaterCondition, get_condition
+from pipevision.sim.imaging import bin2x2, expose, scatter_blur
+from pipevision.sim.lighting import light_arrays, shadow_mask
+from pipevision.sim.meshes import board_mesh, cast_rays, mesh_vertices, pipe_mesh, shape_mesh
+from pipevision.sim.scene import Scene
+from pipevision.sim.shading import floor_hits, shade
+from pipevision.sim.textures import board_params, floor_params
+from pipevision.sim.truth import (
+    LABEL_ARM,
+    LABEL_BOARD,
+    LABEL_GRIPPER,
+    LABEL_PIPE,
+    LABEL_VEHICLE,
+    LABEL_WATER,
+    CameraTruth,
+    Truth,
+    make_truth,
+)
+from pipevision.stereo import StereoRig
+from pipevision.transforms import invert_T
+
+_F32 = np.float32
+_ROBOT_RGB = {LABEL_ARM: (0.42, 0.43, 0.45), LABEL_GRIPPER: (0.18, 0.18, 0.19)}
+_ROBOT_RGB[LABEL_VEHICLE] = (0.30, 0.30, 0.28)
+
+
+@dataclass(frozen=True)
+class RenderedPair:
+    """One rendered stereo pair: BGR uint8 images and the ground truth behind them."""
+
+    left: np.ndarray  # (H, W, 3) uint8 BGR, left camera
+    right: np.ndarray  # (H, W, 3) uint8 BGR, right camera
+    truth: Truth  # poses, masks and depth
+    rig: StereoRig  # the camera models at the output resolution (binned when binning=2)
+
+
+@dataclass
+class _Objects:
+    """A scene made ready to cast: meshes in one RaycastingScene and per-ray shading inputs."""
+
+    rc: Any  # o3d.t.geometry.RaycastingScene
+    labels: np.ndarray  # (G,) label per geometry id
+    vertices: list[np.ndarray]  # (N, 3) world vertices per geometry id
+    T_world_boards: list[np.ndarray]
+    albedo: np.ndarray = field(default_factory=lambda: np.zeros((256, 3)))  # RGB per label
+    floor: np.ndarray = field(default_factory=lambda: np.zeros(14))  # floor texture parameters
+    boards: np.ndarray = field(default_factory=lambda: np.zeros((0, 15)))  # board parameters
+
+
+class _CameraCache:
+    """Per-camera constants: rays for every pixel centre, FOV bounds, vignetting."""
+
+    def __init__(self, cam: CameraModel) -> None:
+        self.cam = cam
+        rays = np.asarray(cam.pixel_rays(), dtype=np.float64).reshape(-1, 3)
+        self.rays = rays.astype(_F32)  # (N, 3) (x, y, 1) in the camera frame
+        self.ray_norm = np.linalg.norm(rays, axis=1).astype(_F32)
+        self.xy_min = rays[:, :2].min(axis=0) - 0.02
+        self.xy_max = rays[:, :2].max(axis=0) + 0.02
+        self.cos4 = (1.0 / self.ray_norm**4).astype(_F32).reshape(cam.height, cam.width, 1)
+
+
+class Renderer:
+    """Renders stereo pairs of a `Scene` as seen by a stereo rig on the vehicle.
+
+    Args:
+        rig: the stereo rig (full-resolution camera models and their relative pose).
+        condition: a name in `CONDITIONS` or a `WaterCondition`.
+        robot: the robot model giving T_vehicle_cam and the arm geometry (default: packaged URDF).
+        binning: 1, or 2 for 2x2 binning (the output and `RenderedPair.rig` at half resolution).
+        supersample: 2x2 rays on silhouette pixels (anti-aliased object edges).
+        pipe_segments: facets around each pipe mesh (the silhouette error is ~ r (1 - cos(pi/n))).
+    """
+
+    def __init__(
+        self,
+        rig: StereoRig,
+        condition: str | WaterCondition = "clear",
+        *,
+        robot: Any = None,
+        binning: int = 1,
+        supersample: bool = True,
+        pipe_segments: int = 256,
+    ) -> None:
+        if binning not in (1, 2):
+            raise ValueError(f"binning must be 1 or 2, got {binning}")
+        if robot is None:
+            from pipevision.robot import RobotModel
+
+            robot = RobotModel.load()
+        self.rig = rig
+        self.condition = get_condition(condition)
+        self.robot = robot
+        self.binning = binning
+        self.supersample = supersample
+        self.pipe_segments = pipe_segments
+        self._caches = (_CameraCache(rig.left), _CameraCache(rig.right))
+        self.out_rig = rig.scaled(0.5) if binning == 2 else rig
+        c = self.condition
+        self._water = np.array([*c.beta_D, *c.beta_B, *c.B_inf], float)
+
+    def camera_poses(self, T_world_vehicle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(T_world_cam, T_world_cam_right) for a vehicle pose."""
+        T_world_cam = T_world_vehicle @ self.robot.T_vehicle_cam
+        return T_world_cam, T_world_cam @ invert_T(self.rig.T_right_left)
+
+    def render(self, scene: Scene, seed: int = 0) -> RenderedPair:
+        """Render the scene; `seed` sets the sensor noise (the scene itself is deterministic)."""
+        obj = self._build(scene)
+        T_world_cam, T_world_right = self.camera_poses(scene.T_world_vehicle)
+        seeds = np.random.SeedSequence(seed).spawn(2)
+        views = [
+            self._render_view(cache, T_wc, scene, obj, np.random.default_rng(ss))
+            for cache, T_wc, ss in zip(
+                self._caches, (T_world_cam, T_world_right), seeds, strict=True
+            )
+        ]
+        (left, tl), (right, tr) = views
+        truth = make_truth(
+            scene, T_world_cam, T_world_right, obj.T_world_boards, tl, tr, self.condition.name
+        )
+        return RenderedPair(left, right, truth, self.out_rig)
+
+    # -- scene --------------------------------------------------------------------------------
+
+    def _build(self, scene: Scene) -> _Objects:
+        obj = _Objects(o3d.t.geometry.RaycastingScene(), np.zeros(0, np.int16), [], [])
+        labels: list[int] = []
+
+        def add(mesh: Any, label: int) -> None:
+            gid = obj.rc.add_triangles(mesh)
+            assert gid == len(labels), "open3d geometry ids are expected to count from 0"
+            labels.append(label)
+            obj.vertices.append(mesh_vertices(mesh))
+
+        for i, pipe in enumerate(scene.pipes):
+            add(pipe_mesh(pipe, self.pipe_segments), LABEL_PIPE + i)
+            obj.albedo[LABEL_PIPE + i] = pipe.rgb
+        q_arm = np.zeros(7) if scene.q_arm is None else np.asarray(scene.q_arm, float)
+        if scene.q_arm is not None or scene.draw_vehicle:
+            for shape, T_vehicle_shape in self.robot.visual_poses(q_arm, scene.q_fingers):
+                label = _shape_label(shape.link)
+                if label == LABEL_VEHICLE and not scene.draw_vehicle:
+                    continue
+                if label != LABEL_VEHICLE and scene.q_arm is None:
+                    continue
+                add(
+                    shape_mesh(shape.kind, shape.size, scene.T_world_vehicle @ T_vehicle_shape),
+                    label,
+                )
+        for label, rgb in _ROBOT_RGB.items():
+            obj.albedo[label] = rgb
+        link_poses = self.robot.fk(q_arm) if scene.boards else {}
+        boards = []
+        for i, board in enumerate(scene.boards):
+            T_world_board = board.T_link_board
+            if board.link is not None:
+                T_world_board = scene.T_world_vehicle @ link_poses[board.link] @ board.T_link_board
+            obj.T_world_boards.append(T_world_board)
+            add(board_mesh(board, T_world_board), LABEL_BOARD + i)
+            boards.append(board_params(board, invert_T(T_world_board)))
+        obj.labels = np.asarray(labels, np.int16)
+        obj.floor = floor_params(scene.floor)
+        obj.boards = np.asarray(boards, float).reshape(-1, 15)
+        return obj
+
+    # -- one camera ---------------------------------------------------------------------------
+
+    def _region(self, cache: _CameraCache, T_cam_world: np.ndarray, obj: _Objects) -> np.ndarray:
+        """(H*W,) bool: pixels whose ray may hit a mesh (each mesh's bounding rectangle)."""
+        cam = cache.cam
+        mask = np.zeros((cam.height, cam.width), bool)
+        lo_fov, hi_fov = cache.xy_min, cache.xy_max
+        for V_world in obj.vertices:
+            V = V_world @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+            z = V[:, 2]
+            if (
+                np.all(z <= 1e-3)
+                or np.all(V[:, 0] < lo_fov[0] * z)
+                or np.all(V[:, 0] > hi_fov[0] * z)
+                or np.all(V[:, 1] < lo_fov[1] * z)
+                or np.all(V[:, 1] > hi_fov[1] * z)
+            ):
+                continue  # outside the view frustum
+            xy = _visible_xy(V)
+            lo = np.maximum(xy.min(axis=0), lo_fov)
+            hi = np.minimum(xy.max(axis=0), hi_fov)
+            if np.any(lo > hi):
+                continue
+            # Distort the rectangle's outline; the distortion is monotonic inside the FOV.
+            s = np.linspace(0.0, 1.0, 48)
+            xs, ys = lo[0] + (hi[0] - lo[0]) * s, lo[1] + (hi[1] - lo[1]) * s
+            outline = np.concatenate(
+                [
+                    np.column_stack([xs, np.full_like(xs, lo[1]), np.ones_like(xs)]),
+                    np.column_stack([xs, np.full_like(xs, hi[1]), np.ones_like(xs)]),
+                    np.column_stack([np.full_like(ys, lo[0]), ys, np.ones_like(ys)]),
+                    np.column_stack([np.full_like(ys, hi[0]), ys, np.ones_like(ys)]),
+                ]
+            )
+            uv = cam.project(outline)
+            uv = uv[np.isfinite(uv).all(axis=1)]
+            if len(uv):
+                u0, v0 = np.maximum(np.floor(uv.min(axis=0) - 3).astype(int), 0)
+                u1, v1 = np.maximum(np.ceil(uv.max(axis=0) + 4).astype(int), 0)
+                mask[v0:v1, u0:u1] = True
+        return mask.ravel()
+
+    def _trace(
+        self,
+        T_world_cam: np.ndarray,
+        rays_cam: np.ndarray,
+        scene: Scene,
+        obj: _Objects,
+        cast: np.ndarray | None,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """World directions d of camera rays (N, 3), and their nearest hits (t, label, normal).
+
+        t is in units of |d|; normals are unit, in `world`. Rays are cast against the meshes
+        where `cast` is True (all when None); the floor is hit analytically.
+        """
+        o = T_world_cam[:3, 3]
+        d, t, label, normal = floor_hits(o, T_world_cam[:3, :3], rays_cam, scene.floor.depth_m)
+        idx = np.arange(len(d)) if cast is None else np.flatnonzero(cast)
+        if len(obj.labels) and len(idx):
+            rays = np.empty((len(idx), 6), _F32)
+            rays[:, :3] = o
+            rays[:, 3:] = d[idx]
+            th, gid, nrm = cast_rays(obj.rc, rays)
+            closer = th < t[idx]
+            sel = idx[closer]
+            t[sel] = th[closer]
+            label[sel] = obj.labels[gid[closer]]
+            normal[sel] = nrm[closer]
+        _smooth_pipe_normals(o, d, t, label, normal, scene)
+        return d, (t, label, normal)
+
+    def _shade(
+        self,
+        o: np.ndarray,
+        d: np.ndarray,
+        ray_norm: np.ndarray,
+        hits: tuple[np.ndarray, np.ndarray, np.ndarray],
+        scene: Scene,
+        obj: _Objects,
+        fx: float,
+        image_shape: tuple[int, int] | None = None,
+    ) -> np.ndarray:
+        """(N, 3) float32 RGB radiance along each ray (the pixels of an image_shape image)."""
+        t, label, normal = hits
+        light, lamps = light_arrays(self.condition, scene.T_world_vehicle)
+        lit = shadow_mask(
+            o, d, t, label, normal, obj.rc, obj.labels, obj.vertices, light, lamps,
+            scene.floor.depth_m, image_shape,
+        )  # fmt: skip
+        out = np.empty((len(d), 3), _F32)
+        shade(
+            np.asarray(o, float), d, ray_norm, t, label, normal, lit, obj.albedo, obj.floor,
+            obj.boards, light, lamps, self._water, fx, out,
+        )  # fmt: skip
+        return out
+
+    def _render_view(
+        self,
+        cache: _CameraCache,
+        T_world_cam: np.ndarray,
+        scene: Scene,
+        obj: _Objects,
+        rng: np.random.Generator,
+    ) -> tuple[np.ndarray, CameraTruth]:
+        cam = cache.cam
+        H, W = cam.height, cam.width
+        o = T_world_cam[:3, 3]
+        region = self._region(cache, invert_T(T_world_cam), obj)
+        d, hits = self._trace(T_world_cam, cache.rays, scene, obj, region)
+        rad = self._shade(o, d, cache.ray_norm, hits, scene, obj, cam.fx, (H, W))
+        t, label, _ = hits
+        label_img = label.reshape(H, W)
+        if self.supersample:
+            e = _silhouette_pixels(label_img)
+            if len(e):
+                rad[e] = self._supersample(e, cam, T_world_cam, scene, obj)
+        img = rad.reshape(H, W, 3) * _F32(self.condition.exposure)
+        depth = np.where(label != LABEL_WATER, t, np.inf).reshape(H, W).astype(_F32)
+        img = scatter_blur(img, depth, self.condition)
+        img *= cache.cos4 ** _F32(self.condition.vignetting)
+        if self.binning == 2:
+            img = bin2x2(img)
+            # Truth at the binned pixel centres' nearest full-resolution sample.
+            label_img = label_img[: H // 2 * 2 : 2, : W // 2 * 2 : 2]
+            depth = depth[: H // 2 * 2 : 2, : W // 2 * 2 : 2]
+        bgr = expose(img, self.condition, rng, self.binning)
+        return bgr, CameraTruth(T_world_cam, label_img, depth)
+
+    def _supersample(
+        self, e: np.ndarray, cam: CameraModel, T_world_cam: np.ndarray, scene: Scene, obj: _Objects
+    ) -> np.ndarray:
+        """(len(e), 3) radiance of pixels e averaged over a 2x2 grid of sub-pixel rays."""
+        v, u = np.divmod(e, cam.width)
+        offs = np.array([[-0.25, -0.25], [0.25, -0.25], [-0.25, 0.25], [0.25, 0.25]])
+        uv = (np.column_stack([u, v])[:, None, :] + offs[None]).reshape(-1, 2)
+        rays = cam.unproject(uv).astype(_F32)
+        norm = np.linalg.norm(rays, axis=1)
+        d, hits = self._trace(T_world_cam, rays, scene, obj, None)
+        rad = self._shade(T_world_cam[:3, 3], d, norm, hits, scene, obj, cam.fx)
+        return rad.reshape(-1, 4, 3).mean(axis=1)
+
+
+def _shape_label(link: str) -> int:
+    if link.startswith("vehicle"):
+        return LABEL_VEHICLE
+    if link.startswith("finger") or "palm" in link or "gripper" in link:
+        return LABEL_GRIPPER
+    return LABEL_ARM
+
+
+def _visible_xy(V: np.ndarray, z_min: float = 1e-3) -> np.ndarray:
+    """(M, 2) normalised image coordinates bounding the part of a convex mesh with z > z_min.
+
+    A mesh straddling the plane z = z_min is cut by it: the cut points of the segments between
+    the corners of its bounding box in front and behind bound the visible part.
+    """
+    z = V[:, 2]
+    front = z > z_min
+    if front.all():
+        return V[:, :2] / z[:, None]
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    C = np.array(
+        [[x, y, zz] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for zz in (lo[2], hi[2])]
+    )
+    f, b = C[C[:, 2] > z_min], C[C[:, 2] <= z_min]
+    a = (f[:, None, 2] - z_min) / (f[:, None, 2] - b[None, :, 2])
+    cut = f[:, None, :] + a[..., None] * (b[None, :, :] - f[:, None, :])
+    pts = np.concatenate([f, cut.reshape(-1, 3), V[front]])
+    return pts[:, :2] / pts[:, 2:3]
+
+
+def _silhouette_pixels(label_img: np.ndarray) -> np.ndarray:
+    """Flat indices of pixels whose label differs from a 4-neighbour's."""
+    edge = np.zeros(label_img.shape, bool)
+    dh = label_img[:, 1:] != label_img[:, :-1]
+    dv = label_img[1:, :] != label_img[:-1, :]
+    edge[:, 1:] |= dh
+    edge[:, :-1] |= dh
+    edge[1:, :] |= dv
+    edge[:-1, :] |= dv
+    return np.flatnonzero(edge)
+
+
+def _smooth_pipe_normals(
+    o: np.ndarray, d: np.ndarray, t: np.ndarray, label: np.ndarray, n: np.ndarray, scene: Scene
+) -> None:
+    """Replace the facet normals of pipe sides by the exact cylinder normals."""
+    for i, pipe in enumerate(scene.pipes):
+        sel = np.flatnonzero(label == LABEL_PIPE + i)
+        if not len(sel):
+            continue
+        r = o + t[sel, None] * d[sel] - pipe.center_world
+        a = pipe.direction_world
+        along = r @ a
+        radial = r - along[:, None] * a
+        rn = np.linalg.norm(radial, axis=1)
+        ok = (np.abs(along) < pipe.length_m / 2 - 1e-4) & (rn > 1e-9)
+        n[sel[ok]] = radial[ok] / rn[ok, None]

@@ -1,0 +1,82 @@
+"""File-writing edge of the renderer: `pipevision render` and the interim `pipevision demo`."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from pipevision.calib_files import load_stereo, save_stereo
+from pipevision.errors import ImageError
+from pipevision.sim.render import RenderedPair, Renderer
+from pipevision.sim.scenario import ScenarioConfig, random_scene
+
+DEFAULT_CALIB = Path(__file__).resolve().parents[2] / "calib" / "sim"
+
+
+def render_seeded(
+    condition: str = "clear",
+    seed: int = 0,
+    calib: str | Path | None = None,
+    binning: int = 1,
+    cfg: ScenarioConfig | None = None,
+) -> RenderedPair:
+    """Render seed `seed` of the built-in scenario (scene and noise both follow the seed)."""
+    rig = load_stereo(calib or DEFAULT_CALIB)
+    renderer = Renderer(rig, condition, binning=binning)
+    scene = random_scene(np.random.default_rng(seed), renderer.robot.T_vehicle_cam, cfg=cfg)
+    return renderer.render(scene, seed=seed)
+
+
+def write_pair(pair: RenderedPair, out: str | Path) -> Path:
+    """Write left.png, right.png, truth.json, the masks and the calibration folder into `out`."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, img in (("left.png", pair.left), ("right.png", pair.right)):
+        if not cv2.imwrite(str(out / name), img):
+            raise ImageError(f"could not write {out / name}")
+    for side, cam_truth in (("left", pair.truth.left), ("right", pair.truth.right)):
+        cv2.imwrite(
+            str(out / f"{side}_pipe_mask.png"), cam_truth.pipe_mask(0).astype(np.uint8) * 255
+        )
+        cv2.imwrite(str(out / f"{side}_arm_mask.png"), cam_truth.arm_mask.astype(np.uint8) * 255)
+    save_stereo(pair.rig, out / "calib")
+    (out / "truth.json").write_text(dumps_compact(pair.truth.to_json()))
+    return out
+
+
+def dumps_compact(doc: Any) -> str:
+    """JSON with one line per innermost list (matrix rows stay on a line)."""
+    text = json.dumps(doc, indent=1)
+    return re.sub(
+        r"\[\s+([^\[\]{}]*?)\s+\]", lambda m: "[" + " ".join(m.group(1).split()) + "]", text
+    )
+
+
+def render_to_folder(
+    out: str | Path,
+    condition: str = "clear",
+    seed: int = 0,
+    calib: str | Path | None = None,
+    binning: int = 1,
+) -> Path:
+    """Render one seeded pair and write it (see `write_pair`); returns the folder."""
+    return write_pair(render_seeded(condition, seed, calib, binning), out)
+
+
+def render_demo(out: str | Path) -> str:
+    """Render the default scenario in every condition; returns a summary to print."""
+    lines = []
+    for condition in ("clear", "night", "slightly_turbid", "very_turbid"):
+        pair = render_seeded(condition, seed=0, cfg=ScenarioConfig(arm="reach"))
+        folder = write_pair(pair, Path(out) / condition)
+        p = pair.truth.pipes[0]
+        lines.append(
+            f"{condition:16s} pipe at {np.linalg.norm(p.axis_point):.2f} m, "
+            f"{pair.truth.left.pipe_mask(0).sum():6d} px left -> {folder}"
+        )
+    return "\n".join(lines)

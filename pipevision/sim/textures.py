@@ -1,0 +1,104 @@
+"""Albedo of textured surfaces, box-filtered over each pixel's footprint (analytic anti-aliasing).
+
+Scalar numba functions, called per ray by the shading kernel (`pipevision.sim.shading`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from pipevision.sim.scene import Board, Floor
+
+
+def floor_params(floor: Floor) -> np.ndarray:
+    """(14,) float64 parameters of the floor texture, as `floor_albedo` reads them."""
+    return np.array(
+        [
+            floor.tile_m,
+            floor.grout_m,
+            math.cos(floor.tile_yaw_rad),
+            math.sin(floor.tile_yaw_rad),
+            0.0 if floor.kind == "tiles" else 1.0,
+            *floor.tile_rgb,
+            *floor.grout_rgb,
+            *floor.sand_rgb,
+        ]
+    )
+
+
+def board_params(board: Board, T_board_world: np.ndarray) -> np.ndarray:
+    """(15,) float64 parameters of one board: T_board_world's top 3 rows, square, cols, rows."""
+    return np.concatenate([T_board_world[:3, :4].ravel(), [board.square_m, board.cols, board.rows]])
+
+
+@numba.njit(cache=True, fastmath=True)
+def _pulse_integral(x: float, period: float, width: float) -> float:
+    """Integral from 0 to x of a pulse train: 1 on [k*period, k*period + width), else 0."""
+    k = math.floor(x / period)
+    return k * width + min(x - k * period, width)
+
+
+@numba.njit(cache=True, fastmath=True)
+def _filtered_pulse(x: float, w: float, period: float, width: float) -> float:
+    """Mean of the pulse train over [x - w/2, x + w/2]: grout coverage of a pixel footprint."""
+    return (
+        _pulse_integral(x + w / 2, period, width) - _pulse_integral(x - w / 2, period, width)
+    ) / w
+
+
+@numba.njit(cache=True)
+def _hash01(i: int, j: int) -> float:
+    """Deterministic pseudo-random value in [0, 1) per integer cell (i, j)."""
+    h = ((i * 73856093) ^ (j * 19349663)) & 0xFFFFFFFF
+    h = ((h ^ (h >> 13)) * 1274126177) & 0xFFFFFFFF
+    return ((h ^ (h >> 16)) & 0xFFFF) / 65536.0
+
+
+@numba.njit(cache=True, fastmath=True)
+def floor_albedo(x_w: float, y_w: float, w: float, fp: np.ndarray, out: np.ndarray) -> None:
+    """Write the RGB albedo of the floor point (x_w, y_w) [m], footprint w [m], into out (3,)."""
+    tile, grout, c, s = fp[0], fp[1], fp[2], fp[3]
+    x = c * x_w + s * y_w
+    y = -s * x_w + c * y_w
+    w = max(w, 1e-5)
+    if fp[4] == 0.0:
+        half = grout / 2
+        gx = _filtered_pulse(x + half, w, tile, grout)
+        gy = _filtered_pulse(y + half, w, tile, grout)
+        g = 1.0 - (1.0 - gx) * (1.0 - gy)
+        shade = 0.94 + 0.12 * _hash01(int(math.floor(x / tile)), int(math.floor(y / tile)))
+        for k in range(3):
+            out[k] = fp[5 + k] * shade * (1.0 - g) + fp[8 + k] * g
+    else:
+        cell = 0.05
+        value = 0.9 + 0.2 * _hash01(int(math.floor(x / cell)), int(math.floor(y / cell)))
+        ripple = 1.0 + 0.06 * math.sin(2 * math.pi * (0.8 * x + 0.6 * y) / 0.09)
+        for k in range(3):
+            out[k] = fp[11 + k] * value * ripple
+
+
+@numba.njit(cache=True, fastmath=True)
+def _filtered_square(x: float, w: float, s: float) -> float:
+    """Box-filtered square wave (+1 on [0, s), -1 on [s, 2s), period 2s) over width w."""
+    a = x - w / 2
+    b = x + w / 2
+    ta = abs(a - math.floor(a / (2 * s)) * 2 * s - s)
+    tb = abs(b - math.floor(b / (2 * s)) * 2 * s - s)
+    return (ta - tb) / w
+
+
+@numba.njit(cache=True, fastmath=True)
+def board_albedo(x: float, y: float, w: float, s: float, cols: float, rows: float) -> float:
+    """Grey albedo of the point (x, y) [m] on a checkerboard's face, box-filtered over w [m].
+
+    Square (0, 0), spanning [-s, 0) x [-s, 0), is black; the border outside the squares is white.
+    """
+    black, white = 0.05, 0.85
+    if x < -s or x > cols * s or y < -s or y > rows * s:
+        return white
+    w = max(w, 1e-5)
+    black_frac = 0.5 + 0.5 * _filtered_square(x + s, w, s) * _filtered_square(y + s, w, s)
+    return black + (white - black) * (1.0 - black_frac)

@@ -1,0 +1,39 @@
+"""Shared factories: the simulated rig, the robot model, small renderers and seeded scenes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_DATA = REPO.parent / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def sim_rig():
+    """The full-resolution (1292x964) simulated stereo rig of calib/sim."""
+    from pipevision.calib_files import load_stereo
+
+    return load_stereo(REPO / "calib" / "sim")
+
+
+@pytest.fixture(scope="session")
+def small_rig(sim_rig):
+    """calib/sim scaled to 323x241 (factor 0.25): cheap renders with the same optics."""
+    return sim_rig.scaled(0.25)
+
+
+@pytest.fixture(scope="session")
+def robot():
+    from pipevision.robot import RobotModel
+
+    return RobotModel.load()
+
+
+def make_scene(robot, seed: int = 0, **cfg):
+    """Seed `seed` of the built-in scenario, with ScenarioConfig overrides."""
+    from pipevision.sim.scenario import ScenarioConfig, random_scene
+
+    return random_scene(np.random.default_rng(seed), robot.T_vehicle_cam, cfg=ScenarioConfig(**cfg))
