@@ -181,12 +181,21 @@ def test_arm_in_view_occludes_and_has_its_own_mask(small_rig, robot):
     assert no_arm.truth.left.pipe_mask(0).sum() > pipe.sum(), "the arm hides part of the pipe"
 
 
-def test_binning_halves_the_image_and_scales_the_rig(sim_rig, robot):
-    r = Renderer(sim_rig.scaled(0.5), "clear", robot=robot, binning=2)
-    pair = r.render(make_scene(robot, 0, arm=None), 0)
-    assert pair.left.shape == (241, 323, 3)
-    assert pair.rig.left.width == 323 and pair.truth.left.labels.shape == (241, 323)
-    assert pair.rig.left.fx == pytest.approx(sim_rig.left.fx / 4)
+def test_binning_halves_the_image_and_matches_the_full_resolution_render(sim_rig, robot):
+    scene = make_scene(robot, 0, arm=None)
+    full = Renderer(sim_rig, "clear", robot=robot).render(scene, 0)
+    binned = Renderer(sim_rig, "clear", robot=robot, binning=2).render(scene, 0)
+    assert binned.left.shape == (482, 646, 3) and binned.truth.left.labels.shape == (482, 646)
+    assert binned.rig.left.fx == pytest.approx(sim_rig.left.fx / 2)
+    # The same scene: the pipe covers a quarter of the pixels, with the same colour.
+    assert binned.truth.left.pipe_mask(0).sum() == pytest.approx(
+        full.truth.left.pipe_mask(0).sum() / 4, rel=0.02
+    )
+    down = cv2.resize(full.left, (646, 482), interpolation=cv2.INTER_AREA).astype(float)
+    pipe = binned.truth.left.pipe_mask(0)
+    np.testing.assert_allclose(
+        binned.left[pipe].mean(axis=0), down[pipe].mean(axis=0), atol=4.0
+    )
 
 
 def test_checkerboard_corners_are_where_the_camera_model_projects_them(sim_rig, robot):

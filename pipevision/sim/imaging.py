@@ -1,7 +1,8 @@
 """The camera's side of image formation: blur, vignetting, binning, noise, ADC and gamma.
 
 Forward-scatter blur growing with range, the lens PSF, cos^4 vignetting (applied by the
-renderer), 2x2 charge binning, shot and read noise, 12-bit quantisation and display gamma.
+renderer), shot and read noise (binned pixels hold 4x the charge), 12-bit quantisation and
+display gamma.
 """
 
 from __future__ import annotations
@@ -39,12 +40,6 @@ def scatter_blur(img: np.ndarray, depth: np.ndarray, cond: WaterCondition) -> np
     if cond.psf_sigma_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), cond.psf_sigma_px)
     return img
-
-
-def bin2x2(img: np.ndarray) -> np.ndarray:
-    """Average 2x2 pixel blocks (charge binning before read-out): (H, W, C) -> (H//2, W//2, C)."""
-    h, w = img.shape[0] // 2 * 2, img.shape[1] // 2 * 2
-    return cv2.resize(img[:h, :w], (w // 2, h // 2), interpolation=cv2.INTER_AREA)
 
 
 def expose(

@@ -37,7 +37,8 @@ def _footprints(
 ) -> np.ndarray | None:
     """(R, 4) world (x0, x1, y0, y1) rectangles holding each caster and its shadow on the floor.
 
-    None when some caster is at or above a lamp (its shadow is unbounded): test the whole floor.
+    None when some caster straddles a lamp's height (its shadow is unbounded): test the whole
+    floor. Casters wholly above a lamp are skipped for it.
     """
     rects = []
     for V in casters:
@@ -46,6 +47,8 @@ def _footprints(
             s = V + travel * ((z_floor - V[:, 2]) / travel[2])[:, None]
         else:
             dz = V[:, 2] - lamp[2]
+            if np.all(dz <= 0.0):
+                continue  # wholly above the lamp (NED z up is -): it cannot shade the floor
             if np.any(dz <= 1e-3):
                 return None
             s = lamp + (V - lamp) * ((z_floor - lamp[2]) / dz)[:, None]

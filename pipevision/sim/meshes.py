@@ -26,10 +26,15 @@ def _frame_with_z(z: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
+def _split(length_m: float, step_m: float = 0.02) -> int:
+    """Rings along a cylinder so its triangles are short: long slivers make ray casting slow."""
+    return max(1, int(np.ceil(length_m / step_m)))
+
+
 def pipe_mesh(pipe: Pipe, segments: int = 256) -> Any:
     """Closed cylinder mesh of `pipe` with flat end caps, in `world`."""
     mesh = o3d.geometry.TriangleMesh.create_cylinder(
-        radius=pipe.radius_m, height=pipe.length_m, resolution=segments, split=1
+        radius=pipe.radius_m, height=pipe.length_m, resolution=segments, split=_split(pipe.length_m)
     )
     T = make_T(_frame_with_z(pipe.direction_world), pipe.center_world)
     return _to_tensor(mesh, T)
@@ -57,7 +62,7 @@ def shape_mesh(kind: str, size: tuple[float, ...], T_world_shape: np.ndarray) ->
         T = T_world_shape @ make_T(np.eye(3), -np.asarray(size) / 2.0)
     elif kind == "cylinder":
         mesh = o3d.geometry.TriangleMesh.create_cylinder(
-            radius=size[0], height=size[1], resolution=48, split=1
+            radius=size[0], height=size[1], resolution=48, split=_split(size[1])
         )
         T = T_world_shape
     elif kind == "sphere":

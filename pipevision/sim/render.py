@@ -18,7 +18,7 @@ import open3d as o3d
 
 from pipevision.camera import CameraModel
 from pipevision.sim.conditions import WaterCondition, get_condition
-from pipevision.sim.imaging import bin2x2, expose, scatter_blur
+from pipevision.sim.imaging import expose, scatter_blur
 from pipevision.sim.lighting import light_arrays, shadow_mask
 from pipevision.sim.meshes import board_mesh, cast_rays, mesh_vertices, pipe_mesh, shape_mesh
 from pipevision.sim.scene import Scene
@@ -113,8 +113,10 @@ class Renderer:
         self.binning = binning
         self.supersample = supersample
         self.pipe_segments = pipe_segments
-        self._caches = (_CameraCache(rig.left), _CameraCache(rig.right))
+        # A binned pixel is rendered as one ray of the half-resolution camera, its textures
+        # filtered over the binned footprint, its silhouettes super-sampled as at full resolution.
         self.out_rig = rig.scaled(0.5) if binning == 2 else rig
+        self._caches = (_CameraCache(self.out_rig.left), _CameraCache(self.out_rig.right))
         c = self.condition
         self._water = np.array([*c.beta_D, *c.beta_B, *c.B_inf], float)
 
@@ -303,11 +305,6 @@ class Renderer:
         depth = np.where(label != LABEL_WATER, t, np.inf).reshape(H, W).astype(_F32)
         img = scatter_blur(img, depth, self.condition)
         img *= cache.cos4 ** _F32(self.condition.vignetting)
-        if self.binning == 2:
-            img = bin2x2(img)
-            # Truth at the binned pixel centres' nearest full-resolution sample.
-            label_img = label_img[: H // 2 * 2 : 2, : W // 2 * 2 : 2]
-            depth = depth[: H // 2 * 2 : 2, : W // 2 * 2 : 2]
         bgr = expose(img, self.condition, rng, self.binning)
         return bgr, CameraTruth(T_world_cam, label_img, depth)
 
