@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import cv2
 import numpy as np
 import open3d as o3d
 
@@ -188,9 +189,9 @@ class Renderer:
     # -- one camera ---------------------------------------------------------------------------
 
     def _region(self, cache: _CameraCache, T_cam_world: np.ndarray, obj: _Objects) -> np.ndarray:
-        """(H*W,) bool: pixels whose ray may hit a mesh (each mesh's bounding rectangle)."""
+        """(H*W,) bool: pixels whose ray may hit a mesh (each mesh's image's convex hull)."""
         cam = cache.cam
-        mask = np.zeros((cam.height, cam.width), bool)
+        mask = np.zeros((cam.height, cam.width), np.uint8)
         lo_fov, hi_fov = cache.xy_min, cache.xy_max
         for V_world in obj.vertices:
             V = V_world @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
@@ -204,28 +205,25 @@ class Renderer:
             ):
                 continue  # outside the view frustum
             xy = _visible_xy(V)
-            lo = np.maximum(xy.min(axis=0), lo_fov)
-            hi = np.minimum(xy.max(axis=0), hi_fov)
-            if np.any(lo > hi):
-                continue
-            # Distort the rectangle's outline; the distortion is monotonic inside the FOV.
-            s = np.linspace(0.0, 1.0, 48)
-            xs, ys = lo[0] + (hi[0] - lo[0]) * s, lo[1] + (hi[1] - lo[1]) * s
-            outline = np.concatenate(
-                [
-                    np.column_stack([xs, np.full_like(xs, lo[1]), np.ones_like(xs)]),
-                    np.column_stack([xs, np.full_like(xs, hi[1]), np.ones_like(xs)]),
-                    np.column_stack([np.full_like(ys, lo[0]), ys, np.ones_like(ys)]),
-                    np.column_stack([np.full_like(ys, hi[0]), ys, np.ones_like(ys)]),
-                ]
-            )
-            uv = cam.project(outline)
+            hull = cv2.convexHull(xy.astype(np.float32)).reshape(-1, 2).astype(float)
+            if np.any(hull < lo_fov) or np.any(hull > hi_fov):
+                # Partly outside the FOV: its bounding rectangle, clamped to the FOV.
+                lo = np.maximum(xy.min(axis=0), lo_fov)
+                hi = np.minimum(xy.max(axis=0), hi_fov)
+                if np.any(lo > hi):
+                    continue
+                hull = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+            # Distort the densified outline (distortion is monotonic inside the FOV) and fill it.
+            s = np.linspace(0.0, 1.0, 24, endpoint=False)[None, :, None]
+            edges = hull[:, None, :] + s * (np.roll(hull, -1, axis=0) - hull)[:, None, :]
+            outline = edges.reshape(-1, 2)
+            uv = cam.project(np.column_stack([outline, np.ones(len(outline))]))
             uv = uv[np.isfinite(uv).all(axis=1)]
-            if len(uv):
-                u0, v0 = np.maximum(np.floor(uv.min(axis=0) - 3).astype(int), 0)
-                u1, v1 = np.maximum(np.ceil(uv.max(axis=0) + 4).astype(int), 0)
-                mask[v0:v1, u0:u1] = True
-        return mask.ravel()
+            if len(uv) >= 3:
+                cv2.fillPoly(mask, [np.round(uv * 4).astype(np.int32)], 1, shift=2)
+        # A margin for the densified outline's chords and the 2x2 sub-pixel rays.
+        mask = cv2.dilate(mask, np.ones((7, 7), np.uint8))
+        return mask.ravel().astype(bool)
 
     def _trace(
         self,

@@ -1,6 +1,8 @@
 """Albedo of textured surfaces, box-filtered over each pixel's footprint (analytic anti-aliasing).
 
 Scalar numba functions, called per ray by the shading kernel (`pipevision.sim.shading`).
+A pixel's footprint is taken as a box of side w = range / fx on the surface (foreshortening is
+left to the lens PSF); the albedo is the mean over that box.
 """
 
 from __future__ import annotations
@@ -35,18 +37,17 @@ def board_params(board: Board, T_board_world: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, fastmath=True)
-def _pulse_integral(x: float, period: float, width: float) -> float:
-    """Integral from 0 to x of a pulse train: 1 on [k*period, k*period + width), else 0."""
-    k = math.floor(x / period)
-    return k * width + min(x - k * period, width)
+def _grout_cover(x: float, w: float, pitch: float, grout: float) -> tuple[float, float]:
+    """Grout coverage of the footprint [x - w/2, x + w/2], and the index of the tile holding x.
 
-
-@numba.njit(cache=True, fastmath=True)
-def _filtered_pulse(x: float, w: float, period: float, width: float) -> float:
-    """Mean of the pulse train over [x - w/2, x + w/2]: grout coverage of a pixel footprint."""
-    return (
-        _pulse_integral(x + w / 2, period, width) - _pulse_integral(x - w / 2, period, width)
-    ) / w
+    Grout lines have width `grout` and are centred on multiples of `pitch`; w + grout < pitch.
+    """
+    k = math.floor(x / pitch + 0.5)  # nearest grout line
+    dist = x - k * pitch  # signed distance to it
+    lo = max(dist - w / 2, -grout / 2)
+    hi = min(dist + w / 2, grout / 2)
+    tile = k if dist >= 0 else k - 1
+    return max(hi - lo, 0.0) / w, tile
 
 
 @numba.njit(cache=True)
@@ -65,11 +66,11 @@ def floor_albedo(x_w: float, y_w: float, w: float, fp: np.ndarray, out: np.ndarr
     y = -s * x_w + c * y_w
     w = max(w, 1e-5)
     if fp[4] == 0.0:
-        half = grout / 2
-        gx = _filtered_pulse(x + half, w, tile, grout)
-        gy = _filtered_pulse(y + half, w, tile, grout)
+        w = min(w, 0.5 * tile)  # beyond this the pixel averages whole tiles anyway
+        gx, ix = _grout_cover(x, w, tile, grout)
+        gy, iy = _grout_cover(y, w, tile, grout)
         g = 1.0 - (1.0 - gx) * (1.0 - gy)
-        shade = 0.94 + 0.12 * _hash01(int(math.floor(x / tile)), int(math.floor(y / tile)))
+        shade = 0.94 + 0.12 * _hash01(int(ix), int(iy))
         for k in range(3):
             out[k] = fp[5 + k] * shade * (1.0 - g) + fp[8 + k] * g
     else:
