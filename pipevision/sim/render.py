@@ -222,8 +222,7 @@ class Renderer:
             if len(uv) >= 3:
                 cv2.fillPoly(mask, [np.round(uv * 4).astype(np.int32)], 1, shift=2)
         # A margin for the densified outline's chords and the 2x2 sub-pixel rays.
-        mask = cv2.dilate(mask, np.ones((7, 7), np.uint8))
-        return mask.ravel().astype(bool)
+        return cv2.dilate(mask, np.ones((7, 7), np.uint8)).ravel().astype(bool)
 
     def _trace(
         self,
