@@ -1,0 +1,290 @@
+"""Tests of the iCAT regularized pseudo-inverse, the TPIK recursion and the bell activations."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipevision.control import icat
+from pipevision.control.icat import (
+    decreasing_bell,
+    icat_pinv,
+    increasing_bell,
+    raised_cosine,
+    regularized_inverse,
+    regularized_reciprocal,
+    saturate,
+    tpik,
+)
+
+GOLDEN = Path(__file__).resolve().parents[2] / "shared" / "reference" / "icat-golden.json"
+# rho of the golden file (the lab's own implementation, MATLAB under Octave), kept here so that
+# the test runs in a checkout without ../shared; test_golden_file_unchanged ties the two
+GOLDEN_RHO = [
+    -0.01152281565068313, -0.0218908043894824, 0.006811169016844264, -0.01294549249369307,
+    -0.02061660312530025, 0.01010919297225524, -0.008135457030715526, -0.01385466080576156,
+    0.01770244489969969, -0.0005512444762143603, -0.006063939690775781, 0.02448689840276396,
+]  # fmt: skip
+GOLDEN_INPUTS = {
+    "A1": [1, 1, 1, 0.5, 0.2, 0],
+    "A2": [0.3, 1, 0],
+    "xdot1": [0.1, -0.2, 0.05, 0.3, 0, -0.1],
+    "xdot2": [0.2, 0.1, -0.3],
+    "lambda": 1e-4,
+    "threshold": 0.01,
+    "eta": 10,
+}
+
+
+def tpik_literal(levels, n, *, limits=None, lam=1e-4, threshold=0.01, eta=10.0):
+    """The recursion of DESIGN.md section 4 written out with icat_pinv, n x n everywhere."""
+    kw = {"lam": lam, "threshold": threshold, "eta": eta}
+    eye = np.eye(n)
+    rho, Q = np.zeros(n), eye
+    for J, A, xdot in levels:
+        X = J @ Q
+        W = X @ icat_pinv(X, A, Q, **kw)
+        T = icat_pinv(X, A, eye, **kw)
+        delta = Q @ T @ W @ (xdot - J @ rho)
+        if limits is not None:
+            delta = saturate(delta, rho, limits)
+        rho = rho + delta
+        Q = Q @ (eye - T @ X)
+    return rho
+
+
+def final_level(n):
+    return (np.eye(n), np.ones(n), np.zeros(n))
+
+
+def random_problem(rng, n, dims, *, act_choices=(0.0, 0.3, 1.0, None)):
+    levels = []
+    for m in dims:
+        J = rng.standard_normal((m, n))
+        a = np.array([rng.uniform() if c is None else c for c in rng.choice(act_choices, m)])
+        levels.append((J, a, rng.standard_normal(m)))
+    return levels + [final_level(n)]
+
+
+def test_golden_reference_reproduced():
+    """Saturation off, the engine reproduces the lab's implementation to 1e-9 (DESIGN.md 4)."""
+    inp, n = GOLDEN_INPUTS, 12
+    i, j = np.meshgrid(np.arange(6), np.arange(n), indexing="ij")
+    J1 = np.sin(1.0 + i + 6 * j)  # column-major fill of sin(1..72)
+    i, j = np.meshgrid(np.arange(3), np.arange(n), indexing="ij")
+    J2 = np.cos(0.7 * (1.0 + i + 3 * j))  # column-major fill of cos(0.7 (1..36))
+    levels = [
+        (J1, np.array(inp["A1"], float), np.array(inp["xdot1"], float)),
+        (J2, np.array(inp["A2"], float), np.array(inp["xdot2"], float)),
+        final_level(n),
+    ]
+    kw = {"lam": inp["lambda"], "threshold": inp["threshold"], "eta": float(inp["eta"])}
+    expected = np.array(GOLDEN_RHO)
+    np.testing.assert_allclose(tpik(levels, n, **kw), expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(tpik_literal(levels, n, **kw), expected, rtol=0, atol=1e-9)
+
+
+def test_golden_file_unchanged():
+    if not GOLDEN.exists():
+        pytest.skip(f"reference file not in this checkout ({GOLDEN})")
+    golden = json.loads(GOLDEN.read_text())
+    assert golden["rho"] == GOLDEN_RHO
+    assert golden["n"] == 12
+    assert {k: golden["inputs"][k] for k in GOLDEN_INPUTS} == GOLDEN_INPUTS
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_fast_tpik_equals_literal_recursion(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(4, 14))
+    dims = [int(rng.integers(1, n + 1)) for _ in range(int(rng.integers(1, 7)))]
+    levels = random_problem(rng, n, dims)
+    # near-singular and small rows exercise the regularized (eigendecomposition) branches
+    J, a, x = levels[0]
+    if J.shape[0] > 1:
+        J[1] = J[0] * (1.0 + 1e-4)
+    levels[-2] = (0.05 * levels[-2][0], levels[-2][1], levels[-2][2])
+    expected = tpik_literal(levels, n)
+    np.testing.assert_allclose(tpik(levels, n), expected, rtol=0, atol=1e-11)
+    limits = rng.uniform(0.05, 0.5, n)
+    np.testing.assert_allclose(
+        tpik(levels, n, limits=limits), tpik_literal(levels, n, limits=limits), rtol=0, atol=1e-11
+    )
+
+
+def test_frozen_dofs_are_dropped_without_changing_the_result(monkeypatch):
+    rng = np.random.default_rng(7)
+    n, k = 13, 6
+    J0 = np.hstack([np.zeros((k, n - k)), np.eye(k)])
+    calls = []
+    original = icat._drop_frozen
+
+    def spy(Q, sel):
+        out = original(Q, sel)
+        calls.append(out[0].shape[0])
+        return out
+
+    monkeypatch.setattr(icat, "_drop_frozen", spy)
+    for mask in (np.ones(k), np.array([0.0, 0.0, 0.0, 1.0, 1.0, 0.0])):
+        v_meas = rng.standard_normal(k)
+        J_vehicle_only = np.hstack([np.zeros((2, n - k)), rng.standard_normal((2, k))])
+        levels = [(J0, mask, v_meas), (J_vehicle_only, np.ones(2), rng.standard_normal(2))]
+        levels += random_problem(rng, n, [2, 3, 3, 7])
+        calls.clear()
+        rho = tpik(levels, n)
+        assert calls and calls[0] == n - int(mask.sum())  # the reduction really happened
+        np.testing.assert_allclose(rho, tpik_literal(levels, n), rtol=0, atol=1e-11)
+        on = mask > 0
+        np.testing.assert_allclose(rho[n - k :][on], v_meas[on], rtol=0, atol=1e-12)
+
+
+def test_icat_pinv_is_moore_penrose_for_full_activation_and_no_projector():
+    rng = np.random.default_rng(1)
+    X = rng.standard_normal((4, 9))
+    np.testing.assert_allclose(icat_pinv(X, np.ones(4), np.eye(9)), np.linalg.pinv(X), atol=1e-12)
+
+
+def test_icat_pinv_accepts_diagonal_matrix_and_rejects_others():
+    rng = np.random.default_rng(2)
+    X, Q = rng.standard_normal((3, 5)), rng.standard_normal((5, 5))
+    a = np.array([0.2, 1.0, 0.0])
+    np.testing.assert_array_equal(icat_pinv(X, a, Q), icat_pinv(X, np.diag(a), Q))
+    with pytest.raises(ValueError, match="off-diagonal"):
+        icat_pinv(X, np.ones((3, 3)), Q)
+    with pytest.raises(ValueError, match=r"shape \(3,\), got \(4,\)"):
+        icat_pinv(X, np.ones(4), Q)
+    with pytest.raises(ValueError, match=">= 0"):
+        icat_pinv(X, -a, Q)
+    with pytest.raises(ValueError, match=r"Q must be \(5, 5\)"):
+        icat_pinv(X, a, np.eye(4))
+
+
+def test_regularization_shape():
+    lam, thr = 1e-4, 0.01
+    s = np.linspace(-0.02, 0.03, 501)
+    p = raised_cosine(s, lam, thr)
+    assert raised_cosine(0.0, lam, thr) == pytest.approx(lam)
+    assert raised_cosine(thr, lam, thr) == 0.0
+    assert np.all(p[(s < 0) | (s >= thr)] == 0.0)
+    inside = (s >= 0) & (s <= thr)
+    assert np.all(np.diff(p[inside]) <= 0)  # decreasing from lam to 0
+    big = np.array([thr, 0.5, 3.0, -2.0])
+    np.testing.assert_array_equal(regularized_reciprocal(big, lam, thr), 1.0 / big)
+    assert regularized_reciprocal(np.array([0.0]), lam, thr)[0] == 0.0
+    r = regularized_reciprocal(s, lam, thr)
+    np.testing.assert_allclose(r, -regularized_reciprocal(-s, lam, thr))  # odd
+    assert np.max(np.abs(np.diff(r))) < 60.0  # bounded by 1/(2 sqrt(lam)) = 50: no blow-up
+    rng = np.random.default_rng(3)
+    M = rng.standard_normal((5, 5))
+    np.testing.assert_allclose(
+        regularized_inverse(M @ M.T + np.eye(5)), np.linalg.inv(M @ M.T + np.eye(5))
+    )
+
+
+def test_feasible_top_priority_task_tracked_exactly_whatever_lies_below():
+    rng = np.random.default_rng(4)
+    n = 13
+    for _ in range(10):
+        J1 = rng.standard_normal((5, n))
+        x1 = rng.standard_normal(5)
+        levels = [(J1, np.ones(5), x1)] + random_problem(rng, n, [7, 3, 13, 2])
+        np.testing.assert_allclose(J1 @ tpik(levels, n), x1, atol=1e-10)
+
+
+def test_second_task_tracked_in_the_null_space_of_the_first():
+    rng = np.random.default_rng(5)
+    n = 10
+    J1, J2 = rng.standard_normal((3, n)), rng.standard_normal((4, n))
+    x1, x2 = rng.standard_normal(3), rng.standard_normal(4)
+    rho = tpik([(J1, np.ones(3), x1), (J2, np.ones(4), x2), final_level(n)], n)
+    np.testing.assert_allclose(J1 @ rho, x1, atol=1e-10)
+    np.testing.assert_allclose(J2 @ rho, x2, atol=1e-10)
+    # and the final level removes every component that neither task needs (minimum norm)
+    J = np.vstack([J1, J2])
+    np.testing.assert_allclose(rho, np.linalg.pinv(J) @ np.concatenate([x1, x2]), atol=1e-9)
+
+
+def test_inactive_inequality_task_changes_nothing():
+    rng = np.random.default_rng(6)
+    n = 13
+    levels = random_problem(rng, n, [6, 3, 3], act_choices=(1.0,))
+    idle = (rng.standard_normal((7, n)), np.zeros(7), rng.standard_normal(7))
+    for at in range(len(levels)):
+        with_idle = levels[:at] + [idle] + levels[at:]
+        np.testing.assert_array_equal(tpik(with_idle, n), tpik(levels, n))
+        # the operator itself, without the skip, agrees: A = 0 gives T = 0 and W = 0
+        np.testing.assert_allclose(tpik_literal(with_idle, n), tpik(levels, n), atol=1e-12)
+
+
+@pytest.mark.parametrize("level", [0, 1, 2])
+def test_output_continuous_through_activation_ramp(level):
+    rng = np.random.default_rng(8)
+    n = 9
+    levels = random_problem(rng, n, [3, 4, 2], act_choices=(1.0,))
+
+    def rho_at(a):
+        lv = list(levels)
+        J, A, x = lv[level]
+        lv[level] = (J, np.full(len(A), a), x)
+        return tpik(lv, n)
+
+    def max_jump(steps):
+        rhos = np.array([rho_at(a) for a in np.linspace(0.0, 1.0, steps + 1)])
+        return np.abs(np.diff(rhos, axis=0)).max()
+
+    coarse, fine = max_jump(400), max_jump(1600)
+    # a continuous output: jumps shrink with the step (a jump would stay the same size)
+    assert fine < 0.5 * coarse
+    assert fine < 0.05 * np.abs(rho_at(1.0) - rho_at(0.0)).max() + 1e-12
+
+
+def test_saturation_scales_uniformly_and_respects_limits():
+    rho = np.array([0.5, -0.2, 0.0])
+    limits = np.array([1.0, 0.3, np.inf])
+    delta = np.array([1.0, -0.05, 5.0])
+    out = saturate(delta, rho, limits)
+    np.testing.assert_allclose(out, 0.5 * delta)  # joint 0 has 0.5 left of its 1.0 limit
+    np.testing.assert_array_equal(saturate(0.1 * delta, rho, limits), 0.1 * delta)
+    np.testing.assert_array_equal(saturate(np.zeros(3), rho, limits), np.zeros(3))
+    # at the limit and pushed outwards: nothing moves; pulled inwards: free
+    at = np.array([1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(saturate(np.array([0.1, 0.1, 0.0]), at, limits), np.zeros(3))
+    np.testing.assert_array_equal(saturate(np.array([-0.1, 0.1, 0]), at, limits), [-0.1, 0.1, 0])
+
+    rng = np.random.default_rng(9)
+    n = 13
+    for _ in range(10):
+        levels = random_problem(rng, n, [6, 7, 1, 2, 3], act_choices=(1.0, None))
+        limits = rng.uniform(0.05, 0.3, n)
+        rho = tpik(levels, n, limits=limits)
+        assert np.all(np.abs(rho) <= limits * (1 + 1e-12))
+    with pytest.raises(ValueError, match="limits must be"):
+        tpik(levels, n, limits=np.ones(3))
+
+
+def test_level_shape_errors():
+    with pytest.raises(ValueError, match=r"level 1: expected J \(m, 4\)"):
+        tpik(
+            [(np.ones((2, 4)), np.ones(2), np.ones(2)), (np.ones((2, 5)), np.ones(2), np.ones(2))],
+            4,
+        )
+    with pytest.raises(ValueError, match="xdot"):
+        tpik([(np.ones((2, 4)), np.ones(2), np.ones(3))], 4)
+
+
+def test_bells():
+    x = np.linspace(-1.0, 3.0, 401)
+    up = increasing_bell(x, 0.0, 2.0)
+    assert np.all(up[x <= 0.0] == 0.0) and np.all(up[x >= 2.0] == 1.0)
+    assert increasing_bell(1.0, 0.0, 2.0) == pytest.approx(0.5)
+    assert np.all(np.diff(up) >= 0.0)
+    np.testing.assert_allclose(decreasing_bell(x, 0.0, 2.0), 1.0 - up)
+    np.testing.assert_allclose(up, 1.0 - increasing_bell(2.0 - x, 0.0, 2.0), atol=1e-15)  # symmetry
+    # smooth: zero slope at both ends
+    h = 1e-6
+    assert increasing_bell(h, 0.0, 2.0) < 1e-10 and 1.0 - increasing_bell(2.0 - h, 0.0, 2.0) < 1e-10
+    with pytest.raises(ValueError, match="xmin < xmax"):
+        increasing_bell(0.0, 1.0, 1.0)
