@@ -1,0 +1,203 @@
+"""File-level calibration runs behind `pipevision calibrate`: globs in, result folders out.
+
+Every output is written into a staging folder and moved into place only once all of it has
+been written, so a failed run leaves no half-written calibration behind.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipevision.calib_files import (
+    SystemExtrinsics,
+    load_kalibr,
+    load_stereo,
+    save_kalibr,
+    save_stereo,
+    save_system_extrinsics,
+)
+from pipevision.calibration.arm_poses import load_joint_states, load_pose_file, match_joint_states
+from pipevision.calibration.corners import Board
+from pipevision.calibration.intrinsics import CalibConfig
+from pipevision.calibration.output import staged_folder
+from pipevision.calibration.report import (
+    plot_board_errors,
+    plot_coverage,
+    plot_per_view,
+    stereo_report,
+    stereo_summary,
+    system_report,
+    system_summary,
+)
+from pipevision.calibration.stereo_calib import StereoCalibration, calibrate_stereo_files
+from pipevision.calibration.system_calib import (
+    SystemCalibration,
+    SystemConfig,
+    calibrate_system_files,
+)
+from pipevision.camera import CameraModel
+from pipevision.errors import CalibrationError, PipevisionError
+
+
+def expand_glob(pattern: str, what: str) -> list[str]:
+    """The sorted files a glob matches, or a CalibrationError saying none did."""
+    files = sorted(p for p in glob.glob(pattern) if Path(p).is_file())
+    if not files:
+        raise CalibrationError(
+            f"no {what} images match {pattern!r}; check the path and quote the glob"
+        )
+    return files
+
+
+def _kalibr_can_hold(camera: CameraModel) -> bool:
+    return camera.distortion_model == "plumb_bob" and camera.D[4] == 0
+
+
+def _write_json(path: Path, doc: dict) -> None:
+    path.write_text(json.dumps(doc, indent=1))
+
+
+def run_stereo(
+    left_glob: str,
+    right_glob: str,
+    board: Board,
+    out: str | Path,
+    config: CalibConfig | None = None,
+    progress: bool = True,
+) -> tuple[StereoCalibration, str]:
+    """Calibrate a stereo rig from image globs and write the result folder.
+
+    Writes left.yaml and right.yaml (ROS), camchain.yaml (Kalibr; only for plumb_bob with k3
+    held at 0, which is all Kalibr's radtan model holds), report.json, per_view_error.png,
+    coverage_left.png and coverage_right.png.
+
+    Returns:
+        (the calibration, the one-screen summary).
+    """
+    config = config or CalibConfig()
+    left = expand_glob(left_glob, "left")
+    right = expand_glob(right_glob, "right")
+    cal = calibrate_stereo_files(left, right, board, config, progress=progress)
+    out = Path(out)
+    files = ["left.yaml", "right.yaml"]
+    with staged_folder(out) as stage:
+        save_stereo(cal.rig, stage)
+        doc = stereo_report(cal, board, config)
+        if _kalibr_can_hold(cal.rig.left) and _kalibr_can_hold(cal.rig.right):
+            save_kalibr(cal.rig, stage / "camchain.yaml")
+            files.append("camchain.yaml")
+        else:
+            doc["camchain_note"] = (
+                f"camchain.yaml not written: Kalibr's radtan model has k1 k2 p1 p2 only, this "
+                f"calibration is {config.distortion_model}"
+                + ("" if config.fix_k3 else " with k3")
+                + "; calibrate plumb_bob without --k3 for a camchain"
+            )
+        plot_per_view(cal, stage / "per_view_error.png")
+        plot_coverage(cal.corners_left, cal.rig.left.size, stage / "coverage_left.png", "left")
+        plot_coverage(cal.corners_right, cal.rig.right.size, stage / "coverage_right.png", "right")
+        files += ["report.json", "per_view_error.png", "coverage_left.png", "coverage_right.png"]
+        doc["files"] = files
+        _write_json(stage / "report.json", doc)
+    summary = stereo_summary(cal, board, [str(out / f) for f in files])
+    if "camchain_note" in doc:
+        summary += "\n" + doc["camchain_note"]
+    return cal, summary
+
+
+def load_camera(path: str | Path) -> CameraModel:
+    """The left camera of a calibration folder (ROS pair) or a Kalibr camchain.yaml."""
+    path = Path(path)
+    rig = load_kalibr(path) if path.is_file() else load_stereo(path)
+    return rig.left
+
+
+def load_transform(path: str | Path) -> np.ndarray:
+    """A (4, 4) transform [m] from a text file of 16 numbers (row-major)."""
+    try:
+        values = np.array(Path(path).read_text().replace(",", " ").split(), dtype=float)
+    except (OSError, ValueError) as err:
+        raise CalibrationError(f"cannot read a 4x4 transform from {path}: {err}") from err
+    if values.size != 16:
+        raise CalibrationError(f"{path}: expected 16 numbers (a 4x4 matrix), got {values.size}")
+    return values.reshape(4, 4)
+
+
+@dataclass(frozen=True)
+class ArmInput:
+    """Where the arm poses of a system calibration come from (joints or a poses file)."""
+
+    joints: str | None = None  # joints.csv / .yaml with per-image joint angles [rad]
+    poses: str | None = None  # text file of 4x4 poses, aligned with the sorted images
+    poses_convention: str = "T_base_gripper"  # or "T_gripper_base" (robot_cali.txt)
+    poses_unit: str = "m"  # translations in "m", "cm" or "mm"
+    link: str = "arm_link_7"  # the link holding the board (joints only)
+    urdf: str | None = None  # robot model (default: the packaged one)
+
+
+def _arm_poses(images: list[str], arm: ArmInput, robot: object | None) -> np.ndarray:
+    if (arm.joints is None) == (arm.poses is None):
+        raise CalibrationError("give exactly one of --joints FILE and --poses FILE")
+    if arm.poses is not None:
+        return load_pose_file(arm.poses, arm.poses_convention, arm.poses_unit)
+    assert arm.joints is not None and robot is not None
+    states = match_joint_states(images, load_joint_states(arm.joints), arm.joints)
+    try:
+        return np.stack([robot.link_pose(q, arm.link, frame="base") for q in states])  # type: ignore[attr-defined]
+    except PipevisionError as err:
+        raise CalibrationError(f"{arm.joints}: {err}") from err
+
+
+def run_system(
+    images_glob: str,
+    arm: ArmInput,
+    board: Board,
+    out: str | Path,
+    config: SystemConfig | None = None,
+    calib: str | None = None,
+    board_transform: str | None = None,
+    progress: bool = True,
+) -> tuple[SystemCalibration, str]:
+    """Calibrate the system extrinsics from an image glob and arm poses; write the folder.
+
+    Writes report.json and board_error.png, and for the eye-to-hand arrangement
+    system_extrinsics.yaml (T_base_cam, and T_vehicle_cam through the robot model's
+    T_vehicle_base).
+
+    Returns:
+        (the calibration, the one-screen summary).
+    """
+    config = config or SystemConfig()
+    images = expand_glob(images_glob, "calibration")
+    robot = None
+    if arm.joints is not None or config.arrangement == "eye-to-hand":
+        from pipevision.robot import RobotModel
+
+        robot = RobotModel.load(arm.urdf)
+    Ts = _arm_poses(images, arm, robot)
+    camera = load_camera(calib) if calib else None
+    W = load_transform(board_transform) if board_transform else None
+    cal = calibrate_system_files(images, Ts, board, config, camera, W, progress=progress)
+    out = Path(out)
+    files = []
+    T_vehicle_cam = None
+    with staged_folder(out) as stage:
+        doc = system_report(cal, board)
+        if config.arrangement == "eye-to-hand":
+            assert robot is not None
+            T_vehicle_cam = robot.T_vehicle_base @ cal.T_base_cam
+            doc["T_vehicle_cam"] = T_vehicle_cam.tolist()
+            save_system_extrinsics(
+                SystemExtrinsics(T_vehicle_cam, cal.T_base_cam), stage / "system_extrinsics.yaml"
+            )
+            files.append("system_extrinsics.yaml")
+        plot_board_errors(cal, stage / "board_error.png")
+        files += ["report.json", "board_error.png"]
+        doc["files"] = files
+        _write_json(stage / "report.json", doc)
+    return cal, system_summary(cal, [str(out / f) for f in files], T_vehicle_cam)
