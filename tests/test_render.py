@@ -193,9 +193,7 @@ def test_binning_halves_the_image_and_matches_the_full_resolution_render(sim_rig
     )
     down = cv2.resize(full.left, (646, 482), interpolation=cv2.INTER_AREA).astype(float)
     pipe = binned.truth.left.pipe_mask(0)
-    np.testing.assert_allclose(
-        binned.left[pipe].mean(axis=0), down[pipe].mean(axis=0), atol=4.0
-    )
+    np.testing.assert_allclose(binned.left[pipe].mean(axis=0), down[pipe].mean(axis=0), atol=4.0)
 
 
 def test_checkerboard_corners_are_where_the_camera_model_projects_them(sim_rig, robot):

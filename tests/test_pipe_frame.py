@@ -1,0 +1,201 @@
+"""End point from the terminal plane, and the gravity-aligned frames end / pipe / grasp."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import make_scene
+
+from pipevision.cylinder import fit_axis, perpendicular_basis, tangent_planes
+from pipevision.pipe_frame import (
+    PipeFrameConfig,
+    along_axis,
+    end_point,
+    pipe_frames,
+    point_cov,
+    terminal_plane,
+)
+from pipevision.transforms import check_T, invert_T
+
+R_PIPE = 0.05
+C_RIGHT = np.array([0.28, 0.0, 0.0])
+CENTRES = np.array([np.zeros(3), np.zeros(3), C_RIGHT, C_RIGHT])
+
+
+def _pipe(rng):
+    """A 1 m pipe: (mid-point, unit direction from end 0 to end 1, end 0), in view."""
+    mid = np.array([*rng.uniform(-0.3, 0.3, 2), rng.uniform(1.2, 3.0)])
+    u = np.array([*rng.normal(size=2), rng.normal(scale=0.3)])
+    u /= np.linalg.norm(u)
+    return mid, u, mid - 0.5 * u
+
+
+def _axis(mid, u, planes=None, sigma=1e-3):
+    if planes is None:
+        planes = np.vstack([tangent_planes(mid, u, R_PIPE, c) for c in (np.zeros(3), C_RIGHT)])
+    return fit_axis(planes, R_PIPE, centres=CENTRES, sigma_rad=sigma)
+
+
+def _rotate_normal(plane, centre, sigma, rng):
+    n = plane[:3] + rng.normal(scale=sigma, size=3)
+    n -= (n - plane[:3]) @ plane[:3] * plane[:3]
+    n /= np.linalg.norm(n)
+    return np.append(n, -n @ centre)
+
+
+def test_terminal_plane_supports_the_end_cap():
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        _, u, E = _pipe(rng)
+        c = rng.normal(scale=0.2, size=3)
+        pl = terminal_plane(E, u, R_PIPE, c)
+        assert pl[:3] @ c + pl[3] == pytest.approx(0.0, abs=1e-12)
+        assert pl[:3] @ u > 0  # the pipe (x from E) is on the positive side
+        B = perpendicular_basis(u)
+        th = np.linspace(0, 2 * np.pi, 7200, endpoint=False)
+        rim = E + R_PIPE * (np.cos(th)[:, None] * B[:, 0] + np.sin(th)[:, None] * B[:, 1])
+        h = rim @ pl[:3] + pl[3]
+        assert h.min() == pytest.approx(0.0, abs=1e-8) and h.min() > -1e-12
+
+
+def test_end_point_is_exact_from_an_exact_terminal_plane():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        mid, u, E = _pipe(rng)
+        axis = _axis(mid, u)
+        for c in (np.zeros(3), C_RIGHT):
+            end = end_point(axis, terminal_plane(E, u, R_PIPE, c), centre=c)
+            assert end is not None
+            np.testing.assert_allclose(end.point, E, atol=1e-9)
+            np.testing.assert_allclose(end.direction, u, atol=1e-12)  # into the pipe
+            # Without the rim correction: the raw crossing, r tan(phi) outside the cap.
+            raw = end_point(axis, terminal_plane(E, u, R_PIPE, c), centre=c, rim_correction=False)
+            np.testing.assert_allclose(raw.point, E - R_PIPE * np.tan(raw.incidence_rad) * u)
+            assert end.sigma_along > 0 and np.all(np.linalg.eigvalsh(end.cov) > -1e-15)
+
+
+def test_end_point_is_none_when_the_plane_is_near_parallel_to_the_axis():
+    mid, u = np.array([0.0, 0.0, 2.0]), np.array([1.0, 0.0, 0.0])
+    axis = _axis(mid, u)
+    n = np.array([np.cos(1.3), 0.0, np.sin(1.3)])  # 74 deg from the axis, through the origin
+    assert end_point(axis, np.append(n, 0.0)) is None
+    assert end_point(axis, np.append(n, 0.0), max_incidence_rad=1.4) is not None
+    with pytest.raises(ValueError, match="finite"):
+        end_point(axis, np.zeros(4))
+
+
+def test_end_and_mid_point_covariances_match_noisy_fits():
+    """Noisy limb and terminal planes: NEES of the 3D end and mid-pipe points ~ 3."""
+    rng = np.random.default_rng(2)
+    sigma, sigma_end = 5e-4, 1.5e-3
+    mid, u, E = _pipe(rng)
+    limbs = np.vstack([tangent_planes(mid, u, R_PIPE, c) for c in (np.zeros(3), C_RIGHT)])
+    term = terminal_plane(E, u, R_PIPE, np.zeros(3))
+    ref_axis = _axis(mid, u, limbs, sigma)
+    ref = end_point(ref_axis, term, sigma_rad=sigma_end)
+    cov_mid = point_cov(ref_axis, ref, 0.5)
+    nees_end, nees_mid = [], []
+    for _ in range(300):
+        noisy = np.array(
+            [_rotate_normal(p, c, sigma, rng) for p, c in zip(limbs, CENTRES, strict=True)]
+        )
+        axis = _axis(mid, u, noisy, sigma)
+        end = end_point(
+            axis, _rotate_normal(term, np.zeros(3), sigma_end, rng), sigma_rad=sigma_end
+        )
+        e = end.point - E
+        nees_end.append(e @ np.linalg.solve(ref.cov, e))
+        e = end.point + 0.5 * end.direction - mid
+        nees_mid.append(e @ np.linalg.solve(cov_mid, e))
+    assert 2.5 < np.mean(nees_end) < 3.6  # chi2(3) mean 3
+    assert 2.5 < np.mean(nees_mid) < 3.6
+
+
+def test_pipe_frames_are_orthonormal_gravity_aligned_and_into_the_pipe():
+    rng = np.random.default_rng(3)
+    cfg = PipeFrameConfig(length_m=1.0, grasp_xyz_m=(0.1, 0.0, -0.02), grasp_rpy_rad=(0, 0, 0.3))
+    for _ in range(20):
+        mid, u, E = _pipe(rng)
+        axis = _axis(mid, u)
+        g = rng.normal(size=3)
+        end = end_point(axis, terminal_plane(E, u, R_PIPE, np.zeros(3)))
+        frames = pipe_frames(axis, end, 9.81 * g, cfg.length_m, cfg.T_pipe_grasp)
+        assert frames.reason == "ok"
+        for T in (frames.T_cam_end, frames.T_cam_pipe, frames.T_cam_grasp):
+            check_T(T, tol=1e-12)
+            R = T[:3, :3]
+            np.testing.assert_allclose(np.cross(R[:, 0], R[:, 1]), R[:, 2], atol=1e-12)
+        R = frames.T_cam_pipe[:3, :3]
+        g_perp = g - (g @ u) * u
+        np.testing.assert_allclose(R[:, 2], g_perp / np.linalg.norm(g_perp), atol=1e-12)
+        np.testing.assert_allclose(R[:, 0], u, atol=1e-12)  # x from the terminal into the pipe
+        np.testing.assert_allclose(frames.T_cam_end[:3, 3], E, atol=1e-9)
+        np.testing.assert_allclose(frames.T_cam_pipe[:3, 3], mid, atol=1e-9)
+        np.testing.assert_allclose(
+            frames.T_cam_grasp, frames.T_cam_pipe @ cfg.T_pipe_grasp, atol=1e-12
+        )
+        np.testing.assert_allclose(frames.cov_p_pipe, point_cov(axis, end, 0.5), atol=1e-15)
+
+
+def test_the_other_end_flips_x_and_y_but_not_z():
+    rng = np.random.default_rng(4)
+    mid, u, E0 = _pipe(rng)
+    axis = _axis(mid, u)
+    g = np.array([0.0, 1.0, 0.2])
+    f0 = pipe_frames(axis, end_point(axis, terminal_plane(E0, u, R_PIPE, np.zeros(3))), g, 1.0)
+    f1 = pipe_frames(axis, end_point(axis, terminal_plane(E0 + u, -u, R_PIPE, C_RIGHT)), g, 1.0)
+    np.testing.assert_allclose(f1.T_cam_pipe[:3, 3], f0.T_cam_pipe[:3, 3], atol=1e-9)
+    np.testing.assert_allclose(f1.T_cam_pipe[:3, :3] @ np.diag([-1, -1, 1]), f0.T_cam_pipe[:3, :3])
+
+
+def test_pipe_frames_say_why_they_are_missing():
+    mid, u, E = _pipe(np.random.default_rng(5))
+    axis = _axis(mid, u)
+    end = end_point(axis, terminal_plane(E, u, R_PIPE, np.zeros(3)))
+    f = pipe_frames(axis, None, [0, 1, 0], 1.0)
+    assert f.T_cam_pipe is None and f.T_cam_end is None and "terminal" in f.reason
+    f = pipe_frames(axis, end, None, 1.0)
+    assert f.T_cam_grasp is None and "gravity" in f.reason
+    f = pipe_frames(axis, end, u + 1e-3, 1.0)
+    assert f.T_cam_pipe is None and "parallel" in f.reason
+    with pytest.raises(ValueError, match="gravity_cam"):
+        pipe_frames(axis, end, [0, 0, 0], 1.0)
+
+
+def test_along_axis_gives_a_tracker_measurement():
+    mid, u, E = _pipe(np.random.default_rng(6))
+    axis = _axis(mid, u)
+    end = end_point(axis, terminal_plane(E, u, R_PIPE, np.zeros(3)))
+    p, x, cov = along_axis(axis, end, 0.5)
+    np.testing.assert_allclose(p, mid, atol=1e-9)
+    np.testing.assert_allclose(x, u, atol=1e-12)
+    assert cov.shape == (6, 6) and np.linalg.eigvalsh(cov).min() > -1e-15
+    np.testing.assert_allclose(cov[3:, 3:], axis.cov_dir, atol=1e-18)
+
+
+def test_grasp_config_builds_a_rigid_transform():
+    T = PipeFrameConfig(grasp_xyz_m=(0.1, 0.2, 0.3), grasp_rpy_rad=(0.1, -0.2, 0.3)).T_pipe_grasp
+    check_T(T, tol=1e-12)
+    np.testing.assert_allclose(T[:3, 3], [0.1, 0.2, 0.3])
+    np.testing.assert_allclose(PipeFrameConfig().T_pipe_grasp, np.eye(4))
+
+
+def test_truth_geometry_gives_the_true_pipe_pose(sim_rig, robot):
+    """Renderer truth of seeded scenes (no render): exact planes -> truth T_cam_pipe (end 0)."""
+    from pipevision.sim.truth import CameraTruth, make_truth
+
+    empty = CameraTruth(np.eye(4), np.zeros((1, 1), np.int16), np.zeros((1, 1), np.float32))
+    for seed in range(5):
+        scene = make_scene(robot, seed)
+        T_world_cam = scene.T_world_vehicle @ robot.T_vehicle_cam
+        T_world_right = T_world_cam @ invert_T(sim_rig.T_right_left)
+        truth = make_truth(scene, T_world_cam, T_world_right, [], empty, empty, "clear")
+        pipe = truth.pipes[0]
+        c_r = truth.T_cam_right[:3, 3]
+        limbs = np.vstack(
+            [tangent_planes(pipe.axis_point, pipe.axis_dir, pipe.radius, c) for c in (0 * c_r, c_r)]
+        )
+        axis = fit_axis(limbs, pipe.radius, centres=np.array([0 * c_r, 0 * c_r, c_r, c_r]))
+        term = terminal_plane(pipe.end_points[0], pipe.axis_dir, pipe.radius, np.zeros(3))
+        frames = pipe_frames(axis, end_point(axis, term), truth.gravity_cam, pipe.length)
+        np.testing.assert_allclose(frames.T_cam_pipe, pipe.T_cam_pipe, atol=1e-9)
