@@ -388,3 +388,12 @@ def load_system_extrinsics(path: str | Path) -> SystemExtrinsics:
         for name in ("T_vehicle_cam", "T_base_cam")
     }
     return SystemExtrinsics(**Ts)
+
+
+SYSTEM_EXTRINSICS_FILE = "system_extrinsics.yaml"  # its name in a calibration folder
+
+
+def find_system_extrinsics(folder: str | Path) -> SystemExtrinsics | None:
+    """The system extrinsics saved in a calibration folder, or None when it has none."""
+    path = Path(folder) / SYSTEM_EXTRINSICS_FILE
+    return load_system_extrinsics(path) if path.is_file() else None

@@ -7,8 +7,11 @@ Each subcommand has an `_add_<name>` function that declares its arguments and a
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Sequence
+
+import numpy as np
 
 from pipevision.errors import PipevisionError
 
@@ -33,6 +36,79 @@ def _run_render(args: argparse.Namespace) -> int:
     )
     print(out)
     return 0
+
+
+def _vector(text: str, n: int, what: str) -> np.ndarray:
+    try:
+        v = np.array([float(x) for x in text.replace(" ", "").split(",")])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what}: expected {n} comma-separated numbers") from None
+    if v.shape != (n,) or not np.all(np.isfinite(v)):
+        raise argparse.ArgumentTypeError(
+            f"{what}: expected {n} comma-separated numbers, got {text!r}"
+        )
+    return v
+
+
+def _add_detect(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("detect", help="find the pipe in one stereo pair (poses in the left camera)")
+    p.add_argument("--calib", required=True, help="calibration folder (left.yaml/right.yaml)")
+    p.add_argument("left", help="left image file")
+    p.add_argument("right", help="right image file")
+    p.add_argument(
+        "--gravity",
+        type=lambda t: _vector(t, 3, "--gravity"),
+        help="gravity direction in the left camera frame, gx,gy,gz (gives T_cam_pipe)",
+    )
+    p.add_argument(
+        "--joints",
+        type=lambda t: _vector(t, 7, "--joints"),
+        help="arm joint angles q1,...,q7 [rad] (masks the arm)",
+    )
+    p.add_argument("--radius", type=float, default=0.05, help="pipe radius [m] (0.05)")
+    p.add_argument("--length", type=float, default=1.0, help="pipe length [m] (1.0)")
+    p.add_argument("--json", action="store_true", help="print the JSON object")
+    p.set_defaults(run=_run_detect)
+
+
+def _run_detect(args: argparse.Namespace) -> int:
+    from pipevision.frame import StereoFrame
+    from pipevision.io.images import read_bgr
+    from pipevision.pipe_frame import PipeFrameConfig
+    from pipevision.pipeline import Pipeline, PipelineConfig
+
+    cfg = PipelineConfig(radius_m=args.radius, frames=PipeFrameConfig(length_m=args.length))
+    pipeline = Pipeline.from_calib(args.calib, cfg)
+    frame = StereoFrame(
+        read_bgr(args.left), read_bgr(args.right), 0, q_arm=args.joints, gravity_cam=args.gravity,
+        source=str(args.left),
+    )  # fmt: skip
+    det = pipeline.process(frame)
+    if args.json:
+        print(json.dumps(det.to_json()))
+    else:
+        print(format_detection(det.to_json()))
+    return 0
+
+
+def format_detection(doc: dict) -> str:
+    """A short human summary of a `detect --json` object."""
+    diag = doc["diagnostics"]
+    if not doc["detected"]:
+        return f"no pipe: {diag['failed_stage']} stage: {diag['reason']}"
+
+    def v(x: list[float] | None) -> str:
+        return "-" if x is None else "(" + ", ".join(f"{c:+.3f}" for c in x) + ")"
+
+    lines = [
+        f"pipe axis through {v(doc['axis_point'])} m, direction {v(doc['axis_dir'])} "
+        f"(cameras: {diag['axis']['cameras']}, {diag['axis']['planes']} planes)",
+        f"end point {v(doc['end_point'])} m" if doc["end_point"] else "no end seen",
+        "T_cam_pipe: "
+        + ("given (--json prints it)" if doc["T_cam_pipe"] else diag.get("frames", "-")),
+        f"time {diag['times_ms']['total']:.1f} ms",
+    ]
+    return "\n".join(lines)
 
 
 def _add_demo(sub: argparse._SubParsersAction) -> None:
@@ -192,6 +268,193 @@ def _run_calibrate_system(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_topic_arguments(p: argparse.ArgumentParser) -> None:
+    for name, what in (
+        ("left", "left image topic (Image or CompressedImage)"),
+        ("right", "right image topic"),
+        ("left-info", "left camera_info topic"),
+        ("right-info", "right camera_info topic"),
+        ("joints", "sensor_msgs/JointState topic"),
+        ("imu", "sensor_msgs/Imu topic"),
+    ):
+        p.add_argument(f"--{name}", metavar="TOPIC", help=f"{what} (default: found by convention)")
+    p.add_argument("--tolerance-ms", type=float, default=5.0, help="left/right stamp tolerance")
+    p.add_argument(
+        "--imu-frame",
+        default="vehicle",
+        choices=("cam", "vehicle", "vehicle_flu"),
+        help="axes of the IMU: cam, vehicle (x fwd, y stbd, z down) or vehicle_flu (ROS FLU)",
+    )
+    p.add_argument(
+        "--processor",
+        metavar="MODULE:FUNCTION",
+        help="factory(calib_dir) -> processor (default: pipevision.pipeline.Pipeline.from_calib)",
+    )
+
+
+def _topic_overrides(args: argparse.Namespace) -> tuple[tuple[str, str], ...]:
+    names = ("left", "right", "left_info", "right_info", "joints", "imu")
+    return tuple((n, getattr(args, n)) for n in names if getattr(args, n) is not None)
+
+
+def _add_process_bag(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("process-bag", help="ROS 1 / ROS 2 bags -> pipe poses (rows + pose bag)")
+    p.add_argument("bags", nargs="+", metavar="BAG", help=".bag files or ROS 2 bag folders")
+    p.add_argument("--calib", default=None, help="calibration folder (default: camera_info)")
+    p.add_argument("--out", required=True, help="output folder (created)")
+    p.add_argument("--format", default="jsonl", choices=("jsonl", "csv"), help="row file format")
+    p.add_argument("--workers", type=int, default=1, help="bags processed in parallel")
+    p.add_argument("--no-resume", action="store_true", help="start afresh, ignore earlier rows")
+    p.add_argument("--rerun", action="store_true", help="also write OUT/<bag>.rrd")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_topic_arguments(p)
+    p.set_defaults(run=_run_process_bag)
+
+
+def _run_process_bag(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from pipevision.io.bags import BagConfig
+    from pipevision.io.process_bag import (
+        ProcessBagConfig,
+        format_reports,
+        load_factory,
+        process_bags,
+    )
+
+    cfg = ProcessBagConfig(
+        out_dir=Path(args.out),
+        calib=Path(args.calib) if args.calib else None,
+        results_format=args.format,
+        resume=not args.no_resume,
+        bag=BagConfig(tolerance_s=args.tolerance_ms * 1e-3),
+        imu_frame=args.imu_frame,
+        topics=_topic_overrides(args),
+        rerun=args.rerun,
+    )
+    factory = load_factory(args.processor)
+    reports = process_bags(
+        args.bags, factory, cfg, workers=args.workers, show_progress=not args.no_progress
+    )
+    print(format_reports(reports))
+    return 0 if all(r.complete for r in reports) else 1
+
+
+def _add_stream(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("stream", help="run the pipeline on a source and publish poses (ZeroMQ)")
+    p.add_argument("source", help="'render', a bag (.bag or ROS 2 folder) or an image folder")
+    p.add_argument("--calib", default=None, help="calibration folder (render: the rendered rig)")
+    p.add_argument("--endpoint", default="tcp://127.0.0.1:5556", help="ZeroMQ endpoint to bind")
+    p.add_argument("--realtime", action="store_true", help="pace frames by their stamps")
+    p.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
+    p.add_argument("--max-age", type=float, default=0.5, help="poses older than this are stale [s]")
+    p.add_argument(
+        "--start-delay", type=float, default=0.5, help="time for subscribers to join [s]"
+    )
+    p.add_argument("--n", type=int, default=100, help="render: number of frames")
+    p.add_argument("--seed", type=int, default=0, help="render: scene seed")
+    p.add_argument("--condition", default="clear", help="render: water condition")
+    p.add_argument("--scale", type=float, default=0.5, help="render: image scale of calib/sim")
+    p.add_argument("--rerun", default=None, metavar="TARGET", help="FILE.rrd, 'web' or a URL")
+    _add_topic_arguments(p)
+    p.set_defaults(run=_run_stream)
+
+
+def _run_stream(args: argparse.Namespace) -> int:
+    import tempfile
+    import time
+    from pathlib import Path
+    from typing import Any
+
+    from pipevision.io.process_bag import load_factory
+    from pipevision.io.stream import PosePublisher
+    from pipevision.io.stream_run import is_bag, open_source, run_stream
+
+    factory = load_factory(args.processor)
+    kwargs: dict = {}
+    if args.source == "render":
+        kwargs = {"n": args.n, "seed": args.seed, "condition": args.condition, "arm": "reach"}
+        kwargs["scale"] = args.scale
+    elif is_bag(args.source):
+        from pipevision.io.bags import BagConfig
+
+        kwargs = {"config": BagConfig(tolerance_s=args.tolerance_ms * 1e-3)}
+        kwargs["topics"] = dict(_topic_overrides(args))
+    source = open_source(args.source, **kwargs)
+    with tempfile.TemporaryDirectory() as tmp:
+        calib = args.calib
+        if calib is None and args.source == "render":
+            from pipevision.calib_files import save_stereo
+
+            save_stereo(source.rig, tmp)  # type: ignore[attr-defined]
+            calib = tmp
+        if calib is None:
+            raise PipevisionError(f"stream {args.source}: pass --calib DIR")
+        if is_bag(args.source):
+            from pipevision.io.process_bag import bag_imu_rotation
+
+            R = bag_imu_rotation(source, args.imu_frame, Path(calib))  # type: ignore[arg-type]
+            source.R_cam_imu = R  # type: ignore[attr-defined]
+        process = factory(Path(calib))
+        logger = None
+        if args.rerun:
+            from pipevision.calib_files import load_stereo
+            from pipevision.io.rerun_log import RerunLogger
+
+            logger = RerunLogger(args.rerun, rig=load_stereo(calib))
+            if logger.url:
+                print(f"rerun: {logger.url}")
+        truths = getattr(source, "truths", None)
+
+        def on_result(frame: Any, result: dict) -> None:
+            if logger is not None:
+                from pipevision.io.rerun_log import detection_overlays
+
+                truth = truths.get(frame.stamp_ns) if truths is not None else None
+                raw = getattr(process, "last", None)
+                masks, lines = detection_overlays(raw, frame.left.shape[:2])
+                logger.log_frame(frame, result, truth=truth, masks=masks, lines=lines or None)
+
+        with PosePublisher(args.endpoint, max_age_s=args.max_age) as pub:
+            print(f"publishing poses on {pub.endpoint}", flush=True)
+            time.sleep(args.start_delay)
+            stats = run_stream(
+                source,
+                process,
+                pub,
+                realtime=args.realtime,
+                max_frames=args.max_frames,
+                on_result=on_result,
+            )
+        if logger is not None:
+            logger.close()
+    print(
+        f"{stats.frames} frames, {stats.valid} poses, {stats.stale} stale, "
+        f"{stats.rate_hz:.1f} Hz, latency median {stats.latency_median_s * 1e3:.1f} ms "
+        f"(p95 {stats.latency_p95_s * 1e3:.1f} ms)"
+    )
+    return 0
+
+
+def _add_view(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("view", help="open a saved rerun recording (.rrd)")
+    p.add_argument("file", help="the .rrd file")
+    p.add_argument("--web", action="store_true", help="serve a web viewer instead of a window")
+    p.add_argument("--port", type=int, default=None, help="web viewer port")
+    p.add_argument("--verify", action="store_true", help="only check it (rerun rrd verify)")
+    p.set_defaults(run=_run_view)
+
+
+def _run_view(args: argparse.Namespace) -> int:
+    from pipevision.io.rerun_log import verify_recording, view_recording
+
+    if args.verify:
+        ok, text = verify_recording(args.file)
+        print(text.splitlines()[-1] if text else ("ok" if ok else "failed"))
+        return 0 if ok else 1
+    return view_recording(args.file, web=args.web, port=args.port)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `pipevision` command, with every subcommand."""
     parser = argparse.ArgumentParser(
@@ -199,7 +462,15 @@ def build_parser() -> argparse.ArgumentParser:
         description="Stereo vision and task-priority control for underwater pipe grasping.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for add in (_add_render, _add_demo, _add_calibrate):
+    for add in (
+        _add_render,
+        _add_detect,
+        _add_demo,
+        _add_calibrate,
+        _add_process_bag,
+        _add_stream,
+        _add_view,
+    ):
         add(sub)
     return parser
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from pipevision.calib_files import (
+    SYSTEM_EXTRINSICS_FILE,
     SystemExtrinsics,
     load_kalibr,
     load_stereo,
@@ -193,9 +194,9 @@ def run_system(
             T_vehicle_cam = robot.T_vehicle_base @ cal.T_base_cam
             doc["T_vehicle_cam"] = T_vehicle_cam.tolist()
             save_system_extrinsics(
-                SystemExtrinsics(T_vehicle_cam, cal.T_base_cam), stage / "system_extrinsics.yaml"
+                SystemExtrinsics(T_vehicle_cam, cal.T_base_cam), stage / SYSTEM_EXTRINSICS_FILE
             )
-            files.append("system_extrinsics.yaml")
+            files.append(SYSTEM_EXTRINSICS_FILE)
         plot_board_errors(cal, stage / "board_error.png")
         files += ["report.json", "board_error.png"]
         doc["files"] = files

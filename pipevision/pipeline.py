@@ -1,0 +1,320 @@
+"""The vision pipeline: a stereo frame in, the pipe's axis, end and pose in `cam` out.
+
+Stages (each timed, each saying why it found nothing): the arm reprojected into both images,
+the 2D lines per image (`detect2d`), the tangent planes of both cameras' limbs moved into `cam`
+and the axis fitted with the known radius (`cylinder`; one camera's two limbs suffice), the
+terminal planes crossed with the axis (`pipe_frame`), the gravity-aligned frames, and optionally
+the end-pose tracker (`pose_tracking`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipevision.cylinder import Axis, fit_axis, plane_from_line
+from pipevision.detect2d import Detect2DConfig, Detection2D, StereoDetection2D, StereoDetector2D
+from pipevision.errors import ImageError
+from pipevision.frame import StereoFrame
+from pipevision.pipe_frame import EndPoint, PipeFrameConfig, PipeFrames, along_axis, end_point
+from pipevision.pipe_frame import pipe_frames as make_pipe_frames
+from pipevision.pose_tracking import EndPoseTracker, TrackerConfig, TrackState
+from pipevision.stereo import StereoRig
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Settings of the whole pipeline."""
+
+    radius_m: float = 0.05  # known pipe radius [m]
+    frames: PipeFrameConfig = field(default_factory=PipeFrameConfig)  # length, grasp offset
+    detect2d: Detect2DConfig = field(default_factory=Detect2DConfig)
+    line_sigma_px: float = 0.3  # standard deviation of a fitted limb line [px]
+    track: bool = False  # run the end-pose tracker (bags and streams; off for one-shot detect)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    max_axis_rms_m: float = 0.01  # reject an axis whose planes miss it by more (RMS) [m]
+    end_cluster_m: float = 0.05  # terminal crossings this close belong to the same end [m]
+
+
+@dataclass(frozen=True)
+class Detection:
+    """Everything the pipeline found in one stereo frame (poses in `cam`)."""
+
+    stamp_ns: int
+    seq: int
+    stereo2d: StereoDetection2D  # both images' lines, ROIs and diagnostics
+    axis: Axis | None  # the fitted axis, or None
+    end: EndPoint | None  # the seen terminal on the axis, or None
+    frames: PipeFrames | None  # `end`, `pipe`, `grasp` poses (None when no axis)
+    axis_point: np.ndarray | None  # (3,) mid-pipe when an end is seen, else the seen middle
+    track: TrackState | None  # the end tracker's state, when tracking
+    failed_stage: str | None  # "left", "right", "axis", ... or None when the axis was found
+    reason: str | None  # why it failed
+    times_ms: dict[str, float]  # wall time per stage [ms]
+    radius: float  # the radius used [m]
+
+    @property
+    def detected(self) -> bool:
+        """True when the pipe's axis was found."""
+        return self.axis is not None
+
+    @property
+    def T_cam_pipe(self) -> np.ndarray | None:
+        """(4, 4) `pipe` pose in `cam`, or None (no end, or no gravity)."""
+        return None if self.frames is None else self.frames.T_cam_pipe
+
+    def to_json(self) -> dict[str, Any]:
+        """The object `pipevision detect --json` prints (DESIGN.md section 2)."""
+
+        def vec(a: np.ndarray | None) -> list[Any] | None:
+            return None if a is None else np.asarray(a, float).tolist()
+
+        ax, end = self.axis, self.end
+        direction = None if ax is None else (ax.direction if end is None else end.direction)
+        return {
+            "detected": self.detected,
+            "stamp_ns": self.stamp_ns,
+            "seq": self.seq,
+            "frame_id": "cam",
+            "axis_point": vec(self.axis_point),
+            "axis_dir": vec(direction),
+            "end_point": None if end is None else vec(end.point),
+            "T_cam_pipe": vec(self.T_cam_pipe),
+            "radius": self.radius,
+            "diagnostics": self._diagnostics(),
+        }
+
+    def _diagnostics(self) -> dict[str, Any]:
+        def image(d: Detection2D) -> dict[str, Any]:
+            g = d.diagnostics
+            out: dict[str, Any] = {"found": d.found, "stage": g.stage, "reason": g.reason}
+            out["blobs"] = g.n_blobs
+            if d.lines is not None:
+                out["line_rms_px"] = [d.lines.upper.rms_px, d.lines.lower.rms_px]
+                out["terminals"] = len(d.lines.terminals)
+            return out
+
+        diag: dict[str, Any] = {
+            "failed_stage": self.failed_stage,
+            "reason": self.reason,
+            "left": image(self.stereo2d.left),
+            "right": image(self.stereo2d.right),
+            "times_ms": {k: round(v, 3) for k, v in self.times_ms.items()},
+        }
+        if self.axis is not None:
+            a = self.axis
+            diag["axis"] = {
+                "cameras": a.cameras_used,
+                "planes": a.n_planes,
+                "rms_m": float(np.sqrt(np.mean(a.residuals**2))),
+                "radius_fit": a.radius_fit,
+                "radius_note": a.radius_note,
+                "point_sigma_m": np.sqrt(np.diag(a.cov_point)).tolist(),
+            }
+        if self.end is not None:
+            diag["end"] = {"sigma_along_m": self.end.sigma_along}
+        if self.frames is not None:
+            diag["frames"] = self.frames.reason
+        if self.track is not None:
+            t = self.track
+            diag["track"] = {
+                "valid": t.valid,
+                "event": t.event,
+                "position": np.asarray(t.position).tolist(),
+                "direction": np.asarray(t.direction).tolist(),
+            }
+        return diag
+
+
+class Pipeline:
+    """The vision pipeline for one stereo rig.
+
+    Args:
+        rig: the full-resolution stereo calibration.
+        cfg: settings (default `PipelineConfig()`).
+        robot: a `RobotModel` for the arm masks (None: the packaged model; False: no masking).
+        T_base_cam: (4, 4) left camera in the arm base (None: the robot model's).
+    """
+
+    def __init__(
+        self,
+        rig: StereoRig,
+        cfg: PipelineConfig | None = None,
+        robot: Any = None,
+        T_base_cam: np.ndarray | None = None,
+    ) -> None:
+        self.rig = rig
+        self.cfg = cfg or PipelineConfig()
+        if robot is None:
+            from pipevision.robot import RobotModel
+
+            robot = RobotModel.load()
+        self.detector = StereoDetector2D(rig, robot or None, self.cfg.detect2d, T_base_cam)
+        self.T_cam_right = rig.T_left_right
+        self.tracker = EndPoseTracker(self.cfg.tracker) if self.cfg.track else None
+
+    @classmethod
+    def from_calib(
+        cls, calib: str | Path | StereoRig, cfg: PipelineConfig | None = None, **kwargs: Any
+    ) -> Pipeline:
+        """A pipeline from a calibration folder (left.yaml/right.yaml or camchain.yaml).
+
+        A `system_extrinsics.yaml` in the folder (`pipevision calibrate system`) gives the
+        camera pose in the arm base; without it the robot model's is used.
+        """
+        from pipevision.calib_files import find_system_extrinsics, load_stereo
+
+        if isinstance(calib, StereoRig):
+            return cls(calib, cfg, **kwargs)
+        rig = load_stereo(calib)
+        system = find_system_extrinsics(calib)
+        if "T_base_cam" not in kwargs and system is not None:
+            kwargs["T_base_cam"] = system.T_base_cam
+        return cls(rig, cfg, **kwargs)
+
+    def process(self, frame: StereoFrame) -> Detection:
+        """Run every stage on one stereo frame.
+
+        Raises:
+            ImageError: the images do not have the calibration's size.
+        """
+        w, h = self.rig.left.width, self.rig.left.height
+        if frame.size != (w, h):
+            raise ImageError(
+                f"calibration is for {w}x{h} images, got {frame.size[0]}x{frame.size[1]}; "
+                "pass the matching calibration folder"
+            )
+        times: dict[str, float] = {}
+        t0 = time.perf_counter()
+        s2d = self.detector.detect(frame.left, frame.right, frame.q_arm)
+        t1 = time.perf_counter()
+        times["arm_mask"] = s2d.arm_mask_ms
+        for side, d in (("left", s2d.left), ("right", s2d.right)):
+            for stage, ms in d.diagnostics.times_ms.items():
+                times[f"{side}_{stage}"] = ms
+        axis, failed, reason = self._axis(s2d)
+        t2 = time.perf_counter()
+        times["axis"] = (t2 - t1) * 1e3
+        end = None if axis is None else self._end(axis, s2d)
+        frames = None
+        point = None
+        if axis is not None:
+            frames = make_pipe_frames(
+                axis,
+                end,
+                frame.gravity_cam,
+                self.cfg.frames.length_m,
+                self.cfg.frames.T_pipe_grasp,
+                min_gravity_angle_rad=self.cfg.frames.min_gravity_angle_rad,
+            )
+            point = self._axis_point(axis, end, s2d)
+        times["end_frames"] = (time.perf_counter() - t2) * 1e3
+        track = self._track(axis, end)
+        times["total"] = (time.perf_counter() - t0) * 1e3
+        return Detection(
+            frame.stamp_ns, frame.seq, s2d, axis, end, frames, point, track, failed, reason, times,
+            self.cfg.radius_m,
+        )  # fmt: skip
+
+    # -- stages -------------------------------------------------------------------------------
+
+    def _planes(self, d: Detection2D, right: bool) -> list[np.ndarray]:
+        cam = self.rig.right if right else self.rig.left
+        T = self.T_cam_right if right else None
+        assert d.lines is not None
+        return [plane_from_line(ln.line, cam.K, T) for ln in (d.lines.upper, d.lines.lower)]
+
+    def _axis(self, s2d: StereoDetection2D) -> tuple[Axis | None, str | None, str | None]:
+        planes, centres = [], []
+        for right, d in ((False, s2d.left), (True, s2d.right)):
+            if d.found:
+                planes += self._planes(d, right)
+                c = self.T_cam_right[:3, 3] if right else np.zeros(3)
+                centres += [c, c]
+        if not planes:
+            why = f"left: {s2d.left.diagnostics.reason}; right: {s2d.right.diagnostics.reason}"
+            return None, "lines", why
+        f = self.rig.left.fx
+        axis = fit_axis(
+            np.array(planes), self.cfg.radius_m, centres=np.array(centres),
+            sigma_rad=self.cfg.line_sigma_px / f,
+        )  # fmt: skip
+        if axis is None:
+            return None, "axis", "the limb planes do not define a line (parallel normals)"
+        rms = float(np.sqrt(np.mean(axis.residuals**2)))
+        if len(planes) == 4 and rms > self.cfg.max_axis_rms_m:
+            return None, "axis", f"the planes miss the fitted axis by {rms:.3f} m RMS"
+        return axis, None, None
+
+    def _end(self, axis: Axis, s2d: StereoDetection2D) -> EndPoint | None:
+        """The seen terminal: crossings of the axis with every terminal plane, clustered."""
+        cands: list[EndPoint] = []
+        sigma = self.cfg.frames.end_sigma_rad
+        for right, d in ((False, s2d.left), (True, s2d.right)):
+            if d.lines is None:
+                continue
+            cam = self.rig.right if right else self.rig.left
+            T = self.T_cam_right if right else None
+            centre = self.T_cam_right[:3, 3] if right else np.zeros(3)
+            for ln in d.lines.terminals:
+                e = end_point(
+                    axis, plane_from_line(ln.line, cam.K, T), centre=centre, sigma_rad=sigma,
+                    max_incidence_rad=self.cfg.frames.max_end_incidence_rad,
+                )  # fmt: skip
+                if e is not None:
+                    cands.append(e)
+        if not cands:
+            return None
+        s = np.array([(e.point - axis.point) @ axis.direction for e in cands])
+        groups = [np.flatnonzero(np.abs(s - si) < self.cfg.end_cluster_m) for si in s]
+        # The end seen in most planes; on a tie, the one nearer the camera.
+        i_best = max(
+            range(len(cands)),
+            key=lambda i: (len(groups[i]), -float(np.linalg.norm(cands[i].point))),
+        )
+        best = groups[i_best]
+        group = [cands[j] for j in best]
+        if len(group) == 1:
+            return group[0]
+        # Fuse along the axis by inverse variance; keep the best-determined one's other terms.
+        W = np.array([1.0 / max(e.sigma_along**2, 1e-12) for e in group])
+        p = (W[:, None] * np.array([e.point for e in group])).sum(axis=0) / W.sum()
+        strongest = group[int(np.argmax(W))]
+        var = 1.0 / float(W.sum())
+        u = strongest.direction
+        cov = strongest.cov - (strongest.sigma_along**2 - var) * np.outer(u, u)
+        return EndPoint(
+            p, cov, float(np.sqrt(var)), u, strongest.crossing, strongest.incidence_rad,
+            strongest.terminal_plane, strongest.var_terminal,
+        )  # fmt: skip
+
+    def _axis_point(self, axis: Axis, end: EndPoint | None, s2d: StereoDetection2D) -> np.ndarray:
+        """Mid-pipe when an end is seen; else the axis point under the seen limbs' middle."""
+        if end is not None:
+            return end.point + 0.5 * self.cfg.frames.length_m * end.direction
+        d = s2d.left if s2d.left.found else s2d.right
+        right = d is s2d.right
+        assert d.lines is not None
+        cam = self.rig.right if right else self.rig.left
+        mid_px = np.vstack([d.lines.upper.endpoints, d.lines.lower.endpoints]).mean(axis=0)
+        ray = np.linalg.solve(cam.K, np.append(mid_px, 1.0))
+        if right:
+            ray = self.T_cam_right[:3, :3] @ ray
+        c = self.T_cam_right[:3, 3] if right else np.zeros(3)
+        # The axis point closest to the ray c + t ray.
+        u, w0 = axis.direction, axis.point - c
+        a, b, e = u @ u, u @ ray, ray @ ray
+        den = a * e - b * b
+        s = (b * (ray @ w0) - e * (u @ w0)) / den if abs(den) > 1e-12 else 0.0
+        return axis.point + s * u
+
+    def _track(self, axis: Axis | None, end: EndPoint | None) -> TrackState | None:
+        if self.tracker is None:
+            return None
+        if axis is not None and end is not None:
+            return self.tracker.step(end=along_axis(axis, end, 0.0))
+        return self.tracker.step(axis=axis)

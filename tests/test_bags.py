@@ -1,0 +1,439 @@
+"""Bags: rendered frames written as ROS 1 / ROS 2 bags, read back, processed into poses."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from pipevision.errors import BagFormatError
+from pipevision.frame import StereoFrame
+from pipevision.io.bag_writer import (
+    POSE_TOPIC,
+    STATUS_TOPIC,
+    make_sample_bag,
+    truth_path,
+    write_stereo_bag,
+)
+from pipevision.io.bags import BagConfig, BagSource, decode_image, imu_rotation
+from pipevision.io.process_bag import ProcessBagConfig, process_bag, process_bags
+from pipevision.io.results import read_rows
+from pipevision.io.stamps import StampMatcher
+from pipevision.io.topics import COMPRESSED, IMAGE, discover_topics
+
+N = 4
+
+
+# -- the stand-in processor: the renderer's truth, looked up by stamp ---------------------------
+
+
+def _truths(bag: str) -> dict[int, dict]:
+    lines = truth_path(bag).read_text().splitlines()
+    return {int(d["stamp_ns"]): d for d in map(json.loads, lines)}
+
+
+def truth_processor(calib_dir: Path):
+    """Factory of a processor that answers with the renderer's truth of the frame's stamp.
+
+    It also checks what a real pipeline relies on: gravity and joints arrive with the frame.
+    """
+    cache: dict[str, dict[int, dict]] = {}
+
+    def process(frame: StereoFrame) -> dict:
+        truth = cache.setdefault(frame.source, _truths(frame.source))[frame.stamp_ns]
+        assert frame.gravity_cam is not None and frame.q_arm is not None
+        p = np.asarray(truth["end_points"][0])
+        return {
+            "detected": True,
+            "axis_point": truth["axis_point"],
+            "axis_dir": truth["axis_dir"],
+            "end_point": p.tolist(),
+            "T_cam_pipe": truth["T_cam_pipe"],
+            "radius": truth["radius"],
+            "diagnostics": {
+                "gravity_error": float(np.linalg.norm(frame.gravity_cam - truth["gravity_cam"])),
+                "mean_bgr": float(frame.left.mean()),
+            },
+        }
+
+    return process
+
+
+def interrupting_processor(calib_dir: Path):
+    """Answers like truth_processor, then stops the run (Ctrl-C) at the third frame."""
+    inner, calls = truth_processor(calib_dir), [0]
+
+    def process(frame: StereoFrame) -> dict:
+        calls[0] += 1
+        if calls[0] == 3:
+            raise KeyboardInterrupt
+        return inner(frame)
+
+    return process
+
+
+# -- fixtures -------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def rendered():
+    from pipevision.io.sources import RenderSource
+
+    src = RenderSource(n=N, seed=3, arm="reach")
+    return src, list(src)
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory):
+    """Sample bags of N rendered pairs in the formats a user meets."""
+    root = tmp_path_factory.mktemp("bags")
+    out = {}
+    for fmt, image in (
+        ("ros1", "raw"),
+        ("mcap", "raw"),
+        ("mcap", "compressed"),
+        ("ros1", "compressed"),
+    ):
+        name = f"{fmt}_{image}" + (".bag" if fmt == "ros1" else "")
+        out[(fmt, image)] = make_sample_bag(root / name, n=N, fmt=fmt, image=image, seed=3)
+    return out
+
+
+def _R_cam_imu():
+    from pipevision.robot import RobotModel
+
+    return imu_rotation("vehicle", RobotModel.load().T_vehicle_cam)
+
+
+# -- reading ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "key", [("ros1", "raw"), ("mcap", "raw"), ("mcap", "compressed"), ("ros1", "compressed")]
+)
+def test_bag_round_trip_frames(bags, rendered, key):
+    src, frames = rendered
+    bag = BagSource(bags[key], R_cam_imu=_R_cam_imu())
+    assert bag.types[bag.topics.left] == (COMPRESSED if key[1] == "compressed" else IMAGE)
+    assert bag.topics.left_info == "/stereo/left/camera_info"
+    assert (bag.topics.joints, bag.topics.imu) == ("/joint_states", "/imu/data")
+    got = list(bag)
+    assert len(bag) == N and [f.seq for f in got] == list(range(N))
+    assert [f.stamp_ns for f in got] == [f.stamp_ns for f in frames]
+    for g, f in zip(got, frames, strict=True):
+        for a, b in ((g.left, f.left), (g.right, f.right)):
+            diff = np.abs(a.astype(int) - b).mean()
+            assert diff == 0 if key[1] == "raw" else diff < 3.5  # JPEG quality 95, noisy image
+        np.testing.assert_allclose(g.q_arm, f.q_arm, atol=1e-12)
+        np.testing.assert_allclose(g.gravity_cam, f.gravity_cam, atol=1e-9)
+    assert bag.stats == {"pairs": N, "unmatched_left": 0, "unmatched_right": 0, "skipped": 0}
+
+
+@pytest.mark.parametrize("encoding", ["rgb8", "mono8", "bgra8", "mono16", "bgr16", "bayer_rggb8"])
+def test_image_encodings_decode_to_bgr(tmp_path, rendered, encoding):
+    import cv2
+
+    f = rendered[1][0]
+    bag = write_stereo_bag(tmp_path / "e.bag", [f], fmt="ros1", encoding=encoding)
+    (g,) = list(BagSource(bag))
+    assert g.left.dtype == np.uint8 and g.left.shape == f.left.shape
+    expect = f.left
+    if encoding.startswith("mono"):
+        expect = np.repeat(cv2.cvtColor(f.left, cv2.COLOR_BGR2GRAY)[:, :, None], 3, axis=2)
+    err = np.abs(g.left.astype(int) - expect).mean()
+    assert err < (6.0 if encoding.startswith("bayer") else 1.0), err
+
+
+def test_unknown_encoding_is_a_bag_format_error():
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    Image = ts.types["sensor_msgs/msg/Image"]
+    Header = ts.types["std_msgs/msg/Header"]
+    Time = ts.types["builtin_interfaces/msg/Time"]
+    h = Header(stamp=Time(sec=0, nanosec=0), frame_id="cam")
+    data = np.zeros(4 * 4 * 4, np.uint8)
+    for enc in ("yuv444_fancy", "32FC1"):
+        msg = Image(header=h, height=4, width=4, encoding=enc, is_bigendian=0, step=16, data=data)
+        with pytest.raises(BagFormatError, match=f"encoding/format '{enc}'"):
+            decode_image(msg, "test")
+    short = Image(
+        header=h, height=4, width=4, encoding="bgr8", is_bigendian=0, step=12, data=data[:20]
+    )
+    with pytest.raises(BagFormatError, match="20 data bytes"):
+        decode_image(short, "test")
+
+
+def test_padded_rows_are_cropped():
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    T = ts.types
+    h = T["std_msgs/msg/Header"](
+        seq=0, stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id=""
+    )
+    img = np.random.default_rng(0).integers(0, 255, (3, 5, 3), dtype=np.uint8)
+    padded = np.zeros((3, 20), np.uint8)
+    padded[:, :15] = img.reshape(3, 15)
+    msg = T["sensor_msgs/msg/Image"](
+        header=h, height=3, width=5, encoding="bgr8", is_bigendian=0, step=20, data=padded.ravel()
+    )
+    np.testing.assert_array_equal(decode_image(msg, "t"), img)
+
+
+# -- topics and stamps ----------------------------------------------------------------------------
+
+
+def test_discover_topics_conventions_and_errors():
+    types = {
+        "/stereo/left/image_raw": IMAGE,
+        "/stereo/right/image_raw": IMAGE,
+        "/stereo/left/image_raw/compressed": COMPRESSED,
+        "/stereo/right/image_raw/compressed": COMPRESSED,
+        "/stereo/left/camera_info": "sensor_msgs/msg/CameraInfo",
+        "/robot/joint_states": "sensor_msgs/msg/JointState",
+    }
+    t = discover_topics(types)
+    assert (t.left, t.right, t.left_info, t.joints, t.imu) == (
+        "/stereo/left/image_raw",
+        "/stereo/right/image_raw",
+        "/stereo/left/camera_info",
+        "/robot/joint_states",
+        None,
+    )
+    assert t.right_info is None
+    t = discover_topics(types, left="/stereo/left/image_raw/compressed")
+    assert t.right == "/stereo/right/image_raw/compressed"
+    assert t.left_info == "/stereo/left/camera_info"
+    only_compressed = {k: v for k, v in types.items() if v != IMAGE}
+    assert discover_topics(only_compressed).left.endswith("/compressed")
+    with pytest.raises(BagFormatError, match=r"(?s)no stereo pair.*/robot/joint_states"):
+        discover_topics({"/robot/joint_states": "sensor_msgs/msg/JointState"})
+    with pytest.raises(BagFormatError, match="is not in the bag"):
+        discover_topics(types, left="/cam/left/image")
+    with pytest.raises(BagFormatError, match="is a sensor_msgs/msg/JointState"):
+        discover_topics(types, imu="/robot/joint_states")
+    two = {**types, "/cam2/left/image_raw": IMAGE, "/cam2/right/image_raw": IMAGE}
+    with pytest.raises(BagFormatError, match="several stereo pairs"):
+        discover_topics(two)
+
+
+def test_stamp_matcher_pairs_within_tolerance_and_counts_the_rest():
+    rng = np.random.default_rng(7)
+    period, tol = 33_000_000, 4_000_000
+    stamps = np.arange(200) * period
+    keep_l, keep_r = rng.random(200) > 0.1, rng.random(200) > 0.1
+    jitter = rng.integers(-3_000_000, 3_000_000, 200)
+    events = [(int(t), 0, i) for i, t in enumerate(stamps) if keep_l[i]]
+    events += [
+        (int(t + j), 1, i) for i, (t, j) in enumerate(zip(stamps, jitter, strict=True)) if keep_r[i]
+    ]
+    # bag order: by receive time, right images arriving a little late
+    events.sort(key=lambda e: e[0] + (2_000_000 if e[1] else 0))
+    m = StampMatcher(tol)
+    pairs = [p for t, side, i in events if (p := m.push(side, t, i)) is not None]
+    m.finish()
+    both = keep_l & keep_r
+    assert [(li, ri) for _, li, ri in pairs] == [(i, i) for i in np.flatnonzero(both)]
+    assert m.unmatched == [int((keep_l & ~keep_r).sum()), int((keep_r & ~keep_l).sum())]
+
+
+def test_unmatched_frames_are_counted(tmp_path, rendered):
+    frames = rendered[1]
+    bag = write_stereo_bag(
+        tmp_path / "u", frames, fmt="mcap", drop_right={1}, right_offset_ns=3_000_000
+    )
+    src = BagSource(bag)
+    assert [f.seq for f in src] == [0, 1, 2] and src.stats["unmatched_left"] == 1
+    far = write_stereo_bag(tmp_path / "far", frames, fmt="mcap", right_offset_ns=20_000_000)
+    src = BagSource(far, BagConfig(tolerance_s=0.005))
+    assert list(src) == [] and src.stats == {
+        "pairs": 0,
+        "unmatched_left": N,
+        "unmatched_right": N,
+        "skipped": 0,
+    }
+
+
+# -- processing -----------------------------------------------------------------------------------
+
+
+def _read_poses(bag: Path) -> tuple[list[tuple[int, np.ndarray]], list]:
+    poses, status = [], []
+    with AnyReader([bag]) as r:
+        for conn, _, raw in r.messages():
+            msg = r.deserialize(raw, conn.msgtype)
+            if conn.topic == POSE_TOPIC:
+                from scipy.spatial.transform import Rotation
+
+                q = msg.pose.orientation
+                T = np.eye(4)
+                T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+                T[:3, 3] = [msg.pose.position.x, msg.pose.position.y, msg.pose.position.z]
+                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                poses.append((stamp, T))
+            elif conn.topic == STATUS_TOPIC:
+                status.append(msg)
+    return poses, status
+
+
+@pytest.mark.parametrize("key,fmt", [(("ros1", "raw"), "jsonl"), (("mcap", "compressed"), "csv")])
+def test_process_bag_poses_match_truth(tmp_path, bags, key, fmt):
+    cfg = ProcessBagConfig(out_dir=tmp_path, results_format=fmt)
+    (report,) = process_bags([bags[key]], truth_processor, cfg, show_progress=False)
+    assert report.complete and report.error is None
+    assert (report.pairs, report.processed, report.poses) == (N, N, N)
+    truth = _truths(str(bags[key]))
+    rows = read_rows(report.rows)
+    assert [r["stamp_ns"] for r in rows] == sorted(truth)
+    for r in rows:
+        np.testing.assert_allclose(r["T_cam_pipe"], truth[r["stamp_ns"]]["T_cam_pipe"], atol=1e-12)
+        assert r["diagnostics"]["gravity_error"] < 1e-9  # IMU -> cam gravity is exact
+    poses, status = _read_poses(Path(report.poses_bag))
+    assert Path(report.poses_bag).suffix == (".bag" if key[0] == "ros1" else "")
+    assert [t for t, _ in poses] == sorted(truth) and len(status) == N
+    for t, T in poses:
+        np.testing.assert_allclose(T, truth[t]["T_cam_pipe"], atol=1e-9)
+    assert all(s.level == 0 and s.message == "pose" for s in status)
+    # calibration from camera_info equals the rendered rig
+    from pipevision.calib_files import load_stereo
+    from pipevision.io.sources import RenderSource
+
+    rig = load_stereo(tmp_path / f"{Path(bags[key]).stem}_calib")
+    ref = RenderSource(n=0).rig
+    np.testing.assert_allclose(rig.left.K, ref.left.K, atol=1e-9)
+    np.testing.assert_allclose(rig.T_right_left, ref.T_right_left, atol=1e-9)
+
+
+def test_interrupted_run_keeps_rows_and_resumes(tmp_path, bags):
+    bag = bags[("mcap", "raw")]
+    cfg = ProcessBagConfig(out_dir=tmp_path)
+    with pytest.raises(KeyboardInterrupt):
+        process_bag(bag, interrupting_processor, cfg)
+    rows_file = tmp_path / "mcap_raw.jsonl"
+    assert len(read_rows(rows_file)) == 2
+    with rows_file.open("a") as f:
+        f.write('{"stamp_ns": 17')  # a torn last line, as a kill mid-write leaves it
+    report = process_bag(bag, truth_processor, cfg)
+    assert report.complete and (report.processed, report.skipped, report.pairs) == (N - 2, 2, N)
+    rows = read_rows(rows_file)
+    assert sorted(r["stamp_ns"] for r in rows) == sorted(_truths(str(bag)))
+    again = process_bag(bag, truth_processor, cfg)  # complete: skipped as a whole
+    assert again.complete and again.processed == 0 and len(read_rows(rows_file)) == N
+
+
+def test_parallel_workers_process_every_bag(tmp_path, bags):
+    chosen = [bags[("ros1", "raw")], bags[("mcap", "raw")]]
+    cfg = ProcessBagConfig(out_dir=tmp_path, results_format="csv")
+    reports = process_bags(chosen, truth_processor, cfg, workers=2, show_progress=False)
+    assert [r.bag for r in reports] == [str(b) for b in chosen]
+    assert all(r.complete and r.poses == N for r in reports)
+
+
+def test_truncated_bag_reports_a_clear_error(tmp_path, bags):
+    bag = tmp_path / "cut"
+    shutil.copytree(bags[("mcap", "raw")], bag)
+    (mcap,) = bag.glob("*.mcap")
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    (report,) = process_bags(
+        [bag], truth_processor, ProcessBagConfig(out_dir=tmp_path / "o"), show_progress=False
+    )
+    assert not report.complete and "mcap recover" in report.error and "cannot open" in report.error
+
+
+def test_corrupt_bag_keeps_rows_done(tmp_path, rendered):
+    src, frames = rendered
+    bag = make_sample_bag(tmp_path / "db", n=N, fmt="sqlite3", seed=3)
+    (db,) = bag.glob("*.db3")
+    data = bytearray(db.read_bytes())
+    data[int(len(data) * 0.6) : int(len(data) * 0.6) + 20000] = bytes(20000)
+    db.write_bytes(bytes(data))
+    report = process_bag(bag, truth_processor, ProcessBagConfig(out_dir=tmp_path / "o"))
+    assert not report.complete
+    assert f"after {report.processed} stereo pairs" in report.error and 0 < report.processed < N
+    assert len(read_rows(report.rows)) == report.processed
+    assert report.poses == report.processed  # the pose bag holds what was done
+
+
+def test_missing_topics_name_the_bag_topics(tmp_path, bags):
+    with pytest.raises(
+        BagFormatError, match=r"(?s)'/cam/left' is not in the bag.*/stereo/left/image_raw"
+    ):
+        BagSource(bags[("ros1", "raw")], topics={"left": "/cam/left"})
+    no_info = write_stereo_bag(tmp_path / "n.bag", [], rig=None, fmt="ros1")
+    with pytest.raises(BagFormatError, match=r"no stereo pair.*\n  \(no topics\)"):
+        BagSource(no_info)
+
+
+def test_cli_process_bag_end_to_end(tmp_path, bags, capsys):
+    from pipevision.cli import main
+
+    code = main(
+        [
+            "process-bag",
+            str(bags[("ros1", "raw")]),
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+            "--processor",
+            "test_bags:truth_processor",
+            "--format",
+            "csv",
+        ]
+    )
+    assert code == 0, capsys.readouterr().err
+    assert "4 pairs (4 new, 0 resumed), 4 detected, 4 poses" in capsys.readouterr().out
+    code = main(
+        [
+            "process-bag",
+            str(tmp_path / "nope.bag"),
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+            "--processor",
+            "test_bags:truth_processor",
+        ]
+    )
+    assert code == 1
+
+
+@pytest.mark.slow
+def test_real_pipeline_round_trip(tmp_path, bags):
+    """With the lead's Pipeline: poses from the bag match the renderer's truth (axis, range)."""
+    pytest.importorskip("pipevision.pipeline")
+    from pipevision.io.process_bag import pipeline_processor
+
+    for key in (("ros1", "raw"), ("mcap", "compressed")):
+        cfg = ProcessBagConfig(out_dir=tmp_path / key[0])
+        report = process_bag(bags[key], pipeline_processor, cfg)
+        assert report.complete and report.detected >= N - 1
+        truth = _truths(str(bags[key]))
+        for r in read_rows(report.rows):
+            if not r["detected"]:
+                continue
+            t = truth[r["stamp_ns"]]
+            # 323x241 images: a few degrees, a few per cent of the range
+            assert abs(np.dot(r["axis_dir"], t["axis_dir"])) > np.cos(np.deg2rad(6))
+            d = np.asarray(r["axis_point"]) - t["axis_point"]
+            off = d - np.dot(d, t["axis_dir"]) * np.asarray(t["axis_dir"])
+            assert np.linalg.norm(off) < 0.05 * np.linalg.norm(t["axis_point"])
+
+
+def test_prefetched_keeps_order_and_raises_after_the_items():
+    from pipevision.io.process_bag import prefetched
+
+    assert list(prefetched(range(50), depth=3)) == list(range(50))
+
+    def failing():
+        yield from range(3)
+        raise BagFormatError("cut")
+
+    got = []
+    with pytest.raises(BagFormatError, match="cut"):
+        for x in prefetched(failing()):
+            got.append(x)
+    assert got == [0, 1, 2]
+    it = prefetched(iter(range(10**9)))  # an endless source: closing stops its thread
+    assert next(it) == 0
+    it.close()

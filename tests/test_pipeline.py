@@ -1,0 +1,155 @@
+"""The whole vision pipeline on rendered pairs: axis, end and pose against the truth."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from conftest import make_scene
+
+from pipevision.cli import main
+from pipevision.errors import CalibrationError, ImageError
+from pipevision.frame import StereoFrame
+from pipevision.pipeline import Pipeline, PipelineConfig
+from pipevision.sim.render import Renderer
+from pipevision.sim.render_cli import write_pair
+
+
+@pytest.fixture(scope="module")
+def rendered(sim_rig, robot):
+    """Three clear full-resolution pairs, their scenes and the pipeline's detections."""
+    renderer = Renderer(sim_rig, "clear", robot=robot)
+    pipeline = Pipeline(sim_rig, robot=robot)
+    out = []
+    for seed in (11, 12, 13):
+        scene = make_scene(robot, seed, arm="stowed")
+        pair = renderer.render(scene, seed)
+        frame = StereoFrame(
+            pair.left, pair.right, seed, q_arm=scene.q_arm, gravity_cam=pair.truth.gravity_cam
+        )
+        out.append((pair, pipeline.process(frame)))
+    return out
+
+
+def axis_errors(det, truth):
+    u, p = det.axis.direction, det.axis.point
+    angle = np.degrees(np.arccos(min(1.0, abs(u @ truth.axis_dir))))
+    w = truth.axis_point - p
+    return angle, np.linalg.norm(w - (w @ u) * u)
+
+
+def test_rendered_pairs_give_the_true_axis(rendered):
+    for _, det in rendered:
+        assert det.detected and det.axis.cameras_used == "both"
+    for pair, det in rendered:
+        angle, dist = axis_errors(det, pair.truth.pipes[0])
+        assert angle < 0.3 and dist < 0.01
+
+
+def test_end_and_pose_match_the_truth_when_an_end_is_seen(rendered):
+    ends = 0
+    for pair, det in rendered:
+        truth = pair.truth.pipes[0]
+        if det.end is None:
+            continue
+        ends += 1
+        err = min(np.linalg.norm(det.end.point - e) for e in truth.end_points)
+        assert err < 0.03
+        T = det.T_cam_pipe
+        assert T is not None
+        R = T[:3, :3]
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
+        assert np.linalg.det(R) == pytest.approx(1.0)
+        # z of `pipe` is gravity made orthogonal to the axis: its roll is exact
+        g = pair.truth.gravity_cam
+        z = g - (g @ R[:, 0]) * R[:, 0]
+        assert R[:, 2] @ z / np.linalg.norm(z) > 0.9999
+        # the mid-pipe origin is near the true centre
+        assert np.linalg.norm(T[:3, 3] - truth.axis_point) < 0.04
+    assert ends >= 2, "both ends are in view in these scenes: most must be found"
+
+
+def test_json_object_follows_the_contract(rendered):
+    _, det = rendered[0]
+    doc = json.loads(json.dumps(det.to_json()))
+    for key in ("detected", "axis_point", "axis_dir", "end_point", "T_cam_pipe", "radius"):
+        assert key in doc
+    assert doc["detected"] is True and doc["radius"] == 0.05
+    assert np.linalg.norm(doc["axis_dir"]) == pytest.approx(1.0)
+    assert set(doc["diagnostics"]) >= {"failed_stage", "left", "right", "times_ms", "axis"}
+    assert doc["diagnostics"]["times_ms"]["total"] > 0
+
+
+def test_without_gravity_the_pose_is_null_and_says_why(sim_rig, robot, rendered):
+    pair, _ = rendered[0]
+    det = Pipeline(sim_rig, robot=robot).process(StereoFrame(pair.left, pair.right, 0))
+    assert det.detected and det.T_cam_pipe is None
+    assert "gravity" in det.to_json()["diagnostics"]["frames"]
+
+
+def test_no_pipe_is_a_normal_outcome_with_the_failed_stage(sim_rig, robot):
+    scene = dataclasses.replace(make_scene(robot, 3, arm=None), pipes=())
+    pair = Renderer(sim_rig, "clear", robot=robot).render(scene, 0)
+    det = Pipeline(sim_rig, robot=robot).process(StereoFrame(pair.left, pair.right, 0))
+    doc = det.to_json()
+    assert not doc["detected"] and doc["axis_point"] is None and doc["T_cam_pipe"] is None
+    assert doc["diagnostics"]["failed_stage"] == "lines"
+    assert doc["diagnostics"]["left"]["reason"]
+
+
+def test_one_camera_alone_gives_the_axis(sim_rig, robot, rendered):
+    pair, _ = rendered[1]
+    blank = np.zeros_like(pair.right)
+    det = Pipeline(sim_rig, robot=robot).process(StereoFrame(pair.left, blank, 0))
+    assert det.detected and det.axis.cameras_used == "left"
+    angle, dist = axis_errors(det, pair.truth.pipes[0])
+    assert angle < 1.0 and dist < 0.03
+
+
+def test_images_of_the_wrong_size_are_refused(sim_rig, robot):
+    img = np.zeros((480, 640, 3), np.uint8)
+    with pytest.raises(ImageError, match="calibration is for 1292x964 images, got 640x480"):
+        Pipeline(sim_rig, robot=robot).process(StereoFrame(img, img, 0))
+
+
+def test_tracking_pipeline_reports_a_valid_track_after_two_hits(sim_rig, robot, rendered):
+    pair, _ = rendered[2]
+    p = Pipeline(sim_rig, PipelineConfig(track=True), robot=robot)
+    frame = StereoFrame(pair.left, pair.right, 0, gravity_cam=pair.truth.gravity_cam)
+    states = [p.process(frame).track for _ in range(3)]
+    assert [s.valid for s in states] == [False, True, True]
+
+
+def test_detect_command_prints_the_json_object(tmp_path, capsys, rendered):
+    pair, _ = rendered[0]
+    write_pair(pair, tmp_path)
+    g = ",".join(f"{x:.6f}" for x in pair.truth.gravity_cam)
+    code = main(
+        ["detect", "--calib", str(tmp_path / "calib"), str(tmp_path / "left.png"),
+         str(tmp_path / "right.png"), "--gravity", g, "--json"]
+    )  # fmt: skip
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    angle = np.degrees(np.arccos(abs(np.dot(doc["axis_dir"], pair.truth.pipes[0].axis_dir))))
+    assert doc["detected"] and angle < 0.3
+    assert np.array(doc["T_cam_pipe"]).shape == (4, 4)
+
+
+def test_detect_command_errors_name_the_problem(tmp_path, capsys, rendered):
+    pair, _ = rendered[0]
+    write_pair(pair, tmp_path)
+    assert main(["detect", "--calib", str(tmp_path / "nope"), "a.png", "b.png"]) == 1
+    assert "nope" in capsys.readouterr().err
+    calib = str(tmp_path / "calib")
+    assert main(["detect", "--calib", calib, str(tmp_path / "left.png"), "missing.png"]) == 1
+    assert "missing.png: no such image file" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["detect", "--calib", calib, "l.png", "r.png", "--gravity", "1,2"])
+    assert "--gravity: expected 3 comma-separated numbers" in capsys.readouterr().err
+
+
+def test_missing_calibration_raises_calibration_error(tmp_path):
+    with pytest.raises(CalibrationError):
+        Pipeline.from_calib(tmp_path / "absent")

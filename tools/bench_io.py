@@ -1,0 +1,147 @@
+"""Benchmark the I/O edges: process-bag pairs per second, and the pose stream's latency.
+
+    .venv/bin/python tools/bench_io.py --n 20 --scale 1.0
+
+1. Sample bags (ROS 1 raw, mcap raw, mcap JPEG) of `n` rendered pairs.
+2. process-bag with a null processor (reading, matching, decoding, rows, pose bag: the I/O
+   cost alone), then with the pipeline (if `pipevision.pipeline` is there), against the
+   pipeline alone on the same frames in memory.
+3. The stream: publish -> receive latency over tcp://127.0.0.1 (transport), and frame arrival ->
+   publish with the pipeline (what a controller waits for).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipevision.frame import StereoFrame
+from pipevision.io.bag_writer import make_sample_bag
+from pipevision.io.bags import BagSource
+from pipevision.io.process_bag import (
+    ProcessBagConfig,
+    output_paths,
+    pipeline_processor,
+    process_bag,
+)
+from pipevision.io.stream import PosePublisher, PoseSubscriber
+from pipevision.io.stream_run import run_stream
+
+
+def null_processor(calib_dir: Path) -> Any:
+    """A processor that does nothing: what remains is the I/O."""
+
+    def process(frame: StereoFrame) -> dict:
+        return {"detected": False, "T_cam_pipe": None, "diagnostics": {"failed_stage": "none"}}
+
+    return process
+
+
+def _pipeline_or_none(calib: Path) -> Any:
+    try:
+        return pipeline_processor(calib)
+    except Exception as err:  # no pipeline yet, or it cannot run here
+        print(f"  (pipeline not available: {err})")
+        return None
+
+
+def bench_bags(root: Path, n: int, scale: float) -> None:
+    """Pairs per second of process-bag, with and without the pipeline."""
+    print(f"process-bag, {n} pairs per bag, scale {scale}:")
+    kinds = (
+        ("ros1", "raw", "ros1_raw.bag"),
+        ("mcap", "raw", "mcap_raw"),
+        ("mcap", "compressed", "mcap_jpeg"),
+    )
+    pipeline_rate = None
+    for fmt, image, name in kinds:
+        bag = make_sample_bag(root / name, n, fmt=fmt, image=image, scale=scale)
+        t = time.perf_counter()
+        frames = list(BagSource(bag))
+        read = n / (time.perf_counter() - t)
+        cfg = ProcessBagConfig(out_dir=root / f"out_null_{name}")
+        r = process_bag(bag, null_processor, cfg)
+        w, h = frames[0].size
+        print(
+            f"  {name:12s} {w}x{h}: read+decode {read:7.1f} pairs/s, "
+            f"process-bag (null processor) {r.pairs / r.seconds:7.1f} pairs/s"
+        )
+        calib = output_paths(bag, cfg)["calib"]
+        process = (
+            _pipeline_or_none(calib) if pipeline_rate is None or image == "compressed" else None
+        )
+        if process is None:
+            continue
+        t = time.perf_counter()
+        for f in frames:
+            process(f)
+        pipeline_rate = n / (time.perf_counter() - t)
+        with PosePublisher("tcp://127.0.0.1:*") as pub:
+            s = run_stream(frames, pipeline_processor(calib), pub)
+        print(
+            f"  {'':12s} stream with pipeline: frame -> publish latency median "
+            f"{s.latency_median_s * 1e3:.1f} ms, p95 {s.latency_p95_s * 1e3:.1f} ms"
+        )
+        r = process_bag(
+            bag, pipeline_processor, ProcessBagConfig(out_dir=root / f"out_pipe_{name}")
+        )
+        print(
+            f"  {'':12s} pipeline alone {pipeline_rate:7.2f} pairs/s, "
+            f"process-bag with pipeline {r.pairs / r.seconds:7.2f} pairs/s "
+            f"({r.detected}/{r.pairs} detected)"
+        )
+
+
+def bench_stream(n: int) -> None:
+    """Median publish -> receive latency over local TCP."""
+    with (
+        PosePublisher("tcp://127.0.0.1:*", heartbeat_s=0.05) as pub,
+        PoseSubscriber(pub.endpoint) as sub,
+    ):
+        assert sub.wait_ready(5.0), "no heartbeat from the publisher"
+        lat: list[float] = []
+
+        def receive() -> None:
+            for _ in range(n):
+                m = sub.recv(timeout_s=5.0)
+                if m is None:
+                    return
+                lat.append(time.time_ns() - m.data["publish_ns"])
+
+        th = threading.Thread(target=receive)
+        th.start()
+        T = np.eye(4)
+        T[2, 3] = 1.5
+        for i in range(n):
+            pub.publish({"detected": True, "T_cam_pipe": T}, i, i)
+            time.sleep(0.002)  # a 500 Hz stream, far above the camera's rate
+        th.join(10)
+    a = np.asarray(lat) * 1e-6
+    print(
+        f"stream: {len(a)}/{n} poses received, publish -> receive latency median "
+        f"{np.median(a):.3f} ms, p95 {np.percentile(a, 95):.3f} ms"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmarks."""
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--n", type=int, default=20, help="pairs per bag")
+    p.add_argument("--scale", type=float, default=1.0, help="image scale of calib/sim")
+    p.add_argument("--messages", type=int, default=2000, help="poses for the stream latency")
+    args = p.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        bench_bags(Path(tmp), args.n, args.scale)
+    bench_stream(args.messages)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

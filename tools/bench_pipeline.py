@@ -1,0 +1,66 @@
+"""Benchmark the vision pipeline's throughput: time per stage per stereo pair, on one core.
+
+    .venv/bin/python tools/bench_pipeline.py [--n 20] [--condition clear]
+
+Pairs are rendered first (not timed), then each is run through `Pipeline.process` twice and the
+second run timed, with OpenCV limited to one thread. Rows: full resolution (1292x964) and 2x2
+binned (646x482, the pipeline built on the binned calibration), arm stowed and arm occluding.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import defaultdict
+
+import cv2
+import numpy as np
+
+from pipevision.calib_files import load_stereo
+from pipevision.frame import StereoFrame
+from pipevision.pipeline import Pipeline
+from pipevision.sim.render import Renderer
+from pipevision.sim.render_cli import DEFAULT_CALIB
+from pipevision.sim.scenario import ScenarioConfig, random_scene
+
+STAGES = ("arm_mask", "resize", "grey", "roi", "edges", "axis", "end_frames", "total")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=20, help="pairs per row")
+    parser.add_argument("--condition", default="clear")
+    args = parser.parse_args()
+    cv2.setNumThreads(1)
+    rig = load_stereo(DEFAULT_CALIB)
+    print(f"median per stereo pair [ms], {args.n} pairs, condition {args.condition}, one core")
+    print(f"{'resolution':10s} {'scene':14s} " + " ".join(f"{s:>10s}" for s in STAGES) + "   Hz")
+    for binning in (1, 2):
+        renderer = Renderer(rig, args.condition, binning=binning)
+        pipeline = Pipeline(renderer.out_rig, robot=renderer.robot)
+        for name, cfg in (
+            ("arm stowed", ScenarioConfig(arm="stowed")),
+            ("arm occluding", ScenarioConfig(arm="reach", under_gripper=True)),
+        ):
+            rng = np.random.default_rng(7)
+            times = defaultdict(list)
+            for i in range(args.n):
+                scene = random_scene(rng, renderer.robot.T_vehicle_cam, cfg=cfg)
+                pair = renderer.render(scene, i)
+                frame = StereoFrame(pair.left, pair.right, i, q_arm=scene.q_arm)
+                pipeline.process(frame)
+                t = pipeline.process(frame).times_ms
+                for stage in STAGES:
+                    # Per-image stages are summed over both cameras.
+                    times[stage].append(
+                        t.get(stage, 0.0)
+                        + t.get(f"left_{stage}", 0.0)
+                        + t.get(f"right_{stage}", 0.0)
+                    )
+            med = {s: float(np.median(v)) for s, v in times.items()}
+            size = f"{renderer.out_rig.left.width}x{renderer.out_rig.left.height}"
+            cells = " ".join(f"{med[s]:10.1f}" for s in STAGES)
+            print(f"{size:10s} {name:14s} {cells} {1000 / med['total']:5.1f}")
+
+
+if __name__ == "__main__":
+    main()
