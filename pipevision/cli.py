@@ -68,6 +68,7 @@ def _add_detect(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--radius", type=float, default=0.05, help="pipe radius [m] (0.05)")
     p.add_argument("--length", type=float, default=1.0, help="pipe length [m] (1.0)")
     p.add_argument("--json", action="store_true", help="print the JSON object")
+    p.add_argument("--rerun", default=None, metavar="TARGET", help="also log to FILE.rrd or 'web'")
     p.set_defaults(run=_run_detect)
 
 
@@ -84,6 +85,13 @@ def _run_detect(args: argparse.Namespace) -> int:
         source=str(args.left),
     )  # fmt: skip
     det = pipeline.process(frame)
+    if args.rerun:
+        from pipevision.io.rerun_log import RerunLogger, detection_overlays
+
+        logger = RerunLogger(args.rerun, rig=pipeline.rig)
+        masks, lines = detection_overlays(det, frame.left.shape[:2])
+        logger.log_frame(frame, det.to_json(), masks=masks, lines=lines or None)
+        print(f"rerun: {logger.url or args.rerun}", file=sys.stderr)
     if args.json:
         print(json.dumps(det.to_json()))
     else:

@@ -153,3 +153,18 @@ def test_detect_command_errors_name_the_problem(tmp_path, capsys, rendered):
 def test_missing_calibration_raises_calibration_error(tmp_path):
     with pytest.raises(CalibrationError):
         Pipeline.from_calib(tmp_path / "absent")
+
+
+def test_detect_command_logs_a_valid_rerun_recording(tmp_path, capsys, rendered):
+    from pipevision.io.rerun_log import verify_recording
+
+    pair, _ = rendered[0]
+    write_pair(pair, tmp_path)
+    rrd = tmp_path / "detect.rrd"
+    code = main(
+        ["detect", "--calib", str(tmp_path / "calib"), str(tmp_path / "left.png"),
+         str(tmp_path / "right.png"), "--rerun", str(rrd)]
+    )  # fmt: skip
+    assert code == 0 and rrd.stat().st_size > 10_000
+    ok, message = verify_recording(rrd)
+    assert ok, message
