@@ -96,11 +96,14 @@ def test_noise_statistics_follow_shot_and_read_noise():
     lut = (np.arange(4096) // 16).astype(np.uint8)  # linear 8-bit read-out
     level, full_well, read = 0.5, 400.0, 0.01
     img = np.full((200, 300, 3), level, np.float32)
-    out = _read_out(img, 12345, full_well, read, lut).astype(float) / 256.0
+    gain = np.ones(img.shape[:2], np.float32)
+    out = _read_out(img, gain, 12345, full_well, read, lut).astype(float) / 256.0
     sigma = np.sqrt(level / full_well + read**2)
     assert abs(out.mean() - level) < 0.003
     assert out.std() == pytest.approx(sigma, rel=0.05)
-    assert not np.array_equal(out, _read_out(img, 54321, full_well, read, lut) / 256.0)
+    assert not np.array_equal(out, _read_out(img, gain, 54321, full_well, read, lut) / 256.0)
+    half = _read_out(img, gain * 0.5, 12345, full_well, read, lut).astype(float) / 256.0
+    assert half.mean() == pytest.approx(level / 2, abs=0.003), "the gain scales the signal"
 
 
 def test_water_attenuation_follows_image_formation_model(small_rig, robot):

@@ -215,12 +215,10 @@ def time_stages(condition: str, n: int, repeats: int = 5) -> str:
     machine inflates them; these are the steady-state figures.
     """
     _init(condition)
-    pairs = [(_scene(5000 + i, False), None) for i in range(n)]
-    rendered = [
-        (sc, _STATE["renderer"].render(sc, 5000 + i)) for i, ((sc, _), _) in enumerate(pairs)
-    ]
+    scenes = [_scene(5000 + i, False)[0] for i in range(n)]
+    rendered = [(sc, _STATE["renderer"].render(sc, 5000 + i)) for i, sc in enumerate(scenes)]
     stages: dict[str, list[float]] = {}
-    for (scene, _occ), pair in rendered:
+    for scene, pair in rendered:
         for _ in range(repeats):
             t0 = time.perf_counter()
             det = _STATE["detector"].detect(pair.left, pair.right, scene.q_arm)
@@ -260,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
         f"Command: `.venv/bin/python tools/bench_detect.py --n {args.n} --n-empty {n_empty} "
         f"--conditions {' '.join(args.conditions)}`\n"
     ]
-    for cond in args.conditions:
+    for cond in args.conditions if args.n > 0 else ():
         with ProcessPoolExecutor(args.workers, initializer=_init, initargs=(cond,)) as ex:
             results = list(tqdm(ex.map(run_one, jobs), total=len(jobs), desc=cond))
         table = summarize(cond, results)

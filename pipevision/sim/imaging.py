@@ -43,21 +43,31 @@ def scatter_blur(img: np.ndarray, depth: np.ndarray, cond: WaterCondition) -> np
 
 
 def expose(
-    img: np.ndarray, cond: WaterCondition, rng: np.random.Generator, binning: int = 1
+    img: np.ndarray,
+    cond: WaterCondition,
+    rng: np.random.Generator,
+    gain: np.ndarray,
+    binning: int = 1,
 ) -> np.ndarray:
-    """Sensor read-out of a linear RGB image in [0, 1]: noise, 12-bit ADC, gamma -> BGR uint8.
+    """Sensor read-out of a linear RGB radiance image: noise, 12-bit ADC, gamma -> BGR uint8.
 
-    Shot noise has variance I / full_well (binned pixels collect 4x the charge), read noise
-    a constant sigma; values are clipped at full scale.
+    `gain` (H, W) is the exposure times the lens' vignetting per pixel. Shot noise has variance
+    I / full_well (binned pixels collect 4x the charge), read noise a constant sigma; values
+    are clipped at full scale.
     """
     full_well = cond.full_well_e * (4.0 if binning == 2 else 1.0)
     seed = int(rng.integers(1, 2**63 - 1))
-    return _read_out(img, seed, full_well, cond.read_noise, _GAMMA_LUT)
+    return _read_out(img, gain, seed, full_well, cond.read_noise, _GAMMA_LUT)
 
 
 @numba.njit(cache=True)
 def _read_out(
-    img: np.ndarray, seed: int, full_well: float, read_noise: float, lut: np.ndarray
+    img: np.ndarray,
+    gain: np.ndarray,
+    seed: int,
+    full_well: float,
+    read_noise: float,
+    lut: np.ndarray,
 ) -> np.ndarray:
     """Noise, 12-bit ADC and gamma per pixel; RGB float (H, W, 3) -> BGR uint8 (H, W, 3).
 
@@ -72,6 +82,7 @@ def _read_out(
     scale = math.sqrt(3.0) / 65536.0
     for i in range(h):
         for j in range(w):
+            gij = gain[i, j]
             for k in range(3):
                 state ^= state >> np.uint64(12)
                 state ^= state << np.uint64(25)
@@ -84,7 +95,7 @@ def _read_out(
                     + (b >> np.uint64(48))
                 )
                 g = (float(u) - 131070.0) * scale
-                x = min(max(img[i, j, k], 0.0), 1.0)
+                x = min(max(img[i, j, k] * gij, 0.0), 1.0)
                 x += math.sqrt(x / full_well + r2) * g
                 q = int(x * 4095.0 + 0.5)
                 out[i, j, 2 - k] = lut[min(max(q, 0), 4095)]

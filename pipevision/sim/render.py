@@ -68,16 +68,17 @@ class _Objects:
 
 
 class _CameraCache:
-    """Per-camera constants: rays for every pixel centre, FOV bounds, vignetting."""
+    """Per-camera constants: rays for every pixel centre, FOV bounds, exposure x vignetting."""
 
-    def __init__(self, cam: CameraModel) -> None:
+    def __init__(self, cam: CameraModel, cond: WaterCondition) -> None:
         self.cam = cam
         rays = np.asarray(cam.pixel_rays(), dtype=np.float64).reshape(-1, 3)
         self.rays = rays.astype(_F32)  # (N, 3) (x, y, 1) in the camera frame
         self.ray_norm = np.linalg.norm(rays, axis=1).astype(_F32)
         self.xy_min = rays[:, :2].min(axis=0) - 0.02
         self.xy_max = rays[:, :2].max(axis=0) + 0.02
-        self.cos4 = (1.0 / self.ray_norm**4).astype(_F32).reshape(cam.height, cam.width, 1)
+        cos4 = 1.0 / self.ray_norm.astype(float) ** 4  # cos^4 of the angle off the optical axis
+        self.gain = (cond.exposure * cos4**cond.vignetting).astype(_F32).reshape(cam.height, -1)
 
 
 class Renderer:
@@ -117,7 +118,9 @@ class Renderer:
         # A binned pixel is rendered as one ray of the half-resolution camera, its textures
         # filtered over the binned footprint, its silhouettes super-sampled as at full resolution.
         self.out_rig = rig.scaled(0.5) if binning == 2 else rig
-        self._caches = (_CameraCache(self.out_rig.left), _CameraCache(self.out_rig.right))
+        self._caches = tuple(
+            _CameraCache(cam, self.condition) for cam in (self.out_rig.left, self.out_rig.right)
+        )
         c = self.condition
         self._water = np.array([*c.beta_D, *c.beta_B, *c.B_inf], float)
 
@@ -298,11 +301,9 @@ class Renderer:
             e = _silhouette_pixels(label_img)
             if len(e):
                 rad[e] = self._supersample(e, cam, T_world_cam, scene, obj)
-        img = rad.reshape(H, W, 3) * _F32(self.condition.exposure)
         depth = np.where(label != LABEL_WATER, t, np.inf).reshape(H, W).astype(_F32)
-        img = scatter_blur(img, depth, self.condition)
-        img *= cache.cos4 ** _F32(self.condition.vignetting)
-        bgr = expose(img, self.condition, rng, self.binning)
+        img = scatter_blur(rad.reshape(H, W, 3), depth, self.condition)
+        bgr = expose(img, self.condition, rng, cache.gain, self.binning)
         return bgr, CameraTruth(T_world_cam, label_img, depth)
 
     def _supersample(

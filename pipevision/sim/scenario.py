@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,10 +85,9 @@ def random_scene(
 
 def _scene_under_gripper(rng: np.random.Generator, cfg: ScenarioConfig) -> Scene:
     """The pipe a few cm below the gripper of the arm in its `cfg.arm` posture, as at a grasp."""
-    from pipevision.robot import RobotModel
-
-    q_arm = np.array(ARM_POSTURES[cfg.arm or "reach"])
-    ee_vehicle = RobotModel.load().link_pose(q_arm, "ee")[:3, 3]
+    posture = cfg.arm or "reach"
+    q_arm = np.array(ARM_POSTURES[posture])
+    ee_vehicle = _ee_in_vehicle(posture)
     yaw = float(rng.uniform(-np.pi, np.pi))
     floor = Floor(
         depth_m=cfg.floor_depth_m, kind=cfg.floor_kind, tile_yaw_rad=float(rng.uniform(0, np.pi))
@@ -107,6 +107,14 @@ def _scene_under_gripper(rng: np.random.Generator, cfg: ScenarioConfig) -> Scene
         clearance_m=cfg.clearance_m,
     )
     return Scene(floor=floor, pipes=(pipe,), T_world_vehicle=T_world_vehicle, q_arm=q_arm)
+
+
+@functools.lru_cache(maxsize=8)
+def _ee_in_vehicle(posture: str) -> np.ndarray:
+    """(3,) grasp centre in `vehicle` [m] for a named arm posture (the URDF is read once)."""
+    from pipevision.robot import RobotModel
+
+    return RobotModel.load().link_pose(np.array(ARM_POSTURES[posture]), "ee")[:3, 3]
 
 
 def _ends_in_view(pipe: Pipe, T_world_cam: np.ndarray, fov_xy: tuple[float, float]) -> bool:

@@ -129,11 +129,17 @@ def floor_points_in_rects(
     """(N,) bool: floor hits whose (x, y) lies in any of the rects (R, 4) [x0, x1, y0, y1]."""
     n = d.shape[0]
     sel = np.zeros(n, dtype=np.bool_)
+    if rects.shape[0] == 0:
+        return sel
+    x0, x1 = rects[:, 0].min(), rects[:, 1].max()
+    y0, y1 = rects[:, 2].min(), rects[:, 3].max()
     for i in range(n):
         if label[i] != LABEL_FLOOR:
             continue
         x = o[0] + t[i] * d[i, 0]
         y = o[1] + t[i] * d[i, 1]
+        if x < x0 or x > x1 or y < y0 or y > y1:
+            continue  # outside the union's bounding box: most of the floor
         for j in range(rects.shape[0]):
             if rects[j, 0] <= x <= rects[j, 1] and rects[j, 2] <= y <= rects[j, 3]:
                 sel[i] = True
