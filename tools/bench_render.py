@@ -3,7 +3,8 @@
     .venv/bin/python tools/bench_render.py [--n 10] [--conditions clear,night]
 
 Open3d casts with one thread, OpenCV is limited to one thread and numba kernels are serial, so
-the figures are for one core. Scenes are the built-in scenario with the arm stowed (out of view)
+the figures are for one core: the CPU time per pair is what one free core would take (the wall
+time also counts waiting for the core when the machine is shared). Scenes are the built-in scenario with the arm stowed (out of view)
 and with the arm occluding the pipe (the grasp posture, the pipe under the gripper).
 """
 
@@ -32,7 +33,10 @@ def main() -> None:
         "arm stowed": ScenarioConfig(arm="stowed"),
         "arm occluding": ScenarioConfig(arm="reach", under_gripper=True),
     }
-    print(f"{'condition':16s} {'scene':14s} {'binning':>7s} {'ms/pair':>8s} {'pairs/s':>8s}")
+    print(
+        f"{'condition':16s} {'scene':14s} {'binning':>7s} {'wall ms':>8s} {'cpu ms':>8s} "
+        f"{'pairs/s':>8s} (per CPU s)"
+    )
     for condition in args.conditions.split(","):
         for binning, scale in ((1, 1.0), (2, 1.0)):
             renderer = Renderer(rig.scaled(scale), condition, binning=binning)
@@ -42,13 +46,17 @@ def main() -> None:
                     random_scene(rng, renderer.robot.T_vehicle_cam, cfg=cfg) for _ in range(args.n)
                 ]
                 renderer.render(batch[0], 0)  # warm-up: numba kernels, ray caches
-                times = []
+                wall, cpu = [], []
                 for i, scene in enumerate(batch):
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.process_time()
                     renderer.render(scene, i)
-                    times.append(time.perf_counter() - t0)
-                ms = 1000 * float(np.median(times))
-                print(f"{condition:16s} {name:14s} {binning:7d} {ms:8.1f} {1000 / ms:8.2f}")
+                    wall.append(time.perf_counter() - t0)
+                    cpu.append(time.process_time() - c0)
+                ms, cpu_ms = 1000 * float(np.median(wall)), 1000 * float(np.median(cpu))
+                print(
+                    f"{condition:16s} {name:14s} {binning:7d} {ms:8.1f} {cpu_ms:8.1f} "
+                    f"{1000 / cpu_ms:8.2f}"
+                )
 
 
 if __name__ == "__main__":

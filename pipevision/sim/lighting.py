@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import cv2
@@ -33,15 +34,23 @@ def light_arrays(
 
 
 def _footprints(
-    casters: list[np.ndarray], z_floor: float, travel: np.ndarray | None, lamp: np.ndarray | None
+    casters: list[np.ndarray],
+    z_floor: float,
+    travel: np.ndarray | None,
+    lamp: np.ndarray | None,
+    seen: np.ndarray,
 ) -> np.ndarray | None:
     """(R, 4) world (x0, x1, y0, y1) rectangles holding each caster and its shadow on the floor.
 
-    None when some caster straddles a lamp's height (its shadow is unbounded): test the whole
-    floor. Casters wholly above a lamp are skipped for it.
+    Only casters inside the light's volume over the seen floor rectangle `seen` (x0, x1, y0, y1)
+    can shade it; the others are skipped. None when a caster that can straddles a lamp's height
+    (its shadow is unbounded): then the whole floor is tested.
     """
+    planes = _light_volume(seen, z_floor, travel, lamp)
     rects = []
     for V in casters:
+        if any(np.all(V @ n + dd < 0.0) for n, dd in planes):
+            continue  # outside the volume the seen floor's light passes through
         if lamp is None:
             assert travel is not None
             s = V + travel * ((z_floor - V[:, 2]) / travel[2])[:, None]
@@ -56,6 +65,33 @@ def _footprints(
         lo, hi = pts.min(axis=0) - 0.02, pts.max(axis=0) + 0.02
         rects.append([lo[0], hi[0], lo[1], hi[1]])
     return np.asarray(rects, float).reshape(-1, 4)
+
+
+def _light_volume(
+    seen: np.ndarray, z_floor: float, travel: np.ndarray | None, lamp: np.ndarray | None
+) -> list[tuple[np.ndarray, float]]:
+    """Side planes (n, d), inside n . x + d >= 0, of the light reaching a floor rectangle.
+
+    A pyramid from the lamp to the rectangle, or a prism along the sun's direction.
+    """
+    x0, x1, y0, y1 = seen
+    C = np.array([[x0, y0, z_floor], [x1, y0, z_floor], [x1, y1, z_floor], [x0, y1, z_floor]])
+    centre = C.mean(axis=0)
+    planes = []
+    for i in range(4):
+        a, b = C[i], C[(i + 1) % 4]
+        if lamp is None:
+            assert travel is not None
+            n = np.cross(b - a, travel)
+        else:
+            n = np.cross(a - lamp, b - lamp)
+        if np.linalg.norm(n) < 1e-12:
+            continue
+        d = -float(n @ a)
+        if n @ centre + d < 0:
+            n, d = -n, -d
+        planes.append((n, d))
+    return planes
 
 
 def shadow_mask(
@@ -93,14 +129,16 @@ def shadow_mask(
     if light[1] > 0:
         sources.append((0, None))
     sources += [(1 + i, lamps[i, :3]) for i in range(len(lamps))]
+    seen = _seen_floor(o, d, label, t, z_floor, image_shape)
     for row, lamp in sources:
         travel = light[2:5] if lamp is None else None
-        rects = _footprints(casters, z_floor, travel, lamp)
-        floor_cand = label == LABEL_FLOOR
-        if rects is not None:
-            floor_cand = floor_points_in_rects(o, d, t, label, rects)
-        if image_shape is not None:
-            floor_cand &= _every_second(image_shape)
+        rects = _footprints(casters, z_floor, travel, lamp, seen)
+        tested = np.arange(n) if image_shape is None else _every_second(image_shape)
+        if rects is None:
+            floor_cand = np.zeros(n, bool)
+            floor_cand[tested] = label[tested] == LABEL_FLOOR
+        else:
+            floor_cand = floor_points_in_rects(o, d, t, label, rects, tested)
         idx = np.flatnonzero(objects | floor_cand)
         if not len(idx):
             continue
@@ -113,15 +151,51 @@ def shadow_mask(
         limit = np.inf if lamp is None else 1.0
         blocked = np.isfinite(th) & (th < limit) & (blocker != LABEL_VEHICLE)
         lit[row, idx[blocked]] = 0.0
-        if image_shape is not None and floor_cand.any():
+        if image_shape is not None and np.any(blocked & floor_cand[idx]):
             lit[row] = _interpolate_floor(lit[row], label == LABEL_FLOOR, image_shape)
     return lit
 
 
+def _seen_floor(
+    o: np.ndarray,
+    d: np.ndarray,
+    label: np.ndarray,
+    t: np.ndarray,
+    z_floor: float,
+    shape: tuple[int, int] | None,
+) -> np.ndarray:
+    """World (x0, x1, y0, y1) bounding the floor points the rays see (+2 cm).
+
+    For an image whose border rays all meet the floor plane, their crossings bound the seen
+    floor (the frustum cuts the plane in the border's image); otherwise every floor hit counts.
+    """
+    if shape is not None:
+        b = _border(shape)
+        if np.all(d[b, 2] > 1e-6):
+            xy = o[:2] + ((z_floor - o[2]) / d[b, 2])[:, None] * d[b, :2]
+            lo, hi = xy.min(axis=0) - 0.02, xy.max(axis=0) + 0.02
+            return np.array([lo[0], hi[0], lo[1], hi[1]])
+    idx = np.flatnonzero(label == LABEL_FLOOR)
+    if not len(idx):
+        return np.array([0.0, 0.0, 0.0, 0.0])
+    xy = o[:2] + t[idx, None] * d[idx, :2]
+    lo, hi = xy.min(axis=0) - 0.02, xy.max(axis=0) + 0.02
+    return np.array([lo[0], hi[0], lo[1], hi[1]])
+
+
+@functools.lru_cache(maxsize=8)
+def _border(shape: tuple[int, int]) -> np.ndarray:
+    """Flat indices of the border pixels of an (H, W) image."""
+    h, w = shape
+    grid = np.arange(h * w).reshape(h, w)
+    return np.unique(np.concatenate([grid[0], grid[-1], grid[:, 0], grid[:, -1]]))
+
+
+@functools.lru_cache(maxsize=8)
 def _every_second(shape: tuple[int, int]) -> np.ndarray:
-    grid = np.zeros(shape, bool)
-    grid[::2, ::2] = True
-    return grid.ravel()
+    """Flat indices of the pixels on even rows and even columns of an (H, W) image."""
+    h, w = shape
+    return (np.arange(0, h, 2)[:, None] * w + np.arange(0, w, 2)[None, :]).ravel()
 
 
 def _interpolate_floor(lit: np.ndarray, floor: np.ndarray, shape: tuple[int, int]) -> np.ndarray:

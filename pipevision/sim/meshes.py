@@ -26,7 +26,7 @@ def _frame_with_z(z: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
-def _split(length_m: float, step_m: float = 0.02) -> int:
+def _split(length_m: float, step_m: float = 0.05) -> int:
     """Rings along a cylinder so its triangles are short: long slivers make ray casting slow."""
     return max(1, int(np.ceil(length_m / step_m)))
 

@@ -101,7 +101,7 @@ class Renderer:
         robot: Any = None,
         binning: int = 1,
         supersample: bool = True,
-        pipe_segments: int = 256,
+        pipe_segments: int = 128,
     ) -> None:
         if binning not in (1, 2):
             raise ValueError(f"binning must be 1 or 2, got {binning}")

@@ -112,7 +112,8 @@ class Scene:
     T_world_vehicle: np.ndarray = field(default_factory=lambda: np.eye(4))  # (4, 4) vehicle pose
     q_arm: np.ndarray | None = None  # (7,) arm joint state [rad]; None: no arm drawn
     q_fingers: float = 0.0  # finger closure [rad] (0 open)
-    draw_vehicle: bool = True  # draw the vehicle hull's collision boxes
+    # The hull lies behind the cameras' lens plane (tests/test_robot.py): off, it costs rays only.
+    draw_vehicle: bool = False  # put the vehicle hull's solids in the scene
 
 
 def vehicle_pose(north: float, east: float, depth: float, yaw_rad: float) -> np.ndarray:

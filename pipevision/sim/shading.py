@@ -60,7 +60,6 @@ def shade(
         fx: focal length [px], for the pixel footprint of the textures.
         out: (N, 3) float32 output.
     """
-    alb = np.empty(3)
     n_lamps = lamps.shape[0]
     same_beta = water[0] == water[3] and water[1] == water[4] and water[2] == water[5]
     for i in range(d.shape[0]):
@@ -76,18 +75,16 @@ def shade(
         r = ti * ray_norm[i]
         w = r / fx
         if lab == LABEL_FLOOR:
-            floor_albedo(px, py, w, fp, alb)
+            a0, a1, a2 = floor_albedo(px, py, w, fp)
         elif lab >= LABEL_BOARD and lab < LABEL_BOARD + boards.shape[0]:
             b = boards[lab - LABEL_BOARD]
             bx = b[0] * px + b[1] * py + b[2] * pz + b[3]
             by = b[4] * px + b[5] * py + b[6] * pz + b[7]
-            g = board_albedo(bx, by, w, b[12], b[13], b[14])
-            alb[0] = g
-            alb[1] = g
-            alb[2] = g
+            a0 = board_albedo(bx, by, w, b[12], b[13], b[14])
+            a1 = a0
+            a2 = a0
         else:
-            for k in range(3):
-                alb[k] = albedo_by_label[lab, k]
+            a0, a1, a2 = albedo_by_label[lab, 0], albedo_by_label[lab, 1], albedo_by_label[lab, 2]
         nx, ny, nz = normal[i, 0], normal[i, 1], normal[i, 2]
         e = light[0] * (0.55 - 0.45 * nz)  # NED: up is -z
         cos_sun = -(nx * light[2] + ny * light[3] + nz * light[4])
@@ -102,8 +99,9 @@ def shade(
             if cos_n <= 0.0 or lit[1 + m, i] == 0.0:
                 continue
             cos_b = -(lx * lamps[m, 3] + ly * lamps[m, 4] + lz * lamps[m, 5])
-            theta = math.acos(min(1.0, max(-1.0, cos_b)))
-            beam = 0.5 ** ((theta / lamps[m, 7]) ** 2)
+            # Beam profile exp(-k (1 - cos theta)), k = 2 ln 2 / theta_half^2: half intensity
+            # at theta_half (small-angle exact), smooth and positive all round.
+            beam = math.exp(-(1.0 - cos_b) * 1.3862943611198906 / (lamps[m, 7] * lamps[m, 7]))
             s = lamps[m, 6] * beam * cos_n / max(dist, 0.05) ** 2
             e_rgb0 += s * math.exp(-water[0] * dist)
             e_rgb1 += s * math.exp(-water[1] * dist)
@@ -117,23 +115,27 @@ def shade(
             bs0 = math.exp(-water[3] * r)
             bs1 = math.exp(-water[4] * r)
             bs2 = math.exp(-water[5] * r)
-        out[i, 0] = alb[0] * e_rgb0 * att0 + water[6] * (1.0 - bs0)
-        out[i, 1] = alb[1] * e_rgb1 * att1 + water[7] * (1.0 - bs1)
-        out[i, 2] = alb[2] * e_rgb2 * att2 + water[8] * (1.0 - bs2)
+        out[i, 0] = a0 * e_rgb0 * att0 + water[6] * (1.0 - bs0)
+        out[i, 1] = a1 * e_rgb1 * att1 + water[7] * (1.0 - bs1)
+        out[i, 2] = a2 * e_rgb2 * att2 + water[8] * (1.0 - bs2)
 
 
 @numba.njit(cache=True)
 def floor_points_in_rects(
-    o: np.ndarray, d: np.ndarray, t: np.ndarray, label: np.ndarray, rects: np.ndarray
+    o: np.ndarray,
+    d: np.ndarray,
+    t: np.ndarray,
+    label: np.ndarray,
+    rects: np.ndarray,
+    idx: np.ndarray,
 ) -> np.ndarray:
-    """(N,) bool: floor hits whose (x, y) lies in any of the rects (R, 4) [x0, x1, y0, y1]."""
-    n = d.shape[0]
-    sel = np.zeros(n, dtype=np.bool_)
+    """(N,) bool: the rays idx whose floor hit (x, y) lies in a rect (R, 4) [x0, x1, y0, y1]."""
+    sel = np.zeros(d.shape[0], dtype=np.bool_)
     if rects.shape[0] == 0:
         return sel
     x0, x1 = rects[:, 0].min(), rects[:, 1].max()
     y0, y1 = rects[:, 2].min(), rects[:, 3].max()
-    for i in range(n):
+    for i in idx:
         if label[i] != LABEL_FLOOR:
             continue
         x = o[0] + t[i] * d[i, 0]

@@ -36,7 +36,7 @@ def board_params(board: Board, T_board_world: np.ndarray) -> np.ndarray:
     return np.concatenate([T_board_world[:3, :4].ravel(), [board.square_m, board.cols, board.rows]])
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, fastmath=True, inline="always")
 def _grout_cover(x: float, w: float, pitch: float, grout: float) -> tuple[float, float]:
     """Grout coverage of the footprint [x - w/2, x + w/2], and the index of the tile holding x.
 
@@ -50,7 +50,7 @@ def _grout_cover(x: float, w: float, pitch: float, grout: float) -> tuple[float,
     return max(hi - lo, 0.0) / w, tile
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _hash01(i: int, j: int) -> float:
     """Deterministic pseudo-random value in [0, 1) per integer cell (i, j)."""
     h = ((i * 73856093) ^ (j * 19349663)) & 0xFFFFFFFF
@@ -58,9 +58,9 @@ def _hash01(i: int, j: int) -> float:
     return ((h ^ (h >> 16)) & 0xFFFF) / 65536.0
 
 
-@numba.njit(cache=True, fastmath=True)
-def floor_albedo(x_w: float, y_w: float, w: float, fp: np.ndarray, out: np.ndarray) -> None:
-    """Write the RGB albedo of the floor point (x_w, y_w) [m], footprint w [m], into out (3,)."""
+@numba.njit(cache=True, fastmath=True, inline="always")
+def floor_albedo(x_w: float, y_w: float, w: float, fp: np.ndarray) -> tuple[float, float, float]:
+    """RGB albedo of the floor point (x_w, y_w) [m] seen with a footprint w [m]."""
     tile, grout, c, s = fp[0], fp[1], fp[2], fp[3]
     x = c * x_w + s * y_w
     y = -s * x_w + c * y_w
@@ -70,18 +70,15 @@ def floor_albedo(x_w: float, y_w: float, w: float, fp: np.ndarray, out: np.ndarr
         gx, ix = _grout_cover(x, w, tile, grout)
         gy, iy = _grout_cover(y, w, tile, grout)
         g = 1.0 - (1.0 - gx) * (1.0 - gy)
-        shade = 0.94 + 0.12 * _hash01(int(ix), int(iy))
-        for k in range(3):
-            out[k] = fp[5 + k] * shade * (1.0 - g) + fp[8 + k] * g
-    else:
-        cell = 0.05
-        value = 0.9 + 0.2 * _hash01(int(math.floor(x / cell)), int(math.floor(y / cell)))
-        ripple = 1.0 + 0.06 * math.sin(2 * math.pi * (0.8 * x + 0.6 * y) / 0.09)
-        for k in range(3):
-            out[k] = fp[11 + k] * value * ripple
+        shade = (0.94 + 0.12 * _hash01(int(ix), int(iy))) * (1.0 - g)
+        return fp[5] * shade + fp[8] * g, fp[6] * shade + fp[9] * g, fp[7] * shade + fp[10] * g
+    cell = 0.05
+    value = 0.9 + 0.2 * _hash01(int(math.floor(x / cell)), int(math.floor(y / cell)))
+    v = value * (1.0 + 0.06 * math.sin(2 * math.pi * (0.8 * x + 0.6 * y) / 0.09))
+    return fp[11] * v, fp[12] * v, fp[13] * v
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, fastmath=True, inline="always")
 def _filtered_square(x: float, w: float, s: float) -> float:
     """Box-filtered square wave (+1 on [0, s), -1 on [s, 2s), period 2s) over width w."""
     a = x - w / 2
@@ -91,7 +88,7 @@ def _filtered_square(x: float, w: float, s: float) -> float:
     return (ta - tb) / w
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, fastmath=True, inline="always")
 def board_albedo(x: float, y: float, w: float, s: float, cols: float, rows: float) -> float:
     """Grey albedo of the point (x, y) [m] on a checkerboard's face, box-filtered over w [m].
 
