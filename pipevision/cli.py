@@ -120,15 +120,89 @@ def format_detection(doc: dict) -> str:
 
 
 def _add_demo(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the default synthetic scenario")
-    p.add_argument("--out", default="out/demo", help="output folder (created)")
+    p = sub.add_parser("demo", help="one closed-loop grasp trial of the default scenario")
+    p.add_argument("--out", default="out/demo", help="output folder of the recording (created)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the trial (0)")
+    p.add_argument("--condition", default=None, help="(default dvl_filtered_compensation)")
+    p.add_argument("--scale", type=float, default=0.5, help="image scale of 1292x964 (0.5)")
+    p.add_argument("--perception", default="auto", choices=("auto", "truth", "pipeline"))
+    p.add_argument("--no-record", action="store_true", help="no rerun recording")
     p.set_defaults(run=_run_demo)
 
 
 def _run_demo(args: argparse.Namespace) -> int:
-    from pipevision.sim.render_cli import render_demo
+    from pipevision.mission.conditions import DEFAULT_CONDITION
+    from pipevision.mission.demo import run_demo
 
-    print(render_demo(args.out))
+    print(
+        run_demo(
+            args.out,
+            args.condition or DEFAULT_CONDITION,
+            args.seed,
+            args.scale,
+            args.perception,
+            record=not args.no_record,
+        )
+    )
+    return 0
+
+
+def _add_sim(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sim", help="closed-loop grasp trials and campaigns (Table I)")
+    p.set_defaults(run=lambda args: (p.print_help(), 2)[1])
+    ssub = p.add_subparsers(dest="sim_command", metavar="WHAT")
+
+    def common(q: argparse.ArgumentParser) -> None:
+        q.add_argument("--scale", type=float, default=0.125, help="image scale (0.125: 162x120)")
+        q.add_argument("--perception", default="truth", choices=("truth", "pipeline"))
+        q.add_argument("--vision-rate", type=float, default=10.0, help="stereo pairs per s (10)")
+
+    t = ssub.add_parser("trial", help="one trial, its result and optionally a recording")
+    t.add_argument("--condition", default="dvl_filtered_compensation")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--record", default=None, help="write a rerun recording to this .rrd")
+    common(t)
+    t.set_defaults(run=_run_sim_trial)
+    c = ssub.add_parser("campaign", help="N seeded trials per condition, CSV + table + plot")
+    c.add_argument("--conditions", default="all", help="comma-separated names, or all")
+    c.add_argument("--n", type=int, default=20, help="trials per condition (20)")
+    c.add_argument("--seed", type=int, default=0, help="seed of trial 0 (trial i: seed + i)")
+    c.add_argument("--workers", type=int, default=2, help="worker processes (2)")
+    c.add_argument("--out", default="out/campaign", help="output folder (created)")
+    common(c)
+    c.set_defaults(run=_run_sim_campaign)
+
+
+def _run_sim_trial(args: argparse.Namespace) -> int:
+    from pipevision.mission.loop import closed_loop
+    from pipevision.mission.recording import TrialRecorder
+    from pipevision.mission.trial import TrialConfig
+
+    config = TrialConfig(seed=args.seed, image_scale=args.scale, perception=args.perception,
+                         vision_rate_hz=args.vision_rate)  # fmt: skip
+    recorder = TrialRecorder(args.record) if args.record else None
+    result = closed_loop(args.condition, config, recorder=recorder)
+    print(result.summary())
+    if recorder is not None:
+        print(f"recording: {result.recording}")
+    return 0 if result.success else 3
+
+
+def _run_sim_campaign(args: argparse.Namespace) -> int:
+    from pipevision.mission.campaign import run_campaign
+    from pipevision.mission.conditions import CONDITIONS
+    from pipevision.mission.trial import TrialConfig
+
+    names = list(CONDITIONS) if args.conditions == "all" else args.conditions.split(",")
+    config = TrialConfig(image_scale=args.scale, perception=args.perception,
+                         vision_rate_hz=args.vision_rate)  # fmt: skip
+
+    def progress(i: int, n: int, r: object) -> None:
+        print(f"[{i}/{n}] {r.condition} seed {r.seed}: {r.summary()}", flush=True)  # type: ignore[attr-defined]
+
+    out = run_campaign(args.out, names, args.n, args.seed, args.workers, config, progress)
+    print(out.table)
+    print(f"wall {out.wall_s / 60:.1f} min; {out.csv_path}, {out.table_path}, {out.plot_path}")
     return 0
 
 
@@ -474,6 +548,7 @@ def build_parser() -> argparse.ArgumentParser:
         _add_render,
         _add_detect,
         _add_demo,
+        _add_sim,
         _add_calibrate,
         _add_process_bag,
         _add_stream,

@@ -1,0 +1,39 @@
+"""Integration test: one short closed-loop grasp trial at low resolution, with a recording."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipevision.mission.conditions import MissionCondition
+from pipevision.mission.loop import Trial
+from pipevision.mission.recording import TrialRecorder
+from pipevision.mission.trial import TrialConfig
+
+#: The best condition, but started over the pipe (no survey) to keep the trial short.
+OVER_PIPE = MissionCondition(
+    "test_over_pipe",
+    water="clear",
+    dvl=True,
+    compensation=True,
+    feedback_filter=True,
+    vehicle_controlled=True,
+    start="over_pipe",
+    paper="-",
+)
+
+
+def test_short_trial_grasps_the_pipe_and_records_it(tmp_path):
+    config = TrialConfig(seed=2, image_scale=0.125, lift_m=0.5)
+    trial = Trial(OVER_PIPE, config, recorder=TrialRecorder(tmp_path / "t.rrd"))
+    r = trial.run()
+    assert r.success, r.summary()
+    assert r.t_detected_s < r.t_close_s < r.t_grasped_s < r.t_end_s
+    assert r.ee_error_m < 0.03  # true ee-to-axis distance when the fingers closed
+    assert r.ee_error_final_m < 0.03  # the pipe came along with the gripper
+    assert r.detection_rate > 0.5 and r.n_pairs > 50
+    assert trial.plant.gripper.in_contact
+    depth_rise = trial._z_lift - trial.plant.vehicle.p_ned[2]  # since the grasp
+    assert depth_rise > 0.4  # the vehicle lifted the pipe off its supports
+    q_t = np.array(trial.sup.sup.q_transport)
+    assert np.max(np.abs(trial.plant.arm.q - q_t)) < config.transport_tolerance_rad
+    assert (tmp_path / "t.rrd").stat().st_size > 20_000
