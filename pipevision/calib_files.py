@@ -271,6 +271,18 @@ _KALIBR_MODELS = {"plumb_bob": "radtan", "equidistant": "equidistant"}
 _TOPICS = ("/stereo/left/image_raw", "/stereo/right/image_raw")
 
 
+def kalibr_cannot_hold(cam: CameraModel) -> str:
+    """Why a camera cannot be written to a Kalibr camchain.yaml ("" when it can)."""
+    if cam.distortion_model not in _KALIBR_MODELS:
+        return (
+            f"camera {cam.name!r} uses {cam.distortion_model}, which Kalibr cannot hold "
+            "(pinhole radtan or equidistant only)"
+        )
+    if cam.distortion_model == "plumb_bob" and cam.D[4] != 0:
+        return f"camera {cam.name!r} has k3 = {cam.D[4]}, but Kalibr radtan has only k1 k2 p1 p2"
+    return ""
+
+
 def save_kalibr(rig: StereoRig, path: str | Path) -> None:
     """Write a Kalibr camchain.yaml (pinhole cam0 = left, cam1 = right, T_cn_cnm1 = T_right_left).
 
@@ -279,16 +291,9 @@ def save_kalibr(rig: StereoRig, path: str | Path) -> None:
     """
     doc: dict[str, Any] = {}
     for i, (cam, topic) in enumerate(zip((rig.left, rig.right), _TOPICS, strict=True)):
-        if cam.distortion_model not in _KALIBR_MODELS:
-            raise CalibrationError(
-                f"{path}: camera {cam.name!r} uses {cam.distortion_model}, which Kalibr cannot "
-                "hold (pinhole radtan or equidistant only); write the ROS pair with save_stereo"
-            )
-        if cam.distortion_model == "plumb_bob" and cam.D[4] != 0:
-            raise CalibrationError(
-                f"{path}: camera {cam.name!r} has k3 = {cam.D[4]}, but Kalibr radtan has only "
-                "k1 k2 p1 p2; write the ROS pair with save_stereo instead"
-            )
+        why = kalibr_cannot_hold(cam)
+        if why:
+            raise CalibrationError(f"{path}: {why}; write the ROS pair with save_stereo instead")
         node: dict[str, Any] = {}
         if i == 1:
             node["T_cn_cnm1"] = [[float(x) for x in row] for row in rig.T_right_left]

@@ -230,3 +230,24 @@ def test_every_condition_renders_and_unknown_names_are_refused(small_rig, robot)
         assert (pair.truth.left.labels == LABEL_PIPE).sum() > 100
     with pytest.raises(ConfigError, match="unknown condition 'murky'; expected one of"):
         Renderer(small_rig, "murky", robot=robot)
+
+
+def test_binned_render_is_as_sharp_as_the_full_resolution_one_binned(sim_rig, robot):
+    """Blur sigmas are per full-resolution pixel: binning must halve them, not keep them.
+
+    The Laplacian's variance is very sensitive to the blur: keeping the full-resolution sigmas
+    gives 0.2 here, halving them about 1.7 (the binned render samples one ray per binned pixel,
+    slightly sharper than the 2x2 area average of the full-resolution image).
+    """
+    cond = dataclasses.replace(get_condition("slightly_turbid"), read_noise=0.0, full_well_e=1e9)
+    scene = make_scene(robot, 6, arm=None)
+    full = Renderer(sim_rig, cond, robot=robot).render(scene, 0).left
+    binned = Renderer(sim_rig, cond, robot=robot, binning=2).render(scene, 0).left
+    down = cv2.resize(full, (646, 482), interpolation=cv2.INTER_AREA)
+
+    def sharpness(img: np.ndarray) -> float:
+        grey = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY).astype(float)
+        return float(cv2.Laplacian(grey, cv2.CV_64F)[20:-20, 20:-20].var())
+
+    ratio = sharpness(binned) / sharpness(down)
+    assert 0.6 < ratio < 2.0, f"binned / downsampled sharpness {ratio:.2f}"

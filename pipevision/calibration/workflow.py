@@ -16,6 +16,7 @@ import numpy as np
 from pipevision.calib_files import (
     SYSTEM_EXTRINSICS_FILE,
     SystemExtrinsics,
+    kalibr_cannot_hold,
     load_kalibr,
     load_stereo,
     save_kalibr,
@@ -43,6 +44,7 @@ from pipevision.calibration.system_calib import (
 )
 from pipevision.camera import CameraModel
 from pipevision.errors import CalibrationError, PipevisionError
+from pipevision.transforms import check_T
 
 
 def expand_glob(pattern: str, what: str) -> list[str]:
@@ -53,10 +55,6 @@ def expand_glob(pattern: str, what: str) -> list[str]:
             f"no {what} images match {pattern!r}; check the path and quote the glob"
         )
     return files
-
-
-def _kalibr_can_hold(camera: CameraModel) -> bool:
-    return camera.distortion_model == "plumb_bob" and camera.D[4] == 0
 
 
 def _write_json(path: Path, doc: dict) -> None:
@@ -86,25 +84,25 @@ def run_stereo(
     cal = calibrate_stereo_files(left, right, board, config, progress=progress)
     out = Path(out)
     files = ["left.yaml", "right.yaml"]
+    stale: list[str] = []  # outputs of an earlier run into `out` that this one replaces by none
     with staged_folder(out) as stage:
         save_stereo(cal.rig, stage)
         doc = stereo_report(cal, board, config)
-        if _kalibr_can_hold(cal.rig.left) and _kalibr_can_hold(cal.rig.right):
+        why = kalibr_cannot_hold(cal.rig.left) or kalibr_cannot_hold(cal.rig.right)
+        if not why:
             save_kalibr(cal.rig, stage / "camchain.yaml")
             files.append("camchain.yaml")
         else:
-            doc["camchain_note"] = (
-                f"camchain.yaml not written: Kalibr's radtan model has k1 k2 p1 p2 only, this "
-                f"calibration is {config.distortion_model}"
-                + ("" if config.fix_k3 else " with k3")
-                + "; calibrate plumb_bob without --k3 for a camchain"
-            )
+            doc["camchain_note"] = f"camchain.yaml not written: {why}"
+            stale.append("camchain.yaml")
         plot_per_view(cal, stage / "per_view_error.png")
         plot_coverage(cal.corners_left, cal.rig.left.size, stage / "coverage_left.png", "left")
         plot_coverage(cal.corners_right, cal.rig.right.size, stage / "coverage_right.png", "right")
         files += ["report.json", "per_view_error.png", "coverage_left.png", "coverage_right.png"]
         doc["files"] = files
         _write_json(stage / "report.json", doc)
+    for name in stale:
+        (out / name).unlink(missing_ok=True)
     summary = stereo_summary(cal, board, [str(out / f) for f in files])
     if "camchain_note" in doc:
         summary += "\n" + doc["camchain_note"]
@@ -126,7 +124,12 @@ def load_transform(path: str | Path) -> np.ndarray:
         raise CalibrationError(f"cannot read a 4x4 transform from {path}: {err}") from err
     if values.size != 16:
         raise CalibrationError(f"{path}: expected 16 numbers (a 4x4 matrix), got {values.size}")
-    return values.reshape(4, 4)
+    try:
+        return check_T(values.reshape(4, 4), str(path), tol=1e-4)
+    except ValueError as err:
+        raise CalibrationError(
+            f"{err}: expected a rigid 4x4 transform (R orthonormal, last row 0 0 0 1) [m]"
+        ) from err
 
 
 @dataclass(frozen=True)

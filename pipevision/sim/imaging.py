@@ -19,17 +19,21 @@ _F32 = np.float32
 _GAMMA_LUT = (255.0 * np.linspace(0.0, 1.0, 4096) ** (1 / 2.2) + 0.5).astype(np.uint8)
 
 
-def scatter_blur(img: np.ndarray, depth: np.ndarray, cond: WaterCondition) -> np.ndarray:
-    """Gaussian blur whose sigma grows with range (blur_px_per_m * z), then the lens PSF.
+def scatter_blur(
+    img: np.ndarray, range_m: np.ndarray, cond: WaterCondition, px_scale: float = 1.0
+) -> np.ndarray:
+    """Gaussian blur whose sigma grows with range (blur_px_per_m * range), then the lens PSF.
 
     Args:
         img: (H, W, 3) float32 linear radiance.
-        depth: (H, W) range proxy per pixel [m] (inf where the ray hit nothing).
-        cond: the water condition.
+        range_m: (H, W) range along each pixel's ray [m] (inf where the ray hit nothing).
+        cond: the water condition (its sigmas are in full-resolution pixels).
+        px_scale: this image's pixels per full-resolution pixel (0.5 when binned 2x2).
     """
     if cond.blur_px_per_m > 0:
-        sig = cond.blur_px_per_m * np.where(np.isfinite(depth), depth, 8.0)
-        levels = np.array([0.0, 1.0, 2.0, 4.0, 8.0]) * cond.blur_px_per_m
+        per_m = cond.blur_px_per_m * px_scale
+        sig = per_m * np.where(np.isfinite(range_m), range_m, 8.0)
+        levels = np.array([0.0, 1.0, 2.0, 4.0, 8.0]) * per_m
         out = np.zeros_like(img)
         eye = np.eye(len(levels))
         for k, level in enumerate(levels):
@@ -38,7 +42,7 @@ def scatter_blur(img: np.ndarray, depth: np.ndarray, cond: WaterCondition) -> np
             out += w * (img if level == 0 else cv2.GaussianBlur(img, (0, 0), float(level)))
         img = out
     if cond.psf_sigma_px > 0:
-        img = cv2.GaussianBlur(img, (0, 0), cond.psf_sigma_px)
+        img = cv2.GaussianBlur(img, (0, 0), cond.psf_sigma_px * px_scale)
     return img
 
 

@@ -301,8 +301,10 @@ class Renderer:
             e = _silhouette_pixels(label_img)
             if len(e):
                 rad[e] = self._supersample(e, cam, T_world_cam, scene, obj)
-        depth = np.where(label != LABEL_WATER, t, np.inf).reshape(H, W).astype(_F32)
-        img = scatter_blur(rad.reshape(H, W, 3), depth, self.condition)
+        hit = label != LABEL_WATER
+        depth = np.where(hit, t, np.inf).reshape(H, W).astype(_F32)
+        range_m = np.where(hit, t * cache.ray_norm, np.inf).reshape(H, W)
+        img = scatter_blur(rad.reshape(H, W, 3), range_m, self.condition, 1.0 / self.binning)
         bgr = expose(img, self.condition, rng, cache.gain, self.binning)
         return bgr, CameraTruth(T_world_cam, label_img, depth)
 
