@@ -226,3 +226,28 @@ def _crossing_jacobian(u: np.ndarray, m: np.ndarray, s: float) -> np.ndarray:
 
 def _none(reason: str) -> PipeFrames:
     return PipeFrames(None, None, None, None, None, None, reason)
+
+
+def pose_covariance(
+    axis: Axis, end: EndPoint, h: float, R_cam_frame: np.ndarray, roll_sigma_rad: float
+) -> np.ndarray:
+    """(6, 6) covariance of a pipe-frame pose h [m] from the end, in `cam`: [position; rotation].
+
+    The rotation part is of a small rotation vector in `cam` (ROS PoseWithCovariance order).
+    The direction's uncertainty gives the pitch and yaw (rotations about the frame's z and y,
+    since x' = x + dtheta_z y - dtheta_y z); the roll about x comes from gravity, with
+    `roll_sigma_rad` (the IMU's tilt error), independent of the rest.
+    """
+    _, _, cov6 = along_axis(axis, end, h)  # over [p; x] in `cam`
+    y, z = R_cam_frame[:, 1], R_cam_frame[:, 2]
+    # [p; theta_frame] = J [p; x]: theta_y = -z . dx, theta_z = y . dx.
+    J = np.zeros((6, 6))
+    J[:3, :3] = np.eye(3)
+    J[4, 3:] = -z
+    J[5, 3:] = y
+    C = J @ cov6 @ J.T
+    C[3, 3] = roll_sigma_rad**2
+    B = np.eye(6)
+    B[3:, 3:] = R_cam_frame  # frame-axes rotation vector -> `cam` axes
+    C = B @ C @ B.T
+    return 0.5 * (C + C.T)

@@ -20,7 +20,14 @@ from pipevision.cylinder import Axis, fit_axis, plane_from_line
 from pipevision.detect2d import Detect2DConfig, Detection2D, StereoDetection2D, StereoDetector2D
 from pipevision.errors import ImageError
 from pipevision.frame import StereoFrame
-from pipevision.pipe_frame import EndPoint, PipeFrameConfig, PipeFrames, along_axis, end_point
+from pipevision.pipe_frame import (
+    EndPoint,
+    PipeFrameConfig,
+    PipeFrames,
+    along_axis,
+    end_point,
+    pose_covariance,
+)
 from pipevision.pipe_frame import pipe_frames as make_pipe_frames
 from pipevision.pose_tracking import EndPoseTracker, TrackerConfig, TrackState
 from pipevision.stereo import StereoRig
@@ -37,6 +44,7 @@ class PipelineConfig:
     track: bool = False  # run the end-pose tracker (bags and streams; off for one-shot detect)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     max_axis_rms_m: float = 0.01  # reject an axis whose planes miss it by more (RMS) [m]
+    roll_sigma_deg: float = 0.5  # error of gravity's direction (IMU tilt), the pose's roll [deg]
     end_cluster_m: float = 0.05  # terminal crossings this close belong to the same end [m]
 
 
@@ -56,6 +64,7 @@ class Detection:
     reason: str | None  # why it failed
     times_ms: dict[str, float]  # wall time per stage [ms]
     radius: float  # the radius used [m]
+    covariance: np.ndarray | None = None  # (6, 6) of T_cam_pipe: [position; rotation] in `cam`
 
     @property
     def detected(self) -> bool:
@@ -84,6 +93,7 @@ class Detection:
             "axis_dir": vec(direction),
             "end_point": None if end is None else vec(end.point),
             "T_cam_pipe": vec(self.T_cam_pipe),
+            "covariance": vec(self.covariance),
             "radius": self.radius,
             "diagnostics": self._diagnostics(),
         }
@@ -156,6 +166,7 @@ class Pipeline:
         self.detector = StereoDetector2D(rig, robot or None, self.cfg.detect2d, T_base_cam)
         self.T_cam_right = rig.T_left_right
         self.tracker = EndPoseTracker(self.cfg.tracker) if self.cfg.track else None
+        self._last_stamp_ns: int | None = None
 
     @classmethod
     def from_calib(
@@ -212,12 +223,19 @@ class Pipeline:
                 min_gravity_angle_rad=self.cfg.frames.min_gravity_angle_rad,
             )
             point = self._axis_point(axis, end, s2d)
+        cov = None
+        if axis is not None and end is not None and frames is not None:
+            if frames.T_cam_pipe is not None:
+                cov = pose_covariance(
+                    axis, end, 0.5 * self.cfg.frames.length_m, frames.T_cam_pipe[:3, :3],
+                    np.radians(self.cfg.roll_sigma_deg),
+                )  # fmt: skip
         times["end_frames"] = (time.perf_counter() - t2) * 1e3
-        track = self._track(axis, end)
+        track = self._track(axis, end, frame.stamp_ns)
         times["total"] = (time.perf_counter() - t0) * 1e3
         return Detection(
             frame.stamp_ns, frame.seq, s2d, axis, end, frames, point, track, failed, reason, times,
-            self.cfg.radius_m,
+            self.cfg.radius_m, cov,
         )  # fmt: skip
 
     # -- stages -------------------------------------------------------------------------------
@@ -312,9 +330,14 @@ class Pipeline:
         s = (b * (ray @ w0) - e * (u @ w0)) / den if abs(den) > 1e-12 else 0.0
         return axis.point + s * u
 
-    def _track(self, axis: Axis | None, end: EndPoint | None) -> TrackState | None:
+    def _track(self, axis: Axis | None, end: EndPoint | None, stamp_ns: int) -> TrackState | None:
+        """One tracker step, its time step from the stamps (no odometry: a static camera)."""
         if self.tracker is None:
             return None
+        dt_s = None
+        if self._last_stamp_ns is not None and stamp_ns > self._last_stamp_ns:
+            dt_s = (stamp_ns - self._last_stamp_ns) * 1e-9
+        self._last_stamp_ns = stamp_ns
         if axis is not None and end is not None:
-            return self.tracker.step(end=along_axis(axis, end, 0.0))
-        return self.tracker.step(axis=axis)
+            return self.tracker.step(end=along_axis(axis, end, 0.0), dt_s=dt_s)
+        return self.tracker.step(axis=axis, dt_s=dt_s)

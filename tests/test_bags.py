@@ -279,7 +279,8 @@ def _read_poses(bag: Path) -> tuple[list[tuple[int, np.ndarray]], list]:
 
 
 @pytest.mark.parametrize("key,fmt", [(("ros1", "raw"), "jsonl"), (("mcap", "compressed"), "csv")])
-def test_process_bag_poses_match_truth(tmp_path, bags, key, fmt):
+def test_process_bag_plumbing_carries_every_pose_through(tmp_path, bags, key, fmt):
+    """I/O only: a stand-in processor returns the truth, which must reach rows and pose bag."""
     cfg = ProcessBagConfig(out_dir=tmp_path, results_format=fmt)
     (report,) = process_bags([bags[key]], truth_processor, cfg, show_progress=False)
     assert report.complete and report.error is None
@@ -396,6 +397,33 @@ def test_cli_process_bag_end_to_end(tmp_path, bags, capsys):
         ]
     )
     assert code == 1
+
+
+@pytest.mark.parametrize("fmt,image", [("ros1", "raw"), ("mcap", "compressed")])
+def test_real_pipeline_round_trip_at_646x482(tmp_path, fmt, image):
+    """Rendered frames -> bag -> process-bag with the real Pipeline -> rows match the truth."""
+    from pipevision.io.process_bag import pipeline_processor
+
+    name = "half.bag" if fmt == "ros1" else "half_mcap"
+    bag = make_sample_bag(tmp_path / name, 3, fmt=fmt, image=image, scale=0.5, seed=4)
+    report = process_bag(bag, pipeline_processor, ProcessBagConfig(out_dir=tmp_path / "out"))
+    assert report.complete and report.detected == 3
+    truth = _truths(str(bag))
+    rows = read_rows(report.rows)
+    ends = 0
+    for r in rows:
+        t = truth[r["stamp_ns"]]
+        u = np.asarray(r["axis_dir"])
+        assert np.degrees(np.arccos(min(1.0, abs(u @ t["axis_dir"])))) < 0.5
+        w = np.asarray(t["axis_point"]) - r["axis_point"]
+        assert np.linalg.norm(w - (w @ u) * u) < 0.01  # true centre within 1 cm of the axis
+        if r["end_point"] is not None:
+            ends += 1
+            err = min(np.linalg.norm(np.subtract(r["end_point"], e)) for e in t["end_points"])
+            assert err < 0.03
+            assert np.array(r["covariance"]).shape == (6, 6)
+    assert ends >= 1
+    assert rows[-1]["diagnostics"]["track"]["valid"], "the tracker is on for bags"
 
 
 @pytest.mark.slow

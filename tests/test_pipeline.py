@@ -168,3 +168,20 @@ def test_detect_command_logs_a_valid_rerun_recording(tmp_path, capsys, rendered)
     assert code == 0 and rrd.stat().st_size > 10_000
     ok, message = verify_recording(rrd)
     assert ok, message
+
+
+def test_pose_covariance_is_consistent_and_reaches_the_stream_message(rendered):
+    from pipevision.io.stream import pose_message
+
+    pair, det = next((p, d) for p, d in rendered if d.T_cam_pipe is not None)
+    C = np.array(det.to_json()["covariance"])
+    assert C.shape == (6, 6)
+    np.testing.assert_allclose(C, C.T, atol=1e-15)
+    assert np.all(np.linalg.eigvalsh(C) > -1e-15)
+    sigma_p = np.sqrt(np.diag(C[:3, :3]))
+    assert np.all(sigma_p < 0.05) and np.all(sigma_p > 1e-6)  # mm to cm, as the errors are
+    # the roll about the pipe axis (x of `pipe`) has the configured gravity error
+    x = det.T_cam_pipe[:3, 0]
+    assert np.sqrt(x @ C[3:, 3:] @ x) == pytest.approx(np.radians(0.5), rel=0.05)
+    msg = pose_message(det.to_json(), det.stamp_ns, det.seq)
+    assert msg["valid"] and np.allclose(msg["covariance"], C)

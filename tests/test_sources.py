@@ -110,3 +110,11 @@ def test_open_source_dispatch(tmp_path):
     for side in ("left", "right"):
         cv2.imwrite(str(tmp_path / side / "0.png"), np.zeros((4, 4, 3), np.uint8))
     assert isinstance(open_source(tmp_path), ImageFolderSource)
+
+
+def test_render_source_keeps_only_recent_truths():
+    from pipevision.io.sources import RenderSource
+
+    src = RenderSource(n=5, scale=0.125, keep_truths=2)
+    stamps = [f.stamp_ns for f in src]
+    assert list(src.truths) == stamps[-2:]

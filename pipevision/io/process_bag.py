@@ -132,15 +132,10 @@ def output_paths(bag: str | Path, cfg: ProcessBagConfig) -> dict[str, Path]:
 
 
 def pipeline_processor(calib_dir: Path) -> Processor:
-    """The pipeline's processor for a calibration folder (`Pipeline.from_calib`)."""
-    try:
-        from pipevision.pipeline import Pipeline
-    except ImportError as err:
-        raise PipevisionError(
-            f"the pipeline is not available ({err}); pipevision.pipeline.Pipeline is needed "
-            "to process frames"
-        ) from err
-    return as_processor(Pipeline.from_calib(calib_dir))
+    """The pipeline's processor for a calibration folder, tracking the end pose over frames."""
+    from pipevision.pipeline import Pipeline, PipelineConfig
+
+    return as_processor(Pipeline.from_calib(calib_dir, PipelineConfig(track=True)))
 
 
 def load_factory(spec: str | None) -> ProcessorFactory:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+from collections import OrderedDict
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -96,8 +97,9 @@ class RenderSource:
     """Rendered stereo pairs of one seeded scene while the vehicle sways slowly above it.
 
     Frame i is rendered with the vehicle displaced by a few centimetres and degrees along a
-    smooth path (so poses change over time) and sensor-noise seed `seed + i`. The truth of every
-    frame is kept in `truths` (stamp_ns -> `pipevision.sim.truth.Truth`).
+    smooth path (so poses change over time) and sensor-noise seed `seed + i`. The truths of the
+    last `keep_truths` frames are kept in `truths` (stamp_ns -> `pipevision.sim.truth.Truth`;
+    each holds label and depth images, so an endless stream keeps only recent ones).
 
     Args:
         n: number of frames (None: endless).
@@ -107,6 +109,7 @@ class RenderSource:
         scale: factor applied to the default rig (0.25 gives 323x241 images).
         period_ns: time between frames [ns]; stamps start at `start_ns`.
         sway_m, sway_deg: amplitude of the vehicle's motion [m], [deg].
+        keep_truths: how many recent frames' truths `truths` holds.
         scenario: `ScenarioConfig` overrides (e.g. arm="reach").
     """
 
@@ -121,6 +124,7 @@ class RenderSource:
         start_ns: int = 1_700_000_000_000_000_000,
         sway_m: float = 0.03,
         sway_deg: float = 1.5,
+        keep_truths: int = 64,
         **scenario: Any,
     ) -> None:
         from pipevision.calib_files import load_stereo
@@ -139,7 +143,8 @@ class RenderSource:
         )
         self.n, self.seed, self.period_ns, self.start_ns = n, seed, period_ns, start_ns
         self.sway_m, self.sway_rad = sway_m, np.deg2rad(sway_deg)
-        self.truths: dict[int, Any] = {}
+        self.truths: OrderedDict[int, Any] = OrderedDict()
+        self.keep_truths = keep_truths
 
     def __len__(self) -> int:
         if self.n is None:
@@ -163,6 +168,8 @@ class RenderSource:
             pair = self.renderer.render(scene, seed=self.seed + i)
             t = self.start_ns + i * self.period_ns
             self.truths[t] = pair.truth
+            while len(self.truths) > self.keep_truths:
+                self.truths.popitem(last=False)
             yield StereoFrame(
                 left=pair.left,
                 right=pair.right,

@@ -53,10 +53,7 @@ def pose_message(
 ) -> dict[str, Any]:
     """The JSON object published for one pair's result (see the module docstring)."""
     T = result.get("T_cam_pipe")
-    diag = result.get("diagnostics") or {}
     cov = result.get("covariance")
-    if cov is None and isinstance(diag, Mapping):
-        cov = diag.get("covariance")
     msg: dict[str, Any] = {
         "stamp_ns": int(stamp_ns),
         "seq": int(seq),
