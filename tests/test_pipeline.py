@@ -13,6 +13,7 @@ from pipevision.cli import main
 from pipevision.errors import CalibrationError, ImageError
 from pipevision.frame import StereoFrame
 from pipevision.pipeline import Pipeline, PipelineConfig
+from pipevision.sim.conditions import get_condition
 from pipevision.sim.render import Renderer
 from pipevision.sim.render_cli import write_pair
 
@@ -45,7 +46,19 @@ def test_rendered_pairs_give_the_true_axis(rendered):
         assert det.detected and det.axis.cameras_used == "both"
     for pair, det in rendered:
         angle, dist = axis_errors(det, pair.truth.pipes[0])
-        assert angle < 0.3 and dist < 0.01
+        assert angle < 0.1 and dist < 0.0075
+
+
+def test_noise_free_renders_give_the_true_axis_within_a_tight_bound(sim_rig, robot):
+    cond = dataclasses.replace(get_condition("clear"), read_noise=0.0, full_well_e=1e9)
+    renderer = Renderer(sim_rig, cond, robot=robot)
+    pipeline = Pipeline(sim_rig, robot=robot)
+    for seed in (21, 22):
+        scene = make_scene(robot, seed, arm=None)
+        pair = renderer.render(scene, 0)
+        det = pipeline.process(StereoFrame(pair.left, pair.right, 0))
+        angle, dist = axis_errors(det, pair.truth.pipes[0])
+        assert angle < 0.1 and dist < 0.0075
 
 
 def test_end_and_pose_match_the_truth_when_an_end_is_seen(rendered):
@@ -62,10 +75,10 @@ def test_end_and_pose_match_the_truth_when_an_end_is_seen(rendered):
         R = T[:3, :3]
         np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
         assert np.linalg.det(R) == pytest.approx(1.0)
-        # z of `pipe` is gravity made orthogonal to the axis: its roll is exact
-        g = pair.truth.gravity_cam
-        z = g - (g @ R[:, 0]) * R[:, 0]
-        assert R[:, 2] @ z / np.linalg.norm(z) > 0.9999
+        # z of `pipe` is gravity made orthogonal to the axis: the true frame's z, to within
+        # the axis error (the roll itself is exact, from gravity)
+        z_true = truth.T_cam_pipe[:3, 2]
+        assert np.degrees(np.arccos(min(1.0, R[:, 2] @ z_true))) < 0.2
         # the mid-pipe origin is near the true centre
         assert np.linalg.norm(T[:3, 3] - truth.axis_point) < 0.04
     assert ends >= 2, "both ends are in view in these scenes: most must be found"
