@@ -2,8 +2,9 @@
 
 Per image: resize to the ROI resolution (half, as MARIS' binning), grey-world gains there,
 the HSV ROI with the arm removed, then the limbs and terminals at full resolution in thin
-bands around the coarse edges (`pipevision.edges`). Per pair: the arm mask of each camera from
-the joint state (`pipevision.armmask`), then both images. Every stage's time is measured and
+bands around the coarse edges (`pipevision.edges`; its numba kernels and undistortion
+table are loaded when a detector is built). Per pair: the arm mask of each camera from the
+joint state (`pipevision.armmask`), then both images. Every stage's time is measured and
 the stage that found nothing says why (`Diagnostics`).
 
 Output lines are in each camera's UNDISTORTED pixel frame of its own K, signed with the pipe
@@ -23,6 +24,8 @@ import numpy as np
 from pipevision.armmask import ArmMaskConfig, ArmMasker
 from pipevision.camera import CameraModel
 from pipevision.color import GreyWorldConfig, apply_gains, grey_world_gains
+from pipevision.edge_profiles import undistortion_table
+from pipevision.edge_profiles import warm_up as _warm_up_edge_kernels
 from pipevision.edges import EdgeConfig, Line2D, PipeLines, find_pipe_lines
 from pipevision.errors import ConfigError, ImageError
 from pipevision.roi import RoiConfig, RoiResult, find_roi
@@ -85,6 +88,16 @@ class Detection2D:
         return None if self.lines is None else self.lines.terminal
 
 
+_WARM: list[bool] = []
+
+
+def _warm_up_kernels() -> None:
+    """Load the edge stage's compiled kernels once per process, before the first image."""
+    if not _WARM:
+        _warm_up_edge_kernels()
+        _WARM.append(True)
+
+
 class PipeDetector2D:
     """Finds the pipe's lines in the images of one camera.
 
@@ -97,6 +110,9 @@ class PipeDetector2D:
         self.camera = camera
         self.cfg = cfg or Detect2DConfig()
         self.roi_camera = camera.scaled(self.cfg.roi_scale)
+        # the edge stage's lookups, built now rather than on the first image
+        _warm_up_kernels()
+        undistortion_table(camera, round(self.roi_camera.width / camera.width, 6))
 
     def detect(self, bgr: np.ndarray, arm_mask: np.ndarray | None = None) -> Detection2D:
         """Detect the pipe in one raw (distorted) BGR image.

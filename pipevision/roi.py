@@ -147,14 +147,23 @@ def find_roi(
     n_band = int(cv2.countNonZero(band))
     if n_band < cfg.min_area_px * cfg.min_support:
         return RoiResult(band > 0, empty, (), f"no ROI: {n_band} px in the HSV band")
-    vote = band
+    # The vote, the closing and the contours only see the band's bounding box plus a margin
+    # wider than the blur and closing kernels: outside it the band is empty, so the result is
+    # the same as over the whole image (the crop reaches the image border where that is near).
+    bx, by, bw, bh = cv2.boundingRect(band)
+    m = int(np.ceil(4.0 * max(cfg.blur_sigma_px, 0.0))) + max(cfg.close_px, 0) + 2
+    x0, y0 = max(bx - m, 0), max(by - m, 0)
+    x1, y1 = min(bx + bw + m, w), min(by + bh + m, h)
+    vote = band[y0:y1, x0:x1]
     if cfg.blur_sigma_px > 0:
-        vote = cv2.GaussianBlur(band, (0, 0), cfg.blur_sigma_px)
-        vote = np.where(vote > 255 * cfg.vote_threshold, 255, 0).astype(np.uint8)
+        vote = cv2.GaussianBlur(vote, (0, 0), cfg.blur_sigma_px)
+        vote = cv2.threshold(vote, 255 * cfg.vote_threshold, 255, cv2.THRESH_BINARY)[1]
     if cfg.close_px > 1:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (cfg.close_px, cfg.close_px))
         vote = cv2.morphologyEx(vote, cv2.MORPH_CLOSE, k)
-    contours, _ = cv2.findContours(vote, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    contours, _ = cv2.findContours(
+        np.ascontiguousarray(vote), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE, offset=(x0, y0)
+    )
     blobs = []
     n_small = n_sparse = 0
     for c in contours:
@@ -194,13 +203,15 @@ def _describe(
     x1, y1 = hull.max(axis=0) + 1
     sub = np.zeros((y1 - y0, x1 - x0), np.uint8)
     cv2.fillConvexPoly(sub, hull - [x0, y0], 1)
-    inside = (sub > 0) & (band[y0:y1, x0:x1] > 0)
-    vs, us = np.nonzero(inside)
-    if len(us) < 3:
+    inside = cv2.bitwise_and(sub, band[y0:y1, x0:x1])
+    mom = cv2.moments(inside, binaryImage=True)
+    n = int(round(mom["m00"]))
+    if n < 3:
         return None
-    uv = np.column_stack([us + x0, vs + y0]).astype(float)
-    centroid = uv.mean(axis=0)
-    ev = np.linalg.eigvalsh(np.cov((uv - centroid).T))
+    centroid = np.array([mom["m10"] / mom["m00"] + x0, mom["m01"] / mom["m00"] + y0])
+    # the pixels' scatter (np.cov normalisation) from the central moments
+    cov = np.array([[mom["mu20"], mom["mu11"]], [mom["mu11"], mom["mu02"]]]) / (n - 1)
+    ev = np.linalg.eigvalsh(cov)
     elong = float(np.sqrt(ev[1] / max(ev[0], 1e-9)))
     touches = bool(x0 <= 0 or y0 <= 0 or x1 >= w or y1 >= h)
-    return RoiBlob(hull.astype(np.int32), area, int(len(us)), centroid, elong, touches)
+    return RoiBlob(hull.astype(np.int32), area, n, centroid, elong, touches)

@@ -5,11 +5,15 @@
 Pairs are rendered first (not timed), then each is run through `Pipeline.process` twice and the
 second run timed, with OpenCV limited to one thread. Rows: full resolution (1292x964) and 2x2
 binned (646x482, the pipeline built on the binned calibration), arm stowed and arm occluding.
+Stage columns are wall-clock medians; `cpu` is the median process CPU time of the whole
+`Pipeline.process` call (`time.process_time`), which a busy shared machine inflates less.
+`--repeats R` times each pair R times (the medians are over all of them).
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 from collections import defaultdict
 
 import cv2
@@ -29,11 +33,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=20, help="pairs per row")
     parser.add_argument("--condition", default="clear")
+    parser.add_argument("--repeats", type=int, default=1, help="timed runs per pair")
     args = parser.parse_args()
     cv2.setNumThreads(1)
     rig = load_stereo(DEFAULT_CALIB)
     print(f"median per stereo pair [ms], {args.n} pairs, condition {args.condition}, one core")
-    print(f"{'resolution':10s} {'scene':14s} " + " ".join(f"{s:>10s}" for s in STAGES) + "   Hz")
+    cols = " ".join(f"{s:>10s}" for s in (*STAGES, "cpu"))
+    print(f"{'resolution':10s} {'scene':14s} {cols}   Hz")
     for binning in (1, 2):
         renderer = Renderer(rig, args.condition, binning=binning)
         pipeline = Pipeline(renderer.out_rig, robot=renderer.robot)
@@ -48,18 +54,21 @@ def main() -> None:
                 pair = renderer.render(scene, i)
                 frame = StereoFrame(pair.left, pair.right, i, q_arm=scene.q_arm)
                 pipeline.process(frame)
-                t = pipeline.process(frame).times_ms
-                for stage in STAGES:
-                    # Per-image stages are summed over both cameras.
-                    times[stage].append(
-                        t.get(stage, 0.0)
-                        + t.get(f"left_{stage}", 0.0)
-                        + t.get(f"right_{stage}", 0.0)
-                    )
+                for _ in range(args.repeats):
+                    c0 = time.process_time()
+                    t = pipeline.process(frame).times_ms
+                    times["cpu"].append((time.process_time() - c0) * 1e3)
+                    for stage in STAGES:
+                        # Per-image stages are summed over both cameras.
+                        times[stage].append(
+                            t.get(stage, 0.0)
+                            + t.get(f"left_{stage}", 0.0)
+                            + t.get(f"right_{stage}", 0.0)
+                        )
             med = {s: float(np.median(v)) for s, v in times.items()}
             size = f"{renderer.out_rig.left.width}x{renderer.out_rig.left.height}"
             cells = " ".join(f"{med[s]:10.1f}" for s in STAGES)
-            print(f"{size:10s} {name:14s} {cells} {1000 / med['total']:5.1f}")
+            print(f"{size:10s} {name:14s} {cells} {med['cpu']:10.1f} {1000 / med['total']:5.1f}")
 
 
 if __name__ == "__main__":

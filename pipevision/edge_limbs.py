@@ -1,0 +1,180 @@
+"""Limb finding: coarse lines from the ROI blob, then fine sub-pixel fits of the two limbs.
+
+Coarse: the blob's pixels (ROI resolution, looked up in a cached undistortion table) give the
+pipe's direction (principal axis); the blob hull's points on each side, away from the ends,
+give a coarse line per limb (Huber-like robust fit). Fine, at full resolution: profiles across
+each coarse line every `station_step_px`, kept where the ROI is on their inner side and the arm
+mask does not touch them (`pipevision.edge_profiles`). Profiles summed per segment find the
+limb (MARIS' histogram: the innermost strong material edge of the sum), then two narrow
+per-profile passes (`refine_px`, `final_px`) with sub-pixel peaks and a Tukey-weighted total
+least-squares line give it.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from pipevision import edge_kernels as kern
+from pipevision.edge_lines import EdgeConfig, Line2D
+from pipevision.edge_profiles import (
+    SearchFrame,
+    distort_px,
+    gradient_profiles,
+    material_edges,
+    pick_peaks,
+    profile_edges,
+)
+
+
+def fit_line_robust(
+    pts: np.ndarray, tukey_px: float, init: np.ndarray | None = None, iterations: int = 4
+) -> tuple[np.ndarray, np.ndarray]:
+    """Tukey-weighted total least-squares line through (N, 2) points.
+
+    Starts from `init` (3,) when given, else from the unweighted fit. Returns the line (3,),
+    a^2 + b^2 = 1, sign arbitrary, and the (N,) bool inliers |r| < tukey_px.
+    """
+    pts = np.ascontiguousarray(pts, dtype=float)
+    start = np.zeros(3) if init is None else np.asarray(init, float)
+    line, fitted = kern.tukey_line(pts, float(tukey_px), start, init is not None, iterations)
+    if not fitted:
+        raise ValueError("fit_line_robust needs at least 2 points")
+    return line, np.abs(pts @ line[:2] + line[2]) < tukey_px
+
+
+def aggregate_offsets(
+    frame: SearchFrame,
+    centres: np.ndarray,
+    normal: np.ndarray,
+    window: tuple[float, float],
+    cfg: EdgeConfig,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Edge offsets from the coarse line, from profiles summed over a few segments.
+
+    Summing the aligned profiles of a segment (MARIS' histogram) averages noise and smears
+    grout lines that cross at an angle; the limb is the innermost strong peak of the sum.
+    Returns (points (S, 2) on the edge at each segment's middle, their strengths) or None.
+    """
+    k, g, valid, vals = gradient_profiles(frame, centres, normal, window, cfg.sample_step_px)
+    idx = np.flatnonzero(valid)
+    if len(idx) < cfg.min_points:
+        return None
+    n_seg = int(np.clip(len(idx) // 20, 1, 4))
+    groups = np.array_split(idx, n_seg)
+    G = np.array([g[grp].mean(axis=0) for grp in groups])
+    V = np.array([vals[grp].mean(axis=0) for grp in groups])
+    allowed = material_edges(V, cfg.sample_step_px, cfg.min_chroma)
+    t, strength, ok = pick_peaks(
+        k, G, "inner", strong=cfg.strong_fraction, nms=4, noise=cfg.noise_factor, allowed=allowed
+    )
+    if not ok.any():
+        return None
+    mids = np.array([centres[grp].mean(axis=0) for grp in groups])
+    return (mids + t[:, None] * normal)[ok], strength[ok]
+
+
+def fit_limb(
+    frame: SearchFrame,
+    x0: np.ndarray,
+    t: np.ndarray,
+    n_in: np.ndarray,
+    a_range: tuple[float, float],
+    probe_px: float,
+    width: float,
+    cfg: EdgeConfig,
+) -> tuple[Line2D | None, str]:
+    """Fine fit of one limb near the coarse line x0 + a t, the pipe towards n_in."""
+    a = np.arange(a_range[0], a_range[1] + 1e-9, cfg.station_step_px)
+    centres = x0 + a[:, None] * t
+    keep = frame.lookup(frame.roi, distort_px(frame.camera, centres + probe_px * n_in))
+    centres = centres[keep]
+    n_try = len(centres)
+    if n_try < cfg.min_points:
+        return None, f"only {n_try} profiles have the ROI on their inner side"
+    wide = (-max(cfg.search_px, cfg.search_width * width), cfg.inner_px)
+    agg = aggregate_offsets(frame, centres, n_in, wide, cfg)
+    if agg is None:
+        return None, f"too few of {n_try} profiles are clear of the arm and the border"
+    seg_pts, _ = agg
+    # segments agreeing with the median offset from the coarse line fix its offset and,
+    # when two or more agree, its direction; a segment on clutter is left out
+    offs = (seg_pts - x0) @ n_in
+    agree = np.abs(offs - np.median(offs)) <= cfg.segment_agree_px
+    if agree.sum() >= 2:
+        line, _ = fit_line_robust(seg_pts[agree], 1e9)
+    else:
+        line = np.array([n_in[0], n_in[1], -n_in @ (x0 + float(np.median(offs)) * n_in)])
+    if line[:2] @ n_in < 0:
+        line = -line
+    pts, strength = np.zeros((0, 2)), np.zeros(0)
+    for half in (cfg.refine_px, cfg.final_px):
+        offsets = -(centres @ line[:2] + line[2])  # centre each profile on the current line
+        p, s, ok = profile_edges(frame, centres, n_in, (-half, half), cfg, offsets, True)
+        if ok.any():
+            ok &= (s >= cfg.min_gradient) & (s >= cfg.rel_gradient * float(np.median(s[ok])))
+        if ok.sum() < max(cfg.min_points, cfg.min_coverage * n_try):
+            return None, f"{int(ok.sum())} of {n_try} profiles found an edge"
+        pts, strength = p[ok], s[ok]
+        line, _ = fit_line_robust(pts, cfg.tukey_px, line)
+        if line[:2] @ n_in < 0:
+            line = -line
+    assert line is not None
+    r = pts @ line[:2] + line[2]
+    inl = np.abs(r) < cfg.tukey_px
+    if inl.sum() < cfg.min_points:
+        return None, f"only {int(inl.sum())} edge points agree on a line"
+    q = pts[inl] - r[inl, None] * line[:2]  # feet on the line
+    along = q @ np.array([line[1], -line[0]])
+    ends = np.array([q[np.argmin(along)], q[np.argmax(along)]])
+    rms = float(np.sqrt(np.mean(r[inl] ** 2)))
+    return Line2D(line, ends, int(inl.sum()), rms, float(np.median(strength[inl]))), ""
+
+
+def blob_points(blob_hull: np.ndarray, shape: tuple[int, int], lut: np.ndarray) -> np.ndarray:
+    """(N, 2) undistorted full-resolution pixels of the filled hull's ROI pixels."""
+    h, w = shape
+    x0, y0 = blob_hull.min(axis=0)
+    x1, y1 = blob_hull.max(axis=0) + 1
+    sub = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.fillConvexPoly(sub, blob_hull - [x0, y0], 1)
+    us, vs = _nonzero_uv(sub)
+    step = max(1, len(us) // 4000)
+    return lut[vs[::step] + y0, us[::step] + x0].astype(float)
+
+
+def hull_points(blob_hull: np.ndarray, lut: np.ndarray, arm_near: np.ndarray | None) -> np.ndarray:
+    """(N, 2) undistorted full-resolution pixels along the hull outline, ~1 ROI px apart.
+
+    Outline points on the image border or next to the arm are left out: there the blob is
+    cut, and its outline is no limb.
+    """
+    poly = blob_hull.astype(float)
+    seg = np.roll(poly, -1, axis=0) - poly
+    n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1)).astype(int), 1)
+    edge = np.repeat(np.arange(len(poly)), n)
+    frac = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
+    pts = poly[edge] + seg[edge] * frac[:, None]
+    h, w = lut.shape[:2]
+    u = np.clip(np.rint(pts[:, 0]).astype(int), 0, w - 1)
+    v = np.clip(np.rint(pts[:, 1]).astype(int), 0, h - 1)
+    keep = (u > 1) & (v > 1) & (u < w - 2) & (v < h - 2)
+    if arm_near is not None:
+        keep &= ~arm_near[v, u]
+    return lut[v[keep], u[keep]].astype(float)
+
+
+def roi_points(roi: np.ndarray, lut: np.ndarray) -> np.ndarray:
+    """(N, 2) undistorted full-resolution pixels of (at most ~6000 of) the ROI's pixels."""
+    us, vs = _nonzero_uv(roi.view(np.uint8) if roi.dtype == bool else roi)
+    step = max(1, len(us) // 6000)
+    return lut[vs[::step], us[::step]].astype(float)
+
+
+def _nonzero_uv(mask_u8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Columns and rows (u, v) of a uint8 mask's set pixels, row by row (as np.nonzero)."""
+    uv = cv2.findNonZero(np.ascontiguousarray(mask_u8))
+    if uv is None:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    uv = uv.reshape(-1, 2)
+    return uv[:, 0], uv[:, 1]
