@@ -179,6 +179,7 @@ class StereoDetection2D:
     left: Detection2D
     right: Detection2D
     arm_mask_ms: float  # time to reproject the arm into both images [ms]
+    arm_masks: tuple[np.ndarray | None, np.ndarray | None] = (None, None)  # ROI-resolution bool
 
     @property
     def found(self) -> bool:
@@ -239,4 +240,4 @@ class StereoDetector2D:
         arm_ms = (time.perf_counter() - t0) * 1e3
         dl = self.detectors[0].detect(left, masks[0])
         dr = self.detectors[1].detect(right, masks[1])
-        return StereoDetection2D(dl, dr, arm_ms)
+        return StereoDetection2D(dl, dr, arm_ms, masks)
