@@ -17,7 +17,6 @@ another camera (the right one: `StereoRig.T_left_right`) in `cam`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import Any
 
 import cv2
@@ -25,6 +24,7 @@ import numpy as np
 
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError
+from pipevision.projection import convex_outline, fill_outlines, fov_box
 from pipevision.transforms import check_T, invert_T
 
 
@@ -78,72 +78,6 @@ def shape_vertices(kind: str, size: tuple[float, ...], margin_m: float, sides: i
     raise ConfigError(f"unknown shape kind {kind!r}; expected box, cylinder or sphere")
 
 
-def clip_near(P_cam: np.ndarray, z_near: float) -> np.ndarray:
-    """(K, 3) vertices of the convex hull of P_cam cut by the half-space z >= z_near."""
-    front = P_cam[:, 2] >= z_near
-    if front.all() or not front.any():
-        return P_cam[front]
-    F, B = P_cam[front], P_cam[~front]
-    s = (F[:, None, 2] - z_near) / (F[:, None, 2] - B[None, :, 2])  # (nF, nB) in (0, 1]
-    cut = F[:, None, :] + s[..., None] * (B[None, :, :] - F[:, None, :])
-    return np.vstack([F, cut.reshape(-1, 3)])
-
-
-@lru_cache(maxsize=16)
-def _fov_box(camera: CameraModel) -> tuple[float, float, float, float]:
-    """Normalised-coordinate bounds (x0, y0, x1, y1) of the image, with a 10% margin."""
-    w, h = camera.width, camera.height
-    t = np.linspace(0.0, 1.0, 33)
-    border = np.vstack(
-        [
-            np.column_stack([t * (w - 1), np.zeros_like(t)]),
-            np.column_stack([t * (w - 1), np.full_like(t, h - 1)]),
-            np.column_stack([np.zeros_like(t), t * (h - 1)]),
-            np.column_stack([np.full_like(t, w - 1), t * (h - 1)]),
-        ]
-    )
-    xy = camera.normalize(border)
-    xy = xy[np.isfinite(xy).all(axis=1)]
-    lo, hi = xy.min(axis=0), xy.max(axis=0)
-    pad = 0.1 * (hi - lo)
-    return (lo[0] - pad[0], lo[1] - pad[1], hi[0] + pad[0], hi[1] + pad[1])
-
-
-def clip_polygon_to_box(poly: np.ndarray, box: tuple[float, float, float, float]) -> np.ndarray:
-    """(K, 2) convex polygon clipped to an axis-aligned box (Sutherland-Hodgman)."""
-    x0, y0, x1, y1 = box
-    out = np.asarray(poly, dtype=float)
-    lo, hi = out.min(axis=0), out.max(axis=0)
-    if lo[0] >= x0 and lo[1] >= y0 and hi[0] <= x1 and hi[1] <= y1:
-        return out  # inside: nothing to clip
-    if hi[0] < x0 or hi[1] < y0 or lo[0] > x1 or lo[1] > y1:
-        return out[:0]  # outside
-    for axis, bound, keep_above in ((0, x0, True), (0, x1, False), (1, y0, True), (1, y1, False)):
-        if len(out) == 0:
-            break
-        s = out[:, axis] - bound if keep_above else bound - out[:, axis]
-        nxt = np.roll(out, -1, axis=0)
-        s_nxt = np.roll(s, -1)
-        pts = []
-        for p, q, sp, sq in zip(out, nxt, s, s_nxt, strict=True):
-            if sp >= 0:
-                pts.append(p)
-            if (sp >= 0) != (sq >= 0):
-                pts.append(p + (q - p) * (sp / (sp - sq)))
-        out = np.array(pts).reshape(-1, 2)
-    return out
-
-
-def _densify(poly: np.ndarray, step: float) -> np.ndarray:
-    """(M, 2) points along a closed polygon's edges, at most `step` apart."""
-    seg = np.roll(poly, -1, axis=0) - poly
-    n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / step).astype(int), 1)
-    edge = np.repeat(np.arange(len(poly)), n)
-    start = np.cumsum(n) - n
-    frac = (np.arange(n.sum()) - np.repeat(start, n)) / np.repeat(n, n)
-    return poly[edge] + seg[edge] * frac[:, None]
-
-
 class ArmMasker:
     """Masks of the arm in any camera of the rig, from the joint state.
 
@@ -185,21 +119,15 @@ class ArmMasker:
         """
         T_camx_cam = np.eye(4) if T_cam_camx is None else invert_T(T_cam_camx)
         T_camx_vehicle = T_camx_cam @ self._T_cam_vehicle
-        box = _fov_box(fov) if fov is not None else None
+        box = fov_box(fov) if fov is not None else None
         outlines = []
         for shape, T_vehicle_shape in self.robot.shape_poses(q_arm, q_fingers):
             if shape.link.startswith("vehicle") and not self.cfg.include_vehicle:
                 continue
             T = T_camx_vehicle @ T_vehicle_shape
             P = self._vertices[id(shape)] @ T[:3, :3].T + T[:3, 3]
-            P = clip_near(P, self.cfg.z_near_m)
-            if len(P) < 3:
-                continue
-            xy = P[:, :2] / P[:, 2:3]
-            hull = cv2.convexHull(xy.astype(np.float32)).reshape(-1, 2).astype(float)
-            if box is not None:
-                hull = clip_polygon_to_box(hull, box)
-            if len(hull) >= 3:
+            hull = convex_outline(P, self.cfg.z_near_m, box)
+            if hull is not None:
                 outlines.append(hull)
         return outlines
 
@@ -211,22 +139,9 @@ class ArmMasker:
         `scale` is the camera's resolution relative to full resolution (0.5 for a half-size
         image): it scales `margin_px`.
         """
-        mask = np.zeros((camera.height, camera.width), np.uint8)
-        polys = []
-        for poly in outlines:
-            xy_d = camera.distort(_densify(poly, self.cfg.outline_step))
-            uv = np.column_stack(
-                [camera.fx * xy_d[:, 0] + camera.cx, camera.fy * xy_d[:, 1] + camera.cy]
-            )
-            uv = uv[np.isfinite(uv).all(axis=1)]
-            if len(uv) >= 3:
-                polys.append(np.round(uv * 16.0).astype(np.int32))  # 1/16 px (shift 4)
-        for poly in polys:
-            # convex in normalised coordinates, only nearly so once distorted: fill each as a
-            # general polygon, one at a time (fillPoly of several uses the even-odd rule)
-            cv2.fillPoly(mask, [poly], 255, lineType=cv2.LINE_8, shift=4)
+        mask = fill_outlines(outlines, camera, self.cfg.outline_step)
         r = self.cfg.margin_px * scale
-        if r >= 0.5 and polys:
+        if r >= 0.5 and outlines:
             k = int(2 * np.ceil(r) + 1)
             kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
             x, y, w, h = cv2.boundingRect(mask)  # dilate only around the arm

@@ -7,14 +7,9 @@ import numpy as np
 import pytest
 from conftest import make_scene
 
-from pipevision.armmask import (
-    ArmMaskConfig,
-    ArmMasker,
-    clip_near,
-    clip_polygon_to_box,
-    shape_vertices,
-)
+from pipevision.armmask import ArmMaskConfig, ArmMasker, shape_vertices
 from pipevision.errors import ConfigError
+from pipevision.projection import clip_near, clip_polygon_to_box
 from pipevision.sim.render import Renderer
 from pipevision.sim.scenario import ARM_POSTURES
 

@@ -18,6 +18,7 @@ import numpy as np
 import open3d as o3d
 
 from pipevision.camera import CameraModel
+from pipevision.projection import convex_outline, fill_outlines, fov_box
 from pipevision.sim.conditions import WaterCondition, get_condition
 from pipevision.sim.imaging import expose, scatter_blur
 from pipevision.sim.lighting import light_arrays, shadow_mask
@@ -192,40 +193,37 @@ class Renderer:
     # -- one camera ---------------------------------------------------------------------------
 
     def _region(self, cache: _CameraCache, T_cam_world: np.ndarray, obj: _Objects) -> np.ndarray:
-        """(H*W,) bool: pixels whose ray may hit a mesh (each mesh's image's convex hull)."""
+        """(H*W,) bool: pixels whose ray may hit a mesh (each mesh's image's convex hull).
+
+        Meshes outside the view frustum are skipped; one straddling the camera's plane is cut
+        there through its bounding box's corners (cheaper than all its vertices' pairs).
+        """
         cam = cache.cam
-        mask = np.zeros((cam.height, cam.width), np.uint8)
-        lo_fov, hi_fov = cache.xy_min, cache.xy_max
+        lo, hi = cache.xy_min, cache.xy_max
+        box = fov_box(cam)
+        outlines = []
         for V_world in obj.vertices:
             V = V_world @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
             z = V[:, 2]
             if (
                 np.all(z <= 1e-3)
-                or np.all(V[:, 0] < lo_fov[0] * z)
-                or np.all(V[:, 0] > hi_fov[0] * z)
-                or np.all(V[:, 1] < lo_fov[1] * z)
-                or np.all(V[:, 1] > hi_fov[1] * z)
+                or np.all(V[:, 0] < lo[0] * z)
+                or np.all(V[:, 0] > hi[0] * z)
+                or np.all(V[:, 1] < lo[1] * z)
+                or np.all(V[:, 1] > hi[1] * z)
             ):
                 continue  # outside the view frustum
-            xy = _visible_xy(V)
-            hull = cv2.convexHull(xy.astype(np.float32)).reshape(-1, 2).astype(float)
-            if np.any(hull < lo_fov) or np.any(hull > hi_fov):
-                # Partly outside the FOV: its bounding rectangle, clamped to the FOV.
-                lo = np.maximum(xy.min(axis=0), lo_fov)
-                hi = np.minimum(xy.max(axis=0), hi_fov)
-                if np.any(lo > hi):
-                    continue
-                hull = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-            # Distort the densified outline (distortion is monotonic inside the FOV) and fill it.
-            s = np.linspace(0.0, 1.0, 24, endpoint=False)[None, :, None]
-            edges = hull[:, None, :] + s * (np.roll(hull, -1, axis=0) - hull)[:, None, :]
-            outline = edges.reshape(-1, 2)
-            uv = cam.project(np.column_stack([outline, np.ones(len(outline))]))
-            uv = uv[np.isfinite(uv).all(axis=1)]
-            if len(uv) >= 3:
-                cv2.fillPoly(mask, [np.round(uv * 4).astype(np.int32)], 1, shift=2)
-        # A margin for the densified outline's chords and the 2x2 sub-pixel rays.
-        return cv2.dilate(mask, np.ones((7, 7), np.uint8)).ravel().astype(bool)
+            if np.any(z <= 1e-3):
+                a, b = V.min(axis=0), V.max(axis=0)
+                V = np.array(
+                    [[x, y, w] for x in (a[0], b[0]) for y in (a[1], b[1]) for w in (a[2], b[2])]
+                )
+            hull = convex_outline(V, 1e-3, box)
+            if hull is not None:
+                outlines.append(hull)
+        mask = fill_outlines(outlines, cam, step=4.0 / cam.fx)
+        # A margin for the outline's chords and the 2x2 sub-pixel rays.
+        return cv2.dilate(mask, np.ones((7, 7), np.uint8)).ravel() > 0
 
     def _trace(
         self,
@@ -328,27 +326,6 @@ def _shape_label(link: str) -> int:
     if link.startswith("finger") or "palm" in link or "gripper" in link:
         return LABEL_GRIPPER
     return LABEL_ARM
-
-
-def _visible_xy(V: np.ndarray, z_min: float = 1e-3) -> np.ndarray:
-    """(M, 2) normalised image coordinates bounding the part of a convex mesh with z > z_min.
-
-    A mesh straddling the plane z = z_min is cut by it: the cut points of the segments between
-    the corners of its bounding box in front and behind bound the visible part.
-    """
-    z = V[:, 2]
-    front = z > z_min
-    if front.all():
-        return V[:, :2] / z[:, None]
-    lo, hi = V.min(axis=0), V.max(axis=0)
-    C = np.array(
-        [[x, y, zz] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for zz in (lo[2], hi[2])]
-    )
-    f, b = C[C[:, 2] > z_min], C[C[:, 2] <= z_min]
-    a = (f[:, None, 2] - z_min) / (f[:, None, 2] - b[None, :, 2])
-    cut = f[:, None, :] + a[..., None] * (b[None, :, :] - f[:, None, :])
-    pts = np.concatenate([f, cut.reshape(-1, 3), V[front]])
-    return pts[:, :2] / pts[:, 2:3]
 
 
 def _silhouette_pixels(label_img: np.ndarray) -> np.ndarray:
