@@ -160,7 +160,8 @@ def _add_sim(sub: argparse._SubParsersAction) -> None:
     t = ssub.add_parser("trial", help="one trial, its result and optionally a recording")
     t.add_argument("--condition", default="dvl_filtered_compensation")
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--record", default=None, help="write a rerun recording to this .rrd")
+    t.add_argument("--rerun", "--record", dest="record", default=None, metavar="FILE.rrd",
+                   help="write the trial's rerun recording to this .rrd")  # fmt: skip
     common(t)
     t.set_defaults(run=_run_sim_trial)
     c = ssub.add_parser("campaign", help="N seeded trials per condition, CSV + table + plot")

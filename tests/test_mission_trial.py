@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipevision.io.rerun_log import verify_recording
 from pipevision.mission.conditions import MissionCondition
 from pipevision.mission.loop import Trial
 from pipevision.mission.recording import TrialRecorder
@@ -37,3 +38,5 @@ def test_short_trial_grasps_the_pipe_and_records_it(tmp_path):
     q_t = np.array(trial.sup.sup.q_transport)
     assert np.max(np.abs(trial.plant.arm.q - q_t)) < config.transport_tolerance_rad
     assert (tmp_path / "t.rrd").stat().st_size > 20_000
+    ok, text = verify_recording(tmp_path / "t.rrd")
+    assert ok, text

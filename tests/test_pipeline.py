@@ -198,3 +198,20 @@ def test_pose_covariance_is_consistent_and_reaches_the_stream_message(rendered):
     assert np.sqrt(x @ C[3:, 3:] @ x) == pytest.approx(np.radians(0.5), rel=0.05)
     msg = pose_message(det.to_json(), det.stamp_ns, det.seq)
     assert msg["valid"] and np.allclose(msg["covariance"], C)
+
+
+def test_rerun_overlays_carry_the_roi_and_arm_masks_and_lines(sim_rig, robot):
+    from pipevision.io.rerun_log import detection_overlays
+
+    renderer = Renderer(sim_rig.scaled(0.5), "clear", robot=robot)
+    scene = make_scene(robot, 0, arm="reach", under_gripper=True)
+    pair = renderer.render(scene, 0)
+    det = Pipeline(renderer.out_rig, robot=robot).process(
+        StereoFrame(pair.left, pair.right, 0, q_arm=scene.q_arm)
+    )
+    masks, lines = detection_overlays(det, pair.left.shape[:2])
+    assert {"left/roi", "left/arm", "right/arm"} <= set(masks)
+    arm = pair.truth.left.arm_mask
+    assert masks["left/arm"].shape == arm.shape
+    assert (masks["left/arm"] & arm).sum() > 0.95 * arm.sum(), "the arm mask covers the arm"
+    assert lines["left/fitted"].shape[1] == 3

@@ -135,3 +135,73 @@ def test_cli_view_verify(tmp_path, render, capsys):
     for cut in (len(data) // 2, 100):  # no footer; nothing at all
         path.write_bytes(data[:cut])
         assert main(["view", str(path), "--verify"]) == 1
+
+
+def test_axis_lines_contain_the_projected_axis(small_rig):
+    from pipevision.io.rerun_log import axis_lines
+
+    rng = np.random.default_rng(4)
+    for _ in range(10):
+        p = rng.uniform([-0.3, -0.3, 1.0], [0.3, 0.3, 2.5])
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        lines = axis_lines(p, d, small_rig)
+        assert set(lines) == {"left/axis", "right/axis"}
+        P_cam = p + np.linspace(-0.3, 0.3, 7)[:, None] * d
+        P_cam = P_cam[P_cam[:, 2] > 0.2]
+        for side, cam, T in (
+            ("left", small_rig.left, np.eye(4)),
+            ("right", small_rig.right, small_rig.T_right_left),
+        ):
+            P = P_cam @ T[:3, :3].T + T[:3, 3]
+            uv = P[:, :2] / P[:, 2:] * [cam.fx, cam.fy] + [cam.cx, cam.cy]  # undistorted
+            line = lines[f"{side}/axis"].reshape(3)
+            assert abs(np.linalg.norm(line[:2]) - 1.0) < 1e-12
+            assert np.abs(uv @ line[:2] + line[2]).max() < 1e-6  # px
+            off = uv[0] + 3.0 * line[:2]  # 3 px off the line along its normal
+            assert abs(off @ line[:2] + line[2] - 3.0) < 1e-9
+
+
+def test_general_entities_in_a_deeper_root_with_duration_stamps(tmp_path, render):
+    src, frames = render
+    path = tmp_path / "scene.rrd"
+    series = (("velocities", "/vel"), ("errors", "/err"), ("a", "/a"), ("b", "/b"))
+    log = RerunLogger(
+        path, rig=src.rig, root="world/vehicle/cam", scene_origin="/world", series=series,
+        stamps="duration",
+    )  # fmt: skip
+    log.log_pose("world", np.eye(4), static=True, xyz="FRD")
+    log.log_pose("world/vehicle/cam", src.renderer.robot.T_vehicle_cam, static=True)
+    for i, f in enumerate(frames):
+        stamp = 100_000_000 * i
+        log.log_pose("world/vehicle", np.eye(4), stamp)
+        log.log_frame(f, _truth_result(src.truths[f.stamp_ns]), truth=src.truths[f.stamp_ns])
+        log.log_scalars("vel", {"u": 0.1 * i, "v": -0.1}, stamp)
+        log.log_scalars("err/one", 1.0 + i)
+        log.log_strips3d("world/path", np.array([[0, 0, 0], [0.1 * i, 0, 0.0]]), stamp)
+        log.log_strips3d("world/two", [[[0, 0, 0], [1, 0, 0]], [[0, 1, 0], [0, 1, 1]]])
+        log.log_arm(np.zeros(7), stamp)
+        log.log_text("status/phase", f"step {i}", stamp)
+    log.clear("world/vehicle/cam/pipe", 10**9)
+    log.close()
+    ok, text = verify_recording(path)
+    assert ok, text
+    printed = subprocess.run(
+        [rerun_executable(), "rrd", "print", str(path)], capture_output=True, text=True, timeout=60
+    ).stdout
+    for entity in (
+        "/world/vehicle/cam/left/image",
+        "/world/vehicle/cam/pipe/truth/0",
+        "/world/vehicle/cam/arm",
+        "/world/vehicle",
+        "/vel/u",
+        "/vel/v",
+        "/err/one",
+        "/world/path",
+        "/world/two",
+        "/status/phase",
+    ):
+        assert f"{entity} " in printed, entity
+    assert "/world/left/image " not in printed  # everything went under the root
+    with pytest.raises(PipevisionError, match="stamps must be 'timestamp' or 'duration'"):
+        RerunLogger(tmp_path / "y.rrd", stamps="seconds")

@@ -125,8 +125,16 @@ def read_csv(path: str | Path) -> list[TrialResult]:
     return out
 
 
-def plot_campaign(results: Sequence[TrialResult], conditions: Sequence[str], path: Path) -> None:
-    """Success rates with 95 % intervals against Table I, and the arm reference jitter."""
+def plot_campaign(
+    results: Sequence[TrialResult],
+    conditions: Sequence[str],
+    path: Path,
+    title: str | None = None,
+) -> None:
+    """Success rates with 95 % intervals against Table I, and the arm reference jitter.
+
+    `title` (e.g. the perception and resolution) goes above both panels.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -155,6 +163,8 @@ def plot_campaign(results: Sequence[TrialResult], conditions: Sequence[str], pat
     a2.set_xticks(x + 1, [c.replace("_", "\n") for c in conditions], fontsize=8)
     a2.set_ylabel("RMS step change of qdot_ref [rad/s]")
     a2.set_title("arm reference jitter (approach)")
+    if title:
+        fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -170,7 +170,8 @@ class Trial:
         st = self.target.update(m, T_wv_est)
         self.metrics.pair(m.valid)
         if self.recorder is not None:
-            self.recorder.pair(t, pair, m, st, T_wv_est, self.robot.T_vehicle_cam)
+            raw = getattr(self.perception, "last_detection", None)
+            self.recorder.pair(t, self, pair, m, st, T_wv_est, detection=raw)
 
     def _context(self, T_wv_est: np.ndarray, fb: np.ndarray, t: float) -> TaskContext:
         cond, w = self.cond, self.world

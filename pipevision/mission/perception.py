@@ -197,6 +197,11 @@ class PipelinePerception:
         self._process = as_processor(Pipeline.from_calib(rig, config))
         self._seq = 0
 
+    @property
+    def last_detection(self) -> Any:
+        """The pipeline's raw `Detection` of the last pair (masks, lines), or None."""
+        return getattr(self._process, "last", None)
+
     def measure(
         self, pair: RenderedPair, t_s: float, q_arm: np.ndarray, gravity_cam: np.ndarray
     ) -> PipeMeasurement:

@@ -1,13 +1,17 @@
-"""A rerun recording of one trial (rerun-sdk 0.41), written to an .rrd file.
+"""A rerun recording of one trial, written to an .rrd file through `pipevision.io.rerun_log`.
 
-Logged on the `sim_time` timeline: both camera images with the measured pipe (axis and end
-projected as 2D lines and points), the 3D scene (floor outline, the true pipe, the tracked
-pipe, the vehicle and end-effector poses and paths), tracked versus true pipe position, the
-action activations a_p of every task, the vehicle reference / true / feedback velocities, the
-arm joint references, the gripper current and the phase.
+`RerunLogger` draws what every detection recording has, with the camera subtree rooted at
+`world/vehicle/cam` (the TRUE vehicle pose, so the frusta, images and arm move with the
+vehicle in the NED world): both images with the measured axis (orange) and, with the vision
+pipeline, its ROI mask and fitted lines (green); the measured pipe (cylinder, or its axis), the
+true pipe and the arm in `cam`; the `pose/*` series of measured versus true pipe in `cam`.
 
-Note: `pipevision.io.rerun_log` (the project's rerun logging, another issue) did not exist when
-this was written; when it lands this module should log through it.
+What only the mission has is logged here, on the same `stamp` timeline (simulated time):
+the NED scene (`world/vehicle` true pose, `world/vehicle_nav` navigation pose, `world/ee`,
+their paths, the tracked pipe in world through the navigation pose, and the true pipe in world
+once the cameras stop: lift, transport, abort), the tracked-versus-true pipe error, the true
+ee-to-axis error, every task's activation a_p, the vehicle reference / true / feedback
+velocities, the arm joint references, the gripper current and the supervisor's phase.
 """
 
 from __future__ import annotations
@@ -16,87 +20,133 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rerun as rr
 
+from pipevision.frame import StereoFrame
+from pipevision.io.rerun_log import RerunLogger, axis_lines, detection_overlays
+from pipevision.mission.metrics import ee_axis_error
 from pipevision.mission.perception import PipeMeasurement
 from pipevision.sim.render import RenderedPair
 
+#: Entity path of the LEFT camera frame: the cameras ride on the true vehicle pose.
+CAM_ROOT = "world/vehicle/cam"
+#: Extra time-series views of the blueprint: (name, origin).
+SERIES = (
+    ("task activations a_p", "/activation"),
+    ("arm qdot_ref [rad/s]", "/arm"),
+    ("ee error (true) [m, rad]", "/ee_error"),
+    ("vehicle velocity: reference, true, feedback", "/vehicle"),
+    ("tracked vs true pipe [m]", "/pose_error"),
+    ("gripper current [A]", "/gripper"),
+)
+_VISION_PHASES = ("survey", "approach", "closing")
+_NO_LINE = np.zeros((0, 3))
 
-def _project(cam: Any, P_cam: np.ndarray) -> np.ndarray:
-    """(N, 2) pixels of (N, 3) camera points, rows with z <= 0 dropped."""
-    P = P_cam[P_cam[:, 2] > 0.05]
-    return np.asarray(cam.project(P)) if len(P) else np.zeros((0, 2))
+
+def _ns(t: float) -> int:
+    return int(round(t * 1e9))
+
+
+def measurement_json(m: PipeMeasurement, radius_m: float) -> dict[str, Any]:
+    """The `detect --json`-like object of a measurement, for `RerunLogger.log_frame`."""
+
+    def arr(x: np.ndarray | None) -> Any:
+        return None if x is None else np.asarray(x, float).tolist()
+
+    return {
+        "detected": bool(m.valid),
+        "axis_point": arr(m.axis_point),
+        "axis_dir": arr(m.axis_dir),
+        "end_point": arr(m.end_point),
+        "T_cam_pipe": arr(m.T_cam_pipe),
+        "radius": radius_m,
+        "diagnostics": {"reason": m.reason} if m.reason else None,
+    }
 
 
 class TrialRecorder:
-    """Logs a trial to `path` (.rrd) with its own recording stream."""
+    """Logs a trial to `path` (.rrd); the `RerunLogger` opens at the trial's first call."""
 
-    def __init__(self, path: str | Path, application_id: str = "pipevision_mission") -> None:
+    def __init__(
+        self, path: str | Path, application_id: str = "pipevision_mission", jpeg_quality: int = 85
+    ) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.rec = rr.RecordingStream(application_id)
-        self.rec.save(str(self.path))
-        self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
+        self.application_id, self.jpeg_quality = application_id, jpeg_quality
+        self.log: RerunLogger | None = None
         self._path_vehicle: list[np.ndarray] = []
         self._path_ee: list[np.ndarray] = []
         self._phase = ""
+        self._seq = 0
 
-    def _time(self, t: float) -> None:
-        self.rec.set_time("sim_time", duration=float(t))
+    def _open(self, trial: Any) -> RerunLogger:
+        """The logger, created with the trial's rig, robot and pipe (static entities)."""
+        if self.log is None:
+            self.log = log = RerunLogger(
+                self.path,
+                rig=trial.renderer.out_rig,
+                robot=trial.robot,
+                pipe_length_m=trial.world.pipe.length_m,
+                jpeg_quality=self.jpeg_quality,
+                app_id=self.application_id,
+                root=CAM_ROOT,
+                scene_origin="/world",
+                series=SERIES,
+                stamps="duration",
+                flush_tick_s=2.0,  # ~45 series at 10 Hz: fewer, larger chunks
+            )
+            log.log_pose("world", np.eye(4), static=True, xyz="FRD")  # NED: x N, y E, z down
+            log.log_pose(CAM_ROOT, trial.robot.T_vehicle_cam, static=True)
+        return self.log
 
     def pair(
         self,
         t: float,
+        trial: Any,
         pair: RenderedPair,
         m: PipeMeasurement,
         track: Any,
         T_world_vehicle_est: np.ndarray,
-        T_vehicle_cam: np.ndarray,
+        detection: Any = None,
     ) -> None:
-        """Log one processed stereo pair and its measurement."""
-        self._time(t)
-        rec = self.rec
-        T_right_cam = np.linalg.inv(pair.truth.T_cam_right)
-        for side, img, cam, T in (
-            ("left", pair.left, pair.rig.left, np.eye(4)),
-            ("right", pair.right, pair.rig.right, T_right_cam),
-        ):
-            rec.log(
-                f"camera/{side}/image", rr.Image(img, color_model="BGR").compress(jpeg_quality=85)
-            )
-            if not m.valid or m.axis_point is None or m.axis_dir is None:
-                rec.log(f"camera/{side}/pipe", rr.Clear(recursive=True))
-                continue
-            s = np.linspace(-0.6, 0.6, 25)[:, None]
-            P = m.axis_point + s * m.axis_dir
-            P = P @ T[:3, :3].T + T[:3, 3]
-            rec.log(
-                f"camera/{side}/pipe/axis",
-                rr.LineStrips2D([_project(cam, P)], colors=[255, 0, 255]),
-            )
-            if m.end_point is not None:
-                e = (T[:3, :3] @ m.end_point + T[:3, 3]).reshape(1, 3)
-                rec.log(
-                    f"camera/{side}/pipe/end",
-                    rr.Points2D(_project(cam, e), radii=3, colors=[0, 255, 0]),
-                )
-        rec.log("status/detected", rr.Scalars(float(m.valid)))
-        if track is not None and track.position is not None:
-            R, o = T_world_vehicle_est[:3, :3], T_world_vehicle_est[:3, 3]
-            p = R @ track.position + o
-            d = R @ track.direction
-            rec.log(
-                "world/pipe_tracked",
-                rr.LineStrips3D([[p - 0.5 * d, p + 0.5 * d]], colors=[255, 0, 255], radii=0.01),
-            )
+        """Log one processed stereo pair, its measurement and the tracked pipe.
+
+        Args:
+            t: time of the pair [s].
+            trial: the running `Trial`.
+            pair: the rendered pair (images, truth).
+            m: its measurement in `cam`.
+            track: the grasp tracker's state after the update (or None).
+            T_world_vehicle_est: (4, 4) navigation pose of the vehicle.
+            detection: the vision pipeline's raw `Detection` (ROI masks, fitted lines), if any.
+        """
+        log, stamp = self._open(trial), _ns(t)
+        frame = StereoFrame(pair.left, pair.right, stamp, seq=self._seq, source="render")
+        self._seq += 1
+        kinds = ("left/fitted", "right/fitted", "left/axis", "right/axis")
+        lines: dict[str, Any] = dict.fromkeys(kinds, _NO_LINE)  # cleared unless found
+        masks: dict[str, Any] = {}
+        if detection is not None:
+            masks, fitted = detection_overlays(detection, pair.left.shape[:2])
+            lines.update(fitted)
+        if m.valid and m.axis_point is not None and m.axis_dir is not None:
+            lines.update(axis_lines(m.axis_point, m.axis_dir, pair.rig))
+        radius = trial.world.pipe.radius_m
+        log.log_frame(
+            frame, measurement_json(m, radius), truth=pair.truth, masks=masks or None, lines=lines
+        )
+        if track is None or track.position is None:
+            return
+        R, o = T_world_vehicle_est[:3, :3], T_world_vehicle_est[:3, 3]
+        p, d = R @ track.position + o, R @ track.direction
+        strip = [[p - 0.5 * d, p + 0.5 * d]]
+        log.log_strips3d("world/pipe_tracked", strip, stamp, color=(255, 0, 255), radius=0.01)
+        if pair.truth.pipes:
             true_p = (pair.truth.T_world_cam @ np.append(pair.truth.pipes[0].axis_point, 1.0))[:3]
             err = p - true_p
             across = err - (err @ d) * d
-            rec.log(
-                "pose_error/tracked_vs_true_across_axis_m",
-                rr.Scalars(float(np.linalg.norm(across))),
+            log.log_scalars(
+                "pose_error",
+                {"across_axis_m": float(np.linalg.norm(across)), "along_axis_m": abs(err @ d)},
             )
-            rec.log("pose_error/tracked_vs_true_along_axis_m", rr.Scalars(float(abs(err @ d))))
 
     def state(
         self,
@@ -107,40 +157,43 @@ class TrialRecorder:
         out: Any,
         meas: Any,
     ) -> None:
-        """Log the 3D scene, activations, velocities and the phase at one control step."""
-        self._time(t)
-        rec, plant = self.rec, trial.plant
+        """Log the NED scene, activations, velocities, errors and the phase at a control step."""
         from pipevision.mission.loop import true_pose
 
+        log, s, plant = self._open(trial), _ns(t), trial.plant
         T_wv = true_pose(plant)
-        for name, T in (("vehicle", T_wv), ("vehicle_nav", T_wv_est), ("ee", T_world_ee)):
-            rec.log(f"world/{name}", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
+        log.log_pose("world/vehicle", T_wv, s)
+        log.log_pose("world/vehicle_nav", T_wv_est)
+        log.log_pose("world/ee", T_world_ee)
+        log.log_arm(plant.arm.q)
         self._path_vehicle.append(T_wv[:3, 3].copy())
         self._path_ee.append(T_world_ee[:3, 3].copy())
-        rec.log("world/paths/vehicle", rr.LineStrips3D([np.array(self._path_vehicle)]))
-        rec.log("world/paths/ee", rr.LineStrips3D([np.array(self._path_ee)], colors=[255, 160, 0]))
-        Tp = trial._T_world_pipe
-        h = 0.5 * trial.world.pipe.length_m * Tp[:3, 0]
-        rec.log(
-            "world/pipe_true",
-            rr.LineStrips3D([[Tp[:3, 3] - h, Tp[:3, 3] + h]], colors=[230, 200, 0], radii=0.05),
-        )
-        for k, a in trial.actions.task_activations(t).items():
-            rec.log(f"activation/{k}", rr.Scalars(a))
+        log.log_strips3d("world/paths/vehicle", np.array(self._path_vehicle))
+        log.log_strips3d("world/paths/ee", np.array(self._path_ee), color=(255, 160, 0))
+        phase = trial.sup.phase
+        if phase not in _VISION_PHASES:  # no more pairs: the true pipe (held or not) in world
+            if self._phase in _VISION_PHASES:
+                log.clear(f"{CAM_ROOT}/pipe")
+            Tp, pipe = trial._T_world_pipe, trial.world.pipe
+            h = 0.5 * pipe.length_m * Tp[:3, 0]
+            strip = [[Tp[:3, 3] - h, Tp[:3, 3] + h]]
+            log.log_strips3d("world/pipe_true", strip, color=(0, 220, 120), radius=pipe.radius_m)
+        e, a = ee_axis_error(T_world_ee, trial._T_world_pipe, trial.world.pipe.length_m)
+        log.log_scalars("ee_error", {"to_axis_m": e, "angle_rad": a})
+        log.log_scalars("activation", trial.actions.task_activations(t))
         nu = plant.vehicle.nu
         for i, n in enumerate(("u", "v", "w", "p", "q", "r")):
-            rec.log(f"vehicle/{n}/reference", rr.Scalars(float(out.v_ref[i])))
-            rec.log(f"vehicle/{n}/true", rr.Scalars(float(nu[i])))
-            rec.log(f"vehicle/{n}/feedback", rr.Scalars(float(meas.nu_feedback[i])))
-        for i, qd in enumerate(out.qdot_ref):
-            rec.log(f"arm/qdot_ref/joint_{i + 1}", rr.Scalars(float(qd)))
-        rec.log("gripper/current_A", rr.Scalars(float(meas.gripper_current_A)))
-        if trial.sup.phase != self._phase:
-            self._phase = trial.sup.phase
-            rec.log("status/phase", rr.TextLog(self._phase))
+            v = {"reference": out.v_ref[i], "true": nu[i], "feedback": meas.nu_feedback[i]}
+            log.log_scalars(f"vehicle/{n}", v)
+        log.log_scalars("arm/qdot_ref", {f"joint_{i + 1}": qd for i, qd in enumerate(out.qdot_ref)})
+        log.log_scalars("gripper/current_A", float(meas.gripper_current_A))
+        if phase != self._phase:
+            self._phase = phase
+            log.log_text("status/phase", phase)
 
     def close(self) -> Path:
-        """Flush the recording; returns its path."""
-        self.rec.flush()
-        self.rec.disconnect()
+        """Flush the recording (an empty one if the trial never logged); returns its path."""
+        if self.log is None:
+            self.log = RerunLogger(self.path, app_id=self.application_id, root=CAM_ROOT)
+        self.log.close()
         return self.path
