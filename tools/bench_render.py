@@ -4,8 +4,9 @@
 
 Open3d casts with one thread, OpenCV is limited to one thread and numba kernels are serial, so
 the figures are for one core: the CPU time per pair is what one free core would take (the wall
-time also counts waiting for the core when the machine is shared). Scenes are the built-in scenario with the arm stowed (out of view)
-and with the arm occluding the pipe (the grasp posture, the pipe under the gripper).
+time also counts waiting for the core when the machine is shared). Scenes are the built-in
+scenario with the arm stowed (out of view) and with the arm occluding the pipe (the grasp
+posture, the pipe under the gripper).
 """
 
 from __future__ import annotations
