@@ -32,18 +32,37 @@ def scatter_blur(
     """
     if cond.blur_px_per_m > 0:
         per_m = cond.blur_px_per_m * px_scale
-        sig = per_m * np.where(np.isfinite(range_m), range_m, 8.0)
         levels = np.array([0.0, 1.0, 2.0, 4.0, 8.0]) * per_m
-        out = np.zeros_like(img)
-        eye = np.eye(len(levels))
-        for k, level in enumerate(levels):
-            # Piecewise-linear interpolation between blur levels: the weights sum to one.
-            w = np.interp(sig, levels, eye[k]).astype(_F32)[..., None]
-            out += w * (img if level == 0 else cv2.GaussianBlur(img, (0, 0), float(level)))
-        img = out
+        stack = [img] + [cv2.GaussianBlur(img, (0, 0), float(s)) for s in levels[1:]]
+        img = _blend_levels(np.stack(stack), np.asarray(range_m, np.float32), per_m, levels)
     if cond.psf_sigma_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), cond.psf_sigma_px * px_scale)
     return img
+
+
+@numba.njit(cache=True)
+def _blend_levels(
+    stack: np.ndarray, range_m: np.ndarray, per_m: float, levels: np.ndarray
+) -> np.ndarray:
+    """Per pixel, the blur levels (K, H, W, 3) interpolated linearly at sigma = per_m * range.
+
+    Rays that hit nothing take the blur of 8 m; beyond the last level the last one is used.
+    """
+    k_max = levels.shape[0] - 1
+    h, w = range_m.shape
+    out = np.empty(stack.shape[1:], np.float32)
+    for i in range(h):
+        for j in range(w):
+            r = range_m[i, j]
+            sig = per_m * (r if np.isfinite(r) else 8.0)
+            k = 0
+            while k < k_max - 1 and sig > levels[k + 1]:
+                k += 1
+            f = (sig - levels[k]) / (levels[k + 1] - levels[k])
+            f = min(max(f, 0.0), 1.0)
+            for c in range(3):
+                out[i, j, c] = (1.0 - f) * stack[k, i, j, c] + f * stack[k + 1, i, j, c]
+    return out
 
 
 def expose(
