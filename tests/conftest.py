@@ -37,3 +37,16 @@ def make_scene(robot, seed: int = 0, **cfg):
     from pipevision.sim.scenario import ScenarioConfig, random_scene
 
     return random_scene(np.random.default_rng(seed), robot.T_vehicle_cam, cfg=ScenarioConfig(**cfg))
+
+
+def _over_pipe():
+    """The best mission condition, but started over the pipe (no survey): a short trial."""
+    import dataclasses
+
+    from pipevision.mission.conditions import get_condition
+
+    best = get_condition("dvl_filtered_compensation")
+    return dataclasses.replace(best, name="test_over_pipe", start="over_pipe", paper="-")
+
+
+OVER_PIPE = _over_pipe()

@@ -6,24 +6,13 @@ import re
 import subprocess
 
 import numpy as np
+from conftest import OVER_PIPE
 
 from pipevision.io.rerun_log import rerun_executable, verify_recording
-from pipevision.mission.conditions import MissionCondition
 from pipevision.mission.loop import Trial
 from pipevision.mission.perception import PipeMeasurement, measurement_from_json
 from pipevision.mission.recording import CAM_ROOT, TrialRecorder, measurement_json
 from pipevision.mission.trial import TrialConfig
-
-OVER_PIPE = MissionCondition(
-    "test_over_pipe",
-    water="clear",
-    dvl=True,
-    compensation=True,
-    feedback_filter=True,
-    vehicle_controlled=True,
-    start="over_pipe",
-    paper="-",
-)
 
 
 def _entities(path) -> set[str]:

@@ -3,24 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+from conftest import OVER_PIPE
 
 from pipevision.io.rerun_log import verify_recording
-from pipevision.mission.conditions import MissionCondition
 from pipevision.mission.loop import Trial
 from pipevision.mission.recording import TrialRecorder
 from pipevision.mission.trial import TrialConfig
-
-#: The best condition, but started over the pipe (no survey) to keep the trial short.
-OVER_PIPE = MissionCondition(
-    "test_over_pipe",
-    water="clear",
-    dvl=True,
-    compensation=True,
-    feedback_filter=True,
-    vehicle_controlled=True,
-    start="over_pipe",
-    paper="-",
-)
 
 
 def test_short_trial_grasps_the_pipe_and_records_it(tmp_path):
