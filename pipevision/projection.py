@@ -111,12 +111,13 @@ def fill_outlines(outlines: list[np.ndarray], camera: CameraModel, step: float) 
     once would use the even-odd rule.
     """
     mask = np.zeros((camera.height, camera.width), np.uint8)
-    for poly in outlines:
-        xy_d = camera.distort(densify(poly, step))
-        uv = np.column_stack(
-            [camera.fx * xy_d[:, 0] + camera.cx, camera.fy * xy_d[:, 1] + camera.cy]
-        )
-        uv = uv[np.isfinite(uv).all(axis=1)]
-        if len(uv) >= 3:
-            cv2.fillPoly(mask, [np.round(uv * 16.0).astype(np.int32)], 255, cv2.LINE_8, shift=4)
+    if not outlines:
+        return mask
+    dense = [densify(poly, step) for poly in outlines]
+    xy_d = camera.distort(np.concatenate(dense))  # one lens-model call for all outlines
+    uv = np.column_stack([camera.fx * xy_d[:, 0] + camera.cx, camera.fy * xy_d[:, 1] + camera.cy])
+    for part in np.split(uv, np.cumsum([len(d) for d in dense])[:-1]):
+        part = part[np.isfinite(part).all(axis=1)]
+        if len(part) >= 3:
+            cv2.fillPoly(mask, [np.round(part * 16.0).astype(np.int32)], 255, cv2.LINE_8, shift=4)
     return mask
