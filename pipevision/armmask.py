@@ -37,7 +37,7 @@ class ArmMaskConfig:
     cylinder_sides: int = 16  # sides of the prism circumscribing a cylinder
     include_vehicle: bool = False  # mask the vehicle's own hull shapes too
     z_near_m: float = 0.02  # clip solids at this depth in front of the camera [m]
-    outline_step: float = 0.016  # outline re-sampling step in normalised units (~18 px)
+    outline_step: float = 0.004  # outline re-sampling step in normalised units (~5 px)
 
     def __post_init__(self) -> None:
         if self.margin_m < 0 or self.margin_px < 0:
