@@ -15,16 +15,15 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from pipevision.camera import CameraModel
+from pipevision.camera import CameraModel, _frozen_array
 from pipevision.errors import CalibrationError
 from pipevision.transforms import check_T, invert_T, make_T
 
 
 def _frozen(a: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:
-    a = np.array(a, dtype=float)
+    a = _frozen_array(a)
     if a.shape != shape:
         raise CalibrationError(f"{name} must have shape {shape}, got {a.shape}")
-    a.setflags(write=False)
     return a
 
 

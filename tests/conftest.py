@@ -39,6 +39,18 @@ def make_scene(robot, seed: int = 0, **cfg):
     return random_scene(np.random.default_rng(seed), robot.T_vehicle_cam, cfg=ScenarioConfig(**cfg))
 
 
+def scene_truth(sim_rig, robot, seed: int = 0, **cfg):
+    """(scene, Truth) of a seeded scenario scene, its geometry only: nothing is rendered."""
+    from pipevision.sim.truth import CameraTruth, make_truth
+    from pipevision.transforms import invert_T
+
+    scene = make_scene(robot, seed, **cfg)
+    empty = CameraTruth(np.eye(4), np.zeros((1, 1), np.int16), np.zeros((1, 1), np.float32))
+    T_world_cam = scene.T_world_vehicle @ robot.T_vehicle_cam
+    T_world_right = T_world_cam @ invert_T(sim_rig.T_right_left)
+    return scene, make_truth(scene, T_world_cam, T_world_right, [], empty, empty, "clear")
+
+
 def _over_pipe():
     """The best mission condition, but started over the pipe (no survey): a short trial."""
     import dataclasses

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import make_scene
+from conftest import scene_truth
 from scipy.spatial.transform import Rotation
 
 from pipevision.cylinder import (
@@ -266,14 +266,8 @@ def test_huber_downweights_an_outlier_plane():
 
 def test_truth_geometry_of_rendered_scenes_gives_the_true_axis(sim_rig, robot):
     """Exact limb planes of seeded scenario scenes (renderer truth, no render) -> the true axis."""
-    from pipevision.sim.truth import CameraTruth, make_truth
-
-    empty = CameraTruth(np.eye(4), np.zeros((1, 1), np.int16), np.zeros((1, 1), np.float32))
     for seed in range(10):
-        scene = make_scene(robot, seed)
-        T_world_cam = scene.T_world_vehicle @ robot.T_vehicle_cam
-        T_world_right = T_world_cam @ invert_T(sim_rig.T_right_left)
-        truth = make_truth(scene, T_world_cam, T_world_right, [], empty, empty, "clear")
+        scene, truth = scene_truth(sim_rig, robot, seed)
         pipe = truth.pipes[0]
         planes, centres = _stereo_planes(
             pipe.axis_point, pipe.axis_dir, pipe.radius, truth.T_cam_right

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import make_scene
+from conftest import scene_truth
 
 from pipevision.cylinder import fit_axis, perpendicular_basis, tangent_planes
 from pipevision.pipe_frame import (
@@ -15,7 +15,7 @@ from pipevision.pipe_frame import (
     point_cov,
     terminal_plane,
 )
-from pipevision.transforms import check_T, invert_T
+from pipevision.transforms import check_T
 
 R_PIPE = 0.05
 C_RIGHT = np.array([0.28, 0.0, 0.0])
@@ -182,14 +182,8 @@ def test_grasp_config_builds_a_rigid_transform():
 
 def test_truth_geometry_gives_the_true_pipe_pose(sim_rig, robot):
     """Renderer truth of seeded scenes (no render): exact planes -> truth T_cam_pipe (end 0)."""
-    from pipevision.sim.truth import CameraTruth, make_truth
-
-    empty = CameraTruth(np.eye(4), np.zeros((1, 1), np.int16), np.zeros((1, 1), np.float32))
     for seed in range(5):
-        scene = make_scene(robot, seed)
-        T_world_cam = scene.T_world_vehicle @ robot.T_vehicle_cam
-        T_world_right = T_world_cam @ invert_T(sim_rig.T_right_left)
-        truth = make_truth(scene, T_world_cam, T_world_right, [], empty, empty, "clear")
+        scene, truth = scene_truth(sim_rig, robot, seed)
         pipe = truth.pipes[0]
         c_r = truth.T_cam_right[:3, 3]
         limbs = np.vstack(

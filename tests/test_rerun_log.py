@@ -38,6 +38,13 @@ def _truth_result(truth) -> dict:
     }
 
 
+def _printed(path) -> str:
+    """What `rerun rrd print` says of a recording (its entities, among others)."""
+    return subprocess.run(
+        [rerun_executable(), "rrd", "print", str(path)], capture_output=True, text=True, timeout=60
+    ).stdout
+
+
 def test_saved_recording_verifies_and_has_the_entities(tmp_path, render):
     src, frames = render
     path = tmp_path / "rec.rrd"
@@ -67,9 +74,7 @@ def test_saved_recording_verifies_and_has_the_entities(tmp_path, render):
     log.close()
     ok, text = verify_recording(path)
     assert ok, text
-    printed = subprocess.run(
-        [rerun_executable(), "rrd", "print", str(path)], capture_output=True, text=True, timeout=60
-    ).stdout
+    printed = _printed(path)
     for entity in (
         "/world/left/image",
         "/world/right/image",
@@ -186,9 +191,7 @@ def test_general_entities_in_a_deeper_root_with_duration_stamps(tmp_path, render
     log.close()
     ok, text = verify_recording(path)
     assert ok, text
-    printed = subprocess.run(
-        [rerun_executable(), "rrd", "print", str(path)], capture_output=True, text=True, timeout=60
-    ).stdout
+    printed = _printed(path)
     for entity in (
         "/world/vehicle/cam/left/image",
         "/world/vehicle/cam/pipe/truth/0",
