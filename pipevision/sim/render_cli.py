@@ -1,4 +1,4 @@
-"""File-writing edge of the renderer: `pipevision render` and the interim `pipevision demo`."""
+"""File-writing edge of the renderer: `pipevision render`."""
 
 from __future__ import annotations
 
@@ -66,17 +66,3 @@ def render_to_folder(
 ) -> Path:
     """Render one seeded pair and write it (see `write_pair`); returns the folder."""
     return write_pair(render_seeded(condition, seed, calib, binning), out)
-
-
-def render_demo(out: str | Path) -> str:
-    """Render the default scenario in every condition; returns a summary to print."""
-    lines = []
-    for condition in ("clear", "night", "slightly_turbid", "very_turbid"):
-        pair = render_seeded(condition, seed=0, cfg=ScenarioConfig(arm="reach"))
-        folder = write_pair(pair, Path(out) / condition)
-        p = pair.truth.pipes[0]
-        lines.append(
-            f"{condition:16s} pipe at {np.linalg.norm(p.axis_point):.2f} m, "
-            f"{pair.truth.left.pipe_mask(0).sum():6d} px left -> {folder}"
-        )
-    return "\n".join(lines)
