@@ -73,10 +73,10 @@ def _add_detect(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_detect(args: argparse.Namespace) -> int:
-    from pipevision.frame import StereoFrame
     from pipevision.io.images import read_bgr
-    from pipevision.pipe_frame import PipeFrameConfig
-    from pipevision.pipeline import Pipeline, PipelineConfig
+    from pipevision.vision.frame import StereoFrame
+    from pipevision.vision.pipeline import Pipeline, PipelineConfig
+    from pipevision.vision.pose.pipe_frame import PipeFrameConfig
 
     cfg = PipelineConfig(radius_m=args.radius, frames=PipeFrameConfig(length_m=args.length))
     pipeline = Pipeline.from_calib(args.calib, cfg)
@@ -371,7 +371,8 @@ def _add_topic_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--processor",
         metavar="MODULE:FUNCTION",
-        help="factory(calib_dir) -> processor (default: pipevision.pipeline.Pipeline.from_calib)",
+        help="factory(calib_dir) -> processor "
+        "(default: pipevision.vision.pipeline.Pipeline.from_calib)",
     )
 
 

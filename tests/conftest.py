@@ -2,13 +2,33 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_DATA = REPO.parent / "shared" / "data"
+SHARED = REPO.parent / "shared"
+SHARED_DATA = SHARED / "data"
+
+
+def needs_shared(path: Path) -> pytest.MarkDecorator:
+    """Mark a test that reads `path` under ../shared: skipped where it is absent, but in CI
+    (CI=true) the test runs and fails on the missing file instead (`require_shared`)."""
+    return pytest.mark.skipif(
+        not path.exists() and os.environ.get("CI", "").lower() != "true",
+        reason=f"{path} not present (outside CI)",
+    )
+
+
+def require_shared(path: Path) -> Path:
+    """`path` under ../shared; a missing one fails in CI (CI=true) and skips elsewhere."""
+    if not path.exists():
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(f"{path} is missing: CI must have ../shared beside the checkout")
+        pytest.skip(f"{path} not present (outside CI)")
+    return path
 
 
 @pytest.fixture(scope="session")

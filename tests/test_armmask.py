@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from conftest import make_scene
 
-from pipevision.armmask import ArmMaskConfig, ArmMasker, shape_vertices
 from pipevision.errors import ConfigError
 from pipevision.projection import clip_near, clip_polygon_to_box
 from pipevision.sim.render import Renderer
 from pipevision.sim.scenario import ARM_POSTURES
+from pipevision.vision.image.armmask import ArmMaskConfig, ArmMasker, shape_vertices
 
 
 def test_cylinder_polyhedron_contains_the_cylinder():

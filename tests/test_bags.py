@@ -12,7 +12,6 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from pipevision.errors import BagFormatError
-from pipevision.frame import StereoFrame
 from pipevision.io.bag_writer import (
     POSE_TOPIC,
     STATUS_TOPIC,
@@ -25,6 +24,7 @@ from pipevision.io.process_bag import ProcessBagConfig, process_bag, process_bag
 from pipevision.io.results import read_rows
 from pipevision.io.stamps import StampMatcher
 from pipevision.io.topics import COMPRESSED, IMAGE, discover_topics
+from pipevision.vision.frame import StereoFrame
 
 N = 4
 
@@ -429,7 +429,7 @@ def test_real_pipeline_round_trip_at_646x482(tmp_path, fmt, image):
 @pytest.mark.slow
 def test_real_pipeline_round_trip(tmp_path, bags):
     """With the lead's Pipeline: poses from the bag match the renderer's truth (axis, range)."""
-    pytest.importorskip("pipevision.pipeline")
+    pytest.importorskip("pipevision.vision.pipeline")
     from pipevision.io.process_bag import pipeline_processor
 
     for key in (("ros1", "raw"), ("mcap", "compressed")):

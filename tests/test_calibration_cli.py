@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from conftest import SHARED_DATA, needs_shared
 
 from pipevision.calib_files import load_stereo
 from pipevision.calibration.synthetic import (
@@ -21,7 +22,7 @@ from pipevision.cli import main
 from pipevision.stereo import StereoRig
 from pipevision.transforms import make_T
 
-DATA = Path(__file__).parents[1] / ".." / "shared" / "data"
+DATA = SHARED_DATA
 TABB = DATA / "handeye_tabb1"
 CFG = SyntheticSetConfig(cols=7, rows=5, square_m=0.03, range_m=(0.3, 0.45), max_tilt_deg=45)
 
@@ -86,7 +87,7 @@ def test_calibrate_without_a_subcommand_prints_help(capsys):
     assert "stereo" in capsys.readouterr().out
 
 
-@pytest.mark.skipif(not TABB.is_dir(), reason=f"real hand-eye data {TABB} not present")
+@needs_shared(TABB)
 def test_calibrate_system_on_the_tabb_data(tmp_path, capsys):
     out = tmp_path / "tabb"
     code = main(["calibrate", "system", "--images", str(TABB / "image*.png"),

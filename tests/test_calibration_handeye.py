@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import glob
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHARED_DATA, needs_shared
 from scipy.spatial.transform import Rotation
 
 from pipevision.calibration.arm_poses import load_pose_file
@@ -29,7 +29,7 @@ from pipevision.camera import CameraModel
 from pipevision.errors import CalibrationError
 from pipevision.transforms import invert_T, make_T, rotation_angle, transform_points
 
-DATA = Path(__file__).parents[1] / ".." / "shared" / "data"
+DATA = SHARED_DATA
 TABB = DATA / "handeye_tabb1"
 BOARD = Board(8, 6, 0.03)
 CAM = CameraModel(640, 480, np.array([[600.0, 0, 320], [0, 600, 240], [0, 0, 1]]), np.zeros(5))
@@ -140,7 +140,7 @@ def test_refinement_on_noisy_corners_beats_the_closed_form():
     assert np.median(fine.reprojection_rms_px) == pytest.approx(0.3 * np.sqrt(2), rel=0.15)
 
 
-needs_tabb = pytest.mark.skipif(not TABB.is_dir(), reason=f"real hand-eye data {TABB} not present")
+needs_tabb = needs_shared(TABB)
 
 
 @needs_tabb

@@ -5,11 +5,11 @@ from __future__ import annotations
 import glob
 import json
 import shutil
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from conftest import SHARED_DATA, needs_shared
 
 from pipevision.calib_files import load_kalibr, load_stereo
 from pipevision.calibration.corners import Board
@@ -27,7 +27,7 @@ from pipevision.errors import CalibrationError
 from pipevision.stereo import StereoRig
 from pipevision.transforms import make_T, rot_y, rotation_angle
 
-DATA = Path(__file__).parents[1] / ".." / "shared" / "data"
+DATA = SHARED_DATA
 OPENCV = DATA / "opencv_stereo"
 CFG = SyntheticSetConfig(cols=9, rows=6, square_m=0.03, range_m=(0.35, 0.55), max_tilt_deg=45)
 BOARD = Board(9, 6, 0.03)
@@ -169,9 +169,7 @@ def test_a_failed_run_writes_nothing(synthetic, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["half"]
 
 
-needs_opencv = pytest.mark.skipif(
-    not OPENCV.is_dir(), reason=f"real stereo data {OPENCV} not present"
-)
+needs_opencv = needs_shared(OPENCV)
 
 
 def _opencv(config: CalibConfig):

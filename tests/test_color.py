@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipevision.color import GreyWorldConfig, apply_gains, grey_world, grey_world_gains
 from pipevision.errors import ConfigError, ImageError
+from pipevision.vision.image.color import GreyWorldConfig, apply_gains, grey_world, grey_world_gains
 
 
 def _water_image(seed=0, shape=(96, 128)):

@@ -7,14 +7,14 @@ import pytest
 from conftest import scene_truth
 from scipy.spatial.transform import Rotation
 
-from pipevision.cylinder import (
+from pipevision.transforms import invert_T, make_T
+from pipevision.vision.pose.cylinder import (
     fit_axis,
     perpendicular_basis,
     plane_from_line,
     tangent_planes,
     transform_plane,
 )
-from pipevision.transforms import invert_T, make_T
 
 R_PIPE = 0.05
 

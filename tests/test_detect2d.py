@@ -8,19 +8,19 @@ import numpy as np
 import pytest
 from conftest import make_scene
 
-from pipevision.detect2d import Detect2DConfig, PipeDetector2D, StereoDetector2D
 from pipevision.errors import ImageError
-from pipevision.limbs import (
+from pipevision.sim.render import Renderer
+from pipevision.sim.true_lines import (
     axis_in_camera,
     line_errors,
-    terminal_point,
     true_axis_line,
     true_limb_lines,
     true_terminal_line,
 )
-from pipevision.roi import RoiConfig
-from pipevision.sim.render import Renderer
 from pipevision.transforms import invert_T
+from pipevision.vision.edges.line_geometry import terminal_point
+from pipevision.vision.image.detect2d import Detect2DConfig, PipeDetector2D, StereoDetector2D
+from pipevision.vision.image.roi import RoiConfig
 
 # seed, condition, scenario overrides: tiles everywhere; the last two have the arm over the pipe
 CASES = [

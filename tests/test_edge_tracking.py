@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipevision.edge_tracking import (
+from pipevision.errors import ConfigError
+from pipevision.vision.edges.find import Line2D, PipeLines
+from pipevision.vision.edges.line_tracking import (
     AlphaBetaLineTracker,
     KalmanLineTracker,
     LineTrackerConfig,
@@ -14,8 +16,6 @@ from pipevision.edge_tracking import (
     theta_rho_to_line,
     wrap_angle,
 )
-from pipevision.edges import Line2D, PipeLines
-from pipevision.errors import ConfigError
 
 REF = np.array([646.0, 482.0])
 TRACKERS = [AlphaBetaLineTracker, KalmanLineTracker]

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from pipevision.camera import CameraModel, line_through_points
-from pipevision.detect2d import PipeDetector2D
-from pipevision.edges import distort_px, fit_line_robust, undistortion_table
-from pipevision.limbs import line_errors, split_upper_lower, terminal_point
+from pipevision.sim.true_lines import line_errors
+from pipevision.vision.edges.find import distort_px, fit_line_robust, undistortion_table
+from pipevision.vision.edges.line_geometry import split_upper_lower, terminal_point
+from pipevision.vision.image.detect2d import PipeDetector2D
 
 W, H = 640, 480
 PINHOLE = CameraModel(W, H, [[600.0, 0, 320.0], [0, 600.0, 240.0], [0, 0, 1]], np.zeros(5))

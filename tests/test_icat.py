@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHARED, require_shared
 
 from pipevision.control import icat
 from pipevision.control.icat import (
@@ -20,7 +20,7 @@ from pipevision.control.icat import (
     tpik,
 )
 
-GOLDEN = Path(__file__).resolve().parents[2] / "shared" / "reference" / "icat-golden.json"
+GOLDEN = SHARED / "reference" / "icat-golden.json"
 # rho of the golden file (the lab's own implementation, MATLAB under Octave), kept here so that
 # the test runs in a checkout without ../shared; test_golden_file_unchanged ties the two
 GOLDEN_RHO = [
@@ -88,8 +88,7 @@ def test_golden_reference_reproduced():
 
 
 def test_golden_file_unchanged():
-    if not GOLDEN.exists():
-        pytest.skip(f"reference file not in this checkout ({GOLDEN})")
+    require_shared(GOLDEN)
     golden = json.loads(GOLDEN.read_text())
     assert golden["rho"] == GOLDEN_RHO
     assert golden["n"] == 12

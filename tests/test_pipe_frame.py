@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from conftest import scene_truth
 
-from pipevision.cylinder import fit_axis, perpendicular_basis, tangent_planes
-from pipevision.pipe_frame import (
+from pipevision.transforms import check_T
+from pipevision.vision.pose.cylinder import fit_axis, perpendicular_basis, tangent_planes
+from pipevision.vision.pose.pipe_frame import (
     PipeFrameConfig,
     along_axis,
     end_point,
@@ -15,7 +16,6 @@ from pipevision.pipe_frame import (
     point_cov,
     terminal_plane,
 )
-from pipevision.transforms import check_T
 
 R_PIPE = 0.05
 C_RIGHT = np.array([0.28, 0.0, 0.0])

@@ -11,11 +11,11 @@ from conftest import make_scene
 
 from pipevision.cli import main
 from pipevision.errors import CalibrationError, ImageError
-from pipevision.frame import StereoFrame
-from pipevision.pipeline import Pipeline, PipelineConfig
 from pipevision.sim.conditions import get_condition
 from pipevision.sim.render import Renderer
 from pipevision.sim.render_cli import write_pair
+from pipevision.vision.frame import StereoFrame
+from pipevision.vision.pipeline import Pipeline, PipelineConfig
 
 
 @pytest.fixture(scope="module")

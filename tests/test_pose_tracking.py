@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pipevision.cylinder import fit_axis, tangent_planes
-from pipevision.pose_tracking import (
+from pipevision.transforms import check_T, invert_T, make_T
+from pipevision.vision.pose.cylinder import fit_axis, tangent_planes
+from pipevision.vision.pose.pose_tracking import (
     EndPoseTracker,
     GraspPoseTracker,
     TrackerConfig,
     camera_motion,
 )
-from pipevision.transforms import check_T, invert_T, make_T
 
 P_END = np.array([0.2, 0.1, 2.0])
 U_PIPE = np.array([0.6, 0.0, 0.8])

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pipevision.errors import ConfigError
-from pipevision.roi import RoiConfig, band_mask, find_roi, hue_to_full
+from pipevision.vision.image.roi import RoiConfig, band_mask, find_roi, hue_to_full
 
 
 def _bgr_of_hue(deg: float, s: float = 0.8, v: float = 0.8) -> np.ndarray:

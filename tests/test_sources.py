@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from pipevision.errors import ImageError, PipevisionError
-from pipevision.frame import FrameSource, StereoFrame, as_processor
 from pipevision.io.sources import ImageFolderSource, RenderSource
 from pipevision.io.stream_run import open_source
+from pipevision.vision.frame import FrameSource, StereoFrame, as_processor
 
 
 def _pairs(rng, n=3):

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from pipevision.errors import PipevisionError
-from pipevision.frame import StereoFrame
 from pipevision.io.stream import PosePublisher, PoseSubscriber, pose_message
 from pipevision.io.stream_run import run_stream
 from pipevision.transforms import make_T, rot_z
+from pipevision.vision.frame import StereoFrame
 
 
 def _result(i: int) -> dict:

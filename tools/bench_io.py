@@ -4,7 +4,7 @@
 
 1. Sample bags (ROS 1 raw, mcap raw, mcap JPEG) of `n` rendered pairs.
 2. process-bag with a null processor (reading, matching, decoding, rows, pose bag: the I/O
-   cost alone), then with the pipeline (if `pipevision.pipeline` is there), against the
+   cost alone), then with the pipeline (if `pipevision.vision.pipeline` is there), against the
    pipeline alone on the same frames in memory.
 3. The stream: publish -> receive latency over tcp://127.0.0.1 (transport), and frame arrival ->
    publish with the pipeline (what a controller waits for).
@@ -22,7 +22,6 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.frame import StereoFrame
 from pipevision.io.bag_writer import make_sample_bag
 from pipevision.io.bags import BagSource
 from pipevision.io.process_bag import (
@@ -33,6 +32,7 @@ from pipevision.io.process_bag import (
 )
 from pipevision.io.stream import PosePublisher, PoseSubscriber
 from pipevision.io.stream_run import run_stream
+from pipevision.vision.frame import StereoFrame
 
 
 def null_processor(calib_dir: Path) -> Any:

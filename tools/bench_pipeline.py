@@ -20,11 +20,11 @@ import cv2
 import numpy as np
 
 from pipevision.calib_files import load_stereo
-from pipevision.frame import StereoFrame
-from pipevision.pipeline import Pipeline
 from pipevision.sim.render import Renderer
 from pipevision.sim.render_cli import DEFAULT_CALIB
 from pipevision.sim.scenario import ScenarioConfig, random_scene
+from pipevision.vision.frame import StereoFrame
+from pipevision.vision.pipeline import Pipeline
 
 STAGES = ("arm_mask", "resize", "grey", "roi", "edges", "axis", "end_frames", "total")
 

@@ -33,8 +33,8 @@ def _init() -> None:
     import cv2
 
     from pipevision.calib_files import load_stereo
-    from pipevision.pipeline import Pipeline
     from pipevision.sim.render_cli import DEFAULT_CALIB
+    from pipevision.vision.pipeline import Pipeline
 
     cv2.setNumThreads(1)
     rig = load_stereo(DEFAULT_CALIB)
@@ -44,9 +44,9 @@ def _init() -> None:
 
 
 def _trial(args: tuple[str, int]) -> dict[str, Any]:
-    from pipevision.frame import StereoFrame
     from pipevision.sim.render import Renderer
     from pipevision.sim.scenario import ScenarioConfig, random_scene
+    from pipevision.vision.frame import StereoFrame
 
     row, seed = args
     condition, overrides = ROWS[row]

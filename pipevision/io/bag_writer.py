@@ -22,9 +22,9 @@ from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation
 
 from pipevision.errors import BagFormatError
-from pipevision.frame import StereoFrame
 from pipevision.io.bags import ARM_JOINT_NAMES
 from pipevision.stereo import StereoRig
+from pipevision.vision.frame import StereoFrame
 
 BAG_FORMATS = ("ros1", "sqlite3", "mcap")
 ENCODINGS = ("bgr8", "rgb8", "mono8", "bgra8", "rgba8", "mono16", "bgr16", "bayer_rggb8")

@@ -22,9 +22,9 @@ from rosbags.image import ImageError as RosImageError
 from rosbags.image import message_to_cvimage
 
 from pipevision.errors import BagFormatError
-from pipevision.frame import StereoFrame
 from pipevision.io.stamps import SampledSignal, StampMatcher
 from pipevision.io.topics import COMPRESSED, BagTopics, describe_topics, discover_topics
+from pipevision.vision.frame import StereoFrame
 
 # The arm's joints in a JointState (pipevision.robot.ARM_JOINT_NAMES, without importing pin).
 ARM_JOINT_NAMES = tuple(f"arm_joint_{i}" for i in range(1, 8))

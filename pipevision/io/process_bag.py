@@ -29,9 +29,9 @@ from typing import Any, TypeVar
 import numpy as np
 
 from pipevision.errors import BagFormatError, PipevisionError
-from pipevision.frame import Processor, as_processor
 from pipevision.io.bags import BagConfig, BagSource, imu_rotation
 from pipevision.io.results import ResultsWriter, read_rows
+from pipevision.vision.frame import Processor, as_processor
 
 ProcessorFactory = Callable[[Path], Processor]  # calibration folder -> processor
 T = TypeVar("T")
@@ -133,7 +133,7 @@ def output_paths(bag: str | Path, cfg: ProcessBagConfig) -> dict[str, Path]:
 
 def pipeline_processor(calib_dir: Path) -> Processor:
     """The pipeline's processor for a calibration folder, tracking the end pose over frames."""
-    from pipevision.pipeline import Pipeline, PipelineConfig
+    from pipevision.vision.pipeline import Pipeline, PipelineConfig
 
     return as_processor(Pipeline.from_calib(calib_dir, PipelineConfig(track=True)))
 

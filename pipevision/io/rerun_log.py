@@ -36,7 +36,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from pipevision.errors import PipevisionError
-from pipevision.frame import StereoFrame
+from pipevision.vision.frame import StereoFrame
 
 _CLASSES = [(1, "roi", (255, 200, 0, 110)), (2, "arm", (120, 120, 255, 140))]
 _LINE_COLORS = {"fitted": (0, 255, 0), "tracked": (255, 0, 255), "axis": (255, 160, 0)}

@@ -1,6 +1,6 @@
 """Frame sources besides bags: a folder of image pairs, and the synthetic renderer.
 
-Both are `FrameSource`s (`pipevision.frame`): iterate them for `StereoFrame`s.
+Both are `FrameSource`s (`pipevision.vision.frame`): iterate them for `StereoFrame`s.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from pipevision.errors import ImageError
-from pipevision.frame import StereoFrame
+from pipevision.vision.frame import StereoFrame
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm")
 _DIGITS = re.compile(r"(\d+)")

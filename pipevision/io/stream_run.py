@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 
 from pipevision.errors import PipevisionError
-from pipevision.frame import FrameSource, Processor, StereoFrame
 from pipevision.io.stream import PosePublisher
+from pipevision.vision.frame import FrameSource, Processor, StereoFrame
 
 
 def is_bag(path: str | Path) -> bool:

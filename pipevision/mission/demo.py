@@ -14,9 +14,9 @@ from pipevision.mission.trial import TrialConfig
 
 
 def pipeline_available() -> bool:
-    """Whether `pipevision.pipeline.Pipeline` can be imported."""
+    """Whether `pipevision.vision.pipeline.Pipeline` can be imported."""
     try:
-        from pipevision.pipeline import Pipeline  # noqa: F401
+        from pipevision.vision.pipeline import Pipeline  # noqa: F401
     except ImportError:
         return False
     return True

@@ -3,7 +3,7 @@
 A perception turns one rendered stereo pair into a `PipeMeasurement` in the LEFT camera frame
 `cam`: the axis (point, unit direction, covariance), the seen end and `T_cam_pipe` when an end
 is seen, or `valid=False` with the reason. `PipelinePerception` runs the vision pipeline
-(`pipevision.pipeline.Pipeline`) on the images. `TruthPerception` reads the renderer's truth
+(`pipevision.vision.pipeline.Pipeline`) on the images. `TruthPerception` reads the renderer's truth
 and degrades it the way the images do:
 
 - detection needs the pipe to be visible as a colour region in both images: the pixels of the
@@ -181,17 +181,17 @@ class TruthPerception:
 
 
 class PipelinePerception:
-    """The vision pipeline (`pipevision.pipeline.Pipeline`) run on the rendered images."""
+    """The vision pipeline (`pipevision.vision.pipeline.Pipeline`) run on the rendered images."""
 
     def __init__(self, rig: StereoRig, config: Any = None, radius_m: float = 0.05) -> None:
         try:
-            from pipevision.pipeline import Pipeline
+            from pipevision.vision.pipeline import Pipeline
         except ImportError as err:
             raise ConfigError(
-                "perception 'pipeline' needs pipevision.pipeline.Pipeline, which is not "
+                "perception 'pipeline' needs pipevision.vision.pipeline.Pipeline, which is not "
                 "available in this checkout; use perception 'truth' (--perception truth)"
             ) from err
-        from pipevision.frame import as_processor
+        from pipevision.vision.frame import as_processor
 
         self.rig = rig
         self._process = as_processor(Pipeline.from_calib(rig, config))
@@ -206,7 +206,7 @@ class PipelinePerception:
         self, pair: RenderedPair, t_s: float, q_arm: np.ndarray, gravity_cam: np.ndarray
     ) -> PipeMeasurement:
         """Run the pipeline on the pair; its `detect --json` object becomes the measurement."""
-        from pipevision.frame import StereoFrame
+        from pipevision.vision.frame import StereoFrame
 
         frame = StereoFrame(
             pair.left,

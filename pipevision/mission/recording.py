@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.frame import StereoFrame
 from pipevision.io.rerun_log import RerunLogger, axis_lines, detection_overlays
 from pipevision.mission.metrics import ee_axis_error
 from pipevision.mission.perception import PipeMeasurement
 from pipevision.sim.render import RenderedPair
+from pipevision.vision.frame import StereoFrame
 
 #: Entity path of the LEFT camera frame: the cameras ride on the true vehicle pose.
 CAM_ROOT = "world/vehicle/cam"

@@ -1,6 +1,7 @@
 """From pipe measurements to the grasp task's references: tracking, then the goal pose.
 
-The measurements (in `cam`) feed `pipevision.pose_tracking.GraspPoseTracker` (MARIS' vTg:
+The measurements (in `cam`) feed
+`pipevision.vision.pose.pose_tracking.GraspPoseTracker` (MARIS' vTg:
 the grasp point and the pipe axis in `vehicle`, predicted with the vehicle's odometry between
 pairs). The grasp goal for the end-effector follows from the tracked point and axis:
 
@@ -20,10 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipevision.cylinder import Axis
 from pipevision.mission.perception import PipeMeasurement
-from pipevision.pose_tracking import GraspPoseTracker, TrackerConfig, TrackState
 from pipevision.transforms import invert_T, make_T
+from pipevision.vision.pose.cylinder import Axis
+from pipevision.vision.pose.pose_tracking import GraspPoseTracker, TrackerConfig, TrackState
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,7 @@ class GraspGoal:
 
 
 def axis_of(m: PipeMeasurement) -> Axis:
-    """The measurement's axis as a `pipevision.cylinder.Axis` (for axis-only tracker updates)."""
+    """The measurement's axis as a `cylinder.Axis` (for axis-only tracker updates)."""
     assert m.axis_point is not None and m.axis_dir is not None and m.cov_axis is not None
     return Axis(
         point=m.axis_point,

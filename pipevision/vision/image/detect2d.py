@@ -2,9 +2,10 @@
 
 Per image: resize to the ROI resolution (half, as MARIS' binning), grey-world gains there,
 the HSV ROI with the arm removed, then the limbs and terminals at full resolution in thin
-bands around the coarse edges (`pipevision.edges`; its numba kernels and undistortion
+bands around the coarse edges (`pipevision.vision.edges.find`; its numba kernels and undistortion
 table are loaded when a detector is built). Per pair: the arm mask of each camera from the
-joint state (`pipevision.armmask`), then both images. Every stage's time is measured and
+joint state (`pipevision.vision.image.armmask`), then both images. Every stage's time is
+measured and
 the stage that found nothing says why (`Diagnostics`).
 
 Output lines are in each camera's UNDISTORTED pixel frame of its own K, signed with the pipe
@@ -21,15 +22,15 @@ from typing import Any
 import cv2
 import numpy as np
 
-from pipevision.armmask import ArmMaskConfig, ArmMasker
 from pipevision.camera import CameraModel
-from pipevision.color import GreyWorldConfig, apply_gains, grey_world_gains
-from pipevision.edge_profiles import undistortion_table
-from pipevision.edge_profiles import warm_up as _warm_up_edge_kernels
-from pipevision.edges import EdgeConfig, Line2D, PipeLines, find_pipe_lines
 from pipevision.errors import ConfigError, ImageError
-from pipevision.roi import RoiConfig, RoiResult, find_roi
 from pipevision.stereo import StereoRig
+from pipevision.vision.edges.find import EdgeConfig, Line2D, PipeLines, find_pipe_lines
+from pipevision.vision.edges.profiles import undistortion_table
+from pipevision.vision.edges.profiles import warm_up as _warm_up_edge_kernels
+from pipevision.vision.image.armmask import ArmMaskConfig, ArmMasker
+from pipevision.vision.image.color import GreyWorldConfig, apply_gains, grey_world_gains
+from pipevision.vision.image.roi import RoiConfig, RoiResult, find_roi
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,8 @@
 The edge stage samples a few hundred short profiles per image in three passes; as numpy the
 time went into dozens of small temporaries per pass, so each step is one fused numba loop over
 the profiles here (`pipevision.sim.shading` is the same style). The arithmetic follows the numpy
-formulation it replaces step for step (`pipevision.edge_profiles` documents what each computes):
+formulation it replaces step for step
+(`pipevision.vision.edges.profiles` documents what each computes):
 gradients in float32 as before, box means in float64.
 
 Array conventions: N profiles of K samples each, G = K - 4 gradient samples (two lost at each
@@ -184,7 +185,7 @@ def pick_peaks(
     """Sub-pixel edge position (N,) [px], strength (N,) and validity (N,) on each row of g.
 
     mode 0 "max": the largest peak; 1 "inner": among the strong peaks the one of largest k;
-    2 "outer": the one of smallest k (`pipevision.edge_profiles.pick_peaks`).
+    2 "outer": the one of smallest k (`pipevision.vision.edges.profiles.pick_peaks`).
     """
     n, G = g.shape
     pos = np.empty(n)

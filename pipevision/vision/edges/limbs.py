@@ -4,7 +4,7 @@ Coarse: the blob's pixels (ROI resolution, looked up in a cached undistortion ta
 pipe's direction (principal axis); the blob hull's points on each side, away from the ends,
 give a coarse line per limb (Huber-like robust fit). Fine, at full resolution: profiles across
 each coarse line every `station_step_px`, kept where the ROI is on their inner side and the arm
-mask does not touch them (`pipevision.edge_profiles`). Profiles summed per segment find the
+mask does not touch them (`pipevision.vision.edges.profiles`). Profiles summed per segment find the
 limb (MARIS' histogram: the innermost strong material edge of the sum), then two narrow
 per-profile passes (`refine_px`, `final_px`) with sub-pixel peaks and a Tukey-weighted total
 least-squares line give it.
@@ -15,9 +15,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from pipevision import edge_kernels as kern
-from pipevision.edge_lines import EdgeConfig, Line2D
-from pipevision.edge_profiles import (
+from pipevision.vision.edges import kernels as kern
+from pipevision.vision.edges.profiles import (
     SearchFrame,
     distort_px,
     gradient_profiles,
@@ -25,6 +24,7 @@ from pipevision.edge_profiles import (
     pick_peaks,
     profile_edges,
 )
+from pipevision.vision.edges.types import EdgeConfig, Line2D
 
 
 def fit_line_robust(

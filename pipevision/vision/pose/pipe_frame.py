@@ -14,8 +14,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
-from pipevision.cylinder import Axis
 from pipevision.transforms import frame_from_axis_and_gravity, make_T
+from pipevision.vision.pose.cylinder import Axis
 
 
 @dataclass(frozen=True)

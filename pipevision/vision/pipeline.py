@@ -16,11 +16,17 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.cylinder import Axis, fit_axis, plane_from_line
-from pipevision.detect2d import Detect2DConfig, Detection2D, StereoDetection2D, StereoDetector2D
 from pipevision.errors import ImageError
-from pipevision.frame import StereoFrame
-from pipevision.pipe_frame import (
+from pipevision.stereo import StereoRig
+from pipevision.vision.frame import StereoFrame
+from pipevision.vision.image.detect2d import (
+    Detect2DConfig,
+    Detection2D,
+    StereoDetection2D,
+    StereoDetector2D,
+)
+from pipevision.vision.pose.cylinder import Axis, fit_axis, plane_from_line
+from pipevision.vision.pose.pipe_frame import (
     EndPoint,
     PipeFrameConfig,
     PipeFrames,
@@ -28,9 +34,8 @@ from pipevision.pipe_frame import (
     end_point,
     pose_covariance,
 )
-from pipevision.pipe_frame import pipe_frames as make_pipe_frames
-from pipevision.pose_tracking import EndPoseTracker, TrackerConfig, TrackState
-from pipevision.stereo import StereoRig
+from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
+from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackerConfig, TrackState
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,7 @@ Lines live in the UNDISTORTED pixel frame of the camera's K: a line l = (a, b, c
 a^2 + b^2 = 1, holds the undistorted pixels x = K @ (x_n, y_n, 1) of the normalised points
 (x_n, y_n) on it, l @ x = 0; the plane through the camera centre that projects onto it is K^T l
 (`pipevision.camera.back_project_line(l, K @ [I | 0])`). Every line is signed so that the pipe
-lies on its positive side. `pipevision.edges` re-exports these names.
+lies on its positive side. `pipevision.vision.edges.find` re-exports these names.
 """
 
 from __future__ import annotations
@@ -31,9 +31,10 @@ class PipeLines:
 
     `upper` and `lower` are the two limbs: with the pipe's image direction taken left to
     right, `upper` is the limb with the smaller v (for a vertical pipe, the right-hand one;
-    `pipevision.limbs.split_upper_lower`). `terminals` are tangents of the end cap outlines at
+    `pipevision.vision.edges.line_geometry.split_upper_lower`). `terminals` are tangents of the
+    end cap outlines at
     their outermost points (none, one or both ends), strongest first; their planes K^T l are
-    tangent to the end cap rims (`pipevision.limbs`).
+    tangent to the end cap rims (`pipevision.sim.true_lines`).
     """
 
     upper: Line2D

@@ -1,16 +1,16 @@
 """Pipe contour lines in one image: the two long edges (limbs) and the terminals, sub-pixel.
 
-Lines live in the UNDISTORTED pixel frame of the camera's K (`pipevision.edge_lines`), signed
-with the pipe on their positive side. Per candidate ROI blob, best first:
+Lines live in the UNDISTORTED pixel frame of the camera's K (`pipevision.vision.edges.types`),
+signed with the pipe on their positive side. Per candidate ROI blob, best first:
 
-1. Coarse limb lines from the blob and its hull outline (`pipevision.edge_limbs`).
+1. Coarse limb lines from the blob and its hull outline (`pipevision.vision.edges.limbs`).
 2. Fine, at full resolution: colour profiles across each coarse line, sampled from the raw
-   image through the lens model (`pipevision.edge_profiles`); the innermost strong material
+   image through the lens model (`pipevision.vision.edges.profiles`); the innermost strong material
    edge of the summed profiles, then two narrow per-profile passes and a Tukey line fit.
 3. The two limbs checked against each other (near parallel, enclosing a pipe), split into
-   upper and lower (`pipevision.limbs.split_upper_lower`).
+   upper and lower (`pipevision.vision.edges.line_geometry.split_upper_lower`).
 4. Terminals at the ends that are neither at the border nor next to the arm
-   (`pipevision.edge_terminals`).
+   (`pipevision.vision.edges.terminals`).
 
 This module is the public home of the edge stage: `find_pipe_lines` and the names it returns
 (`Line2D`, `PipeLines`, `EdgeConfig`, `EdgeResult`), and the helpers tests and tools use.
@@ -22,16 +22,26 @@ import cv2
 import numpy as np
 
 from pipevision.camera import CameraModel
-from pipevision.edge_limbs import blob_points, fit_limb, fit_line_robust, hull_points, roi_points
-from pipevision.edge_lines import EdgeConfig, EdgeResult, Line2D, PipeLines
-from pipevision.edge_profiles import (
+from pipevision.vision.edges.limbs import (
+    blob_points,
+    fit_limb,
+    fit_line_robust,
+    hull_points,
+    roi_points,
+)
+from pipevision.vision.edges.line_geometry import (
+    angle_between_lines_deg,
+    canonical_axis_direction,
+    split_upper_lower,
+)
+from pipevision.vision.edges.profiles import (
     SearchFrame,
     distort_px,
     material_edges,
     undistortion_table,
 )
-from pipevision.edge_terminals import find_terminals
-from pipevision.limbs import angle_between_lines_deg, canonical_axis_direction, split_upper_lower
+from pipevision.vision.edges.terminals import find_terminals
+from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D, PipeLines
 
 __all__ = [
     "EdgeConfig",

@@ -6,16 +6,16 @@ first their sum (the outermost strong material edge: when the cap faces the came
 between the cap face and the body is a second edge inside it), then per profile, around it, in
 two narrow passes. A robust quadratic through the sub-pixel edges gives the outline's
 outermost point and the tangent there; its plane K^T l is tangent to the end cap rim
-(`pipevision.limbs`).
+(`pipevision.sim.true_lines`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from pipevision import edge_kernels as kern
-from pipevision.edge_lines import EdgeConfig, Line2D
-from pipevision.edge_profiles import (
+from pipevision.vision.edges import kernels as kern
+from pipevision.vision.edges.line_geometry import canonical_axis_direction
+from pipevision.vision.edges.profiles import (
     SearchFrame,
     distort_px,
     gradient_profiles,
@@ -23,7 +23,7 @@ from pipevision.edge_profiles import (
     pick_peaks,
     profile_edges,
 )
-from pipevision.limbs import canonical_axis_direction
+from pipevision.vision.edges.types import EdgeConfig, Line2D
 
 
 def find_terminals(

@@ -11,7 +11,7 @@ profile is that of the 3-channel derivative after a [1, 2, 1] smoothing [grey le
 A *material edge* is one across which the chromaticity c / |c| changes by at least
 `EdgeConfig.min_chroma`: a shadow's edge or a grout line only scales the floor's colour.
 Edges are sub-pixel maxima (parabola through the peak and its neighbours) of the gradient.
-The inner loops are numba kernels (`pipevision.edge_kernels`).
+The inner loops are numba kernels (`pipevision.vision.edges.kernels`).
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from pipevision import edge_kernels as kern
 from pipevision.camera import CameraModel
-from pipevision.edge_lines import EdgeConfig
+from pipevision.vision.edges import kernels as kern
+from pipevision.vision.edges.types import EdgeConfig
 
 _MODES = {"max": 0, "inner": 1, "outer": 2}
 _NO_MASK = np.zeros((1, 1), bool)
@@ -178,7 +178,7 @@ def warm_up() -> None:
 
     numba compiles on first call; with `cache=True` that is a load from `__pycache__`
     (~0.2 s for all kernels), but it would otherwise fall on the first image's edge stage.
-    `pipevision.detect2d.PipeDetector2D` calls this once on construction.
+    `pipevision.vision.image.detect2d.PipeDetector2D` calls this once on construction.
     """
     cam = CameraModel(8, 8, np.array([[8.0, 0, 4], [0, 8.0, 4], [0, 0, 1]]), np.zeros(5))
     roi = np.zeros((4, 4), bool)

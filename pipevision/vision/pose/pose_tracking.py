@@ -24,8 +24,8 @@ import numpy.typing as npt
 from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
-from pipevision.cylinder import Axis, perpendicular_basis
 from pipevision.transforms import check_T, frame_from_axis_and_gravity, invert_T, make_T
+from pipevision.vision.pose.cylinder import Axis, perpendicular_basis
 
 
 @dataclass(frozen=True)

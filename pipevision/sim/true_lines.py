@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pipevision.camera import line_distance, normalize_line
+from pipevision.vision.edges.line_geometry import angle_between_lines_deg, split_upper_lower
 
 
 def _unit(v: np.ndarray, what: str) -> np.ndarray:
@@ -136,55 +137,6 @@ def true_terminal_line(
     if line_distance(line, inside)[0] < 0:
         line = -line
     return line
-
-
-def terminal_point(terminal: npt.ArrayLike, axis_line: npt.ArrayLike) -> np.ndarray:
-    """(2,) pixel where a terminal line crosses the axis line (both homogeneous (3,))."""
-    x = np.cross(np.asarray(terminal, float).reshape(3), np.asarray(axis_line, float).reshape(3))
-    if abs(x[2]) < 1e-12:
-        raise ValueError("terminal and axis lines are parallel")
-    return x[:2] / x[2]
-
-
-def line_direction(line: npt.ArrayLike) -> np.ndarray:
-    """(2,) unit direction (b, -a) of a line (a, b, c): the pipe is on its right on screen."""
-    a, b = np.asarray(line, dtype=float).reshape(3)[:2]
-    n = np.hypot(a, b)
-    return np.array([b, -a]) / n
-
-
-def canonical_axis_direction(t: npt.ArrayLike) -> np.ndarray:
-    """(2,) unit image direction t flipped so that t_u > 0 (or t_u == 0 and t_v > 0)."""
-    v = np.asarray(t, dtype=float).reshape(2)
-    v = v / np.linalg.norm(v)
-    if v[0] < 0 or (v[0] == 0 and v[1] < 0):
-        v = -v
-    return v
-
-
-def split_upper_lower(l1: npt.ArrayLike, l2: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-    """Order two signed limb lines as (upper, lower).
-
-    With the pipe's image direction t oriented left to right (`canonical_axis_direction`) and
-    m = (-t_v, t_u) its normal (pointing down the screen for a horizontal pipe), the upper limb
-    is the one whose normal (a, b), pointing into the pipe, has (a, b) @ m > 0: for a horizontal
-    pipe, the limb with the smaller v. For a vertical pipe (t = (0, 1), m = (-1, 0)) it is the
-    right-hand limb.
-    """
-    l1 = np.asarray(l1, dtype=float).reshape(3)
-    l2 = np.asarray(l2, dtype=float).reshape(3)
-    m0 = l1[:2] - l2[:2]  # both normals point into the pipe: they are nearly opposite
-    t = canonical_axis_direction(np.array([m0[1], -m0[0]]))
-    m = np.array([-t[1], t[0]])
-    return (l1, l2) if l1[:2] @ m > 0 else (l2, l1)
-
-
-def angle_between_lines_deg(l1: npt.ArrayLike, l2: npt.ArrayLike) -> float:
-    """Unsigned angle [deg] between the directions of two lines (0-90)."""
-    n1 = np.asarray(l1, dtype=float).reshape(3)[:2]
-    n2 = np.asarray(l2, dtype=float).reshape(3)[:2]
-    c = abs(float(n1 @ n2)) / (np.linalg.norm(n1) * np.linalg.norm(n2))
-    return float(np.degrees(np.arccos(np.clip(c, 0.0, 1.0))))
 
 
 def axis_in_camera(
