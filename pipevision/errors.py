@@ -1,10 +1,38 @@
-"""The exceptions pipevision raises: one base class, a few named for what went wrong."""
+"""The exceptions pipevision raises: one base class, a few named for what went wrong.
+
+Each class carries the exit code the command line turns it into (docs/reliability.md):
+2 a command-line or configuration value is wrong, 3 an input file or stream is unusable,
+4 an output cannot be written or an endpoint cannot be bound. A command whose job ran but
+failed (a trial that did not grasp, a bag not read to its end) exits 1; a bug exits 70.
+"""
 
 from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_FAILED_RUN = 1  # the command ran, its job did not succeed
+EXIT_USAGE = 2  # a wrong flag value or configuration (argparse uses 2 as well)
+EXIT_INPUT = 3  # an input file, bag, image or calibration is unusable
+EXIT_IO = 4  # an output cannot be written, an endpoint cannot be bound
+EXIT_INTERNAL = 70  # an unexpected error: a bug (`--debug` shows the traceback)
+EXIT_INTERRUPTED = 130
 
 
 class PipevisionError(Exception):
     """Base class of every error pipevision raises on bad input or set-up."""
+
+    exit_code: int = EXIT_INPUT
+
+
+class UsageError(PipevisionError):
+    """A command-line value is wrong: out of range, not finite, the wrong shape."""
+
+    exit_code = EXIT_USAGE
+
+
+class ConfigError(PipevisionError):
+    """A configuration value or file is invalid."""
+
+    exit_code = EXIT_USAGE
 
 
 class CalibrationError(PipevisionError):
@@ -23,5 +51,13 @@ class BagFormatError(PipevisionError):
     """A bag cannot be read, lacks the needed topics or holds an unknown encoding."""
 
 
-class ConfigError(PipevisionError):
-    """A configuration value or file is invalid."""
+class ProvenanceError(PipevisionError):
+    """An output folder holds results made with other inputs, calibration or settings."""
+
+    exit_code = EXIT_USAGE
+
+
+class OutputError(PipevisionError):
+    """An output path cannot be written, or an endpoint or port cannot be bound."""
+
+    exit_code = EXIT_IO
