@@ -9,13 +9,13 @@ import pytest
 from pipevision.camera import (
     DISTORTION_MODELS,
     CameraModel,
-    _radial_tangential,
     back_project_line,
     line_distance,
     line_through_points,
     normalize_line,
 )
 from pipevision.errors import CalibrationError
+from pipevision.lens import radial_tangential
 from pipevision.transforms import make_T, rot_x, rot_y, rot_z
 
 W, H = 1292, 964
@@ -121,12 +121,12 @@ def test_radial_tangential_jacobian_matches_finite_differences() -> None:
     rng = np.random.default_rng(5)
     D = np.array(D_BY_MODEL["rational_polynomial"])
     xy = rng.uniform(-0.6, 0.6, (50, 2))
-    _, J = _radial_tangential(D, xy)
+    _, J = radial_tangential(D, xy)
     h = 1e-6
     for j in range(2):
         e = np.zeros(2)
         e[j] = h
-        fd = (_radial_tangential(D, xy + e)[0] - _radial_tangential(D, xy - e)[0]) / (2 * h)
+        fd = (radial_tangential(D, xy + e)[0] - radial_tangential(D, xy - e)[0]) / (2 * h)
         assert np.abs(J[:, :, j] - fd).max() < 1e-8
 
 

@@ -237,7 +237,7 @@ def distort_radtan(
 ) -> np.ndarray:
     """(M, 2) distorted pixels of (M, 2) undistorted ones, plumb_bob / rational_polynomial.
 
-    The model of `pipevision.camera` (`_radial_tangential`), term for term; `D` holds 5 or 8
+    The model of `pipevision.lens` (`radial_tangential`), term for term; `D` holds 5 or 8
     coefficients (k1, k2, p1, p2, k3[, k4, k5, k6]).
     """
     k1, k2, p1, p2, k3 = D[0], D[1], D[2], D[3], D[4]
