@@ -96,6 +96,19 @@ class PriorityAllocator:
                 a = min(a, (lo[i] - fl[i]) / di)
         return max(a, 0.0)
 
+    def max_wrench(self) -> np.ndarray:
+        """(6,) largest |tau_i| [N, N m] the thrusters give on each DOF alone, either sign.
+
+        0 on the rows no level lists (passive DOFs).
+        """
+        out = np.zeros(6)
+        listed = [i for lev in self.levels for i in lev]
+        for i in listed:
+            e = np.zeros(6)
+            e[i] = 1e9  # far beyond any thruster: the allocation saturates
+            out[i] = min(abs(self.achieved(self.allocate(s * e))[i]) for s in (1.0, -1.0))
+        return out
+
     def achieved(self, f: np.ndarray) -> np.ndarray:
         """(6,) generalised force [N, N m] produced by thrusts `f` (n,)."""
         return self.B @ f

@@ -19,12 +19,16 @@ roll and pitch are passive (non-actuated, paper section III-B8) and get zero out
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
+from pipevision.control.allocation import DEFAULT_LEVELS, PriorityAllocator
 from pipevision.errors import ConfigError
+from pipevision.sim.thrusters import ThrusterParams, configuration_matrix
+from pipevision.sim.vehicle import VehicleParams
 
 Vec6 = tuple[float, float, float, float, float, float]
 
@@ -92,21 +96,79 @@ class PIController:
         self.integral = np.zeros_like(self.integral)
 
 
+TAU_MAX_STEP = 10.0  # tau_max: the allocator's reach rounded down to this [N, N m] (a margin)
+
+
+def thrust_limits(
+    thrusters: ThrusterParams, levels: Sequence[Sequence[int]] = DEFAULT_LEVELS
+) -> Vec6:
+    """(6,) |tau| limits [N, N m] per DOF: what the allocation gives on each DOF alone.
+
+    Rounded down to TAU_MAX_STEP; 0 on the DOFs no allocation level lists (roll and pitch).
+    """
+    return _thrust_limits(thrusters, tuple(tuple(int(i) for i in lev) for lev in levels))
+
+
+@lru_cache(maxsize=8)
+def _thrust_limits(thrusters: ThrusterParams, levels: tuple[tuple[int, ...], ...]) -> Vec6:
+    allocator = PriorityAllocator(
+        configuration_matrix(thrusters), thrusters.f_min, thrusters.f_max, levels
+    )
+    t = np.floor(allocator.max_wrench() / TAU_MAX_STEP + 1e-9) * TAU_MAX_STEP
+    return (float(t[0]), float(t[1]), float(t[2]), float(t[3]), float(t[4]), float(t[5]))
+
+
+def vehicle_fields(
+    vehicle: VehicleParams,
+    tau_max: Vec6,
+    bandwidth_rad_s: float = 1.0,
+    yaw_bandwidth_rad_s: float = 1.5,
+) -> dict[str, Any]:
+    """The `VehicleDCLConfig` fields derived from a vehicle and its output limits.
+
+    kp = M_ii * bandwidth, ki = kp * bandwidth / 2 on the DOFs with tau_max > 0; the
+    feedforward uses the vehicle's own damping and net weight.
+    """
+    M = np.asarray(vehicle.mass_diag, dtype=float)
+    bw = np.array([bandwidth_rad_s] * 5 + [yaw_bandwidth_rad_s])
+    kp = np.where(np.array(tau_max) > 0, M * bw, 0.0)
+    ki = kp * bw / 2.0
+    return {
+        "kp": tuple(kp.tolist()),
+        "ki": tuple(ki.tolist()),
+        "tau_max": tau_max,
+        "ff_linear_damping": tuple(vehicle.linear_damping),
+        "ff_quadratic_damping": tuple(vehicle.quadratic_damping),
+        "ff_net_weight_N": float(vehicle.net_weight_N),
+    }
+
+
+def _of_default_vehicle(name: str) -> Any:
+    """A dataclass field defaulting to `name` of the default vehicle's and thrusters' fields."""
+    return field(
+        default_factory=lambda: vehicle_fields(VehicleParams(), thrust_limits(ThrusterParams()))[
+            name
+        ]
+    )
+
+
 @dataclass(frozen=True)
 class VehicleDCLConfig:
     """Gains, limits and nominal model of the vehicle velocity regulators, per DOF [u v w p q r].
 
     Defaults are `for_vehicle(VehicleParams())`: kp = M_ii * 1 rad/s (yaw 1.5 rad/s), PI zero
-    at half that, for the default 400 kg vehicle; tuned in simulation, not on the R2.
+    at half that, tau_max from the default thrusters through the allocation; tuned in
+    simulation, not on the R2.
     """
 
-    kp: Vec6 = (567.0, 662.0, 1186.0, 0.0, 0.0, 105.0)  # [N/(m/s)] x3, [N m/(rad/s)] x3
-    ki: Vec6 = (283.5, 331.0, 593.0, 0.0, 0.0, 78.75)  # [N/m] x3, [N m/rad] x3
-    tau_max: Vec6 = (280.0, 280.0, 400.0, 0.0, 0.0, 210.0)  # output limits |tau| (allocation)
+    kp: Vec6 = _of_default_vehicle("kp")  # [N/(m/s)] x3, [N m/(rad/s)] x3
+    ki: Vec6 = _of_default_vehicle("ki")  # [N/m] x3, [N m/rad] x3
+    tau_max: Vec6 = _of_default_vehicle("tau_max")  # output limits |tau| (allocation)
     use_feedforward: bool = True  # add the nominal-model feedforward
-    ff_linear_damping: Vec6 = (27.0, 25.0, 261.0, 35.0, 40.0, 14.0)  # controller's model
-    ff_quadratic_damping: Vec6 = (268.0, 356.0, 653.0, 52.0, 60.0, 40.0)
-    ff_net_weight_N: float = -19.62  # W - B of the controller's model (< 0: floats up)
+    ff_linear_damping: Vec6 = _of_default_vehicle("ff_linear_damping")  # controller's model
+    ff_quadratic_damping: Vec6 = _of_default_vehicle("ff_quadratic_damping")
+    # W - B of the controller's model (< 0: floats up)
+    ff_net_weight_N: float = _of_default_vehicle("ff_net_weight_N")
 
     def __post_init__(self) -> None:
         """Check lengths."""
@@ -117,32 +179,21 @@ class VehicleDCLConfig:
     @classmethod
     def for_vehicle(
         cls,
-        params: Any,
+        params: VehicleParams,
         bandwidth_rad_s: float = 1.0,
         yaw_bandwidth_rad_s: float = 1.5,
-        tau_max: Vec6 = (280.0, 280.0, 400.0, 0.0, 0.0, 210.0),
+        tau_max: Vec6 | None = None,
+        thrusters: ThrusterParams | None = None,
         **kwargs: Any,
     ) -> VehicleDCLConfig:
-        """Gains and nominal model from vehicle parameters (e.g. `sim.vehicle.VehicleParams`).
+        """Gains and nominal model from vehicle parameters (see `vehicle_fields`).
 
-        kp = M_ii * bandwidth, ki = kp * bandwidth / 2 on the DOFs with tau_max > 0; the
-        feedforward uses the vehicle's own damping and net weight. `params` needs `mass_diag`,
-        `linear_damping`, `quadratic_damping`, `weight_N` and `buoyancy_N`.
+        `tau_max` default: `thrust_limits(thrusters)` (default `ThrusterParams()`).
         """
-        M = np.asarray(params.mass_diag, dtype=float)
-        bw = np.array([bandwidth_rad_s] * 5 + [yaw_bandwidth_rad_s])
-        act = np.array(tau_max) > 0
-        kp = np.where(act, M * bw, 0.0)
-        ki = kp * bw / 2.0
-        return cls(
-            kp=tuple(kp.tolist()),
-            ki=tuple(ki.tolist()),
-            tau_max=tau_max,
-            ff_linear_damping=tuple(params.linear_damping),
-            ff_quadratic_damping=tuple(params.quadratic_damping),
-            ff_net_weight_N=float(params.weight_N - params.buoyancy_N),
-            **kwargs,
-        )
+        if tau_max is None:
+            tau_max = thrust_limits(thrusters if thrusters is not None else ThrusterParams())
+        fields = vehicle_fields(params, tau_max, bandwidth_rad_s, yaw_bandwidth_rad_s)
+        return cls(**fields, **kwargs)
 
     @property
     def actuated(self) -> np.ndarray:

@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 from pipevision.errors import ConfigError
+from pipevision.pipe_spec import PIPE_RADIUS_M
 from pipevision.sim.render import RenderedPair
 from pipevision.stereo import StereoRig
 from pipevision.transforms import frame_from_axis_and_gravity, make_T
@@ -183,7 +184,7 @@ class TruthPerception:
 class PipelinePerception:
     """The vision pipeline (`pipevision.vision.pipeline.Pipeline`) run on the rendered images."""
 
-    def __init__(self, rig: StereoRig, config: Any = None, radius_m: float = 0.05) -> None:
+    def __init__(self, rig: StereoRig, config: Any = None, radius_m: float = PIPE_RADIUS_M) -> None:
         try:
             from pipevision.vision.pipeline import Pipeline
         except ImportError as err:

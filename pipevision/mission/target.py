@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipevision.mission.perception import PipeMeasurement
+from pipevision.pipe_spec import PIPE_RADIUS_M
 from pipevision.transforms import invert_T, make_T
 from pipevision.vision.pose.cylinder import Axis
 from pipevision.vision.pose.pose_tracking import GraspPoseTracker, TrackerConfig, TrackState
@@ -48,7 +49,7 @@ def axis_of(m: PipeMeasurement) -> Axis:
         weights=np.zeros(0),
         chi2=0.0,
         dof=0,
-        radius=0.05,
+        radius=PIPE_RADIUS_M,
         radius_fit=None,
         radius_sigma=None,
         radius_note="from a PipeMeasurement",

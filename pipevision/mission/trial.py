@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from pipevision.errors import ConfigError
+from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
 
 #: Failure reasons a trial can end with ("" for a success).
 FAILURE_REASONS = (
@@ -29,8 +30,8 @@ class ScenarioRanges:
     """Ranges the seeded start pose, pipe pose and current are drawn from (world: NED)."""
 
     floor_depth_m: float = 4.0  # pool floor (NED z) [m]
-    pipe_length_m: float = 1.0
-    pipe_radius_m: float = 0.05
+    pipe_length_m: float = PIPE_LENGTH_M  # [m]
+    pipe_radius_m: float = PIPE_RADIUS_M  # [m]
     clearance_m: float = 0.03  # pipe on supports this far above the floor [m]
     start_distance_m: tuple[float, float] = (3.0, 3.8)  # survey: vehicle centre to pipe [m]
     start_lateral_m: float = 0.3  # survey: sideways offset of the transect, +- [m]

@@ -23,7 +23,8 @@ roll/pitch filter would use them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
@@ -35,38 +36,54 @@ from pipevision.sim.vehicle import VehicleParams
 Vec3 = tuple[float, float, float]
 
 
+def plant_fields(vehicle: VehicleParams, sensors: SensorSuiteConfig) -> dict[str, Any]:
+    """The `NavigationConfig` fields that copy a plant: its vehicle model and sensor noise.
+
+    Their one home is `VehicleParams` and `SensorSuiteConfig`; the filters' defaults are
+    `plant_fields(VehicleParams(), SensorSuiteConfig())`.
+    """
+    M = vehicle.mass_diag
+    ahrs = sensors.ahrs.noise_std_rad
+    return {
+        "mass_diag": (float(M[0]), float(M[1]), float(M[2])),
+        "linear_damping": vehicle.linear_damping[:3],
+        "quadratic_damping": vehicle.quadratic_damping[:3],
+        "net_weight_N": vehicle.net_weight_N,
+        "dvl_std_m_s": max(sensors.dvl.noise_std_m_s, 1e-4),
+        "gyro_std_rad_s": max(sensors.gyro.noise_std_rad_s, 1e-4),
+        "attitude_rate_std_rad_s": max(sensors.gyro.noise_std_rad_s, 1e-4),
+        "ahrs_std_rad": (max(ahrs[0], 1e-5), max(ahrs[1], 1e-5), max(ahrs[2], 1e-5)),
+        "depth_std_m": max(sensors.depth.noise_std_m, 1e-4),
+    }
+
+
+def _of_default_plant(name: str) -> Any:
+    """A dataclass field defaulting to `name` of the default plant's `plant_fields`."""
+    return field(default_factory=lambda: plant_fields(VehicleParams(), SensorSuiteConfig())[name])
+
+
 @dataclass(frozen=True)
 class NavigationConfig:
-    """Models and noise levels of the four filters (defaults match the default plant)."""
+    """Models and noise levels of the four filters (defaults: the default plant's)."""
 
-    mass_diag: Vec3 = (567.0, 662.0, 1186.0)  # M_RB + M_A, linear DOFs [kg]
-    linear_damping: Vec3 = (27.0, 25.0, 261.0)  # [N s/m]
-    quadratic_damping: Vec3 = (268.0, 356.0, 653.0)  # [N s^2/m^2]
-    net_weight_N: float = -19.62  # W - B
+    mass_diag: Vec3 = _of_default_plant("mass_diag")  # M_RB + M_A, linear DOFs [kg]
+    linear_damping: Vec3 = _of_default_plant("linear_damping")  # [N s/m]
+    quadratic_damping: Vec3 = _of_default_plant("quadratic_damping")  # [N s^2/m^2]
+    net_weight_N: float = _of_default_plant("net_weight_N")  # W - B [N]
     velocity_accel_std_m_s2: float = 0.1  # unmodelled acceleration (process noise)
-    dvl_std_m_s: float = 0.005  # DVL noise (measurement noise)
+    dvl_std_m_s: float = _of_default_plant("dvl_std_m_s")  # DVL noise (measurement noise)
     yaw_jerk_var: float = 0.05  # variance of the white angular acceleration rate [rad^2/s^6]
-    gyro_std_rad_s: float = 0.02  # gyro noise
-    attitude_rate_std_rad_s: float = 0.02  # gyro error driving the attitude prediction
-    ahrs_std_rad: Vec3 = (0.0035, 0.0035, 0.009)
+    gyro_std_rad_s: float = _of_default_plant("gyro_std_rad_s")  # gyro noise
+    # gyro error driving the attitude prediction
+    attitude_rate_std_rad_s: float = _of_default_plant("attitude_rate_std_rad_s")
+    ahrs_std_rad: Vec3 = _of_default_plant("ahrs_std_rad")  # AHRS roll, pitch, yaw noise [rad]
     position_velocity_std_m_s: float = 0.02  # velocity error driving the position prediction
-    depth_std_m: float = 0.01
+    depth_std_m: float = _of_default_plant("depth_std_m")  # depth sensor noise [m]
 
     @classmethod
     def for_plant(cls, vehicle: VehicleParams, sensors: SensorSuiteConfig) -> NavigationConfig:
         """Filter models and noise levels that match a plant's vehicle and sensors."""
-        M = vehicle.mass_diag
-        return cls(
-            mass_diag=(float(M[0]), float(M[1]), float(M[2])),
-            linear_damping=vehicle.linear_damping[:3],
-            quadratic_damping=vehicle.quadratic_damping[:3],
-            net_weight_N=vehicle.weight_N - vehicle.buoyancy_N,
-            dvl_std_m_s=max(sensors.dvl.noise_std_m_s, 1e-4),
-            gyro_std_rad_s=max(sensors.gyro.noise_std_rad_s, 1e-4),
-            attitude_rate_std_rad_s=max(sensors.gyro.noise_std_rad_s, 1e-4),
-            ahrs_std_rad=tuple(max(s, 1e-5) for s in sensors.ahrs.noise_std_rad),  # type: ignore[arg-type]
-            depth_std_m=max(sensors.depth.noise_std_m, 1e-4),
-        )
+        return cls(**plant_fields(vehicle, sensors))
 
 
 @dataclass(frozen=True, eq=False)

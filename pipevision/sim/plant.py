@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipevision.control.allocation import DEFAULT_LEVELS, PriorityAllocator
-from pipevision.control.dcl import VehicleDCL, VehicleDCLConfig
+from pipevision.control.dcl import VehicleDCL, VehicleDCLConfig, thrust_limits
 from pipevision.errors import ConfigError
 from pipevision.sim.arm_plant import ArmLimits, ArmPlant, ArmPlantConfig, Gripper, GripperConfig
 from pipevision.sim.clock import MultiRateClock, period_steps
@@ -46,7 +46,7 @@ class PlantConfig:
     arm_rate_hz: float = 100.0  # arm joint loops + gripper
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     thrusters: ThrusterParams = field(default_factory=ThrusterParams)
-    dcl: VehicleDCLConfig | None = None  # None: VehicleDCLConfig.for_vehicle(vehicle)
+    dcl: VehicleDCLConfig | None = None  # None: for_vehicle(vehicle), tau_max from thrusters
     allocation_levels: tuple[tuple[int, ...], ...] = DEFAULT_LEVELS  # N; X, Y; Z
     arm: ArmPlantConfig = field(default_factory=ArmPlantConfig)
     gripper: GripperConfig = field(default_factory=GripperConfig)
@@ -112,8 +112,9 @@ class Plant:
         self.allocator = PriorityAllocator(
             self.thrusters.B, tp.f_min, tp.f_max, c.allocation_levels
         )
+        tau_max = thrust_limits(tp, c.allocation_levels)
         self.dcl = VehicleDCL(
-            c.dcl if c.dcl is not None else VehicleDCLConfig.for_vehicle(c.vehicle)
+            c.dcl if c.dcl is not None else VehicleDCLConfig.for_vehicle(c.vehicle, tau_max=tau_max)
         )
         limits = arm_limits if arm_limits is not None else ArmLimits.load()
         self.arm = ArmPlant(limits, c.arm, q0)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
 from pipevision.robot import Q_ARM_GRASP
 from pipevision.sim.scene import Floor, Pipe, Scene, vehicle_pose
 
@@ -25,8 +26,8 @@ class ScenarioConfig:
     floor_depth_m: float = 4.0  # pool floor depth (NED z) [m]
     floor_kind: str = "tiles"  # "tiles" or "sand"
     range_m: tuple[float, float] = (1.0, 2.5)  # camera-to-pipe-centre distance [m]
-    pipe_length_m: float = 1.0  # [m]
-    pipe_radius_m: float = 0.05  # [m]
+    pipe_length_m: float = PIPE_LENGTH_M  # [m]
+    pipe_radius_m: float = PIPE_RADIUS_M  # [m]
     clearance_m: float = 0.03  # gap between the pipe and the floor (supports) [m]
     max_offset: float = 0.2  # pipe centre within this normalised distance of the optical axis
     ends_in_view: bool = True  # resample until both ends are inside the image

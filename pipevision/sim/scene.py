@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipevision.errors import ConfigError
+from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
 from pipevision.transforms import make_T, rot_y, rot_z
 
 RGB = tuple[float, float, float]
@@ -40,7 +41,7 @@ class Pipe:
 
     end0_world: tuple[float, float, float]  # one terminal (end cap centre) in `world` [m]
     end1_world: tuple[float, float, float]  # the other terminal in `world` [m]
-    radius_m: float = 0.05  # outer radius [m]
+    radius_m: float = PIPE_RADIUS_M  # outer radius [m]
     rgb: RGB = (0.85, 0.62, 0.04)  # albedo (yellow)
 
     @property
@@ -65,8 +66,8 @@ class Pipe:
         yaw_rad: float,
         floor: Floor,
         *,
-        length_m: float = 1.0,
-        radius_m: float = 0.05,
+        length_m: float = PIPE_LENGTH_M,
+        radius_m: float = PIPE_RADIUS_M,
         clearance_m: float = 0.03,
         pitch_rad: float = 0.0,
     ) -> Pipe:

@@ -71,6 +71,11 @@ class VehicleParams:
         return self.buoyancy_ratio * self.weight_N
 
     @property
+    def net_weight_N(self) -> float:
+        """W - B [N]: < 0 when the vehicle floats up."""
+        return self.weight_N - self.buoyancy_N
+
+    @property
     def mass_diag(self) -> np.ndarray:
         """(6,) diagonal of M = M_RB + M_A [kg, kg m^2]."""
         m = self.mass_kg

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from pipevision.errors import ImageError
+from pipevision.pipe_spec import PIPE_RADIUS_M
 from pipevision.stereo import StereoRig
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.image.detect2d import (
@@ -42,7 +43,7 @@ from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackerConfig, 
 class PipelineConfig:
     """Settings of the whole pipeline."""
 
-    radius_m: float = 0.05  # known pipe radius [m]
+    radius_m: float = PIPE_RADIUS_M  # known pipe radius [m]
     frames: PipeFrameConfig = field(default_factory=PipeFrameConfig)  # length, grasp offset
     detect2d: Detect2DConfig = field(default_factory=Detect2DConfig)
     line_sigma_px: float = 0.3  # standard deviation of a fitted limb line [px]

@@ -14,6 +14,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
+from pipevision.pipe_spec import PIPE_LENGTH_M
 from pipevision.transforms import frame_from_axis_and_gravity, make_T
 from pipevision.vision.pose.cylinder import Axis
 
@@ -22,7 +23,7 @@ from pipevision.vision.pose.cylinder import Axis
 class PipeFrameConfig:
     """Pipe geometry and the grasp offset."""
 
-    length_m: float = 1.0  # pipe length L [m]: `pipe` is L/2 from the seen terminal
+    length_m: float = PIPE_LENGTH_M  # pipe length L [m]: `pipe` is L/2 from the seen terminal
     grasp_xyz_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # grasp origin in `pipe` [m]
     grasp_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)  # R = Rz(y) Ry(p) Rx(r) [rad]
     end_sigma_rad: float = 2e-3  # terminal plane normal noise [rad] (short lines: ~2 px / f)
