@@ -340,3 +340,10 @@ def test_missing_or_malformed_urdf_raises_model_error_naming_the_file(tmp_path: 
     )
     with pytest.raises(ModelError, match=r"'vehicle' must be the root link, joint 'w' moves it"):
         RobotModel.load(p)
+
+
+def test_robot_model_is_robot_like():
+    from pipevision.robot_protocol import RobotLike
+
+    assert isinstance(RobotModel.load(), RobotLike)
+    assert not isinstance(object(), RobotLike)

@@ -31,6 +31,7 @@ from pipevision.calibration.board_images import (
     write_board_stereo_set,
 )
 from pipevision.errors import CalibrationError, ImageError
+from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
 from pipevision.transforms import invert_T, make_T
 
@@ -91,7 +92,11 @@ def _shape_points(kind: str, size: tuple[float, ...], T: np.ndarray) -> np.ndarr
 
 
 def arm_hides_board(
-    robot: Any, q: np.ndarray, T_cam_board: np.ndarray, rig: StereoRig, cfg: SyntheticSetConfig
+    robot: RobotLike,
+    q: np.ndarray,
+    T_cam_board: np.ndarray,
+    rig: StereoRig,
+    cfg: SyntheticSetConfig,
 ) -> bool:
     """Whether a robot or vehicle part in front of the board overlaps it in either image.
 
@@ -139,7 +144,9 @@ def arm_hides_board(
     return False
 
 
-def _ik(robot: Any, T_cam_target: np.ndarray, T_link_board: np.ndarray, q0: np.ndarray) -> Any:
+def _ik(
+    robot: RobotLike, T_cam_target: np.ndarray, T_link_board: np.ndarray, q0: np.ndarray
+) -> Any:
     T_cam_base = invert_T(robot.T_base_cam)
 
     def res(q: np.ndarray) -> np.ndarray:
@@ -152,7 +159,7 @@ def _ik(robot: Any, T_cam_target: np.ndarray, T_link_board: np.ndarray, q0: np.n
 
 
 def plan_arm_poses(
-    robot: Any, rig: StereoRig, cfg: SyntheticSetConfig, n: int, rng: np.random.Generator
+    robot: RobotLike, rig: StereoRig, cfg: SyntheticSetConfig, n: int, rng: np.random.Generator
 ) -> list[np.ndarray]:
     """Up to `n` arm joint states putting the board in good view of both cameras."""
     T_link_board = board_mount(cfg)
@@ -196,7 +203,7 @@ def _unoccluded(pair: Any, T_cam_board: np.ndarray, cfg: SyntheticSetConfig) -> 
 def render_calibration_set(
     cfg: SyntheticSetConfig | None = None,
     rig: StereoRig | None = None,
-    robot: Any = None,
+    robot: RobotLike | None = None,
     progress: bool = False,
 ) -> SyntheticSet:
     """Plan arm poses, render each view and keep cfg.n_views unoccluded ones.

@@ -44,6 +44,7 @@ from pipevision.calibration.system_calib import (
 )
 from pipevision.camera import CameraModel
 from pipevision.errors import CalibrationError, PipevisionError
+from pipevision.robot_protocol import RobotLike
 from pipevision.transforms import check_T
 
 
@@ -144,7 +145,7 @@ class ArmInput:
     urdf: str | None = None  # robot model (default: the packaged one)
 
 
-def _arm_poses(images: list[str], arm: ArmInput, robot: object | None) -> np.ndarray:
+def _arm_poses(images: list[str], arm: ArmInput, robot: RobotLike | None) -> np.ndarray:
     if (arm.joints is None) == (arm.poses is None):
         raise CalibrationError("give exactly one of --joints FILE and --poses FILE")
     if arm.poses is not None:
@@ -152,7 +153,7 @@ def _arm_poses(images: list[str], arm: ArmInput, robot: object | None) -> np.nda
     assert arm.joints is not None and robot is not None
     states = match_joint_states(images, load_joint_states(arm.joints), arm.joints)
     try:
-        return np.stack([robot.link_pose(q, arm.link, frame="base") for q in states])  # type: ignore[attr-defined]
+        return np.stack([robot.link_pose(q, arm.link, frame="base") for q in states])
     except PipevisionError as err:
         raise CalibrationError(f"{arm.joints}: {err}") from err
 

@@ -15,6 +15,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, fields
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -110,7 +111,7 @@ def read_csv(path: str | Path) -> list[TrialResult]:
     out = []
     with Path(path).open(newline="") as fh:
         for row in csv.DictReader(fh):
-            kw: dict[str, object] = {}
+            kw: dict[str, Any] = {}
             for k, v in row.items():
                 t = types[k]
                 if t in ("bool", bool):
@@ -121,7 +122,7 @@ def read_csv(path: str | Path) -> list[TrialResult]:
                     kw[k] = float(v)
                 else:
                     kw[k] = v
-            out.append(TrialResult(**kw))  # type: ignore[arg-type]
+            out.append(TrialResult(**kw))
     return out
 
 

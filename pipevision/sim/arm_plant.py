@@ -20,12 +20,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from pipevision.control.dcl import PIController
 from pipevision.errors import ConfigError, ModelError
+from pipevision.robot_protocol import RobotLike
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,7 +58,7 @@ class ArmLimits:
         return int(self.q_min.size)
 
     @classmethod
-    def from_robot(cls, robot: Any) -> ArmLimits:
+    def from_robot(cls, robot: RobotLike) -> ArmLimits:
         """Read `q_min`, `q_max`, `qdot_max` from a robot model (e.g. `pipevision.robot`)."""
         try:
             return cls(robot.q_min, robot.q_max, robot.qdot_max)

@@ -145,7 +145,7 @@ def shadow_mask(
         P = o + t[idx, None] * d[idx]
         rays = np.empty((len(idx), 6), _F32)
         rays[:, :3] = P + 2e-3 * normal[idx]
-        rays[:, 3:] = -travel if lamp is None else lamp - P  # type: ignore[operator]
+        rays[:, 3:] = -light[2:5] if lamp is None else lamp - P
         th, gid, _ = cast_rays(rc, rays)
         blocker = geometry_labels[np.minimum(gid, len(geometry_labels) - 1)]
         limit = np.inf if lamp is None else 1.0

@@ -19,6 +19,7 @@ import open3d as o3d
 
 from pipevision.camera import CameraModel
 from pipevision.projection import convex_outline, fill_outlines, fov_box
+from pipevision.robot_protocol import RobotLike
 from pipevision.sim.conditions import WaterCondition, get_condition
 from pipevision.sim.imaging import expose, scatter_blur
 from pipevision.sim.lighting import light_arrays, shadow_mask
@@ -99,7 +100,7 @@ class Renderer:
         rig: StereoRig,
         condition: str | WaterCondition = "clear",
         *,
-        robot: Any = None,
+        robot: RobotLike | None = None,
         binning: int = 1,
         supersample: bool = True,
         pipe_segments: int = 128,

@@ -12,12 +12,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from pipevision.errors import ImageError
 from pipevision.pipe_spec import PIPE_RADIUS_M
+from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.image.detect2d import (
@@ -160,7 +161,7 @@ class Pipeline:
         self,
         rig: StereoRig,
         cfg: PipelineConfig | None = None,
-        robot: Any = None,
+        robot: RobotLike | Literal[False] | None = None,
         T_base_cam: np.ndarray | None = None,
     ) -> None:
         self.rig = rig

@@ -17,7 +17,6 @@ another camera (the right one: `StereoRig.T_left_right`) in `cam`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import cv2
 import numpy as np
@@ -25,6 +24,7 @@ import numpy as np
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError
 from pipevision.projection import convex_outline, fill_outlines, fov_box
+from pipevision.robot_protocol import RobotLike
 from pipevision.transforms import check_T, invert_T
 
 
@@ -89,7 +89,10 @@ class ArmMasker:
     """
 
     def __init__(
-        self, robot: Any, cfg: ArmMaskConfig | None = None, T_base_cam: np.ndarray | None = None
+        self,
+        robot: RobotLike,
+        cfg: ArmMaskConfig | None = None,
+        T_base_cam: np.ndarray | None = None,
     ) -> None:
         self.robot = robot
         self.cfg = cfg or ArmMaskConfig()

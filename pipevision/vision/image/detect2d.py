@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
 
 import cv2
 import numpy as np
 
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError, ImageError
+from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
 from pipevision.vision.edges.find import EdgeConfig, Line2D, PipeLines, find_pipe_lines
 from pipevision.vision.edges.profiles import undistortion_table
@@ -201,7 +201,7 @@ class StereoDetector2D:
     def __init__(
         self,
         rig: StereoRig,
-        robot: Any = None,
+        robot: RobotLike | None = None,
         cfg: Detect2DConfig | None = None,
         T_base_cam: np.ndarray | None = None,
     ) -> None:
@@ -221,10 +221,11 @@ class StereoDetector2D:
         if self.masker is None:
             raise ConfigError("no robot model given: pass robot= to mask the arm")
         s = self.cfg.roi_scale
-        return tuple(  # type: ignore[return-value]
+        left, right = (
             self.masker.mask(q_arm, d.roi_camera, T, q_fingers, scale=s)
             for d, T in zip(self.detectors, self._T_cam_camx, strict=True)
         )
+        return left, right
 
     def detect(
         self,
