@@ -143,13 +143,14 @@ def vehicle_fields(
     }
 
 
+def _default_fields() -> dict[str, Any]:
+    """`vehicle_fields` of the default vehicle with the default thrusters' limits."""
+    return vehicle_fields(VehicleParams(), thrust_limits(ThrusterParams()))
+
+
 def _of_default_vehicle(name: str) -> Any:
-    """A dataclass field defaulting to `name` of the default vehicle's and thrusters' fields."""
-    return field(
-        default_factory=lambda: vehicle_fields(VehicleParams(), thrust_limits(ThrusterParams()))[
-            name
-        ]
-    )
+    """A dataclass field defaulting to `name` of `_default_fields()`."""
+    return field(default_factory=lambda: _default_fields()[name])
 
 
 @dataclass(frozen=True)
