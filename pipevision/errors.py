@@ -8,6 +8,8 @@ failed (a trial that did not grasp, a bag not read to its end) exits 1; a bug ex
 
 from __future__ import annotations
 
+import math
+
 EXIT_OK = 0
 EXIT_FAILED_RUN = 1  # the command ran, its job did not succeed
 EXIT_USAGE = 2  # a wrong flag value or configuration (argparse uses 2 as well)
@@ -61,3 +63,13 @@ class OutputError(PipevisionError):
     """An output path cannot be written, or an endpoint or port cannot be bound."""
 
     exit_code = EXIT_IO
+
+
+def check_positive(name: str, value: float, hint: str = "") -> None:
+    """ConfigError unless `value` is a finite number > 0; `name` says whose value it is."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        x = math.nan
+    if not (math.isfinite(x) and x > 0):
+        raise ConfigError(f"{name} must be a finite number > 0, got {value!r}{hint}")

@@ -43,8 +43,10 @@ class Board:
             raise CalibrationError(
                 f"board pattern needs at least 2x2 inner corners, got {self.cols}x{self.rows}"
             )
-        if not self.square_m > 0:
-            raise CalibrationError(f"board square size must be positive, got {self.square_m}")
+        if not (np.isfinite(self.square_m) and self.square_m > 0):
+            raise CalibrationError(
+                f"board square size must be a finite length > 0 [m], got {self.square_m}"
+            )
 
     @classmethod
     def parse(cls, pattern: str, square_m: float) -> Board:

@@ -10,7 +10,7 @@ import numpy as np
 
 from pipevision.calibration.corners import Board, Detection
 from pipevision.camera import CameraModel
-from pipevision.errors import CalibrationError
+from pipevision.errors import CalibrationError, ConfigError
 
 DISTORTION_FLAGS = {"plumb_bob": 0, "rational_polynomial": cv2.CALIB_RATIONAL_MODEL}
 _CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-9)
@@ -39,6 +39,13 @@ class CalibConfig:
             )
         if self.min_views < 3:
             raise CalibrationError(f"min_views must be at least 3, got {self.min_views}")
+        if self.subpix_window_px is not None and self.subpix_window_px < 1:
+            raise ConfigError(
+                f"subpix_window_px must be >= 1 (or None for 0.4 x the corner spacing), "
+                f"got {self.subpix_window_px}"
+            )
+        if self.workers < 1:
+            raise ConfigError(f"workers must be >= 1, got {self.workers}")
 
     @property
     def flags(self) -> int:

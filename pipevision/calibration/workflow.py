@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import glob
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,8 +49,18 @@ from pipevision.transforms import check_T
 
 
 def expand_glob(pattern: str, what: str) -> list[str]:
-    """The sorted files a glob matches, or a CalibrationError saying none did."""
-    files = sorted(p for p in glob.glob(pattern) if Path(p).is_file())
+    """The sorted files a glob matches, or a CalibrationError saying none did.
+
+    A pattern that names an existing file is that file, and a folder part that exists as
+    written is taken literally: a folder named `run[1]` is not read as a character class.
+    """
+    if Path(pattern).is_file():
+        return [pattern]
+    folder, name = os.path.split(pattern)
+    matches = set(glob.glob(pattern))
+    if folder and Path(folder).is_dir():
+        matches |= set(glob.glob(os.path.join(glob.escape(folder), name)))
+    files = sorted(p for p in matches if Path(p).is_file())
     if not files:
         raise CalibrationError(
             f"no {what} images match {pattern!r}; check the path and quote the glob"

@@ -309,7 +309,10 @@ def make_sample_bag(
     from pipevision.io.sources import RenderSource
 
     src = RenderSource(n=n, seed=seed, scale=scale, condition=condition, arm="reach")
-    frames = list(src)
+    frames, truths = [], []
+    for fr in src:  # `src.truths` keeps only the latest 64: take each truth as it is rendered
+        frames.append(fr)
+        truths.append(src.truths[fr.stamp_ns])
     R_vehicle_cam = src.renderer.robot.T_vehicle_cam[:3, :3]
     out = write_stereo_bag(
         path,
@@ -322,8 +325,7 @@ def make_sample_bag(
         **kwargs,
     )
     with truth_path(out).open("w") as f:
-        for fr in frames:
-            tr = src.truths[fr.stamp_ns]
+        for fr, tr in zip(frames, truths, strict=True):
             p = tr.pipes[0]
             doc = {
                 "stamp_ns": fr.stamp_ns,

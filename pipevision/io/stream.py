@@ -35,12 +35,57 @@ import numpy as np
 import zmq
 from scipy.spatial.transform import Rotation
 
-from pipevision.errors import PipevisionError
+from pipevision.errors import ConfigError, OutputError
 from pipevision.io.results import plain_json
 
 DEFAULT_ENDPOINT = "tcp://127.0.0.1:5556"
 POSE_TOPIC = b"pose "
 HEARTBEAT_TOPIC = b"hb "
+
+
+def check_endpoint(endpoint: str) -> str:
+    """The endpoint, checked: `tcp://HOST:PORT` (PORT 1-65535 or `*`), `ipc://PATH`, `inproc://NAME`.
+
+    Raises:
+        ConfigError: another scheme, no port, or a port out of range (ZeroMQ would bind a
+            random port for 99999 and report success).
+    """
+    scheme, sep, rest = endpoint.partition("://")
+    if not sep or scheme not in ("tcp", "ipc", "inproc") or not rest:
+        raise ConfigError(
+            f"endpoint {endpoint!r}: expected tcp://HOST:PORT, ipc://PATH or inproc://NAME, "
+            "e.g. tcp://127.0.0.1:5556"
+        )
+    if scheme == "tcp":
+        host, colon, port = rest.rpartition(":")
+        ok = bool(colon and host) and (port == "*" or (port.isdigit() and 1 <= int(port) <= 65535))
+        if not ok:
+            raise ConfigError(
+                f"endpoint {endpoint!r}: expected tcp://HOST:PORT with PORT 1-65535 (or * for a "
+                f"free one), got {repr(port) if colon else 'no port'}"
+            )
+    return endpoint
+
+
+def _check_ipc_free(endpoint: str) -> None:
+    """OutputError when another process listens on this ipc:// path (ZeroMQ would steal it)."""
+    import socket
+    from pathlib import Path
+
+    path = endpoint[len("ipc://") :]
+    if not Path(path).exists():
+        return
+    probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        probe.connect(path)
+    except OSError:
+        return  # a stale socket file: nobody listens, binding replaces it
+    finally:
+        probe.close()
+    raise OutputError(
+        f"cannot bind the pose publisher to {endpoint}: another process is publishing there; "
+        "stop it or pick another ipc:// path"
+    )
 
 
 def pose_message(
@@ -96,6 +141,9 @@ class PosePublisher:
         max_age_s: float = 0.5,
         context: zmq.Context | None = None,
     ) -> None:
+        check_endpoint(endpoint)
+        if endpoint.startswith("ipc://"):
+            _check_ipc_free(endpoint)
         self._ctx = context or zmq.Context.instance()
         self._sock = self._ctx.socket(zmq.PUB)
         self._sock.setsockopt(zmq.SNDHWM, 10_000)
@@ -104,7 +152,7 @@ class PosePublisher:
             self._sock.bind(endpoint)
         except zmq.ZMQError as err:
             self._sock.close(0)
-            raise PipevisionError(
+            raise OutputError(
                 f"cannot bind the pose publisher to {endpoint} ({err}); "
                 "pick a free port or another ipc:// path"
             ) from err
@@ -212,6 +260,9 @@ class PoseSubscriber:
         max_age_s: float = 0.5,
         context: zmq.Context | None = None,
     ) -> None:
+        check_endpoint(endpoint)
+        if endpoint.startswith("ipc://"):
+            _check_ipc_free(endpoint)
         self._ctx = context or zmq.Context.instance()
         self._sock = self._ctx.socket(zmq.SUB)
         self._sock.setsockopt(zmq.LINGER, 0)

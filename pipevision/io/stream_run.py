@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from pipevision.errors import PipevisionError
+from pipevision.errors import ConfigError, PipevisionError
 from pipevision.io.stream import PosePublisher
 from pipevision.vision.frame import FrameSource, Processor, StereoFrame
 
@@ -73,6 +74,8 @@ def run_stream(
         max_frames: stop after this many frames.
         on_result: called with each frame and result (e.g. rerun logging).
     """
+    if max_frames is not None and max_frames < 1:
+        raise ConfigError(f"max_frames must be >= 1 (or None for all), got {max_frames}")
     latencies: list[float] = []
     n_valid = n_stale = 0
     t_start = time.monotonic()
@@ -102,4 +105,121 @@ def run_stream(
         latency_median_s=float(np.median(lat)),
         latency_p95_s=float(np.percentile(lat, 95)),
         rate_hz=len(latencies) / elapsed if elapsed > 0 else float("nan"),
+    )
+
+
+@dataclass(frozen=True)
+class StreamJob:
+    """What `pipevision stream` runs: a source, a processor, where to publish.
+
+    `source` is "render", a bag, or an image folder (`open_source`); `calib` is required for
+    bags and folders (a rendered source brings its own rig); `processor` names a factory
+    "module:function" (None: the pipeline); `render` and `bag` hold the keyword arguments of
+    RenderSource and BagSource (e.g. n, seed, condition, scale; config, topic names).
+    """
+
+    source: str
+    calib: str | Path | None = None
+    endpoint: str = "tcp://127.0.0.1:5556"
+    processor: str | None = None
+    imu_frame: str = "vehicle"  # axes of a bag's IMU (see process_bag.bag_imu_rotation)
+    realtime: bool = False  # pace the frames by their stamps
+    max_frames: int | None = None  # stop after this many (>= 1), None: all
+    max_age_s: float = 0.5  # poses older than this are flagged stale [s]
+    start_delay_s: float = 0.5  # time for subscribers to join before the first pose [s]
+    rerun: str | None = None  # FILE.rrd, "web" or a viewer URL
+    render: dict[str, Any] = field(default_factory=dict)
+    bag: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        """Check the numbers (the command line checks them too, with the flag's name)."""
+        if self.max_frames is not None and self.max_frames < 1:
+            raise ConfigError(f"StreamJob.max_frames must be >= 1, got {self.max_frames}")
+        for name in ("max_age_s", "start_delay_s"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= (0 if name == "start_delay_s" else 1e-12)):
+                raise ConfigError(f"StreamJob.{name} must be a finite number >= 0, got {v}")
+
+
+def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamStats:
+    """Open the job's source, run the processor on it and publish every pose.
+
+    A rendered source without `calib` gets its rig written to a temporary calibration folder;
+    a bag's IMU rotation comes from `job.imu_frame` and the calibration. `say` receives the
+    status lines (the endpoint bound, the rerun viewer's URL).
+
+    Raises:
+        ConfigError: no calibration for a bag or folder source.
+        OutputError: the endpoint cannot be bound.
+    """
+    from pipevision.io.process_bag import load_factory
+
+    factory = load_factory(job.processor)
+    kwargs: dict[str, Any] = {}
+    if job.source == "render":
+        kwargs = {"arm": "reach", **job.render}
+    elif is_bag(job.source):
+        kwargs = dict(job.bag)
+    if job.calib is None and job.source != "render":
+        raise ConfigError(f"stream {job.source}: a bag or image folder needs --calib DIR")
+    with PosePublisher(job.endpoint, max_age_s=job.max_age_s) as pub:  # bind first: fail fast
+        source = open_source(job.source, **kwargs)
+        with tempfile.TemporaryDirectory() as tmp:
+            calib = Path(job.calib) if job.calib is not None else Path(tmp)
+            if job.calib is None:
+                from pipevision.calib_files import save_stereo
+
+                save_stereo(source.rig, calib)  # type: ignore[attr-defined]
+            if is_bag(job.source):
+                from pipevision.io.process_bag import bag_imu_rotation
+
+                R = bag_imu_rotation(source, job.imu_frame, calib)  # type: ignore[arg-type]
+                source.R_cam_imu = R  # type: ignore[attr-defined]
+            process = factory(calib)
+            on_result, logger = _rerun_hook(job.rerun, calib, source, process, say)
+            say(f"publishing poses on {pub.endpoint}")
+            time.sleep(job.start_delay_s)
+            try:
+                stats = run_stream(
+                    source,
+                    process,
+                    pub,
+                    realtime=job.realtime,
+                    max_frames=job.max_frames,
+                    on_result=on_result,
+                )
+            finally:
+                if logger is not None:
+                    logger.close()
+    return stats
+
+
+def _rerun_hook(
+    target: str | None, calib: Path, source: Any, process: Any, say: Callable[[str], None]
+) -> tuple[Callable[[StereoFrame, dict[str, Any]], None] | None, Any]:
+    """The per-frame rerun logging callback and its logger (None, None without a target)."""
+    if not target:
+        return None, None
+    from pipevision.calib_files import load_stereo
+    from pipevision.io.rerun_log import RerunLogger, detection_overlays
+
+    logger = RerunLogger(target, rig=load_stereo(calib))
+    if logger.url:
+        say(f"rerun: {logger.url}")
+    truths = getattr(source, "truths", None)
+
+    def on_result(frame: StereoFrame, result: dict[str, Any]) -> None:
+        truth = truths.get(frame.stamp_ns) if truths is not None else None
+        masks, lines = detection_overlays(getattr(process, "last", None), frame.left.shape[:2])
+        logger.log_frame(frame, result, truth=truth, masks=masks, lines=lines or None)
+
+    return on_result, logger
+
+
+def format_stream_stats(stats: StreamStats) -> str:
+    """One line: frames, poses, stale, rate and latency."""
+    return (
+        f"{stats.frames} frames, {stats.valid} poses, {stats.stale} stale, "
+        f"{stats.rate_hz:.1f} Hz, latency median {stats.latency_median_s * 1e3:.1f} ms "
+        f"(p95 {stats.latency_p95_s * 1e3:.1f} ms)"
     )

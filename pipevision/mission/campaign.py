@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipevision.errors import ConfigError
 from pipevision.mission.conditions import CONDITIONS, get_condition
 from pipevision.mission.trial import TrialConfig, TrialResult
 
@@ -180,7 +181,14 @@ def run_campaign(
     progress: Callable[[int, int, TrialResult], None] | None = None,
 ) -> CampaignOutput:
     """Run `n` trials per condition on `workers` processes; write campaign.csv/.md/.png."""
+    if n < 1 or workers < 1 or seed < 0:
+        raise ConfigError(
+            f"a campaign needs n >= 1 trials per condition, workers >= 1 and seed >= 0; "
+            f"got n={n}, workers={workers}, seed={seed}"
+        )
     conds = [get_condition(c).name for c in conditions]
+    if not conds:
+        raise ConfigError("a campaign needs at least one condition")
     base = config if config is not None else TrialConfig()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

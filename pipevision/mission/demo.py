@@ -4,22 +4,22 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
 from pipevision.mission.conditions import DEFAULT_CONDITION
 from pipevision.mission.loop import Trial
 from pipevision.mission.recording import TrialRecorder
-from pipevision.mission.trial import TrialConfig
+from pipevision.mission.trial import TrialConfig, TrialResult
 
 
-def pipeline_available() -> bool:
-    """Whether `pipevision.vision.pipeline.Pipeline` can be imported."""
-    try:
-        from pipevision.vision.pipeline import Pipeline  # noqa: F401
-    except ImportError:
-        return False
-    return True
+@dataclass(frozen=True)
+class DemoOutput:
+    """The demo trial's result and the summary printed for it."""
+
+    result: TrialResult
+    summary: str
 
 
 def run_demo(
@@ -27,24 +27,23 @@ def run_demo(
     condition: str = DEFAULT_CONDITION,
     seed: int = 0,
     image_scale: float = 0.5,
-    perception: str = "auto",
+    perception: str = "pipeline",
     record: bool = True,
     stream: TextIO | None = None,
-) -> str:
-    """Run one trial, print a progress line while it runs; returns the result summary.
+) -> DemoOutput:
+    """Run one trial, print a progress line while it runs; returns its result and summary.
 
     Args:
         out: folder of the recording (`trial.rrd`).
         condition: a name in `pipevision.mission.conditions.CONDITIONS`.
         seed: the trial's seed.
         image_scale: rendered resolution as a fraction of the 1292x964 calibration (0.5: binned).
-        perception: "truth", "pipeline", or "auto" (the pipeline when it is installed).
+        perception: "pipeline" (the vision pipeline on rendered pairs) or "truth" (the
+            renderer's truth plus noise); the summary names the one that ran.
         record: write the rerun recording.
         stream: where the progress line goes (default stderr).
     """
     stream = stream if stream is not None else sys.stderr
-    if perception == "auto":
-        perception = "pipeline" if pipeline_available() else "truth"
     config = TrialConfig(seed=seed, image_scale=image_scale, perception=perception)
     path = Path(out) / "trial.rrd"
     recorder = TrialRecorder(path) if record else None
@@ -65,4 +64,4 @@ def run_demo(
     ]
     if record:
         lines.append(f"recording: {result.recording}  (view: rerun {result.recording})")
-    return "\n".join(lines)
+    return DemoOutput(result, "\n".join(lines))

@@ -11,7 +11,7 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from pipevision.errors import ConfigError
+from pipevision.errors import ConfigError, check_positive
 
 #: Failure reasons a trial can end with ("" for a success).
 FAILURE_REASONS = (
@@ -79,8 +79,10 @@ class TrialConfig:
             )
         if self.perception not in ("truth", "pipeline"):
             raise ConfigError(f"perception must be 'truth' or 'pipeline', got {self.perception!r}")
+        check_positive("TrialConfig.vision_rate_hz", self.vision_rate_hz, " [Hz]")
+        check_positive("TrialConfig.arm_period_s", self.arm_period_s, " [s]")
         k = self.vision_period_s / self.arm_period_s
-        if self.vision_rate_hz <= 0 or abs(k - round(k)) > 1e-6 or round(k) < 1:
+        if abs(k - round(k)) > 1e-6 or round(k) < 1:
             raise ConfigError(
                 f"the vision period 1/{self.vision_rate_hz} s must be a multiple of the arm "
                 f"period {self.arm_period_s} s"

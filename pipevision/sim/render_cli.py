@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 
 from pipevision.calib_files import load_stereo, save_stereo
-from pipevision.errors import ImageError
+from pipevision.errors import ConfigError, OutputError
 from pipevision.sim.render import RenderedPair, Renderer
 from pipevision.sim.scenario import ScenarioConfig, random_scene
 
@@ -26,6 +26,8 @@ def render_seeded(
     cfg: ScenarioConfig | None = None,
 ) -> RenderedPair:
     """Render seed `seed` of the built-in scenario (scene and noise both follow the seed)."""
+    if int(seed) != seed or seed < 0:
+        raise ConfigError(f"render seed must be a whole number >= 0, got {seed}")
     rig = load_stereo(calib or DEFAULT_CALIB)
     renderer = Renderer(rig, condition, binning=binning)
     scene = random_scene(np.random.default_rng(seed), renderer.robot.T_vehicle_cam, cfg=cfg)
@@ -35,10 +37,16 @@ def render_seeded(
 def write_pair(pair: RenderedPair, out: str | Path) -> Path:
     """Write left.png, right.png, truth.json, the masks and the calibration folder into `out`."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:  # FileExistsError: `out` is a file; NotADirectoryError: a parent is
+        raise OutputError(
+            f"cannot create the output folder {out} ({err.strerror or err}); "
+            "pass a new folder name (not an existing file)"
+        ) from err
     for name, img in (("left.png", pair.left), ("right.png", pair.right)):
         if not cv2.imwrite(str(out / name), img):
-            raise ImageError(f"could not write {out / name}")
+            raise OutputError(f"could not write {out / name}; check the folder is writable")
     for side, cam_truth in (("left", pair.truth.left), ("right", pair.truth.right)):
         cv2.imwrite(
             str(out / f"{side}_pipe_mask.png"), cam_truth.pipe_mask(0).astype(np.uint8) * 255

@@ -51,6 +51,10 @@ class StereoFrame:
                 v = np.asarray(v, dtype=float).reshape(-1)
                 if v.shape != (n,) or not np.all(np.isfinite(v)):
                     raise ImageError(f"StereoFrame.{name}: expected ({n},) finite, got {v}")
+                if name == "gravity_cam" and not np.linalg.norm(v) > 0:
+                    raise ImageError(
+                        "StereoFrame.gravity_cam: got the zero vector; gravity needs a direction"
+                    )
                 object.__setattr__(self, name, v)
 
     @property

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.errors import ImageError
+from pipevision.errors import ImageError, check_positive
 from pipevision.stereo import StereoRig
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.image.detect2d import (
@@ -51,6 +51,12 @@ class PipelineConfig:
     max_axis_rms_m: float = 0.01  # reject an axis whose planes miss it by more (RMS) [m]
     roll_sigma_deg: float = 0.5  # error of gravity's direction (IMU tilt), the pose's roll [deg]
     end_cluster_m: float = 0.05  # terminal crossings this close belong to the same end [m]
+
+    def __post_init__(self) -> None:
+        """Check the lengths (a zero or negative radius has no cylinder)."""
+        check_positive("PipelineConfig.radius_m", self.radius_m, " (the pipe radius [m])")
+        check_positive("PipelineConfig.line_sigma_px", self.line_sigma_px)
+        check_positive("PipelineConfig.max_axis_rms_m", self.max_axis_rms_m)
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
+from pipevision.errors import check_positive
 from pipevision.transforms import frame_from_axis_and_gravity, make_T
 from pipevision.vision.pose.cylinder import Axis
 
@@ -28,6 +29,10 @@ class PipeFrameConfig:
     end_sigma_rad: float = 2e-3  # terminal plane normal noise [rad] (short lines: ~2 px / f)
     max_end_incidence_rad: float = 1.22  # reject a terminal plane this close to the axis (70 deg)
     min_gravity_angle_rad: float = 0.05  # gravity closer to the axis leaves the roll undefined
+
+    def __post_init__(self) -> None:
+        """Check the pipe length."""
+        check_positive("PipeFrameConfig.length_m", self.length_m, " (the pipe length [m])")
 
     @property
     def T_pipe_grasp(self) -> np.ndarray:

@@ -1,0 +1,201 @@
+"""Argument types of the `pipevision` command: every value is checked where it enters.
+
+Each type is a callable for argparse's `type=`; a wrong value raises
+`argparse.ArgumentTypeError`, which argparse prints as `argument --flag: MESSAGE` with exit 2.
+Vector-valued options are declared with `add_vector` so that negative numbers work as
+written (`--gravity -0.03,0.6,0.8`): `attach_vector_values` rewrites such a pair of
+arguments to `--gravity=-0.03,0.6,0.8` before argparse sees them (argparse would read the
+value as an unknown option).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from pipevision.errors import ConfigError
+
+VECTOR_OPTIONS: set[str] = set()  # option strings declared with `add_vector`
+_NUMBERS = re.compile(r"^\s*-?(\d|\.\d)[\d.eE+-]*(\s*,\s*-?[\d.eE+-]*(\d|nan|inf))*\s*$")
+
+
+def attach_vector_values(argv: Sequence[str]) -> list[str]:
+    """`--gravity -0.03,0.6,0.8` -> `--gravity=-0.03,0.6,0.8` for every vector option."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if (
+            arg in VECTOR_OPTIONS
+            and nxt is not None
+            and nxt.startswith("-")
+            and _NUMBERS.match(nxt)
+        ):
+            out.append(f"{arg}={nxt}")
+            i += 2
+            continue
+        out.append(arg)
+        i += 1
+    return out
+
+
+def vector(n: int, nonzero: bool = False) -> Callable[[str], np.ndarray]:
+    """Type: `n` comma-separated finite numbers (and not all zero when `nonzero`)."""
+
+    def parse(text: str) -> np.ndarray:
+        try:
+            v = np.array([float(x) for x in text.replace(" ", "").split(",")])
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected {n} comma-separated numbers such as {_example(n)}, got {text!r}"
+            ) from None
+        if v.shape != (n,) or not np.all(np.isfinite(v)):
+            raise argparse.ArgumentTypeError(
+                f"expected {n} comma-separated finite numbers such as {_example(n)}, got {text!r}"
+            )
+        if nonzero and not np.linalg.norm(v) > 0:
+            raise argparse.ArgumentTypeError(
+                f"got the zero vector {text!r}; a direction needs a non-zero vector, "
+                "e.g. 0,1,0 (gravity along the camera's y, image down)"
+            )
+        return v
+
+    return parse
+
+
+def _example(n: int) -> str:
+    return "-0.03,0.6,0.8" if n == 3 else ",".join(["0"] * n)
+
+
+def add_vector(
+    p: argparse.ArgumentParser, flag: str, n: int, help: str, nonzero: bool = False
+) -> None:
+    """Declare a vector-valued option whose value may start with a minus sign."""
+    VECTOR_OPTIONS.add(flag)
+    metavar = "GX,GY,GZ" if n == 3 else ",".join(f"Q{i + 1}" for i in range(n))
+    p.add_argument(flag, type=vector(n, nonzero), metavar=metavar, help=help)
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def positive(text: str) -> float:
+    """Type: a finite number > 0."""
+    x = _number(text)
+    if not (math.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return x
+
+
+def non_negative(text: str) -> float:
+    """Type: a finite number >= 0."""
+    x = _number(text)
+    if not (math.isfinite(x) and x >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return x
+
+
+def _integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+
+
+def seed(text: str) -> int:
+    """Type: a random seed, a whole number >= 0 (numpy refuses negative seeds)."""
+    x = _integer(text)
+    if x < 0:
+        raise argparse.ArgumentTypeError(f"expected a seed >= 0, got {text!r}")
+    return x
+
+
+def count(text: str) -> int:
+    """Type: a whole number >= 1 (frames, trials, workers, views, pixels)."""
+    x = _integer(text)
+    if x < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return x
+
+
+def port(text: str) -> int:
+    """Type: a TCP port, 1-65535."""
+    x = _integer(text)
+    if not 1 <= x <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a port in 1-65535, got {text!r}")
+    return x
+
+
+def bit_depth(text: str) -> int:
+    """Type: the bits per sample actually used in 16-bit images (8-16, e.g. 12)."""
+    x = _integer(text)
+    if not 8 <= x <= 16:
+        raise argparse.ArgumentTypeError(f"expected a bit depth in 8-16 (e.g. 12), got {text!r}")
+    return x
+
+
+def endpoint(text: str) -> str:
+    """Type: a ZeroMQ endpoint to bind (tcp://HOST:PORT with PORT 1-65535 or *, ipc://PATH)."""
+    from pipevision.io.stream import check_endpoint  # imports zmq: only when it is needed
+
+    try:
+        return check_endpoint(text)
+    except ConfigError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def out_dir(text: str) -> str:
+    """Type: an output folder: it may exist as a folder, it must not be a file."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is an existing file; expected a folder (created if missing): "
+            "pass a new folder name"
+        )
+    for parent in path.absolute().parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise argparse.ArgumentTypeError(
+                    f"{text!r}: {parent} is a file, so the folder cannot be created"
+                )
+            break
+    return text
+
+
+def board_pattern(text: str) -> str:
+    """Type: a checkerboard's inner corners, COLSxROWS with both >= 2 (e.g. 9x6)."""
+    cols, x, rows = text.lower().partition("x")
+    if not (x and cols.isdigit() and rows.isdigit() and int(cols) >= 2 and int(rows) >= 2):
+        raise argparse.ArgumentTypeError(
+            f"expected the inner corners as COLSxROWS, both >= 2, e.g. 9x6; got {text!r}"
+        )
+    return text
+
+
+def rerun_target(text: str) -> str:
+    """Type: where rerun logs go: FILE.rrd, 'web', or a viewer URL (rerun+http://...)."""
+    if not (text.endswith(".rrd") or text == "web" or text.startswith("rerun")):
+        raise argparse.ArgumentTypeError(
+            f"expected FILE.rrd, 'web' or a rerun+http:// viewer URL, got {text!r}"
+        )
+    return text
+
+
+def factory_spec(text: str) -> str:
+    """Type: a processor factory named MODULE:FUNCTION (imported when the command runs)."""
+    module, _, name = text.partition(":")
+    if not (module and name):
+        raise argparse.ArgumentTypeError(
+            f"expected MODULE:FUNCTION, e.g. mypkg.vision:make_processor; got {text!r}"
+        )
+    return text

@@ -1,0 +1,88 @@
+"""`pipevision process-bag`: ROS 1 / ROS 2 bags -> pipe poses (a rows file and a pose bag)."""
+
+from __future__ import annotations
+
+import argparse
+
+from pipevision.cli import args as types
+from pipevision.errors import EXIT_FAILED_RUN
+
+TOPIC_FLAGS = ("left", "right", "left_info", "right_info", "joints", "imu")
+
+
+def add_topic_arguments(p: argparse.ArgumentParser) -> None:
+    """The topic, pairing and processor options that bags and streams share."""
+    for name, what in zip(
+        TOPIC_FLAGS,
+        ("left image topic (Image or CompressedImage)", "right image topic",
+         "left camera_info topic", "right camera_info topic", "sensor_msgs/JointState topic",
+         "sensor_msgs/Imu topic"),
+        strict=True,
+    ):  # fmt: skip
+        flag = "--" + name.replace("_", "-")
+        p.add_argument(flag, metavar="TOPIC", help=f"{what} (default: found by convention)")
+    p.add_argument("--tolerance-ms", type=types.positive, default=5.0,
+                   help="largest left/right stamp difference of a pair [ms] (5)")  # fmt: skip
+    p.add_argument(
+        "--imu-frame",
+        default="vehicle",
+        choices=("cam", "vehicle", "vehicle_flu"),
+        help="axes of the IMU: cam, vehicle (x fwd, y stbd, z down) or vehicle_flu (ROS FLU)",
+    )
+    p.add_argument(
+        "--processor",
+        type=types.factory_spec,
+        metavar="MODULE:FUNCTION",
+        help="factory(calib_dir) -> processor "
+        "(default: pipevision.vision.pipeline.Pipeline.from_calib)",
+    )
+
+
+def topic_overrides(args: argparse.Namespace) -> tuple[tuple[str, str], ...]:
+    """(role, topic) for every topic option given."""
+    return tuple((n, getattr(args, n)) for n in TOPIC_FLAGS if getattr(args, n) is not None)
+
+
+def add(sub: argparse._SubParsersAction) -> None:
+    """Declare `process-bag`."""
+    p = sub.add_parser("process-bag", help="ROS 1 / ROS 2 bags -> pipe poses (rows + pose bag)")
+    p.add_argument("bags", nargs="+", metavar="BAG", help=".bag files or ROS 2 bag folders")
+    p.add_argument("--calib", default=None, help="calibration folder (default: camera_info)")
+    p.add_argument("--out", type=types.out_dir, required=True, help="output folder (created)")
+    p.add_argument("--format", default="jsonl", choices=("jsonl", "csv"), help="row file format")
+    p.add_argument("--workers", type=types.count, default=1, help="bags processed in parallel")
+    p.add_argument("--no-resume", action="store_true", help="start afresh, ignore earlier rows")
+    p.add_argument("--rerun", action="store_true", help="also write OUT/<bag>.rrd")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_topic_arguments(p)
+    p.set_defaults(run=run, parser=p)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Process the bags; exit 1 when one was not read to its end."""
+    from pathlib import Path
+
+    from pipevision.io.bags import BagConfig
+    from pipevision.io.process_bag import (
+        ProcessBagConfig,
+        format_reports,
+        load_factory,
+        process_bags,
+    )
+
+    cfg = ProcessBagConfig(
+        out_dir=Path(args.out),
+        calib=Path(args.calib) if args.calib else None,
+        results_format=args.format,
+        resume=not args.no_resume,
+        bag=BagConfig(tolerance_s=args.tolerance_ms * 1e-3),
+        imu_frame=args.imu_frame,
+        topics=topic_overrides(args),
+        rerun=args.rerun,
+    )
+    factory = load_factory(args.processor)
+    reports = process_bags(
+        args.bags, factory, cfg, workers=args.workers, show_progress=not args.no_progress
+    )
+    print(format_reports(reports))
+    return 0 if all(r.complete for r in reports) else EXIT_FAILED_RUN

@@ -1,0 +1,43 @@
+"""`pipevision demo`: one closed-loop grasp trial of the default scenario."""
+
+from __future__ import annotations
+
+import argparse
+
+from pipevision.cli import args as types
+from pipevision.errors import EXIT_FAILED_RUN
+
+
+def add(sub: argparse._SubParsersAction) -> None:
+    """Declare `demo`."""
+    p = sub.add_parser("demo", help="one closed-loop grasp trial of the default scenario")
+    p.add_argument("--out", type=types.out_dir, default="out/demo", help="recording folder")
+    p.add_argument("--seed", type=types.seed, default=0, help="seed of the trial (0)")
+    p.add_argument("--condition", default=None, help="(default dvl_filtered_compensation)")
+    p.add_argument("--scale", type=types.positive, default=0.5, help="of 1292x964: 1, 0.5, 0.25")
+    p.add_argument(
+        "--perception",
+        default="pipeline",
+        choices=("pipeline", "truth"),
+        help="pipeline: the vision pipeline on the rendered pairs (default); truth: the "
+        "renderer's truth plus noise",
+    )
+    p.add_argument("--no-record", action="store_true", help="no rerun recording")
+    p.set_defaults(run=run, parser=p)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the trial; exit 1 when it did not grasp."""
+    from pipevision.mission.conditions import DEFAULT_CONDITION
+    from pipevision.mission.demo import run_demo
+
+    out = run_demo(
+        args.out,
+        args.condition or DEFAULT_CONDITION,
+        args.seed,
+        args.scale,
+        args.perception,
+        record=not args.no_record,
+    )
+    print(out.summary)
+    return 0 if out.result.success else EXIT_FAILED_RUN

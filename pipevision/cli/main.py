@@ -1,0 +1,89 @@
+"""The `pipevision` command: the parser of every subcommand, and the error policy.
+
+Every failure a user can cause reaches `main` as a `PipevisionError` and leaves as one line,
+`pipevision CMD: error: MESSAGE`, with the error's exit code (docs/reliability.md); anything
+else is a bug and says so in one line (exit 70). `--debug`, anywhere on the line, prints the
+traceback as well.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from collections.abc import Sequence
+
+from pipevision.cli import bags, calibrate, demo, detect, render, sim, stream, view
+from pipevision.cli.args import attach_vector_values
+from pipevision.cli.hints import unrecognized_hint
+from pipevision.errors import (
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_IO,
+    EXIT_USAGE,
+    PipevisionError,
+)
+
+COMMANDS = (render, detect, demo, sim, calibrate, bags, stream, view)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the `pipevision` command, with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="pipevision",
+        description="Stereo vision and task-priority control for underwater pipe grasping.",
+        epilog="exit codes: 0 ok, 1 the job failed, 2 usage or configuration, 3 unusable input, "
+        "4 output or endpoint, 70 internal error (see docs/reliability.md)",
+    )
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of an error (any position)"
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module in COMMANDS:
+        module.add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the `pipevision` command; returns the process exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    cut = argv.index("--") if "--" in argv else len(argv)
+    debug = "--debug" in argv[:cut]
+    argv = [a for i, a in enumerate(argv) if not (a == "--debug" and i < cut)]
+    parser = build_parser()
+    try:
+        args, extras = parser.parse_known_args(attach_vector_values(argv))
+        if extras:
+            owner = getattr(args, "parser", parser)
+            hint = unrecognized_hint(argv, extras)
+            owner.error(
+                f"unrecognized arguments: {' '.join(extras)}" + (f"; {hint}" if hint else "")
+            )
+    except SystemExit as exit_:  # argparse: --help (0) or a usage error (2, message printed)
+        return exit_.code if isinstance(exit_.code, int) else EXIT_USAGE
+    if not hasattr(args, "run"):
+        parser.print_help()
+        return EXIT_USAGE
+    prog = args.parser.prog
+    try:
+        return int(args.run(args))
+    except PipevisionError as err:
+        return _fail(prog, str(err), err.exit_code, debug)
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except OSError as err:  # an I/O failure the library did not wrap: name the file
+        where = f"{err.filename}: " if err.filename else ""
+        return _fail(prog, f"{where}{err.strerror or err}", EXIT_IO, debug)
+    except Exception as err:
+        text = f"internal error ({type(err).__name__}: {err}); this is a bug"
+        if not debug:
+            text += ": rerun with --debug to see the traceback, and report it"
+        return _fail(prog, text, EXIT_INTERNAL, debug)
+
+
+def _fail(prog: str, message: str, code: int, debug: bool) -> int:
+    if debug:
+        traceback.print_exc()
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    return code

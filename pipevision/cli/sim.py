@@ -1,0 +1,82 @@
+"""`pipevision sim trial|campaign`: closed-loop grasp trials and campaigns (Table I)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import TYPE_CHECKING
+
+from pipevision.cli import args as types
+from pipevision.errors import EXIT_FAILED_RUN, EXIT_USAGE
+
+if TYPE_CHECKING:
+    from pipevision.mission.trial import TrialConfig
+
+
+def add(sub: argparse._SubParsersAction) -> None:
+    """Declare `sim` and its `trial` and `campaign`."""
+    p = sub.add_parser("sim", help="closed-loop grasp trials and campaigns (Table I)")
+    p.set_defaults(run=lambda args: (p.print_help(), EXIT_USAGE)[1], parser=p)
+    ssub = p.add_subparsers(dest="sim_command", metavar="WHAT")
+
+    def common(q: argparse.ArgumentParser) -> None:
+        q.add_argument("--scale", type=types.positive, default=0.125, help="0.125: 162x120")
+        q.add_argument("--perception", default="truth", choices=("truth", "pipeline"))
+        q.add_argument(
+            "--vision-rate", type=types.positive, default=10.0, help="stereo pairs per s (10)"
+        )
+
+    t = ssub.add_parser("trial", help="one trial, its result and optionally a recording")
+    t.add_argument("--condition", default="dvl_filtered_compensation")
+    t.add_argument("--seed", type=types.seed, default=0)
+    t.add_argument("--rerun", "--record", dest="record", default=None, metavar="FILE.rrd",
+                   help="write the trial's rerun recording to this .rrd")  # fmt: skip
+    common(t)
+    t.set_defaults(run=run_trial, parser=t)
+    c = ssub.add_parser("campaign", help="N seeded trials per condition, CSV + table + plot")
+    c.add_argument("--conditions", default="all", help="comma-separated names, or all")
+    c.add_argument("--n", type=types.count, default=20, help="trials per condition (20)")
+    c.add_argument("--seed", type=types.seed, default=0, help="seed of trial 0 (trial i: seed + i)")
+    c.add_argument("--workers", type=types.count, default=2, help="worker processes (2)")
+    c.add_argument("--out", type=types.out_dir, default="out/campaign", help="output folder")
+    common(c)
+    c.set_defaults(run=run_campaign, parser=c)
+
+
+def _config(args: argparse.Namespace, seed: int = 0) -> TrialConfig:
+    from pipevision.mission.trial import TrialConfig
+
+    return TrialConfig(
+        seed=seed, image_scale=args.scale, perception=args.perception,
+        vision_rate_hz=args.vision_rate,
+    )  # fmt: skip
+
+
+def run_trial(args: argparse.Namespace) -> int:
+    """One trial; exit 1 when it did not grasp."""
+    from pipevision.mission.loop import closed_loop
+    from pipevision.mission.recording import TrialRecorder
+
+    config = _config(args, seed=args.seed)
+    recorder = TrialRecorder(args.record) if args.record else None
+    result = closed_loop(args.condition, config, recorder=recorder)
+    print(result.summary())
+    if recorder is not None:
+        print(f"recording: {result.recording}")
+    return 0 if result.success else EXIT_FAILED_RUN
+
+
+def run_campaign(args: argparse.Namespace) -> int:
+    """The campaign; prints the table and the files written."""
+    from pipevision.mission.campaign import run_campaign as campaign
+    from pipevision.mission.conditions import CONDITIONS
+    from pipevision.mission.trial import TrialResult
+
+    names = list(CONDITIONS) if args.conditions == "all" else args.conditions.split(",")
+
+    def progress(i: int, n: int, r: TrialResult) -> None:
+        print(f"[{i}/{n}] {r.condition} seed {r.seed}: {r.summary()}", flush=True)
+
+    out = campaign(args.out, names, args.n, args.seed, args.workers, _config(args), progress)
+    print(out.table)
+    print(f"wall {out.wall_s / 60:.1f} min; {out.csv_path}, {out.table_path}, {out.plot_path}")
+    return 0

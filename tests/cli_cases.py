@@ -1,0 +1,361 @@
+"""Wrong inputs to every subcommand and what each must get: the table behind docs/reliability.md.
+
+Each `Case` is a command line (with placeholders for the fixtures `make_fixtures` builds),
+the exit code it must give, and words its error line must hold. `tests/test_cli_errors.py`
+runs them; `tools/make_reliability_table.py` runs them and writes the table into
+docs/reliability.md (and the test checks that the table there is current).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import shlex
+import shutil
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from pipevision.cli import main
+
+
+@dataclass(frozen=True)
+class Case:
+    """One command line, the exit code it must give and words its error line must hold."""
+
+    what: str  # the mistake, in a few words (the doc table's first column)
+    argv: str  # the command line after `pipevision`, with {pair} {file} {tmp} placeholders
+    code: int  # expected exit code
+    words: tuple[str, ...] = ()  # words the error line (or, for code 0, stdout) must hold
+    stdout: tuple[str, ...] = ()  # words stdout must hold (a result kept despite an error)
+    setup: str | None = None  # "ipc_busy": another publisher holds {tmp}/busy.ipc
+    render: bool = False  # needs a rendered pair (a pipe in view); the others take blank images
+
+
+C = Case
+PAIR = "--calib {pair}/calib {pair}/left.png {pair}/right.png"
+CAL = "--pattern 9x6 --square 0.025 --out {tmp}/cal --no-progress"
+STEREO = "calibrate stereo --left '{pair}/left*.png' --right '{pair}/right*.png'"
+BAG = "process-bag {tmp}/none.bag --out {tmp}/out --no-progress"
+STREAM = "stream render --n 1 --scale 0.25 --start-delay 0 --endpoint tcp://127.0.0.1:*"
+
+CASES: tuple[Case, ...] = (
+    # the command itself
+    C("no command", "", 2),
+    C("unknown command", "detekt", 2, ("invalid choice", "detekt")),
+    C("calibrate without what", "calibrate", 2),
+    C("sim without what", "sim", 2),
+    # render
+    C("negative seed", "render --seed -1 --out {tmp}/r", 2, ("--seed", ">= 0", "-1")),
+    C("seed not a number", "render --seed abc --out {tmp}/r", 2, ("--seed", "whole number")),
+    C("--out is an existing file", "render --out {file}", 2, ("--out", "existing file")),
+    C("--out below a file", "render --out {file}/sub", 2, ("--out", "is a file")),
+    C("unknown condition", "render --condition murky --out {tmp}/r", 2, ("murky", "clear")),
+    C("binning 3", "render --binning 3 --out {tmp}/r", 2, ("--binning", "invalid choice")),
+    C("no --out", "render", 2, ("--out", "required")),
+    C("missing calibration", "render --calib {tmp}/nope --out {tmp}/r", 3, ("nope",)),
+    # detect
+    C(
+        "negative gravity, space form",
+        f"detect {PAIR} --gravity -0.03,0.6,0.8",
+        0,
+        ("T_cam_pipe: given",),
+        render=True,
+    ),  # fmt: skip
+    C("zero gravity", f"detect {PAIR} --gravity 0,0,0", 2, ("--gravity", "zero vector")),
+    C("gravity of 2 numbers", f"detect {PAIR} --gravity 1,2", 2, ("--gravity", "3 comma")),
+    C("gravity not numbers", f"detect {PAIR} --gravity a,b,c", 2, ("--gravity", "numbers")),
+    C("gravity with inf", f"detect {PAIR} --gravity inf,0,1", 2, ("--gravity", "finite")),
+    C("joints of 3 numbers", f"detect {PAIR} --joints 1,2,3", 2, ("--joints", "7 comma")),
+    C("zero radius", f"detect {PAIR} --radius 0", 2, ("--radius", "> 0")),
+    C("negative radius", f"detect {PAIR} --radius -0.05", 2, ("--radius", "> 0", "-0.05")),
+    C("NaN radius", f"detect {PAIR} --radius nan", 2, ("--radius", "finite")),
+    C("radius not a number", f"detect {PAIR} --radius big", 2, ("--radius", "a number")),
+    C("negative length", f"detect {PAIR} --length -1", 2, ("--length", "> 0")),
+    C("zero length", f"detect {PAIR} --length 0", 2, ("--length", "> 0")),
+    C("infinite length", f"detect {PAIR} --length inf", 2, ("--length", "finite")),
+    C("bit depth 4", f"detect {PAIR} --bit-depth 4", 2, ("--bit-depth", "8-16")),
+    C("bit depth 17", f"detect {PAIR} --bit-depth 17", 2, ("--bit-depth", "8-16")),
+    C("rerun target not .rrd", f"detect {PAIR} --rerun out.txt", 2, ("--rerun", ".rrd")),
+    C(
+        "rerun to an unwritable path",
+        f"detect {PAIR} --rerun {{file}}/x.rrd",
+        4,
+        ("--rerun", "cannot write"),
+        stdout=("pipe axis",),
+        render=True,
+    ),  # fmt: skip
+    C("missing calibration folder", "detect --calib {tmp}/nope a.png b.png", 3, ("nope",)),
+    C(
+        "missing right image",
+        "detect --calib {pair}/calib {pair}/left.png {tmp}/r.png",
+        3,
+        ("r.png", "no such image"),
+    ),  # fmt: skip
+    C(
+        "left image not an image",
+        "detect --calib {pair}/calib {file} {pair}/right.png",
+        3,
+        ("truth.json", "not a readable image"),
+    ),  # fmt: skip
+    C("no right image given", "detect --calib {pair}/calib {pair}/left.png", 2, ("right",)),
+    # demo
+    C("demo: negative seed", "demo --seed -2 --no-record", 2, ("--seed", ">= 0")),
+    C("demo: unsupported scale", "demo --scale 0.3 --no-record", 2, ("image_scale", "0.25")),
+    C("demo: perception auto", "demo --perception auto", 2, ("--perception", "invalid choice")),
+    C("demo: --out is a file", "demo --out {file}", 2, ("--out", "existing file")),
+    # sim
+    C("zero vision rate", "sim trial --vision-rate 0", 2, ("--vision-rate", "> 0")),
+    C("NaN vision rate", "sim trial --vision-rate nan", 2, ("--vision-rate", "finite")),
+    C(
+        "vision rate off the arm period",
+        "sim trial --vision-rate 7",
+        2,
+        ("vision period", "multiple of the arm period"),
+    ),  # fmt: skip
+    C("trial: negative seed", "sim trial --seed -1", 2, ("--seed", ">= 0")),
+    C("trial: zero scale", "sim trial --scale 0", 2, ("--scale", "> 0")),
+    C("trial: unsupported scale", "sim trial --scale 0.3", 2, ("image_scale",)),
+    C("campaign: negative n", "sim campaign --n -3 --out {tmp}/c", 2, ("--n", ">= 1", "-3")),
+    C("campaign: zero n", "sim campaign --n 0 --out {tmp}/c", 2, ("--n", ">= 1")),
+    C("campaign: zero workers", "sim campaign --workers 0 --out {tmp}/c", 2, ("--workers",)),
+    C(
+        "campaign: unknown condition",
+        "sim campaign --conditions foggy --n 1 --out {tmp}/c",
+        2,
+        ("foggy", "dvl_filtered_compensation"),
+    ),  # fmt: skip
+    C("campaign: --out is a file", "sim campaign --out {file}", 2, ("--out", "existing file")),
+    # calibrate
+    C(
+        "negative subpix window",
+        f"{STEREO} {CAL} --subpix-window -3",
+        2,
+        ("--subpix-window", ">= 1"),
+    ),  # fmt: skip
+    C("zero subpix window", f"{STEREO} {CAL} --subpix-window 0", 2, ("--subpix-window",)),
+    C(
+        "infinite square",
+        f"{STEREO} --pattern 9x6 --square inf --out {{tmp}}/c",
+        2,
+        ("--square", "finite"),
+    ),  # fmt: skip
+    C("zero square", f"{STEREO} --pattern 9x6 --square 0 --out {{tmp}}/c", 2, ("--square",)),
+    C(
+        "pattern 9by6",
+        f"{STEREO} --pattern 9by6 --square 0.02 --out {{tmp}}/c",
+        2,
+        ("--pattern", "COLSxROWS"),
+    ),  # fmt: skip
+    C("pattern 1x6", f"{STEREO} --pattern 1x6 --square 0.02 --out {{tmp}}/c", 2, ("--pattern",)),
+    C("zero min views", f"{STEREO} {CAL} --min-views 0", 2, ("--min-views", ">= 1")),
+    C("zero workers", f"{STEREO} {CAL} --workers 0", 2, ("--workers", ">= 1")),
+    C(
+        "calibrate --out is a file",
+        f"{STEREO} --pattern 9x6 --square 0.02 --out {{file}}",
+        2,
+        ("--out", "existing file"),
+    ),  # fmt: skip
+    C(
+        "unquoted glob",
+        "calibrate stereo --left {pair}/views/left0.png {pair}/views/left1.png "
+        "{pair}/views/left2.png --right {pair}/views/right0.png {pair}/views/right1.png "
+        f"{{pair}}/views/right2.png {CAL}",
+        2,
+        ("quote the glob", "--left '", "views/left*.png'", "--right '"),
+    ),  # fmt: skip
+    C(
+        "glob matches nothing",
+        f"calibrate stereo --left '{{tmp}}/l*.png' --right x {CAL}",
+        3,
+        ("no left images match", "quote"),
+    ),  # fmt: skip
+    C(
+        "folder named run[1]",
+        "calibrate stereo --left '{pair}/run[1]/left*.png' "
+        f"--right '{{pair}}/run[1]/right*.png' {CAL}",
+        3,
+        ("9x6", "not found"),
+    ),  # fmt: skip
+    C(
+        "system: no images",
+        f"calibrate system --images '{{tmp}}/i*.png' {CAL}",
+        3,
+        ("no calibration images match",),
+    ),  # fmt: skip
+    C(
+        "system: unit km",
+        f"calibrate system --images x {CAL} --poses-unit km",
+        2,
+        ("--poses-unit", "invalid choice"),
+    ),  # fmt: skip
+    # process-bag
+    C("negative tolerance", f"{BAG} --tolerance-ms -5", 2, ("--tolerance-ms", "> 0", "-5")),
+    C("NaN tolerance", f"{BAG} --tolerance-ms nan", 2, ("--tolerance-ms", "finite")),
+    C("zero tolerance", f"{BAG} --tolerance-ms 0", 2, ("--tolerance-ms", "> 0")),
+    C(
+        "bag: --out is a file",
+        "process-bag {tmp}/none.bag --out {file}",
+        2,
+        ("--out", "existing file"),
+    ),  # fmt: skip
+    C("bag: zero workers", f"{BAG} --workers 0", 2, ("--workers", ">= 1")),
+    C("bag: format xml", f"{BAG} --format xml", 2, ("--format", "invalid choice")),
+    C(
+        "bag: processor without colon",
+        f"{BAG} --processor mymodule",
+        2,
+        ("--processor", "MODULE:FUNCTION"),
+    ),  # fmt: skip
+    C("bag: imu frame up", f"{BAG} --imu-frame up", 2, ("--imu-frame", "invalid choice")),
+    C("bag: no bag given", "process-bag --out {tmp}/out", 2, ("BAG",)),
+    C(
+        "bag: not a bag",
+        "process-bag {file} --out {tmp}/out --no-progress",
+        1,
+        ("truth.json", "cannot open the bag"),
+    ),  # fmt: skip
+    # stream
+    C(
+        "port 99999",
+        f"{STREAM[: STREAM.index(' --endpoint')]} --endpoint tcp://127.0.0.1:99999",
+        2,
+        ("--endpoint", "1-65535", "99999"),
+    ),  # fmt: skip
+    C("port 0", "stream render --endpoint tcp://127.0.0.1:0", 2, ("--endpoint", "1-65535")),
+    C("no port", "stream render --endpoint tcp://127.0.0.1", 2, ("--endpoint", "PORT")),
+    C("http endpoint", "stream render --endpoint http://x:80", 2, ("--endpoint", "tcp://")),
+    C(
+        "ipc path in use",
+        "stream render --n 1 --start-delay 0 --endpoint ipc://{tmp}/busy.ipc",
+        4,
+        ("busy.ipc", "another process"),
+        setup="ipc_busy",
+    ),  # fmt: skip
+    C("zero max frames", "stream render --max-frames 0", 2, ("--max-frames", ">= 1")),
+    C("negative start delay", "stream render --start-delay -1", 2, ("--start-delay", ">= 0")),
+    C("NaN start delay", "stream render --start-delay nan", 2, ("--start-delay", "finite")),
+    C("zero max age", "stream render --max-age 0", 2, ("--max-age", "> 0")),
+    C("stream: zero frames to render", "stream render --n 0", 2, ("--n", ">= 1")),
+    C("stream: negative seed", "stream render --seed -1", 2, ("--seed", ">= 0")),
+    C("stream: zero tolerance", "stream render --tolerance-ms 0", 2, ("--tolerance-ms",)),
+    C("image folder without --calib", "stream {pair}", 2, ("--calib",)),
+    C("unknown source", "stream {tmp}/nope.txt --calib {pair}/calib", 3, ("nope.txt", "render")),
+    C(
+        "a bug in a processor",
+        "stream {pair} --calib {pair}/calib --processor cli_cases:broken_factory",
+        70,
+        ("internal error", "--debug"),
+    ),  # fmt: skip
+    # view
+    C("missing recording", "view {tmp}/none.rrd --verify", 3, ("none.rrd", "not found")),
+    C("view port 0", "view x.rrd --web --port 0", 2, ("--port", "1-65535")),
+    C("view port 70000", "view x.rrd --web --port 70000", 2, ("--port", "1-65535")),
+)
+
+
+def broken_factory(calib_dir: Path) -> object:
+    """A processor factory with a bug (for the internal-error case)."""
+    raise ValueError("a bug in the processor factory")
+
+
+def make_fixtures(root: Path, render: bool = True) -> dict[str, str]:
+    """{pair}: left.png, right.png, calib/ (323x241), truth.json ({file}), run[1]/, views/.
+
+    With `render` the pair is a rendered scene with the pipe in view (a few seconds);
+    without, the images are blank (enough for every case that does not detect).
+    """
+    import cv2
+    import numpy as np
+
+    from pipevision.calib_files import load_stereo, save_stereo
+    from pipevision.sim.render_cli import DEFAULT_CALIB
+
+    pair = root / "pair"
+    pair.mkdir(parents=True)
+    rig = load_stereo(DEFAULT_CALIB).scaled(0.25)
+    if render:
+        from pipevision.sim.render_cli import render_to_folder
+
+        save_stereo(rig, root / "small_calib")
+        render_to_folder(pair, seed=0, calib=root / "small_calib")
+    else:
+        save_stereo(rig, pair / "calib")
+        blank = np.full((rig.left.height, rig.left.width, 3), 90, np.uint8)
+        for side in ("left", "right"):
+            cv2.imwrite(str(pair / f"{side}.png"), blank)
+        (pair / "truth.json").write_text("{}")
+    (pair / "run[1]").mkdir()
+    (pair / "views").mkdir()
+    for side in ("left", "right"):
+        shutil.copy(pair / f"{side}.png", pair / "run[1]" / f"{side}.png")
+        for i in range(3):
+            shutil.copy(pair / f"{side}.png", pair / "views" / f"{side}{i}.png")
+    return {"pair": str(pair), "file": str(pair / "truth.json")}
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a case got."""
+
+    code: int
+    stdout: str
+    stderr: str
+
+    @property
+    def message(self) -> str:
+        """The error line (the last `...: error: ...` line of stderr), or ''."""
+        lines = [ln for ln in self.stderr.splitlines() if ": error: " in ln]
+        return lines[-1] if lines else ""
+
+    @property
+    def text(self) -> str:
+        """The error line, or without one the first line of stdout (a report, a usage)."""
+        return self.message or (self.stdout.splitlines() or [""])[0]
+
+
+@contextlib.contextmanager
+def _setup(name: str | None, tmp: Path) -> Iterator[None]:
+    if name != "ipc_busy":
+        yield
+        return
+    from pipevision.io.stream import PosePublisher
+
+    with PosePublisher(f"ipc://{tmp}/busy.ipc"):
+        yield
+
+
+def run_case(case: Case, fixtures: dict[str, str], tmp: Path) -> Outcome:
+    """Run one case in this process through `pipevision.cli.main`."""
+    argv = shlex.split(case.argv.format(tmp=tmp, **fixtures))
+    out, err = io.StringIO(), io.StringIO()
+    with _setup(case.setup, tmp), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    return Outcome(code, out.getvalue(), err.getvalue())
+
+
+def doc_message(outcome: Outcome, fixtures: dict[str, str], tmp: Path) -> str:
+    """The error line as the doc shows it: fixture paths as placeholders, `|` escaped."""
+    text = outcome.text
+    for key, value in sorted(fixtures.items(), key=lambda kv: -len(kv[1])):
+        text = text.replace(value, "{" + key + "}")
+    text = text.replace(str(tmp), "{tmp}")
+    text = text.replace("|", "\\|")
+    return text if len(text) <= 400 else text[:397] + "..."
+
+
+def markdown_table(rows: list[tuple[Case, str]]) -> str:
+    """The doc table: the mistake, the command line, the exit code, the message."""
+    lines = [TABLE_HEAD, *(markdown_row(case, message) for case, message in rows)]
+    return "\n".join(lines) + "\n"
+
+
+TABLE_HEAD = (
+    "| Wrong input | Command line (`pipevision ...`) | Exit | What it gets |\n|---|---|---|---|"
+)
+
+
+def markdown_row(case: Case, message: str) -> str:
+    """One row of the doc table."""
+    argv = case.argv.replace("|", "\\|")
+    return f"| {case.what} | `{argv}` | {case.code} | {message} |"

@@ -1,0 +1,148 @@
+"""Every wrong input gets a message and a documented exit code, never a traceback.
+
+The cases are the table in tests/cli_cases.py (the same table docs/reliability.md shows,
+written there by tools/make_reliability_table.py).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from cli_cases import (
+    CASES,
+    TABLE_HEAD,
+    Case,
+    Outcome,
+    doc_message,
+    make_fixtures,
+    markdown_row,
+    run_case,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+FAST = [c for c in CASES if not c.render]
+RENDERED = [c for c in CASES if c.render]
+
+
+@pytest.fixture(scope="module")
+def fixtures(tmp_path_factory):
+    """Blank images and a real calibration: enough for every case that does not detect."""
+    return make_fixtures(tmp_path_factory.mktemp("cli_fixtures"), render=False)
+
+
+@pytest.fixture(scope="module")
+def rendered_fixtures(tmp_path_factory):
+    """A rendered pair with the pipe in view."""
+    return make_fixtures(tmp_path_factory.mktemp("cli_rendered"), render=True)
+
+
+def _run(case: Case, fixtures: dict[str, str], tmp: Path) -> tuple[Outcome, str]:
+    outcome = run_case(case, fixtures, tmp)
+    return outcome, doc_message(outcome, fixtures, tmp)
+
+
+def _check(case: Case, outcome: Outcome) -> None:
+    assert outcome.code == case.code, (outcome.stdout, outcome.stderr)
+    assert "Traceback" not in outcome.stderr
+    if case.code == 0:
+        assert all(w in outcome.stdout for w in case.words), outcome.stdout
+        return
+    missing = [w for w in case.words if w.lower() not in outcome.text.lower()]
+    assert not missing, f"{missing} not in {outcome.text!r}"
+    assert all(w in outcome.stdout for w in case.stdout), outcome.stdout
+
+
+def _check_doc_row(case: Case, message: str) -> None:
+    doc = (REPO / "docs" / "reliability.md").read_text()
+    assert markdown_row(case, message) in doc.splitlines(), (
+        f"docs/reliability.md: the row of {case.what!r} is out of date; run "
+        ".venv/bin/python tools/make_reliability_table.py"
+    )
+
+
+def test_the_table_covers_every_subcommand():
+    commands = {c.argv.split()[0] for c in CASES if c.argv}
+    assert commands >= {"render", "detect", "demo", "sim", "calibrate", "process-bag", "stream",
+                        "view"}  # fmt: skip
+    assert len(CASES) >= 60
+    assert len({c.argv for c in CASES}) == len({c.what for c in CASES}) == len(CASES)
+
+
+def test_the_doc_table_has_one_row_per_case():
+    doc = (REPO / "docs" / "reliability.md").read_text()
+    assert TABLE_HEAD in doc
+    table = doc.partition("<!-- cases -->")[2].partition("<!-- /cases -->")[0]
+    rows = [ln for ln in table.splitlines() if ln.startswith("| ") and " | `" in ln]
+    assert len(rows) == len(CASES), "run .venv/bin/python tools/make_reliability_table.py"
+
+
+@pytest.mark.parametrize("case", FAST, ids=[c.what for c in FAST])
+def test_case(case, fixtures, tmp_path):
+    outcome, message = _run(case, fixtures, tmp_path)
+    _check(case, outcome)
+    _check_doc_row(case, message)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", RENDERED, ids=[c.what for c in RENDERED])
+def test_case_on_a_rendered_pair(case, rendered_fixtures, tmp_path):
+    outcome, message = _run(case, rendered_fixtures, tmp_path)
+    _check(case, outcome)
+    _check_doc_row(case, message)
+
+
+def _pipevision() -> list[str]:
+    exe = Path(sys.executable).parent / "pipevision"
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "pipevision.cli"]
+
+
+@pytest.mark.parametrize(
+    "argv, code",
+    [
+        (["detect", "--calib", "{pair}/calib", "{pair}/left.png", "{pair}/right.png",
+          "--gravity", "0,0,0"], 2),
+        (["stream", "render", "--endpoint", "tcp://127.0.0.1:99999"], 2),
+        (["detect", "--calib", "{pair}/nope", "a.png", "b.png"], 3),
+        (["stream", "{pair}", "--calib", "{pair}/calib", "--processor",
+          "cli_cases:broken_factory"], 70),
+    ],
+)  # fmt: skip
+def test_the_installed_command_prints_no_traceback(argv, code, fixtures):
+    argv = [a.format(**fixtures) for a in argv]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(REPO / "tests")])}
+    proc = subprocess.run(_pipevision() + argv, capture_output=True, text=True, env=env)
+    assert proc.returncode == code, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].startswith("pipevision ")
+
+
+def test_debug_shows_the_traceback(tmp_path, capsys):
+    from pipevision.cli import main
+
+    assert main(["render", "--condition", "murky", "--out", str(tmp_path / "x"), "--debug"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "ConfigError" in err
+    assert err.strip().splitlines()[-1].startswith("pipevision render: error: unknown condition")
+
+
+def test_demo_exits_1_when_the_trial_fails(monkeypatch, capsys):
+    from types import SimpleNamespace
+
+    import pipevision.mission.demo as demo
+    from pipevision.cli import main
+
+    calls = {}
+
+    def fake_run_demo(out, condition, seed, scale, perception, record):
+        calls["perception"] = perception
+        return demo.DemoOutput(SimpleNamespace(success=False), f"perception {perception}: lost")
+
+    monkeypatch.setattr(demo, "run_demo", fake_run_demo)
+    assert main(["demo", "--no-record"]) == 1
+    assert calls["perception"] == "pipeline"  # the default; no silent fallback to truth
+    assert "perception pipeline" in capsys.readouterr().out
+    assert not hasattr(demo, "pipeline_available")
