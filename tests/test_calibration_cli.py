@@ -59,16 +59,16 @@ def test_unreadable_image_is_named_and_nothing_is_written(stereo_set, tmp_path, 
     for p in folder.glob("*.png"):
         (bad / p.name).write_bytes(p.read_bytes())
     (bad / "right_03.png").write_bytes(b"\x89PNG truncated")
-    assert main(_stereo_args(bad, tmp_path / "out")) == 1
+    assert main(_stereo_args(bad, tmp_path / "out")) == 3  # ImageError: unusable input
     err = capsys.readouterr().err
-    assert "pipevision calibrate: error:" in err and "right_03.png" in err
+    assert "pipevision calibrate stereo: error:" in err and "right_03.png" in err
     assert not (tmp_path / "out").exists()
     assert not [p for p in tmp_path.iterdir() if "staging" in p.name]
 
 
 def test_left_right_count_mismatch_is_an_error(stereo_set, tmp_path, capsys):
     _, folder = stereo_set
-    assert main(_stereo_args(folder, tmp_path / "out", right="right_0[0-5].png")) == 1
+    assert main(_stereo_args(folder, tmp_path / "out", right="right_0[0-5].png")) == 3
     err = capsys.readouterr().err
     assert "8 left and 6 right images" in err and "left_06.png" in err
     assert not (tmp_path / "out").exists()
@@ -78,7 +78,7 @@ def test_wrong_pattern_is_an_error(stereo_set, tmp_path, capsys):
     _, folder = stereo_set
     args = _stereo_args(folder, tmp_path / "out")
     args[args.index("7x5")] = "9x7"
-    assert main(args) == 1
+    assert main(args) == 3
     assert "9x7 inner-corner board was not found in any of 8 pairs" in capsys.readouterr().err
 
 

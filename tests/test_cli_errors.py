@@ -146,3 +146,17 @@ def test_demo_exits_1_when_the_trial_fails(monkeypatch, capsys):
     assert calls["perception"] == "pipeline"  # the default; no silent fallback to truth
     assert "perception pipeline" in capsys.readouterr().out
     assert not hasattr(demo, "pipeline_available")
+
+
+def test_make_sample_bag_writes_more_pairs_than_the_renderer_keeps_truths_of(tmp_path, monkeypatch):
+    """`tools/make_sample_bag.py --n 65` raised KeyError: RenderSource keeps 64 truths."""
+    import json
+
+    import pipevision.io.sources as sources
+    from pipevision.io.bag_writer import make_sample_bag, truth_path
+
+    original = sources.RenderSource
+    monkeypatch.setattr(sources, "RenderSource", lambda **kw: original(keep_truths=1, **kw))
+    bag = make_sample_bag(tmp_path / "s.bag", 3, fmt="ros1", scale=0.125)
+    lines = truth_path(bag).read_text().splitlines()
+    assert [json.loads(ln)["seq"] for ln in lines] == [0, 1, 2]

@@ -153,14 +153,13 @@ def test_detect_command_prints_the_json_object(tmp_path, capsys, rendered):
 def test_detect_command_errors_name_the_problem(tmp_path, capsys, rendered):
     pair, _ = rendered[0]
     write_pair(pair, tmp_path)
-    assert main(["detect", "--calib", str(tmp_path / "nope"), "a.png", "b.png"]) == 1
+    assert main(["detect", "--calib", str(tmp_path / "nope"), "a.png", "b.png"]) == 3
     assert "nope" in capsys.readouterr().err
     calib = str(tmp_path / "calib")
-    assert main(["detect", "--calib", calib, str(tmp_path / "left.png"), "missing.png"]) == 1
+    assert main(["detect", "--calib", calib, str(tmp_path / "left.png"), "missing.png"]) == 3
     assert "missing.png: no such image file" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["detect", "--calib", calib, "l.png", "r.png", "--gravity", "1,2"])
-    assert "--gravity: expected 3 comma-separated numbers" in capsys.readouterr().err
+    assert main(["detect", "--calib", calib, "l.png", "r.png", "--gravity", "1,2"]) == 2
+    assert "--gravity: expected 3 comma-separated" in capsys.readouterr().err
 
 
 def test_missing_calibration_raises_calibration_error(tmp_path):
