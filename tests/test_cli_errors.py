@@ -160,3 +160,61 @@ def test_make_sample_bag_writes_more_pairs_than_the_renderer_keeps_truths_of(tmp
     bag = make_sample_bag(tmp_path / "s.bag", 3, fmt="ros1", scale=0.125)
     lines = truth_path(bag).read_text().splitlines()
     assert [json.loads(ln)["seq"] for ln in lines] == [0, 1, 2]
+
+
+def _library_calls():
+    from pipevision.calibration.corners import Board
+    from pipevision.calibration.intrinsics import CalibConfig
+    from pipevision.io.stream import PosePublisher, check_endpoint
+    from pipevision.io.stream_run import StreamJob
+    from pipevision.mission.campaign import run_campaign
+    from pipevision.mission.trial import TrialConfig
+    from pipevision.sim.render_cli import render_seeded
+    from pipevision.vision.pipeline import PipelineConfig
+    from pipevision.vision.pose.pipe_frame import PipeFrameConfig
+
+    return [
+        ("radius 0", lambda: PipelineConfig(radius_m=0.0), "radius_m"),
+        ("radius nan", lambda: PipelineConfig(radius_m=float("nan")), "radius_m"),
+        ("radius -0.05", lambda: PipelineConfig(radius_m=-0.05), "radius_m"),
+        ("length -1", lambda: PipeFrameConfig(length_m=-1.0), "length_m"),
+        ("length 0", lambda: PipeFrameConfig(length_m=0.0), "length_m"),
+        ("vision rate 0", lambda: TrialConfig(vision_rate_hz=0.0), "vision_rate_hz"),
+        ("subpix -3", lambda: CalibConfig(subpix_window_px=-3), "subpix_window_px"),
+        ("campaign n -3", lambda: run_campaign("/nonexistent/never", n=-3), "n >= 1"),
+        ("seed -1", lambda: render_seeded(seed=-1), "seed"),
+        ("max frames 0", lambda: StreamJob("render", max_frames=0), "max_frames"),
+        ("start delay -1", lambda: StreamJob("render", start_delay_s=-1.0), "start_delay_s"),
+        ("port 99999", lambda: check_endpoint("tcp://127.0.0.1:99999"), "1-65535"),
+        ("publisher port 99999", lambda: PosePublisher("tcp://127.0.0.1:99999"), "1-65535"),
+        ("square inf", lambda: Board(9, 6, float("inf")), "finite"),
+    ]
+
+
+@pytest.mark.parametrize("i", range(14))
+def test_library_entry_points_refuse_the_same_values(i):
+    """Python users get the same answer as the command line: a PipevisionError naming it."""
+    from pipevision.errors import PipevisionError
+
+    what, call, words = _library_calls()[i]
+    with pytest.raises(PipevisionError, match=words.replace("+", r"\+")):
+        call()
+
+
+def test_a_second_publisher_on_a_live_ipc_path_fails_and_a_stale_one_is_reused(tmp_path):
+    import socket
+
+    from pipevision.errors import OutputError
+    from pipevision.io.stream import PosePublisher
+
+    endpoint = f"ipc://{tmp_path}/p.ipc"
+    with PosePublisher(endpoint):
+        with pytest.raises(OutputError, match=r"p\.ipc: another process is publishing"):
+            PosePublisher(endpoint)
+    stale = tmp_path / "stale.ipc"  # a socket file nobody listens on (a crashed publisher)
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    s.bind(str(stale))
+    s.close()
+    assert stale.exists()
+    with PosePublisher(f"ipc://{stale}") as pub:
+        assert pub.endpoint.endswith("stale.ipc")
