@@ -45,8 +45,10 @@ def _run(case: Case, fixtures: dict[str, str], tmp: Path) -> tuple[Outcome, str]
     return outcome, doc_message(outcome, fixtures, tmp)
 
 
-def _check(case: Case, outcome: Outcome) -> None:
+def _check(case: Case, outcome: Outcome, tmp: Path) -> None:
     assert outcome.code == case.code, (outcome.stdout, outcome.stderr)
+    if case.code == 2:  # a usage error stops before anything is written (no empty rows file)
+        assert not [p for p in tmp.iterdir() if p.name != "busy.ipc"], list(tmp.iterdir())
     assert "Traceback" not in outcome.stderr
     if case.code == 0:
         assert all(w in outcome.stdout for w in case.words), outcome.stdout
@@ -83,7 +85,7 @@ def test_the_doc_table_has_one_row_per_case():
 @pytest.mark.parametrize("case", FAST, ids=[c.what for c in FAST])
 def test_case(case, fixtures, tmp_path):
     outcome, message = _run(case, fixtures, tmp_path)
-    _check(case, outcome)
+    _check(case, outcome, tmp_path)
     _check_doc_row(case, message)
 
 
@@ -91,7 +93,7 @@ def test_case(case, fixtures, tmp_path):
 @pytest.mark.parametrize("case", RENDERED, ids=[c.what for c in RENDERED])
 def test_case_on_a_rendered_pair(case, rendered_fixtures, tmp_path):
     outcome, message = _run(case, rendered_fixtures, tmp_path)
-    _check(case, outcome)
+    _check(case, outcome, tmp_path)
     _check_doc_row(case, message)
 
 

@@ -89,22 +89,6 @@ def _number(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
-def positive(text: str) -> float:
-    """Type: a finite number > 0."""
-    x = _number(text)
-    if not (math.isfinite(x) and x > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return x
-
-
-def non_negative(text: str) -> float:
-    """Type: a finite number >= 0."""
-    x = _number(text)
-    if not (math.isfinite(x) and x >= 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return x
-
-
 def _integer(text: str) -> int:
     try:
         return int(text)
@@ -112,35 +96,50 @@ def _integer(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
 
 
+def _require(ok: bool, expected: str, text: str) -> None:
+    if not ok:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+
+
+def positive(text: str) -> float:
+    """Type: a finite number > 0."""
+    x = _number(text)
+    _require(math.isfinite(x) and x > 0, "a finite number > 0", text)
+    return x
+
+
+def non_negative(text: str) -> float:
+    """Type: a finite number >= 0."""
+    x = _number(text)
+    _require(math.isfinite(x) and x >= 0, "a finite number >= 0", text)
+    return x
+
+
 def seed(text: str) -> int:
     """Type: a random seed, a whole number >= 0 (numpy refuses negative seeds)."""
     x = _integer(text)
-    if x < 0:
-        raise argparse.ArgumentTypeError(f"expected a seed >= 0, got {text!r}")
+    _require(x >= 0, "a seed >= 0", text)
     return x
 
 
 def count(text: str) -> int:
     """Type: a whole number >= 1 (frames, trials, workers, views, pixels)."""
     x = _integer(text)
-    if x < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    _require(x >= 1, "a whole number >= 1", text)
     return x
 
 
 def port(text: str) -> int:
     """Type: a TCP port, 1-65535."""
     x = _integer(text)
-    if not 1 <= x <= 65535:
-        raise argparse.ArgumentTypeError(f"expected a port in 1-65535, got {text!r}")
+    _require(1 <= x <= 65535, "a port in 1-65535", text)
     return x
 
 
 def bit_depth(text: str) -> int:
     """Type: the bits per sample actually used in 16-bit images (8-16, e.g. 12)."""
     x = _integer(text)
-    if not 8 <= x <= 16:
-        raise argparse.ArgumentTypeError(f"expected a bit depth in 8-16 (e.g. 12), got {text!r}")
+    _require(8 <= x <= 16, "a bit depth in 8-16 (e.g. 12)", text)
     return x
 
 

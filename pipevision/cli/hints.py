@@ -20,7 +20,7 @@ def unrecognized_hint(argv: Sequence[str], extras: Sequence[str]) -> str | None:
     for option, files in _groups(argv, set(pathlike)):
         hints.append(f"{option} '{_pattern(files)}'" if option else f"'{_pattern(files)}'")
     return (
-        f"{len(pathlike)} of them look like files: the shell expanded an unquoted glob; "
+        "they look like files the shell expanded from an unquoted glob; "
         f"quote the glob: {', '.join(hints)}"
     )
 
@@ -49,8 +49,9 @@ def _pattern(files: Sequence[str]) -> str:
     """A glob that matches the files: their common folder, name prefix and suffix."""
     folders = {os.path.dirname(f) for f in files}
     names = [os.path.basename(f) for f in files]
-    prefix = os.path.commonprefix(names)
+    prefix = os.path.commonprefix(names).rstrip("0123456789")  # img_01, img_02: img_*
     suffix = os.path.commonprefix([n[len(prefix) :][::-1] for n in names])[::-1]
+    suffix = suffix.lstrip("0123456789")
     name = f"{prefix}*{suffix}" if len(names) > 1 else names[0]
     folder = folders.pop() if len(folders) == 1 else "*"
     return os.path.join(folder, name) if folder else name
