@@ -45,7 +45,7 @@ class Board:
             )
         if not (np.isfinite(self.square_m) and self.square_m > 0):
             raise CalibrationError(
-                f"board square size must be a finite length > 0 [m], got {self.square_m}"
+                f"board square size must be a positive, finite length [m], got {self.square_m}"
             )
 
     @classmethod

@@ -260,9 +260,6 @@ class PoseSubscriber:
         max_age_s: float = 0.5,
         context: zmq.Context | None = None,
     ) -> None:
-        check_endpoint(endpoint)
-        if endpoint.startswith("ipc://"):
-            _check_ipc_free(endpoint)
         self._ctx = context or zmq.Context.instance()
         self._sock = self._ctx.socket(zmq.SUB)
         self._sock.setsockopt(zmq.LINGER, 0)
