@@ -193,12 +193,21 @@ def _library_calls():
     ]
 
 
-@pytest.mark.parametrize("i", range(14))
-def test_library_entry_points_refuse_the_same_values(i):
+LIBRARY_CASES = ["radius 0", "radius nan", "radius -0.05", "length -1", "length 0",
+                 "vision rate 0", "subpix -3", "campaign n -3", "seed -1", "max frames 0",
+                 "start delay -1", "port 99999", "publisher port 99999", "square inf"]  # fmt: skip
+
+
+def test_the_library_cases_are_all_listed():
+    assert [what for what, _, _ in _library_calls()] == LIBRARY_CASES
+
+
+@pytest.mark.parametrize("what", LIBRARY_CASES)
+def test_library_entry_points_refuse_the_same_values(what):
     """Python users get the same answer as the command line: a PipevisionError naming it."""
     from pipevision.errors import PipevisionError
 
-    what, call, words = _library_calls()[i]
+    _, call, words = next(c for c in _library_calls() if c[0] == what)
     with pytest.raises(PipevisionError, match=words.replace("+", r"\+")):
         call()
 
