@@ -251,6 +251,23 @@ CASES: tuple[Case, ...] = (
     C("missing recording", "view {tmp}/none.rrd --verify", 3, ("none.rrd", "not found")),
     C("view port 0", "view x.rrd --web --port 0", 2, ("--port", "1-65535")),
     C("view port 70000", "view x.rrd --web --port 70000", 2, ("--port", "1-65535")),
+    # config (settings files)
+    C("config without what", "config", 2, ("--defaults",)),
+    C(
+        "settings file, unknown key",
+        f"detect {PAIR} --config {{pair}}/bad_key.yaml",
+        2,
+        ("radius_mm",),
+    ),
+    C(
+        "settings file, wrong type",
+        f"detect {PAIR} --config {{pair}}/bad_type.yaml",
+        2,
+        ("radius_m", "expected a number", "big"),
+    ),
+    C("settings file missing", f"detect {PAIR} --config {{tmp}}/none.yaml", 2, ("none.yaml",)),
+    C("settings file not a mapping", "config --check {pair}/list.yaml", 2, ("list.yaml",)),
+    C("settings file checked", "config --check {pair}/bad_type.yaml", 2, ("radius_m", "big")),
 )
 
 
@@ -285,6 +302,9 @@ def make_fixtures(root: Path, render: bool = True) -> dict[str, str]:
         for side in ("left", "right"):
             cv2.imwrite(str(pair / f"{side}.png"), blank)
         (pair / "truth.json").write_text("{}")
+    (pair / "bad_key.yaml").write_text("radius_mm: 0.05\n")
+    (pair / "bad_type.yaml").write_text("radius_m: big\n")
+    (pair / "list.yaml").write_text("- radius_m\n")
     (pair / "run[1]").mkdir()
     (pair / "views").mkdir()
     for side in ("left", "right"):

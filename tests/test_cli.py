@@ -22,21 +22,22 @@ from pipevision.sim.render_cli import DEFAULT_CALIB
 SUBCOMMANDS = (
     ["render"], ["detect"], ["demo"], ["sim"], ["sim", "trial"], ["sim", "campaign"],
     ["calibrate"], ["calibrate", "stereo"], ["calibrate", "system"], ["process-bag"],
-    ["stream"], ["view"],
+    ["stream"], ["view"], ["config"],
 )  # fmt: skip
 
 
 def test_parser_knows_every_subcommand():
     sub = next(a for a in build_parser()._actions if a.dest == "command")
     assert set(sub.choices) == {
-        "render", "detect", "demo", "sim", "calibrate", "process-bag", "stream", "view"
+        "render", "detect", "demo", "sim", "calibrate", "process-bag", "stream", "view", "config"
     }  # fmt: skip
 
 
 def test_top_level_help_lists_every_subcommand_and_the_exit_codes(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    for name in ("render", "detect", "demo", "sim", "calibrate", "process-bag", "stream", "view"):
+    for name in ("render", "detect", "demo", "sim", "calibrate", "process-bag", "stream", "view",
+                 "config"):  # fmt: skip
         assert name in out
     assert "exit codes" in out and "70 internal error" in out
 

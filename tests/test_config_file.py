@@ -228,3 +228,27 @@ def test_literals_optionals_variable_tuples_and_arrays():
         config_from_dict(_Other, {"sizes": [1, "x"]})
     with pytest.raises(ConfigError, match="limit: expected a number or null"):
         config_from_dict(_Other, {"limit": "x"})
+
+
+def test_the_printed_defaults_load_back_to_the_default_config(tmp_path, capsys):
+    from pipevision.cli import main
+
+    assert main(["config", "--defaults"]) == 0
+    path = tmp_path / "defaults.yaml"
+    path.write_text(capsys.readouterr().out)
+    assert load_pipeline_config(path) == PipelineConfig()
+
+
+def test_detect_takes_its_settings_from_the_file_and_the_flags_override_them(tmp_path):
+    import argparse
+
+    from pipevision.cli.config import pipeline_config
+
+    path = tmp_path / "s.yaml"
+    path.write_text("radius_m: 0.07\nframes:\n  length_m: 2.5\n")
+    ns = argparse.Namespace(config=str(path), radius=None, length=None)
+    cfg = pipeline_config(ns)
+    assert (cfg.radius_m, cfg.frames.length_m) == (0.07, 2.5)
+    ns = argparse.Namespace(config=str(path), radius=0.04, length=None)
+    cfg = pipeline_config(ns)
+    assert (cfg.radius_m, cfg.frames.length_m) == (0.04, 2.5)

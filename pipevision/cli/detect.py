@@ -7,6 +7,8 @@ import json
 import sys
 
 from pipevision.cli import args as types
+from pipevision.cli.config import add_config, pipeline_config
+from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
 
 
 def add(sub: argparse._SubParsersAction) -> None:
@@ -24,8 +26,11 @@ def add(sub: argparse._SubParsersAction) -> None:
         nonzero=True,
     )
     types.add_vector(p, "--joints", 7, "arm joint angles q1,...,q7 [rad] (masks the arm)")
-    p.add_argument("--radius", type=types.positive, default=0.05, help="pipe radius [m] (0.05)")
-    p.add_argument("--length", type=types.positive, default=1.0, help="pipe length [m] (1.0)")
+    add_config(p)
+    p.add_argument("--radius", type=types.positive, default=None,
+                   help=f"pipe radius [m] (default: the config's, {PIPE_RADIUS_M})")  # fmt: skip
+    p.add_argument("--length", type=types.positive, default=None,
+                   help=f"pipe length [m] (default: the config's, {PIPE_LENGTH_M})")  # fmt: skip
     p.add_argument(
         "--bit-depth",
         type=types.bit_depth,
@@ -48,10 +53,8 @@ def run(args: argparse.Namespace) -> int:
     """Detect, print the result, then log it (a logging failure leaves the result printed)."""
     from pipevision.io.detect_files import detect_files, log_detection
     from pipevision.vision.detection_text import format_detection
-    from pipevision.vision.pipeline import PipelineConfig
-    from pipevision.vision.pose.pipe_frame import PipeFrameConfig
 
-    cfg = PipelineConfig(radius_m=args.radius, frames=PipeFrameConfig(length_m=args.length))
+    cfg = pipeline_config(args)
     result = detect_files(
         args.calib,
         args.left,
