@@ -10,7 +10,8 @@ Every failure of the bag itself is a BagFormatError that says what was read befo
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator, Mapping
+import functools
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,6 +101,11 @@ def _pixel_bytes(encoding: str) -> int:
 
     depth, _, _, nchan = to_cvtype(encoding)
     return depth // 8 * nchan
+
+
+def _decoded(left: tuple[Any, str], right: tuple[Any, str], **fields: Any) -> StereoFrame:
+    """The StereoFrame of a pair of image messages (each with its place for errors)."""
+    return StereoFrame(left=decode_image(*left), right=decode_image(*right), **fields)
 
 
 @contextmanager
@@ -246,6 +252,15 @@ class BagSource:
 
     def __iter__(self) -> Iterator[StereoFrame]:
         """Yield the matched pairs in bag order; stats are complete when it ends."""
+        for decode in self.pending():
+            yield decode()
+
+    def pending(self) -> Iterator[Callable[[], StereoFrame]]:
+        """The matched pairs in bag order, read and deserialised but not yet decoded.
+
+        Each item is a callable that decodes its pair into a `StereoFrame`; it may run in
+        another thread (`pipevision.io.prefetch` decodes several at once).
+        """
         cfg = self.config
         matcher = StampMatcher(int(round(cfg.tolerance_s * 1e9)), cfg.max_pending)
         self.stats = {"pairs": 0, "unmatched_left": 0, "unmatched_right": 0, "skipped": 0}
@@ -277,9 +292,10 @@ class BagSource:
                 if t_left in self.skip_stamps:
                     self.stats["skipped"] += 1
                     continue
-                yield StereoFrame(
-                    left=decode_image(msg_l, f"{self.path}: {left} at {t_left} ns"),
-                    right=decode_image(msg_r, f"{self.path}: {right} at {t_left} ns"),
+                yield functools.partial(
+                    _decoded,
+                    (msg_l, f"{self.path}: {left} at {t_left} ns"),
+                    (msg_r, f"{self.path}: {right} at {t_left} ns"),
                     stamp_ns=t_left,
                     q_arm=None if joints is None else joints.interpolate(t_left, gap),
                     gravity_cam=self._gravity(acc, t_left),

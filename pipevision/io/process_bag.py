@@ -14,13 +14,13 @@ summary says it completed is skipped. Several bags run in parallel worker proces
 
 from __future__ import annotations
 
+import functools
 import json
 import multiprocessing as mp
 import queue
 import shutil
-import threading
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -30,6 +30,7 @@ import numpy as np
 
 from pipevision.errors import BagFormatError, PipevisionError
 from pipevision.io.bags import BagConfig, BagSource, imu_rotation
+from pipevision.io.prefetch import prefetched
 from pipevision.io.results import ResultsWriter, read_rows
 from pipevision.vision.frame import Processor, as_processor
 
@@ -70,48 +71,6 @@ class BagReport:
     error: str | None = None
 
 
-def prefetched(frames: Iterable[T], depth: int = 2) -> Iterator[T]:
-    """Iterate `frames` in a background thread, `depth` items ahead.
-
-    Reading and decoding (cv2.imdecode releases the GIL) then overlap with the pipeline. An
-    error of the source is raised here, after the items read before it.
-    """
-    q: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=depth)
-    stop = threading.Event()
-
-    def put(item: tuple[str, Any]) -> bool:
-        while not stop.is_set():
-            try:
-                q.put(item, timeout=0.1)
-                return True
-            except queue.Full:
-                pass
-        return False
-
-    def run() -> None:
-        try:
-            for f in frames:
-                if not put(("item", f)):
-                    return
-            put(("end", None))
-        except BaseException as err:  # handed to the consumer
-            put(("error", err))
-
-    th = threading.Thread(target=run, daemon=True)
-    th.start()
-    try:
-        while True:
-            kind, value = q.get()
-            if kind == "end":
-                break
-            if kind == "error":
-                raise value
-            yield value
-    finally:
-        stop.set()
-        th.join(timeout=5.0)
-
-
 def bag_name(bag: str | Path) -> str:
     """The output name of a bag: file stem (ROS 1) or folder name (ROS 2)."""
     p = Path(bag)
@@ -131,21 +90,30 @@ def output_paths(bag: str | Path, cfg: ProcessBagConfig) -> dict[str, Path]:
     }
 
 
-def pipeline_processor(calib_dir: Path) -> Processor:
-    """The pipeline's processor for a calibration folder, tracking the end pose over frames."""
+def pipeline_processor(calib_dir: Path, tracking: bool = True) -> Processor:
+    """The pipeline's processor for a calibration folder, tracking the end pose over frames.
+
+    `tracking` (default on for sequences): the edge lines are tracked between frames
+    (`pipevision.vision.tracking`); False runs the full detection on every frame.
+    """
     from pipevision.vision.pipeline import Pipeline, PipelineConfig
+    from pipevision.vision.tracking import TrackingConfig
 
-    return as_processor(Pipeline.from_calib(calib_dir, PipelineConfig(track=True)))
+    cfg = PipelineConfig(track=True, tracking=TrackingConfig(enabled=tracking))
+    return as_processor(Pipeline.from_calib(calib_dir, cfg))
 
 
-def load_factory(spec: str | None) -> ProcessorFactory:
+def load_factory(spec: str | None, tracking: bool = True) -> ProcessorFactory:
     """The processor factory named by "module:function" (None: `pipeline_processor`).
 
     The function takes the calibration folder and returns a processor; a module-level function
-    can be sent to worker processes.
+    can be sent to worker processes. `tracking` goes to `pipeline_processor` (the
+    `--no-tracking` flag of process-bag and stream sets it False).
     """
     if spec is None:
-        return pipeline_processor
+        if tracking:
+            return pipeline_processor
+        return functools.partial(pipeline_processor, tracking=False)
     module, _, name = spec.partition(":")
     if not module or not name:
         raise PipevisionError(f"--processor {spec!r}: expected MODULE:FUNCTION")

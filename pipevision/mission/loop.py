@@ -166,7 +166,10 @@ class Trial:
         )
         pair = self.renderer.render(scene, seed=c.seed * 1_000_003 + self.k)
         R_world_cam = T_wv_est[:3, :3] @ self.robot.T_vehicle_cam[:3, :3]
-        m = self.perception.measure(pair, t, q, R_world_cam.T @ np.array([0.0, 0.0, 1.0]))
+        m = self.perception.measure(
+            pair, t, q, R_world_cam.T @ np.array([0.0, 0.0, 1.0]),
+            T_world_cam=T_wv_est @ self.robot.T_vehicle_cam,
+        )  # fmt: skip
         st = self.target.update(m, T_wv_est)
         self.metrics.pair(m.valid)
         if self.recorder is not None:

@@ -52,9 +52,17 @@ class Perception(Protocol):
     """Anything that measures the pipe in a rendered stereo pair."""
 
     def measure(
-        self, pair: RenderedPair, t_s: float, q_arm: np.ndarray, gravity_cam: np.ndarray
+        self,
+        pair: RenderedPair,
+        t_s: float,
+        q_arm: np.ndarray,
+        gravity_cam: np.ndarray,
+        T_world_cam: np.ndarray | None = None,
     ) -> PipeMeasurement:
-        """Measure the pipe; `q_arm` (7,) [rad] and `gravity_cam` (3,) are the robot's own."""
+        """Measure the pipe with the robot's own q_arm (7,) [rad], gravity_cam (3,), T_world_cam.
+
+        `T_world_cam` (4, 4) is the left camera's pose from the navigation, or None.
+        """
         ...
 
 
@@ -141,9 +149,14 @@ class TruthPerception:
         self._bias_R = _small_rotation(self._rng, c.bias_rad)
 
     def measure(
-        self, pair: RenderedPair, t_s: float, q_arm: np.ndarray, gravity_cam: np.ndarray
+        self,
+        pair: RenderedPair,
+        t_s: float,
+        q_arm: np.ndarray,
+        gravity_cam: np.ndarray,
+        T_world_cam: np.ndarray | None = None,
     ) -> PipeMeasurement:
-        """Measure pipe 0 of the pair's truth (q_arm and gravity_cam are not needed)."""
+        """Measure pipe 0 of the pair's truth (q_arm, gravity_cam, T_world_cam not needed)."""
         c, rng, truth = self.config, self._rng, pair.truth
         if not truth.pipes:
             return PipeMeasurement(t_s, False, reason="no pipe in the scene")
@@ -181,7 +194,11 @@ class TruthPerception:
 
 
 class PipelinePerception:
-    """The vision pipeline (`pipevision.vision.pipeline.Pipeline`) run on the rendered images."""
+    """The vision pipeline (`pipevision.vision.pipeline.Pipeline`) run on the rendered images.
+
+    The default config tracks the edge lines between pairs (`pipevision.vision.tracking`),
+    with the camera's motion from the mission's navigation (`T_world_cam` of `measure`).
+    """
 
     def __init__(self, rig: StereoRig, config: Any = None, radius_m: float = 0.05) -> None:
         try:
@@ -193,6 +210,11 @@ class PipelinePerception:
             ) from err
         from pipevision.vision.frame import as_processor
 
+        if config is None:
+            from pipevision.vision.pipeline import PipelineConfig
+            from pipevision.vision.tracking import TrackingConfig
+
+            config = PipelineConfig(radius_m=radius_m, tracking=TrackingConfig(enabled=True))
         self.rig = rig
         self._process = as_processor(Pipeline.from_calib(rig, config))
         self._seq = 0
@@ -203,9 +225,18 @@ class PipelinePerception:
         return getattr(self._process, "last", None)
 
     def measure(
-        self, pair: RenderedPair, t_s: float, q_arm: np.ndarray, gravity_cam: np.ndarray
+        self,
+        pair: RenderedPair,
+        t_s: float,
+        q_arm: np.ndarray,
+        gravity_cam: np.ndarray,
+        T_world_cam: np.ndarray | None = None,
     ) -> PipeMeasurement:
-        """Run the pipeline on the pair; its `detect --json` object becomes the measurement."""
+        """Run the pipeline on the pair; its `detect --json` object becomes the measurement.
+
+        `T_world_cam` (4, 4): the left camera's pose from the navigation (the tracking mode
+        predicts the lines from its motion).
+        """
         from pipevision.vision.frame import StereoFrame
 
         frame = StereoFrame(
@@ -216,6 +247,7 @@ class PipelinePerception:
             gravity_cam=gravity_cam,
             seq=self._seq,
             source="render",
+            T_world_cam=T_world_cam,
         )
         self._seq += 1
         return measurement_from_json(self._process(frame), t_s, self.rig)

@@ -28,6 +28,7 @@ class StereoFrame:
     seq: int = 0  # index of the pair in its source, from 0
     source: str = ""  # where it came from: a bag path, a folder, "render"
     frame_id: str = "cam"  # the left image's ROS frame_id (poses are reported in it)
+    T_world_cam: np.ndarray | None = None  # (4, 4) `cam` in a fixed frame (odometry), or None
 
     def __post_init__(self) -> None:
         for side in ("left", "right"):
@@ -52,6 +53,11 @@ class StereoFrame:
                 if v.shape != (n,) or not np.all(np.isfinite(v)):
                     raise ImageError(f"StereoFrame.{name}: expected ({n},) finite, got {v}")
                 object.__setattr__(self, name, v)
+        if self.T_world_cam is not None:
+            T = np.asarray(self.T_world_cam, dtype=float)
+            if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+                raise ImageError(f"StereoFrame.T_world_cam: expected (4, 4) finite, got {T}")
+            object.__setattr__(self, "T_world_cam", T)
 
     @property
     def size(self) -> tuple[int, int]:

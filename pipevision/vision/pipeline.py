@@ -36,6 +36,7 @@ from pipevision.vision.pose.pipe_frame import (
 )
 from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
 from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackerConfig, TrackState
+from pipevision.vision.tracking import SequenceTracker, TrackingConfig
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,7 @@ class PipelineConfig:
     max_axis_rms_m: float = 0.01  # reject an axis whose planes miss it by more (RMS) [m]
     roll_sigma_deg: float = 0.5  # error of gravity's direction (IMU tilt), the pose's roll [deg]
     end_cluster_m: float = 0.05  # terminal crossings this close belong to the same end [m]
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)  # line tracking (sequences)
 
 
 @dataclass(frozen=True)
@@ -70,6 +72,8 @@ class Detection:
     times_ms: dict[str, float]  # wall time per stage [ms]
     radius: float  # the radius used [m]
     covariance: np.ndarray | None = None  # (6, 6) of T_cam_pipe: [position; rotation] in `cam`
+    mode: str = "detect"  # "track" (both images searched near the prediction) or "detect"
+    mode_note: str | None = None  # why a sequence fell back to the full-frame detection
 
     @property
     def detected(self) -> bool:
@@ -114,12 +118,15 @@ class Detection:
             return out
 
         diag: dict[str, Any] = {
+            "mode": self.mode,
             "failed_stage": self.failed_stage,
             "reason": self.reason,
             "left": image(self.stereo2d.left),
             "right": image(self.stereo2d.right),
             "times_ms": {k: round(v, 3) for k, v in self.times_ms.items()},
         }
+        if self.mode_note is not None:
+            diag["fallback"] = self.mode_note
         if self.axis is not None:
             a = self.axis
             diag["axis"] = {
@@ -171,6 +178,8 @@ class Pipeline:
         self.detector = StereoDetector2D(rig, robot or None, self.cfg.detect2d, T_base_cam)
         self.T_cam_right = rig.T_left_right
         self.tracker = EndPoseTracker(self.cfg.tracker) if self.cfg.track else None
+        tc = self.cfg.tracking
+        self.sequence = SequenceTracker(rig, tc, self.cfg.radius_m) if tc.enabled else None
         self._last_stamp_ns: int | None = None
 
     @classmethod
@@ -206,13 +215,25 @@ class Pipeline:
             )
         times: dict[str, float] = {}
         t0 = time.perf_counter()
-        s2d = self.detector.detect(frame.left, frame.right, frame.q_arm)
+        mode, note = "detect", None
+        if self.sequence is None:
+            s2d = self.detector.detect(frame.left, frame.right, frame.q_arm)
+        else:
+            s2d, mode, note = self.sequence.detect2d(self.detector, frame)
         t1 = time.perf_counter()
+        axis, failed, reason = self._axis(s2d)
+        if mode == "track" and axis is None:  # the tracked lines fail the axis test
+            times["fallback"] = (time.perf_counter() - t0) * 1e3
+            mode, note = "detect", f"axis: {reason}"
+            t_f = time.perf_counter()
+            s2d = self.detector.detect(frame.left, frame.right, frame.q_arm)
+            t1 = time.perf_counter()
+            times["fallback"] += (t1 - t_f) * 1e3
+            axis, failed, reason = self._axis(s2d)
         times["arm_mask"] = s2d.arm_mask_ms
         for side, d in (("left", s2d.left), ("right", s2d.right)):
             for stage, ms in d.diagnostics.times_ms.items():
                 times[f"{side}_{stage}"] = ms
-        axis, failed, reason = self._axis(s2d)
         t2 = time.perf_counter()
         times["axis"] = (t2 - t1) * 1e3
         end = None if axis is None else self._end(axis, s2d)
@@ -237,10 +258,14 @@ class Pipeline:
                 )  # fmt: skip
         times["end_frames"] = (time.perf_counter() - t2) * 1e3
         track = self._track(axis, end, frame.stamp_ns)
+        if self.sequence is not None:
+            seen = None if axis is None else (axis.point, axis.direction)
+            e = None if end is None else (end.point, end.direction)
+            self.sequence.update(frame, s2d, seen, e, mode)
         times["total"] = (time.perf_counter() - t0) * 1e3
         return Detection(
             frame.stamp_ns, frame.seq, s2d, axis, end, frames, point, track, failed, reason, times,
-            self.cfg.radius_m, cov,
+            self.cfg.radius_m, cov, mode, note,
         )  # fmt: skip
 
     # -- stages -------------------------------------------------------------------------------

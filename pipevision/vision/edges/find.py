@@ -52,6 +52,8 @@ __all__ = [
     "find_pipe_lines",
     "fit_line_robust",
     "material_edges",
+    "pair_limbs",
+    "search_frame",
     "undistortion_table",
 ]
 
@@ -82,12 +84,7 @@ def find_pipe_lines(
     """
     cfg = cfg or EdgeConfig()
     scale = roi_mask.shape[1] / camera.width
-    arm_near = None
-    if arm_mask is not None and arm_mask.any():
-        arm_near = cv2.dilate(arm_mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    if arm_mask is not None:
-        arm_mask = np.ascontiguousarray(arm_mask, dtype=bool)
-    frame = SearchFrame(bgr, np.asarray(gains, float), camera, scale, roi_mask, arm_mask, arm_near)
+    frame = search_frame(bgr, gains, camera, scale, roi_mask, arm_mask)
     lut = undistortion_table(camera, round(scale, 6))
     reasons = []
     for i, hull in enumerate(blob_hulls):
@@ -98,6 +95,23 @@ def find_pipe_lines(
     if not reasons:
         return EdgeResult(None, "no ROI blob to search", -1)
     return EdgeResult(None, "no edge pair: " + "; ".join(reasons), -1)
+
+
+def search_frame(
+    bgr: np.ndarray,
+    gains: np.ndarray,
+    camera: CameraModel,
+    scale: float,
+    roi_mask: np.ndarray,
+    arm_mask: np.ndarray | None,
+) -> SearchFrame:
+    """The `SearchFrame` of one image: its ROI, the arm mask and the arm's 2-px neighbourhood."""
+    arm_near = None
+    if arm_mask is not None and arm_mask.any():
+        arm_near = cv2.dilate(arm_mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    if arm_mask is not None:
+        arm_mask = np.ascontiguousarray(arm_mask, dtype=bool)
+    return SearchFrame(bgr, np.asarray(gains, float), camera, scale, roi_mask, arm_mask, arm_near)
 
 
 def _lines_of_blob(
@@ -153,24 +167,30 @@ def _lines_of_blob(
         if limb is None:
             return None, f"{'lower' if k == 0 else 'upper'} side: {why}"
         found.append(limb)
-    return _pair(frame, found[0], found[1], R, lut, cfg)
+    return pair_limbs(frame, found[0], found[1], R, cfg)
 
 
-def _pair(
-    frame: SearchFrame, l1: Line2D, l2: Line2D, R: np.ndarray, lut: np.ndarray, cfg: EdgeConfig
+def pair_limbs(
+    frame: SearchFrame,
+    l1: Line2D,
+    l2: Line2D,
+    R: np.ndarray,
+    cfg: EdgeConfig,
+    predicted_terminals: tuple[np.ndarray, ...] = (),
+    band_px: float = 6.0,
 ) -> tuple[PipeLines | None, str]:
-    """Check two limbs against each other; find the terminals."""
+    """Check two limbs against each other; find the terminals (`find_terminals`)."""
     ang = angle_between_lines_deg(l1.line, l2.line)
     if ang > cfg.max_pair_angle_deg:
         return None, f"limbs {ang:.1f} deg from parallel (max {cfg.max_pair_angle_deg})"
     up, lo = split_upper_lower(l1.line, l2.line)
-    upper, lower = (l1, l2) if up is l1.line else (l2, l1)
+    upper, lower = (l1, l2) if np.array_equal(up, l1.line) else (l2, l1)
     mid_u, mid_l = upper.endpoints.mean(axis=0), lower.endpoints.mean(axis=0)
     d_ul = float(lower.line @ np.append(mid_u, 1.0))
     d_lu = float(upper.line @ np.append(mid_l, 1.0))
     width = 0.5 * (d_ul + d_lu)
     if not (d_ul > 0 and d_lu > 0) or width < cfg.min_width_px:
         return None, f"limbs do not enclose a pipe (width {width:.1f} px)"
-    terminals = find_terminals(frame, upper, lower, R, cfg)
+    terminals = find_terminals(frame, upper, lower, R, cfg, predicted_terminals, band_px)
     terminals.sort(key=lambda ln: -ln.contrast)
     return PipeLines(upper, lower, tuple(terminals), width), ""

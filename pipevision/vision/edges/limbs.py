@@ -107,8 +107,34 @@ def fit_limb(
         line = np.array([n_in[0], n_in[1], -n_in @ (x0 + float(np.median(offs)) * n_in)])
     if line[:2] @ n_in < 0:
         line = -line
+    return refine_limb(frame, centres, n_in, line, (cfg.refine_px, cfg.final_px), n_try, cfg)
+
+
+def refine_limb(
+    frame: SearchFrame,
+    centres: np.ndarray,
+    n_in: np.ndarray,
+    line: np.ndarray,
+    halves_px: tuple[float, ...],
+    n_try: int,
+    cfg: EdgeConfig,
+) -> tuple[Line2D | None, str]:
+    """Per-profile passes around a limb line, each followed by a Tukey line fit.
+
+    Args:
+        frame: the image searched.
+        centres: (N, 2) profile stations near the limb (undistorted px).
+        n_in: (2,) unit normal towards the pipe.
+        line: (3,) the current line (pipe on its positive side); each profile is centred on it.
+        halves_px: half-lengths of the passes [px], widest first.
+        n_try: the profiles tried (the coverage test's denominator).
+        cfg: edge settings.
+
+    Returns:
+        The fitted `Line2D`, or None and why not.
+    """
     pts, strength = np.zeros((0, 2)), np.zeros(0)
-    for half in (cfg.refine_px, cfg.final_px):
+    for half in halves_px:
         offsets = -(centres @ line[:2] + line[2])  # centre each profile on the current line
         p, s, ok = profile_edges(frame, centres, n_in, (-half, half), cfg, offsets, True)
         if ok.any():
@@ -119,7 +145,13 @@ def fit_limb(
         line, _ = fit_line_robust(pts, cfg.tukey_px, line)
         if line[:2] @ n_in < 0:
             line = -line
-    assert line is not None
+    return limb_from_points(pts, strength, line, cfg)
+
+
+def limb_from_points(
+    pts: np.ndarray, strength: np.ndarray, line: np.ndarray, cfg: EdgeConfig
+) -> tuple[Line2D | None, str]:
+    """The `Line2D` of a fitted limb line (3,) and its edge points (N, 2) and strengths (N,)."""
     r = pts @ line[:2] + line[2]
     inl = np.abs(r) < cfg.tukey_px
     if inl.sum() < cfg.min_points:

@@ -132,6 +132,16 @@ class _LineTrack:
             return TrackedLine(None, "none", 0, self.misses, False)
         return self._out("confirmed" if self.hits >= cfg.n_confirm else "tentative", accepted)
 
+    def predict_line(self, dt: float = 1.0) -> np.ndarray | None:
+        """(3,) the line predicted dt [s] ahead (the state is not changed); None without a track."""
+        if not self.active:
+            return None
+        th, rho = self._ahead(dt)
+        return theta_rho_to_line(float(wrap_angle(th)), rho, self.ref_uv)
+
+    def _ahead(self, dt: float) -> tuple[float, float]:
+        raise NotImplementedError
+
     def _out(self, status: str, accepted: bool) -> TrackedLine:
         th, rho = self.state
         line = theta_rho_to_line(th, rho, self.ref_uv) if self.active or status == "lost" else None
@@ -184,6 +194,9 @@ class AlphaBetaLineTracker(_LineTrack):
         self.x = z.copy()
         self.v = np.zeros(2)
 
+    def _ahead(self, dt: float) -> tuple[float, float]:
+        return float(self.x[0] + self.v[0] * dt), float(self.x[1] + self.v[1] * dt)
+
     def _predict(self, dt: float) -> None:
         self.x = self.x + self.v * dt
         self.x[0] = wrap_angle(self.x[0])
@@ -224,6 +237,10 @@ class KalmanLineTracker(_LineTrack):
         kf.P = np.diag(
             [np.radians(c.sigma_theta_deg) ** 2, np.radians(10.0) ** 2, c.sigma_rho_px**2, 100.0**2]
         )
+
+    def _ahead(self, dt: float) -> tuple[float, float]:
+        x = self.kf.x[:, 0]
+        return float(x[0] + x[1] * dt), float(x[2] + x[3] * dt)
 
     def _predict(self, dt: float) -> None:
         kf, c = self.kf, self.cfg
@@ -300,6 +317,10 @@ class PipeLinesTracker:
         out["end_a"] = ta.update(za, dt)
         out["end_b"] = tb.update(zb, dt)
         return out
+
+    def predict(self, dt: float = 1.0) -> dict[str, np.ndarray | None]:
+        """The four lines predicted dt [s] ahead, by name (None: no track); no state change."""
+        return {name: tr.predict_line(dt) for name, tr in self.tracks.items()}
 
     @staticmethod
     def _cost(track: _LineTrack, line: np.ndarray) -> float:

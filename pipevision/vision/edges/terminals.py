@@ -27,12 +27,20 @@ from pipevision.vision.edges.types import EdgeConfig, Line2D
 
 
 def find_terminals(
-    frame: SearchFrame, upper: Line2D, lower: Line2D, R: np.ndarray, cfg: EdgeConfig
+    frame: SearchFrame,
+    upper: Line2D,
+    lower: Line2D,
+    R: np.ndarray,
+    cfg: EdgeConfig,
+    predicted: tuple[np.ndarray, ...] = (),
+    band_px: float = 6.0,
 ) -> list[Line2D]:
     """Terminal lines at the ends of the pipe that are neither cut by the border nor the arm.
 
     `R` (N, 2) are undistorted full-resolution pixels of the ROI: the ends searched are the
-    extreme ones of those between the limbs. Returns 0, 1 or 2 lines, in no particular order.
+    extreme ones of those between the limbs. At an end with a `predicted` terminal line (3,)
+    (tracking), only narrow passes around the prediction are made (+- `band_px` first).
+    Returns 0, 1 or 2 lines, in no particular order.
     """
     mid = upper.line - lower.line  # the bisector between the limbs
     mid = mid / np.hypot(mid[0], mid[1])
@@ -49,7 +57,14 @@ def find_terminals(
         return []
     out = []
     for sign, a_end in ((-1.0, float(a_r[inside].min())), (1.0, float(a_r[inside].max()))):
-        term = _terminal(frame, upper, lower, o, sign * t, m, a_end * sign, cfg)
+        t_out = sign * t
+        # a predicted terminal of this end faces into the pipe: its normal is along -t_out
+        pred = [ln for ln in predicted if float(np.asarray(ln)[:2] @ t_out) < -0.5]
+        if pred:
+            a_pred = -(pred[0][:2] @ o + pred[0][2]) / float(pred[0][:2] @ t_out)
+            term = _terminal(frame, upper, lower, o, t_out, m, float(a_pred), cfg, band_px)
+        else:
+            term = _terminal(frame, upper, lower, o, t_out, m, a_end * sign, cfg)
         if term is not None:
             out.append(term)
     return out
@@ -70,8 +85,13 @@ def _terminal(
     m: np.ndarray,
     a_end: float,
     cfg: EdgeConfig,
+    band_px: float | None = None,
 ) -> Line2D | None:
-    """The terminal at o + a_end t_out (t_out points out of the pipe), or None."""
+    """The terminal at o + a_end t_out (t_out points out of the pipe), or None.
+
+    With `band_px` (tracking), a_end is the predicted outline apex: the wide search is
+    skipped and the first per-profile pass spans +- band_px around it.
+    """
     s_u = _across(upper.line, o, t_out, m, a_end)
     s_l = _across(lower.line, o, t_out, m, a_end)
     s_mid, half = 0.5 * (s_u + s_l), 0.5 * abs(s_u - s_l)
@@ -96,6 +116,10 @@ def _terminal(
         if frame.lookup(frame.arm, distort_px(frame.camera, grid.reshape(-1, 2))).any():
             return None
     n_in = -t_out
+    if band_px is not None:
+        a0 = np.full(len(s), a_end)
+        return _outline(frame, upper, lower, o, t_out, m, s, (s_mid, half), a_end, a0, 0.0,
+                        (band_px,), cfg)  # fmt: skip
     # 1. the summed profiles of the stations find the outer outline: when the cap faces the
     # camera, the rim between the cap face and the body is a second (often stronger) edge
     # inside it; the outline is the outermost strong peak of the sum.
@@ -113,9 +137,36 @@ def _terminal(
     if not ok0[0]:
         return None
     mean_abs = float(np.median(G))  # the background level the end must stand above
-    # 2. per profile, around it: a robust quadratic through the sub-pixel edges
     a_fit = np.full(len(s), a_end - float(t0[0]))
-    for half_len in (cfg.refine_px, cfg.final_px):
+    return _outline(frame, upper, lower, o, t_out, m, s, (s_mid, half), a_end, a_fit, mean_abs,
+                    (cfg.refine_px, cfg.final_px), cfg)  # fmt: skip
+
+
+def _outline(
+    frame: SearchFrame,
+    upper: Line2D,
+    lower: Line2D,
+    o: np.ndarray,
+    t_out: np.ndarray,
+    m: np.ndarray,
+    s: np.ndarray,
+    mid_half: tuple[float, float],
+    a_end: float,
+    a_fit: np.ndarray,
+    mean_abs: float,
+    halves_px: tuple[float, ...],
+    cfg: EdgeConfig,
+) -> Line2D | None:
+    """Per-profile passes around the outline estimate a_fit (S,), a robust quadratic, its apex.
+
+    `s` (S,) are the stations across the pipe, `mid_half` its middle and half width there;
+    `mean_abs` is the background gradient the end must stand above (0: no such test).
+    """
+    n_in = -t_out
+    s_mid, half = mid_half
+    centres = o + a_end * t_out + s[:, None] * m
+    # 2. per profile, around it: a robust quadratic through the sub-pixel edges
+    for half_len in halves_px:
         offsets = -(a_fit - a_end)  # along n_in = -t_out
         p, strength, ok = profile_edges(frame, centres, n_in, (-half_len, half_len), cfg, offsets)
         if ok.sum() < 5:

@@ -16,7 +16,7 @@ frame (`pipevision.camera.back_project_line(l, K @ [I | 0])`).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import cv2
@@ -25,7 +25,14 @@ import numpy as np
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError, ImageError
 from pipevision.stereo import StereoRig
-from pipevision.vision.edges.find import EdgeConfig, Line2D, PipeLines, find_pipe_lines
+from pipevision.vision.edges.band_search import BandConfig, PredictedLines, band_box, search_bands
+from pipevision.vision.edges.find import (
+    EdgeConfig,
+    Line2D,
+    PipeLines,
+    find_pipe_lines,
+    search_frame,
+)
 from pipevision.vision.edges.profiles import undistortion_table
 from pipevision.vision.edges.profiles import warm_up as _warm_up_edge_kernels
 from pipevision.vision.image.armmask import ArmMaskConfig, ArmMasker
@@ -52,7 +59,7 @@ class Detect2DConfig:
 class Diagnostics:
     """What each stage did for one image."""
 
-    stage: str  # the last stage that ran: "roi" or "edges"
+    stage: str  # the last stage that ran: "roi" or "edges" (detection), "track" (tracking)
     reason: str | None  # why nothing was found (None when found)
     gains: np.ndarray  # (3,) grey-world gains (B, G, R)
     n_blobs: int  # ROI candidates
@@ -99,6 +106,11 @@ def _warm_up_kernels() -> None:
         _WARM.append(True)
 
 
+def roi_box_has(mask: np.ndarray | None) -> bool:
+    """True when a (cropped) bool mask has a set pixel."""
+    return mask is not None and bool(cv2.countNonZero(mask.view(np.uint8)))
+
+
 class PipeDetector2D:
     """Finds the pipe's lines in the images of one camera.
 
@@ -127,12 +139,7 @@ class PipeDetector2D:
             ImageError: the image or mask does not have the camera's size.
         """
         cam, rc = self.camera, self.roi_camera
-        bgr = np.asarray(bgr)
-        if bgr.shape != (cam.height, cam.width, 3) or bgr.dtype != np.uint8:
-            raise ImageError(
-                f"camera {cam.name!r} takes {cam.width}x{cam.height} uint8 BGR images, got "
-                f"shape {bgr.shape} {bgr.dtype}; pass the matching calibration"
-            )
+        bgr = self._check(bgr)
         arm = self._arm_at_roi(arm_mask)
         times: dict[str, float] = {}
         t0 = time.perf_counter()
@@ -154,6 +161,96 @@ class PipeDetector2D:
         times["edges"] = (time.perf_counter() - t3) * 1e3
         diag = Diagnostics("edges", res.reason, gains, len(roi.blobs), res.blob_index, times)
         return Detection2D(res.lines, roi, diag)
+
+    def track(
+        self,
+        bgr: np.ndarray,
+        arm_mask: np.ndarray | None,
+        pred: PredictedLines,
+        band: BandConfig | None = None,
+    ) -> Detection2D:
+        """Search the pipe only near its predicted lines (`pipevision.vision.edges.band_search`).
+
+        The grey-world gains come from a sparse sample of the whole image (every 8th full-res
+        pixel); the gains are applied and the ROI computed on the bands' bounding box only.
+        `diagnostics.stage` is "track"; `reason` says why the tracked search failed (the
+        caller then runs `detect`).
+
+        Raises:
+            ImageError: the image or mask does not have the camera's size.
+        """
+        cam, rc, cfg = self.camera, self.roi_camera, self.cfg
+        band = band or BandConfig()
+        bgr = self._check(bgr)
+        arm = self._arm_at_roi(arm_mask)
+        t0 = time.perf_counter()
+        edges = cfg.edges
+        reach = max(edges.terminal_search_px, edges.terminal_search_width * 40.0)
+        scale = rc.width / cam.width
+        box = band_box(pred, cam, scale, band, reach)
+        empty = np.zeros((rc.height, rc.width), bool)
+        times: dict[str, float] = {}
+        if box is None:
+            times["resize"] = (time.perf_counter() - t0) * 1e3
+            roi = RoiResult(empty, empty, (), "prediction leaves the image")
+            return Detection2D(
+                None, roi, Diagnostics("track", roi.reason, np.ones(3), 0, -1, times)
+            )
+        x0, y0, x1, y1 = box
+        f = cam.width / rc.width
+        X0, Y0 = int(round(x0 * f)), int(round(y0 * f))
+        X1, Y1 = min(int(round(x1 * f)), cam.width), min(int(round(y1 * f)), cam.height)
+        crop = bgr[Y0:Y1, X0:X1]
+        if (X1 - X0, Y1 - Y0) != (x1 - x0, y1 - y0):
+            crop = cv2.resize(crop, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+        t1 = time.perf_counter()
+        gains = self._sparse_gains(bgr, arm)
+        restored = apply_gains(crop, gains)
+        t2 = time.perf_counter()
+        arm_box = None if arm is None else np.ascontiguousarray(arm[y0:y1, x0:x1])
+        roi_box = find_roi(restored, cfg.roi, arm_box)
+        mask, in_band = empty.copy(), empty.copy()
+        mask[y0:y1, x0:x1] = roi_box.mask
+        in_band[y0:y1, x0:x1] = roi_box.band
+        roi = RoiResult(in_band, mask, roi_box.blobs, roi_box.reason)
+        t3 = time.perf_counter()
+        times.update(resize=(t1 - t0) * 1e3, grey=(t2 - t1) * 1e3, roi=(t3 - t2) * 1e3)
+        if not roi.found:
+            reason = f"ROI test: {roi.reason} in the band box"
+            return Detection2D(None, roi, Diagnostics("track", reason, gains, 0, -1, times))
+        # the arm matters only where the search looks: no arm in the box, no arm tests
+        frame = search_frame(bgr, gains, cam, scale, mask, arm if roi_box_has(arm_box) else None)
+        lut = undistortion_table(cam, round(scale, 6))
+        res = search_bands(frame, pred, box, lut, edges, band)
+        times["edges"] = (time.perf_counter() - t3) * 1e3
+        diag = Diagnostics("track", res.reason, gains, len(roi.blobs), res.blob_index, times)
+        return Detection2D(res.lines, roi, diag)
+
+    def _sparse_gains(self, bgr: np.ndarray, arm: np.ndarray | None) -> np.ndarray:
+        """Grey-world gains from every 8th full-resolution pixel, the arm left out."""
+        step = 8
+        sub = bgr[::step, ::step]
+        keep = None
+        if arm is not None:
+            h, w = sub.shape[:2]
+            rows = np.minimum(
+                (np.arange(h) * step * arm.shape[0]) // bgr.shape[0], arm.shape[0] - 1
+            )
+            cols = np.minimum(
+                (np.arange(w) * step * arm.shape[1]) // bgr.shape[1], arm.shape[1] - 1
+            )
+            keep = ~arm[np.ix_(rows, cols)]
+        return grey_world_gains(sub, replace(self.cfg.grey, stride_px=1), keep)
+
+    def _check(self, bgr: np.ndarray) -> np.ndarray:
+        cam = self.camera
+        bgr = np.asarray(bgr)
+        if bgr.shape != (cam.height, cam.width, 3) or bgr.dtype != np.uint8:
+            raise ImageError(
+                f"camera {cam.name!r} takes {cam.width}x{cam.height} uint8 BGR images, got "
+                f"shape {bgr.shape} {bgr.dtype}; pass the matching calibration"
+            )
+        return bgr
 
     def _arm_at_roi(self, arm_mask: np.ndarray | None) -> np.ndarray | None:
         if arm_mask is None:
@@ -213,18 +310,31 @@ class StereoDetector2D:
         )
         self.masker = None if robot is None else ArmMasker(robot, self.cfg.arm, T_base_cam)
         self._T_cam_camx = (np.eye(4), rig.T_left_right)
+        self._masks: tuple[tuple[bytes, bytes | None], tuple[np.ndarray, np.ndarray]] | None = None
 
     def arm_masks(
         self, q_arm: np.ndarray, q_fingers: np.ndarray | float | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(h, w) bool arm masks of the left and right images at ROI resolution."""
+        """(h, w) bool arm masks of the left and right images at ROI resolution.
+
+        The arm is rigid on the vehicle, as are the cameras: the same joint state gives the
+        same masks, so the last ones are kept and reused (read-only arrays).
+        """
         if self.masker is None:
             raise ConfigError("no robot model given: pass robot= to mask the arm")
+        q = np.asarray(q_arm, float)
+        key = (q.tobytes(), None if q_fingers is None else np.asarray(q_fingers, float).tobytes())
+        if self._masks is not None and self._masks[0] == key:
+            return self._masks[1]
         s = self.cfg.roi_scale
-        return tuple(  # type: ignore[return-value]
-            self.masker.mask(q_arm, d.roi_camera, T, q_fingers, scale=s)
+        ml, mr = (
+            self.masker.mask(q, d.roi_camera, T, q_fingers, scale=s)
             for d, T in zip(self.detectors, self._T_cam_camx, strict=True)
         )
+        for m in (ml, mr):
+            m.setflags(write=False)
+        self._masks = (key, (ml, mr))
+        return ml, mr
 
     def detect(
         self,

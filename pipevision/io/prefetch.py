@@ -1,0 +1,81 @@
+"""Frames read ahead of the pipeline: bag deserialisation in a reader thread, decoding in a pool.
+
+`prefetched(source)` iterates a frame source in the background so that reading and decoding
+overlap with the pipeline on the caller's thread. A source with `pending()` (`BagSource`: the
+pairs read and deserialised, each a callable that decodes it) is read by one reader thread and
+its pairs decoded by a small thread pool (cv2.imdecode and the colour conversions release the
+GIL); other sources are iterated in the reader thread. Frames come out in source order; at
+most `depth` are decoded or queued ahead (memory stays bounded). An error of the source is
+raised in the consumer, after the frames read before it.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+def prefetched(frames: Iterable[T], depth: int = 4, workers: int = 2) -> Iterator[T]:
+    """Iterate `frames` with reading and decoding ahead (module docstring).
+
+    Args:
+        frames: a frame source; one with `pending()` has its decoding spread over the pool.
+        depth: items read ahead at most (>= 1).
+        workers: decoding threads (sources with `pending()` only).
+
+    Yields:
+        The source's items, in order.
+    """
+    depth = max(1, int(depth))
+    pending: Callable[[], Iterable[Callable[[], T]]] | None = getattr(frames, "pending", None)
+    q: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+    pool = ThreadPoolExecutor(max_workers=max(1, workers)) if pending is not None else None
+
+    def put(item: tuple[str, Any]) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                pass
+        return False
+
+    def run() -> None:
+        try:
+            if pool is not None and pending is not None:
+                for decode in pending():
+                    if not put(("future", pool.submit(decode))):
+                        return
+            else:
+                for f in frames:
+                    if not put(("item", f)):
+                        return
+            put(("end", None))
+        except BaseException as err:  # handed to the consumer
+            put(("error", err))
+
+    th = threading.Thread(target=run, name="prefetch-reader", daemon=True)
+    th.start()
+    try:
+        while True:
+            kind, value = q.get()
+            if kind == "end":
+                break
+            if kind == "error":
+                raise value
+            if kind == "future":
+                fut: Future[T] = value
+                yield fut.result()
+            else:
+                yield value
+    finally:
+        stop.set()
+        th.join(timeout=5.0)
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)

@@ -1,0 +1,282 @@
+"""Tracking: the pipe's lines searched only in narrow bands around their predicted positions.
+
+Given the limb and terminal lines predicted for this frame (`PredictedLines`, undistorted
+pixels of the camera's K, the pipe on their positive side), the search skips what the
+per-frame detection does to find the pipe at all (the coarse lines from the ROI blob and the
+wide first pass of summed profiles):
+
+1. `band_box`: the bounding box, at ROI resolution, of the predicted pipe and its bands
+   (None when the prediction leaves the image); the caller restores the colour and runs the
+   ROI (`pipevision.vision.image.roi.find_roi`) on that box only.
+2. `search_bands`: the ROI test (the ROI must fill at least `min_fill` of the predicted pipe),
+   the stations along the ROI's extent near the predicted axis (every `station_step_px`), per
+   limb one pass of +- `band_px` around the prediction (the median offset and a Tukey fit with
+   a wide cut-off absorb the prediction error), then the detection's final narrow pass
+   (`pipevision.vision.edges.limbs.refine_limb`); the limb pair test and the terminals
+   (narrow passes around a predicted terminal, the detection's search at an end without one:
+   `pipevision.vision.edges.terminals.find_terminals`).
+
+Too few edge samples, a failed ROI test or a failed pair test returns the reason: the caller
+falls back to the full-frame detection.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipevision.camera import CameraModel
+from pipevision.errors import ConfigError
+from pipevision.vision.edges.find import pair_limbs
+from pipevision.vision.edges.limbs import (
+    fit_line_robust,
+    limb_from_points,
+    refine_limb,
+    roi_points,
+)
+from pipevision.vision.edges.line_geometry import canonical_axis_direction
+from pipevision.vision.edges.profiles import SearchFrame, distort_px, profile_edges
+from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D
+
+
+@dataclass(frozen=True)
+class BandConfig:
+    """The search bands of the tracking mode; lengths in full-resolution pixels."""
+
+    band_px: float = 5.0  # half-width of a limb's band while the track has a velocity
+    first_band_px: float = 14.0  # ... on the first tracked frame (no velocity yet)
+    station_step_px: float = 4.0  # spacing of the profiles along a limb (as the detection)
+    extend_px: float = 40.0  # the box reaches this far beyond the last frame's extent
+    min_fill: float = 0.6  # the ROI test: fraction of the predicted pipe inside the ROI
+    min_samples: int = 12  # fewest edge samples per limb (else: fall back to detection)
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.band_px <= self.first_band_px and self.station_step_px > 0):
+            raise ConfigError(
+                "BandConfig needs 0 < band_px <= first_band_px and station_step_px > 0, got "
+                f"{self.band_px}, {self.first_band_px}, {self.station_step_px}"
+            )
+        if not 0.0 <= self.min_fill <= 1.0:
+            raise ConfigError(f"BandConfig.min_fill must be in [0, 1], got {self.min_fill}")
+
+
+@dataclass(frozen=True)
+class PredictedLines:
+    """One image's predicted pipe lines (undistorted pixel frame of the camera's K)."""
+
+    limbs: tuple[np.ndarray, np.ndarray]  # two (3,) limb lines, the pipe on their positive side
+    terminals: tuple[np.ndarray, ...]  # (3,) predicted terminal lines (0, 1 or 2)
+    extent: np.ndarray  # (4, 2) the last frame's limb endpoints [px]
+    band_px: float  # half-width of the limb bands [px]
+
+
+@dataclass(frozen=True)
+class _Axis:
+    """The predicted pipe's frame: origin o on the bisector, t along it, m across [px]."""
+
+    o: np.ndarray
+    t: np.ndarray
+    m: np.ndarray
+    s_limbs: tuple[float, float]  # the limbs' offsets along m at o [px]
+    a_range: tuple[float, float]  # the last extent along t about o [px]
+
+
+def _axis(pred: PredictedLines) -> _Axis | None:
+    up, lo = (np.asarray(ln, float) for ln in pred.limbs)
+    mid = up - lo  # both normals point into the pipe: their difference is across it
+    n = float(np.hypot(mid[0], mid[1]))
+    if n < 1e-9:
+        return None
+    mid = mid / n
+    t = canonical_axis_direction(np.array([mid[1], -mid[0]]))
+    m = np.array([-t[1], t[0]])
+    c = np.asarray(pred.extent, float).mean(axis=0)
+    o = c - (mid @ np.append(c, 1.0)) * mid[:2]
+    s_l = []
+    for ln in (up, lo):
+        den = float(ln[:2] @ m)
+        if abs(den) < 0.3:  # limbs far from parallel to the bisector
+            return None
+        s_l.append(float(-(ln[:2] @ o + ln[2]) / den))
+    a = (np.asarray(pred.extent, float) - o) @ t
+    return _Axis(o, t, m, (s_l[0], s_l[1]), (float(a.min()), float(a.max())))
+
+
+def band_box(
+    pred: PredictedLines, camera: CameraModel, scale: float, cfg: BandConfig, reach_px: float
+) -> tuple[int, int, int, int] | None:
+    """(x0, y0, x1, y1) at ROI resolution of the predicted pipe with its bands, or None.
+
+    Args:
+        pred: the predicted lines.
+        camera: the full-resolution camera.
+        scale: ROI resolution / full resolution.
+        cfg: band settings.
+        reach_px: how far beyond an end the terminal search looks [px].
+
+    Returns:
+        The box (clipped to the image; x1, y1 exclusive), or None when the prediction is
+        degenerate or leaves the image.
+    """
+    ax = _axis(pred)
+    if ax is None:
+        return None
+    along = cfg.extend_px + reach_px
+    a = np.array([ax.a_range[0] - along, ax.a_range[1] + along])
+    s_lo, s_hi = min(ax.s_limbs), max(ax.s_limbs)
+    s = np.array([s_lo - pred.band_px - 4.0, s_hi + pred.band_px + 4.0])
+    grid = ax.o + a[:, None, None] * ax.t + s[None, :, None] * ax.m
+    # the box's edges between its corners: the lens bends them
+    f = np.linspace(0.0, 1.0, 5)
+    c = grid.reshape(4, 2)[[0, 1, 3, 2]]
+    pts = np.concatenate([c[i] + f[:, None] * (c[(i + 1) % 4] - c[i]) for i in range(4)])
+    uv = distort_px(camera, pts) * scale
+    w, h = int(round(camera.width * scale)), int(round(camera.height * scale))
+    x0, y0 = np.floor(uv.min(axis=0)).astype(int) - 2
+    x1, y1 = np.ceil(uv.max(axis=0)).astype(int) + 3
+    x0, y0, x1, y1 = max(int(x0), 0), max(int(y0), 0), min(int(x1), w), min(int(y1), h)
+    if x1 - x0 < 4 or y1 - y0 < 4:
+        return None
+    # the predicted pipe's middle must be in the image
+    mid = distort_px(camera, ax.o + 0.5 * sum(ax.s_limbs) * ax.m) * scale
+    if not (0 <= mid[0] < w and 0 <= mid[1] < h):
+        return None
+    return x0, y0, x1, y1
+
+
+def search_bands(
+    frame: SearchFrame,
+    pred: PredictedLines,
+    box: tuple[int, int, int, int],
+    lut: np.ndarray,
+    edge_cfg: EdgeConfig,
+    cfg: BandConfig,
+) -> EdgeResult:
+    """The pipe's lines near their prediction (module docstring), or why they were not found.
+
+    Args:
+        frame: the image searched; its ROI is that of the band box only (zero elsewhere).
+        pred: the predicted lines.
+        box: the band box (x0, y0, x1, y1) at ROI resolution (`band_box`).
+        lut: the undistortion table of the ROI resolution (`undistortion_table`).
+        edge_cfg: the edge stage's settings (passes, gradients, pair test, terminals).
+        cfg: band settings.
+
+    Returns:
+        An `EdgeResult` (blob index 0 when found).
+    """
+    ax = _axis(pred)
+    if ax is None:
+        return EdgeResult(None, "prediction: the limbs are not near parallel", -1)
+    s_lo, s_hi = min(ax.s_limbs), max(ax.s_limbs)
+    width = s_hi - s_lo
+    x0, y0, x1, y1 = box
+    R = roi_points(np.ascontiguousarray(frame.roi[y0:y1, x0:x1]), lut[y0:y1, x0:x1])
+    if len(R) < 10:
+        return EdgeResult(None, f"ROI test: {len(R)} ROI pixels in the band box", -1)
+    a_r, s_r = (R - ax.o) @ ax.t, (R - ax.o) @ ax.m
+    near = (s_r > s_lo - 0.5 * width) & (s_r < s_hi + 0.5 * width)
+    if near.sum() < 10:
+        return EdgeResult(None, "ROI test: no ROI pixels between the predicted limbs", -1)
+    lo, hi = float(a_r[near].min()), float(a_r[near].max())
+    # the ROI test: the ROI must fill the predicted pipe over the ROI's extent
+    a_s = np.arange(lo, hi + 1e-9, 2.0 * cfg.station_step_px)
+    s_s = s_lo + np.linspace(0.15, 0.85, 5) * width
+    grid = ax.o + a_s[:, None, None] * ax.t + s_s[None, :, None] * ax.m
+    fill = float(frame.lookup(frame.roi, distort_px(frame.camera, grid)).mean())
+    if fill < cfg.min_fill:
+        return EdgeResult(
+            None,
+            f"ROI test: the ROI fills {fill:.0%} of the predicted pipe (min {cfg.min_fill:.0%})",
+            -1,
+        )
+    trim = max(edge_cfg.end_trim * width, 2.0)
+    a = np.arange(lo + trim, hi - trim + 1e-9, cfg.station_step_px)
+    limbs, why = _track_limbs(frame, pred, ax, a, width, edge_cfg, cfg)
+    if limbs is None:
+        return EdgeResult(None, why, -1)
+    lines, why = pair_limbs(
+        frame, limbs[0], limbs[1], R, edge_cfg, tuple(pred.terminals), pred.band_px
+    )
+    if lines is None:
+        return EdgeResult(None, why, -1)
+    return EdgeResult(lines, None, 0)
+
+
+def _track_limbs(
+    frame: SearchFrame,
+    pred: PredictedLines,
+    ax: _Axis,
+    a: np.ndarray,
+    width: float,
+    edge_cfg: EdgeConfig,
+    cfg: BandConfig,
+) -> tuple[list[Line2D] | None, str]:
+    """Both limbs near their predicted lines, from one +- band pass over both.
+
+    When the band was the wide first one, one more narrow pass follows around each fit.
+    """
+    band = pred.band_px
+    probe = min(max(0.3 * width, 2.0), 8.0)
+    rows, normals = [], []
+    for line in pred.limbs:
+        n_in = np.asarray(line[:2], float)
+        s = -(line[:2] @ ax.o + line[2] + a * float(line[:2] @ ax.t)) / float(n_in @ ax.m)
+        rows.append(ax.o + a[:, None] * ax.t + s[:, None] * ax.m)
+        normals.append(n_in)
+    inner = np.concatenate([rows[0] + probe * normals[0], rows[1] + probe * normals[1]])
+    keep = frame.lookup(frame.roi, distort_px(frame.camera, inner))
+    k0 = keep[: len(a)]
+    centres = [rows[0][k0], rows[1][keep[len(a) :]]]
+    need = max(edge_cfg.min_points, cfg.min_samples)
+    for k, c in enumerate(centres):
+        if len(c) < need:
+            return None, f"limb {k}: too few edge samples: {len(c)} profiles inside the ROI"
+    # one pass for both limbs; a row outside the image keeps the station smoothing apart
+    gap = np.array([[-1e4, -1e4]])
+    n0, n1 = len(centres[0]), len(centres[1])
+    C = np.concatenate([centres[0], gap, centres[1]])
+    N = np.concatenate([np.repeat(normals[0][None], n0 + 1, 0), np.repeat(normals[1][None], n1, 0)])
+    p, st, ok = profile_edges(frame, C, N, (-band, band), edge_cfg, None, True)
+    out = []
+    for k, sl in enumerate((slice(0, n0), slice(n0 + 1, n0 + 1 + n1))):
+        limb, why = _fit_tracked(frame, centres[k], normals[k], np.asarray(pred.limbs[k], float),
+                                 (p[sl], st[sl], ok[sl]), band, edge_cfg, cfg)  # fmt: skip
+        if limb is None:
+            return None, f"limb {k}: {why}"
+        out.append(limb)
+    return out, ""
+
+
+def _fit_tracked(
+    frame: SearchFrame,
+    centres: np.ndarray,
+    n_in: np.ndarray,
+    line: np.ndarray,
+    found: tuple[np.ndarray, np.ndarray, np.ndarray],
+    band_px: float,
+    edge_cfg: EdgeConfig,
+    cfg: BandConfig,
+) -> tuple[Line2D | None, str]:
+    """One limb from its band pass's edges: median offset, Tukey fits (wide, then narrow)."""
+    p, st, ok = found
+    n_try = len(centres)
+    need = max(edge_cfg.min_points, cfg.min_samples)
+    if ok.any():
+        ok = (
+            ok
+            & (st >= edge_cfg.min_gradient)
+            & (st >= edge_cfg.rel_gradient * float(np.median(st[ok])))
+        )
+    if ok.sum() < max(need, edge_cfg.min_coverage * n_try):
+        return None, f"too few edge samples: {int(ok.sum())} of {n_try} profiles found an edge"
+    pts, st = p[ok], st[ok]
+    start = line - np.array([0.0, 0.0, float(np.median(pts @ line[:2] + line[2]))])
+    fitted, _ = fit_line_robust(pts, 2.0 * edge_cfg.tukey_px, start)
+    fitted, _ = fit_line_robust(pts, edge_cfg.tukey_px, fitted)
+    if fitted[:2] @ n_in < 0:
+        fitted = -fitted
+    if band_px > cfg.band_px:  # a wide first band: one more narrow pass around the fit
+        return refine_limb(frame, centres, n_in, fitted, (edge_cfg.final_px,), n_try, edge_cfg)
+    return limb_from_points(pts, st, fitted, edge_cfg)

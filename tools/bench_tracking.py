@@ -1,0 +1,180 @@
+"""Benchmark the tracking mode against per-frame detection on a rendered approach.
+
+    .venv/bin/python tools/bench_tracking.py [--n 40] [--scale 1.0] [--cache FILE]
+
+1. Renders an approach (`pipevision.sim.approach`: the camera moves ~1 cm and 0.2 deg per frame,
+   1292x964, the arm stowed in the first half and reaching into view in the second), and the
+   same camera path without the pipe for the frames the loss and false-track runs need.
+2. Runs every sequence through two (three with odometry) pipelines in the same process, frame by
+   frame in alternating order, OpenCV at one thread: "detect" (per-frame detection), "track"
+   (constant velocity in the image), "track+odom" (the camera motion from `T_world_cam`).
+3. Prints per mode: ms per pair (median, p95 of `times_ms.total`; the median over the tracked
+   frames only), the ratio to per-frame detection in the same run, the fraction of frames whose
+   axis is within 1 deg and 2 cm of the truth, the frames until the pipe is found again after
+   it left the view for `--loss` frames, false detections on pipe-free frames, and the stream's
+   frame -> publish latency (`pipevision.io.stream_run.run_stream`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import pickle
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from pipevision.calib_files import load_stereo, save_stereo
+from pipevision.io.process_bag import pipeline_processor
+from pipevision.io.stream import PosePublisher
+from pipevision.io.stream_run import run_stream
+from pipevision.sim.approach import ApproachConfig, approach_scenes
+from pipevision.sim.render import Renderer
+from pipevision.sim.render_cli import DEFAULT_CALIB
+from pipevision.vision.frame import StereoFrame
+from pipevision.vision.pipeline import Pipeline, PipelineConfig
+from pipevision.vision.tracking import TrackingConfig
+
+MODES = {
+    "detect": TrackingConfig(enabled=False),
+    "track": TrackingConfig(enabled=True, use_motion=False),
+    "track+odom": TrackingConfig(enabled=True, use_motion=True),
+}
+
+
+def render(n: int, scale: float, seed: int, cache: Path | None) -> dict[str, Any]:
+    """The approach's frames with and without the pipe (cached in `cache` when given)."""
+    if cache is not None and cache.is_file():
+        return pickle.loads(cache.read_bytes())
+    rig = load_stereo(DEFAULT_CALIB)
+    rig = rig if scale == 1.0 else rig.scaled(scale)
+    renderer = Renderer(rig, "clear")
+    cfg = ApproachConfig(n_frames=n)
+    out: dict[str, Any] = {"rig": rig, "period_s": cfg.period_s}
+    for key, pipe in (("pipe", True), ("free", False)):
+        scenes = approach_scenes(renderer.robot.T_vehicle_cam, seed, cfg, pipe=pipe)
+        frames = []
+        for i, sc in enumerate(scenes):
+            if not pipe and not n // 3 <= i < n // 3 + 12:
+                frames.append(None)  # only these pipe-free frames are used
+                continue
+            pair = renderer.render(sc, i)
+            p = pair.truth.pipes[0] if pair.truth.pipes else None
+            truth = None if p is None else (p.axis_point, p.axis_dir)
+            frames.append((pair.left, pair.right, sc.q_arm, pair.truth.gravity_cam,
+                           pair.truth.T_world_cam, truth))  # fmt: skip
+        out[key] = frames
+    if cache is not None:
+        cache.write_bytes(pickle.dumps(out))
+    return out
+
+
+def stereo_frames(items: list[Any], period_s: float) -> list[StereoFrame]:
+    """StereoFrames of rendered items, stamped every period_s."""
+    return [
+        StereoFrame(
+            it[0],
+            it[1],
+            int(i * period_s * 1e9),
+            q_arm=it[2],
+            gravity_cam=it[3],
+            seq=i,
+            source="render",
+            T_world_cam=it[4],
+        )  # fmt: skip
+        for i, it in enumerate(items)
+    ]
+
+
+def run_modes(rig: Any, frames: list[StereoFrame], truths: list[Any]) -> dict[str, list[dict]]:
+    """Every mode on the frames, interleaved; per frame: mode, ms, detected, errors."""
+    pipes = {name: Pipeline(rig, PipelineConfig(tracking=tc)) for name, tc in MODES.items()}
+    rows: dict[str, list[dict]] = {name: [] for name in MODES}
+    names = list(MODES)
+    for i, (f, truth) in enumerate(zip(frames, truths, strict=True)):
+        order = names if i % 2 == 0 else names[::-1]
+        for name in order:
+            c0 = time.process_time()
+            d = pipes[name].process(f)
+            cpu_ms = (time.process_time() - c0) * 1e3
+            row = {"mode": d.mode, "ms": d.times_ms["total"], "cpu": cpu_ms, "detected": d.detected}
+            if d.detected and truth is not None:
+                u, p = d.axis.direction, d.axis.point
+                row["angle_deg"] = float(np.degrees(np.arccos(min(1.0, abs(u @ truth[1])))))
+                w = truth[0] - p
+                row["dist_m"] = float(np.linalg.norm(w - (w @ u) * u))
+            rows[name].append(row)
+    return rows
+
+
+def stream_latency(rig: Any, frames: list[StereoFrame], tracking: bool) -> tuple[float, float]:
+    """Median and p95 frame -> publish latency [ms] of `run_stream` over the frames."""
+    with tempfile.TemporaryDirectory() as tmp:
+        save_stereo(rig, tmp)
+        process = pipeline_processor(Path(tmp), tracking=tracking)
+        with PosePublisher("tcp://127.0.0.1:*") as pub:
+            s = run_stream(frames, process, pub)
+    return s.latency_median_s * 1e3, s.latency_p95_s * 1e3
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Render, run, print the table."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=40, help="frames of the approach")
+    ap.add_argument("--scale", type=float, default=1.0, help="image scale of calib/sim")
+    ap.add_argument("--seed", type=int, default=0, help="scene seed")
+    ap.add_argument("--loss", type=int, default=3, help="frames without the pipe (induced loss)")
+    ap.add_argument("--cache", type=Path, default=None, help="pickle of the renders (reused)")
+    args = ap.parse_args(argv)
+    cv2.setNumThreads(1)
+    t = time.perf_counter()
+    data = render(args.n, args.scale, args.seed, args.cache)
+    rig, period = data["rig"], data["period_s"]
+    print(f"rendered in {time.perf_counter() - t:.0f} s; {rig.left.width}x{rig.left.height}")
+    pipe = data["pipe"]
+    n = len(pipe)
+    k0 = n // 3 + 4  # the pipe leaves here for args.loss frames
+    loss_items = [data["free"][i] if k0 <= i < k0 + args.loss else it for i, it in enumerate(pipe)]
+    free_range = range(n // 3, n // 3 + 12)
+    free_items = [pipe[i] for i in range(n // 3)] + [data["free"][i] for i in free_range]
+    runs = {
+        "approach": run_modes(rig, stereo_frames(pipe, period), [it[5] for it in pipe]),
+        "loss": run_modes(rig, stereo_frames(loss_items, period), [it[5] for it in loss_items]),
+        "free": run_modes(rig, stereo_frames(free_items, period), [it[5] for it in free_items]),
+    }
+    frames = stereo_frames(pipe, period)
+    lat = {m: stream_latency(rig, frames, m != "detect") for m in ("detect", "track")}
+    base = float(np.median([r["ms"] for r in runs["approach"]["detect"]]))
+    base_cpu = float(np.median([r["cpu"] for r in runs["approach"]["detect"]]))
+    print(f"\n{n} frames, loss of {args.loss} frames at {k0}, {len(free_range)} pipe-free frames")
+    print(
+        "| mode | ms per pair, median / p95 | tracked frames: median ms | ratio to detect "
+        "(all / tracked) | frames tracked | within 1 deg and 2 cm | recovery after the loss "
+        "[frames] | false detections on pipe-free frames | stream latency median / p95 [ms] |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for m in MODES:
+        rows = runs["approach"][m]
+        ms = np.array([r["ms"] for r in rows])
+        tr = [r["ms"] for r in rows if r["mode"] == "track"]
+        tr_med = float(np.median(tr)) if tr else float("nan")
+        ok = sum(1 for r in rows if r.get("angle_deg", 99) <= 1.0 and r.get("dist_m", 9) <= 0.02)
+        after = [r["detected"] for r in runs["loss"][m][k0 + args.loss :]]
+        rec = after.index(True) if True in after else -1
+        false = sum(r["detected"] for r in runs["free"][m][n // 3 :])
+        ls = f"{lat[m][0]:.1f} / {lat[m][1]:.1f}" if m in lat else "-"
+        cpu = float(np.median([r["cpu"] for r in rows]))
+        print(
+            f"| {m} | {np.median(ms):.1f} / {np.percentile(ms, 95):.1f} | {tr_med:.1f} | "
+            f"{np.median(ms) / base:.2f} / {tr_med / base:.2f} | "
+            f"{cpu:.1f} ({cpu / base_cpu:.2f}) | {len(tr)}/{n} | "
+            f"{ok / n:.1%} ({ok}/{n}) | {rec} | {false}/{len(free_range)} | {ls} |"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
