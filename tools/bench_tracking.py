@@ -152,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{n} frames, loss of {args.loss} frames at {k0}, {len(free_range)} pipe-free frames")
     print(
         "| mode | ms per pair, median / p95 | tracked frames: median ms | ratio to detect "
-        "(all / tracked) | frames tracked | within 1 deg and 2 cm | recovery after the loss "
+        "(all / tracked) | CPU ms per pair, median (ratio) | frames tracked | "
+        "within 1 deg and 2 cm | recovery after the loss "
         "[frames] | false detections on pipe-free frames | stream latency median / p95 [ms] |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
