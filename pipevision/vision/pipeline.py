@@ -18,6 +18,7 @@ import numpy as np
 
 from pipevision.errors import ImageError
 from pipevision.stereo import StereoRig
+from pipevision.transforms import check_T
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.image.detect2d import (
     Detect2DConfig,
@@ -25,7 +26,7 @@ from pipevision.vision.image.detect2d import (
     StereoDetection2D,
     StereoDetector2D,
 )
-from pipevision.vision.pose.cylinder import Axis, fit_axis, plane_from_line
+from pipevision.vision.pose.cylinder import Axis, fit_axis, plane_from_line, transform_plane
 from pipevision.vision.pose.pipe_frame import (
     EndPoint,
     PipeFrameConfig,
@@ -176,7 +177,7 @@ class Pipeline:
 
             robot = RobotModel.load()
         self.detector = StereoDetector2D(rig, robot or None, self.cfg.detect2d, T_base_cam)
-        self.T_cam_right = rig.T_left_right
+        self.T_cam_right = check_T(rig.T_left_right, "rig.T_left_right")
         self.tracker = EndPoseTracker(self.cfg.tracker) if self.cfg.track else None
         tc = self.cfg.tracking
         self.sequence = SequenceTracker(rig, tc, self.cfg.radius_m) if tc.enabled else None
@@ -221,7 +222,7 @@ class Pipeline:
         else:
             s2d, mode, note = self.sequence.detect2d(self.detector, frame)
         t1 = time.perf_counter()
-        axis, failed, reason = self._axis(s2d)
+        axis, failed, reason = self._axis(s2d, refit_radius=mode != "track")
         if mode == "track" and axis is None:  # the tracked lines fail the axis test
             times["fallback"] = (time.perf_counter() - t0) * 1e3
             mode, note = "detect", f"axis: {reason}"
@@ -270,13 +271,19 @@ class Pipeline:
 
     # -- stages -------------------------------------------------------------------------------
 
-    def _planes(self, d: Detection2D, right: bool) -> list[np.ndarray]:
-        cam = self.rig.right if right else self.rig.left
-        T = self.T_cam_right if right else None
-        assert d.lines is not None
-        return [plane_from_line(ln.line, cam.K, T) for ln in (d.lines.upper, d.lines.lower)]
+    def _plane(self, line: np.ndarray, right: bool) -> np.ndarray:
+        """The (4,) plane in `cam` of a line of the left or right image (T checked once)."""
+        if not right:
+            return plane_from_line(line, self.rig.left.K)
+        return transform_plane(self.T_cam_right, plane_from_line(line, self.rig.right.K))
 
-    def _axis(self, s2d: StereoDetection2D) -> tuple[Axis | None, str | None, str | None]:
+    def _planes(self, d: Detection2D, right: bool) -> list[np.ndarray]:
+        assert d.lines is not None
+        return [self._plane(ln.line, right) for ln in (d.lines.upper, d.lines.lower)]
+
+    def _axis(
+        self, s2d: StereoDetection2D, refit_radius: bool = True
+    ) -> tuple[Axis | None, str | None, str | None]:
         planes, centres = [], []
         for right, d in ((False, s2d.left), (True, s2d.right)):
             if d.found:
@@ -289,7 +296,7 @@ class Pipeline:
         f = self.rig.left.fx
         axis = fit_axis(
             np.array(planes), self.cfg.radius_m, centres=np.array(centres),
-            sigma_rad=self.cfg.line_sigma_px / f,
+            sigma_rad=self.cfg.line_sigma_px / f, refit_radius=refit_radius,
         )  # fmt: skip
         if axis is None:
             return None, "axis", "the limb planes do not define a line (parallel normals)"
@@ -305,12 +312,10 @@ class Pipeline:
         for right, d in ((False, s2d.left), (True, s2d.right)):
             if d.lines is None:
                 continue
-            cam = self.rig.right if right else self.rig.left
-            T = self.T_cam_right if right else None
             centre = self.T_cam_right[:3, 3] if right else np.zeros(3)
             for ln in d.lines.terminals:
                 e = end_point(
-                    axis, plane_from_line(ln.line, cam.K, T), centre=centre, sigma_rad=sigma,
+                    axis, self._plane(ln.line, right), centre=centre, sigma_rad=sigma,
                     max_incidence_rad=self.cfg.frames.max_end_incidence_rad,
                 )  # fmt: skip
                 if e is not None:

@@ -36,7 +36,7 @@ from pipevision.vision.edges.limbs import (
     roi_points,
 )
 from pipevision.vision.edges.line_geometry import canonical_axis_direction
-from pipevision.vision.edges.profiles import SearchFrame, distort_px, profile_edges
+from pipevision.vision.edges.profiles import SearchFrame, distort_px, median, profile_edges
 from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D
 
 
@@ -267,12 +267,12 @@ def _fit_tracked(
         ok = (
             ok
             & (st >= edge_cfg.min_gradient)
-            & (st >= edge_cfg.rel_gradient * float(np.median(st[ok])))
+            & (st >= edge_cfg.rel_gradient * float(median(st[ok])))
         )
     if ok.sum() < max(need, edge_cfg.min_coverage * n_try):
         return None, f"too few edge samples: {int(ok.sum())} of {n_try} profiles found an edge"
     pts, st = p[ok], st[ok]
-    start = line - np.array([0.0, 0.0, float(np.median(pts @ line[:2] + line[2]))])
+    start = line - np.array([0.0, 0.0, float(median(pts @ line[:2] + line[2]))])
     fitted, _ = fit_line_robust(pts, 2.0 * edge_cfg.tukey_px, start)
     fitted, _ = fit_line_robust(pts, edge_cfg.tukey_px, fitted)
     if fitted[:2] @ n_in < 0:

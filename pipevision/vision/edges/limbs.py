@@ -21,6 +21,7 @@ from pipevision.vision.edges.profiles import (
     distort_px,
     gradient_profiles,
     material_edges,
+    median,
     pick_peaks,
     profile_edges,
 )
@@ -100,11 +101,11 @@ def fit_limb(
     # segments agreeing with the median offset from the coarse line fix its offset and,
     # when two or more agree, its direction; a segment on clutter is left out
     offs = (seg_pts - x0) @ n_in
-    agree = np.abs(offs - np.median(offs)) <= cfg.segment_agree_px
+    agree = np.abs(offs - median(offs)) <= cfg.segment_agree_px
     if agree.sum() >= 2:
         line, _ = fit_line_robust(seg_pts[agree], 1e9)
     else:
-        line = np.array([n_in[0], n_in[1], -n_in @ (x0 + float(np.median(offs)) * n_in)])
+        line = np.array([n_in[0], n_in[1], -n_in @ (x0 + float(median(offs)) * n_in)])
     if line[:2] @ n_in < 0:
         line = -line
     return refine_limb(frame, centres, n_in, line, (cfg.refine_px, cfg.final_px), n_try, cfg)
@@ -138,7 +139,7 @@ def refine_limb(
         offsets = -(centres @ line[:2] + line[2])  # centre each profile on the current line
         p, s, ok = profile_edges(frame, centres, n_in, (-half, half), cfg, offsets, True)
         if ok.any():
-            ok &= (s >= cfg.min_gradient) & (s >= cfg.rel_gradient * float(np.median(s[ok])))
+            ok &= (s >= cfg.min_gradient) & (s >= cfg.rel_gradient * float(median(s[ok])))
         if ok.sum() < max(cfg.min_points, cfg.min_coverage * n_try):
             return None, f"{int(ok.sum())} of {n_try} profiles found an edge"
         pts, strength = p[ok], s[ok]
@@ -160,7 +161,7 @@ def limb_from_points(
     along = q @ np.array([line[1], -line[0]])
     ends = np.array([q[np.argmin(along)], q[np.argmax(along)]])
     rms = float(np.sqrt(np.mean(r[inl] ** 2)))
-    return Line2D(line, ends, int(inl.sum()), rms, float(np.median(strength[inl]))), ""
+    return Line2D(line, ends, int(inl.sum()), rms, float(median(strength[inl]))), ""
 
 
 def blob_points(blob_hull: np.ndarray, shape: tuple[int, int], lut: np.ndarray) -> np.ndarray:

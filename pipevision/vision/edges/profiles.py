@@ -45,6 +45,19 @@ def undistortion_table(camera: CameraModel, scale: float) -> np.ndarray:
     return uv
 
 
+def median(x: np.ndarray) -> float:
+    """The median of an array's values (as np.median, without its overhead; no NaN check)."""
+    v = np.asarray(x, dtype=float).ravel()
+    n = len(v)
+    if n == 0:
+        return float("nan")
+    k = n // 2
+    if n % 2:
+        return float(np.partition(v, k)[k])
+    p = np.partition(v, (k - 1, k))
+    return 0.5 * float(p[k - 1] + p[k])
+
+
 def distort_px(camera: CameraModel, xu: np.ndarray) -> np.ndarray:
     """(..., 2) distorted pixels of (..., 2) undistorted pixels (K frame)."""
     shape = xu.shape

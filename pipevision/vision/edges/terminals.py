@@ -20,6 +20,7 @@ from pipevision.vision.edges.profiles import (
     distort_px,
     gradient_profiles,
     material_edges,
+    median,
     pick_peaks,
     profile_edges,
 )
@@ -136,7 +137,7 @@ def _terminal(
     )
     if not ok0[0]:
         return None
-    mean_abs = float(np.median(G))  # the background level the end must stand above
+    mean_abs = float(median(G))  # the background level the end must stand above
     a_fit = np.full(len(s), a_end - float(t0[0]))
     return _outline(frame, upper, lower, o, t_out, m, s, (s_mid, half), a_end, a_fit, mean_abs,
                     (cfg.refine_px, cfg.final_px), cfg)  # fmt: skip
@@ -176,7 +177,7 @@ def _outline(
         if inl.sum() < 5:
             return None
         a_fit = a_end + np.polyval(coef, s - s_mid)
-    st = float(np.median(strength[ok][inl]))
+    st = float(median(strength[ok][inl]))
     if st < cfg.terminal_min_ratio * mean_abs or st < cfg.terminal_rel_gradient * min(
         upper.contrast, lower.contrast
     ):

@@ -126,6 +126,8 @@ class PipeDetector2D:
         # the edge stage's lookups, built now rather than on the first image
         _warm_up_kernels()
         undistortion_table(camera, round(self.roi_camera.width / camera.width, 6))
+        self._grey_sparse = replace(self.cfg.grey, stride_px=1)
+        self._gain_index: tuple[np.ndarray, np.ndarray] | None = None
 
     def detect(self, bgr: np.ndarray, arm_mask: np.ndarray | None = None) -> Detection2D:
         """Detect the pipe in one raw (distorted) BGR image.
@@ -233,14 +235,14 @@ class PipeDetector2D:
         keep = None
         if arm is not None:
             h, w = sub.shape[:2]
-            rows = np.minimum(
-                (np.arange(h) * step * arm.shape[0]) // bgr.shape[0], arm.shape[0] - 1
-            )
-            cols = np.minimum(
-                (np.arange(w) * step * arm.shape[1]) // bgr.shape[1], arm.shape[1] - 1
-            )
-            keep = ~arm[np.ix_(rows, cols)]
-        return grey_world_gains(sub, replace(self.cfg.grey, stride_px=1), keep)
+            if self._gain_index is None or self._gain_index[0].shape != (h, 1):
+                rows = np.arange(h) * step * arm.shape[0] // bgr.shape[0]
+                cols = np.arange(w) * step * arm.shape[1] // bgr.shape[1]
+                self._gain_index = np.ix_(
+                    np.minimum(rows, arm.shape[0] - 1), np.minimum(cols, arm.shape[1] - 1)
+                )
+            keep = ~arm[self._gain_index]
+        return grey_world_gains(sub, self._grey_sparse, keep)
 
     def _check(self, bgr: np.ndarray) -> np.ndarray:
         cam = self.camera

@@ -134,6 +134,7 @@ def fit_axis(
     huber_k: float = 2.0,
     max_iter: int = 20,
     radius_vif_max: float = 1e3,
+    refit_radius: bool = True,
 ) -> Axis | None:
     """Fit the axis of a cylinder of known radius to k >= 2 tangent planes.
 
@@ -157,6 +158,8 @@ def fit_axis(
         huber_k: Huber threshold on each plane's whitened residual norm [sigma].
         max_iter: Gauss-Newton iterations at most.
         radius_vif_max: largest accepted variance inflation factor of the free radius.
+        refit_radius: re-estimate the radius with r free (False: `radius_fit` None, its note
+            says it was not re-fitted; the tracking mode's frames skip it).
 
     Returns:
         The Axis, or None when the planes do not define a line (all normals parallel).
@@ -222,7 +225,11 @@ def fit_axis(
     J_out[3:, 2:] = B
     cov = J_out @ cov_theta @ J_out.T
 
-    r_fit, r_sigma, note = _free_radius(N, dd, C, p, u, radius, w, omega, sigma_rad, radius_vif_max)
+    r_fit, r_sigma, note = (
+        _free_radius(N, dd, C, p, u, radius, w, omega, sigma_rad, radius_vif_max)
+        if refit_radius
+        else (None, None, "not re-fitted (tracked frame)")
+    )
     if u[np.argmax(np.abs(u))] < 0:
         u = -u
         cov[3:, :3] *= -1
