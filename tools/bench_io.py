@@ -89,13 +89,21 @@ def bench_bags(root: Path, n: int, scale: float) -> None:
             f"  {'':12s} stream with pipeline: frame -> publish latency median "
             f"{s.latency_median_s * 1e3:.1f} ms, p95 {s.latency_p95_s * 1e3:.1f} ms"
         )
+        stamps: list[float] = []
         r = process_bag(
-            bag, pipeline_processor, ProcessBagConfig(out_dir=root / f"out_pipe_{name}")
+            bag,
+            pipeline_processor,
+            ProcessBagConfig(out_dir=root / f"out_pipe_{name}"),
+            progress=lambda _, s=stamps: s.append(time.perf_counter()),
         )
+        # steady state: from the first row to the last (the bag opened, the pipeline built)
+        steady = (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) > 1 else float("nan")
+        whole = r.pairs / r.seconds
         print(
             f"  {'':12s} pipeline alone {pipeline_rate:7.2f} pairs/s, "
-            f"process-bag with pipeline {r.pairs / r.seconds:7.2f} pairs/s "
-            f"({r.detected}/{r.pairs} detected)"
+            f"process-bag with pipeline {whole:7.2f} pairs/s whole command "
+            f"({whole / pipeline_rate:.2f}), {steady:7.2f} pairs/s first to last row "
+            f"({steady / pipeline_rate:.2f}) ({r.detected}/{r.pairs} detected)"
         )
 
 

@@ -214,7 +214,12 @@ class PipeDetector2D:
         mask, in_band = empty.copy(), empty.copy()
         mask[y0:y1, x0:x1] = roi_box.mask
         in_band[y0:y1, x0:x1] = roi_box.band
-        roi = RoiResult(in_band, mask, roi_box.blobs, roi_box.reason)
+        shift = np.array([x0, y0])
+        blobs = tuple(
+            replace(b, hull=(b.hull + shift).astype(np.int32), centroid=b.centroid + shift)
+            for b in roi_box.blobs
+        )
+        roi = RoiResult(in_band, mask, blobs, roi_box.reason)
         t3 = time.perf_counter()
         times.update(resize=(t1 - t0) * 1e3, grey=(t2 - t1) * 1e3, roi=(t3 - t2) * 1e3)
         if not roi.found:
