@@ -157,11 +157,11 @@ def test_a_prediction_outside_the_image_has_no_band_box(small_rig):
     limbs = (np.array([0.0, 1.0, -5000.0]), np.array([0.0, -1.0, 5010.0]))
     ext = np.array([[100.0, 5000.0], [200.0, 5000.0], [100.0, 5010.0], [200.0, 5010.0]])
     pred = PredictedLines(limbs, (), ext, 5.0)
-    assert band_box(pred, cam, 0.5, BandConfig(), 14.0) is None
+    assert band_box(pred, cam, (cam.width // 2, cam.height // 2), BandConfig(), 14.0) is None
     inside = PredictedLines(
         (np.array([0.0, 1.0, -100.0]), np.array([0.0, -1.0, 110.0])), (), ext - [0, 4900], 5.0
     )
-    x0, y0, x1, y1 = band_box(inside, cam, 0.5, BandConfig(), 14.0)
+    x0, y0, x1, y1 = band_box(inside, cam, (cam.width // 2, cam.height // 2), BandConfig(), 14.0)
     assert 0 <= x0 < x1 <= cam.width // 2 and 0 <= y0 < 50 < y1 <= cam.height // 2
 
 

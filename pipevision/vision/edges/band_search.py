@@ -104,14 +104,18 @@ def _axis(pred: PredictedLines) -> _Axis | None:
 
 
 def band_box(
-    pred: PredictedLines, camera: CameraModel, scale: float, cfg: BandConfig, reach_px: float
+    pred: PredictedLines,
+    camera: CameraModel,
+    roi_size: tuple[int, int],
+    cfg: BandConfig,
+    reach_px: float,
 ) -> tuple[int, int, int, int] | None:
     """(x0, y0, x1, y1) at ROI resolution of the predicted pipe with its bands, or None.
 
     Args:
         pred: the predicted lines.
         camera: the full-resolution camera.
-        scale: ROI resolution / full resolution.
+        roi_size: (width, height) of the ROI-resolution image [px].
         cfg: band settings.
         reach_px: how far beyond an end the terminal search looks [px].
 
@@ -131,8 +135,9 @@ def band_box(
     f = np.linspace(0.0, 1.0, 5)
     c = grid.reshape(4, 2)[[0, 1, 3, 2]]
     pts = np.concatenate([c[i] + f[:, None] * (c[(i + 1) % 4] - c[i]) for i in range(4)])
+    w, h = roi_size
+    scale = w / camera.width
     uv = distort_px(camera, pts) * scale
-    w, h = int(round(camera.width * scale)), int(round(camera.height * scale))
     x0, y0 = np.floor(uv.min(axis=0)).astype(int) - 2
     x1, y1 = np.ceil(uv.max(axis=0)).astype(int) + 3
     x0, y0, x1, y1 = max(int(x0), 0), max(int(y0), 0), min(int(x1), w), min(int(y1), h)

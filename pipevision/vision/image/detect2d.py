@@ -189,7 +189,7 @@ class PipeDetector2D:
         edges = cfg.edges
         reach = max(edges.terminal_search_px, edges.terminal_search_width * 40.0)
         scale = rc.width / cam.width
-        box = band_box(pred, cam, scale, band, reach)
+        box = band_box(pred, cam, (rc.width, rc.height), band, reach)
         empty = np.zeros((rc.height, rc.width), bool)
         times: dict[str, float] = {}
         if box is None:
