@@ -187,3 +187,12 @@ def test_tracking_config_errors_name_the_field():
         TrackingConfig(redetect_every=-1)
     with pytest.raises(PipevisionError, match="band_px <= first_band_px"):
         BandConfig(band_px=20.0, first_band_px=10.0)
+
+
+def test_the_kalman_line_filter_tracks_too(small_rig, robot, approach):
+    pipe, _ = approach
+    dets = run(small_rig, robot, frames_of(pipe[:5]), enabled=True, filter="kalman")
+    assert [d.mode for d in dets] == ["detect"] + ["track"] * 4
+    for (pair, _), d in zip(pipe, dets, strict=False):
+        angle, dist = axis_error(d, pair.truth.pipes[0])
+        assert angle < 2.0 and dist < 0.04
