@@ -15,9 +15,11 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, fields
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from pipevision.errors import ConfigError
 from pipevision.mission.conditions import CONDITIONS, get_condition
 from pipevision.mission.trial import TrialConfig, TrialResult
 
@@ -110,7 +112,7 @@ def read_csv(path: str | Path) -> list[TrialResult]:
     out = []
     with Path(path).open(newline="") as fh:
         for row in csv.DictReader(fh):
-            kw: dict[str, object] = {}
+            kw: dict[str, Any] = {}
             for k, v in row.items():
                 t = types[k]
                 if t in ("bool", bool):
@@ -121,7 +123,7 @@ def read_csv(path: str | Path) -> list[TrialResult]:
                     kw[k] = float(v)
                 else:
                     kw[k] = v
-            out.append(TrialResult(**kw))  # type: ignore[arg-type]
+            out.append(TrialResult(**kw))
     return out
 
 
@@ -180,7 +182,14 @@ def run_campaign(
     progress: Callable[[int, int, TrialResult], None] | None = None,
 ) -> CampaignOutput:
     """Run `n` trials per condition on `workers` processes; write campaign.csv/.md/.png."""
+    if n < 1 or workers < 1 or seed < 0:
+        raise ConfigError(
+            f"a campaign needs n >= 1 trials per condition, workers >= 1 and seed >= 0; "
+            f"got n={n}, workers={workers}, seed={seed}"
+        )
     conds = [get_condition(c).name for c in conditions]
+    if not conds:
+        raise ConfigError("a campaign needs at least one condition")
     base = config if config is not None else TrialConfig()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

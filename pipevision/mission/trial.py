@@ -11,7 +11,8 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from pipevision.errors import ConfigError
+from pipevision.errors import ConfigError, check_positive
+from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
 
 #: Failure reasons a trial can end with ("" for a success).
 FAILURE_REASONS = (
@@ -29,8 +30,8 @@ class ScenarioRanges:
     """Ranges the seeded start pose, pipe pose and current are drawn from (world: NED)."""
 
     floor_depth_m: float = 4.0  # pool floor (NED z) [m]
-    pipe_length_m: float = 1.0
-    pipe_radius_m: float = 0.05
+    pipe_length_m: float = PIPE_LENGTH_M  # [m]
+    pipe_radius_m: float = PIPE_RADIUS_M  # [m]
     clearance_m: float = 0.03  # pipe on supports this far above the floor [m]
     start_distance_m: tuple[float, float] = (3.0, 3.8)  # survey: vehicle centre to pipe [m]
     start_lateral_m: float = 0.3  # survey: sideways offset of the transect, +- [m]
@@ -79,8 +80,10 @@ class TrialConfig:
             )
         if self.perception not in ("truth", "pipeline"):
             raise ConfigError(f"perception must be 'truth' or 'pipeline', got {self.perception!r}")
+        check_positive("TrialConfig.vision_rate_hz", self.vision_rate_hz, " [Hz]")
+        check_positive("TrialConfig.arm_period_s", self.arm_period_s, " [s]")
         k = self.vision_period_s / self.arm_period_s
-        if self.vision_rate_hz <= 0 or abs(k - round(k)) > 1e-6 or round(k) < 1:
+        if abs(k - round(k)) > 1e-6 or round(k) < 1:
             raise ConfigError(
                 f"the vision period 1/{self.vision_rate_hz} s must be a multiple of the arm "
                 f"period {self.arm_period_s} s"

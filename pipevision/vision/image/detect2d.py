@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 import cv2
 import numpy as np
 
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError, ImageError
+from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
 from pipevision.vision.edges.band_search import BandConfig, PredictedLines, band_box, search_bands
 from pipevision.vision.edges.find import (
@@ -305,7 +305,7 @@ class StereoDetector2D:
     def __init__(
         self,
         rig: StereoRig,
-        robot: Any = None,
+        robot: RobotLike | None = None,
         cfg: Detect2DConfig | None = None,
         T_base_cam: np.ndarray | None = None,
     ) -> None:

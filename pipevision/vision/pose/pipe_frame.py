@@ -14,6 +14,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
+from pipevision.errors import check_positive
+from pipevision.pipe_spec import PIPE_LENGTH_M
 from pipevision.transforms import frame_from_axis_and_gravity, make_T
 from pipevision.vision.pose.cylinder import Axis
 
@@ -22,12 +24,16 @@ from pipevision.vision.pose.cylinder import Axis
 class PipeFrameConfig:
     """Pipe geometry and the grasp offset."""
 
-    length_m: float = 1.0  # pipe length L [m]: `pipe` is L/2 from the seen terminal
+    length_m: float = PIPE_LENGTH_M  # pipe length L [m]: `pipe` is L/2 from the seen terminal
     grasp_xyz_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # grasp origin in `pipe` [m]
     grasp_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)  # R = Rz(y) Ry(p) Rx(r) [rad]
     end_sigma_rad: float = 2e-3  # terminal plane normal noise [rad] (short lines: ~2 px / f)
     max_end_incidence_rad: float = 1.22  # reject a terminal plane this close to the axis (70 deg)
     min_gravity_angle_rad: float = 0.05  # gravity closer to the axis leaves the roll undefined
+
+    def __post_init__(self) -> None:
+        """Check the pipe length."""
+        check_positive("PipeFrameConfig.length_m", self.length_m, " (the pipe length [m])")
 
     @property
     def T_pipe_grasp(self) -> np.ndarray:
