@@ -114,7 +114,8 @@ class StreamJob:
 
     `source` is "render", a bag, or an image folder (`open_source`); `calib` is required for
     bags and folders (a rendered source brings its own rig); `processor` names a factory
-    "module:function" (None: the pipeline); `render` and `bag` hold the keyword arguments of
+    "module:function" (None: the pipeline, tracking the lines unless `tracking` is False);
+    `render` and `bag` hold the keyword arguments of
     RenderSource and BagSource (e.g. n, seed, condition, scale; config, topic names).
     """
 
@@ -128,6 +129,7 @@ class StreamJob:
     max_age_s: float = 0.5  # poses older than this are flagged stale [s]
     start_delay_s: float = 0.5  # time for subscribers to join before the first pose [s]
     rerun: str | None = None  # FILE.rrd, "web" or a viewer URL
+    tracking: bool = True  # track the edge lines between frames (False: --no-tracking)
     render: dict[str, Any] = field(default_factory=dict)
     bag: dict[str, Any] = field(default_factory=dict)
 
@@ -154,7 +156,7 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
     """
     from pipevision.io.process_bag import load_factory
 
-    factory = load_factory(job.processor)
+    factory = load_factory(job.processor, tracking=job.tracking)
     kwargs: dict[str, Any] = {}
     if job.source == "render":
         kwargs = {"arm": "reach", **job.render}

@@ -20,6 +20,7 @@ from pipevision.errors import ImageError, check_positive
 from pipevision.pipe_spec import PIPE_RADIUS_M
 from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
+from pipevision.transforms import check_T
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.image.detect2d import (
     Detect2DConfig,
@@ -27,7 +28,7 @@ from pipevision.vision.image.detect2d import (
     StereoDetection2D,
     StereoDetector2D,
 )
-from pipevision.vision.pose.cylinder import Axis, fit_axis, plane_from_line
+from pipevision.vision.pose.cylinder import Axis, fit_axis, plane_from_line, transform_plane
 from pipevision.vision.pose.pipe_frame import (
     EndPoint,
     PipeFrameConfig,
@@ -38,6 +39,7 @@ from pipevision.vision.pose.pipe_frame import (
 )
 from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
 from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackerConfig, TrackState
+from pipevision.vision.tracking import SequenceTracker, TrackingConfig
 
 
 @dataclass(frozen=True)
@@ -53,6 +55,7 @@ class PipelineConfig:
     max_axis_rms_m: float = 0.01  # reject an axis whose planes miss it by more (RMS) [m]
     roll_sigma_deg: float = 0.5  # error of gravity's direction (IMU tilt), the pose's roll [deg]
     end_cluster_m: float = 0.05  # terminal crossings this close belong to the same end [m]
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)  # line tracking (sequences)
 
     def __post_init__(self) -> None:
         """Check the lengths (a zero or negative radius has no cylinder)."""
@@ -78,6 +81,8 @@ class Detection:
     times_ms: dict[str, float]  # wall time per stage [ms]
     radius: float  # the radius used [m]
     covariance: np.ndarray | None = None  # (6, 6) of T_cam_pipe: [position; rotation] in `cam`
+    mode: str = "detect"  # "track" (both images searched near the prediction) or "detect"
+    mode_note: str | None = None  # why a sequence fell back to the full-frame detection
 
     @property
     def detected(self) -> bool:
@@ -122,12 +127,15 @@ class Detection:
             return out
 
         diag: dict[str, Any] = {
+            "mode": self.mode,
             "failed_stage": self.failed_stage,
             "reason": self.reason,
             "left": image(self.stereo2d.left),
             "right": image(self.stereo2d.right),
             "times_ms": {k: round(v, 3) for k, v in self.times_ms.items()},
         }
+        if self.mode_note is not None:
+            diag["fallback"] = self.mode_note
         if self.axis is not None:
             a = self.axis
             diag["axis"] = {
@@ -177,8 +185,10 @@ class Pipeline:
 
             robot = RobotModel.load()
         self.detector = StereoDetector2D(rig, robot or None, self.cfg.detect2d, T_base_cam)
-        self.T_cam_right = rig.T_left_right
+        self.T_cam_right = check_T(rig.T_left_right, "rig.T_left_right")
         self.tracker = EndPoseTracker(self.cfg.tracker) if self.cfg.track else None
+        tc = self.cfg.tracking
+        self.sequence = SequenceTracker(rig, tc, self.cfg.radius_m) if tc.enabled else None
         self._last_stamp_ns: int | None = None
 
     @classmethod
@@ -214,13 +224,25 @@ class Pipeline:
             )
         times: dict[str, float] = {}
         t0 = time.perf_counter()
-        s2d = self.detector.detect(frame.left, frame.right, frame.q_arm)
+        mode, note = "detect", None
+        if self.sequence is None:
+            s2d = self.detector.detect(frame.left, frame.right, frame.q_arm)
+        else:
+            s2d, mode, note = self.sequence.detect2d(self.detector, frame)
         t1 = time.perf_counter()
+        axis, failed, reason = self._axis(s2d, refit_radius=mode != "track")
+        if mode == "track" and axis is None:  # the tracked lines fail the axis test
+            times["fallback"] = (time.perf_counter() - t0) * 1e3
+            mode, note = "detect", f"axis: {reason}"
+            t_f = time.perf_counter()
+            s2d = self.detector.detect(frame.left, frame.right, frame.q_arm)
+            t1 = time.perf_counter()
+            times["fallback"] += (t1 - t_f) * 1e3
+            axis, failed, reason = self._axis(s2d)
         times["arm_mask"] = s2d.arm_mask_ms
         for side, d in (("left", s2d.left), ("right", s2d.right)):
             for stage, ms in d.diagnostics.times_ms.items():
                 times[f"{side}_{stage}"] = ms
-        axis, failed, reason = self._axis(s2d)
         t2 = time.perf_counter()
         times["axis"] = (t2 - t1) * 1e3
         end = None if axis is None else self._end(axis, s2d)
@@ -245,21 +267,31 @@ class Pipeline:
                 )  # fmt: skip
         times["end_frames"] = (time.perf_counter() - t2) * 1e3
         track = self._track(axis, end, frame.stamp_ns)
+        if self.sequence is not None:
+            seen = None if axis is None else (axis.point, axis.direction)
+            e = None if end is None else (end.point, end.direction)
+            self.sequence.update(frame, s2d, seen, e, mode)
         times["total"] = (time.perf_counter() - t0) * 1e3
         return Detection(
             frame.stamp_ns, frame.seq, s2d, axis, end, frames, point, track, failed, reason, times,
-            self.cfg.radius_m, cov,
+            self.cfg.radius_m, cov, mode, note,
         )  # fmt: skip
 
     # -- stages -------------------------------------------------------------------------------
 
-    def _planes(self, d: Detection2D, right: bool) -> list[np.ndarray]:
-        cam = self.rig.right if right else self.rig.left
-        T = self.T_cam_right if right else None
-        assert d.lines is not None
-        return [plane_from_line(ln.line, cam.K, T) for ln in (d.lines.upper, d.lines.lower)]
+    def _plane(self, line: np.ndarray, right: bool) -> np.ndarray:
+        """The (4,) plane in `cam` of a line of the left or right image (T checked once)."""
+        if not right:
+            return plane_from_line(line, self.rig.left.K)
+        return transform_plane(self.T_cam_right, plane_from_line(line, self.rig.right.K))
 
-    def _axis(self, s2d: StereoDetection2D) -> tuple[Axis | None, str | None, str | None]:
+    def _planes(self, d: Detection2D, right: bool) -> list[np.ndarray]:
+        assert d.lines is not None
+        return [self._plane(ln.line, right) for ln in (d.lines.upper, d.lines.lower)]
+
+    def _axis(
+        self, s2d: StereoDetection2D, refit_radius: bool = True
+    ) -> tuple[Axis | None, str | None, str | None]:
         planes, centres = [], []
         for right, d in ((False, s2d.left), (True, s2d.right)):
             if d.found:
@@ -272,7 +304,7 @@ class Pipeline:
         f = self.rig.left.fx
         axis = fit_axis(
             np.array(planes), self.cfg.radius_m, centres=np.array(centres),
-            sigma_rad=self.cfg.line_sigma_px / f,
+            sigma_rad=self.cfg.line_sigma_px / f, refit_radius=refit_radius,
         )  # fmt: skip
         if axis is None:
             return None, "axis", "the limb planes do not define a line (parallel normals)"
@@ -288,12 +320,10 @@ class Pipeline:
         for right, d in ((False, s2d.left), (True, s2d.right)):
             if d.lines is None:
                 continue
-            cam = self.rig.right if right else self.rig.left
-            T = self.T_cam_right if right else None
             centre = self.T_cam_right[:3, 3] if right else np.zeros(3)
             for ln in d.lines.terminals:
                 e = end_point(
-                    axis, plane_from_line(ln.line, cam.K, T), centre=centre, sigma_rad=sigma,
+                    axis, self._plane(ln.line, right), centre=centre, sigma_rad=sigma,
                     max_incidence_rad=self.cfg.frames.max_end_incidence_rad,
                 )  # fmt: skip
                 if e is not None:

@@ -21,6 +21,7 @@ from pipevision.vision.edges.profiles import (
     distort_px,
     gradient_profiles,
     material_edges,
+    median,
     pick_peaks,
     profile_edges,
 )
@@ -100,26 +101,58 @@ def fit_limb(
     # segments agreeing with the median offset from the coarse line fix its offset and,
     # when two or more agree, its direction; a segment on clutter is left out
     offs = (seg_pts - x0) @ n_in
-    agree = np.abs(offs - np.median(offs)) <= cfg.segment_agree_px
+    agree = np.abs(offs - median(offs)) <= cfg.segment_agree_px
     if agree.sum() >= 2:
         line, _ = fit_line_robust(seg_pts[agree], 1e9)
     else:
-        line = np.array([n_in[0], n_in[1], -n_in @ (x0 + float(np.median(offs)) * n_in)])
+        line = np.array([n_in[0], n_in[1], -n_in @ (x0 + float(median(offs)) * n_in)])
     if line[:2] @ n_in < 0:
         line = -line
+    return refine_limb(frame, centres, n_in, line, (cfg.refine_px, cfg.final_px), n_try, cfg)
+
+
+def refine_limb(
+    frame: SearchFrame,
+    centres: np.ndarray,
+    n_in: np.ndarray,
+    line: np.ndarray,
+    halves_px: tuple[float, ...],
+    n_try: int,
+    cfg: EdgeConfig,
+) -> tuple[Line2D | None, str]:
+    """Per-profile passes around a limb line, each followed by a Tukey line fit.
+
+    Args:
+        frame: the image searched.
+        centres: (N, 2) profile stations near the limb (undistorted px).
+        n_in: (2,) unit normal towards the pipe.
+        line: (3,) the current line (pipe on its positive side); each profile is centred on it.
+        halves_px: half-lengths of the passes [px], widest first.
+        n_try: the profiles tried (the coverage test's denominator).
+        cfg: edge settings.
+
+    Returns:
+        The fitted `Line2D`, or None and why not.
+    """
     pts, strength = np.zeros((0, 2)), np.zeros(0)
-    for half in (cfg.refine_px, cfg.final_px):
+    for half in halves_px:
         offsets = -(centres @ line[:2] + line[2])  # centre each profile on the current line
         p, s, ok = profile_edges(frame, centres, n_in, (-half, half), cfg, offsets, True)
         if ok.any():
-            ok &= (s >= cfg.min_gradient) & (s >= cfg.rel_gradient * float(np.median(s[ok])))
+            ok &= (s >= cfg.min_gradient) & (s >= cfg.rel_gradient * float(median(s[ok])))
         if ok.sum() < max(cfg.min_points, cfg.min_coverage * n_try):
             return None, f"{int(ok.sum())} of {n_try} profiles found an edge"
         pts, strength = p[ok], s[ok]
         line, _ = fit_line_robust(pts, cfg.tukey_px, line)
         if line[:2] @ n_in < 0:
             line = -line
-    assert line is not None
+    return limb_from_points(pts, strength, line, cfg)
+
+
+def limb_from_points(
+    pts: np.ndarray, strength: np.ndarray, line: np.ndarray, cfg: EdgeConfig
+) -> tuple[Line2D | None, str]:
+    """The `Line2D` of a fitted limb line (3,) and its edge points (N, 2) and strengths (N,)."""
     r = pts @ line[:2] + line[2]
     inl = np.abs(r) < cfg.tukey_px
     if inl.sum() < cfg.min_points:
@@ -128,7 +161,7 @@ def fit_limb(
     along = q @ np.array([line[1], -line[0]])
     ends = np.array([q[np.argmin(along)], q[np.argmax(along)]])
     rms = float(np.sqrt(np.mean(r[inl] ** 2)))
-    return Line2D(line, ends, int(inl.sum()), rms, float(np.median(strength[inl]))), ""
+    return Line2D(line, ends, int(inl.sum()), rms, float(median(strength[inl]))), ""
 
 
 def blob_points(blob_hull: np.ndarray, shape: tuple[int, int], lut: np.ndarray) -> np.ndarray:
