@@ -30,6 +30,11 @@ def add_topic_arguments(p: argparse.ArgumentParser) -> None:
         help="axes of the IMU: cam, vehicle (x fwd, y stbd, z down) or vehicle_flu (ROS FLU)",
     )
     p.add_argument(
+        "--no-tracking",
+        action="store_true",
+        help="detect in every frame (default: track the edge lines between frames)",
+    )
+    p.add_argument(
         "--processor",
         type=types.factory_spec,
         metavar="MODULE:FUNCTION",
@@ -80,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         topics=topic_overrides(args),
         rerun=args.rerun,
     )
-    factory = load_factory(args.processor)
+    factory = load_factory(args.processor, tracking=not args.no_tracking)
     reports = process_bags(
         args.bags, factory, cfg, workers=args.workers, show_progress=not args.no_progress
     )

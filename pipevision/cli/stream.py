@@ -49,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
         endpoint=args.endpoint,
         processor=args.processor,
         imu_frame=args.imu_frame,
+        tracking=not args.no_tracking,
         realtime=args.realtime,
         max_frames=args.max_frames,
         max_age_s=args.max_age,
