@@ -43,8 +43,12 @@ def truth_processor(calib_dir: Path):
     It also checks what a real pipeline relies on: gravity and joints arrive with the frame.
     """
     cache: dict[str, dict[int, dict]] = {}
+    calls = [0]
 
     def process(frame: StereoFrame) -> dict:
+        calls[0] += 1
+        if calls[0] == INTERRUPT_AT[0]:
+            raise KeyboardInterrupt
         truth = cache.setdefault(frame.source, _truths(frame.source))[frame.stamp_ns]
         assert frame.gravity_cam is not None and frame.q_arm is not None
         p = np.asarray(truth["end_points"][0])
@@ -64,17 +68,22 @@ def truth_processor(calib_dir: Path):
     return process
 
 
-def interrupting_processor(calib_dir: Path):
-    """Answers like truth_processor, then stops the run (Ctrl-C) at the third frame."""
-    inner, calls = truth_processor(calib_dir), [0]
+INTERRUPT_AT = [0]  # > 0: truth_processor stops the run (Ctrl-C) at this call
 
-    def process(frame: StereoFrame) -> dict:
-        calls[0] += 1
-        if calls[0] == 3:
-            raise KeyboardInterrupt
-        return inner(frame)
 
-    return process
+def interrupting(at: int):
+    """truth_processor stops the run (KeyboardInterrupt) at its `at`-th frame, then no more."""
+    import contextlib
+
+    @contextlib.contextmanager
+    def scope():
+        INTERRUPT_AT[0] = at
+        try:
+            yield
+        finally:
+            INTERRUPT_AT[0] = 0
+
+    return scope()
 
 
 # -- fixtures -------------------------------------------------------------------------------------
@@ -131,7 +140,7 @@ def test_bag_round_trip_frames(bags, rendered, key):
             assert diff == 0 if key[1] == "raw" else diff < 3.5  # JPEG quality 95, noisy image
         np.testing.assert_allclose(g.q_arm, f.q_arm, atol=1e-12)
         np.testing.assert_allclose(g.gravity_cam, f.gravity_cam, atol=1e-9)
-    assert bag.stats == {"pairs": N, "unmatched_left": 0, "unmatched_right": 0, "skipped": 0}
+    assert bag.stats == {"pairs": N, "unmatched_left": 0, "unmatched_right": 0, "skipped": 0, "faults": 0}
 
 
 @pytest.mark.parametrize("encoding", ["rgb8", "mono8", "bgra8", "mono16", "bgr16", "bayer_rggb8"])
@@ -208,8 +217,10 @@ def test_discover_topics_conventions_and_errors():
     assert t.left_info == "/stereo/left/camera_info"
     only_compressed = {k: v for k, v in types.items() if v != IMAGE}
     assert discover_topics(only_compressed).left.endswith("/compressed")
-    with pytest.raises(BagFormatError, match=r"(?s)no stereo pair.*/robot/joint_states"):
+    with pytest.raises(BagFormatError, match=r"(?s)no camera images.*/robot/joint_states"):
         discover_topics({"/robot/joint_states": "sensor_msgs/msg/JointState"})
+    with pytest.raises(BagFormatError, match=r"(?s)no stereo pair .*among /cam/left/image"):
+        discover_topics({"/cam/left/image": IMAGE, "/cam/right/image": COMPRESSED})
     with pytest.raises(BagFormatError, match="is not in the bag"):
         discover_topics(types, left="/cam/left/image")
     with pytest.raises(BagFormatError, match="is a sensor_msgs/msg/JointState"):
@@ -253,6 +264,7 @@ def test_unmatched_frames_are_counted(tmp_path, rendered):
         "unmatched_left": N,
         "unmatched_right": N,
         "skipped": 0,
+        "faults": 0,
     }
 
 
@@ -310,8 +322,8 @@ def test_process_bag_plumbing_carries_every_pose_through(tmp_path, bags, key, fm
 def test_interrupted_run_keeps_rows_and_resumes(tmp_path, bags):
     bag = bags[("mcap", "raw")]
     cfg = ProcessBagConfig(out_dir=tmp_path)
-    with pytest.raises(KeyboardInterrupt):
-        process_bag(bag, interrupting_processor, cfg)
+    with pytest.raises(KeyboardInterrupt), interrupting(3):
+        process_bag(bag, truth_processor, cfg)
     rows_file = tmp_path / "mcap_raw.jsonl"
     assert len(read_rows(rows_file)) == 2
     with rows_file.open("a") as f:
@@ -337,9 +349,11 @@ def test_truncated_bag_reports_a_clear_error(tmp_path, bags):
     shutil.copytree(bags[("mcap", "raw")], bag)
     (mcap,) = bag.glob("*.mcap")
     mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
-    (report,) = process_bags(
-        [bag], truth_processor, ProcessBagConfig(out_dir=tmp_path / "o"), show_progress=False
-    )
+    cfg = ProcessBagConfig(out_dir=tmp_path / "o")
+    with pytest.raises(BagFormatError, match=r"(?s)cut: cannot open the bag.*mcap recover"):
+        process_bags([bag], truth_processor, cfg, show_progress=False)  # checked before any runs
+    assert not (tmp_path / "o" / "cut.jsonl").exists()
+    report = process_bag(bag, truth_processor, cfg)  # one bag on its own: reported
     assert not report.complete and "mcap recover" in report.error and "cannot open" in report.error
 
 
@@ -363,7 +377,7 @@ def test_missing_topics_name_the_bag_topics(tmp_path, bags):
     ):
         BagSource(bags[("ros1", "raw")], topics={"left": "/cam/left"})
     no_info = write_stereo_bag(tmp_path / "n.bag", [], rig=None, fmt="ros1")
-    with pytest.raises(BagFormatError, match=r"no stereo pair.*\n  \(no topics\)"):
+    with pytest.raises(BagFormatError, match=r"holds no messages \(no topics at all\)"):
         BagSource(no_info)
 
 

@@ -4,12 +4,14 @@
 camera_info, /joint_states, /imu/data) as ROS 1, ROS 2 sqlite3 or ROS 2 mcap; it exists for
 tests and examples (`tools/make_sample_bag.py`). `write_pose_bag` writes one
 geometry_msgs/PoseStamped per pair with a pose, and a diagnostic_msgs/DiagnosticStatus per pair
-(the detection status), in the same ROS version as the input bag.
+(the detection status, with the row's calib_sha256), and the run's provenance record once on
+/pipevision/provenance, in the same ROS version as the input bag.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+import json
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -30,13 +32,16 @@ BAG_FORMATS = ("ros1", "sqlite3", "mcap")
 ENCODINGS = ("bgr8", "rgb8", "mono8", "bgra8", "rgba8", "mono16", "bgr16", "bayer_rggb8")
 POSE_TOPIC = "/pipevision/pipe_pose"
 STATUS_TOPIC = "/pipevision/status"
+PROVENANCE_TOPIC = "/pipevision/provenance"  # std_msgs/String: the manifest record, as JSON
 GRAVITY_MPS2 = 9.80665
 
 
 class _BagOut:
     """One output bag of any BAG_FORMATS, with message builders from the matching typestore."""
 
-    def __init__(self, path: str | Path, fmt: str) -> None:
+    def __init__(
+        self, path: str | Path, fmt: str, tamper: Callable[[str, Any, int], Any] | None = None
+    ) -> None:
         if fmt not in BAG_FORMATS:
             raise BagFormatError(f"bag format {fmt!r}: expected one of {BAG_FORMATS}")
         self.path, self.ros1 = Path(path), fmt == "ros1"
@@ -50,6 +55,7 @@ class _BagOut:
             plugin = StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3
             self.writer = Writer2(self.path, version=9, storage_plugin=plugin)
         self.conns: dict[str, Any] = {}
+        self.tamper, self.seq = tamper, 0
 
     def __enter__(self) -> _BagOut:
         self.writer.open()
@@ -65,6 +71,8 @@ class _BagOut:
         return self.T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id, **kw)
 
     def write(self, topic: str, msg: Any, stamp_ns: int) -> None:
+        if self.tamper is not None and (msg := self.tamper(topic, msg, self.seq)) is None:
+            return
         msgtype = msg.__msgtype__
         if topic not in self.conns:
             self.conns[topic] = self.writer.add_connection(topic, msgtype, typestore=self.ts)
@@ -162,6 +170,7 @@ def write_stereo_bag(
     right_offset_ns: int = 0,
     drop_right: Iterable[int] = (),
     joint_names: tuple[str, ...] = ARM_JOINT_NAMES,
+    tamper: Callable[[str, Any, int], Any] | None = None,
 ) -> Path:
     """Write frames as a ROS stereo recording; returns the bag path.
 
@@ -178,15 +187,17 @@ def write_stereo_bag(
         right_offset_ns: added to every right stamp (to test the matching tolerance).
         drop_right: seq numbers whose right image is left out (to test unmatched frames).
         joint_names: names of the seven arm joints in the JointState.
+        tamper: called as tamper(topic, message, seq) before each message is written; returns
+            the message to write, or None to leave it out (to write faulty bags for tests).
     """
     if image not in ("raw", "compressed"):
         raise BagFormatError(f"image {image!r}: expected 'raw' or 'compressed'")
     R = np.eye(3) if R_imu_cam is None else np.asarray(R_imu_cam, float)
     drop = set(drop_right)
     suffix = "/compressed" if image == "compressed" else ""
-    with _BagOut(path, fmt) as bag:
+    with _BagOut(path, fmt, tamper) as bag:
         for frame in frames:
-            t = frame.stamp_ns
+            t, bag.seq = frame.stamp_ns, frame.seq
             for side, bgr in (("left", frame.left), ("right", frame.right)):
                 if side == "right" and frame.seq in drop:
                     continue
@@ -235,20 +246,23 @@ def result_to_pose_stamped(
 
 
 def _status(bag: _BagOut, row: Mapping[str, Any]) -> Any:
-    """DiagnosticStatus of a row: OK with a pose, WARN without (axis only, or nothing seen)."""
+    """DiagnosticStatus of a row: OK with a pose, WARN without, ERROR for a skipped pair."""
     has_pose = row.get("T_cam_pipe") is not None
     detected = bool(row.get("detected"))
     diag = row.get("diagnostics") or {}
     failed = diag.get("failed_stage") if isinstance(diag, Mapping) else None
     text = "pose" if has_pose else ("axis only" if detected else f"no pipe ({failed or 'none'})")
+    fault = isinstance(diag, Mapping) and isinstance(diag.get("fault"), Mapping)
+    if fault:
+        text = f"skipped: {diag.get('reason')}"
     kv = bag.T["diagnostic_msgs/msg/KeyValue"]
     values = [kv(key="detected", value=str(detected).lower()), kv(key="seq", value=str(row["seq"]))]
-    for key in ("axis_point", "axis_dir", "end_point", "radius"):
+    for key in ("axis_point", "axis_dir", "end_point", "radius", "calib_sha256"):
         if row.get(key) is not None:
             values.append(kv(key=key, value=str(row[key])))
     status = bag.T["diagnostic_msgs/msg/DiagnosticStatus"]
     return status(
-        level=0 if has_pose else 1,
+        level=2 if fault else (0 if has_pose else 1),
         name="pipevision",
         message=text,
         hardware_id="",
@@ -257,18 +271,29 @@ def _status(bag: _BagOut, row: Mapping[str, Any]) -> Any:
 
 
 def write_pose_bag(
-    path: str | Path, rows: Iterable[Mapping[str, Any]], fmt: str, frame_id: str | None = None
+    path: str | Path,
+    rows: Iterable[Mapping[str, Any]],
+    fmt: str,
+    frame_id: str | None = None,
+    provenance: Mapping[str, Any] | None = None,
 ) -> tuple[Path, int]:
     """Write the PoseStamped (POSE_TOPIC) and status (STATUS_TOPIC) of result rows.
 
     `frame_id` (the left image's, from the input bag) wins over a row's own, then "cam".
+    `provenance` (the run's manifest record) goes, as JSON, into one std_msgs/String on
+    PROVENANCE_TOPIC at the first row's stamp; each status carries its row's calib_sha256.
 
     Returns:
         (path, number of poses written).
     """
     n = 0
+    rows = sorted(rows, key=lambda r: int(r["stamp_ns"]))
     with _BagOut(path, fmt) as bag:
-        for row in sorted(rows, key=lambda r: int(r["stamp_ns"])):
+        if provenance is not None:
+            text = json.dumps(provenance, separators=(",", ":"))
+            t0 = int(rows[0]["stamp_ns"]) if rows else 1
+            bag.write(PROVENANCE_TOPIC, bag.T["std_msgs/msg/String"](data=text), t0)
+        for row in rows:
             t = int(row["stamp_ns"])
             frame = str(frame_id or row.get("frame_id") or "cam")
             msg = result_to_pose_stamped(row, t, frame, bag.ts, int(row["seq"]))
@@ -304,8 +329,6 @@ def make_sample_bag(
     The IMU is written in the vehicle axes (FRD). Other keyword arguments go to
     `write_stereo_bag` (right_offset_ns, drop_right, namespace).
     """
-    import json
-
     from pipevision.io.sources import RenderSource
 
     src = RenderSource(n=n, seed=seed, scale=scale, condition=condition, arm="reach")

@@ -10,6 +10,7 @@ Every failure of the bag itself is a BagFormatError that says what was read befo
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -22,7 +23,9 @@ from rosbags.image import ImageError as RosImageError
 from rosbags.image import message_to_cvimage
 
 from pipevision.errors import BagFormatError
-from pipevision.io.stamps import SampledSignal, StampMatcher
+from pipevision.io.bag_signals import BagSignals, gravity_at, header_stamp_ns, read_signals
+from pipevision.io.pair_faults import PairFault, has_stamp_near, nearest_reason
+from pipevision.io.stamps import StampMatcher
 from pipevision.io.topics import COMPRESSED, BagTopics, describe_topics, discover_topics
 from pipevision.vision.frame import StereoFrame
 
@@ -54,11 +57,6 @@ def imu_rotation(imu_frame: str, T_vehicle_cam: np.ndarray | None = None) -> np.
         raise BagFormatError(f"imu frame {imu_frame!r} needs T_vehicle_cam (system extrinsics)")
     R_cam_vehicle = np.asarray(T_vehicle_cam, float)[:3, :3].T
     return R_cam_vehicle @ (np.diag([1.0, -1.0, -1.0]) if imu_frame == "vehicle_flu" else np.eye(3))
-
-
-def stamp_ns(header: Any) -> int:
-    """A ROS header's stamp in integer nanoseconds."""
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
 def decode_image(msg: Any, where: str) -> np.ndarray:
@@ -107,7 +105,12 @@ def open_bag(path: str | Path) -> Iterator[AnyReader]:
     """An open AnyReader on a ROS 1 .bag file or a ROS 2 bag folder; errors as BagFormatError."""
     path = Path(path)
     if not path.exists():
-        raise BagFormatError(f"{path}: bag not found")
+        raise BagFormatError(f"{path}: bag not found; check the path")
+    if path.is_file() and path.stat().st_size == 0:
+        raise BagFormatError(
+            f"{path}: the bag is an empty file (0 bytes): nothing was recorded into it (the "
+            "recorder was stopped before it wrote the bag header); record again, or leave it out"
+        )
     try:
         reader = AnyReader([path])
         reader.open()
@@ -145,6 +148,9 @@ def camera_info_fields(msg: Any) -> dict[str, Any]:
 class BagSource:
     """A ROS bag as a `FrameSource` of stereo pairs.
 
+    Iterating yields the pairs that can be processed; `pairs()` yields, in bag order, each pair
+    either as a `StereoFrame` or as the `PairFault` that skipped it (`pipevision.io.pair_faults`).
+
     Args:
         path: a ROS 1 .bag file or a ROS 2 bag folder.
         config: stamp tolerance, signal windows, joint names.
@@ -152,9 +158,12 @@ class BagSource:
             IMU is not used for gravity.
         skip_stamps: left stamps [ns] of pairs to pass over without decoding (resume).
         topics: explicit topic names for `discover_topics` (left, right, left_info, ...).
+        image_size: (width, height) [px] the calibration is for; pairs of another size are
+            faults (None: not checked).
 
     Attributes:
-        topics: the topics read. stats: pairs, unmatched_left/right, skipped (after iterating).
+        topics: the topics read. stats: pairs, unmatched_left/right, skipped, faults (after
+        iterating). faults: the `PairFault`s of the last iteration.
     """
 
     def __init__(
@@ -164,12 +173,15 @@ class BagSource:
         R_cam_imu: np.ndarray | None = None,
         skip_stamps: frozenset[int] | set[int] = frozenset(),
         topics: Mapping[str, str | None] | None = None,
+        image_size: tuple[int, int] | None = None,
     ) -> None:
         self.path = Path(path)
         self.config = config or BagConfig()
         self.R_cam_imu = None if R_cam_imu is None else np.asarray(R_cam_imu, float)
         self.skip_stamps = frozenset(skip_stamps)
+        self.image_size = image_size
         self.stats: dict[str, int] = {}
+        self.faults: list[PairFault] = []
         with open_bag(self.path) as reader:
             self.is_ros2 = bool(reader.is2)
             info = reader.topics
@@ -178,6 +190,12 @@ class BagSource:
             self.topics: BagTopics = discover_topics(
                 self.types, counts=self.counts, where=str(self.path), **dict(topics or {})
             )
+            for topic in (self.topics.left, self.topics.right):
+                if not self.counts.get(topic):
+                    raise BagFormatError(
+                        f"{self.path}: image topic {topic} has no messages; the cameras "
+                        f"published nothing while recording. The bag has:\n{self.describe()}"
+                    )
             self._infos = self._read_infos(reader)
 
     def __len__(self) -> int:
@@ -187,17 +205,26 @@ class BagSource:
         """The bag's topics, types and message counts."""
         return describe_topics(self.types, self.counts)
 
-    def _connections(self, reader: AnyReader, *names: str | None) -> list[Any]:
-        return [c for c in reader.connections if c.topic in names]
+    def _messages(self, reader: AnyReader, *topics: str) -> Iterator[tuple[str, int, Any]]:
+        """(topic, bag stamp, message) of `topics` in bag order; read errors as BagFormatError."""
+        conns = [c for c in reader.connections if c.topic in topics]
+        if not conns:  # AnyReader.messages(connections=[]) would yield EVERY message
+            return
+        try:
+            items = reader.messages(connections=conns)
+            while (item := next(items, None)) is not None:
+                conn, t_bag, raw = item
+                msg = reader.deserialize(raw, conn.msgtype)
+                yield conn.topic, t_bag, msg
+        except Exception as err:  # truncated or corrupt data, whatever layer of rosbags noticed
+            raise self._read_error(err, topics) from err
 
     def _read_infos(self, reader: AnyReader) -> dict[str, dict[str, Any]]:
         infos: dict[str, dict[str, Any]] = {}
         want = {"left": self.topics.left_info, "right": self.topics.right_info}
         for side, topic in want.items():
-            if topic is None:
-                continue
-            for conn, _, raw in reader.messages(connections=self._connections(reader, topic)):
-                infos[side] = camera_info_fields(reader.deserialize(raw, conn.msgtype))
+            for _, _, msg in self._messages(reader, *([topic] if topic else [])):
+                infos[side] = camera_info_fields(msg)
                 break
         return infos
 
@@ -206,69 +233,33 @@ class BagSource:
         """{"left": fields, "right": fields} of the first CameraInfo per side (may be empty)."""
         return self._infos
 
-    def _signals(self, reader: AnyReader) -> tuple[SampledSignal | None, SampledSignal | None]:
-        joints: tuple[list[int], list[np.ndarray]] = ([], [])
-        acc: tuple[list[int], list[list[float]]] = ([], [])
-        names = self.config.joint_names
-        conns = self._connections(reader, self.topics.joints, self.topics.imu)
-        for conn, t_bag, raw in reader.messages(connections=conns):
-            msg: Any = reader.deserialize(raw, conn.msgtype)
-            t = stamp_ns(msg.header) or t_bag
-            if conn.topic == self.topics.joints:
-                pos = np.asarray(msg.position, float)
-                index = {n: i for i, n in enumerate(msg.name)}
-                if all(n in index for n in names):
-                    joints[0].append(t)
-                    joints[1].append(pos[[index[n] for n in names]])
-                elif not msg.name and pos.size == len(names):
-                    joints[0].append(t)
-                    joints[1].append(pos)
-            else:
-                a = msg.linear_acceleration
-                acc[0].append(t)
-                acc[1].append([a.x, a.y, a.z])
-        sj = SampledSignal(*joints) if joints[0] else None
-        sa = SampledSignal(*acc) if acc[0] and self.R_cam_imu is not None else None
-        return sj, sa
-
-    def _gravity(self, acc: SampledSignal | None, t: int) -> np.ndarray | None:
-        if acc is None or self.R_cam_imu is None:
-            return None
-        half = int(self.config.imu_window_s * 1e9)
-        a = acc.mean_around(t, half)
-        if a is None:
-            a = acc.interpolate(t, int(self.config.max_gap_s * 1e9))
-        n = None if a is None else float(np.linalg.norm(a))
-        if a is None or not n:
-            return None
-        # An accelerometer at rest measures the reaction to gravity: gravity points along -a.
-        return self.R_cam_imu @ (-a / n)
-
     def __iter__(self) -> Iterator[StereoFrame]:
-        """Yield the matched pairs in bag order; stats are complete when it ends."""
+        """Yield the pairs that can be processed, in bag order (faults are in `faults`)."""
+        for item in self.pairs():
+            if isinstance(item, StereoFrame):
+                yield item
+
+    def pairs(self) -> Iterator[StereoFrame | PairFault]:
+        """Yield every matched pair in bag order: its frame, or the fault that skips it.
+
+        `stats` and `faults` are complete when it ends.
+        """
         cfg = self.config
         matcher = StampMatcher(int(round(cfg.tolerance_s * 1e9)), cfg.max_pending)
         self.stats = {"pairs": 0, "unmatched_left": 0, "unmatched_right": 0, "skipped": 0}
-        gap = int(cfg.max_gap_s * 1e9)
+        self.stats["faults"] = 0
+        self.faults = []
         left, right = self.topics.left, self.topics.right
         with open_bag(self.path) as reader:
-            try:
-                joints, acc = self._signals(reader)
-                messages = reader.messages(connections=self._connections(reader, left, right))
-            except Exception as err:
-                raise self._read_error(err, 0) from err
+            signals = read_signals(
+                functools.partial(self._messages, reader),
+                self.topics,
+                cfg.joint_names,
+                with_imu=self.R_cam_imu is not None,
+            )
             seq = 0
-            while True:
-                try:
-                    item = next(messages, None)
-                    if item is None:
-                        break
-                    conn, t_bag, raw = item
-                    msg: Any = reader.deserialize(raw, conn.msgtype)
-                except Exception as err:  # truncated or corrupt data, whatever layer noticed
-                    raise self._read_error(err, seq) from err
-                t = stamp_ns(msg.header) or t_bag
-                pair = matcher.push(0 if conn.topic == left else 1, t, msg)
+            for topic, t_bag, msg in self._messages(reader, left, right):
+                pair = matcher.push(0 if topic == left else 1, header_stamp_ns(msg, t_bag), msg)
                 if pair is None:
                     continue
                 t_left, msg_l, msg_r = pair
@@ -277,26 +268,92 @@ class BagSource:
                 if t_left in self.skip_stamps:
                     self.stats["skipped"] += 1
                     continue
-                yield StereoFrame(
-                    left=decode_image(msg_l, f"{self.path}: {left} at {t_left} ns"),
-                    right=decode_image(msg_r, f"{self.path}: {right} at {t_left} ns"),
-                    stamp_ns=t_left,
-                    q_arm=None if joints is None else joints.interpolate(t_left, gap),
-                    gravity_cam=self._gravity(acc, t_left),
-                    seq=seq - 1,
-                    source=str(self.path),
-                    frame_id=str(msg_l.header.frame_id) or "cam",
-                )
+                item = self._pair(signals, t_left, msg_l, msg_r, seq - 1)
+                if isinstance(item, PairFault):
+                    self.stats["faults"] += 1
+                    self.faults.append(item)
+                yield item
             matcher.finish()
             self.stats["unmatched_left"], self.stats["unmatched_right"] = matcher.unmatched
 
-    def _read_error(self, err: Exception, n_pairs: int) -> BagFormatError:
+    def _pair(
+        self, sig: BagSignals, t_left: int, msg_l: Any, msg_r: Any, seq: int
+    ) -> StereoFrame | PairFault:
+        """The frame of a matched pair, or the first fault found in it."""
+        cfg, tops = self.config, self.topics
+        tol, gap = int(round(cfg.tolerance_s * 1e9)), int(cfg.max_gap_s * 1e9)
+        t_right = header_stamp_ns(msg_r, t_left)
+
+        def fault(topic: str, t: int, kind: str, problem: str) -> PairFault:
+            reason = f"{topic} at {t} ns: {problem}; the pair at {t_left} ns is skipped"
+            return PairFault(t_left, seq, topic, t, kind, reason, str(self.path))
+
+        sides = (
+            ("left", tops.left, tops.left_info, t_left),
+            ("right", tops.right, tops.right_info, t_right),
+        )
+        for side, image_topic, info, t in sides:
+            stamps = sig.info_stamps.get(side)
+            per_image = stamps is not None and 2 * stamps.size > self.counts[image_topic]
+            if info and stamps is not None and per_image and not has_stamp_near(stamps, t, tol):
+                problem = f"no {info} message within {tol / 1e6:g} ms of the image"
+                return fault(
+                    image_topic,
+                    t,
+                    "camera_info",
+                    problem + " (the topic has one per image elsewhere)",
+                )
+        images = []
+        for (_, topic, _, t), msg in zip(sides, (msg_l, msg_r), strict=True):
+            try:
+                images.append(decode_image(msg, f"{topic} at {t} ns"))
+            except BagFormatError as err:
+                return fault(topic, t, "image", str(err).split(": ", 1)[1])
+        sizes = [(int(img.shape[1]), int(img.shape[0])) for img in images]
+        if sizes[1] != sizes[0]:
+            return fault(
+                tops.right,
+                t_right,
+                "image_size",
+                f"image is {_wh(sizes[1])} but the left is {_wh(sizes[0])}",
+            )
+        if self.image_size is not None and sizes[0] != tuple(self.image_size):
+            problem = f"image is {_wh(sizes[0])}, the calibration is for {_wh(self.image_size)}"
+            return fault(tops.left, t_left, "image_size", problem + " (pass the matching --calib)")
+        q_arm = None if sig.joints is None else sig.joints.interpolate(t_left, gap)
+        if q_arm is not None and not np.all(np.isfinite(q_arm)) and tops.joints:
+            t_bad, why = nearest_reason(sig.bad[tops.joints], t_left)
+            return fault(tops.joints, t_bad, "joints", why)
+        half = int(cfg.imu_window_s * 1e9)
+        gravity = gravity_at(sig.acc, self.R_cam_imu, t_left, half, gap)
+        if gravity is not None and not np.all(np.isfinite(gravity)) and tops.imu:
+            t_bad, why = nearest_reason(sig.bad[tops.imu], t_left)
+            return fault(tops.imu, t_bad, "imu", why)
+        return StereoFrame(
+            left=images[0],
+            right=images[1],
+            stamp_ns=t_left,
+            q_arm=q_arm,
+            gravity_cam=gravity,
+            seq=seq,
+            source=str(self.path),
+            frame_id=str(msg_l.header.frame_id) or "cam",
+        )
+
+    def _read_error(self, err: Exception, topics: tuple[str, ...]) -> BagFormatError:
+        n = self.stats.get("pairs", 0)
         return BagFormatError(
-            f"{self.path}: the bag is truncated or corrupt after {n_pairs} stereo pairs "
-            f"({type(err).__name__}: {err}); the rows written so far are kept"
+            f"{self.path}: reading {', '.join(topics)} failed after {n} stereo pairs: the bag's "
+            f"data is truncated or corrupt ({type(err).__name__}: {err}); the rows written so "
+            "far are kept. Repair the bag (`rosbag reindex` for ROS 1, `mcap recover` for mcap, "
+            "`ros2 bag reindex` for ROS 2) and run again to resume"
         )
 
     @property
     def compressed(self) -> bool:
         """True when the images are CompressedImage."""
         return self.types[self.topics.left] == COMPRESSED
+
+
+def _wh(size: tuple[int, int]) -> str:
+    return f"{size[0]}x{size[1]}"

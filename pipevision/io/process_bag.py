@@ -2,14 +2,17 @@
 
 For each input bag `<name>` (a ROS 1 .bag file or a ROS 2 folder) the output folder gets
 
-    <name>.jsonl (or .csv)   one row per pair, written and flushed as it comes
+    <name>.jsonl (or .csv)   one row per pair (with calib_sha256), written and flushed as it comes
     <name>_poses.bag or _poses/   PoseStamped + DiagnosticStatus (ROS 1, or ROS 2 mcap)
-    <name>.summary.json      counts (pairs, unmatched, detected, ...) and the error, if any
+    <name>.summary.json      counts (pairs, unmatched, detected, faults, ...) and the error
     <name>_calib/            left.yaml / right.yaml from the bag's camera_info (without --calib)
     <name>.rrd               the rerun recording (with rerun=True)
+    manifest.json            how each bag's results were made (`pipevision.io.bag_manifest`)
 
-A rerun resumes: rows already written are kept and their pairs are not decoded again; a bag whose
-summary says it completed is skipped. Several bags run in parallel worker processes.
+A rerun resumes when the bag's manifest record matches (same calibration, config and bag): rows
+already written are kept and their pairs are not decoded again; a bag whose summary says it
+completed is skipped. A pair with a fault (`pipevision.io.pair_faults`) gets a row saying why and
+the bag goes on. Several bags run in parallel worker processes.
 """
 
 from __future__ import annotations
@@ -17,7 +20,6 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import queue
-import shutil
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -28,9 +30,25 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from pipevision.errors import BagFormatError, PipevisionError
+from pipevision.errors import BagFormatError, PipevisionError, ProvenanceError
+from pipevision.io.bag_manifest import (
+    bag_record,
+    calibration_of,
+    check_resume,
+    processor_info,
+    save_entry,
+)
+from pipevision.io.bag_outputs import (
+    bag_name,
+    has_earlier,
+    output_paths,
+    remove_outputs,
+    write_calibration,
+    write_poses,
+)
 from pipevision.io.bags import BagConfig, BagSource, imu_rotation
-from pipevision.io.results import ResultsWriter, read_rows
+from pipevision.io.pair_faults import PairFault, fault_result
+from pipevision.io.results import ResultsWriter
 from pipevision.vision.frame import Processor, as_processor
 
 ProcessorFactory = Callable[[Path], Processor]  # calibration folder -> processor
@@ -66,6 +84,9 @@ class BagReport:
     unmatched_left: int = 0  # images without a partner within the tolerance
     unmatched_right: int = 0
     seconds: float = 0.0
+    faults: int = 0  # rows (all runs) of pairs skipped for a fault (pipevision.io.pair_faults)
+    first_fault: str | None = None  # the reason of the first of them
+    calib_sha256: str | None = None  # the calibration's hash (as in every row)
     complete: bool = False  # the whole bag was read
     error: str | None = None
 
@@ -112,25 +133,6 @@ def prefetched(frames: Iterable[T], depth: int = 2) -> Iterator[T]:
         th.join(timeout=5.0)
 
 
-def bag_name(bag: str | Path) -> str:
-    """The output name of a bag: file stem (ROS 1) or folder name (ROS 2)."""
-    p = Path(bag)
-    return p.stem if p.suffix == ".bag" else p.name
-
-
-def output_paths(bag: str | Path, cfg: ProcessBagConfig) -> dict[str, Path]:
-    """The output files of one bag (see the module docstring)."""
-    name, out = bag_name(bag), Path(cfg.out_dir)
-    ros1 = Path(bag).suffix == ".bag"
-    return {
-        "rows": out / f"{name}.{cfg.results_format}",
-        "poses": out / (f"{name}_poses.bag" if ros1 else f"{name}_poses"),
-        "summary": out / f"{name}.summary.json",
-        "calib": out / f"{name}_calib",
-        "rrd": out / f"{name}.rrd",
-    }
-
-
 def pipeline_processor(calib_dir: Path) -> Processor:
     """The pipeline's processor for a calibration folder, tracking the end pose over frames."""
     from pipevision.vision.pipeline import Pipeline, PipelineConfig
@@ -157,26 +159,6 @@ def load_factory(spec: str | None) -> ProcessorFactory:
         raise PipevisionError(f"--processor {spec!r}: cannot import it ({err})") from err
 
 
-def _calibration(source: BagSource, cfg: ProcessBagConfig, paths: dict[str, Path]) -> Path:
-    if cfg.calib is not None:
-        return Path(cfg.calib)
-    infos = source.camera_infos
-    if set(infos) != {"left", "right"}:
-        raise BagFormatError(
-            f"{source.path}: no camera_info for both cameras (found {sorted(infos) or 'none'}) "
-            "and no --calib; pass --calib DIR or name the camera_info topics"
-        )
-    from pipevision.calib_files import save_ros_camera
-    from pipevision.camera import CameraModel
-
-    for side, info in infos.items():
-        cam = CameraModel(
-            info["width"], info["height"], info["K"], info["D"], info["distortion_model"], side
-        )
-        save_ros_camera(paths["calib"] / f"{side}.yaml", cam, info["R"], info["P"])
-    return paths["calib"]
-
-
 def bag_imu_rotation(source: BagSource, imu_frame: str, calib: Path) -> np.ndarray | None:
     """R_cam_imu for a bag's IMU (None without an IMU topic).
 
@@ -199,37 +181,81 @@ def bag_imu_rotation(source: BagSource, imu_frame: str, calib: Path) -> np.ndarr
     return imu_rotation(imu_frame, T_vehicle_cam)
 
 
+def _prepare(
+    bag: str | Path, source: BagSource, make_processor: ProcessorFactory, cfg: ProcessBagConfig
+) -> tuple[Path, Processor, dict[str, Any]]:
+    """Check the provenance of earlier results, write the calibration, build the processor.
+
+    Returns:
+        (calibration folder, processor, this run's provenance record, saved in the manifest).
+
+    Raises:
+        ProvenanceError: earlier results of this bag were made with other inputs (resume).
+    """
+    paths, name = output_paths(bag, cfg), bag_name(bag)
+    calibration = calibration_of(source, cfg)
+    earlier = has_earlier(paths)
+    resume = cfg.resume and earlier
+    if resume:  # before anything is written: calibration, config, inputs
+        check_resume(cfg.out_dir, name, bag_record(bag, cfg, calibration), with_processor=False)
+    elif earlier:
+        remove_outputs(paths)
+    calib = write_calibration(source, cfg, paths)
+    process = make_processor(calib)  # fresh per bag: the pipeline's trackers keep state
+    record = bag_record(bag, cfg, calibration, processor_info(make_processor, process))
+    if resume:
+        check_resume(cfg.out_dir, name, record, with_processor=True)
+    save_entry(cfg.out_dir, name, record)
+    return calib, process, record
+
+
 def process_bag(
     bag: str | Path,
     make_processor: ProcessorFactory,
     cfg: ProcessBagConfig,
     progress: Callable[[int], None] | None = None,
 ) -> BagReport:
-    """Process one bag into its outputs; errors of the bag are reported, not raised."""
+    """Process one bag into its outputs.
+
+    Errors of the bag are reported (BagReport.error, the summary), not raised; earlier results
+    of the bag made with another calibration, configuration or bag raise ProvenanceError.
+    """
     t0 = time.perf_counter()
     paths = output_paths(bag, cfg)
     Path(cfg.out_dir).mkdir(parents=True, exist_ok=True)
+    report: dict[str, Any] = {"bag": str(bag), "rows": str(paths["rows"]), "poses_bag": None}
+    try:
+        source = BagSource(bag, cfg.bag, topics=dict(cfg.topics))
+        calib, process, record = _prepare(bag, source, make_processor, cfg)
+    except ProvenanceError:
+        raise
+    except PipevisionError as err:
+        return _report(paths, {**report, "error": str(err)}, t0)
+    sha = record["calibration"]["sha256"]
     if cfg.resume and paths["summary"].is_file() and paths["rows"].is_file():
         done = json.loads(paths["summary"].read_text())
         if done.get("complete"):
             return BagReport(**{**done, "processed": 0, "seconds": 0.0})
-    report: dict[str, Any] = {"bag": str(bag), "rows": str(paths["rows"]), "poses_bag": None}
-    writer = ResultsWriter(paths["rows"], resume=cfg.resume)
-    source: BagSource | None = None
+    writer = ResultsWriter(paths["rows"], resume=cfg.resume, fields={"calib_sha256": sha})
     frame_id = "cam"
     logger = None
     try:
-        topics = dict(cfg.topics)
-        source = BagSource(bag, cfg.bag, skip_stamps=writer.done, topics=topics)
-        calib = _calibration(source, cfg, paths)
+        source.skip_stamps = frozenset(writer.done)
         source.R_cam_imu = bag_imu_rotation(source, cfg.imu_frame, calib)
-        process = make_processor(calib)  # fresh per bag: the pipeline's trackers keep state
+        from pipevision.calib_files import load_stereo
+
+        rig = load_stereo(calib)
+        source.image_size = rig.left.size
         if cfg.rerun:
-            from pipevision.calib_files import load_stereo
             from pipevision.io.rerun_log import RerunLogger, detection_overlays
 
-            logger = RerunLogger(paths["rrd"], rig=load_stereo(calib), app_id=bag_name(bag))
-        for frame in prefetched(source):
+            logger = RerunLogger(paths["rrd"], rig=rig, app_id=bag_name(bag))
+        for frame in prefetched(source.pairs()):
+            if isinstance(frame, PairFault):  # skipped; the reason goes into its row
+                writer.write(fault_result(frame), frame.stamp_ns, frame.seq)
+                if progress is not None:
+                    progress(1)
+                continue
             frame_id = frame.frame_id
             result = process(frame)
             writer.write(result, frame.stamp_ns, frame.seq)
@@ -246,33 +272,17 @@ def process_bag(
         writer.close()
         if logger is not None:
             logger.close()
-    if source is not None:
-        report.update(source.stats)
-        report["processed"] = writer.n_written
-        report["skipped"] = source.stats.get("skipped", 0)
-        report.update(_write_poses(paths, source.is_ros2, frame_id))
-    report["seconds"] = time.perf_counter() - t0
-    out = BagReport(**report)
+    stats = {k: v for k, v in source.stats.items() if k != "faults"}
+    report.update(stats, processed=writer.n_written, calib_sha256=sha)
+    report.update(write_poses(paths, source.is_ros2, frame_id, record))
+    return _report(paths, report, t0)
+
+
+def _report(paths: dict[str, Path], report: dict[str, Any], t0: float) -> BagReport:
+    """The BagReport of a run, also written to the summary file."""
+    out = BagReport(**{**report, "seconds": time.perf_counter() - t0})
     paths["summary"].write_text(json.dumps(asdict(out), indent=1))
     return out
-
-
-def _write_poses(paths: dict[str, Path], ros2: bool, frame_id: str) -> dict[str, Any]:
-    """Rebuild the pose bag from every row of the results file (this run's and earlier)."""
-    from pipevision.io.bag_writer import write_pose_bag
-
-    rows = read_rows(paths["rows"]) if paths["rows"].is_file() else []
-    target = paths["poses"]
-    if target.is_dir():
-        shutil.rmtree(target)
-    elif target.exists():
-        target.unlink()
-    _, n_poses = write_pose_bag(target, rows, "mcap" if ros2 else "ros1", frame_id)
-    return {
-        "poses_bag": str(target),
-        "detected": sum(1 for r in rows if r.get("detected")),
-        "poses": n_poses,
-    }
 
 
 _QUEUE: Any = None  # progress queue of a worker process
@@ -287,11 +297,36 @@ def _worker(bag: str, make_processor: ProcessorFactory, cfg: ProcessBagConfig) -
     return process_bag(bag, make_processor, cfg, progress=lambda n: _QUEUE.put(n))
 
 
-def _count_pairs(bags: Sequence[str | Path], cfg: ProcessBagConfig) -> int | None:
-    try:
-        return sum(len(BagSource(b, cfg.bag, topics=dict(cfg.topics))) for b in bags)
-    except PipevisionError:
-        return None  # a bad bag: its worker reports it; the bar has no total
+def check_bags(bags: Sequence[str | Path], cfg: ProcessBagConfig) -> int:
+    """Open every bag and check what it needs before any is processed; returns the pair count.
+
+    Raises:
+        BagFormatError: a bag cannot be read, holds no stereo pair, or has no camera_info and
+            no --calib is given (one error naming every such bag).
+        CalibrationError: --calib names no calibration.
+        ProvenanceError: earlier results of a bag in the output were made otherwise (resume).
+    """
+    errors: list[BagFormatError] = []
+    total = 0
+    for bag in bags:
+        try:
+            source = BagSource(bag, cfg.bag, topics=dict(cfg.topics))
+            calibration = calibration_of(source, cfg)
+        except BagFormatError as err:
+            errors.append(err)
+            continue
+        total += len(source)
+        if cfg.resume and has_earlier(output_paths(bag, cfg)):
+            record = bag_record(bag, cfg, calibration)
+            check_resume(cfg.out_dir, bag_name(bag), record, with_processor=False)
+    if len(errors) == 1:
+        raise errors[0]
+    if errors:
+        raise BagFormatError(
+            f"{len(errors)} of {len(bags)} bags cannot be processed (none was started; leave "
+            "them out or fix them):\n" + "\n".join(f"- {e}" for e in errors)
+        )
+    return total
 
 
 def process_bags(
@@ -303,14 +338,17 @@ def process_bags(
 ) -> list[BagReport]:
     """Process several bags, `workers` at a time in worker processes (1: in this process).
 
-    `make_processor` must be picklable (a module-level function) when workers > 1.
+    Every bag is checked first (`check_bags`): a bag that cannot be processed raises before
+    any is started. `make_processor` must be picklable (a module-level function) when
+    workers > 1.
     """
     names = [bag_name(b) for b in bags]
     if len(set(names)) != len(names):
         raise PipevisionError(f"bags with the same name would share outputs: {names}")
     from tqdm import tqdm
 
-    bar = tqdm(total=_count_pairs(bags, cfg), unit="pair", disable=not show_progress)
+    total = check_bags(bags, cfg)
+    bar = tqdm(total=total, unit="pair", disable=not show_progress)
     try:
         if workers <= 1 or len(bags) == 1:
 
@@ -340,13 +378,19 @@ def process_bags(
 
 
 def format_reports(reports: Sequence[BagReport]) -> str:
-    """A short human summary, one line per bag."""
+    """A short human summary: one line per bag, and one more for a bag with skipped pairs."""
     lines = []
     for r in reports:
         status = "ok" if r.complete else f"ERROR: {r.error}"
         lines.append(
             f"{r.bag}: {r.pairs} pairs ({r.processed} new, {r.skipped} resumed), "
-            f"{r.detected} detected, {r.poses} poses, unmatched {r.unmatched_left} left / "
-            f"{r.unmatched_right} right, {r.seconds:.1f} s -> {r.rows}  [{status}]"
+            f"{r.detected} detected, {r.poses} poses, {r.faults} faults, unmatched "
+            f"{r.unmatched_left} left / {r.unmatched_right} right, {r.seconds:.1f} s "
+            f"-> {r.rows}  [{status}]"
         )
+        if r.faults:
+            lines.append(
+                f"  {r.faults} pairs skipped for a fault (reasons in the rows' "
+                f"diagnostics.reason), the first: {r.first_fault}"
+            )
     return "\n".join(lines)

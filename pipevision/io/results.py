@@ -20,7 +20,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from pipevision.errors import PipevisionError
+from pipevision.errors import PipevisionError, ProvenanceError
 
 FORMATS = ("jsonl", "csv")
 _VEC = ("axis_point", "axis_dir", "end_point")  # (3,) vectors of the detect --json object
@@ -32,6 +32,7 @@ CSV_COLUMNS: tuple[str, ...] = (
     *(f"{v}_{a}" for v in _VEC for a in "xyz"),
     *(f"{m}_{i}{j}" for m in _MAT for i in range(4) for j in range(4)),
     "radius",
+    "calib_sha256",
     "diagnostics",
     "extra",
 )
@@ -65,7 +66,7 @@ def pose_row(result: Mapping[str, Any]) -> dict[str, Any]:
     """
     r = plain_json(dict(result))
     row: dict[str, Any] = dict.fromkeys(CSV_COLUMNS, "")
-    for key in ("stamp_ns", "seq", "detected", "radius"):
+    for key in ("stamp_ns", "seq", "detected", "radius", "calib_sha256"):
         if r.get(key) is not None:
             row[key] = r[key]
     for v in _VEC:
@@ -80,7 +81,7 @@ def pose_row(result: Mapping[str, Any]) -> dict[str, Any]:
                     row[f"{m}_{i}{j}"] = repr(float(T[i, j]))
     if r.get("diagnostics") is not None:
         row["diagnostics"] = json.dumps(r["diagnostics"], separators=(",", ":"))
-    known = {"stamp_ns", "seq", "detected", "radius", "diagnostics", *_VEC, *_MAT}
+    known = {"stamp_ns", "seq", "detected", "radius", "calib_sha256", "diagnostics", *_VEC, *_MAT}
     extra = {k: v for k, v in r.items() if k not in known}
     if extra:
         row["extra"] = json.dumps(extra, separators=(",", ":"))
@@ -98,6 +99,8 @@ def unflatten_row(row: Mapping[str, str]) -> dict[str, Any]:
         cells = [row[f"{m}_{i}{j}"] for i in range(4) for j in range(4)]
         out[m] = None if "" in cells else np.array(cells, float).reshape(4, 4).tolist()
     out["radius"] = float(row["radius"]) if row["radius"] else None
+    if row.get("calib_sha256"):
+        out["calib_sha256"] = row["calib_sha256"]
     out["diagnostics"] = json.loads(row["diagnostics"]) if row["diagnostics"] else None
     if row.get("extra"):
         out.update(json.loads(row["extra"]))
@@ -144,16 +147,22 @@ class ResultsWriter:
         path: the file; its suffix picks the format (`results_format`).
         resume: keep the rows already in the file (`done` holds their stamps) and append;
             False starts the file afresh.
+        fields: added to every row (e.g. `calib_sha256`); on resume every kept row must hold
+            the same values, else a ProvenanceError (the file would mix two runs).
     """
 
-    def __init__(self, path: str | Path, resume: bool = True) -> None:
+    def __init__(
+        self, path: str | Path, resume: bool = True, fields: Mapping[str, Any] | None = None
+    ) -> None:
         self.path = Path(path)
         self.format = results_format(self.path)
+        self.fields = dict(fields or {})
         self.done: set[int] = set()
         self.n_written = 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if resume and self.path.is_file() and self.path.stat().st_size > 0:
             rows = read_rows(self.path)
+            _check_same_fields(self.path, rows, self.fields)
             self.done = {int(r["stamp_ns"]) for r in rows}
             _, end = _complete_lines(self.path)
             with self.path.open("r+b") as f:
@@ -170,7 +179,7 @@ class ResultsWriter:
 
     def write(self, result: Mapping[str, Any], stamp_ns: int, seq: int) -> dict[str, Any]:
         """Append the row of one pair and flush it; returns the JSON row."""
-        row = json_row(result, stamp_ns, seq)
+        row = json_row({**result, **self.fields}, stamp_ns, seq)
         if self._csv is not None:
             self._csv.writerow(pose_row(row))
         else:
@@ -190,6 +199,17 @@ class ResultsWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _check_same_fields(path: Path, rows: list[dict[str, Any]], fields: Mapping[str, Any]) -> None:
+    for row in rows:
+        for key, value in fields.items():
+            if row.get(key) != value:
+                raise ProvenanceError(
+                    f"{path}: the row at {row.get('stamp_ns')} ns has {key} "
+                    f"{row.get(key)!r}, this run {value!r}: the file holds results of another "
+                    "run; start afresh with --no-resume or pass another --out"
+                )
 
 
 def rows_to_csv_text(rows: Iterable[Mapping[str, Any]]) -> str:

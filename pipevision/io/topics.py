@@ -65,7 +65,8 @@ def describe_topics(types: Mapping[str, str | None], counts: Mapping[str, int] |
     if not types:
         return "  (no topics)"
     return "\n".join(
-        f"  {t}  [{types[t]}]" + (f"  {counts[t]} msgs" if counts else "") for t in sorted(types)
+        f"  {t}  [{types[t]}]" + (f"  {counts[t]} msgs" if counts and t in counts else "")
+        for t in sorted(types)
     )
 
 
@@ -78,6 +79,29 @@ def _pick(types: Mapping[str, str | None], msgtype: str, preferred: str) -> str 
     if len(ends) == 1:
         return ends[0]
     return found[0] if len(found) == 1 else None
+
+
+def _no_pair_message(types: Mapping[str, str | None], where: str, listing: str) -> str:
+    """Why no stereo pair was found: no topics at all, no image topics, or no left/right pair."""
+    if not types:
+        return (
+            f"{where}: the bag holds no messages (no topics at all): nothing was recorded; "
+            "record the stereo cameras' topics (e.g. `rosbag record /stereo/left/image_raw "
+            "/stereo/right/image_raw /stereo/left/camera_info /stereo/right/camera_info`)"
+        )
+    images = sorted(t for t, ty in types.items() if ty in (IMAGE, COMPRESSED))
+    if not images:
+        return (
+            f"{where}: the bag holds no camera images (no sensor_msgs/Image or CompressedImage "
+            "topic); pipevision needs a stereo recording: two image topics such as "
+            f"/stereo/left/image_raw and /stereo/right/image_raw. The bag has:\n{listing}"
+        )
+    return (
+        f"{where}: no stereo pair of image topics found among {', '.join(images)} (expected "
+        "two topics of one type whose names differ only in left/right, e.g. "
+        "/stereo/left/image_raw and /stereo/right/image_raw); name them with --left and "
+        f"--right. The bag has:\n{listing}"
+    )
 
 
 def discover_topics(
@@ -124,11 +148,7 @@ def discover_topics(
             and types.get(_to_right(t)) == ty
         )
         if not pairs:
-            raise BagFormatError(
-                f"{where}: no stereo pair of image topics found (expected e.g. "
-                "/stereo/left/image_raw and /stereo/right/image_raw, Image or CompressedImage); "
-                f"name them with --left/--right. The bag has:\n{listing}"
-            )
+            raise BagFormatError(_no_pair_message(types, where, listing))
         best = [p for p in pairs if p[:2] == pairs[0][:2]]
         if len(best) > 1:
             names = ", ".join(p[2] for p in best)

@@ -1,0 +1,88 @@
+"""The output files of one bag in a process-bag folder (`pipevision.io.process_bag`).
+
+Their names, the calibration written from the bag's camera_info, the pose bag rebuilt from the
+rows, and the removal of all of them for a fresh start (--no-resume).
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Any
+
+from pipevision.io.pair_faults import row_fault
+from pipevision.io.results import read_rows
+
+
+def bag_name(bag: str | Path) -> str:
+    """The output name of a bag: file stem (ROS 1) or folder name (ROS 2)."""
+    p = Path(bag)
+    return p.stem if p.suffix == ".bag" else p.name
+
+
+def output_paths(bag: str | Path, cfg: Any) -> dict[str, Path]:
+    """The output files of one bag (see `pipevision.io.process_bag`)."""
+    name, out = bag_name(bag), Path(cfg.out_dir)
+    ros1 = Path(bag).suffix == ".bag"
+    return {
+        "rows": out / f"{name}.{cfg.results_format}",
+        "poses": out / (f"{name}_poses.bag" if ros1 else f"{name}_poses"),
+        "summary": out / f"{name}.summary.json",
+        "calib": out / f"{name}_calib",
+        "rrd": out / f"{name}.rrd",
+    }
+
+
+def write_calibration(source: Any, cfg: Any, paths: dict[str, Path]) -> Path:
+    """The calibration folder: --calib, else the bag's camera_info written to OUT/<name>_calib."""
+    if cfg.calib is not None:
+        return Path(cfg.calib)
+    from pipevision.calib_files import save_ros_camera
+    from pipevision.camera import CameraModel
+
+    for side, info in source.camera_infos.items():
+        cam = CameraModel(
+            info["width"], info["height"], info["K"], info["D"], info["distortion_model"], side
+        )
+        save_ros_camera(paths["calib"] / f"{side}.yaml", cam, info["R"], info["P"])
+    return paths["calib"]
+
+
+def has_earlier(paths: dict[str, Path]) -> bool:
+    """True when an earlier run left results of the bag (a summary, or a non-empty rows file)."""
+    rows = paths["rows"]
+    return paths["summary"].is_file() or (rows.is_file() and rows.stat().st_size > 0)
+
+
+def remove_outputs(paths: dict[str, Path]) -> None:
+    """Remove a bag's earlier outputs (--no-resume)."""
+    for key in ("rows", "summary", "rrd", "poses", "calib"):
+        target = paths[key]
+        if target.is_dir():
+            shutil.rmtree(target)
+        else:
+            target.unlink(missing_ok=True)
+
+
+def write_poses(
+    paths: dict[str, Path], ros2: bool, frame_id: str, record: dict[str, Any]
+) -> dict[str, Any]:
+    """Rebuild the pose bag from every row of the results file (this run's and earlier)."""
+    from pipevision.io.bag_writer import write_pose_bag
+
+    rows = read_rows(paths["rows"]) if paths["rows"].is_file() else []
+    target = paths["poses"]
+    if target.is_dir():
+        shutil.rmtree(target)
+    elif target.exists():
+        target.unlink()
+    fmt = "mcap" if ros2 else "ros1"
+    _, n_poses = write_pose_bag(target, rows, fmt, frame_id, provenance=record)
+    faults = [f for r in rows if (f := row_fault(r)) is not None]
+    return {
+        "poses_bag": str(target),
+        "detected": sum(1 for r in rows if r.get("detected")),
+        "poses": n_poses,
+        "faults": len(faults),
+        "first_fault": next((r["diagnostics"]["reason"] for r in rows if row_fault(r)), None),
+    }
