@@ -26,7 +26,7 @@ from pipevision.calib_files import (
 from pipevision.calibration.arm_poses import load_joint_states, load_pose_file, match_joint_states
 from pipevision.calibration.corners import Board
 from pipevision.calibration.intrinsics import CalibConfig
-from pipevision.calibration.output import staged_folder
+from pipevision.calibration.output import calibration_manifest, staged_folder
 from pipevision.calibration.report import (
     plot_board_errors,
     plot_coverage,
@@ -44,6 +44,7 @@ from pipevision.calibration.system_calib import (
 )
 from pipevision.camera import CameraModel
 from pipevision.errors import CalibrationError, PipevisionError
+from pipevision.provenance import calibration_record
 from pipevision.transforms import check_T
 
 
@@ -73,7 +74,7 @@ def run_stereo(
 
     Writes left.yaml and right.yaml (ROS), camchain.yaml (Kalibr; only for plumb_bob with k3
     held at 0, which is all Kalibr's radtan model holds), report.json, per_view_error.png,
-    coverage_left.png and coverage_right.png.
+    coverage_left.png, coverage_right.png and manifest.json (`pipevision.provenance`).
 
     Returns:
         (the calibration, the one-screen summary).
@@ -85,7 +86,8 @@ def run_stereo(
     out = Path(out)
     files = ["left.yaml", "right.yaml"]
     stale: list[str] = []  # outputs of an earlier run into `out` that this one replaces by none
-    with staged_folder(out) as stage:
+    manifest = calibration_manifest("calibrate-stereo", out, config, [*left, *right], board=board)
+    with staged_folder(out, manifest) as stage:
         save_stereo(cal.rig, stage)
         doc = stereo_report(cal, board, config)
         why = kalibr_cannot_hold(cal.rig.left) or kalibr_cannot_hold(cal.rig.right)
@@ -169,7 +171,7 @@ def run_system(
 ) -> tuple[SystemCalibration, str]:
     """Calibrate the system extrinsics from an image glob and arm poses; write the folder.
 
-    Writes report.json and board_error.png, and for the eye-to-hand arrangement
+    Writes report.json, board_error.png, manifest.json, and for the eye-to-hand arrangement
     system_extrinsics.yaml (T_base_cam, and T_vehicle_cam through the robot model's
     T_vehicle_base).
 
@@ -190,7 +192,12 @@ def run_system(
     out = Path(out)
     files = []
     T_vehicle_cam = None
-    with staged_folder(out) as stage:
+    inputs = [*images, *(p for p in (arm.joints, arm.poses, board_transform) if p)]
+    used = calibration_record(calib) if calib else None
+    manifest = calibration_manifest(
+        "calibrate-system", out, config, inputs, board=board, arm=arm, input_calibration=used
+    )
+    with staged_folder(out, manifest) as stage:
         doc = system_report(cal, board)
         if config.arrangement == "eye-to-hand":
             assert robot is not None

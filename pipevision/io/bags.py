@@ -296,13 +296,11 @@ class BagSource:
             stamps = sig.info_stamps.get(side)
             per_image = stamps is not None and 2 * stamps.size > self.counts[image_topic]
             if info and stamps is not None and per_image and not has_stamp_near(stamps, t, tol):
-                problem = f"no {info} message within {tol / 1e6:g} ms of the image"
-                return fault(
-                    image_topic,
-                    t,
-                    "camera_info",
-                    problem + " (the topic has one per image elsewhere)",
+                problem = (
+                    f"no message within {tol / 1e6:g} ms of the {image_topic} image (the topic "
+                    "has one per image elsewhere: the recording dropped it)"
                 )
+                return fault(info, t, "camera_info", problem)
         images = []
         for (_, topic, _, t), msg in zip(sides, (msg_l, msg_r), strict=True):
             try:

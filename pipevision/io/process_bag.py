@@ -134,10 +134,17 @@ def prefetched(frames: Iterable[T], depth: int = 2) -> Iterator[T]:
 
 
 def pipeline_processor(calib_dir: Path) -> Processor:
-    """The pipeline's processor for a calibration folder, tracking the end pose over frames."""
+    """The pipeline's processor for a calibration folder, tracking the end pose over frames.
+
+    Its `config` (the PipelineConfig) goes into the manifest: a factory of its own may set one
+    too, so that resuming with other settings is refused.
+    """
     from pipevision.vision.pipeline import Pipeline, PipelineConfig
 
-    return as_processor(Pipeline.from_calib(calib_dir, PipelineConfig(track=True)))
+    config = PipelineConfig(track=True)
+    process = as_processor(Pipeline.from_calib(calib_dir, config))
+    setattr(process, "config", config)  # noqa: B010  (recorded in the manifest)
+    return process
 
 
 def load_factory(spec: str | None) -> ProcessorFactory:

@@ -91,6 +91,8 @@ class SampledSignal:
         if t.size == 0:
             return None
         i = int(np.searchsorted(t, stamp_ns))
+        if i < t.size and int(t[i]) == stamp_ns:  # a sample at the stamp: its neighbours unused
+            return self.values[i].copy()
         if 0 < i < t.size:
             t0, t1 = int(t[i - 1]), int(t[i])
             if min(stamp_ns - t0, t1 - stamp_ns) > max_gap_ns:

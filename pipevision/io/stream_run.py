@@ -25,7 +25,13 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
     """A FrameSource for "render", a bag, or an image folder.
 
     Keyword arguments go to RenderSource (n, seed, condition, scale, ...), BagSource (config,
-    R_cam_imu, topic names) or ImageFolderSource (period_ns, gravity_cam, q_arm).
+    R_cam_imu, topic names) or ImageFolderSource (period_ns, gravity_cam, q_arm). A bag's
+    pairs with a fault are skipped (counted in `StreamStats.faults`; the bag's `faults` list
+    says why).
+
+    Raises:
+        BagFormatError: the bag cannot be read or holds no stereo pair (it is opened here).
+        PipevisionError: `spec` is none of these.
     """
     from pipevision.io.sources import ImageFolderSource, RenderSource
 
@@ -52,6 +58,7 @@ class StreamStats:
     latency_median_s: float
     latency_p95_s: float
     rate_hz: float  # frames per second over the run
+    faults: int = 0  # pairs of a bag skipped for a fault (`pipevision.io.pair_faults`)
 
 
 def run_stream(
@@ -102,4 +109,5 @@ def run_stream(
         latency_median_s=float(np.median(lat)),
         latency_p95_s=float(np.percentile(lat, 95)),
         rate_hz=len(latencies) / elapsed if elapsed > 0 else float("nan"),
+        faults=len(getattr(source, "faults", ())),
     )

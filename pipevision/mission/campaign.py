@@ -170,6 +170,20 @@ def plot_campaign(
     plt.close(fig)
 
 
+def _write_manifest(
+    out: Path, config: TrialConfig, conds: list[str], n: int, seed: int, workers: int, wall: float
+) -> None:
+    """OUT/manifest.json: the trials' config, conditions and seeds, the rendered rig's hash."""
+    from pipevision.provenance import calibration_record, make_record, write_manifest
+    from pipevision.sim.render_cli import DEFAULT_CALIB
+
+    settings = {"trial": config, "conditions": conds, "n": n, "seed": seed, "workers": workers}
+    record = make_record(
+        "sim-campaign", settings, calibration_record(DEFAULT_CALIB), [], wall_s=round(wall, 1)
+    )
+    write_manifest(out, record)
+
+
 def run_campaign(
     out_dir: str | Path,
     conditions: Sequence[str] = tuple(CONDITIONS),
@@ -179,7 +193,11 @@ def run_campaign(
     config: TrialConfig | None = None,
     progress: Callable[[int, int, TrialResult], None] | None = None,
 ) -> CampaignOutput:
-    """Run `n` trials per condition on `workers` processes; write campaign.csv/.md/.png."""
+    """Run `n` trials per condition on `workers` processes; write campaign.csv/.md/.png.
+
+    Also writes manifest.json (`pipevision.provenance`): the TrialConfig, conditions, n, seed,
+    workers and the hash of the rendered rig's calibration (calib/sim).
+    """
     conds = [get_condition(c).name for c in conditions]
     base = config if config is not None else TrialConfig()
     out = Path(out_dir)
@@ -208,4 +226,5 @@ def run_campaign(
     table = summary_table(results, conds)
     table_path.write_text(table)
     plot_campaign(results, conds, plot_path)
+    _write_manifest(out, base, conds, n, seed, workers, wall)
     return CampaignOutput(tuple(results), csv_path, table_path, plot_path, table, wall)
