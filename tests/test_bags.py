@@ -140,7 +140,13 @@ def test_bag_round_trip_frames(bags, rendered, key):
             assert diff == 0 if key[1] == "raw" else diff < 3.5  # JPEG quality 95, noisy image
         np.testing.assert_allclose(g.q_arm, f.q_arm, atol=1e-12)
         np.testing.assert_allclose(g.gravity_cam, f.gravity_cam, atol=1e-9)
-    assert bag.stats == {"pairs": N, "unmatched_left": 0, "unmatched_right": 0, "skipped": 0, "faults": 0}
+    assert bag.stats == {
+        "pairs": N,
+        "unmatched_left": 0,
+        "unmatched_right": 0,
+        "skipped": 0,
+        "faults": 0,
+    }
 
 
 @pytest.mark.parametrize("encoding", ["rgb8", "mono8", "bgra8", "mono16", "bgr16", "bayer_rggb8"])
