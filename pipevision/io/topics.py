@@ -23,6 +23,7 @@ IMU = "sensor_msgs/msg/Imu"
 # undistorts itself; rectified images are taken only when nothing else is there.
 _NAME_RANK = (("image_raw", 0), ("image_color", 1), ("image", 2), ("image_mono", 3))
 _SIDE = re.compile("left", re.IGNORECASE)
+_OTHER_SIDE = re.compile("right", re.IGNORECASE)
 
 
 @dataclass(frozen=True)
@@ -44,14 +45,22 @@ def _rank(topic: str, msgtype: str) -> tuple[int, int, str]:
     return (int(msgtype == COMPRESSED), name, topic)
 
 
-def _to_right(topic: str) -> str:
-    """The right-camera twin of a left topic name (case kept: left->right, LEFT->RIGHT)."""
-
+def _swap_side(topic: str, side: re.Pattern[str], to: str) -> str:
     def swap(m: re.Match[str]) -> str:
         s = m.group(0)
-        return "RIGHT" if s.isupper() else ("Right" if s[0].isupper() else "right")
+        return to.upper() if s.isupper() else (to.title() if s[0].isupper() else to)
 
-    return _SIDE.sub(swap, topic)
+    return side.sub(swap, topic)
+
+
+def _to_right(topic: str) -> str:
+    """The right-camera twin of a left topic name (case kept: left->right, LEFT->RIGHT)."""
+    return _swap_side(topic, _SIDE, "right")
+
+
+def _to_left(topic: str) -> str:
+    """The left-camera twin of a right topic name (case kept: right->left, RIGHT->LEFT)."""
+    return _swap_side(topic, _OTHER_SIDE, "left")
 
 
 def info_topic(image_topic: str) -> str:
@@ -134,10 +143,15 @@ def discover_topics(
 
     images = (IMAGE, COMPRESSED)
     if left is not None or right is not None:
-        left = left if left is not None else _SIDE.sub("left", str(right)).replace("RIGHT", "LEFT")
+        left = left if left is not None else _to_left(str(right))
         right = right if right is not None else _to_right(left)
         check(left, images, "left image")
         check(right, images, "right image")
+        if left == right:
+            raise BagFormatError(
+                f"{where}: the left and right image topics are both {left!r}; a stereo pair "
+                "needs two topics: name the other with --left / --right"
+            )
     else:
         pairs = sorted(
             _rank(t, str(ty))
