@@ -259,3 +259,15 @@ def test_resume_does_not_stop_at_a_faulty_pair_again(tmp_path, faulty_bag):
     report = process_bag(faulty_bag, test_bags.truth_processor, cfg)
     assert report.complete and (report.processed, report.skipped, report.faults) == (1, 6, 5)
     assert sorted(r["seq"] for r in read_rows(report.rows)) == list(range(7))
+
+
+def test_stream_sources_that_are_not_bags_yet(tmp_path):
+    from pipevision.io.stream_run import open_source
+
+    with pytest.raises(BagFormatError, match=r"nope\.bag: bag not found"):
+        open_source(tmp_path / "nope.bag")
+    folder = tmp_path / "r2"
+    folder.mkdir()
+    (folder / "r2_0.mcap").write_bytes(b"")
+    with pytest.raises(BagFormatError, match=r"without metadata\.yaml.*ros2 bag reindex"):
+        open_source(folder)

@@ -1,10 +1,12 @@
 """Stereo frames from ROS 1 and ROS 2 (sqlite3, mcap) bags, read with rosbags' AnyReader.
 
-`BagSource(path)` finds the topics (`pipevision.io.topics`), pairs left and right images by
-header stamp (`StampMatcher`), decodes Image (any encoding rosbags-image knows) and
-CompressedImage to BGR with rosbags-image, and attaches the arm's joint angles (interpolated)
-and gravity (from the IMU's linear acceleration, averaged around the stamp) to each pair.
-Every failure of the bag itself is a BagFormatError that says what was read before it.
+`BagSource(path)` finds the topics (`pipevision.io.topics`; only the two image topics are
+required), pairs left and right images by header stamp (`StampMatcher`), decodes Image (any
+encoding rosbags-image knows) and CompressedImage to BGR with rosbags-image, and attaches the
+arm's joint angles (interpolated) and gravity (from the IMU's linear acceleration, averaged
+around the stamp) to each pair (`pipevision.io.bag_signals`). A bag that cannot be read is a
+BagFormatError that names the bag, what it lacks and how to fix it, and says how many pairs were
+read before it; a fault of one pair skips only that pair (`pipevision.io.pair_faults`).
 """
 
 from __future__ import annotations

@@ -1,11 +1,12 @@
 """Per-pair result rows: JSON-lines or CSV files written as they come, and resumed after a stop.
 
 A row is `{stamp_ns, seq, **result}` where `result` is the `pipevision detect --json` object
-(DESIGN.md section 2). JSON-lines keeps it as it is; CSV flattens vectors (`axis_point_x`, ...)
-and 4x4 matrices (`T_cam_pipe_00` .. `T_cam_pipe_33`), with `diagnostics` (and any other nested
-value) as a JSON string. Each row is flushed when written, so an interrupted run keeps every row
-it finished; `ResultsWriter(path, resume=True)` reads them back, drops a torn last line and skips
-the stamps already done.
+(DESIGN.md section 2), plus the writer's constant `fields` (process-bag: `calib_sha256`).
+JSON-lines keeps it as it is; CSV flattens vectors (`axis_point_x`, ...) and 4x4 matrices
+(`T_cam_pipe_00` .. `T_cam_pipe_33`), with `diagnostics` (and any other nested value) as a JSON
+string. Each row is flushed when written, so an interrupted run keeps every row it finished;
+`ResultsWriter(path, resume=True)` reads them back, drops a torn last line and skips the stamps
+already done.
 """
 
 from __future__ import annotations

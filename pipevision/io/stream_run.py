@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.errors import PipevisionError
+from pipevision.errors import BagFormatError, PipevisionError
 from pipevision.io.stream import PosePublisher
 from pipevision.vision.frame import FrameSource, Processor, StereoFrame
 
@@ -41,7 +41,15 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
         from pipevision.io.bags import BagSource
 
         return BagSource(spec, **kwargs)
-    if Path(spec).is_dir():
+    path = Path(spec)
+    if path.suffix == ".bag" and not path.exists():
+        raise BagFormatError(f"{path}: bag not found; check the path")
+    if path.is_dir() and (any(path.glob("*.db3")) or any(path.glob("*.mcap"))):
+        raise BagFormatError(
+            f"{path}: a ROS 2 bag folder without metadata.yaml; recreate it with "
+            f"`ros2 bag reindex {path}`, then pass the folder again"
+        )
+    if path.is_dir():
         return ImageFolderSource(spec, **kwargs)
     raise PipevisionError(
         f"source {spec!r}: expected 'render', a .bag file, a ROS 2 bag folder or an image folder"
