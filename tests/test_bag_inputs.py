@@ -271,3 +271,24 @@ def test_stream_sources_that_are_not_bags_yet(tmp_path):
     (folder / "r2_0.mcap").write_bytes(b"")
     with pytest.raises(BagFormatError, match=r"without metadata\.yaml.*ros2 bag reindex"):
         open_source(folder)
+
+
+def test_wrong_settings_and_outputs_are_named(tmp_path, stereo_only):
+    from pipevision.errors import OutputError, UsageError
+    from pipevision.io.bags import BagConfig
+
+    for bad in (-0.005, float("nan"), float("inf")):
+        with pytest.raises(UsageError, match=r"BagConfig\.tolerance_s \(--tolerance-ms / 1000\)"):
+            BagConfig(tolerance_s=bad)
+    with pytest.raises(UsageError, match="max_pending"):
+        BagConfig(max_pending=0)
+    (tmp_path / "file").write_text("")
+    cfg = ProcessBagConfig(out_dir=tmp_path / "file")
+    with pytest.raises(OutputError, match=r"--out .*file is a file"):
+        process_bags([stereo_only["ros1"]], stereo_truth_processor, cfg, show_progress=False)
+
+
+@pytest.mark.slow
+def test_sample_bags_longer_than_the_truth_cache(tmp_path):
+    bag = make_sample_bag(tmp_path / "long.bag", 65, fmt="ros1", scale=0.1)
+    assert len(_truths(bag)) == 65 and len(BagSource(bag)) == 65

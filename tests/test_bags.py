@@ -416,7 +416,10 @@ def test_cli_process_bag_end_to_end(tmp_path, bags, capsys):
             "test_bags:truth_processor",
         ]
     )
-    assert code == 1
+    from test_bag_inputs import _check_input_exit
+
+    _check_input_exit(code)  # a missing bag is an unusable input, found before any is started
+    assert "nope.bag: bag not found" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("fmt,image", [("ros1", "raw"), ("mcap", "compressed")])

@@ -331,7 +331,10 @@ def make_sample_bag(
     """
     from pipevision.io.sources import RenderSource
 
-    src = RenderSource(n=n, seed=seed, scale=scale, condition=condition, arm="reach")
+    # every frame's truth is kept (by default a RenderSource keeps only the last 64)
+    src = RenderSource(
+        n=n, seed=seed, scale=scale, condition=condition, arm="reach", keep_truths=max(n, 1)
+    )
     frames = list(src)
     R_vehicle_cam = src.renderer.robot.T_vehicle_cam[:3, :3]
     out = write_stereo_bag(

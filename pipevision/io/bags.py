@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -24,7 +25,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.image import ImageError as RosImageError
 from rosbags.image import message_to_cvimage
 
-from pipevision.errors import BagFormatError
+from pipevision.errors import BagFormatError, UsageError
 from pipevision.io.bag_signals import BagSignals, gravity_at, header_stamp_ns, read_signals
 from pipevision.io.pair_faults import PairFault, has_stamp_near, nearest_reason
 from pipevision.io.stamps import StampMatcher
@@ -47,6 +48,23 @@ class BagConfig:
     max_gap_s: float = 0.25  # joints / IMU farther than this from the stamp give None [s]
     joint_names: tuple[str, ...] = ARM_JOINT_NAMES  # arm joints, in order, in the JointState
     max_pending: int = 64  # unpaired images kept waiting per side
+
+    def __post_init__(self) -> None:
+        for name, flag in (
+            ("tolerance_s", "--tolerance-ms"),
+            ("imu_window_s", ""),
+            ("max_gap_s", ""),
+        ):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                via = f" ({flag} / 1000)" if flag else ""
+                raise UsageError(
+                    f"BagConfig.{name}{via}: expected a finite number >= 0 [s], got {v!r}"
+                )
+        if not (isinstance(self.max_pending, int) and self.max_pending >= 1):
+            raise UsageError(
+                f"BagConfig.max_pending: expected an integer >= 1, got {self.max_pending!r}"
+            )
 
 
 def imu_rotation(imu_frame: str, T_vehicle_cam: np.ndarray | None = None) -> np.ndarray:

@@ -30,7 +30,12 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from pipevision.errors import BagFormatError, PipevisionError, ProvenanceError
+from pipevision.errors import (
+    PipevisionError,
+    ProvenanceError,
+    UsageError,
+)
+from pipevision.io.bag_checks import check_bags, make_out_dir
 from pipevision.io.bag_manifest import (
     bag_record,
     calibration_of,
@@ -304,38 +309,6 @@ def _worker(bag: str, make_processor: ProcessorFactory, cfg: ProcessBagConfig) -
     return process_bag(bag, make_processor, cfg, progress=lambda n: _QUEUE.put(n))
 
 
-def check_bags(bags: Sequence[str | Path], cfg: ProcessBagConfig) -> int:
-    """Open every bag and check what it needs before any is processed; returns the pair count.
-
-    Raises:
-        BagFormatError: a bag cannot be read, holds no stereo pair, or has no camera_info and
-            no --calib is given (one error naming every such bag).
-        CalibrationError: --calib names no calibration.
-        ProvenanceError: earlier results of a bag in the output were made otherwise (resume).
-    """
-    errors: list[BagFormatError] = []
-    total = 0
-    for bag in bags:
-        try:
-            source = BagSource(bag, cfg.bag, topics=dict(cfg.topics))
-            calibration = calibration_of(source, cfg)
-        except BagFormatError as err:
-            errors.append(err)
-            continue
-        total += len(source)
-        if cfg.resume and has_earlier(output_paths(bag, cfg)):
-            record = bag_record(bag, cfg, calibration)
-            check_resume(cfg.out_dir, bag_name(bag), record, with_processor=False)
-    if len(errors) == 1:
-        raise errors[0]
-    if errors:
-        raise BagFormatError(
-            f"{len(errors)} of {len(bags)} bags cannot be processed (none was started; leave "
-            "them out or fix them):\n" + "\n".join(f"- {e}" for e in errors)
-        )
-    return total
-
-
 def process_bags(
     bags: Sequence[str | Path],
     make_processor: ProcessorFactory,
@@ -351,7 +324,11 @@ def process_bags(
     """
     names = [bag_name(b) for b in bags]
     if len(set(names)) != len(names):
-        raise PipevisionError(f"bags with the same name would share outputs: {names}")
+        raise UsageError(
+            f"bags with the same name would share outputs: {names}; process them into "
+            "separate --out folders"
+        )
+    make_out_dir(Path(cfg.out_dir))
     from tqdm import tqdm
 
     total = check_bags(bags, cfg)
