@@ -299,3 +299,25 @@ def test_campaign_writes_a_manifest(tmp_path, monkeypatch):
         doc["calibration"]["sha256"]
         == calibration_record(Path(campaign.__file__).parents[2] / "calib" / "sim")["sha256"]
     )
+
+
+def test_a_run_that_failed_before_its_first_row_is_not_resumed(tmp_path):
+    """A bag without camera_info and no --calib: the summary says why; with --calib it runs."""
+    from test_bag_inputs import _no_signals
+
+    def no_info(topic, msg, seq):
+        return None if topic.endswith("camera_info") else _no_signals(topic, msg, seq)
+
+    bag = make_sample_bag(tmp_path / "noinfo.bag", N, fmt="ros1", seed=6, tamper=no_info)
+    cfg = ProcessBagConfig(out_dir=tmp_path / "o")
+    report = process_bag(bag, configured_processor, cfg)
+    assert not report.complete and "no camera_info for both cameras" in report.error
+    assert "--calib DIR" in report.error
+    from pipevision.calib_files import save_stereo
+    from pipevision.io.sources import RenderSource
+
+    save_stereo(RenderSource(n=0).rig, tmp_path / "calib")
+    report = process_bag(
+        bag, configured_processor, dataclasses.replace(cfg, calib=tmp_path / "calib")
+    )
+    assert report.complete and report.processed == N

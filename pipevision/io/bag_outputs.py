@@ -49,9 +49,13 @@ def write_calibration(source: Any, cfg: Any, paths: dict[str, Path]) -> Path:
 
 
 def has_earlier(paths: dict[str, Path]) -> bool:
-    """True when an earlier run left results of the bag (a summary, or a non-empty rows file)."""
+    """True when an earlier run left results of the bag: a non-empty rows file.
+
+    (A rows file is only created after the run's manifest record was saved; a summary alone is
+    what a run that failed before its first row leaves, and holds nothing to resume.)
+    """
     rows = paths["rows"]
-    return paths["summary"].is_file() or (rows.is_file() and rows.stat().st_size > 0)
+    return rows.is_file() and rows.stat().st_size > 0
 
 
 def remove_outputs(paths: dict[str, Path]) -> None:
