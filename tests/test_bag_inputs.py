@@ -292,3 +292,20 @@ def test_wrong_settings_and_outputs_are_named(tmp_path, stereo_only):
 def test_sample_bags_longer_than_the_truth_cache(tmp_path):
     bag = make_sample_bag(tmp_path / "long.bag", 65, fmt="ros1", scale=0.1)
     assert len(_truths(bag)) == 65 and len(BagSource(bag)) == 65
+
+
+@pytest.mark.slow
+def test_stereo_only_bag_with_the_real_pipeline(tmp_path):
+    """No joints, no IMU: the axis is found (no arm mask), the pose is not (no roll)."""
+    from pipevision.io.process_bag import pipeline_processor
+
+    bag = make_sample_bag(
+        tmp_path / "so_db", 3, fmt="sqlite3", seed=4, scale=0.5, tamper=_no_signals
+    )
+    report = process_bag(bag, pipeline_processor, ProcessBagConfig(out_dir=tmp_path / "out"))
+    assert report.complete and (report.detected, report.poses) == (3, 0)
+    truth = _truths(bag)
+    for r in read_rows(report.rows):
+        u, t = np.asarray(r["axis_dir"]), truth[r["stamp_ns"]]
+        assert np.degrees(np.arccos(min(1.0, abs(u @ t["axis_dir"])))) < 0.5
+        assert r["T_cam_pipe"] is None and r["calib_sha256"] == report.calib_sha256
