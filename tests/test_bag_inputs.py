@@ -309,3 +309,15 @@ def test_stereo_only_bag_with_the_real_pipeline(tmp_path):
         u, t = np.asarray(r["axis_dir"]), truth[r["stamp_ns"]]
         assert np.degrees(np.arccos(min(1.0, abs(u @ t["axis_dir"])))) < 0.5
         assert r["T_cam_pipe"] is None and r["calib_sha256"] == report.calib_sha256
+
+
+def test_stream_max_frames_must_be_positive():
+    from pipevision.errors import UsageError
+    from pipevision.io.stream_run import run_stream
+
+    def never(frame):
+        raise AssertionError("no frame may be processed")
+
+    for bad in (0, -1):
+        with pytest.raises(UsageError, match=r"--max-frames: expected an integer >= 1"):
+            run_stream(iter([]), never, None, max_frames=bad)  # type: ignore[arg-type]

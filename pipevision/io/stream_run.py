@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.errors import BagFormatError, PipevisionError
+from pipevision.errors import BagFormatError, PipevisionError, UsageError
 from pipevision.io.stream import PosePublisher
 from pipevision.vision.frame import FrameSource, Processor, StereoFrame
 
@@ -85,9 +85,11 @@ def run_stream(
         process: the pipeline (`detect --json` object per frame).
         publisher: where to publish.
         realtime: pace the frames by their stamps (a recorded bag played back as if live).
-        max_frames: stop after this many frames.
+        max_frames: stop after this many frames (>= 1; None: the whole source).
         on_result: called with each frame and result (e.g. rerun logging).
     """
+    if max_frames is not None and not (isinstance(max_frames, int) and max_frames >= 1):
+        raise UsageError(f"--max-frames: expected an integer >= 1 (or none), got {max_frames!r}")
     latencies: list[float] = []
     n_valid = n_stale = 0
     t_start = time.monotonic()
