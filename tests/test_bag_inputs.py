@@ -321,3 +321,23 @@ def test_stream_max_frames_must_be_positive():
     for bad in (0, -1):
         with pytest.raises(UsageError, match=r"--max-frames: expected an integer >= 1"):
             run_stream(iter([]), never, None, max_frames=bad)  # type: ignore[arg-type]
+
+
+def test_camera_info_stamped_late_or_latched_is_not_missing(tmp_path):
+    """A driver that stamps camera_info on receipt (20 ms late), or records it once: no fault."""
+
+    def late(topic, msg, seq):
+        if topic.endswith("camera_info"):
+            stamp = dataclasses.replace(
+                msg.header.stamp, nanosec=msg.header.stamp.nanosec + 20_000_000
+            )
+            return dataclasses.replace(msg, header=dataclasses.replace(msg.header, stamp=stamp))
+        return msg
+
+    def once(topic, msg, seq):
+        return None if topic.endswith("camera_info") and seq > 0 else msg
+
+    for name, tamper in (("late", late), ("once", once)):
+        bag = make_sample_bag(tmp_path / f"{name}.bag", 4, fmt="ros1", seed=1, tamper=tamper)
+        src = BagSource(bag)
+        assert len(list(src)) == 4 and src.faults == [], name

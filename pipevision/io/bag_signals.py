@@ -30,6 +30,7 @@ class BagSignals:
     acc: SampledSignal | None = None  # (N, 3) linear acceleration, IMU axes [m/s^2]
     bad: dict[str, dict[int, str]] = field(default_factory=dict)  # topic -> {stamp: problem}
     info_stamps: dict[str, np.ndarray] = field(default_factory=dict)  # side -> sorted stamps
+    info_half_period_ns: dict[str, int] = field(default_factory=dict)  # side -> median gap / 2
 
 
 def header_stamp_ns(msg: Any, fallback_ns: int) -> int:
@@ -87,6 +88,9 @@ def read_signals(
     out.joints = SampledSignal(*joints) if joints[0] else None
     out.acc = SampledSignal(*acc) if acc[0] else None
     out.info_stamps = {s: np.sort(np.asarray(v, np.int64)) for s, v in infos.items() if v}
+    for side, stamps in out.info_stamps.items():
+        gaps = np.diff(stamps)
+        out.info_half_period_ns[side] = int(np.median(gaps) // 2) if gaps.size else 0
     return out
 
 

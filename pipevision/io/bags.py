@@ -313,11 +313,14 @@ class BagSource:
             ("right", tops.right, tops.right_info, t_right),
         )
         for side, image_topic, info, t in sides:
+            # Only a camera_info published with every image can be missing for one; it is
+            # matched within half its period (drivers that leave its stamp 0 get the bag's).
             stamps = sig.info_stamps.get(side)
             per_image = stamps is not None and 2 * stamps.size > self.counts[image_topic]
-            if info and stamps is not None and per_image and not has_stamp_near(stamps, t, tol):
+            near = max(tol, sig.info_half_period_ns.get(side, 0))
+            if info and stamps is not None and per_image and not has_stamp_near(stamps, t, near):
                 problem = (
-                    f"no message within {tol / 1e6:g} ms of the {image_topic} image (the topic "
+                    f"no message within {near / 1e6:g} ms of the {image_topic} image (the topic "
                     "has one per image elsewhere: the recording dropped it)"
                 )
                 return fault(info, t, "camera_info", problem)
