@@ -341,3 +341,23 @@ def test_camera_info_stamped_late_or_latched_is_not_missing(tmp_path):
         bag = make_sample_bag(tmp_path / f"{name}.bag", 4, fmt="ros1", seed=1, tamper=tamper)
         src = BagSource(bag)
         assert len(list(src)) == 4 and src.faults == [], name
+
+
+def test_joint_states_with_too_few_positions_or_other_joints(tmp_path):
+    """7 names with no positions (some drivers) is a fault; another robot part's is no sample."""
+
+    def empty(topic, msg, seq):
+        if topic == "/joint_states" and seq == 0:
+            return dataclasses.replace(msg, position=np.zeros(0))
+        if topic == "/joint_states" and seq == 2:
+            return dataclasses.replace(msg, name=["gripper"], position=np.zeros(1))
+        return msg
+
+    bag = make_sample_bag(tmp_path / "js.bag", 4, fmt="ros1", seed=1, tamper=empty)
+    src = BagSource(bag)
+    frames = list(src)
+    (fault,) = src.faults
+    assert fault.seq == 0 and "0 position values for 7 names" in fault.reason
+    assert [f.seq for f in frames] == [1, 2, 3]
+    q1, q2, q3 = (f.q_arm for f in frames)
+    np.testing.assert_allclose(q2, (q1 + q3) / 2, atol=1e-12)  # between the samples around it

@@ -343,12 +343,12 @@ class BagSource:
             return fault(tops.left, t_left, "image_size", problem + " (pass the matching --calib)")
         q_arm = None if sig.joints is None else sig.joints.interpolate(t_left, gap)
         if q_arm is not None and not np.all(np.isfinite(q_arm)) and tops.joints:
-            t_bad, why = nearest_reason(sig.bad[tops.joints], t_left)
+            t_bad, why = nearest_reason(sig.bad.get(tops.joints), t_left)
             return fault(tops.joints, t_bad, "joints", why)
         half = int(cfg.imu_window_s * 1e9)
         gravity = gravity_at(sig.acc, self.R_cam_imu, t_left, half, gap)
         if gravity is not None and not np.all(np.isfinite(gravity)) and tops.imu:
-            t_bad, why = nearest_reason(sig.bad[tops.imu], t_left)
+            t_bad, why = nearest_reason(sig.bad.get(tops.imu), t_left)
             return fault(tops.imu, t_bad, "imu", why)
         return StereoFrame(
             left=images[0],

@@ -65,8 +65,10 @@ def row_fault(row: Mapping[str, Any]) -> dict[str, Any] | None:
     return fault if isinstance(fault, dict) else None
 
 
-def nearest_reason(bad: Mapping[int, str], stamp_ns: int) -> tuple[int, str]:
-    """The bad sample (stamp, reason) nearest to `stamp_ns` (`bad` must not be empty)."""
+def nearest_reason(bad: Mapping[int, str] | None, stamp_ns: int) -> tuple[int, str]:
+    """The bad sample (stamp, reason) nearest to `stamp_ns`."""
+    if not bad:
+        return stamp_ns, "the value interpolated at this stamp is not finite"
     t = min(bad, key=lambda s: abs(s - stamp_ns))
     return t, bad[t]
 
@@ -82,7 +84,6 @@ def joint_sample_problem(names: list[str], position: np.ndarray, wanted: tuple[s
     else:
         index = {n: i for i, n in enumerate(names)}
         picked = position[[index[n] for n in wanted]]
-        wanted = tuple(wanted)
     bad = [n for n, v in zip(wanted, picked, strict=True) if not np.isfinite(v)]
     return f"position of {', '.join(bad)} is not finite ({picked.tolist()})" if bad else ""
 
