@@ -212,7 +212,7 @@ CASES: tuple[Case, ...] = (
     C(
         "bag: not a bag",
         "process-bag {file} --out {tmp}/out --no-progress",
-        1,
+        3,
         ("truth.json", "cannot open the bag"),
     ),  # fmt: skip
     # stream

@@ -252,3 +252,31 @@ def test_detect_takes_its_settings_from_the_file_and_the_flags_override_them(tmp
     ns = argparse.Namespace(config=str(path), radius=0.04, length=None)
     cfg = pipeline_config(ns)
     assert (cfg.radius_m, cfg.frames.length_m) == (0.04, 2.5)
+
+
+def test_process_bag_runs_with_the_settings_file_and_resumes_only_with_the_same(tmp_path, capsys):
+    """--config reaches the pipeline of process-bag (recorded in the manifest); a rerun with the
+    same file and --no-tracking resumes (the factory's name is stable), another file is refused."""
+    import json
+
+    from pipevision.cli import main
+    from pipevision.io.bag_writer import make_sample_bag
+
+    bag = make_sample_bag(tmp_path / "s.bag", 2, fmt="ros1", scale=0.125, seed=3)
+    settings = tmp_path / "s.yaml"
+    settings.write_text("radius_m: 0.07\ndetect2d:\n  roi:\n    min_area_px: 50\n")
+    out = tmp_path / "out"
+    argv = ["process-bag", str(bag), "--out", str(out), "--no-progress", "--no-tracking"]
+    assert main([*argv, "--config", str(settings)]) == 0
+    record = json.loads((out / "manifest.json").read_text())["bags"]["s"]
+    config = record["config"]["processor"]["config"]
+    assert (
+        record["config"]["processor"]["factory"] == "pipevision.io.process_bag:pipeline_processor"
+    )
+    assert config["radius_m"] == 0.07 and config["detect2d"]["roi"]["min_area_px"] == 50
+    assert config["tracking"]["enabled"] is False
+    assert main([*argv, "--config", str(settings)]) == 0  # resumes: nothing to do
+    settings.write_text("radius_m: 0.08\n")
+    capsys.readouterr()
+    assert main([*argv, "--config", str(settings)]) == 2
+    assert "radius_m" in capsys.readouterr().err

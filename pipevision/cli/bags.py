@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from pipevision.cli import args as types
+from pipevision.cli.config import add_config, pipeline_config
 from pipevision.errors import EXIT_FAILED_RUN
 
 TOPIC_FLAGS = ("left", "right", "left_info", "right_info", "joints", "imu")
@@ -34,6 +35,7 @@ def add_topic_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="detect in every frame (default: track the edge lines between frames)",
     )
+    add_config(p)
     p.add_argument(
         "--processor",
         type=types.factory_spec,
@@ -85,7 +87,8 @@ def run(args: argparse.Namespace) -> int:
         topics=topic_overrides(args),
         rerun=args.rerun,
     )
-    factory = load_factory(args.processor, tracking=not args.no_tracking)
+    config = pipeline_config(args) if args.config else None
+    factory = load_factory(args.processor, tracking=not args.no_tracking, config=config)
     reports = process_bags(
         args.bags, factory, cfg, workers=args.workers, show_progress=not args.no_progress
     )

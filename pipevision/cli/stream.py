@@ -6,6 +6,7 @@ import argparse
 
 from pipevision.cli import args as types
 from pipevision.cli.bags import add_topic_arguments, topic_overrides
+from pipevision.cli.config import pipeline_config
 
 
 def add(sub: argparse._SubParsersAction) -> None:
@@ -50,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
         processor=args.processor,
         imu_frame=args.imu_frame,
         tracking=not args.no_tracking,
+        config=pipeline_config(args) if args.config else None,
         realtime=args.realtime,
         max_frames=args.max_frames,
         max_age_s=args.max_age,

@@ -31,11 +31,25 @@ def prefetched(frames: Iterable[T], depth: int = 4, workers: int = 2) -> Iterato
     Yields:
         The source's items, in order.
     """
-    depth = max(1, int(depth))
     pending: Callable[[], Iterable[Callable[[], T]]] | None = getattr(frames, "pending", None)
-    q: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=depth)
+    if pending is not None:
+        return decoded(pending(), depth, workers)
+    return _ahead(frames, depth, None)
+
+
+def decoded(calls: Iterable[Callable[[], T]], depth: int = 4, workers: int = 2) -> Iterator[T]:
+    """The results of `calls`, in order.
+
+    They are iterated in a reader thread and called in a pool of `workers` threads, at most
+    `depth` ahead.
+    """
+    return _ahead(calls, depth, ThreadPoolExecutor(max_workers=max(1, workers)))
+
+
+def _ahead(items: Iterable[Any], depth: int, pool: ThreadPoolExecutor | None) -> Iterator[Any]:
+    """Items of `items` read in a thread (with `pool`: each called there, its result)."""
+    q: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=max(1, int(depth)))
     stop = threading.Event()
-    pool = ThreadPoolExecutor(max_workers=max(1, workers)) if pending is not None else None
 
     def put(item: tuple[str, Any]) -> bool:
         while not stop.is_set():
@@ -48,14 +62,9 @@ def prefetched(frames: Iterable[T], depth: int = 4, workers: int = 2) -> Iterato
 
     def run() -> None:
         try:
-            if pool is not None and pending is not None:
-                for decode in pending():
-                    if not put(("future", pool.submit(decode))):
-                        return
-            else:
-                for f in frames:
-                    if not put(("item", f)):
-                        return
+            for item in items:
+                if not put(("future", pool.submit(item)) if pool is not None else ("item", item)):
+                    return
             put(("end", None))
         except BaseException as err:  # handed to the consumer
             put(("error", err))
@@ -70,7 +79,7 @@ def prefetched(frames: Iterable[T], depth: int = 4, workers: int = 2) -> Iterato
             if kind == "error":
                 raise value
             if kind == "future":
-                fut: Future[T] = value
+                fut: Future[Any] = value
                 yield fut.result()
             else:
                 yield value

@@ -7,13 +7,16 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pipevision.errors import ConfigError, PipevisionError
+from pipevision.errors import BagFormatError, ConfigError, PipevisionError, UsageError
 from pipevision.io.stream import PosePublisher
 from pipevision.vision.frame import FrameSource, Processor, StereoFrame
+
+if TYPE_CHECKING:
+    from pipevision.vision.pipeline import PipelineConfig
 
 
 def is_bag(path: str | Path) -> bool:
@@ -26,7 +29,13 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
     """A FrameSource for "render", a bag, or an image folder.
 
     Keyword arguments go to RenderSource (n, seed, condition, scale, ...), BagSource (config,
-    R_cam_imu, topic names) or ImageFolderSource (period_ns, gravity_cam, q_arm).
+    R_cam_imu, topic names) or ImageFolderSource (period_ns, gravity_cam, q_arm). A bag's
+    pairs with a fault are skipped (counted in `StreamStats.faults`; the bag's `faults` list
+    says why).
+
+    Raises:
+        BagFormatError: the bag cannot be read or holds no stereo pair (it is opened here).
+        PipevisionError: `spec` is none of these.
     """
     from pipevision.io.sources import ImageFolderSource, RenderSource
 
@@ -36,7 +45,15 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
         from pipevision.io.bags import BagSource
 
         return BagSource(spec, **kwargs)
-    if Path(spec).is_dir():
+    path = Path(spec)
+    if path.suffix == ".bag" and not path.exists():
+        raise BagFormatError(f"{path}: bag not found; check the path")
+    if path.is_dir() and (any(path.glob("*.db3")) or any(path.glob("*.mcap"))):
+        raise BagFormatError(
+            f"{path}: a ROS 2 bag folder without metadata.yaml; recreate it with "
+            f"`ros2 bag reindex {path}`, then pass the folder again"
+        )
+    if path.is_dir():
         return ImageFolderSource(spec, **kwargs)
     raise PipevisionError(
         f"source {spec!r}: expected 'render', a .bag file, a ROS 2 bag folder or an image folder"
@@ -53,6 +70,7 @@ class StreamStats:
     latency_median_s: float
     latency_p95_s: float
     rate_hz: float  # frames per second over the run
+    faults: int = 0  # pairs of a bag skipped for a fault (`pipevision.io.pair_faults`)
 
 
 def run_stream(
@@ -71,11 +89,11 @@ def run_stream(
         process: the pipeline (`detect --json` object per frame).
         publisher: where to publish.
         realtime: pace the frames by their stamps (a recorded bag played back as if live).
-        max_frames: stop after this many frames.
+        max_frames: stop after this many frames (>= 1; None: the whole source).
         on_result: called with each frame and result (e.g. rerun logging).
     """
-    if max_frames is not None and max_frames < 1:
-        raise ConfigError(f"max_frames must be >= 1 (or None for all), got {max_frames}")
+    if max_frames is not None and not (isinstance(max_frames, int) and max_frames >= 1):
+        raise UsageError(f"--max-frames: expected an integer >= 1 (or none), got {max_frames!r}")
     latencies: list[float] = []
     n_valid = n_stale = 0
     t_start = time.monotonic()
@@ -105,6 +123,7 @@ def run_stream(
         latency_median_s=float(np.median(lat)),
         latency_p95_s=float(np.percentile(lat, 95)),
         rate_hz=len(latencies) / elapsed if elapsed > 0 else float("nan"),
+        faults=len(getattr(source, "faults", ())),
     )
 
 
@@ -130,6 +149,7 @@ class StreamJob:
     start_delay_s: float = 0.5  # time for subscribers to join before the first pose [s]
     rerun: str | None = None  # FILE.rrd, "web" or a viewer URL
     tracking: bool = True  # track the edge lines between frames (False: --no-tracking)
+    config: PipelineConfig | None = None  # the pipeline's settings (--config), None: defaults
     render: dict[str, Any] = field(default_factory=dict)
     bag: dict[str, Any] = field(default_factory=dict)
 
@@ -156,7 +176,7 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
     """
     from pipevision.io.process_bag import load_factory
 
-    factory = load_factory(job.processor, tracking=job.tracking)
+    factory = load_factory(job.processor, tracking=job.tracking, config=job.config)
     kwargs: dict[str, Any] = {}
     if job.source == "render":
         kwargs = {"arm": "reach", **job.render}

@@ -23,6 +23,7 @@ IMU = "sensor_msgs/msg/Imu"
 # undistorts itself; rectified images are taken only when nothing else is there.
 _NAME_RANK = (("image_raw", 0), ("image_color", 1), ("image", 2), ("image_mono", 3))
 _SIDE = re.compile("left", re.IGNORECASE)
+_OTHER_SIDE = re.compile("right", re.IGNORECASE)
 
 
 @dataclass(frozen=True)
@@ -44,14 +45,22 @@ def _rank(topic: str, msgtype: str) -> tuple[int, int, str]:
     return (int(msgtype == COMPRESSED), name, topic)
 
 
-def _to_right(topic: str) -> str:
-    """The right-camera twin of a left topic name (case kept: left->right, LEFT->RIGHT)."""
-
+def _swap_side(topic: str, side: re.Pattern[str], to: str) -> str:
     def swap(m: re.Match[str]) -> str:
         s = m.group(0)
-        return "RIGHT" if s.isupper() else ("Right" if s[0].isupper() else "right")
+        return to.upper() if s.isupper() else (to.title() if s[0].isupper() else to)
 
-    return _SIDE.sub(swap, topic)
+    return side.sub(swap, topic)
+
+
+def _to_right(topic: str) -> str:
+    """The right-camera twin of a left topic name (case kept: left->right, LEFT->RIGHT)."""
+    return _swap_side(topic, _SIDE, "right")
+
+
+def _to_left(topic: str) -> str:
+    """The left-camera twin of a right topic name (case kept: right->left, RIGHT->LEFT)."""
+    return _swap_side(topic, _OTHER_SIDE, "left")
 
 
 def info_topic(image_topic: str) -> str:
@@ -65,7 +74,8 @@ def describe_topics(types: Mapping[str, str | None], counts: Mapping[str, int] |
     if not types:
         return "  (no topics)"
     return "\n".join(
-        f"  {t}  [{types[t]}]" + (f"  {counts[t]} msgs" if counts else "") for t in sorted(types)
+        f"  {t}  [{types[t]}]" + (f"  {counts[t]} msgs" if counts and t in counts else "")
+        for t in sorted(types)
     )
 
 
@@ -78,6 +88,29 @@ def _pick(types: Mapping[str, str | None], msgtype: str, preferred: str) -> str 
     if len(ends) == 1:
         return ends[0]
     return found[0] if len(found) == 1 else None
+
+
+def _no_pair_message(types: Mapping[str, str | None], where: str, listing: str) -> str:
+    """Why no stereo pair was found: no topics at all, no image topics, or no left/right pair."""
+    if not types:
+        return (
+            f"{where}: the bag holds no messages (no topics at all): nothing was recorded; "
+            "record the stereo cameras' topics (e.g. `rosbag record /stereo/left/image_raw "
+            "/stereo/right/image_raw /stereo/left/camera_info /stereo/right/camera_info`)"
+        )
+    images = sorted(t for t, ty in types.items() if ty in (IMAGE, COMPRESSED))
+    if not images:
+        return (
+            f"{where}: the bag holds no camera images (no sensor_msgs/Image or CompressedImage "
+            "topic); pipevision needs a stereo recording: two image topics such as "
+            f"/stereo/left/image_raw and /stereo/right/image_raw. The bag has:\n{listing}"
+        )
+    return (
+        f"{where}: no stereo pair of image topics found among {', '.join(images)} (expected "
+        "two topics of one type whose names differ only in left/right, e.g. "
+        "/stereo/left/image_raw and /stereo/right/image_raw); name them with --left and "
+        f"--right. The bag has:\n{listing}"
+    )
 
 
 def discover_topics(
@@ -110,10 +143,15 @@ def discover_topics(
 
     images = (IMAGE, COMPRESSED)
     if left is not None or right is not None:
-        left = left if left is not None else _SIDE.sub("left", str(right)).replace("RIGHT", "LEFT")
+        left = left if left is not None else _to_left(str(right))
         right = right if right is not None else _to_right(left)
         check(left, images, "left image")
         check(right, images, "right image")
+        if left == right:
+            raise BagFormatError(
+                f"{where}: the left and right image topics are both {left!r}; a stereo pair "
+                "needs two topics: name the other with --left / --right"
+            )
     else:
         pairs = sorted(
             _rank(t, str(ty))
@@ -124,11 +162,7 @@ def discover_topics(
             and types.get(_to_right(t)) == ty
         )
         if not pairs:
-            raise BagFormatError(
-                f"{where}: no stereo pair of image topics found (expected e.g. "
-                "/stereo/left/image_raw and /stereo/right/image_raw, Image or CompressedImage); "
-                f"name them with --left/--right. The bag has:\n{listing}"
-            )
+            raise BagFormatError(_no_pair_message(types, where, listing))
         best = [p for p in pairs if p[:2] == pairs[0][:2]]
         if len(best) > 1:
             names = ", ".join(p[2] for p in best)

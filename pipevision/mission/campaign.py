@@ -172,6 +172,20 @@ def plot_campaign(
     plt.close(fig)
 
 
+def _write_manifest(
+    out: Path, config: TrialConfig, conds: list[str], n: int, seed: int, workers: int, wall: float
+) -> None:
+    """OUT/manifest.json: the trials' config, conditions and seeds, the rendered rig's hash."""
+    from pipevision.provenance import calibration_record, make_record, write_manifest
+    from pipevision.sim.render_cli import DEFAULT_CALIB
+
+    settings = {"trial": config, "conditions": conds, "n": n, "seed": seed, "workers": workers}
+    record = make_record(
+        "sim-campaign", settings, calibration_record(DEFAULT_CALIB), [], wall_s=round(wall, 1)
+    )
+    write_manifest(out, record)
+
+
 def run_campaign(
     out_dir: str | Path,
     conditions: Sequence[str] = tuple(CONDITIONS),
@@ -181,7 +195,11 @@ def run_campaign(
     config: TrialConfig | None = None,
     progress: Callable[[int, int, TrialResult], None] | None = None,
 ) -> CampaignOutput:
-    """Run `n` trials per condition on `workers` processes; write campaign.csv/.md/.png."""
+    """Run `n` trials per condition on `workers` processes; write campaign.csv/.md/.png.
+
+    Also writes manifest.json (`pipevision.provenance`): the TrialConfig, conditions, n, seed,
+    workers and the hash of the rendered rig's calibration (calib/sim).
+    """
     if n < 1 or workers < 1 or seed < 0:
         raise ConfigError(
             f"a campaign needs n >= 1 trials per condition, workers >= 1 and seed >= 0; "
@@ -217,4 +235,5 @@ def run_campaign(
     table = summary_table(results, conds)
     table_path.write_text(table)
     plot_campaign(results, conds, plot_path)
+    _write_manifest(out, base, conds, n, seed, workers, wall)
     return CampaignOutput(tuple(results), csv_path, table_path, plot_path, table, wall)
