@@ -12,10 +12,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from pipevision.errors import ImageError
+from pipevision.io.images import read_bgr
 from pipevision.vision.frame import StereoFrame
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm")
@@ -24,13 +24,6 @@ _DIGITS = re.compile(r"(\d+)")
 
 def _images(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-
-
-def _read_bgr(path: Path) -> np.ndarray:
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
-        raise ImageError(f"{path}: not a readable image; expected PNG/JPEG/... (OpenCV imread)")
-    return img
 
 
 class ImageFolderSource:
@@ -83,8 +76,8 @@ class ImageFolderSource:
         """Yield the pairs in sorted order."""
         for i, ((lp, rp), t) in enumerate(zip(self.pairs, self.stamps_ns, strict=True)):
             yield StereoFrame(
-                left=_read_bgr(lp),
-                right=_read_bgr(rp),
+                left=read_bgr(lp),
+                right=read_bgr(rp),
                 stamp_ns=t,
                 q_arm=self.q_arm,
                 gravity_cam=self.gravity_cam,
