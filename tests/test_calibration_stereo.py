@@ -199,3 +199,45 @@ def test_opencv_images_with_the_default_detector():
     assert len(cal.pairs) == 13 and not cal.skipped and not cal.outliers
     assert cal.rms_px < 0.445
     assert cal.rig.baseline == pytest.approx(3.34, rel=0.01)
+
+
+def _opencv_lefts() -> list[str]:
+    return sorted(glob.glob(str(OPENCV / "left*.jpg")))
+
+
+@needs_opencv
+def test_left_images_passed_as_both_left_and_right_are_refused(tmp_path):
+    lefts = _opencv_lefts()
+    with pytest.raises(CalibrationError, match="13 of 13 pairs have identical left and right"):
+        calibrate_stereo_files(lefts, lefts, Board(9, 6, 0.025), progress=False)
+    out = tmp_path / "out"
+    with pytest.raises(CalibrationError, match="left01.jpg = .*left01.jpg"):
+        run_stereo(str(OPENCV / "left*.jpg"), str(OPENCV / "left*.jpg"), BOARD, out, progress=False)
+    assert not out.exists()
+
+
+@needs_opencv
+def test_copied_left_images_as_right_are_refused(tmp_path):
+    lefts = _opencv_lefts()
+    rights = []
+    for p in lefts:
+        dst = tmp_path / p.split("/")[-1].replace("left", "right")
+        shutil.copy(p, dst)
+        rights.append(str(dst))
+    with pytest.raises(CalibrationError, match="identical left and right images") as err:
+        calibrate_stereo_files(lefts, rights, Board(9, 6, 0.025), progress=False)
+    assert str(tmp_path / "right01.jpg") in str(err.value)
+
+
+@needs_opencv
+def test_re_encoded_left_images_as_right_give_a_sub_millimetre_baseline_error(tmp_path):
+    """Not byte-identical (PNG copies of the JPEGs): the calibrated baseline catches them."""
+    lefts = _opencv_lefts()[:8]
+    rights = []
+    for p in lefts:
+        dst = tmp_path / p.split("/")[-1].replace("left", "right").replace(".jpg", ".png")
+        cv2.imwrite(str(dst), cv2.imread(p))
+        rights.append(str(dst))
+    with pytest.raises(CalibrationError, match=r"baseline is .* mm, below 1 mm") as err:
+        calibrate_stereo_files(lefts, rights, Board(9, 6, 0.025), progress=False)
+    assert "nearly identical views" in str(err.value) and "left01.jpg" in str(err.value)

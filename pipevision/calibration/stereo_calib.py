@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import filecmp
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -22,6 +23,9 @@ from pipevision.stereo import StereoRig
 from pipevision.transforms import make_T
 
 _CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-10)
+# A stereo rig calibrated with a shorter baseline than this is taken for one camera's images
+# passed as both left and right (a real rig has centimetres): refuse it.
+MIN_BASELINE_M = 1e-3
 
 
 @dataclass(frozen=True)
@@ -85,6 +89,36 @@ def pair_files(left: Sequence[str], right: Sequence[str]) -> list[tuple[str, str
     return list(zip(left, right, strict=True))
 
 
+def check_distinct_views(pairs: Sequence[tuple[str, str]]) -> None:
+    """Raise CalibrationError when a pair's left and right are one file or identical copies."""
+    same = [
+        (lp, rp)
+        for lp, rp in pairs
+        if os.path.exists(lp) and os.path.exists(rp) and filecmp.cmp(lp, rp, shallow=False)
+    ]
+    if same:
+        shown = "; ".join(f"{lp} = {rp}" for lp, rp in same[:3])
+        more = f" (and {len(same) - 3} more)" if len(same) > 3 else ""
+        raise CalibrationError(
+            f"{len(same)} of {len(pairs)} pairs have identical left and right images: "
+            f"{shown}{more}; a stereo calibration needs the two cameras' views: check the "
+            "left and right globs"
+        )
+
+
+def check_baseline(
+    baseline_m: float, left: Sequence[Detection], right: Sequence[Detection]
+) -> None:
+    """Raise CalibrationError when a calibrated baseline is below MIN_BASELINE_M."""
+    if not baseline_m >= MIN_BASELINE_M:
+        raise CalibrationError(
+            f"the calibrated baseline is {baseline_m * 1e3:.3g} mm, below "
+            f"{MIN_BASELINE_M * 1e3:g} mm: the left and right images ({left[0].path}, "
+            f"{right[0].path}, ...) show nearly identical views, as when one camera's images "
+            "are passed for both; check the left and right globs (and --square, in metres)"
+        )
+
+
 def stereo_calibrate(
     left: Sequence[Detection], right: Sequence[Detection], board: Board, config: CalibConfig
 ) -> tuple[StereoRig, float, np.ndarray, MonoCalibration, MonoCalibration]:
@@ -125,6 +159,7 @@ def stereo_calibrate(
     except cv2.error as err:
         raise CalibrationError(f"OpenCV stereoCalibrate failed: {err}") from err
     rms, K1, D1, K2, D2, R, T = out[:7]
+    check_baseline(float(np.linalg.norm(T)), left, right)
     per_view = np.asarray(out[11], float).reshape(-1, 2)
     n_d = mono_l.camera.D.size
     cam_l = CameraModel(
@@ -156,10 +191,12 @@ def calibrate_stereo_files(
 
     Raises:
         ImageError: an image cannot be read (all such files are named).
-        CalibrationError: mismatched file lists, too few usable pairs, or a solver failure.
+        CalibrationError: mismatched file lists, too few usable pairs, a solver failure, or
+            identical left and right views (the same files, or a baseline below 1 mm).
     """
     config = config or CalibConfig()
     pairs = pair_files(left_paths, right_paths)
+    check_distinct_views(pairs)
     flat = [p for pair in pairs for p in pair]
     dets = detect_files(
         flat,
