@@ -155,3 +155,17 @@ def test_float_images_are_refused(tmp_path):
     cv2.imwrite(str(path), np.random.default_rng(9).random((8, 8, 3)).astype(np.float32))
     with pytest.raises(ImageError, match="float32 samples"):
         read_bgr(path)
+
+
+def test_image_folder_source_reads_through_read_bgr(tmp_path):
+    from pipevision.io.sources import ImageFolderSource
+
+    img12 = np.random.default_rng(10).integers(0, 4096, (12, 16, 3)).astype(np.uint16)
+    cv2.imwrite(str(tmp_path / "left_0.png"), img12)
+    cv2.imwrite(str(tmp_path / "right_0.png"), img12[::-1].copy())
+    (frame,) = list(ImageFolderSource(tmp_path, bit_depth=12))
+    np.testing.assert_array_equal(frame.left, read_bgr(tmp_path / "left_0.png", bit_depth=12))
+    grey = cv2.cvtColor(_colour(11, 12, 16), cv2.COLOR_BGR2GRAY)
+    cv2.imwrite(str(tmp_path / "right_0.png"), grey)
+    with pytest.raises(ImageError, match="right_0.png: is a grey"):
+        list(ImageFolderSource(tmp_path, bit_depth=12))

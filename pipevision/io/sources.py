@@ -38,6 +38,8 @@ class ImageFolderSource:
         period_ns: time between pairs when names carry no stamps [ns].
         gravity_cam: (3,) constant gravity direction in `cam`, or None.
         q_arm: (7,) constant arm joint angles [rad], or None.
+        bit_depth: significant bits of 16-bit images (`read_bgr`; None: guessed, with a
+            warning).
     """
 
     def __init__(
@@ -46,6 +48,7 @@ class ImageFolderSource:
         period_ns: int = 100_000_000,
         gravity_cam: np.ndarray | None = None,
         q_arm: np.ndarray | None = None,
+        bit_depth: int | None = None,
     ) -> None:
         self.folder = Path(folder)
         if not self.folder.is_dir():
@@ -67,7 +70,7 @@ class ImageFolderSource:
             self.stamps_ns = [int(n[-1]) for n in nums]
         else:
             self.stamps_ns = [i * int(period_ns) for i in range(len(self.pairs))]
-        self.gravity_cam, self.q_arm = gravity_cam, q_arm
+        self.gravity_cam, self.q_arm, self.bit_depth = gravity_cam, q_arm, bit_depth
 
     def __len__(self) -> int:
         return len(self.pairs)
@@ -76,8 +79,8 @@ class ImageFolderSource:
         """Yield the pairs in sorted order."""
         for i, ((lp, rp), t) in enumerate(zip(self.pairs, self.stamps_ns, strict=True)):
             yield StereoFrame(
-                left=read_bgr(lp),
-                right=read_bgr(rp),
+                left=read_bgr(lp, self.bit_depth),
+                right=read_bgr(rp, self.bit_depth),
                 stamp_ns=t,
                 q_arm=self.q_arm,
                 gravity_cam=self.gravity_cam,
