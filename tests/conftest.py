@@ -71,6 +71,23 @@ def scene_truth(sim_rig, robot, seed: int = 0, **cfg):
     return scene, make_truth(scene, T_world_cam, T_world_right, [], empty, empty, "clear")
 
 
+def expected_T_cam_pipe(end_points_cam: np.ndarray, gravity_cam: np.ndarray) -> np.ndarray:
+    """(4, 4) pipe frame built from first principles (docs/frames.md), for test expectations.
+
+    Independent of `frame_from_axis_and_gravity` (which the estimator and the renderer's truth
+    both use): origin at mid-pipe, x from end 0 to end 1, z = gravity with its x part removed,
+    y = z cross x.
+    """
+    e0, e1 = np.asarray(end_points_cam, float)
+    x = (e1 - e0) / np.linalg.norm(e1 - e0)
+    g = np.asarray(gravity_cam, float)
+    z = g - np.dot(g, x) * x
+    z /= np.linalg.norm(z)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, (e0 + e1) / 2.0
+    return T
+
+
 def _over_pipe():
     """The best mission condition, but started over the pipe (no survey): a short trial."""
     import dataclasses

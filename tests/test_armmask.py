@@ -51,28 +51,105 @@ def test_clip_polygon_to_box():
     np.testing.assert_array_equal(clip_polygon_to_box(inner, (-1, -1, 1, 1)), inner)
 
 
+def _pixel_rays(cam) -> np.ndarray:
+    """(H*W, 3) rays (x, y, 1) of every pixel centre, undistorted by OpenCV (not pipevision)."""
+    v, u = np.mgrid[0 : cam.height, 0 : cam.width]
+    px = np.column_stack([u.ravel(), v.ravel()]).astype(np.float64).reshape(-1, 1, 2)
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+    xy = cv2.undistortPoints(px, cam.K, cam.D, None, None, None, crit).reshape(-1, 2)
+    return np.column_stack([xy, np.ones(len(xy))])
+
+
+def _slab(o: float, d: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ray parameters where |o + t d| <= half along one axis (per ray; d may be 0)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0, t1 = (-half - o) / d, (half - o) / d
+    lo, hi = np.minimum(t0, t1), np.maximum(t0, t1)
+    flat = d == 0
+    lo[flat], hi[flat] = (-np.inf, np.inf) if abs(o) <= half else (np.inf, -np.inf)
+    return lo, hi
+
+
+def _quadric(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ray parameters where a t^2 + b t + c <= 0 (a >= 0), as an interval per ray."""
+    disc = b * b - 4 * a * c
+    root = np.sqrt(np.maximum(disc, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lo, hi = (-b - root) / (2 * a), (-b + root) / (2 * a)
+    miss = disc < 0
+    lo[miss], hi[miss] = np.inf, -np.inf
+    para = a == 0  # parallel to a cylinder's axis: inside or not, all along
+    lo[para] = np.where(c[para] <= 0, -np.inf, np.inf)
+    hi[para] = np.where(c[para] <= 0, np.inf, -np.inf)
+    return lo, hi
+
+
+def raycast_silhouette(shapes, T_vehicle_cam, cam, grow_m: float = 0.0) -> np.ndarray:
+    """(H, W) bool: pixels whose ray hits any of `shapes` [(shape, T_vehicle_shape)] in front.
+
+    A plain per-pixel ray-vs-primitive test (box slabs, cylinder quadric and caps, sphere),
+    written here as the independent reference of the arm mask (no projection.py, no hulls).
+    """
+    rays = _pixel_rays(cam)
+    hit = np.zeros(len(rays), bool)
+    for shape, T_vehicle_shape in shapes:
+        T = np.linalg.inv(T_vehicle_shape) @ T_vehicle_cam  # camera in the shape frame
+        o, d = T[:3, 3], rays @ T[:3, :3].T
+        size = np.asarray(shape.size, float) + (2 * grow_m if shape.kind == "box" else grow_m)
+        if shape.kind == "box":
+            ivs = [_slab(o[i], d[:, i], size[i] / 2) for i in range(3)]
+        elif shape.kind == "cylinder":
+            a = d[:, 0] ** 2 + d[:, 1] ** 2
+            b = 2 * (o[0] * d[:, 0] + o[1] * d[:, 1])
+            c = np.full(len(d), o[0] ** 2 + o[1] ** 2 - size[0] ** 2)
+            half = np.asarray(shape.size, float)[1] / 2 + grow_m
+            ivs = [_quadric(a, b, c), _slab(o[2], d[:, 2], half)]
+        else:  # sphere
+            a = np.einsum("ij,ij->i", d, d)
+            ivs = [_quadric(a, 2 * d @ o, np.full(len(d), o @ o - size[0] ** 2))]
+        lo = np.max([iv[0] for iv in ivs], axis=0)
+        hi = np.min([iv[1] for iv in ivs], axis=0)
+        hit |= (lo <= hi) & (hi > 0)
+    return hit.reshape(cam.height, cam.width)
+
+
 @pytest.fixture(scope="module")
 def arm_render(small_rig, robot):
     scene = make_scene(robot, 1, arm="reach", under_gripper=True)
     return scene, Renderer(small_rig, "clear", robot=robot).render(scene, 1)
 
 
+def _arm_shapes(poses):
+    return [(s, T) for s, T in poses if not s.link.startswith("vehicle")]
+
+
 @pytest.mark.parametrize("side", ["left", "right"])
-def test_mask_covers_the_rendered_arm(arm_render, robot, side):
+def test_mask_covers_a_plain_ray_cast_of_the_arm(arm_render, robot, side):
     scene, pair = arm_render
     cam = pair.rig.left if side == "left" else pair.rig.right
     T = None if side == "left" else pair.rig.T_left_right
-    truth = (pair.truth.left if side == "left" else pair.truth.right).arm_mask
-    assert truth.sum() > 500  # the arm is in view
-    masker = ArmMasker(robot)
-    mask = masker.mask(scene.q_arm, cam, T, scene.q_fingers, scale=0.25)
-    assert (mask & truth).sum() / truth.sum() > 0.995
-    assert mask.sum() < 1.8 * truth.sum()  # a margin, not the whole image
-    # without margins the mask hugs the arm: nearly all of it within 2 px of an arm pixel
+    T_vehicle_cam = robot.T_vehicle_cam if T is None else robot.T_vehicle_cam @ T
+    seen = raycast_silhouette(
+        _arm_shapes(robot.visual_poses(scene.q_arm, scene.q_fingers)), T_vehicle_cam, cam
+    )
+    assert seen.sum() > 500  # the arm is in view
+    mask = ArmMasker(robot).mask(scene.q_arm, cam, T, scene.q_fingers, scale=0.25)
+    assert (mask & seen).sum() / seen.sum() > 0.995
+    assert mask.sum() < 1.8 * seen.sum()  # a margin, not the whole image
+    # without margins the mask is the collision solids' silhouette: compare with their ray cast
+    solids = raycast_silhouette(
+        _arm_shapes(robot.shape_poses(scene.q_arm, scene.q_fingers)), T_vehicle_cam, cam
+    )
     tight = ArmMasker(robot, ArmMaskConfig(margin_m=0.0, margin_px=0.0))
     m0 = tight.mask(scene.q_arm, cam, T, scene.q_fingers, scale=0.25)
-    near = cv2.dilate(truth.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    assert (m0 & near).sum() / m0.sum() > 0.9
+    iou = (m0 & solids).sum() / (m0 | solids).sum()
+    assert iou > 0.95, iou  # 0.975 (left), 0.978 (right) when written
+    near = cv2.dilate(solids.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    assert (m0 & ~near).sum() == 0 and (solids & ~m0).sum() / solids.sum() < 0.01
+    # and the renderer's arm labels lie within the ray-cast silhouette of what it draws
+    labels = (pair.truth.left if side == "left" else pair.truth.right).arm_mask
+    grown = cv2.dilate(seen.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    assert (labels & ~grown).sum() <= 0.002 * labels.sum()
 
 
 def test_stowed_arm_is_out_of_view(small_rig, robot):

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import scene_truth
+from conftest import make_scene
 from scipy.spatial.transform import Rotation
 
+from pipevision.sim.render import Renderer
 from pipevision.transforms import invert_T, make_T
+from pipevision.vision.image.detect2d import StereoDetector2D
 from pipevision.vision.pose.cylinder import (
     fit_axis,
     perpendicular_basis,
@@ -264,21 +266,34 @@ def test_huber_downweights_an_outlier_plane():
     assert np.median(gain) > 3
 
 
-def test_truth_geometry_of_rendered_scenes_gives_the_true_axis(sim_rig, robot):
-    """Exact limb planes of seeded scenario scenes (renderer truth, no render) -> the true axis."""
-    for seed in range(10):
-        scene, truth = scene_truth(sim_rig, robot, seed)
-        pipe = truth.pipes[0]
-        planes, centres = _stereo_planes(
-            pipe.axis_point, pipe.axis_dir, pipe.radius, truth.T_cam_right
-        )
-        axis = fit_axis(planes, pipe.radius, centres=centres)
+def test_rendered_pairs_detected_limbs_give_the_true_axis(small_rig, robot):
+    """Seeded scenes rendered at 323x241, limbs found by the 2D detector -> the scene's axis.
+
+    The expectation is the scene's own pipe (the renderer's geometry), the planes come from
+    detected image lines: nothing of the fit's input is computed by cylinder.py.
+    """
+    renderer = Renderer(small_rig, "clear", robot=robot)
+    detector = StereoDetector2D(small_rig, robot)
+    T_cam_right = invert_T(small_rig.T_right_left)
+    c_r = T_cam_right[:3, 3]
+    for seed in range(6):
+        scene = make_scene(robot, seed, arm="stowed")
+        pair = renderer.render(scene, seed)
+        s2d = detector.detect(pair.left, pair.right, scene.q_arm)
+        assert s2d.left.found and s2d.right.found, seed
+        planes = [
+            plane_from_line(ln.line, cam.K, T)
+            for d, cam, T in (
+                (s2d.left, small_rig.left, None),
+                (s2d.right, small_rig.right, T_cam_right),
+            )
+            for ln in (d.lines.upper, d.lines.lower)
+        ]
+        axis = fit_axis(np.array(planes), R_PIPE, centres=np.array([0 * c_r, 0 * c_r, c_r, c_r]))
+        pipe = pair.truth.pipes[0]
         angle, dist = _line_error(axis, pipe.axis_point, pipe.axis_dir)
-        assert angle < 1e-9 and dist < 1e-9
-        for e in pipe.end_points:
-            assert _line_error(axis, e, pipe.axis_dir)[1] < 1e-9
-        if axis.radius_fit is not None:
-            assert axis.radius_fit == pytest.approx(pipe.radius, abs=1e-9)
+        # 1 px of disparity at 2 m is ~5 cm of depth at this resolution: 1% of the range
+        assert np.degrees(angle) < 0.5 and dist < 0.01 * np.linalg.norm(pipe.axis_point), seed
 
 
 def test_perpendicular_basis_is_orthonormal_and_right_handed():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 import pytest
@@ -125,19 +126,33 @@ def test_edge_stage_reports_why(renders, sim_rig):
     d = PipeDetector2D(sim_rig.left, cfg).detect(pair.left)
     assert not d.found and d.diagnostics.stage == "edges"
     assert "no edge pair" in d.diagnostics.reason and "profiles" in d.diagnostics.reason
-    # the MARIS band (saturation >= 63) loses the washed-out pipe of turbid water: say so
+    # the MARIS band (saturation >= 63) still holds this slightly turbid pipe, at the true
+    # limbs; a band that no pipe pixel passes fails at the ROI stage and says so
     _, turbid = renders[13]
     d = PipeDetector2D(sim_rig.left, Detect2DConfig(roi=RoiConfig.maris())).detect(turbid.left)
-    assert d.found or d.diagnostics.reason
+    assert d.found, d.diagnostics.reason
+    cam, ap, ad, r, _ = _truth_lines(turbid, "left")
+    for got, true in zip((d.upper, d.lower), true_limb_lines(cam.K, ap, ad, r), strict=True):
+        ang, dist = line_errors(got.line, got.endpoints, true)
+        assert ang < 0.5 and dist < 2.0, (ang, dist)
+    washed_out = dataclasses.replace(RoiConfig.maris(), sat_min=255)
+    d = PipeDetector2D(sim_rig.left, Detect2DConfig(roi=washed_out)).detect(turbid.left)
+    assert not d.found and d.diagnostics.stage == "roi"
+    assert d.diagnostics.reason.startswith("no ROI") and "px" in d.diagnostics.reason
 
 
 def test_stage_times_and_diagnostics(renders, detector):
     scene, pair = renders[12]
+    t0 = time.perf_counter()
     det = detector.detect(pair.left, pair.right, scene.q_arm)
+    wall_ms = (time.perf_counter() - t0) * 1e3
     diag = det.left.diagnostics
     assert diag.reason is None and diag.blob_index == 0 and diag.n_blobs >= 1
     assert set(diag.times_ms) == {"resize", "grey", "roi", "edges"}
-    assert all(v >= 0 for v in diag.times_ms.values())
+    # every stage timed, the stages of both images and the arm mask within the wall clock
+    per_image = [sum(d.diagnostics.times_ms.values()) for d in (det.left, det.right)]
+    assert all(np.isfinite(v) and v > 0 for v in diag.times_ms.values())
+    assert sum(per_image) + det.arm_mask_ms <= wall_ms
     assert diag.gains.shape == (3,) and diag.gains.min() == pytest.approx(1.0)
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import scene_truth
+from conftest import expected_T_cam_pipe, scene_truth
 
 from pipevision.transforms import check_T
 from pipevision.vision.pose.cylinder import fit_axis, perpendicular_basis, tangent_planes
@@ -181,7 +181,11 @@ def test_grasp_config_builds_a_rigid_transform():
 
 
 def test_truth_geometry_gives_the_true_pipe_pose(sim_rig, robot):
-    """Renderer truth of seeded scenes (no render): exact planes -> truth T_cam_pipe (end 0)."""
+    """Renderer truth of seeded scenes (no render): exact planes -> the pipe frame (end 0).
+
+    The expected frame is built from the true end points and gravity by first principles
+    (conftest.expected_T_cam_pipe), not by the estimator's frame_from_axis_and_gravity.
+    """
     for seed in range(5):
         scene, truth = scene_truth(sim_rig, robot, seed)
         pipe = truth.pipes[0]
@@ -192,4 +196,17 @@ def test_truth_geometry_gives_the_true_pipe_pose(sim_rig, robot):
         axis = fit_axis(limbs, pipe.radius, centres=np.array([0 * c_r, 0 * c_r, c_r, c_r]))
         term = terminal_plane(pipe.end_points[0], pipe.axis_dir, pipe.radius, np.zeros(3))
         frames = pipe_frames(axis, end_point(axis, term), truth.gravity_cam, pipe.length)
-        np.testing.assert_allclose(frames.T_cam_pipe, pipe.T_cam_pipe, atol=1e-9)
+        expected = expected_T_cam_pipe(pipe.end_points, truth.gravity_cam)
+        np.testing.assert_allclose(frames.T_cam_pipe, expected, atol=1e-9)
+
+
+def test_renderer_truth_frame_follows_docs_frames(sim_rig, robot):
+    """The renderer's PipeTruth.T_cam_pipe (used as truth elsewhere) is the documented frame."""
+    for seed in range(10):
+        _, truth = scene_truth(sim_rig, robot, seed)
+        for pipe in truth.pipes:
+            T = pipe.T_cam_pipe
+            np.testing.assert_allclose(
+                T, expected_T_cam_pipe(pipe.end_points, truth.gravity_cam), atol=1e-12
+            )
+            assert T[:3, 2] @ truth.gravity_cam > 0  # z points down, with gravity

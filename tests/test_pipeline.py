@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import time
 
 import numpy as np
 import pytest
-from conftest import make_scene
+from conftest import expected_T_cam_pipe, make_scene
 
 from pipevision.cli import main
 from pipevision.errors import CalibrationError, ImageError
@@ -77,7 +78,7 @@ def test_end_and_pose_match_the_truth_when_an_end_is_seen(rendered):
         assert np.linalg.det(R) == pytest.approx(1.0)
         # z of `pipe` is gravity made orthogonal to the axis: the true frame's z, to within
         # the axis error (the roll itself is exact, from gravity)
-        z_true = truth.T_cam_pipe[:3, 2]
+        z_true = expected_T_cam_pipe(truth.end_points, pair.truth.gravity_cam)[:3, 2]
         assert np.degrees(np.arccos(min(1.0, R[:, 2] @ z_true))) < 0.2
         # the mid-pipe origin is near the true centre
         assert np.linalg.norm(T[:3, 3] - truth.axis_point) < 0.04
@@ -85,14 +86,32 @@ def test_end_and_pose_match_the_truth_when_an_end_is_seen(rendered):
 
 
 def test_json_object_follows_the_contract(rendered):
-    _, det = rendered[0]
+    pair, det = rendered[0]
     doc = json.loads(json.dumps(det.to_json()))
     for key in ("detected", "axis_point", "axis_dir", "end_point", "T_cam_pipe", "radius"):
         assert key in doc
     assert doc["detected"] is True and doc["radius"] == 0.05
     assert np.linalg.norm(doc["axis_dir"]) == pytest.approx(1.0)
     assert set(doc["diagnostics"]) >= {"failed_stage", "left", "right", "times_ms", "axis"}
-    assert doc["diagnostics"]["times_ms"]["total"] > 0
+    # the JSON carries the detection: the true axis (up to its sign), the estimated pose
+    assert abs(np.dot(doc["axis_dir"], pair.truth.pipes[0].axis_dir)) > np.cos(np.radians(0.1))
+    np.testing.assert_allclose(doc["T_cam_pipe"], det.T_cam_pipe, atol=1e-6)
+    assert doc["end_point"] is None or len(doc["end_point"]) == 3
+
+
+def test_stage_times_add_up_within_the_total_and_the_wall_clock(sim_rig, robot, rendered):
+    """Every stage is timed inside `total`, and `total` inside the caller's wall clock."""
+    pair, _ = rendered[0]
+    frame = StereoFrame(pair.left, pair.right, 0, gravity_cam=pair.truth.gravity_cam)
+    pipeline = Pipeline(sim_rig, robot=robot)
+    t0 = time.perf_counter()
+    times = pipeline.process(frame).times_ms
+    wall_ms = (time.perf_counter() - t0) * 1e3
+    stages = {k: v for k, v in times.items() if k != "total"}
+    sides = {f"{s}_{k}" for s in ("left", "right") for k in ("resize", "grey", "roi", "edges")}
+    assert set(stages) == {"arm_mask", "axis", "end_frames"} | sides
+    assert all(np.isfinite(v) and v >= 0 for v in stages.values()) and times["left_edges"] > 0
+    assert sum(stages.values()) <= times["total"] <= wall_ms
 
 
 def test_without_gravity_the_pose_is_null_and_says_why(sim_rig, robot, rendered):
