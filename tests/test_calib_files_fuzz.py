@@ -159,14 +159,23 @@ def _valid() -> dict[str, str]:
     return texts
 
 
+_READERS = {
+    "left.yaml": load_ros_camera,
+    "right.yaml": load_ros_camera,
+    "camchain.yaml": load_kalibr,
+    "system.yaml": load_system_extrinsics,
+}
+
+
+@pytest.mark.parametrize("name", list(_READERS))
 @FUZZ
 @given(data=st.data())
-def test_ros_camera_file(tmp_path, data):
-    valid = _valid()
-    side = data.draw(st.sampled_from(["left.yaml", "right.yaml"]))
-    path = tmp_path / side
-    path.write_bytes(data.draw(mangled_text(valid[side])))
-    _assert_result_or_calibration_error(load_ros_camera, path)
+def test_each_file(tmp_path, name, data):
+    path = tmp_path / name
+    path.write_bytes(data.draw(mangled_text(_valid()[name])))
+    _assert_result_or_calibration_error(_READERS[name], path)
+    if name == "camchain.yaml":  # alone in a folder: load_stereo falls back to it
+        _assert_result_or_calibration_error(load_stereo, tmp_path)
 
 
 @FUZZ
@@ -179,26 +188,6 @@ def test_ros_pair_folder(tmp_path, data):
     (tmp_path / side).write_bytes(data.draw(mangled_text(valid[side])))
     _assert_result_or_calibration_error(load_stereo, tmp_path)
     _assert_result_or_calibration_error(load_stereo_rectification, tmp_path)
-
-
-@FUZZ
-@given(data=st.data())
-def test_kalibr_camchain(tmp_path, data):
-    valid = _valid()
-    path = tmp_path / "camchain.yaml"
-    path.write_bytes(data.draw(mangled_text(valid["camchain.yaml"])))
-    _assert_result_or_calibration_error(load_kalibr, path)
-    (tmp_path / "left.yaml").unlink(missing_ok=True)
-    _assert_result_or_calibration_error(load_stereo, tmp_path)  # the folder falls back to it
-
-
-@FUZZ
-@given(data=st.data())
-def test_system_extrinsics(tmp_path, data):
-    valid = _valid()
-    path = tmp_path / "system.yaml"
-    path.write_bytes(data.draw(mangled_text(valid["system.yaml"])))
-    _assert_result_or_calibration_error(load_system_extrinsics, path)
 
 
 @FUZZ
@@ -215,12 +204,6 @@ def test_any_yaml_document(tmp_path, value):
 _DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 _NASTY = [None, True, 0, -1, 10**400, float("nan"), float("inf"), "", "x", "1e-5", [], [1],
           [[1, 2], [3]], {}, {"rows": 3}, [None] * 16]  # fmt: skip
-_READERS = {
-    "left.yaml": load_ros_camera,
-    "right.yaml": load_ros_camera,
-    "camchain.yaml": load_kalibr,
-    "system.yaml": load_system_extrinsics,
-}
 
 
 @pytest.mark.parametrize("name", list(_READERS))
@@ -257,11 +240,8 @@ def test_every_field_replaced_by_every_nasty_value(tmp_path, name):
 def test_typical_manglings_name_the_problem(tmp_path, name, text, words):
     path = tmp_path / name
     path.write_bytes(text if isinstance(text, bytes) else text.encode())
-    load = {"left.yaml": load_ros_camera, "system.yaml": load_system_extrinsics}.get(
-        name, load_kalibr
-    )
     with pytest.raises(CalibrationError, match=words) as err:
-        load(path)
+        _READERS[name](path)
     assert str(path) in str(err.value)
 
 
