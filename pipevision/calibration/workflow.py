@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import glob
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,12 +45,23 @@ from pipevision.calibration.system_calib import (
 )
 from pipevision.camera import CameraModel
 from pipevision.errors import CalibrationError, PipevisionError
+from pipevision.robot_protocol import RobotLike
 from pipevision.transforms import check_T
 
 
 def expand_glob(pattern: str, what: str) -> list[str]:
-    """The sorted files a glob matches, or a CalibrationError saying none did."""
-    files = sorted(p for p in glob.glob(pattern) if Path(p).is_file())
+    """The sorted files a glob matches, or a CalibrationError saying none did.
+
+    A pattern that names an existing file is that file, and a folder part that exists as
+    written is taken literally: a folder named `run[1]` is not read as a character class.
+    """
+    if Path(pattern).is_file():
+        return [pattern]
+    folder, name = os.path.split(pattern)
+    matches = set(glob.glob(pattern))
+    if folder and Path(folder).is_dir():
+        matches |= set(glob.glob(os.path.join(glob.escape(folder), name)))
+    files = sorted(p for p in matches if Path(p).is_file())
     if not files:
         raise CalibrationError(
             f"no {what} images match {pattern!r}; check the path and quote the glob"
@@ -144,7 +156,7 @@ class ArmInput:
     urdf: str | None = None  # robot model (default: the packaged one)
 
 
-def _arm_poses(images: list[str], arm: ArmInput, robot: object | None) -> np.ndarray:
+def _arm_poses(images: list[str], arm: ArmInput, robot: RobotLike | None) -> np.ndarray:
     if (arm.joints is None) == (arm.poses is None):
         raise CalibrationError("give exactly one of --joints FILE and --poses FILE")
     if arm.poses is not None:
@@ -152,7 +164,7 @@ def _arm_poses(images: list[str], arm: ArmInput, robot: object | None) -> np.nda
     assert arm.joints is not None and robot is not None
     states = match_joint_states(images, load_joint_states(arm.joints), arm.joints)
     try:
-        return np.stack([robot.link_pose(q, arm.link, frame="base") for q in states])  # type: ignore[attr-defined]
+        return np.stack([robot.link_pose(q, arm.link, frame="base") for q in states])
     except PipevisionError as err:
         raise CalibrationError(f"{arm.joints}: {err}") from err
 

@@ -12,11 +12,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
-from pipevision.errors import ImageError
+from pipevision.errors import ImageError, check_positive
+from pipevision.pipe_spec import PIPE_RADIUS_M
+from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.image.detect2d import (
@@ -42,7 +44,7 @@ from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackerConfig, 
 class PipelineConfig:
     """Settings of the whole pipeline."""
 
-    radius_m: float = 0.05  # known pipe radius [m]
+    radius_m: float = PIPE_RADIUS_M  # known pipe radius [m]
     frames: PipeFrameConfig = field(default_factory=PipeFrameConfig)  # length, grasp offset
     detect2d: Detect2DConfig = field(default_factory=Detect2DConfig)
     line_sigma_px: float = 0.3  # standard deviation of a fitted limb line [px]
@@ -51,6 +53,12 @@ class PipelineConfig:
     max_axis_rms_m: float = 0.01  # reject an axis whose planes miss it by more (RMS) [m]
     roll_sigma_deg: float = 0.5  # error of gravity's direction (IMU tilt), the pose's roll [deg]
     end_cluster_m: float = 0.05  # terminal crossings this close belong to the same end [m]
+
+    def __post_init__(self) -> None:
+        """Check the lengths (a zero or negative radius has no cylinder)."""
+        check_positive("PipelineConfig.radius_m", self.radius_m, " (the pipe radius [m])")
+        check_positive("PipelineConfig.line_sigma_px", self.line_sigma_px)
+        check_positive("PipelineConfig.max_axis_rms_m", self.max_axis_rms_m)
 
 
 @dataclass(frozen=True)
@@ -159,7 +167,7 @@ class Pipeline:
         self,
         rig: StereoRig,
         cfg: PipelineConfig | None = None,
-        robot: Any = None,
+        robot: RobotLike | Literal[False] | None = None,
         T_base_cam: np.ndarray | None = None,
     ) -> None:
         self.rig = rig
