@@ -99,6 +99,24 @@ CASES: tuple[Case, ...] = (
         ("truth.json", "not a readable image"),
     ),  # fmt: skip
     C("no right image given", "detect --calib {pair}/calib {pair}/left.png", 2, ("right",)),
+    C(
+        "grey left image",
+        "detect --calib {pair}/calib {pair}/grey.png {pair}/right.png",
+        3,
+        ("grey.png", "colour BGR", "HSV ROI"),
+    ),  # fmt: skip
+    C(
+        "truncated JPEG",
+        "detect --calib {pair}/calib {pair}/cut.jpg {pair}/right.png",
+        3,
+        ("cut.jpg", "truncated JPEG"),
+    ),  # fmt: skip
+    C(
+        "16-bit values above --bit-depth",
+        "detect --calib {pair}/calib {pair}/deep.png {pair}/right.png --bit-depth 12",
+        3,
+        ("deep.png", "above 4095", "--bit-depth"),
+    ),  # fmt: skip
     # demo
     C("demo: negative seed", "demo --seed -2 --no-record", 2, ("--seed", ">= 0")),
     C("demo: unsupported scale", "demo --scale 0.3 --no-record", 2, ("image_scale", "0.25")),
@@ -149,6 +167,13 @@ CASES: tuple[Case, ...] = (
     ),  # fmt: skip
     C("pattern 1x6", f"{STEREO} --pattern 1x6 --square 0.02 --out {{tmp}}/c", 2, ("--pattern",)),
     C("zero min views", f"{STEREO} {CAL} --min-views 0", 2, ("--min-views", ">= 1")),
+    C(
+        "same images as left and right",
+        "calibrate stereo --left '{pair}/views/left*.png' --right '{pair}/views/left*.png' "
+        f"{CAL}",
+        3,
+        ("identical left and right", "left0.png"),
+    ),  # fmt: skip
     C("zero workers", f"{STEREO} {CAL} --workers 0", 2, ("--workers", ">= 1")),
     C(
         "calibrate --out is a file",
@@ -259,6 +284,18 @@ def broken_factory(calib_dir: Path) -> object:
     raise ValueError("a bug in the processor factory")
 
 
+def _write_bad_images(pair: Path, w: int, h: int) -> None:
+    """{pair}/grey.png (one channel), cut.jpg (truncated), deep.png (16-bit, values > 4095)."""
+    import cv2
+    import numpy as np
+
+    ramp = np.tile(np.linspace(0, 255, w).astype(np.uint8), (h, 1))
+    cv2.imwrite(str(pair / "grey.png"), ramp)
+    ok, jpg = cv2.imencode(".jpg", cv2.merge([ramp, ramp[::-1], 255 - ramp]))
+    (pair / "cut.jpg").write_bytes(jpg.tobytes()[: len(jpg) // 2])
+    cv2.imwrite(str(pair / "deep.png"), np.full((h, w, 3), 5000, np.uint16))
+
+
 def make_fixtures(root: Path, render: bool = True) -> dict[str, str]:
     """{pair}: left.png, right.png, calib/ (323x241), truth.json ({file}), run[1]/, views/.
 
@@ -281,10 +318,11 @@ def make_fixtures(root: Path, render: bool = True) -> dict[str, str]:
         render_to_folder(pair, seed=0, calib=root / "small_calib")
     else:
         save_stereo(rig, pair / "calib")
-        blank = np.full((rig.left.height, rig.left.width, 3), 90, np.uint8)
-        for side in ("left", "right"):
+        for side, level in (("left", 90), ("right", 91)):  # two views, not one file twice
+            blank = np.full((rig.left.height, rig.left.width, 3), level, np.uint8)
             cv2.imwrite(str(pair / f"{side}.png"), blank)
         (pair / "truth.json").write_text("{}")
+    _write_bad_images(pair, rig.left.width, rig.left.height)
     (pair / "run[1]").mkdir()
     (pair / "views").mkdir()
     for side in ("left", "right"):
