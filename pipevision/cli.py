@@ -525,18 +525,19 @@ def _add_view(sub: argparse._SubParsersAction) -> None:
     p.add_argument("file", help="the .rrd file")
     p.add_argument("--web", action="store_true", help="serve a web viewer instead of a window")
     p.add_argument("--port", type=int, default=None, help="web viewer port")
+    p.add_argument("--host", default="127.0.0.1", help="bind address (0.0.0.0: the network)")
     p.add_argument("--verify", action="store_true", help="only check it (rerun rrd verify)")
     p.set_defaults(run=_run_view)
 
 
 def _run_view(args: argparse.Namespace) -> int:
-    from pipevision.io.rerun_log import verify_recording, view_recording
+    from pipevision.io.rerun_view import verify_recording, view_recording
 
     if args.verify:
         ok, text = verify_recording(args.file)
         print(text.splitlines()[-1] if text else ("ok" if ok else "failed"))
         return 0 if ok else 1
-    return view_recording(args.file, web=args.web, port=args.port)
+    return view_recording(args.file, web=args.web, port=args.port, host=args.host)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -169,7 +169,7 @@ def test_missing_calibration_raises_calibration_error(tmp_path):
 
 
 def test_detect_command_logs_a_valid_rerun_recording(tmp_path, capsys, rendered):
-    from pipevision.io.rerun_log import verify_recording
+    from pipevision.io.rerun_view import verify_recording
 
     pair, _ = rendered[0]
     write_pair(pair, tmp_path)

@@ -8,13 +8,9 @@ import numpy as np
 import pytest
 
 from pipevision.errors import PipevisionError
-from pipevision.io.rerun_log import (
-    RerunLogger,
-    _quat_z_to,
-    line_points,
-    rerun_executable,
-    verify_recording,
-)
+from pipevision.io.rerun_draw import axis_lines, line_segment, quat_z_to
+from pipevision.io.rerun_log import RerunLogger
+from pipevision.io.rerun_view import rerun_executable, verify_recording
 
 
 @pytest.fixture(scope="module")
@@ -93,20 +89,21 @@ def test_saved_recording_verifies_and_has_the_entities(tmp_path, render):
     assert "Pinhole" in printed and "Blueprint" in printed
 
 
-def test_line_points_lie_on_the_undistorted_line(sim_rig):
-    cam = sim_rig.left
+def test_line_segment_lies_on_the_line_and_spans_the_image():
     rng = np.random.default_rng(2)
-    for _ in range(10):
+    w, h = 640, 480
+    for _ in range(20):
         theta = rng.uniform(0, np.pi)
         a, b = np.cos(theta), np.sin(theta)
-        u0, v0 = rng.uniform(200, 1000), rng.uniform(200, 700)
+        u0, v0 = rng.uniform(100, 540), rng.uniform(100, 380)
         line = np.array([a, b, -(a * u0 + b * v0)])
-        uv_d = line_points(line, cam)
-        assert uv_d is not None and uv_d.shape == (24, 2)
-        xy = cam.normalize(uv_d)  # back to undistorted normalised coordinates
-        uv = xy * [cam.fx, cam.fy] + [cam.cx, cam.cy]
-        assert np.abs(uv @ line[:2] + line[2]).max() < 1e-3  # px
-    assert line_points([0.0, 1.0, 5000.0], cam) is None  # outside the image
+        seg = line_segment(line, w, h)
+        assert seg is not None and seg.shape == (2, 2)
+        assert np.abs(seg @ line[:2] + line[2]).max() < 1e-9  # px
+        # both end points on the image border: the segment crosses the whole image
+        on_border = (np.minimum(np.abs(seg), np.abs(seg - [w, h])) < 1e-6).any(axis=1)
+        assert on_border.all()
+    assert line_segment([0.0, 1.0, 5000.0], w, h) is None  # outside the image
 
 
 def test_quat_takes_z_onto_the_direction():
@@ -115,7 +112,7 @@ def test_quat_takes_z_onto_the_direction():
     rng = np.random.default_rng(0)
     for d in [*rng.normal(size=(10, 3)), np.array([0, 0, -1.0]), np.array([0, 0, 1.0])]:
         d = d / np.linalg.norm(d)
-        R = Rotation.from_quat(_quat_z_to(d)).as_matrix()
+        R = Rotation.from_quat(quat_z_to(d)).as_matrix()
         np.testing.assert_allclose(R @ [0, 0, 1], d, atol=1e-12)
 
 
@@ -143,8 +140,6 @@ def test_cli_view_verify(tmp_path, render, capsys):
 
 
 def test_axis_lines_contain_the_projected_axis(small_rig):
-    from pipevision.io.rerun_log import axis_lines
-
     rng = np.random.default_rng(4)
     for _ in range(10):
         p = rng.uniform([-0.3, -0.3, 1.0], [0.3, 0.3, 2.5])
@@ -208,3 +203,87 @@ def test_general_entities_in_a_deeper_root_with_duration_stamps(tmp_path, render
     assert "/world/left/image " not in printed  # everything went under the root
     with pytest.raises(PipevisionError, match="stamps must be 'timestamp' or 'duration'"):
         RerunLogger(tmp_path / "y.rrd", stamps="seconds")
+
+
+def _read_back(path, entity: str | None, column: str, blueprint: bool = False) -> list:
+    """The rows of `column` at `entity` (None: any) in a saved recording or its blueprint."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    store = reader.blueprints()[0] if blueprint else None
+    values = []
+    for chunk in reader.stream(store=store).to_chunks():
+        rb = chunk.to_record_batch()
+        if entity in (None, chunk.entity_path) and column in rb.schema.names:
+            values += rb.column(column).to_pylist()
+    return values
+
+
+def test_logged_pinhole_projects_onto_the_logged_image_near_a_corner(tmp_path, small_rig):
+    """A 3D point seen near the image corner: the logged Pinhole's projection lands on it.
+
+    The raw image shows a bright dot where the camera model (with its lens distortion) puts
+    the point; the recording's image, decoded back, must show it where rerun's pure pinhole
+    (the logged image_from_camera) projects the point, which it would miss by the distortion
+    (several px here) if raw images were logged under that pinhole.
+    """
+    from pipevision.vision.frame import StereoFrame
+
+    cam = small_rig.left
+    w, h = cam.width, cam.height
+    K = np.asarray(cam.K, float)
+    for corner in ((0.07, 0.08), (0.93, 0.92)):
+        uv_pinhole = np.array([corner[0] * w, corner[1] * h])
+        P_cam = np.linalg.solve(K, [*uv_pinhole, 1.0]) * 1.5  # 1.5 m deep on that ray
+        uv_raw = cam.project(P_cam)[0]
+        assert np.linalg.norm(uv_raw - uv_pinhole) > 3.0  # the distortion matters here
+        raw = np.full((h, w, 3), 60, np.uint8)
+        cv2_circle(raw, uv_raw, 2.5)
+        path = tmp_path / f"pin_{corner[0]}.rrd"
+        log = RerunLogger(path, rig=small_rig, jpeg_quality=None, robot=False)
+        log.log_frame(StereoFrame(raw, raw.copy(), 0, seq=0))
+        log.close()
+        (k_flat,) = _read_back(path, "/world/left", "Pinhole:image_from_camera")
+        K_logged = np.asarray(k_flat, float).reshape(3, 3).T  # rerun stores it column-major
+        x = K_logged @ P_cam
+        projected = x[:2] / x[2]
+        (buffer,) = _read_back(path, "/world/left/image", "Image:buffer")
+        logged = np.asarray(buffer, np.uint8).reshape(h, w, 3).astype(float).sum(axis=2)
+        ys, xs = np.nonzero(logged > 3 * 150)
+        weights = logged[ys, xs]
+        centroid = np.array([xs @ weights, ys @ weights]) / weights.sum()
+        assert np.linalg.norm(centroid - projected) < 0.5, (centroid, projected, uv_raw)
+
+
+def cv2_circle(img, uv, radius_px: float) -> None:
+    """A white anti-aliased disc at sub-pixel (u, v) (4 fractional bits)."""
+    import cv2
+
+    c = tuple(int(round(x * 16)) for x in uv)
+    cv2.circle(img, c, int(round(radius_px * 16)), (255, 255, 255), -1, cv2.LINE_AA, shift=4)
+
+
+def test_masks_keep_the_background_clear_and_the_blueprint_names_the_eye(tmp_path, render):
+    from pipevision.io.rerun_blueprint import CAM_EYE, MASK_CLASSES, TIMELINE
+
+    assert MASK_CLASSES[0][0] == 0 and MASK_CLASSES[0][2][3] == 0  # class 0 fully transparent
+    assert len({c[2] for c in MASK_CLASSES}) == len(MASK_CLASSES)  # distinct colours
+    src, frames = render
+    path = tmp_path / "m.rrd"
+    log = RerunLogger(path, rig=src.rig)
+    truth = src.truths[frames[0].stamp_ns]
+    masks = {"left/roi": truth.left.pipe_mask(0), "left/arm": truth.left.arm_mask}
+    log.log_frame(frames[0], masks=masks)
+    log.close()
+    (ctx,) = _read_back(path, "/world", "AnnotationContext:context")
+    colors = {d["class_id"]: d["class_description"]["info"]["color"] for d in ctx[0]}
+    assert colors[0] & 0xFF == 0  # RGBA packed: alpha 0
+    (seg,) = _read_back(path, "/world/left/masks", "SegmentationImage:buffer")
+    seg = np.asarray(seg, np.uint8)
+    assert set(np.unique(seg)) <= {0, 1, 2} and (seg == 0).mean() > 0.3
+    assert _read_back(path, "/world/right/masks", "Clear:is_recursive")  # none on the right
+    labels = _read_back(path, "/world/left/legend", "Points2D:labels")[0]
+    assert any("ROI" in x for x in labels) and any("arm" in x for x in labels)
+    assert _read_back(path, None, "TimePanelBlueprint:timeline", blueprint=True) == [[TIMELINE]]
+    (eye_at,) = _read_back(path, None, "EyeControls3D:position", blueprint=True)
+    np.testing.assert_allclose(np.ravel(eye_at), CAM_EYE.position)

@@ -138,7 +138,7 @@ def axis_only_processor(calib_dir):
 
 def test_cli_stream_render_with_rerun(tmp_path, capsys):
     from pipevision.cli import main
-    from pipevision.io.rerun_log import verify_recording
+    from pipevision.io.rerun_view import verify_recording
 
     rrd = tmp_path / "s.rrd"
     code = main(

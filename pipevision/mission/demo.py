@@ -64,5 +64,7 @@ def run_demo(
         result.summary(),
     ]
     if record:
-        lines.append(f"recording: {result.recording}  (view: rerun {result.recording})")
+        size = recorder.size_summary() if recorder is not None else ""
+        lines.append(f"recording: {result.recording}  ({size})")
+        lines.append(f"  view it: pipevision view --web {result.recording}")
     return "\n".join(lines)

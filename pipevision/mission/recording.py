@@ -21,7 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.io.rerun_log import RerunLogger, axis_lines, detection_overlays
+from pipevision.io.rerun_blueprint import Eye, eye_looking_at
+from pipevision.io.rerun_draw import axis_lines
+from pipevision.io.rerun_log import RerunLogger, detection_overlays
 from pipevision.mission.metrics import ee_axis_error
 from pipevision.mission.perception import PipeMeasurement
 from pipevision.sim.render import RenderedPair
@@ -67,7 +69,7 @@ class TrialRecorder:
     """Logs a trial to `path` (.rrd); the `RerunLogger` opens at the trial's first call."""
 
     def __init__(
-        self, path: str | Path, application_id: str = "pipevision_mission", jpeg_quality: int = 85
+        self, path: str | Path, application_id: str = "pipevision_mission", jpeg_quality: int = 75
     ) -> None:
         self.path = Path(path)
         self.application_id, self.jpeg_quality = application_id, jpeg_quality
@@ -80,6 +82,8 @@ class TrialRecorder:
     def _open(self, trial: Any) -> RerunLogger:
         """The logger, created with the trial's rig, robot and pipe (static entities)."""
         if self.log is None:
+            from pipevision.mission.loop import true_pose
+
             self.log = log = RerunLogger(
                 self.path,
                 rig=trial.renderer.out_rig,
@@ -92,6 +96,9 @@ class TrialRecorder:
                 series=SERIES,
                 stamps="duration",
                 flush_tick_s=2.0,  # ~45 series at 10 Hz: fewer, larger chunks
+                eye=scene_eye(
+                    true_pose(trial.plant), trial._T_world_pipe, trial.world.pipe.length_m
+                ),
             )
             log.log_pose("world", np.eye(4), static=True, xyz="FRD")  # NED: x N, y E, z down
             log.log_pose(CAM_ROOT, trial.robot.T_vehicle_cam, static=True)
@@ -192,8 +199,21 @@ class TrialRecorder:
             log.log_text("status/phase", phase)
 
     def close(self) -> Path:
-        """Flush the recording (an empty one if the trial never logged); returns its path."""
+        """Flush and compact the recording (an empty one if the trial never logged); its path."""
         if self.log is None:
             self.log = RerunLogger(self.path, app_id=self.application_id, root=CAM_ROOT)
         self.log.close()
         return self.path
+
+    def size_summary(self) -> str:
+        """The closed recording's size, e.g. "14.2 MB, 257 stereo pairs, 55 kB per pair"."""
+        size_B = self.path.stat().st_size
+        per_pair = f", {size_B / 1e3 / self._seq:.0f} kB per pair" if self._seq else ""
+        return f"{size_B / 1e6:.1f} MB, {self._seq} stereo pairs{per_pair}"
+
+
+def scene_eye(T_world_vehicle: np.ndarray, T_world_pipe: np.ndarray, pipe_length_m: float) -> Eye:
+    """The 3D view's eye in NED: the vehicle and the pipe side by side, seen from above."""
+    p, d = T_world_pipe[:3, 3], T_world_pipe[:3, 0]
+    ends = [p - 0.5 * pipe_length_m * d, p + 0.5 * pipe_length_m * d]
+    return eye_looking_at([T_world_vehicle[:3, 3], *ends, p], up=(0.0, 0.0, -1.0))

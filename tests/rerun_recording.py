@@ -1,0 +1,57 @@
+"""A short rerun recording of rendered pairs (truth as the result, masks) for viewer tests."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipevision.io.rerun_draw import Undistorter
+from pipevision.io.rerun_log import RerunLogger
+
+
+@dataclass(frozen=True)
+class ShortRecording:
+    """What was logged: the file, the rig, and the last pair's logged left image and masks."""
+
+    path: Path
+    rig: Any
+    left_rgb: np.ndarray  # (H, W, 3) the last left image as logged (undistorted), RGB
+    left_masks: np.ndarray  # (H, W) bool, any mask of the last left image (undistorted)
+
+
+def write_short_recording(path: Path, n: int = 5, seed: int = 5) -> ShortRecording:
+    """Render `n` pairs (RenderSource, 323x241) and log them with their truth as the result."""
+    from pipevision.io.sources import RenderSource
+
+    src = RenderSource(n=n, seed=seed, arm="reach")
+    log = RerunLogger(path, rig=src.rig)
+    for f in src:
+        t = src.truths[f.stamp_ns]
+        p = t.pipes[0]
+        result = {
+            "detected": True,
+            "axis_point": p.axis_point,
+            "axis_dir": p.axis_dir,
+            "T_cam_pipe": p.T_cam_pipe,
+            "radius": p.radius,
+        }
+        masks = {
+            "left/roi": t.left.pipe_mask(0),
+            "left/arm": t.left.arm_mask,
+            "right/roi": t.right.pipe_mask(0),
+            "right/arm": t.right.arm_mask,
+        }
+        log.log_frame(f, result, truth=t, masks=masks)
+        last, last_masks = f, masks
+    log.close()
+    und = Undistorter(src.rig.left)
+    any_mask = (last_masks["left/roi"] | last_masks["left/arm"]).astype(np.uint8)
+    return ShortRecording(
+        path,
+        src.rig,
+        und.image(last.left)[:, :, ::-1].copy(),
+        und.labels(any_mask).astype(bool),
+    )
