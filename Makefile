@@ -1,6 +1,7 @@
 # pipevision: `make demo` runs the main job, `make test` runs every check.
-# Both set up what they need on a fresh machine: the Debian package libusb-1.0-0
-# (open3d cannot import without it), a .venv, and the package with its dev extras.
+# Both set up what they need on a fresh machine: the Debian packages libusb-1.0-0
+# (open3d cannot import without it) and chromium (the web viewer's browser test), a .venv,
+# and the package with its dev extras.
 
 PYTHON ?= python3
 VENV := .venv
@@ -16,6 +17,11 @@ $(STAMP): pyproject.toml
 		{ echo "installing libusb-1.0-0 (needed by open3d)"; \
 		  (apt-get update -qq && apt-get install -y -qq libusb-1.0-0) >/dev/null || \
 		  { echo "could not install libusb-1.0-0: run 'sudo apt-get install libusb-1.0-0'"; exit 1; }; }
+	@command -v chromium >/dev/null || \
+		{ echo "installing chromium (the web viewer's browser test)"; \
+		  (apt-get update -qq && apt-get install -y -qq chromium) >/dev/null || \
+		  { echo "could not install chromium: run 'sudo apt-get install chromium'"; \
+		    if [ "$$CI" = true ]; then exit 1; fi; echo "the browser test will be skipped"; }; }
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q -e '.[dev]'
 	@touch $(STAMP)

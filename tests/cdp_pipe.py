@@ -145,11 +145,11 @@ class Chromium:
         except TimeoutError:
             pass
 
-    def screenshot(self) -> np.ndarray:
+    def screenshot(self, timeout_s: float = 120) -> np.ndarray:
         """(H, W, 3) uint8 RGB screenshot of the page."""
         import cv2
 
-        data = self.call("Page.captureScreenshot", {"format": "png"}, timeout_s=120)["data"]
+        data = self.call("Page.captureScreenshot", {"format": "png"}, timeout_s=timeout_s)["data"]
         bgr = cv2.imdecode(np.frombuffer(base64.b64decode(data), np.uint8), cv2.IMREAD_COLOR)
         return bgr[:, :, ::-1].copy()
 

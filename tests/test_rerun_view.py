@@ -125,3 +125,26 @@ def test_a_port_in_use_is_named(recording):
             with pytest.raises(OutputError, match=f"{name} port {busy}.* on 127.0.0.1 is in use"):
                 view_recording(recording.path, web=True, port=port)
     assert not rerun_processes_of(recording.path)
+
+
+def test_logger_web_target_serves_on_localhost_until_closed(recording, monkeypatch):
+    import functools
+
+    import numpy as np
+
+    import pipevision.io.rerun_log as rerun_log
+    from pipevision.io.rerun_view import serve_web
+
+    port = free_port_pair()
+    monkeypatch.setattr(
+        rerun_log, "serve_web", functools.partial(serve_web, port=port, grpc_port=port + 1)
+    )
+    log = rerun_log.RerunLogger("web", rig=recording.rig)
+    try:
+        assert log.url is not None and log.url.startswith(f"http://127.0.0.1:{port}/?url=rerun")
+        assert wait_listening(port) == {"127.0.0.1"} and wait_listening(port + 1) == {"127.0.0.1"}
+        log.log_scalars("x", 1.0, stamp_ns=0)
+        log.log_pose("world/thing", np.eye(4), 0)
+    finally:
+        log.close()
+    assert not listeners(port) and not listeners(port + 1)

@@ -51,7 +51,7 @@ from pipevision.io.rerun_draw import (
     segmentation,
 )
 from pipevision.io.rerun_entities import EntityLogging
-from pipevision.io.rerun_view import optimize_recording
+from pipevision.io.rerun_view import optimize_recording, serve_web, stop_group
 from pipevision.vision.frame import StereoFrame
 
 __all__ = ["RerunLogger", "detection_overlays"]
@@ -61,8 +61,8 @@ class RerunLogger(EntityLogging):
     """Logs frames and results into one rerun recording (a file, a web viewer or a server).
 
     Args:
-        target: a path ending in .rrd (saved), "web" (a web viewer served from here; the URL is
-            in `url`), or a `rerun+http://...` URL of a running viewer.
+        target: a path ending in .rrd (saved), "web" (a web viewer served on 127.0.0.1 until
+            `close`; its URL is in `url`), or a `rerun+http://...` URL of a running viewer.
         rig: the stereo rig (frusta, undistortion, lines); None: raw images only.
         robot: a `pipevision.robot.RobotModel` for the arm; None: loaded when a frame has q_arm
             (pass False to never draw the arm).
@@ -111,9 +111,10 @@ class RerunLogger(EntityLogging):
         self.url: str | None = None
         target = str(target)
         bp = blueprint(self.root, scene_origin, series, eye)
-        if target == "web":
-            self.url = self.rec.serve_grpc(default_blueprint=bp)
-            rr.serve_web_viewer(connect_to=self.url, open_browser=False)
+        self._server: Any = None
+        if target == "web":  # a local server (127.0.0.1), stopped on close
+            self._server, grpc_url, self.url = serve_web()
+            self.rec.connect_grpc(grpc_url, default_blueprint=bp)
         elif target.startswith("rerun"):
             self.rec.connect_grpc(target, default_blueprint=bp)
         elif target.endswith(".rrd"):
@@ -282,5 +283,7 @@ class RerunLogger(EntityLogging):
         """Flush and close the recording; a saved one is then compacted (complete after this)."""
         self.rec.flush()
         self.rec.disconnect()
+        if self._server is not None:
+            stop_group(self._server)
         if self.optimize:
             optimize_recording(self.target)

@@ -16,10 +16,12 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 from pipevision.errors import OutputError, PipevisionError
 
@@ -200,10 +202,42 @@ def run_until_stopped(
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-        _stop_group(proc)
+        stop_group(proc)
 
 
-def _stop_group(proc: subprocess.Popen[Any]) -> None:
+def serve_web(
+    host: str = LOCALHOST, port: int = WEB_PORT, grpc_port: int = GRPC_PORT, timeout_s: float = 30
+) -> tuple[subprocess.Popen[Any], str, str]:
+    """Start a rerun web viewer and gRPC server bound to `host`: (process, gRPC URL, page URL).
+
+    The server runs in its own process group; stop it with `stop_group`. It keeps what it is
+    sent for viewers that connect later.
+
+    Raises:
+        OutputError: a port is in use, or the server did not listen within `timeout_s`.
+    """
+    _check_port_free(host, port, "web viewer")
+    _check_port_free(host, grpc_port, "gRPC server")
+    cmd = [rerun_executable(), "--serve-web", "--bind", host, "--web-viewer-port", str(port)]
+    proc = subprocess.Popen([*cmd, "--port", str(grpc_port)], start_new_session=True)
+    shown = "127.0.0.1" if host in (LOCALHOST, "0.0.0.0", "::") else host
+    deadline = time.monotonic() + timeout_s
+    while True:
+        with socket.socket() as s:
+            if s.connect_ex((shown, grpc_port)) == 0:
+                break
+        if proc.poll() is not None or time.monotonic() > deadline:
+            stop_group(proc)
+            raise OutputError(
+                f"the rerun server on {host}:{grpc_port} did not start (exit {proc.returncode})"
+            )
+        time.sleep(0.1)
+    grpc_url = f"rerun+http://{shown}:{grpc_port}/proxy"
+    return proc, grpc_url, f"http://{shown}:{port}/?url={quote(grpc_url, safe='')}"
+
+
+def stop_group(proc: subprocess.Popen[Any]) -> None:
+    """Stop a process started with start_new_session and its group: SIGTERM, then SIGKILL."""
     for sig, wait_s in ((signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
         try:
             os.killpg(proc.pid, sig)
