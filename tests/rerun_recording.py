@@ -1,4 +1,4 @@
-"""A short rerun recording of rendered pairs (truth as the result, masks) for viewer tests."""
+"""A short recording of rendered pairs (truth as the result, masks, lines) for viewer tests."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.io.rerun_draw import Undistorter
+from pipevision.io.rerun_draw import Undistorter, axis_lines
 from pipevision.io.rerun_log import RerunLogger
 
 
@@ -25,6 +25,7 @@ class ShortRecording:
 def write_short_recording(path: Path, n: int = 5, seed: int = 5) -> ShortRecording:
     """Render `n` pairs (RenderSource, 323x241) and log them with their truth as the result."""
     from pipevision.io.sources import RenderSource
+    from pipevision.sim.true_lines import true_limb_lines
 
     src = RenderSource(n=n, seed=seed, arm="reach")
     log = RerunLogger(path, rig=src.rig)
@@ -44,7 +45,9 @@ def write_short_recording(path: Path, n: int = 5, seed: int = 5) -> ShortRecordi
             "right/roi": t.right.pipe_mask(0),
             "right/arm": t.right.arm_mask,
         }
-        log.log_frame(f, result, truth=t, masks=masks)
+        lines = axis_lines(p.axis_point, p.axis_dir, src.rig)  # orange
+        lines["left/fitted"] = true_limb_lines(src.rig.left.K, p.axis_point, p.axis_dir, p.radius)
+        log.log_frame(f, result, truth=t, masks=masks, lines=lines)
         last, last_masks = f, masks
     log.close()
     und = Undistorter(src.rig.left)

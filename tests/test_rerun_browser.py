@@ -28,7 +28,7 @@ ARTIFACTS = Path(
     os.environ.get("PIPEVISION_ARTIFACTS", Path(__file__).parents[1] / "out/test-artifacts")
 )
 WIDTH, HEIGHT = 1600, 1000
-LOAD_TIMEOUT_S = 240.0  # software WebGL on a busy 2-core machine draws a frame in 10-50 s
+LOAD_TIMEOUT_S = 300.0  # software WebGL on a busy 2-core machine draws a frame in 10-50 s
 
 
 def _need_chromium() -> None:
@@ -51,6 +51,7 @@ def _panels(shot: np.ndarray) -> dict[str, np.ndarray]:
     top, bottom, mid = int(0.07 * h), int(0.93 * h), h // 2
     return {
         "left camera": shot[top:mid, : w // 2],
+        "right camera": shot[mid + 30 : bottom, : w // 2],
         "3D": shot[top:mid, w // 2 + 10 :],
         "series": shot[mid + 30 : bottom, w // 2 + 60 :],
     }
@@ -67,11 +68,19 @@ def _image_box(panel: np.ndarray) -> tuple[int, int, int, int] | None:
     return int(xs[0]), int(ys[0]), int(xs[-1]) + 1, int(ys[-1]) + 1
 
 
-def _loaded(shot: np.ndarray) -> bool:
+def _drawn(shot: np.ndarray) -> bool:
+    """Both images, coloured 3D entities and series lines across the plot are on screen."""
     p = _panels(shot)
-    box = _image_box(p["left camera"])
+    images = all(_image_box(p[k]) is not None for k in ("left camera", "right camera"))
     series_cols = _saturated(p["series"]).any(axis=0).mean()
-    return box is not None and _saturated(p["3D"]).sum() > 300 and series_cols > 0.5
+    return images and _saturated(p["3D"]).sum() > 300 and series_cols > 0.5
+
+
+def _loaded(shot: np.ndarray, previous: np.ndarray | None) -> bool:
+    """Drawn, and the same as the screenshot before (nothing is still arriving or decoding)."""
+    if previous is None or previous.shape != shot.shape or not _drawn(shot):
+        return False
+    return float(np.abs(shot.astype(float) - previous).mean()) < 0.5
 
 
 def _camera_colour_error(shot: np.ndarray, rec) -> tuple[float, np.ndarray]:
@@ -98,7 +107,7 @@ def test_web_viewer_in_a_real_browser(tmp_path):
     rec = write_short_recording(tmp_path / "short.rrd", n=4)
     port = free_port_pair()
     view = start_view(rec.path, port)
-    shot = None
+    shot = previous = None
     try:
         wait_listening(port)
         wait_listening(port + 1)
@@ -106,10 +115,11 @@ def test_web_viewer_in_a_real_browser(tmp_path):
             grpc = f"rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{port + 1}%2Fproxy"
             browser.open(f"http://127.0.0.1:{port}/?url={grpc}")
             deadline = time.monotonic() + LOAD_TIMEOUT_S
+            previous = None
             while time.monotonic() < deadline:
                 time.sleep(3.0)
-                shot = browser.screenshot()
-                if _loaded(shot):
+                previous, shot = shot, browser.screenshot()
+                if _loaded(shot, previous):
                     break
     finally:
         os.kill(view.pid, signal.SIGTERM)
@@ -117,7 +127,9 @@ def test_web_viewer_in_a_real_browser(tmp_path):
     assert shot is not None
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(ARTIFACTS / "rerun_viewer.png"), shot[:, :, ::-1])
-    assert _loaded(shot), f"the viewer had not drawn after {LOAD_TIMEOUT_S} s; see {ARTIFACTS}"
+    assert _loaded(shot, previous), (
+        f"the viewer had not drawn after {LOAD_TIMEOUT_S} s; see {ARTIFACTS}"
+    )
     median, offset = _camera_colour_error(shot, rec)
     assert median < 12, f"camera panel differs from the logged image by {median} levels"
     assert np.abs(offset).max() < 10, f"camera panel is tinted by {offset} (RGB)"

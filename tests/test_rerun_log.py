@@ -278,9 +278,15 @@ def test_masks_keep_the_background_clear_and_the_blueprint_names_the_eye(tmp_pat
     (ctx,) = _read_back(path, "/world", "AnnotationContext:context")
     colors = {d["class_id"]: d["class_description"]["info"]["color"] for d in ctx[0]}
     assert colors[0] & 0xFF == 0  # RGBA packed: alpha 0
-    (seg,) = _read_back(path, "/world/left/masks", "SegmentationImage:buffer")
-    seg = np.asarray(seg, np.uint8)
-    assert set(np.unique(seg)) <= {0, 1, 2} and (seg == 0).mean() > 0.3
+    import cv2
+
+    (png,) = _read_back(path, "/world/left/masks", "EncodedImage:blob")
+    bgra = cv2.imdecode(np.asarray(png, np.uint8).ravel(), cv2.IMREAD_UNCHANGED)
+    assert bgra.shape == (*truth.left.arm_mask.shape, 4)
+    rgba = {tuple(c) for c in bgra[:, :, [2, 1, 0, 3]].reshape(-1, 4)}
+    assert rgba <= {(0, 0, 0, 0), MASK_CLASSES[1][2], MASK_CLASSES[2][2]}
+    assert (bgra[:, :, 3] == 0).mean() > 0.3  # the background: transparent
+    assert MASK_CLASSES[2][2] in rgba  # the arm is in view
     assert _read_back(path, "/world/right/masks", "Clear:is_recursive")  # none on the right
     labels = _read_back(path, "/world/left/legend", "Points2D:labels")[0]
     assert any("ROI" in x for x in labels) and any("arm" in x for x in labels)

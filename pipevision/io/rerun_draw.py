@@ -70,6 +70,21 @@ def segmentation(
     return seg if found else None
 
 
+def mask_png(seg: np.ndarray, classes: Any) -> bytes:
+    """An RGBA PNG of a (H, W) uint8 class image, coloured by `classes` (id, label, RGBA) rows.
+
+    Masks are mostly empty: as PNG they take a few kB, in the file and in the viewer's memory
+    (a segmentation image holds H x W bytes there, ~90% of a demo recording's data).
+    """
+    lut = np.zeros((256, 4), np.uint8)
+    for cls, _, rgba in classes:
+        lut[cls] = rgba
+    rgba_img = lut[seg]
+    ok, png = cv2.imencode(".png", rgba_img[:, :, [2, 1, 0, 3]])  # OpenCV writes BGRA
+    assert ok, "PNG encoding of a uint8 RGBA image cannot fail"
+    return bytes(png.tobytes())
+
+
 def axis_lines(axis_point: Any, axis_dir: Any, rig: Any, kind: str = "axis") -> dict[str, Any]:
     """Image lines of a 3D line in `cam` (a pipe axis), for `RerunLogger.log_frame(lines=...)`.
 

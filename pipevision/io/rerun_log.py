@@ -6,7 +6,7 @@ Entity layout (the 3D root `world` is the LEFT camera frame `cam`, x right, y do
 |---|---|
 | `world/left`, `world/right` | frusta (Pinhole, the rig's K), the right one posed by T_cam_right |
 | `world/{left,right}/image` | the images, UNDISTORTED (so the Pinhole's K fits them) |
-| `world/{left,right}/masks` | ROI (class 1) and arm (class 2) masks; class 0 transparent |
+| `world/{left,right}/masks` | ROI (class 1) and arm (class 2) masks, RGBA PNG; 0 transparent |
 | `world/{left,right}/lines/{fitted,tracked,axis}` | image lines (straight: undistorted pixels) |
 | `world/{left,right}/legend` | the colours of the mask classes and line kinds |
 | `world/pipe/estimated`, `world/pipe/axis` | the estimated pipe (cylinder), or its axis only |
@@ -48,6 +48,7 @@ from pipevision.io.rerun_draw import (
     cylinder,
     detection_overlays,
     line_segment,
+    mask_png,
     segmentation,
 )
 from pipevision.io.rerun_entities import EntityLogging
@@ -210,7 +211,10 @@ class RerunLogger(EntityLogging):
                 continue
             if side in self._undistort:
                 seg = self._undistort[side].labels(seg)
-            self.rec.log(path, rr.SegmentationImage(seg, opacity=1.0, draw_order=1.0))
+            png = mask_png(seg, MASK_CLASSES)  # colours of the AnnotationContext's classes
+            self.rec.log(
+                path, rr.EncodedImage(contents=png, media_type="image/png", draw_order=1.0)
+            )
 
     def _lines(self, lines: Mapping[str, Any]) -> None:
         for key, ls in lines.items():
