@@ -293,3 +293,23 @@ def test_masks_keep_the_background_clear_and_the_blueprint_names_the_eye(tmp_pat
     assert _read_back(path, None, "TimePanelBlueprint:timeline", blueprint=True) == [[TIMELINE]]
     (eye_at,) = _read_back(path, None, "EyeControls3D:position", blueprint=True)
     np.testing.assert_allclose(np.ravel(eye_at), CAM_EYE.position)
+
+
+def test_eye_frames_the_points_from_above_and_across_their_line():
+    from pipevision.io.rerun_blueprint import eye_looking_at
+
+    rng = np.random.default_rng(7)
+    up = np.array([0.0, 0.0, -1.0])  # NED
+    for _ in range(10):
+        P = rng.uniform(-5, 5, size=(4, 3))
+        eye = eye_looking_at(P, up)
+        centre, pos = P.mean(axis=0), np.array(eye.position)
+        np.testing.assert_allclose(eye.look_target, centre, atol=1e-12)
+        view = centre - pos
+        extent = np.linalg.norm(P.max(axis=0) - P.min(axis=0))
+        assert np.linalg.norm(view) >= 1.3 * extent - 1e-9  # far enough to frame them
+        assert (pos - centre) @ up > 0  # above them
+        span = P[-1] - P[0]
+        span -= (span @ up) * up
+        # looking across the first-to-last line: both ends side by side on screen
+        assert abs(view @ span) < 1e-9 * np.linalg.norm(view) * np.linalg.norm(span) + 1e-9

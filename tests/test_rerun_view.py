@@ -83,6 +83,8 @@ def test_saved_recording_is_compacted_and_not_flagged(recording):
     stats = chunk_stats(recording.path)
     assert stats.num_chunks > 0 and stats.lower_bound > 0, stats.text[-800:]
     assert not stats.flagged, stats.text[-800:]
+    # near rerun's lower bound (as logged, row by row, this recording has ~3x as many chunks)
+    assert stats.num_chunks <= 1.5 * stats.lower_bound, stats.text[-800:]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])

@@ -3,12 +3,13 @@
     PYTHONPATH=. python tools/bench_rerun_load.py REFERENCE.rrd CANDIDATE.rrd [--shots DIR]
 
 Each recording is served with `pipevision view --web` (127.0.0.1, free ports) and opened in
-headless Chromium (software WebGL, tests/cdp_pipe.py). The load time is from navigation to
-the last byte of the viewer's gRPC stream (`ReadMessages`): the viewer reads the stream as it
-ingests it, so the stream ends when the recording is in. Printed per file: size, `rerun rrd
-stats` chunks (and whether rerun flags the file), bytes streamed, load time, and its RATIO to
-the first file's, timed in the same run. A screenshot of each viewer after loading goes to
---shots.
+headless Chromium (software WebGL, tests/cdp_pipe.py). Loaded: from navigation to a complete,
+still screen (two screenshots in a row the same, data on screen); software WebGL makes a
+screenshot take seconds, so this is coarse (one screenshot's time) and an upper bound. Printed
+per file: size, `rerun rrd stats` chunks against rerun's lower bound (and whether rerun flags
+the file), the bytes of the viewer's gRPC stream and when its last byte arrived, the load time
+and its RATIO to the first file's, timed in the same run (nan: not within TIMEOUT_S, counted
+as TIMEOUT_S for the ratio). The last screenshot of each goes to --shots.
 """
 
 from __future__ import annotations
@@ -23,17 +24,22 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import cv2  # noqa: E402
+import numpy as np  # noqa: E402
 
 from pipevision.io.rerun_view import chunk_stats  # noqa: E402
 from tests.cdp_pipe import Chromium  # noqa: E402
 from tests.test_rerun_view import free_port_pair, start_view, wait_listening  # noqa: E402
 
-QUIET_S = 8.0  # no stream bytes for this long: loaded
-TIMEOUT_S = 300.0
+TIMEOUT_S = 420.0
 
 
-def load_time(path: Path, shot: Path) -> tuple[float, int]:
-    """(seconds to the gRPC stream's last byte, bytes streamed) of one recording."""
+def load_time(path: Path, shot: Path) -> tuple[float, float, int]:
+    """(s to a complete, still screen; s to the stream's last byte; bytes streamed).
+
+    Complete and still: two screenshots in a row that are the same (mean difference < 0.5
+    levels) and show data (the camera panel is not blank). Its time is when the first of the
+    two was asked for; nan when that did not happen within TIMEOUT_S.
+    """
     port = free_port_pair()
     view = start_view(path, port)
     try:
@@ -41,13 +47,16 @@ def load_time(path: Path, shot: Path) -> tuple[float, int]:
         wait_listening(port + 1)
         with Chromium(1600, 1000) as browser:
             grpc = f"rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{port + 1}%2Fproxy"
+            start = time.monotonic()
             browser.open(f"http://127.0.0.1:{port}/?url={grpc}")
-            t0 = None
-            streams: set[str] = set()
-            last, total = 0.0, 0  # browser clock of the last stream byte; bytes streamed
-            seen = start = time.monotonic()  # our clock when stream bytes last arrived
+            t0, streams, last, total = None, set(), 0.0, 0
+            previous, asked_before, loaded = None, 0.0, float("nan")
             while time.monotonic() - start < TIMEOUT_S:
-                browser.drain(0.5)
+                asked = time.monotonic() - start
+                try:
+                    img = browser.screenshot(timeout_s=max(1.0, TIMEOUT_S - asked))
+                except TimeoutError:
+                    break
                 for e in browser.events:
                     method, p = e.get("method"), e.get("params", {})
                     if method == "Network.requestWillBeSent":
@@ -55,18 +64,19 @@ def load_time(path: Path, shot: Path) -> tuple[float, int]:
                         if "ReadMessages" in p["request"]["url"]:
                             streams.add(p["requestId"])
                     elif method == "Network.dataReceived" and p["requestId"] in streams:
-                        last, seen = max(last, p["timestamp"]), time.monotonic()
+                        last = max(last, p["timestamp"])
                         total += int(p.get("encodedDataLength") or p.get("dataLength") or 0)
                 browser.events.clear()
-                if total and time.monotonic() - seen > QUIET_S:
-                    break
-            took = (last - t0) if t0 is not None and last else float("nan")
-            print(f"  {path}: stream ended {took:.1f} s after navigation, {total} B", flush=True)
-            try:
-                cv2.imwrite(str(shot), browser.screenshot(timeout_s=300)[:, :, ::-1])
-            except TimeoutError:
-                print(f"  {path}: no screenshot within 300 s", flush=True)
-            return took, total
+                shows_data = img[80:480, :530].std() > 5.0
+                if previous is not None and shows_data:
+                    if np.abs(img.astype(float) - previous).mean() < 0.5:
+                        loaded = asked_before
+                        break
+                previous, asked_before = img.astype(float), asked
+                time.sleep(2.0)
+            cv2.imwrite(str(shot), img[:, :, ::-1])
+            streamed = (last - t0) if t0 is not None and last else float("nan")
+            return loaded, streamed, total
     finally:
         os.kill(view.pid, signal.SIGTERM)
         view.wait(timeout=30)
@@ -78,16 +88,16 @@ def main() -> int:
     ap.add_argument("--shots", type=Path, default=Path("out/bench_rerun_load"))
     args = ap.parse_args()
     args.shots.mkdir(parents=True, exist_ok=True)
-    print(f"{'recording':40s} {'MB':>6s} {'chunks':>7s} {'bound':>6s} {'flagged':>7s} "
-          f"{'streamed MB':>11s} {'load s':>7s} {'ratio':>6s}")  # fmt: skip
+    print(f"{'recording':32s} {'MB':>6s} {'chunks':>7s} {'bound':>6s} {'flagged':>7s} "
+          f"{'streamed MB':>11s} {'stream s':>8s} {'loaded s':>8s} {'ratio':>6s}")  # fmt: skip
     ref = None
     for i, f in enumerate(args.files):
         st = chunk_stats(f)
-        t, total = load_time(f, args.shots / f"viewer_{i}.png")
-        ref = t if ref is None else ref
-        print(f"{str(f)[-40:]:40s} {f.stat().st_size / 1e6:6.1f} {st.num_chunks:7d} "
-              f"{st.lower_bound:6d} {str(st.flagged):>7s} {total / 1e6:11.1f} {t:7.1f} "
-              f"{t / ref:6.2f}", flush=True)  # fmt: skip
+        t, streamed, total = load_time(f, args.shots / f"viewer_{i}.png")
+        ref = (t if t == t else TIMEOUT_S) if ref is None else ref  # nan: not within the timeout
+        print(f"{str(f)[-32:]:32s} {f.stat().st_size / 1e6:6.1f} {st.num_chunks:7d} "
+              f"{st.lower_bound:6d} {str(st.flagged):>7s} {total / 1e6:11.1f} {streamed:8.1f} "
+              f"{t:8.1f} {t / ref:6.2f}", flush=True)  # fmt: skip
     return 0
 
 

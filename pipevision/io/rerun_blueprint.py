@@ -68,7 +68,7 @@ def eye_looking_at(
         elevation: how far above the side direction the eye is, as a ratio (0.7: ~35 deg).
 
     Returns:
-        An eye at 2.2x the points' extent (at least 1.5 m) from their centre.
+        An eye at 1.3x the points' extent (at least 1.5 m) from their centre.
     """
     P = np.asarray(P_origin, float).reshape(-1, 3)
     u = np.asarray(up, float) / np.linalg.norm(up)
@@ -84,7 +84,7 @@ def eye_looking_at(
     side_v = side_v / np.linalg.norm(side_v)
     d = side_v + elevation * u
     extent = float(np.linalg.norm(P.max(axis=0) - P.min(axis=0)))
-    position = centre + max(2.2 * extent, 1.5) * d / np.linalg.norm(d)
+    position = centre + max(1.3 * extent, 1.5) * d / np.linalg.norm(d)
     x, y, z = (float(v) for v in position)
     cx, cy, cz = (float(v) for v in centre)
     return Eye((x, y, z), (cx, cy, cz), (float(u[0]), float(u[1]), float(u[2])))

@@ -166,8 +166,11 @@ def view_recording(
         _check_port_free(host, grpc_port, "gRPC server", " (the web viewer's port + 1)")
         cmd += ["--web-viewer", "--bind", host, "--web-viewer-port", str(port)]
         cmd += ["--port", str(grpc_port)]
-        shown = "localhost" if host == LOCALHOST else host
-        print(f"serving the web viewer on http://{shown}:{port} (Ctrl-C stops it)", flush=True)
+        shown = "127.0.0.1" if host == LOCALHOST else socket.gethostname()
+        grpc_url = quote(f"rerun+http://{shown}:{grpc_port}/proxy", safe="")
+        where = "this machine only" if host == LOCALHOST else f"{host}: the network can read it"
+        print(f"web viewer ({where}): http://{shown}:{port}/?url={grpc_url}  (Ctrl-C stops it)")
+        sys.stdout.flush()
     return run_until_stopped(cmd, on_start)
 
 
