@@ -53,6 +53,10 @@ def test_pipeline_pairs_are_recorded_with_masks_lines_and_mission_series(tmp_pat
     ):
         assert e in ents, e
     assert "/world/left/image" not in ents  # nothing left in the old camera-rooted layout
+    size_B = (tmp_path / "p.rrd").stat().st_size
+    assert rec.size_summary() == (
+        f"{size_B / 1e6:.1f} MB, 3 stereo pairs, {size_B / 3e3:.0f} kB per pair"
+    )
 
 
 def test_closing_an_unused_recorder_writes_a_valid_file(tmp_path):

@@ -51,12 +51,17 @@ def load_time(path: Path, shot: Path) -> tuple[float, float, int]:
             browser.open(f"http://127.0.0.1:{port}/?url={grpc}")
             t0, streams, last, total = None, set(), 0.0, 0
             previous, asked_before, loaded = None, 0.0, float("nan")
+            img = np.zeros((1000, 1600, 3), np.uint8)
             while time.monotonic() - start < TIMEOUT_S:
                 asked = time.monotonic() - start
                 try:
                     img = browser.screenshot(timeout_s=max(1.0, TIMEOUT_S - asked))
                 except TimeoutError:
                     break
+                except RuntimeError as err:  # the page is still being set up (or crashed)
+                    print(f"  {path}: {err} at {asked:.0f} s", flush=True)
+                    time.sleep(3.0)
+                    continue
                 for e in browser.events:
                     method, p = e.get("method"), e.get("params", {})
                     if method == "Network.requestWillBeSent":
