@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from conftest import SHARED, require_shared
 
-from pipevision.control import icat
 from pipevision.control.icat import (
     decreasing_bell,
     icat_pinv,
@@ -18,7 +17,10 @@ from pipevision.control.icat import (
     regularized_reciprocal,
     saturate,
     tpik,
+    tpik_literal,
+    tpik_with_free_dofs,
 )
+from pipevision.control.symmetric_eig import symmetric_eig
 
 GOLDEN = SHARED / "reference" / "icat-golden.json"
 # rho of the golden file (the lab's own implementation, MATLAB under Octave), kept here so that
@@ -37,23 +39,6 @@ GOLDEN_INPUTS = {
     "threshold": 0.01,
     "eta": 10,
 }
-
-
-def tpik_literal(levels, n, *, limits=None, lam=1e-4, threshold=0.01, eta=10.0):
-    """The recursion of DESIGN.md section 4 written out with icat_pinv, n x n everywhere."""
-    kw = {"lam": lam, "threshold": threshold, "eta": eta}
-    eye = np.eye(n)
-    rho, Q = np.zeros(n), eye
-    for J, A, xdot in levels:
-        X = J @ Q
-        W = X @ icat_pinv(X, A, Q, **kw)
-        T = icat_pinv(X, A, eye, **kw)
-        delta = Q @ T @ W @ (xdot - J @ rho)
-        if limits is not None:
-            delta = saturate(delta, rho, limits)
-        rho = rho + delta
-        Q = Q @ (eye - T @ X)
-    return rho
 
 
 def final_level(n):
@@ -114,27 +99,54 @@ def test_fast_tpik_equals_literal_recursion(seed):
     )
 
 
-def test_frozen_dofs_are_dropped_without_changing_the_result(monkeypatch):
+@pytest.mark.parametrize("seed", range(40))
+def test_compiled_tpik_matches_literal_on_random_hierarchies(seed):
+    """Seeded random hierarchies: rank-deficient levels, activations at and near 0 and 1, Sat."""
+    rng = np.random.default_rng(1000 + seed)
+    n = int(rng.integers(3, 16))
+    levels = []
+    for _ in range(int(rng.integers(1, 9))):
+        m = int(rng.integers(1, n + 2))
+        J = rng.standard_normal((m, n))
+        if m > 1 and rng.uniform() < 0.5:  # rank-deficient: rows from a smaller basis
+            rank = int(rng.integers(1, m))
+            J = rng.standard_normal((m, rank)) @ rng.standard_normal((rank, n))
+        if rng.uniform() < 0.3:  # a level that needs only some DOFs
+            J[:, rng.uniform(size=n) < 0.4] = 0.0
+        kinds = rng.integers(0, 5, m)
+        a = np.select(
+            [kinds == 0, kinds == 1, kinds == 2, kinds == 3],
+            [np.zeros(m), np.ones(m), rng.uniform(0, 1e-3, m), 1.0 - rng.uniform(0, 1e-3, m)],
+            rng.uniform(size=m),
+        )
+        levels.append((J * 10.0 ** rng.uniform(-2, 1), a, rng.standard_normal(m)))
+    levels.append(final_level(n))
+    limits = rng.uniform(0.05, 1.0, n) if seed % 2 else None
+    kw = {"eta": float(rng.choice([0.0, 1.0, 10.0])), "limits": limits}
+    np.testing.assert_allclose(
+        tpik(levels, n, **kw), tpik_literal(levels, n, **kw), rtol=0, atol=1e-9
+    )
+
+
+def test_negative_activation_or_limit_named():
+    levels = [(np.ones((2, 4)), np.ones(2), np.ones(2)), (np.ones((2, 4)), [1.0, -0.5], np.ones(2))]
+    with pytest.raises(ValueError, match="level 1: activations must be >= 0"):
+        tpik(levels, 4)
+    with pytest.raises(ValueError, match="limits must be"):
+        tpik(levels[:1], 4, limits=np.array([1.0, -1.0, 1.0, 1.0]))
+
+
+def test_frozen_dofs_are_dropped_without_changing_the_result():
     rng = np.random.default_rng(7)
     n, k = 13, 6
     J0 = np.hstack([np.zeros((k, n - k)), np.eye(k)])
-    calls = []
-    original = icat._drop_frozen
-
-    def spy(Q, sel):
-        out = original(Q, sel)
-        calls.append(out[0].shape[0])
-        return out
-
-    monkeypatch.setattr(icat, "_drop_frozen", spy)
     for mask in (np.ones(k), np.array([0.0, 0.0, 0.0, 1.0, 1.0, 0.0])):
         v_meas = rng.standard_normal(k)
         J_vehicle_only = np.hstack([np.zeros((2, n - k)), rng.standard_normal((2, k))])
         levels = [(J0, mask, v_meas), (J_vehicle_only, np.ones(2), rng.standard_normal(2))]
         levels += random_problem(rng, n, [2, 3, 3, 7])
-        calls.clear()
-        rho = tpik(levels, n)
-        assert calls and calls[0] == n - int(mask.sum())  # the reduction really happened
+        rho, free = tpik_with_free_dofs(levels, n)
+        assert free[0] == n and free[1] == n - int(mask.sum())  # the reduction really happened
         np.testing.assert_allclose(rho, tpik_literal(levels, n), rtol=0, atol=1e-11)
         on = mask > 0
         np.testing.assert_allclose(rho[n - k :][on], v_meas[on], rtol=0, atol=1e-12)
@@ -287,3 +299,14 @@ def test_bells():
     assert increasing_bell(h, 0.0, 2.0) < 1e-10 and 1.0 - increasing_bell(2.0 - h, 0.0, 2.0) < 1e-10
     with pytest.raises(ValueError, match="xmin < xmax"):
         increasing_bell(0.0, 1.0, 1.0)
+
+
+@pytest.mark.parametrize("f", [1, 2, 5, 13])
+def test_symmetric_eig_against_numpy(f):
+    rng = np.random.default_rng(f)
+    X = rng.standard_normal((f, max(1, f - 2)))
+    for M in (X @ X.T, X @ X.T + np.eye(f), np.zeros((f, f)), np.diag(rng.uniform(size=f))):
+        w, V = symmetric_eig(M)
+        np.testing.assert_allclose((V * w) @ V.T, M, atol=1e-12)
+        np.testing.assert_allclose(V.T @ V, np.eye(f), atol=1e-12)
+        np.testing.assert_allclose(np.sort(w), np.linalg.eigvalsh(M), atol=1e-12)

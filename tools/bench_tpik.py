@@ -1,14 +1,16 @@
 """Benchmark one full iCAT TPIK solve for the 13-DOF UVMS (7 arm joints + 6 vehicle DOFs).
 
-Prints the median time per solve, on one core (the process is pinned to one CPU and BLAS to one
-thread), of:
-- the generic hierarchy of the issue: dense random Jacobians of dims 6, 7, 1, 1, 2, 3, 3, 7 plus
+Prints, per hierarchy, the median time of one solve of the project's `tpik` (the compiled kernel of
+`pipevision.control.tpik_kernel`) and of the plain numpy reference `tpik_literal` (the literal n x n
+recursion: `icat_pinv` twice per level, SVDs of 13 x 13 matrices) timed on the same hierarchy in the
+same run, and their ratio. One core: the process is pinned to one CPU and BLAS to one thread. The
+ratio uses CPU time (time.process_time), the steadier measure on a shared machine. Hierarchies:
+- the generic hierarchy of issue 16: dense random Jacobians of dims 6, 7, 1, 1, 2, 3, 3, 7 plus
   the final level (I, I, 0), activations uniform in [0.2, 1] (nothing to exploit);
 - the MARIS grasp action's full hierarchy on the UVMS model (underactuation on top, then joint
   limits, manipulability, occlusion, camera centering, ee position, ee orientation, arm shape,
   final), TPIK 1 and TPIK 2, at a mid-approach configuration with the activations it has there,
-  and with every level below the top forced to activation 0.5 (all active, as mid-transition);
-- for scale, the literal n x n recursion (`icat_pinv` twice per level, SVD of 13 x 13 matrices).
+  and with every level below the top forced to activation 0.5 (all active, as mid-transition).
 
 Usage: .venv/bin/python tools/bench_tpik.py [--solves 2000]
 """
@@ -27,7 +29,7 @@ from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from pipevision.control.icat import icat_pinv, tpik  # noqa: E402
+from pipevision.control.icat import tpik, tpik_literal  # noqa: E402
 from pipevision.control.kcl import KinematicControl  # noqa: E402
 from pipevision.control.maris import Q_ARM_STOW, maris_actions  # noqa: E402
 from pipevision.control.tasks import TaskContext  # noqa: E402
@@ -53,19 +55,6 @@ def median_time(fn: Callable[[], object], solves: int, batch: int = 50) -> tuple
         wall.append((time.perf_counter() - t0) / batch)
         cpu.append((time.process_time() - c0) / batch)
     return statistics.median(wall), statistics.median(cpu)
-
-
-def tpik_literal(levels, n):
-    """The recursion written with `icat_pinv`, n x n everywhere (no saturation)."""
-    eye = np.eye(n)
-    rho, Q = np.zeros(n), eye
-    for J, A, xdot in levels:
-        X = J @ Q
-        W = X @ icat_pinv(X, A, Q)
-        T = icat_pinv(X, A, eye)
-        rho = rho + Q @ T @ W @ (xdot - J @ rho)
-        Q = Q @ (eye - T @ X)
-    return rho
 
 
 def generic_levels(seed: int = 0):
@@ -118,31 +107,31 @@ def main() -> None:
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    rows = []
-    gen = generic_levels()
-    rows.append(("generic 13-DOF, dims 6,7,1,1,2,3,3,7 + final", lambda: tpik(gen, N)))
+    rows = [("generic 13-DOF, dims 6,7,1,1,2,3,3,7 + final", generic_levels(), None)]
     print("grasp hierarchy on the UVMS model:")
-    grasp = grasp_levels()
-    for name, (hier, lim) in grasp.items():
-        rows.append(
-            (f"grasp {name}, as evaluated, Sat on", lambda h=hier, li=lim: tpik(h, N, limits=li))
-        )
+    for name, (hier, lim) in grasp_levels().items():
+        rows.append((f"grasp {name}, as evaluated, Sat on", hier, lim))
         # every action level half active, as in the middle of an action change
         forced = hier[:1] + [(J, np.full_like(a, 0.5), x) for J, a, x in hier[1:-1]] + hier[-1:]
-        rows.append(
-            (
-                f"grasp {name}, every level at activation 0.5, Sat on",
-                lambda h=forced, li=lim: tpik(h, N, limits=li),
-            )
+        rows.append((f"grasp {name}, every level at activation 0.5, Sat on", forced, lim))
+    print(f"\nmedian time of one TPIK solve, one core, {args.solves} solves each (literal: 1/5):")
+    print("  tpik wall/CPU [ms]  literal wall/CPU [ms]  ratio (CPU)  hierarchy")
+    worst = 0.0
+    for label, hier, lim in rows:
+        ref = tpik_literal(hier, N, limits=lim)
+        err = float(np.abs(tpik(hier, N, limits=lim) - ref).max())
+        fast = median_time(lambda h=hier, li=lim: tpik(h, N, limits=li), args.solves)
+        plain = median_time(
+            lambda h=hier, li=lim: tpik_literal(h, N, limits=li), max(100, args.solves // 5)
         )
-    rows.append(("literal n x n recursion (icat_pinv, SVD), generic", lambda: tpik_literal(gen, N)))
-    print(f"\nmedian time of one TPIK solve, one core, {args.solves} solves each:")
-    print("   wall [ms]   CPU [ms]")
-    for label, fn in rows:
-        solves = args.solves if "literal" not in label else max(200, args.solves // 5)
-        wall, cpu = median_time(fn, solves)
-        print(f"  {wall * 1e3:9.3f}  {cpu * 1e3:9.3f}  {label}")
-    print("\ntarget: <= 0.5 ms per solve (lab C++/Eigen -O3: about 0.29 ms on the generic case)")
+        ratio = fast[1] / plain[1]
+        worst = max(worst, ratio)
+        print(
+            f"  {fast[0] * 1e3:7.3f} {fast[1] * 1e3:7.3f}"
+            f"     {plain[0] * 1e3:7.3f} {plain[1] * 1e3:7.3f}        {ratio:6.3f}"
+            f"     {label} (max |diff| {err:.1e})"
+        )
+    print(f"\nworst ratio {worst:.3f} (target <= 0.08: faster than the lab's C++ at 0.12-0.21)")
 
 
 if __name__ == "__main__":

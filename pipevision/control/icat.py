@@ -11,25 +11,18 @@ The math of DESIGN.md section 4 (Simetti & Casalino, JIRS 2016), for a system of
     Q_k   = Q_{k-1} (I - (J_k Q_{k-1})^{#,A_k,I} J_k Q_{k-1})
     rho_k = rho_{k-1} + Sat(Q_{k-1} (J_k Q_{k-1})^{#,A_k,I} W_k (xdot_k - J_k rho_{k-1}))
 
-`icat_pinv` writes the operator literally; `tpik` computes the same recursion, exactly up to
-rounding, at the size of each level instead of n x n:
-- M is symmetric positive semi-definite, so its SVD is an eigendecomposition, and with Q = I,
-  M = B^T B for B = A^(1/2) X: X^{#,A,I} = B^T r(B B^T) A^(3/2) (r(s) = s / (s^2 + p(s)))
-  needs only the (m, m) matrix B B^T;
-- where no eigenvalue of a matrix lies below the threshold (a Cholesky factorization of M - delta I
-  tells), M^reg = M^-1, and two Cholesky factorizations replace the eigendecomposition;
-- a DOF whose row and column of Q are exactly zero (an imposed, non-actuated vehicle velocity) can
-  no longer move; the levels below work on the free DOFs only.
+`icat_pinv` writes the operator literally and `tpik_literal` the recursion with it, n x n
+everywhere (the plain reference); `tpik` computes the same recursion, exactly up to rounding, in
+the compiled kernel of `pipevision.control.tpik_kernel`, at each level's actual size.
 """
 
 from __future__ import annotations
 
-import functools
-import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.linalg import lapack
+
+from pipevision.control.tpik_kernel import solve_stacked
 
 Level = tuple[np.ndarray, np.ndarray, np.ndarray]  # (J (m, n), A (m,) or (m, m), xdot (m,))
 
@@ -170,118 +163,103 @@ def tpik(
     Returns:
         (n,) velocity vector in the order of the Jacobians' columns.
     """
-    if limits is not None:
-        limits = np.asarray(limits, dtype=float)
-        if limits.shape != (n,) or np.any(limits < 0.0):
+    return tpik_with_free_dofs(levels, n, lam=lam, threshold=threshold, eta=eta, limits=limits)[0]
+
+
+def tpik_with_free_dofs(
+    levels: Sequence[Level],
+    n: int,
+    *,
+    lam: float = 1e-4,
+    threshold: float = 0.01,
+    eta: float = 10.0,
+    limits: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """`tpik`, and the (L,) number of free DOFs each level worked on (-1 where skipped)."""
+    if limits is None:
+        lim, sat = _NO_LIMITS, False
+    else:
+        lim, sat = _float_array(limits), True
+        if lim.shape != (n,):
             raise ValueError(f"limits must be ({n},) and >= 0 (np.inf for none), got {limits}")
-    Q = np.eye(n)  # Q_{k-1}, restricted to the DOFs still free (sel)
-    q_eye = True  # Q_{k-1} = I exactly
-    sel: np.ndarray | None = None  # indices of the free DOFs; None: all n
-    pending: tuple[np.ndarray, np.ndarray] | None = None  # (Q_{k-1} T'_k, B_k) not yet in Q
-    rho = np.zeros(n)
+    J, a, xdot, offsets = stack_levels(levels, n)
+    free = np.empty(len(levels), dtype=np.int64)
+    rho = solve_stacked(
+        J, a, xdot, offsets, lim, sat, float(lam), float(threshold), float(eta), free
+    )
+    if rho.shape[0] != n:  # the kernel found a negative (or NaN) activation or limit
+        if sat and not np.all(lim >= 0.0):
+            raise ValueError(f"limits must be ({n},) and >= 0 (np.inf for none), got {limits}")
+        k = int(np.searchsorted(offsets, int(np.argmin(np.nan_to_num(a, nan=-1.0))), "right")) - 1
+        raise ValueError(f"level {k}: activations must be >= 0 (they lie in [0, 1]), got {a}")
+    return rho, free
+
+
+_NO_LIMITS = np.zeros(0)
+_F64 = np.dtype(np.float64)
+
+
+def _float_array(x: object) -> np.ndarray:
+    """Return x as a float64 array, without a copy (or a numpy call) where it already is one."""
+    if type(x) is np.ndarray and x.dtype == _F64:
+        return x
+    return np.asarray(x, dtype=float)
+
+
+def stack_levels(
+    levels: Sequence[Level], n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Stack the levels into J (M, n), a (M,), xdot (M,) and row offsets (L + 1,) int64.
+
+    Raises:
+        ValueError: if a level's J is not (m, n), its xdot not (m,) or its activations neither
+            (m,) nor an (m, m) diagonal matrix. (Negative activations: `tpik` reports them.)
+    """
+    Js, vectors, offsets = [], [], [0]
     for k, (J, A, xdot) in enumerate(levels):
-        J = np.asarray(J, dtype=float)
-        xdot = np.asarray(xdot, dtype=float)
-        if J.ndim != 2 or J.shape[1] != n or xdot.shape != (J.shape[0],):
+        J, A, xdot = _float_array(J), _float_array(A), _float_array(xdot)
+        shape = J.shape
+        if len(shape) != 2 or shape[1] != n or xdot.shape != shape[:1]:
             raise ValueError(
-                f"level {k}: expected J (m, {n}) and xdot (m,), got J {J.shape}, xdot {xdot.shape}"
+                f"level {k}: expected J (m, {n}) and xdot (m,), got J {shape}, xdot {xdot.shape}"
             )
-        m = J.shape[0]
-        a = activation_vector(A, m)
-        if m == 0 or not a.any():
-            continue  # A = 0 gives T = 0 and W = 0: the level changes neither Q nor rho
-        if pending is not None:
-            Q = Q - pending[0].dot(pending[1])  # Q_{k-1} (I - T X), T X = T' B
-            q_eye, pending = False, None
-            if not Q.all():
-                Q, sel, q_eye = _drop_frozen(Q, sel)
-                if sel is not None and sel.size == 0:
-                    break  # Q = 0: nothing below can move any DOF
-        Js = J if sel is None else J[:, sel]
-        sa = np.sqrt(a)
-        B = (Js if q_eye else Js.dot(Q)) * sa[:, None]  # A^(1/2) X with X = J Q_{k-1}
-        if not B.any():
-            continue  # X = 0 (the level needs only frozen DOFs): T = 0 and W = 0 again
-        # T = X^{#,A,I} = M^reg X^T A A, M = B^T B: T = M^reg B^T A^(3/2) = T' A^(1/2), and
-        # M^reg B^T = B^T r(G) with G = B B^T: decompose the smaller of G (m, m) and M (f, f)
-        f = B.shape[1]
-        if m == 1:
-            g = float(B[0].dot(B[0]))
-            Z = B.T * (g / (g * g + _p_scalar(g, lam, threshold)))
-        elif m <= f:
-            Z = _reg_apply(B.dot(B.T), B, lam, threshold).T  # B^T r(G)
-        else:
-            Z = _reg_apply(B.T.dot(B), B.T, lam, threshold)
-        # Z = M^reg B^T (f, m), T' = Z A, and W with Wb = B M'^reg B^T, where M' = M if
-        # Q_{k-1} = I and M' = B^T B + eta (I - Q)^T (I - Q) otherwise
-        if q_eye:
-            T1 = Z * a
-            Wb = B.dot(Z)
-        else:
-            C = _eye(f) - Q
-            M = B.T.dot(B) + eta * C.T.dot(C)
-            Wb = B.dot(_reg_apply(M, B.T, lam, threshold))
-            T1 = Q.dot(Z * a)
-        # Q T W (xdot - J rho) = (Q T') Wb A^(3/2) (xdot - J rho): where a_i = 0, row i of
-        # W = A^(-1/2) Wb A^(3/2) is not known from B, but column i of Q T is zero
-        step = T1.dot(Wb.dot(a * sa * (xdot - J.dot(rho))))
-        if sel is None:
-            delta = step
-        else:
-            delta = np.zeros(n)
-            delta[sel] = step
+        Js.append(J)
+        vectors.append(A if A.shape == shape[:1] else activation_vector(A, shape[0]))
+        offsets.append(offsets[-1] + shape[0])
+    if not Js:
+        return np.zeros((0, n)), np.zeros(0), np.zeros(0), np.zeros(1, dtype=np.int64)
+    vectors += [lv[2] for lv in levels]
+    ax = np.concatenate(vectors)
+    total = offsets[-1]
+    return np.concatenate(Js), ax[:total], ax[total:], np.array(offsets, dtype=np.int64)
+
+
+def tpik_literal(
+    levels: Sequence[Level],
+    n: int,
+    *,
+    lam: float = 1e-4,
+    threshold: float = 0.01,
+    eta: float = 10.0,
+    limits: np.ndarray | None = None,
+) -> np.ndarray:
+    """The TPIK recursion written out with `icat_pinv`, n x n everywhere: the plain reference.
+
+    Same arguments and result as `tpik` (up to rounding); two SVDs of (n, n) matrices per level.
+    """
+    kw = {"lam": lam, "threshold": threshold, "eta": eta}
+    eye = np.eye(n)
+    rho, Q = np.zeros(n), eye
+    for J, A, xdot in levels:
+        X = J @ Q
+        W = X @ icat_pinv(X, A, Q, **kw)
+        T = icat_pinv(X, A, eye, **kw)
+        delta = Q @ T @ W @ (xdot - J @ rho)
         if limits is not None:
             delta = saturate(delta, rho, limits)
         rho = rho + delta
-        pending = (T1, B)
+        Q = Q @ (eye - T @ X)
     return rho
-
-
-def _reg_apply(M: np.ndarray, R: np.ndarray, lam: float, threshold: float) -> np.ndarray:
-    """M^reg R for a symmetric positive semi-definite M (f, f) and R (f, c).
-
-    If M - threshold I is positive definite (a Cholesky factorization says so), no eigenvalue
-    is regularized and M^reg = M^-1: two Cholesky factorizations cost less than one
-    eigendecomposition. Otherwise M = V diag(w) V^T and M^reg = V diag(r(w)) V^T.
-    """
-    _, info = lapack.dpotrf(M - threshold * _eye(M.shape[0]))
-    if info == 0:
-        L, _ = lapack.dpotrf(M)
-        return lapack.dpotrs(L, R)[0]
-    w, V, _ = lapack.dsyevd(M)
-    return (V * regularized_reciprocal(w, lam, threshold)).dot(V.T.dot(R))
-
-
-def _drop_frozen(
-    Q: np.ndarray, sel: np.ndarray | None
-) -> tuple[np.ndarray, np.ndarray | None, bool]:
-    """Restrict Q to the DOFs whose row or column is not exactly zero; say if that is I.
-
-    A DOF with a zero row and column in Q_k is frozen: no lower level can move it, its column of
-    every later X is zero and its block of M is eta alone, so dropping it changes no result.
-    """
-    live = Q.any(axis=0)
-    if live.all():
-        return Q, sel, False
-    live |= Q.any(axis=1)
-    idx = np.flatnonzero(live)
-    Q = Q[np.ix_(idx, idx)]
-    sel = idx if sel is None else sel[idx]
-    return Q, sel, bool(np.array_equal(Q, _eye(len(idx))))
-
-
-@functools.lru_cache(maxsize=64)
-def _eye(k: int) -> np.ndarray:
-    """A shared, read-only (k, k) identity."""
-    eye = np.eye(k)
-    eye.setflags(write=False)
-    return eye
-
-
-def _p_scalar(s: float, lam: float, threshold: float) -> float:
-    """Scalar raised-cosine regularization p(|s|)."""
-    s = abs(s)
-    return 0.5 * lam * (1.0 + math.cos(math.pi * s / threshold)) if s <= threshold else 0.0
 
 
 def increasing_bell(
