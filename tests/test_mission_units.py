@@ -227,7 +227,8 @@ def test_campaign_table_and_csv(tmp_path):
 
     rs = [res("a", 0, True), res("a", 1, False, "empty_grasp"), res("b", 0, False, "not_detected")]
     table = summary_table(rs, ["a", "b"])
-    assert "| a | 2 | 1 | 50% [" in table and "empty_grasp 1" in table and "not_detected 1" in table
+    assert "| a | icat | 2 | 1 | 50% [" in table and "empty_grasp 1" in table
+    assert "not_detected 1" in table
     write_csv(rs, tmp_path / "c.csv")
     import csv
 

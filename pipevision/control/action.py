@@ -6,6 +6,11 @@ subset. Each task carries the action activation a_p(t) in [0, 1], multiplied int
 activation: a = a_i(x) a_p (eq. 13). At an action change a_p moves from its value at that instant
 to 1 (tasks of the new action) or 0 (the others) along a bell over `transition_time`, so the
 TPIK output never jumps, even when the action changes again mid-transition.
+
+`discrete=True` gives the original task priority framework instead (the PANDORA-like scheme of
+`pipevision.mission.schemes`): a_p steps to its new value at the action change, and every
+activation is 0 or 1 (a = 1 where a_i a_p > 0: an inequality task is a full equality task as
+soon as it enters its activation zone).
 """
 
 from __future__ import annotations
@@ -56,7 +61,9 @@ class ActionManager:
         levels: Sequence[Sequence[Task]],
         actions: Iterable[Action],
         transition_time: float = 2.0,
+        discrete: bool = False,
     ) -> None:
+        self.discrete = bool(discrete)
         self.levels = tuple(tuple(level) for level in levels)
         names = [t.name for level in self.levels for t in level]
         dup = sorted({n for n in names if names.count(n) > 1})
@@ -89,8 +96,8 @@ class ActionManager:
         self.current = name
 
     def progress(self, t: float) -> float:
-        """Bell-shaped progress in [0, 1] of the last transition at time t [s]."""
-        if not np.isfinite(self._t0):
+        """Bell-shaped progress in [0, 1] of the last transition at time t [s] (discrete: 1)."""
+        if self.discrete or not np.isfinite(self._t0):
             return 1.0
         return float(increasing_bell(t, self._t0, self._t0 + self.transition_time))
 
@@ -109,6 +116,8 @@ class ActionManager:
                 continue
             outputs = tuple(task.evaluate(kin, ctx) for task, _ in live)
             a = np.concatenate([o.a * w for o, (_, w) in zip(outputs, live, strict=True)])
+            if self.discrete:
+                a = (a > 0.0).astype(float)
             J = np.vstack([o.J for o in outputs])
             xdot = np.concatenate([o.xdot for o in outputs])
             out.append(Level(outputs, J, a, xdot))

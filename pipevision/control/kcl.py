@@ -4,6 +4,14 @@ TPIK 1 puts the underactuation task (III-B8) on top with the non-actuated DOFs a
 the vehicle part v_ref of its output. TPIK 2 puts the same task on top with every vehicle DOF
 active, so the measured vehicle velocity is imposed and only the arm is optimized; it keeps the
 arm part qdot_ref. Both solve the action hierarchy below, then the final level (I, I, 0).
+
+Two variants for the schemes of `pipevision.mission.schemes`:
+- `KclConfig.single_tpik`: TPIK 1 alone, every arm period, gives both references: the arm part
+  of its output assumes the vehicle follows its reference (no optimization on the measured
+  vehicle velocity).
+- `step(..., hold_vehicle=True)`: TPIK 1 puts the vehicle position and heading tasks right
+  below the underactuation task, so the vehicle only keeps its station while TPIK 2 moves the
+  arm (the RAUVI-like sequence).
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ class KclConfig:
     eta: float = 10.0  # iCAT weight of the higher-priority term
     vehicle_period: float = 0.1  # TPIK 1 period [s] (the vehicle DCL rate)
     arm_period: float = 0.02  # TPIK 2 period [s] (the arm control rate)
+    single_tpik: bool = False  # one TPIK (TPIK 1, at the arm rate) for both references
 
 
 @dataclass(frozen=True)
@@ -71,6 +80,13 @@ class KinematicControl:
         v_max = np.where(config.non_actuated, np.inf, np.asarray(config.v_max, dtype=float))
         self.limits_vehicle = np.concatenate([qdot_max, v_max])  # imposed DOFs: no limit
         self.limits_arm = np.concatenate([qdot_max, np.full(N_VEHICLE, np.inf)])
+        self._hold_tasks = [
+            task
+            for level in actions.levels
+            for task in level
+            if task.name in ("vehicle_position", "vehicle_heading")
+        ]
+        self.n_solves = 0  # TPIK solves so far
         self._last: KclOutput | None = None
         self._t_vehicle = -np.inf
         self._t_arm = -np.inf
@@ -84,6 +100,7 @@ class KinematicControl:
         limits: np.ndarray,
     ) -> np.ndarray:
         u = top.evaluate(kin, ctx)
+        self.n_solves += 1
         hierarchy = [(u.J, u.a, u.xdot)] + [lv.as_tpik() for lv in levels]
         c = self.config
         return tpik(
@@ -101,6 +118,22 @@ class KinematicControl:
         """TPIK 1 (13,): non-actuated vehicle DOFs imposed at their measured velocity."""
         return self._solve(self.underactuation_vehicle, levels, kin, ctx, self.limits_vehicle)
 
+    def hold_level(self, kin: UvmsKinematics, ctx: TaskContext) -> Level:
+        """The vehicle position and heading tasks as one fully active level (station keeping)."""
+        outputs = tuple(task.evaluate(kin, ctx) for task in self._hold_tasks)
+        if not outputs:
+            raise ConfigError(
+                "hold_vehicle needs the tasks 'vehicle_position' and 'vehicle_heading' in the "
+                "hierarchy; use the MARIS hierarchy (maris_actions)"
+            )
+        cat = np.concatenate
+        return Level(
+            outputs,
+            np.vstack([o.J for o in outputs]),
+            cat([o.a for o in outputs]),
+            cat([o.xdot for o in outputs]),
+        )
+
     def tpik_arm(self, kin: UvmsKinematics, ctx: TaskContext, levels: list[Level]) -> np.ndarray:
         """TPIK 2 (13,): the whole measured vehicle velocity imposed, only the arm optimized."""
         return self._solve(self.underactuation_arm, levels, kin, ctx, self.limits_arm)
@@ -111,31 +144,42 @@ class KinematicControl:
         self._t_vehicle = -np.inf
         self._t_arm = -np.inf
 
-    def step(self, c: np.ndarray, ctx: TaskContext, t: float) -> KclOutput:
+    def step(
+        self, c: np.ndarray, ctx: TaskContext, t: float, hold_vehicle: bool = False
+    ) -> KclOutput:
         """Run whichever TPIK is due at time t [s] and return the current references.
 
         Args:
             c: (14,) configuration (vehicle pose and arm angles, measured).
             ctx: goals and the measured vehicle velocity.
             t: time [s]; TPIK 1 runs every `vehicle_period`, TPIK 2 every `arm_period`; the
-                last reference of the one not due is held.
+                last reference of the one not due is held. With `single_tpik`, TPIK 1 runs
+                every `arm_period` and gives both references.
+            hold_vehicle: TPIK 1 keeps the vehicle at its position and heading goals (above
+                every action task), the arm alone moves.
         """
         cfg, last = self.config, self._last
-        due_v = last is None or t >= self._t_vehicle + cfg.vehicle_period - 1e-9
+        v_period = cfg.arm_period if cfg.single_tpik else cfg.vehicle_period
+        due_v = last is None or t >= self._t_vehicle + v_period - 1e-9
         due_a = last is None or t >= self._t_arm + cfg.arm_period - 1e-9
         if last is not None and not (due_v or due_a):
             return replace(last, t=float(t), vehicle_updated=False, arm_updated=False)
         kin = self.model.kinematics(c)
         levels = self.actions.evaluate(kin, ctx, t)
         if last is None or due_v:
-            rho_v = self.tpik_vehicle(kin, ctx, levels)
+            top = [self.hold_level(kin, ctx)] if hold_vehicle else []
+            rho_v = self.tpik_vehicle(kin, ctx, top + levels)
             v_ref = rho_v[N_ARM:].copy()
             imposed = np.asarray(cfg.non_actuated, dtype=bool)
             v_ref[imposed] = np.asarray(ctx.v_measured, dtype=float)[imposed]  # discarded
             self._t_vehicle = float(t)
         else:
             rho_v, v_ref = last.rho_vehicle, last.v_ref
-        if last is None or due_a:
+        if cfg.single_tpik:
+            rho_a = rho_v  # the arm part of the one TPIK: the vehicle assumed to follow v_ref
+            due_a = due_v
+            self._t_arm = self._t_vehicle
+        elif last is None or due_a:
             rho_a = self.tpik_arm(kin, ctx, levels)
             self._t_arm = float(t)
         else:

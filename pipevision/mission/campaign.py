@@ -1,7 +1,8 @@
 """Experiment campaigns: N seeded trials per condition in worker processes, CSV, table, plot.
 
 Trial i of every condition uses seed `seed + i`, so conditions are compared on the same pools
-(start pose, pipe pose, current and noise streams) wherever their start kind allows it.
+(start pose, pipe pose, current and noise streams) wherever their start kind allows it; with
+several control `schemes` (`pipevision.mission.schemes`) every scheme runs the same seeds.
 """
 
 from __future__ import annotations
@@ -15,10 +16,12 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, fields
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from pipevision.mission.conditions import CONDITIONS, get_condition
+from pipevision.mission.schemes import check_scheme
 from pipevision.mission.trial import TrialConfig, TrialResult
 
 #: The paper's Table I success rates for the conditions that mirror its campaigns.
@@ -64,31 +67,53 @@ def _mean(v: list[float]) -> str:
     return f"{np.mean(v):.3f} rad/s" if v else "-"
 
 
-def summary_table(results: Sequence[TrialResult], conditions: Sequence[str]) -> str:
-    """Markdown table: success rate with its 95 % interval, times, errors, failure reasons."""
+def _groups(
+    results: Sequence[TrialResult], conditions: Sequence[str], schemes: Sequence[str]
+) -> list[tuple[str, str, list[TrialResult]]]:
+    """(condition, scheme, its trials) for every condition and scheme, in that order."""
+    return [
+        (c, s, [r for r in results if r.condition == c and r.scheme == s])
+        for c in conditions
+        for s in schemes
+    ]
+
+
+def summary_table(
+    results: Sequence[TrialResult],
+    conditions: Sequence[str],
+    schemes: Sequence[str] = ("icat",),
+) -> str:
+    """Markdown table per condition and scheme: success, times, errors, steps, failures.
+
+    Columns: success rate with its 95 % interval, grasp time, ee error at closure, reference
+    jitter, the largest arm-reference step at action changes, the time at a joint limit.
+    """
     head = (
-        "| condition | trials | success | rate [95 % CI] | paper | grasp time (median) | "
+        "| condition | scheme | trials | success | rate [95 % CI] | paper | grasp time (median) | "
         "ee error, approach end (median) | detections | qdot_ref jitter | feedback jitter | "
-        "failures |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "qdot_ref step at action changes (median, max) | at a joint limit | failures |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     rows = []
-    for name in conditions:
-        rs = [r for r in results if r.condition == name]
+    for name, scheme, rs in _groups(results, conditions, schemes):
         n, k = len(rs), sum(r.success for r in rs)
         lo, hi = wilson(k, n)
         t = [r.t_grasped_s for r in rs if r.success]
         e = [r.ee_error_m for r in rs if not math.isnan(r.t_detected_s)]
         fails = Counter(r.reason for r in rs if not r.success)
         paper = PAPER_RATES.get(name)
+        steps = [r.transition_step for r in rs if not math.isnan(r.transition_step)]
+        limit = [r.joint_limit_s for r in rs]
         rows.append(
-            f"| {name} | {n} | {k} | {k / max(n, 1):.0%} [{lo:.0%}, {hi:.0%}] | "
+            f"| {name} | {scheme} | {n} | {k} | {k / max(n, 1):.0%} [{lo:.0%}, {hi:.0%}] | "
             f"{'-' if paper is None else f'{paper:.1%}'} | "
             f"{f'{np.median(t):.1f} s' if t else '-'} | "
             f"{f'{np.median(e) * 100:.1f} cm' if e else '-'} | "
-            f"{np.mean([r.detection_rate for r in rs]):.0%} | "
+            f"{np.mean([r.detection_rate for r in rs]) if rs else 0.0:.0%} | "
             f"{_mean([r.qdot_ref_jitter for r in rs])} | "
             f"{_mean([r.nu_feedback_jitter for r in rs])} | "
+            + (f"{np.median(steps):.3f}, {max(steps):.3f} rad/s | " if steps else "- | ")
+            + f"{sum(x > 0 for x in limit)} trials, {sum(limit):.1f} s | "
             f"{', '.join(f'{r} {c}' for r, c in fails.most_common()) or '-'} |"
         )
     return head + "\n".join(rows) + "\n"
@@ -130,39 +155,63 @@ def plot_campaign(
     conditions: Sequence[str],
     path: Path,
     title: str | None = None,
+    schemes: Sequence[str] = ("icat",),
 ) -> None:
-    """Success rates with 95 % intervals against Table I, and the arm reference jitter.
+    """Plot success rates (95 % intervals, Table I), arm reference jitter and steps.
 
-    `title` (e.g. the perception and resolution) goes above both panels.
+    Per condition and scheme; the third panel (several schemes) shows the largest step of the
+    arm references at action changes. `title` (e.g. the perception and resolution) goes above
+    the panels.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.5))
-    x = np.arange(len(conditions))
+    groups = _groups(results, conditions, schemes)
+    many = len(schemes) > 1
+    labels = [
+        (f"{c}\n{s}" if many and len(conditions) > 1 else s if many else c).replace("_", "\n")
+        for c, s, _ in groups
+    ]
+    fig, axes = plt.subplots(1, 3 if many else 2, figsize=(17 if many else 12, 4.5))
+    a1, a2 = axes[0], axes[1]
+    x = np.arange(len(groups))
     rates: list[float] = []
     err: list[list[float]] = [[], []]
-    for name in conditions:
-        rs = [r for r in results if r.condition == name]
+    for _, _, rs in groups:
         k, n = sum(r.success for r in rs), len(rs)
         lo, hi = wilson(k, n)
         rates.append(k / max(n, 1))
         err[0].append(rates[-1] - lo)
         err[1].append(hi - rates[-1])
     a1.bar(x, rates, yerr=err, capsize=4, color="tab:blue", label="simulation (95 % CI)")
-    px = [i for i, c in enumerate(conditions) if c in PAPER_RATES]
-    a1.plot(px, [PAPER_RATES[conditions[i]] for i in px], "r*", ms=12, label="paper Table I")
-    a1.set_xticks(x, [c.replace("_", "\n") for c in conditions], fontsize=8)
+    px = [i for i, (c, _, _) in enumerate(groups) if c in PAPER_RATES]
+    a1.plot(px, [PAPER_RATES[groups[i][0]] for i in px], "r*", ms=12, label="paper Table I")
+    a1.set_xticks(x, labels, fontsize=8)
     a1.set_ylim(0, 1.05)
     a1.set_ylabel("grasp success rate")
     a1.legend(loc="upper left", fontsize=8)
-    data = [[r.qdot_ref_jitter for r in results if r.condition == c] for c in conditions]
-    a2.boxplot([[v for v in d if not math.isnan(v)] or [0.0] for d in data])
-    a2.set_xticks(x + 1, [c.replace("_", "\n") for c in conditions], fontsize=8)
-    a2.set_ylabel("RMS step change of qdot_ref [rad/s]")
-    a2.set_title("arm reference jitter (approach)")
+
+    def box(ax: Any, values: list[list[float]], ylabel: str, title: str) -> None:
+        ax.boxplot([[v for v in d if not math.isnan(v)] or [0.0] for d in values])
+        ax.set_xticks(x + 1, labels, fontsize=8)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+
+    box(
+        a2,
+        [[r.qdot_ref_jitter for r in rs] for _, _, rs in groups],
+        "RMS step change of qdot_ref [rad/s]",
+        "arm reference jitter (approach)",
+    )
+    if many:
+        box(
+            axes[2],
+            [[r.transition_step for r in rs] for _, _, rs in groups],
+            "largest step of qdot_ref [rad/s]",
+            "arm reference step at action changes",
+        )
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
@@ -178,14 +227,23 @@ def run_campaign(
     workers: int = 2,
     config: TrialConfig | None = None,
     progress: Callable[[int, int, TrialResult], None] | None = None,
+    schemes: Sequence[str] | None = None,
 ) -> CampaignOutput:
-    """Run `n` trials per condition on `workers` processes; write campaign.csv/.md/.png."""
+    """Run `n` trials per condition and scheme on `workers` processes; write campaign.csv/.md/.png.
+
+    `schemes` (names of `pipevision.mission.schemes.SCHEMES`): each runs the same seeds; None:
+    the scheme of `config` (icat by default).
+    """
     conds = [get_condition(c).name for c in conditions]
     base = config if config is not None else TrialConfig()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    schs = [check_scheme(s) for s in (schemes if schemes is not None else (base.scheme,))]
     jobs = [
-        (c, TrialConfig(**{**base.__dict__, "seed": seed + i})) for i in range(n) for c in conds
+        (c, TrialConfig(**{**base.__dict__, "seed": seed + i, "scheme": s}))
+        for i in range(n)
+        for c in conds
+        for s in schs
     ]
     results: list[TrialResult] = []
     t0 = time.perf_counter()
@@ -202,10 +260,10 @@ def run_campaign(
                 if progress:
                     progress(len(results), len(jobs), results[-1])
     wall = time.perf_counter() - t0
-    results.sort(key=lambda r: (conds.index(r.condition), r.seed))
+    results.sort(key=lambda r: (conds.index(r.condition), schs.index(r.scheme), r.seed))
     csv_path, table_path, plot_path = (out / f"campaign.{e}" for e in ("csv", "md", "png"))
     write_csv(results, csv_path)
-    table = summary_table(results, conds)
+    table = summary_table(results, conds, schs)
     table_path.write_text(table)
-    plot_campaign(results, conds, plot_path)
+    plot_campaign(results, conds, plot_path, schemes=schs)
     return CampaignOutput(tuple(results), csv_path, table_path, plot_path, table, wall)

@@ -27,15 +27,17 @@ import pinocchio as pin
 from pipevision.calib_files import load_stereo
 from pipevision.control import KclConfig, KinematicControl, TaskContext, UvmsModel
 from pipevision.control.maris import Q_ARM_STOW
+from pipevision.control.tasks_vehicle import wrap_angle
 from pipevision.mission.capture import GripperGeometry
 from pipevision.mission.conditions import MissionCondition, get_condition
 from pipevision.mission.metrics import TrialMetrics, ee_axis_error
 from pipevision.mission.perception import Perception, PipelinePerception, TruthPerception
+from pipevision.mission.schemes import scheme_actions, station_goal
 from pipevision.mission.supervisor import MissionSupervisor, Observation, mission_actions
 from pipevision.mission.target import GraspGoal, GraspTarget
 from pipevision.mission.trial import TrialConfig, TrialResult
 from pipevision.mission.world import draw_world
-from pipevision.robot import RobotModel
+from pipevision.robot import Q_ARM_GRASP, RobotModel
 from pipevision.sim.plant import Plant, PlantConfig
 from pipevision.sim.render import Renderer
 from pipevision.sim.render_cli import DEFAULT_CALIB
@@ -126,9 +128,12 @@ class Trial:
             if c.perception == "truth"
             else PipelinePerception(self.renderer.out_rig)
         )
-        self.actions = mission_actions(self.model)
+        self.actions = scheme_actions(mission_actions(self.model), c.scheme)
         kc = KclConfig(
-            v_max=c.vehicle_v_max, vehicle_period=c.vehicle_period_s, arm_period=c.arm_period_s
+            v_max=c.vehicle_v_max,
+            vehicle_period=c.vehicle_period_s,
+            arm_period=c.arm_period_s,
+            single_tpik=c.scheme == "single_tpik",
         )
         self.kcl = KinematicControl(self.model, self.actions, kc)
         self.target = GraspTarget(self.robot.T_vehicle_cam)
@@ -150,6 +155,9 @@ class Trial:
         self._T_lift_ee: np.ndarray | None = None  # estimated ee pose when it began
         self._action = ""
         self._v_sent = np.zeros(6)
+        self._T_vehicle_ee_grasp = self.model.kinematics(
+            self.model.configuration(Q_ARM_GRASP, np.eye(4))
+        ).T("ee")  # sequential: the station puts the ee on the goal with the arm in this shape
         self.k = 0
 
     # ------------------------------------------------------------------ one step
@@ -228,7 +236,7 @@ class Trial:
         q = meas.q
         c_est = self.model.configuration(q, T_wv_est)
         every = round(c.vision_period_s / c.arm_period_s)
-        if self.k % every == 0 and sup.phase in ("survey", "approach", "closing"):
+        if self.k % every == 0 and sup.phase in ("survey", "station", "approach", "closing"):
             self._vision(t, T_wv_est, q)
         T_world_ee_est = self.model.kinematics(c_est).T("ee")
         goal = self.target.goal(T_wv_est, T_world_ee_est[:3, :3], t)
@@ -243,6 +251,13 @@ class Trial:
         T_world_ee = self.model.kinematics(c_true).T("ee")
         floor = self._gripper(T_world_ee)
         phase_before = sup.phase
+        st_err, st_yaw = np.inf, np.inf
+        if sup.phase == "station" and self._goal is not None:
+            p_st, yaw_st = station_goal(self._goal.T_world_grasp, self._T_vehicle_ee_grasp)
+            self._hold = (p_st, yaw_st)  # held in the approach that follows
+            st_err = float(np.linalg.norm(T_wv_est[:3, 3] - p_st))
+            yaw = float(np.arctan2(T_wv_est[1, 0], T_wv_est[0, 0]))
+            st_yaw = abs(float(wrap_angle(yaw - yaw_st)))
         risen = float(self._z_lift - T_wv_est[2, 3]) if np.isfinite(self._z_lift) else 0.0
         sup.step(
             Observation(
@@ -255,6 +270,8 @@ class Trial:
                 q,
                 risen,
                 floor,
+                st_err,
+                st_yaw,
             )
         )
         if sup.phase != phase_before:
@@ -263,14 +280,17 @@ class Trial:
                 self._T_lift_ee = T_world_ee_est
         if sup.action != self._action:
             self.actions.set_action(sup.action, t)
+            self.metrics.action_changed(t)
             self._action = sup.action
-        out = self.kcl.step(c_est, self._context(T_wv_est, meas.nu_feedback, t), t)
+        hold = c.scheme == "sequential" and sup.phase in ("approach", "closing")
+        out = self.kcl.step(c_est, self._context(T_wv_est, meas.nu_feedback, t), t, hold)
         v_cmd = out.v_ref if self.cond.vehicle_controlled else np.zeros(6)
         self._v_sent = v_cmd
         if c.arm_coupling and self.k % 5 == 0:
             plant.set_arm_coupling(self._coupling(c_true))
         plant.gripper.set_command(sup.gripper_command)
         self.metrics.control(sup.phase, out.qdot_ref, meas.nu_feedback, plant.vehicle.nu, v_cmd)
+        self.metrics.arm(t, out.qdot_ref, plant.arm.q, (self.model.q_min, self.model.q_max))
         if self.recorder is not None and self.k % every == 0:
             self.recorder.state(t, self, T_wv_est, T_world_ee, out, meas)
         if self.progress is not None and self.k % round(1.0 / c.arm_period_s) == 0:
@@ -321,7 +341,7 @@ class Trial:
         final = ee_axis_error(T_world_ee, self._T_world_pipe, self.world.pipe.length_m)[0]
         rec = "" if self.recorder is None else str(self.recorder.close())
         return self.metrics.result(
-            self.cond.name, c.seed, self.sup, final, time.perf_counter() - wall0, rec
+            self.cond.name, c.seed, self.sup, final, time.perf_counter() - wall0, rec, c.scheme
         )
 
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from pipevision.mission.trial import TrialResult
 
-_GRASP_PHASES = ("approach", "closing")
+_GRASP_PHASES = ("station", "approach", "closing")
 
 
 def ee_axis_error(
@@ -25,9 +25,21 @@ def ee_axis_error(
 
 
 class TrialMetrics:
-    """Accumulates detection counts, reference jitter and velocity tracking over a trial."""
+    """Accumulates detection counts, reference jitter and velocity tracking over a trial.
 
-    def __init__(self) -> None:
+    Also, over the whole trial: the largest step of the arm references within `window_s` after
+    an action change (the discontinuity a non-smooth transition makes), and the time some
+    joint spends within `limit_margin_rad` of its limit.
+    """
+
+    def __init__(self, window_s: float = 2.0, limit_margin_rad: float = 0.01) -> None:
+        self.window_s = window_s
+        self.limit_margin_rad = limit_margin_rad
+        self._t_action = -math.inf
+        self._t_prev = 0.0
+        self._q_ref_prev: np.ndarray | None = None
+        self.transition_step = math.nan
+        self.joint_limit_s = 0.0
         self.n_pairs = 0
         self.n_valid = 0
         self._dq2: list[float] = []
@@ -62,6 +74,28 @@ class TrialMetrics:
         self._ev2.append(float(ev @ ev))
         self._prev = (qdot_ref.copy(), nu_feedback[3:].copy())
 
+    def action_changed(self, t: float) -> None:
+        """An action change at time t [s] (the first action of the trial does not count)."""
+        if self._q_ref_prev is not None:
+            self._t_action = t
+
+    def arm(
+        self, t: float, qdot_ref: np.ndarray, q: np.ndarray, limits: tuple[np.ndarray, np.ndarray]
+    ) -> None:
+        """Record one step's arm reference and joint angles (every phase), dt = one step."""
+        prev, self._q_ref_prev = self._q_ref_prev, qdot_ref.copy()
+        if prev is not None:
+            dt = t - self._t_prev
+            near = np.any(q <= limits[0] + self.limit_margin_rad) or np.any(
+                q >= limits[1] - self.limit_margin_rad
+            )
+            self.joint_limit_s += dt * bool(near)
+            if t - self._t_action <= self.window_s:
+                jump = float(np.max(np.abs(qdot_ref - prev)))
+                if not jump <= self.transition_step:  # NaN at first
+                    self.transition_step = jump
+        self._t_prev = t
+
     def at_closure(self, error_m: float, angle_rad: float) -> None:
         """The true ee-to-axis error when the approach ended."""
         self.ee_error_m, self.ee_angle_rad = error_m, angle_rad
@@ -71,7 +105,14 @@ class TrialMetrics:
         return math.sqrt(sum(v) / len(v)) if v else math.nan
 
     def result(
-        self, condition: str, seed: int, sup: Any, final_m: float, wall_s: float, recording: str
+        self,
+        condition: str,
+        seed: int,
+        sup: Any,
+        final_m: float,
+        wall_s: float,
+        recording: str,
+        scheme: str = "icat",
     ) -> TrialResult:
         """The trial's result from the supervisor's times and these metrics."""
         return TrialResult(
@@ -93,4 +134,7 @@ class TrialMetrics:
             vehicle_speed_error=self._rms(self._ev2),
             wall_s=wall_s,
             recording=recording,
+            scheme=scheme,
+            transition_step=self.transition_step,
+            joint_limit_s=self.joint_limit_s,
         )

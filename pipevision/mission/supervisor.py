@@ -6,6 +6,10 @@
     lift --(vehicle risen by lift_m)--> transport
     transport --(arm at the transport posture)--> done: success
 
+In the `sequential` control scheme the approach is preceded by a station phase:
+
+    survey --(detection)--> station --(vehicle on its station for settle_s)--> approach
+
 The pipe rests a few cm above the floor, and the arm's way to the transport posture passes
 below the grasp height, so the vehicle first rises and the end-effector with it (action
 "lift": `LIFT`, added to the MARIS hierarchy by `mission_actions`). Any phase may instead end in
@@ -52,6 +56,7 @@ def mission_actions(model: UvmsModel, gains: MarisTaskGains | None = None) -> Ac
 #: Action run in each phase (names of `pipevision.control.maris_actions`).
 PHASE_ACTION = {
     "survey": "survey",
+    "station": "station",
     "approach": "grasp",
     "closing": "grasp",
     "lift": "lift",
@@ -74,6 +79,8 @@ class Observation:
     q_arm: np.ndarray  # (7,) joint encoders [rad]
     risen_m: float  # how far the vehicle rose since the lift began (navigation depth) [m]
     floor_contact: bool  # the wrist force sensor feels the floor
+    station_error_m: float = np.inf  # sequential: navigation distance to the station [m]
+    station_heading_rad: float = np.inf  # ... and heading error to it [rad]
 
 
 @dataclass(frozen=True)
@@ -100,7 +107,8 @@ class MissionSupervisor:
         self.t_close = np.nan
         self.t_grasped = np.nan
         self.t_end = np.nan
-        self._t_ok: float | None = None  # since when the ee error is small
+        self._t_ok: float | None = None  # since when the ee error (or station error) is small
+        self.t_station = np.nan  # sequential: the vehicle holds its station from here
         self._t_current: float | None = None  # since when the current is high
         self._t_valid = 0.0  # last time the track was valid
         self.gripper_command = 0
@@ -137,9 +145,11 @@ class MissionSupervisor:
         if self.phase == "survey":
             if obs.track_valid:
                 self.t_detected = t
-                self._enter("approach", t)
+                self._enter("station" if c.scheme == "sequential" else "approach", t)
             elif elapsed > c.survey_timeout_s:
                 self.abort("not_detected", t)
+        elif self.phase == "station":
+            self._station(obs)
         elif self.phase == "approach":
             self._approach(obs)
         elif self.phase == "closing":
@@ -159,13 +169,35 @@ class MissionSupervisor:
             self.t_end = t
             self._enter("done", t)
 
-    def _approach(self, obs: Observation) -> None:
-        c, t = self.config, obs.t_s
+    def _timed_out(self, t: float) -> bool:
+        """Abort on the grasp timeout or a track lost for too long; True if it did."""
+        c = self.config
         if t - self.t_detected > c.grasp_timeout_s:
             self.abort("grasp_timeout", t)
-            return
-        if t - self._t_valid > c.lost_timeout_s:
+        elif t - self._t_valid > c.lost_timeout_s:
             self.abort("target_lost", t)
+        return self.phase == "abort"
+
+    def _station(self, obs: Observation) -> None:
+        c, t = self.config, obs.t_s
+        if self._timed_out(t):
+            return
+        ok = (
+            obs.station_error_m < c.station_position_m
+            and obs.station_heading_rad < c.station_heading_rad
+        )
+        if not ok:
+            self._t_ok = None
+            return
+        self._t_ok = t if self._t_ok is None else self._t_ok
+        if t - self._t_ok >= c.settle_s:
+            self.t_station = t
+            self._t_ok = None
+            self._enter("approach", t)
+
+    def _approach(self, obs: Observation) -> None:
+        c, t = self.config, obs.t_s
+        if self._timed_out(t):
             return
         ok = obs.ee_error_m < c.close_position_m and obs.ee_angle_rad < c.close_angle_rad
         if not ok:

@@ -46,6 +46,7 @@ class TrialConfig:
     """Everything of one trial but its condition."""
 
     seed: int = 0  # start pose, pipe pose, current, sensor and vision noise
+    scheme: str = "icat"  # control scheme: icat, sequential, no_activations, single_tpik
     image_scale: float = 0.25  # of the full 1292x964 calibration: 0.5 = binned, 0.25 = 323x241
     perception: str = "truth"  # "truth" (renderer truth + noise) or "pipeline"
     vision_rate_hz: float = 10.0  # stereo pairs rendered and processed per second
@@ -68,6 +69,8 @@ class TrialConfig:
     close_angle_rad: float = 0.14  # estimated ee-to-grasp angle that allows closing (8 deg)
     transport_tolerance_rad: float = 0.1  # max joint error to the transport posture
     abort_s: float = 3.0  # time spent in the safe abort before the trial ends
+    station_position_m: float = 0.05  # sequential: the vehicle holds its station this close
+    station_heading_rad: float = 0.05  # ... and this close in heading, for settle_s
     scenario: ScenarioRanges = field(default_factory=ScenarioRanges)
 
     def __post_init__(self) -> None:
@@ -77,6 +80,9 @@ class TrialConfig:
                 f"image_scale must be 1, 0.5, 0.25 or 0.125 of the calibration, "
                 f"got {self.image_scale}"
             )
+        from pipevision.mission.schemes import check_scheme
+
+        check_scheme(self.scheme)
         if self.perception not in ("truth", "pipeline"):
             raise ConfigError(f"perception must be 'truth' or 'pipeline', got {self.perception!r}")
         k = self.vision_period_s / self.arm_period_s
@@ -114,6 +120,9 @@ class TrialResult:
     vehicle_speed_error: float  # RMS |true - reference| vehicle linear velocity [m/s]
     wall_s: float  # wall-clock time of the trial [s]
     recording: str = ""  # path of the rerun recording, if one was made
+    scheme: str = "icat"  # the control scheme (`pipevision.mission.schemes`)
+    transition_step: float = math.nan  # largest |qdot_ref| step at action changes [rad/s]
+    joint_limit_s: float = 0.0  # time some joint spent within 0.01 rad of its limit [s]
 
     def to_row(self) -> dict[str, Any]:
         """A flat dict for a CSV row."""
@@ -122,6 +131,7 @@ class TrialResult:
     def summary(self) -> str:
         """One line: outcome, times and the final error."""
         outcome = "SUCCESS" if self.success else f"FAILED ({self.reason})"
+        outcome = f"[{self.scheme}] {outcome}"
 
         def s(x: float) -> str:
             return "-" if math.isnan(x) else f"{x:.1f} s"
