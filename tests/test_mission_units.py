@@ -56,6 +56,31 @@ def test_supervisor_runs_the_mission_phases_in_order():
     assert sup.done and sup.success and sup.reason == ""
 
 
+def test_supervisor_sequential_station_phase_and_end_at_grasp():
+    cfg = TrialConfig(settle_s=1.0, scheme="sequential", end_at_grasp=True)
+    sup = MissionSupervisor(cfg)
+    sup.step(obs(0.0))
+    assert sup.phase == "station" and sup.action == "station"
+
+    def st(t, d, yaw=0.01, **kw):
+        o = obs(t, **kw)
+        return Observation(*[getattr(o, f) for f in o.__dataclass_fields__][:9], d, yaw)
+
+    sup.step(st(1.0, 0.03))
+    sup.step(st(1.5, 0.08))  # off the station again: the clock restarts
+    sup.step(st(2.0, 0.03))
+    sup.step(st(2.9, 0.03, yaw=0.02))
+    assert sup.phase == "station"
+    sup.step(st(3.0, 0.03))
+    assert sup.phase == "approach" and sup.t_station == 3.0 and sup.action == "grasp"
+    sup.step(obs(3.5, err=0.01, ang=0.05))
+    sup.step(obs(4.5, err=0.01, ang=0.05))
+    assert sup.phase == "closing"
+    sup.step(obs(5.0, cur=1.3, motor=0.3))
+    sup.step(obs(5.2, cur=1.4, motor=0.31))
+    assert sup.done and sup.success and sup.t_end == 5.2 == sup.t_grasped  # no lift
+
+
 def test_supervisor_settling_restarts_when_the_error_grows():
     sup = MissionSupervisor(TrialConfig(settle_s=1.0))
     sup.step(obs(0.0))

@@ -178,6 +178,17 @@ class MissionSupervisor:
             self.abort("target_lost", t)
         return self.phase == "abort"
 
+    def _settled(self, ok: bool, t: float) -> bool:
+        """`ok` has held for settle_s up to time t [s] (the clock restarts when it does not)."""
+        if not ok:
+            self._t_ok = None
+            return False
+        self._t_ok = t if self._t_ok is None else self._t_ok
+        if t - self._t_ok < self.config.settle_s:
+            return False
+        self._t_ok = None
+        return True
+
     def _station(self, obs: Observation) -> None:
         c, t = self.config, obs.t_s
         if self._timed_out(t):
@@ -186,13 +197,8 @@ class MissionSupervisor:
             obs.station_error_m < c.station_position_m
             and obs.station_heading_rad < c.station_heading_rad
         )
-        if not ok:
-            self._t_ok = None
-            return
-        self._t_ok = t if self._t_ok is None else self._t_ok
-        if t - self._t_ok >= c.settle_s:
+        if self._settled(ok, t):
             self.t_station = t
-            self._t_ok = None
             self._enter("approach", t)
 
     def _approach(self, obs: Observation) -> None:
@@ -200,11 +206,7 @@ class MissionSupervisor:
         if self._timed_out(t):
             return
         ok = obs.ee_error_m < c.close_position_m and obs.ee_angle_rad < c.close_angle_rad
-        if not ok:
-            self._t_ok = None
-            return
-        self._t_ok = t if self._t_ok is None else self._t_ok
-        if t - self._t_ok >= c.settle_s:
+        if self._settled(ok, t):
             self.t_close = t
             self.gripper_command = 1
             self._enter("closing", t)
@@ -219,7 +221,11 @@ class MissionSupervisor:
             if t - self._t_current >= s.current_hold_s:
                 self.t_grasped = t
                 self.gripper_command = 0  # the worm gear holds the grasp
-                self._enter("lift", t)
+                if c.end_at_grasp:  # no lift and transport: the grasp is the success
+                    self.success, self.t_end = True, t
+                    self._enter("done", t)
+                else:
+                    self._enter("lift", t)
                 return
         else:
             self._t_current = None

@@ -69,6 +69,7 @@ class TrialConfig:
     close_angle_rad: float = 0.14  # estimated ee-to-grasp angle that allows closing (8 deg)
     transport_tolerance_rad: float = 0.1  # max joint error to the transport posture
     abort_s: float = 3.0  # time spent in the safe abort before the trial ends
+    end_at_grasp: bool = False  # success once the pipe is held (Table I's "successful grasps")
     station_position_m: float = 0.05  # sequential: the vehicle holds its station this close
     station_heading_rad: float = 0.05  # ... and this close in heading, for settle_s
     scenario: ScenarioRanges = field(default_factory=ScenarioRanges)
