@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.mission.conditions import CONDITIONS, get_condition
+from pipevision.mission.conditions import CONDITIONS, MissionCondition, get_condition
 from pipevision.mission.schemes import check_scheme
 from pipevision.mission.trial import TrialConfig, TrialResult
 
@@ -44,7 +44,7 @@ class CampaignOutput:
     wall_s: float
 
 
-def _run_one(condition: str, config: TrialConfig) -> TrialResult:
+def _run_one(condition: str | MissionCondition, config: TrialConfig) -> TrialResult:
     """Worker entry point: one trial (imports inside: spawned processes start empty)."""
     from pipevision.mission.loop import closed_loop
 
@@ -221,7 +221,7 @@ def plot_campaign(
 
 def run_campaign(
     out_dir: str | Path,
-    conditions: Sequence[str] = tuple(CONDITIONS),
+    conditions: Sequence[str | MissionCondition] = tuple(CONDITIONS),
     n: int = 20,
     seed: int = 0,
     workers: int = 2,
@@ -231,16 +231,20 @@ def run_campaign(
 ) -> CampaignOutput:
     """Run `n` trials per condition and scheme on `workers` processes; write campaign.csv/.md/.png.
 
+    `conditions`: names of `CONDITIONS` or `MissionCondition`s (e.g. a variant started over the
+    pipe).
+
     `schemes` (names of `pipevision.mission.schemes.SCHEMES`): each runs the same seeds; None:
     the scheme of `config` (icat by default).
     """
-    conds = [get_condition(c).name for c in conditions]
+    by_name = {get_condition(c).name: get_condition(c) for c in conditions}
+    conds = list(by_name)
     base = config if config is not None else TrialConfig()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     schs = [check_scheme(s) for s in (schemes if schemes is not None else (base.scheme,))]
     jobs = [
-        (c, TrialConfig(**{**base.__dict__, "seed": seed + i, "scheme": s}))
+        (by_name[c], TrialConfig(**{**base.__dict__, "seed": seed + i, "scheme": s}))
         for i in range(n)
         for c in conds
         for s in schs
