@@ -144,6 +144,13 @@ CASES: tuple[Case, ...] = (
         ("foggy", "dvl_filtered_compensation"),
     ),  # fmt: skip
     C("campaign: --out is a file", "sim campaign --out {file}", 2, ("--out", "existing file")),
+    C("trial: unknown scheme", "sim trial --scheme rauvi", 2, ("rauvi", "sequential")),
+    C(
+        "campaign: unknown scheme",
+        "sim campaign --schemes icat,pandora --n 1 --out {tmp}/c",
+        2,
+        ("pandora", "no_activations"),
+    ),  # fmt: skip
     # calibrate
     C(
         "negative subpix window",

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from pipevision.cli import args as types
 from pipevision.errors import EXIT_FAILED_RUN, EXIT_USAGE
@@ -24,16 +24,27 @@ def add(sub: argparse._SubParsersAction) -> None:
         q.add_argument(
             "--vision-rate", type=types.positive, default=10.0, help="stereo pairs per s (10)"
         )
+        q.add_argument("--start", choices=("survey", "over_pipe"), default=None,
+                       help="survey: transect towards the pipe; over_pipe: placed above it "
+                       "(default: the condition's own)")  # fmt: skip
+        q.add_argument("--end-at-grasp", action="store_true",
+                       help="success once the pipe is held (no lift and transport)")  # fmt: skip
 
     t = ssub.add_parser("trial", help="one trial, its result and optionally a recording")
     t.add_argument("--condition", default="dvl_filtered_compensation")
     t.add_argument("--seed", type=types.seed, default=0)
+    t.add_argument("--scheme", default="icat",
+                   help="control scheme: icat, sequential, no_activations or single_tpik "
+                   "(docs/mission.md, control schemes)")  # fmt: skip
     t.add_argument("--rerun", "--record", dest="record", default=None, metavar="FILE.rrd",
                    help="write the trial's rerun recording to this .rrd")  # fmt: skip
     common(t)
     t.set_defaults(run=run_trial, parser=t)
     c = ssub.add_parser("campaign", help="N seeded trials per condition, CSV + table + plot")
     c.add_argument("--conditions", default="all", help="comma-separated names, or all")
+    c.add_argument("--schemes", default="icat",
+                   help="comma-separated control schemes, or all; each runs the same seeds "
+                   "(icat)")  # fmt: skip
     c.add_argument("--n", type=types.count, default=20, help="trials per condition (20)")
     c.add_argument("--seed", type=types.seed, default=0, help="seed of trial 0 (trial i: seed + i)")
     c.add_argument("--workers", type=types.count, default=2, help="worker processes (2)")
@@ -47,8 +58,29 @@ def _config(args: argparse.Namespace, seed: int = 0) -> TrialConfig:
 
     return TrialConfig(
         seed=seed, image_scale=args.scale, perception=args.perception,
-        vision_rate_hz=args.vision_rate,
+        vision_rate_hz=args.vision_rate, scheme=getattr(args, "scheme", "icat"),
+        end_at_grasp=args.end_at_grasp,
     )  # fmt: skip
+
+
+def _condition(name: str, start: str | None) -> Any:
+    """The condition `name`, started as `start` says (renamed NAME_over_pipe etc. when changed)."""
+    import dataclasses
+
+    from pipevision.mission.conditions import get_condition
+
+    cond = get_condition(name)
+    if start is None or start == cond.start:
+        return cond
+    return dataclasses.replace(cond, name=f"{cond.name}_{start}", start=start)
+
+
+def _schemes(text: str) -> list[str]:
+    """The schemes of `--schemes` (all: every one); ConfigError naming an unknown one."""
+    from pipevision.mission.schemes import SCHEMES, check_scheme
+
+    names = list(SCHEMES) if text == "all" else [x.strip() for x in text.split(",") if x.strip()]
+    return [check_scheme(x) for x in names]
 
 
 def run_trial(args: argparse.Namespace) -> int:
@@ -58,7 +90,7 @@ def run_trial(args: argparse.Namespace) -> int:
 
     config = _config(args, seed=args.seed)
     recorder = TrialRecorder(args.record) if args.record else None
-    result = closed_loop(args.condition, config, recorder=recorder)
+    result = closed_loop(_condition(args.condition, args.start), config, recorder=recorder)
     print(result.summary())
     if recorder is not None:
         print(f"recording: {result.recording}")
@@ -72,11 +104,15 @@ def run_campaign(args: argparse.Namespace) -> int:
     from pipevision.mission.trial import TrialResult
 
     names = list(CONDITIONS) if args.conditions == "all" else args.conditions.split(",")
+    conds = [_condition(name, args.start) for name in names]
 
     def progress(i: int, n: int, r: TrialResult) -> None:
         print(f"[{i}/{n}] {r.condition} seed {r.seed}: {r.summary()}", flush=True)
 
-    out = campaign(args.out, names, args.n, args.seed, args.workers, _config(args), progress)
+    out = campaign(
+        args.out, conds, args.n, args.seed, args.workers, _config(args), progress,
+        schemes=_schemes(args.schemes),
+    )  # fmt: skip
     print(out.table)
     print(f"wall {out.wall_s / 60:.1f} min; {out.csv_path}, {out.table_path}, {out.plot_path}")
     return 0
