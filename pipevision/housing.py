@@ -142,6 +142,14 @@ class RefractiveCamera:
         a /= np.linalg.norm(a, axis=1, keepdims=True)
         return self.air_to_water(a)
 
+    def unproject(self, uv: npt.ArrayLike) -> np.ndarray:
+        """(N, 3) water ray directions (x, y, 1) of (N, 2) pixels; their origins left out.
+
+        Only for uses that need where a pixel looks, not from where (e.g. drawing poses).
+        """
+        d = self.water_rays(uv)[1]
+        return d / d[:, 2:3]
+
     def pixel_rays(self) -> tuple[np.ndarray, np.ndarray]:
         """(H*W, 3) water ray origins [m] and unit directions of every pixel centre (cached)."""
         return _pixel_water_rays(self)

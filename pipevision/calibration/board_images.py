@@ -45,8 +45,12 @@ def object_points(cfg: SyntheticSetConfig) -> np.ndarray:
     return P
 
 
-def view_ok(T_cam_board: np.ndarray, rig: StereoRig, cfg: SyntheticSetConfig) -> bool:
-    """The whole board is inside both images (with the margin) and not too oblique."""
+def view_ok(T_cam_board: np.ndarray, rig: Any, cfg: SyntheticSetConfig) -> bool:
+    """The whole board is inside both images (with the margin) and not too oblique.
+
+    `rig` is a StereoRig, or anything with left/right cameras that `project` (width, height)
+    and T_right_left, such as a `pipevision.housing.RefractiveRig`.
+    """
     P_cam = object_points(cfg) @ T_cam_board[:3, :3].T + T_cam_board[:3, 3]
     if P_cam[:, 2].min() < 0.3:
         return False
@@ -62,10 +66,11 @@ def view_ok(T_cam_board: np.ndarray, rig: StereoRig, cfg: SyntheticSetConfig) ->
     return cos_tilt > np.cos(np.radians(cfg.max_tilt_deg))
 
 
-def random_board_pose(
-    rng: np.random.Generator, rig: StereoRig, cfg: SyntheticSetConfig
-) -> np.ndarray:
-    """A random board pose in the left camera: range, place in the image, tilt and turn."""
+def random_board_pose(rng: np.random.Generator, rig: Any, cfg: SyntheticSetConfig) -> np.ndarray:
+    """A random board pose in the left camera: range, place in the image, tilt and turn.
+
+    `rig`: a StereoRig, or a RefractiveRig (its water rays' directions are used).
+    """
     cam = rig.left
     u = rng.uniform(0.25, 0.75) * cam.width
     v = rng.uniform(0.25, 0.75) * cam.height

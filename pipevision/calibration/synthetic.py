@@ -65,6 +65,7 @@ class SyntheticSet:
     T_vehicle_cam: np.ndarray  # (4, 4) true left camera pose in the vehicle
     T_link_board: np.ndarray  # (4, 4) true board pose in the wrist link
     config: SyntheticSetConfig = field(default_factory=SyntheticSetConfig)
+    housing: Any = None  # the RefractiveRig (flat ports) the images were rendered through
 
 
 def board_mount(cfg: SyntheticSetConfig) -> np.ndarray:
@@ -91,7 +92,7 @@ def _shape_points(kind: str, size: tuple[float, ...], T: np.ndarray) -> np.ndarr
 
 
 def arm_hides_board(
-    robot: Any, q: np.ndarray, T_cam_board: np.ndarray, rig: StereoRig, cfg: SyntheticSetConfig
+    robot: Any, q: np.ndarray, T_cam_board: np.ndarray, rig: Any, cfg: SyntheticSetConfig
 ) -> bool:
     """Whether a robot or vehicle part in front of the board overlaps it in either image.
 
@@ -152,9 +153,12 @@ def _ik(robot: Any, T_cam_target: np.ndarray, T_link_board: np.ndarray, q0: np.n
 
 
 def plan_arm_poses(
-    robot: Any, rig: StereoRig, cfg: SyntheticSetConfig, n: int, rng: np.random.Generator
+    robot: Any, rig: Any, cfg: SyntheticSetConfig, n: int, rng: np.random.Generator
 ) -> list[np.ndarray]:
-    """Up to `n` arm joint states putting the board in good view of both cameras."""
+    """Up to `n` arm joint states putting the board in good view of both cameras.
+
+    `rig`: a StereoRig, or a RefractiveRig (cameras behind flat ports).
+    """
     T_link_board = board_mount(cfg)
     T_cam_base = invert_T(robot.T_base_cam)
     seeds: list[np.ndarray] = []
@@ -174,14 +178,20 @@ def plan_arm_poses(
     return out
 
 
-def _unoccluded(pair: Any, T_cam_board: np.ndarray, cfg: SyntheticSetConfig) -> bool:
-    """Every corner (and its 5x5 neighbourhood) shows the board in both label images."""
+def _unoccluded(
+    pair: Any, T_cam_board: np.ndarray, cfg: SyntheticSetConfig, geometry: Any = None
+) -> bool:
+    """Every corner (and its 5x5 neighbourhood) shows the board in both label images.
+
+    `geometry` projects the corners (a RefractiveRig behind ports); None: the pair's rig.
+    """
     P_cam = object_points(cfg) @ T_cam_board[:3, :3].T + T_cam_board[:3, 3]
     from pipevision.sim.truth import LABEL_BOARD
 
+    geo = pair.rig if geometry is None else geometry
     for cam, T, truth in (
-        (pair.rig.left, np.eye(4), pair.truth.left),
-        (pair.rig.right, pair.rig.T_right_left, pair.truth.right),
+        (geo.left, np.eye(4), pair.truth.left),
+        (geo.right, geo.T_right_left, pair.truth.right),
     ):
         uv = np.rint(cam.project(P_cam @ T[:3, :3].T + T[:3, 3])).astype(int)
         for du in (-2, 0, 2):
@@ -198,14 +208,18 @@ def render_calibration_set(
     rig: StereoRig | None = None,
     robot: Any = None,
     progress: bool = False,
+    housing: Any = None,
 ) -> SyntheticSet:
     """Plan arm poses, render each view and keep cfg.n_views unoccluded ones.
 
     Args:
         cfg: the set's parameters.
-        rig: the stereo rig to render with (default: calib/sim scaled by cfg.scale).
+        rig: the stereo rig to render with (default: calib/sim scaled by cfg.scale; with a
+            housing, its lenses).
         robot: the robot model (default: the packaged URDF).
         progress: show a progress bar.
+        housing: a `pipevision.housing.RefractiveRig` at full resolution: render through its
+            flat ports (scaled by cfg.scale), plan the views with its projection.
 
     Raises:
         CalibrationError: fewer than cfg.n_views good views could be planned.
@@ -218,12 +232,16 @@ def render_calibration_set(
 
     cfg = cfg or SyntheticSetConfig()
     robot = robot or RobotModel.load()
+    if housing is not None:
+        housing = housing.scaled(cfg.scale)
+        rig = housing.lens_rig()
     rig = rig or load_stereo(DEFAULT_CALIB).scaled(cfg.scale)
+    geometry = rig if housing is None else housing
     rng = np.random.default_rng(cfg.seed)
-    qs = plan_arm_poses(robot, rig, cfg, 2 * cfg.n_views, rng)
+    qs = plan_arm_poses(robot, geometry, cfg, 2 * cfg.n_views, rng)
     T_link_board = board_mount(cfg)
     board = Board(cfg.cols, cfg.rows, cfg.square_m, T_link_board, link=_WRIST)
-    renderer = Renderer(rig, cfg.condition, robot=robot)
+    renderer = Renderer(rig, cfg.condition, robot=robot, housing=housing)
     T_world_vehicle = vehicle_pose(0.0, 0.0, cfg.depth_m, 0.0)
     left: list[np.ndarray] = []
     right: list[np.ndarray] = []
@@ -237,7 +255,7 @@ def render_calibration_set(
         scene = Scene(boards=(board,), q_arm=q, T_world_vehicle=T_world_vehicle)
         pair = renderer.render(scene, seed=cfg.seed * 1000 + i)
         T_cb = pair.truth.T_cam_boards[0]
-        if not _unoccluded(pair, T_cb, cfg):
+        if not _unoccluded(pair, T_cb, cfg, geometry):
             continue
         left.append(pair.left)
         right.append(pair.right)
@@ -262,6 +280,7 @@ def render_calibration_set(
         T_vehicle_cam=robot.T_vehicle_cam.copy(),
         T_link_board=T_link_board,
         config=cfg,
+        housing=housing,
     )
 
 

@@ -6,6 +6,8 @@ some mesh's image can be (its bounding rectangle); the floor is the analytic pla
 which is what a two-triangle floor mesh gives, at no cost. Pixels on a silhouette are
 super-sampled with 2x2 rays; textures are box-filtered over the pixel footprint. Shading, light
 and water are in `shading`, shadows in `lighting`, the camera's optics and noise in `imaging`.
+With a `housing` (flat ports), each pixel's ray is the exact water ray of its lens behind its
+port (Snell at both surfaces, `pipevision.housing`), from the port's outer surface (`port_rays`).
 """
 
 from __future__ import annotations
@@ -18,11 +20,13 @@ import numpy as np
 import open3d as o3d
 
 from pipevision.camera import CameraModel
+from pipevision.housing import RefractiveCamera, RefractiveRig
 from pipevision.projection import convex_outline, fill_outlines, fov_box
 from pipevision.sim.conditions import WaterCondition, get_condition
 from pipevision.sim.imaging import expose, scatter_blur
 from pipevision.sim.lighting import light_arrays, shadow_mask
 from pipevision.sim.meshes import board_mesh, cast_rays, mesh_vertices, pipe_mesh, shape_mesh
+from pipevision.sim.port_rays import air_points, check_lenses, floor_hits_from, from_centre
 from pipevision.sim.scene import Scene
 from pipevision.sim.shading import floor_hits, shade
 from pipevision.sim.textures import board_params, floor_params
@@ -41,6 +45,7 @@ from pipevision.stereo import StereoRig
 from pipevision.transforms import invert_T
 
 _F32 = np.float32
+_Hits = tuple[np.ndarray, np.ndarray, np.ndarray]  # per ray: t, label, normal
 _ROBOT_RGB = {LABEL_ARM: (0.42, 0.43, 0.45), LABEL_GRIPPER: (0.18, 0.18, 0.19)}
 _ROBOT_RGB[LABEL_VEHICLE] = (0.30, 0.30, 0.28)
 
@@ -71,8 +76,11 @@ class _Objects:
 class _CameraCache:
     """Per-camera constants: rays for every pixel centre, FOV bounds, exposure x vignetting."""
 
-    def __init__(self, cam: CameraModel, cond: WaterCondition) -> None:
+    def __init__(
+        self, cam: CameraModel, cond: WaterCondition, housing: RefractiveCamera | None = None
+    ) -> None:
         self.cam = cam
+        self.housing = housing  # the lens' flat port, or None
         rays = np.asarray(cam.pixel_rays(), dtype=np.float64).reshape(-1, 3)
         self.rays = rays.astype(_F32)  # (N, 3) (x, y, 1) in the camera frame
         self.ray_norm = np.linalg.norm(rays, axis=1).astype(_F32)
@@ -92,6 +100,7 @@ class Renderer:
         binning: 1, or 2 for 2x2 binning (the output and `RenderedPair.rig` at half resolution).
         supersample: 2x2 rays on silhouette pixels (anti-aliased object edges).
         pipe_segments: facets around each pipe mesh (the silhouette error is ~ r (1 - cos(pi/n))).
+        housing: flat ports before the lenses `rig` (`housing.lens_rig()`); None: pinholes.
     """
 
     def __init__(
@@ -103,9 +112,11 @@ class Renderer:
         binning: int = 1,
         supersample: bool = True,
         pipe_segments: int = 128,
+        housing: RefractiveRig | None = None,
     ) -> None:
         if binning not in (1, 2):
             raise ValueError(f"binning must be 1 or 2, got {binning}")
+        check_lenses(rig, housing)
         if robot is None:
             from pipevision.robot import RobotModel
 
@@ -119,8 +130,12 @@ class Renderer:
         # A binned pixel is rendered as one ray of the half-resolution camera, its textures
         # filtered over the binned footprint, its silhouettes super-sampled as at full resolution.
         self.out_rig = rig.scaled(0.5) if binning == 2 else rig
+        self.housing = housing
+        out_h = None if housing is None else housing.scaled(0.5) if binning == 2 else housing
+        ports = (None, None) if out_h is None else (out_h.left, out_h.right)
         self._caches = tuple(
-            _CameraCache(cam, self.condition) for cam in (self.out_rig.left, self.out_rig.right)
+            _CameraCache(cam, self.condition, h)
+            for cam, h in zip((self.out_rig.left, self.out_rig.right), ports, strict=True)
         )
         c = self.condition
         self._water = np.array([*c.beta_D, *c.beta_B, *c.B_inf], float)
@@ -218,6 +233,8 @@ class Renderer:
                 V = np.array(
                     [[x, y, w] for x in (a[0], b[0]) for y in (a[1], b[1]) for w in (a[2], b[2])]
                 )
+            if cache.housing is not None:
+                V = air_points(V, cache.housing)
             hull = convex_outline(V, 1e-3, box)
             if hull is not None:
                 outlines.append(hull)
@@ -232,18 +249,24 @@ class Renderer:
         scene: Scene,
         obj: _Objects,
         cast: np.ndarray | None,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """World directions d of camera rays (N, 3), and their nearest hits (t, label, normal).
+        origins_cam: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, _Hits, np.ndarray | None]:
+        """World directions d of camera rays (N, 3), their nearest hits (t, label, normal), path.
 
         t is in units of |d|; normals are unit, in `world`. Rays are cast against the meshes
-        where `cast` is True (all when None); the floor is hit analytically.
+        where `cast` is True (all when None); the floor is hit analytically. Rays from
+        `origins_cam` (N, 3) [m] (behind a port) come back as seen from the centre, with their
+        water path (N,) [m] (`port_rays.from_centre`); else path is None.
         """
         o = T_world_cam[:3, 3]
-        d, t, label, normal = floor_hits(o, T_world_cam[:3, :3], rays_cam, scene.floor.depth_m)
+        if origins_cam is None:
+            d, t, label, normal = floor_hits(o, T_world_cam[:3, :3], rays_cam, scene.floor.depth_m)
+        else:
+            o, d, t, label, normal = floor_hits_from(T_world_cam, origins_cam, rays_cam, scene)
         idx = np.arange(len(d)) if cast is None else np.flatnonzero(cast)
         if len(obj.labels) and len(idx):
             rays = np.empty((len(idx), 6), _F32)
-            rays[:, :3] = o
+            rays[:, :3] = o if o.ndim == 1 else o[idx]
             rays[:, 3:] = d[idx]
             th, gid, nrm = cast_rays(obj.rc, rays)
             closer = th < t[idx]
@@ -252,14 +275,16 @@ class Renderer:
             label[sel] = obj.labels[gid[closer]]
             normal[sel] = nrm[closer]
         _smooth_pipe_normals(o, d, t, label, normal, scene)
-        return d, (t, label, normal)
+        if origins_cam is not None:
+            return from_centre(T_world_cam[:3, 3], o, d, (t, label, normal))
+        return d, (t, label, normal), None
 
     def _shade(
         self,
         o: np.ndarray,
         d: np.ndarray,
         ray_norm: np.ndarray,
-        hits: tuple[np.ndarray, np.ndarray, np.ndarray],
+        hits: _Hits,
         scene: Scene,
         obj: _Objects,
         fx: float,
@@ -291,33 +316,52 @@ class Renderer:
         H, W = cam.height, cam.width
         o = T_world_cam[:3, 3]
         region = self._region(cache, invert_T(T_world_cam), obj)
-        d, hits = self._trace(T_world_cam, cache.rays, scene, obj, region)
-        rad = self._shade(o, d, cache.ray_norm, hits, scene, obj, cam.fx, (H, W))
+        d, hits, ray_norm, fx = self._cast(cache, T_world_cam, scene, obj, region)
+        rad = self._shade(o, d, ray_norm, hits, scene, obj, fx, (H, W))
         t, label, _ = hits
         label_img = label.reshape(H, W)
         if self.supersample:
             e = _silhouette_pixels(label_img)
             if len(e):
-                rad[e] = self._supersample(e, cam, T_world_cam, scene, obj)
+                rad[e] = self._supersample(e, cache, T_world_cam, scene, obj)
         hit = label != LABEL_WATER
-        depth = np.where(hit, t, np.inf).reshape(H, W).astype(_F32)
-        range_m = np.where(hit, t * cache.ray_norm, np.inf).reshape(H, W)
+        z = t if cache.housing is None else d.astype(float) @ T_world_cam[:3, 2]  # port: t = 1
+        depth = np.where(hit, z, np.inf).reshape(H, W).astype(_F32)
+        range_m = np.where(hit, t * ray_norm, np.inf).reshape(H, W)
         img = scatter_blur(rad.reshape(H, W, 3), range_m, self.condition, 1.0 / self.binning)
         bgr = expose(img, self.condition, rng, cache.gain, self.binning)
         return bgr, CameraTruth(T_world_cam, label_img, depth)
 
     def _supersample(
-        self, e: np.ndarray, cam: CameraModel, T_world_cam: np.ndarray, scene: Scene, obj: _Objects
-    ) -> np.ndarray:
+        self, e: np.ndarray, cache: _CameraCache, T_world_cam: np.ndarray, scene: Scene,
+        obj: _Objects,
+    ) -> np.ndarray:  # fmt: skip
         """(len(e), 3) radiance of pixels e averaged over a 2x2 grid of sub-pixel rays."""
-        v, u = np.divmod(e, cam.width)
+        v, u = np.divmod(e, cache.cam.width)
         offs = np.array([[-0.25, -0.25], [0.25, -0.25], [-0.25, 0.25], [0.25, 0.25]])
         uv = (np.column_stack([u, v])[:, None, :] + offs[None]).reshape(-1, 2)
-        rays = cam.unproject(uv).astype(_F32)
-        norm = np.linalg.norm(rays, axis=1)
-        d, hits = self._trace(T_world_cam, rays, scene, obj, None)
-        rad = self._shade(T_world_cam[:3, 3], d, norm, hits, scene, obj, cam.fx)
+        d, hits, norm, fx = self._cast(cache, T_world_cam, scene, obj, None, uv)
+        rad = self._shade(T_world_cam[:3, 3], d, norm, hits, scene, obj, fx)
         return rad.reshape(-1, 4, 3).mean(axis=1)
+
+    def _cast(
+        self, cache: _CameraCache, T_world_cam: np.ndarray, scene: Scene, obj: _Objects,
+        cast: np.ndarray | None, uv: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, _Hits, np.ndarray, float]:  # fmt: skip
+        """Trace every pixel's ray (or those of pixels uv): d, hits, ray_norm and fx [px].
+
+        Behind a port, the hits are seen from the centre (t = 1) and ray_norm is the water path.
+        """
+        h = cache.housing
+        if h is None:
+            rays = cache.rays if uv is None else cache.cam.unproject(uv).astype(_F32)
+            norm = cache.ray_norm if uv is None else np.linalg.norm(rays, axis=1)
+            d, hits, _ = self._trace(T_world_cam, rays, scene, obj, cast)
+            return d, hits, norm, cache.cam.fx
+        o, w = h.pixel_rays() if uv is None else h.water_rays(uv)
+        d, hits, path = self._trace(T_world_cam, w.astype(_F32), scene, obj, cast, o)
+        assert path is not None
+        return d, hits, path, cache.cam.fx * h.port.n_water  # the footprint narrows in water
 
 
 def _shape_label(link: str) -> int:
@@ -343,12 +387,12 @@ def _silhouette_pixels(label_img: np.ndarray) -> np.ndarray:
 def _smooth_pipe_normals(
     o: np.ndarray, d: np.ndarray, t: np.ndarray, label: np.ndarray, n: np.ndarray, scene: Scene
 ) -> None:
-    """Replace the facet normals of pipe sides by the exact cylinder normals."""
+    """Replace the facet normals of pipe sides by the exact cylinder normals (o: (3,) or (N, 3))."""
     for i, pipe in enumerate(scene.pipes):
         sel = np.flatnonzero(label == LABEL_PIPE + i)
         if not len(sel):
             continue
-        r = o + t[sel, None] * d[sel] - pipe.center_world
+        r = (o if o.ndim == 1 else o[sel]) + t[sel, None] * d[sel] - pipe.center_world
         a = pipe.direction_world
         along = r @ a
         radial = r - along[:, None] * a
