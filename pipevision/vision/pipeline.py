@@ -36,6 +36,11 @@ from pipevision.vision.pose.pipe_frame import (
 )
 from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
 from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackerConfig, TrackState
+from pipevision.vision.pose.refractive import (
+    PortGeometry,
+    axis_from_rays,
+    terminal_plane_from_rays,
+)
 
 
 @dataclass(frozen=True)
@@ -70,6 +75,7 @@ class Detection:
     times_ms: dict[str, float]  # wall time per stage [ms]
     radius: float  # the radius used [m]
     covariance: np.ndarray | None = None  # (6, 6) of T_cam_pipe: [position; rotation] in `cam`
+    camera_model: str = "pinhole"  # "pinhole", or "flat_port" (housing.yaml: rays, not planes)
 
     @property
     def detected(self) -> bool:
@@ -116,6 +122,7 @@ class Detection:
         diag: dict[str, Any] = {
             "failed_stage": self.failed_stage,
             "reason": self.reason,
+            "camera_model": self.camera_model,
             "left": image(self.stereo2d.left),
             "right": image(self.stereo2d.right),
             "times_ms": {k: round(v, 3) for k, v in self.times_ms.items()},
@@ -153,6 +160,9 @@ class Pipeline:
         cfg: settings (default `PipelineConfig()`).
         robot: a `RobotModel` for the arm masks (None: the packaged model; False: no masking).
         T_base_cam: (4, 4) left camera in the arm base (None: the robot model's).
+        housing: flat ports (`housing.yaml`): `rig` is then their in-water pinhole
+            approximation, which the 2D stages use, and the axis and the end are fitted to the
+            edge points' exact water rays (`pose.refractive`). None: pinhole cameras.
     """
 
     def __init__(
@@ -161,8 +171,10 @@ class Pipeline:
         cfg: PipelineConfig | None = None,
         robot: Any = None,
         T_base_cam: np.ndarray | None = None,
+        housing: Any = None,
     ) -> None:
         self.rig = rig
+        self.ports = None if housing is None else PortGeometry(rig, housing)
         self.cfg = cfg or PipelineConfig()
         if robot is None:
             from pipevision.robot import RobotModel
@@ -180,13 +192,19 @@ class Pipeline:
         """A pipeline from a calibration folder (left.yaml/right.yaml or camchain.yaml).
 
         A `system_extrinsics.yaml` in the folder (`pipevision calibrate system`) gives the
-        camera pose in the arm base; without it the robot model's is used.
+        camera pose in the arm base; without it the robot model's is used. A `housing.yaml`
+        (flat ports) switches the pose stage to the refractive model.
         """
         from pipevision.calib_files import find_system_extrinsics, load_stereo
+        from pipevision.housing_files import check_matches, find_housing
 
         if isinstance(calib, StereoRig):
             return cls(calib, cfg, **kwargs)
         rig = load_stereo(calib)
+        housing = find_housing(calib)
+        if housing is not None and "housing" not in kwargs:
+            check_matches(housing, rig.left.width, rig.left.height, str(calib))
+            kwargs["housing"] = housing
         system = find_system_extrinsics(calib)
         if "T_base_cam" not in kwargs and system is not None:
             kwargs["T_base_cam"] = system.T_base_cam
@@ -213,6 +231,8 @@ class Pipeline:
             for stage, ms in d.diagnostics.times_ms.items():
                 times[f"{side}_{stage}"] = ms
         axis, failed, reason = self._axis(s2d)
+        if axis is not None and self.ports is not None:
+            axis, failed, reason = self._axis_rays(s2d, axis)
         t2 = time.perf_counter()
         times["axis"] = (t2 - t1) * 1e3
         end = None if axis is None else self._end(axis, s2d)
@@ -240,7 +260,7 @@ class Pipeline:
         times["total"] = (time.perf_counter() - t0) * 1e3
         return Detection(
             frame.stamp_ns, frame.seq, s2d, axis, end, frames, point, track, failed, reason, times,
-            self.cfg.radius_m, cov,
+            self.cfg.radius_m, cov, "pinhole" if self.ports is None else "flat_port",
         )  # fmt: skip
 
     # -- stages -------------------------------------------------------------------------------
@@ -273,6 +293,23 @@ class Pipeline:
             return None, "axis", f"the planes miss the fitted axis by {rms:.3f} m RMS"
         return axis, None, None
 
+    def _axis_rays(
+        self, s2d: StereoDetection2D, start: Axis
+    ) -> tuple[Axis | None, str | None, str | None]:
+        """The axis refitted to the limbs' water rays (flat ports), from the pinhole fit."""
+        assert self.ports is not None
+        limbs = [
+            (ln, right)
+            for right, d in ((False, s2d.left), (True, s2d.right))
+            if d.found and d.lines is not None
+            for ln in (d.lines.upper, d.lines.lower)
+        ]
+        sigma = self.cfg.line_sigma_px / self.rig.left.fx
+        axis = axis_from_rays(self.ports, limbs, start, sigma)
+        if axis is None:
+            return None, "axis", "the limb rays do not define an axis"
+        return axis, None, None
+
     def _end(self, axis: Axis, s2d: StereoDetection2D) -> EndPoint | None:
         """The seen terminal: crossings of the axis with every terminal plane, clustered."""
         cands: list[EndPoint] = []
@@ -284,8 +321,11 @@ class Pipeline:
             T = self.T_cam_right if right else None
             centre = self.T_cam_right[:3, 3] if right else np.zeros(3)
             for ln in d.lines.terminals:
+                plane = plane_from_line(ln.line, cam.K, T)
+                if self.ports is not None:
+                    plane, centre = terminal_plane_from_rays(self.ports, ln, right, plane)
                 e = end_point(
-                    axis, plane_from_line(ln.line, cam.K, T), centre=centre, sigma_rad=sigma,
+                    axis, plane, centre=centre, sigma_rad=sigma,
                     max_incidence_rad=self.cfg.frames.max_end_incidence_rad,
                 )  # fmt: skip
                 if e is not None:

@@ -128,7 +128,8 @@ def fit_limb(
     along = q @ np.array([line[1], -line[0]])
     ends = np.array([q[np.argmin(along)], q[np.argmax(along)]])
     rms = float(np.sqrt(np.mean(r[inl] ** 2)))
-    return Line2D(line, ends, int(inl.sum()), rms, float(np.median(strength[inl]))), ""
+    st = float(np.median(strength[inl]))
+    return Line2D(line, ends, int(inl.sum()), rms, st, pts[inl]), ""
 
 
 def blob_points(blob_hull: np.ndarray, shape: tuple[int, int], lut: np.ndarray) -> np.ndarray:

@@ -23,6 +23,7 @@ class Line2D:
     n_points: int  # edge points the fit kept
     rms_px: float  # RMS distance of the kept points from the line [px]
     contrast: float  # median edge strength (colour-projected gradient) [grey level / px]
+    points: np.ndarray | None = None  # (n, 2) the kept edge points [px] (limbs), or None
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,132 @@
+"""The axis fitted to tangent rays that share no centre (cameras behind flat ports)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipevision.vision.pose.cylinder import perpendicular_basis, tangent_planes
+from pipevision.vision.pose.cylinder_rays import fit_axis_to_rays, ray_axis_distance
+
+R = 0.05
+
+
+def _axis(rng):
+    u = np.array([1.0, rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3)])
+    p = np.array([rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.3), rng.uniform(1.2, 2.5)])
+    return p, u / np.linalg.norm(u)
+
+
+def tangent_rays(p, u, centre, n, rng, spread_m=0.01):
+    """n rays from origins scattered about `centre`, each tangent to the cylinder (r = R).
+
+    From an origin o, each tangent plane touches the cylinder along a generator line; the ray
+    from o to a point of that line lies in the plane, so it touches the cylinder there.
+    """
+    O, D = [], []
+    for i in range(n):
+        o = centre + rng.uniform(-spread_m, spread_m, 3)
+        plane = tangent_planes(p, u, R, o)[i % 2]
+        foot = p - (plane[:3] @ p + plane[3] - R) * plane[:3] - R * plane[:3]  # on the generator
+        g = foot + rng.uniform(-0.4, 0.4) * u
+        O.append(o)
+        D.append((g - o) / np.linalg.norm(g - o))
+    return np.array(O), np.array(D)
+
+
+def _stereo_rays(rng, p, u, n=40):
+    Ol, Dl = tangent_rays(p, u, np.array([0.0, 0.0, 0.04]), n, rng)
+    Or, Dr = tangent_rays(p, u, np.array([0.28, 0.0, 0.04]), n, rng)
+    return np.vstack([Ol, Or]), np.vstack([Dl, Dr]), np.repeat([0, 1], n)
+
+
+def test_tangent_rays_are_at_the_radius():
+    rng = np.random.default_rng(0)
+    p, u = _axis(rng)
+    O, D = tangent_rays(p, u, np.zeros(3), 20, rng)
+    # independent check: closest approach of two lines by least squares
+    for o, d in zip(O, D, strict=True):
+        A = np.column_stack([d, -u])
+        s, t = np.linalg.lstsq(A, p - o, rcond=None)[0]
+        assert abs(np.linalg.norm(o + s * d - (p + t * u)) - R) < 1e-12
+    dist, _, _ = ray_axis_distance(O, D, p, u)
+    np.testing.assert_allclose(np.abs(dist), R, atol=1e-12)
+
+
+def test_gradients_match_finite_differences():
+    rng = np.random.default_rng(1)
+    p, u = _axis(rng)
+    O, D = tangent_rays(p, u, np.zeros(3), 10, rng)
+    q, v = p + rng.normal(0, 0.01, 3), u + rng.normal(0, 0.02, 3)
+    v /= np.linalg.norm(v)
+    _, gp, gu = ray_axis_distance(O, D, q, v)
+    h = 1e-7
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = h
+        fd_p = (ray_axis_distance(O, D, q + e, v)[0] - ray_axis_distance(O, D, q - e, v)[0]) / 2 / h
+        fd_u = (ray_axis_distance(O, D, q, v + e)[0] - ray_axis_distance(O, D, q, v - e)[0]) / 2 / h
+        np.testing.assert_allclose(gp[:, j], fd_p, atol=1e-6)
+        # only the part orthogonal to v matters (|u| is held at 1); compare along the basis
+        np.testing.assert_allclose((gu @ np.eye(3)[j]), fd_u, atol=1e-5)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_exact_rays_give_the_exact_axis(seed):
+    rng = np.random.default_rng(seed)
+    p, u = _axis(rng)
+    O, D, cams = _stereo_rays(rng, p, u)
+    start_p = p + rng.normal(0, 0.01, 3)
+    start_u = u + rng.normal(0, 0.03, 3)
+    ax = fit_axis_to_rays(O, D, R, start_p, start_u, cameras=cams)
+    assert ax is not None and ax.cameras_used == "both" and ax.n_planes == len(O)
+    assert abs(abs(ax.direction @ u) - 1) < 1e-12
+    w = p - ax.point
+    assert np.linalg.norm(w - (w @ ax.direction) * ax.direction) < 1e-9
+    assert np.abs(ax.residuals).max() < 1e-9
+    assert ax.radius_note == "ok" and abs(ax.radius_fit - R) < 1e-8
+    assert abs(ax.point @ ax.direction) < 1e-9  # closest to the reference (origin)
+
+
+def test_huber_resists_outlier_rays():
+    rng = np.random.default_rng(5)
+    p, u = _axis(rng)
+    O, D, cams = _stereo_rays(rng, p, u)
+    D = D + rng.normal(0, 2e-4, D.shape)  # 0.2 mrad: ~0.25 px of edge noise
+    bad = rng.choice(len(D), 6, replace=False)
+    D[bad] += rng.normal(0, 0.02, (6, 3))  # 20 mrad: off by ~25 px
+    plain = fit_axis_to_rays(O, D, R, p, u, cameras=cams, robust="none", sigma_rad=2e-4)
+    robust = fit_axis_to_rays(O, D, R, p, u, cameras=cams, sigma_rad=2e-4)
+
+    def miss(ax):
+        w = p - ax.point
+        return np.linalg.norm(w - (w @ ax.direction) * ax.direction)
+
+    assert miss(robust) < 0.5 * miss(plain)
+    assert np.sum(robust.weights[bad] < 0.6) >= 4  # (a push along a ray changes nothing)
+
+
+def test_covariance_matches_the_spread_over_noise_draws():
+    rng = np.random.default_rng(9)
+    p, u = _axis(rng)
+    O, D, cams = _stereo_rays(rng, p, u, n=30)
+    sigma = 5e-4
+    ax0 = fit_axis_to_rays(O, D, R, p, u, cameras=cams, sigma_rad=sigma, robust="none")
+    pts = []
+    for _ in range(150):
+        # sigma in each direction across the ray: the one across the tangent plane counts
+        Dn = D + rng.normal(0, sigma, D.shape)
+        ax = fit_axis_to_rays(O, Dn, R, p, u, cameras=cams, sigma_rad=sigma, robust="none")
+        pts.append(ax.point_at(ax0.point)[0])
+    B = perpendicular_basis(ax0.direction)  # the point slides freely along the axis
+    spread = (np.array(pts) @ B).std(axis=0)
+    predicted = np.sqrt(np.diag(B.T @ ax0.cov_point @ B))
+    ratio = spread / predicted
+    assert np.all((ratio > 0.75) & (ratio < 1.3)), ratio
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(ValueError, match="k >= 4"):
+        fit_axis_to_rays(np.zeros((3, 3)), np.ones((3, 3)), R, np.zeros(3), [1, 0, 0])
+    with pytest.raises(ValueError, match="robust"):
+        fit_axis_to_rays(np.zeros((5, 3)), np.ones((5, 3)), R, np.zeros(3), [1, 0, 0], robust="x")
