@@ -23,15 +23,15 @@ def tangent_rays(p, u, centre, n, rng, spread_m=0.01):
     From an origin o, each tangent plane touches the cylinder along a generator line; the ray
     from o to a point of that line lies in the plane, so it touches the cylinder there.
     """
-    O, D = [], []
+    Org, D = [], []
     for i in range(n):
         o = centre + rng.uniform(-spread_m, spread_m, 3)
         plane = tangent_planes(p, u, R, o)[i % 2]
         foot = p - (plane[:3] @ p + plane[3] - R) * plane[:3] - R * plane[:3]  # on the generator
         g = foot + rng.uniform(-0.4, 0.4) * u
-        O.append(o)
+        Org.append(o)
         D.append((g - o) / np.linalg.norm(g - o))
-    return np.array(O), np.array(D)
+    return np.array(Org), np.array(D)
 
 
 def _stereo_rays(rng, p, u, n=40):
@@ -43,29 +43,37 @@ def _stereo_rays(rng, p, u, n=40):
 def test_tangent_rays_are_at_the_radius():
     rng = np.random.default_rng(0)
     p, u = _axis(rng)
-    O, D = tangent_rays(p, u, np.zeros(3), 20, rng)
+    Org, D = tangent_rays(p, u, np.zeros(3), 20, rng)
     # independent check: closest approach of two lines by least squares
-    for o, d in zip(O, D, strict=True):
+    for o, d in zip(Org, D, strict=True):
         A = np.column_stack([d, -u])
         s, t = np.linalg.lstsq(A, p - o, rcond=None)[0]
         assert abs(np.linalg.norm(o + s * d - (p + t * u)) - R) < 1e-12
-    dist, _, _ = ray_axis_distance(O, D, p, u)
+    dist, _, _ = ray_axis_distance(Org, D, p, u)
     np.testing.assert_allclose(np.abs(dist), R, atol=1e-12)
 
 
 def test_gradients_match_finite_differences():
     rng = np.random.default_rng(1)
     p, u = _axis(rng)
-    O, D = tangent_rays(p, u, np.zeros(3), 10, rng)
+    Org, D = tangent_rays(p, u, np.zeros(3), 10, rng)
     q, v = p + rng.normal(0, 0.01, 3), u + rng.normal(0, 0.02, 3)
     v /= np.linalg.norm(v)
-    _, gp, gu = ray_axis_distance(O, D, q, v)
+    _, gp, gu = ray_axis_distance(Org, D, q, v)
     h = 1e-7
     for j in range(3):
         e = np.zeros(3)
         e[j] = h
-        fd_p = (ray_axis_distance(O, D, q + e, v)[0] - ray_axis_distance(O, D, q - e, v)[0]) / 2 / h
-        fd_u = (ray_axis_distance(O, D, q, v + e)[0] - ray_axis_distance(O, D, q, v - e)[0]) / 2 / h
+        fd_p = (
+            (ray_axis_distance(Org, D, q + e, v)[0] - ray_axis_distance(Org, D, q - e, v)[0])
+            / 2
+            / h
+        )
+        fd_u = (
+            (ray_axis_distance(Org, D, q, v + e)[0] - ray_axis_distance(Org, D, q, v - e)[0])
+            / 2
+            / h
+        )
         np.testing.assert_allclose(gp[:, j], fd_p, atol=1e-6)
         # only the part orthogonal to v matters (|u| is held at 1); compare along the basis
         np.testing.assert_allclose((gu @ np.eye(3)[j]), fd_u, atol=1e-5)
@@ -75,11 +83,11 @@ def test_gradients_match_finite_differences():
 def test_exact_rays_give_the_exact_axis(seed):
     rng = np.random.default_rng(seed)
     p, u = _axis(rng)
-    O, D, cams = _stereo_rays(rng, p, u)
+    Org, D, cams = _stereo_rays(rng, p, u)
     start_p = p + rng.normal(0, 0.01, 3)
     start_u = u + rng.normal(0, 0.03, 3)
-    ax = fit_axis_to_rays(O, D, R, start_p, start_u, cameras=cams)
-    assert ax is not None and ax.cameras_used == "both" and ax.n_planes == len(O)
+    ax = fit_axis_to_rays(Org, D, R, start_p, start_u, cameras=cams)
+    assert ax is not None and ax.cameras_used == "both" and ax.n_planes == len(Org)
     assert abs(abs(ax.direction @ u) - 1) < 1e-12
     w = p - ax.point
     assert np.linalg.norm(w - (w @ ax.direction) * ax.direction) < 1e-9
@@ -91,12 +99,12 @@ def test_exact_rays_give_the_exact_axis(seed):
 def test_huber_resists_outlier_rays():
     rng = np.random.default_rng(5)
     p, u = _axis(rng)
-    O, D, cams = _stereo_rays(rng, p, u)
+    Org, D, cams = _stereo_rays(rng, p, u)
     D = D + rng.normal(0, 2e-4, D.shape)  # 0.2 mrad: ~0.25 px of edge noise
     bad = rng.choice(len(D), 6, replace=False)
     D[bad] += rng.normal(0, 0.02, (6, 3))  # 20 mrad: off by ~25 px
-    plain = fit_axis_to_rays(O, D, R, p, u, cameras=cams, robust="none", sigma_rad=2e-4)
-    robust = fit_axis_to_rays(O, D, R, p, u, cameras=cams, sigma_rad=2e-4)
+    plain = fit_axis_to_rays(Org, D, R, p, u, cameras=cams, robust="none", sigma_rad=2e-4)
+    robust = fit_axis_to_rays(Org, D, R, p, u, cameras=cams, sigma_rad=2e-4)
 
     def miss(ax):
         w = p - ax.point
@@ -109,14 +117,14 @@ def test_huber_resists_outlier_rays():
 def test_covariance_matches_the_spread_over_noise_draws():
     rng = np.random.default_rng(9)
     p, u = _axis(rng)
-    O, D, cams = _stereo_rays(rng, p, u, n=30)
+    Org, D, cams = _stereo_rays(rng, p, u, n=30)
     sigma = 5e-4
-    ax0 = fit_axis_to_rays(O, D, R, p, u, cameras=cams, sigma_rad=sigma, robust="none")
+    ax0 = fit_axis_to_rays(Org, D, R, p, u, cameras=cams, sigma_rad=sigma, robust="none")
     pts = []
     for _ in range(150):
         # sigma in each direction across the ray: the one across the tangent plane counts
         Dn = D + rng.normal(0, sigma, D.shape)
-        ax = fit_axis_to_rays(O, Dn, R, p, u, cameras=cams, sigma_rad=sigma, robust="none")
+        ax = fit_axis_to_rays(Org, Dn, R, p, u, cameras=cams, sigma_rad=sigma, robust="none")
         pts.append(ax.point_at(ax0.point)[0])
     B = perpendicular_basis(ax0.direction)  # the point slides freely along the axis
     spread = (np.array(pts) @ B).std(axis=0)
