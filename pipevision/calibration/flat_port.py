@@ -66,7 +66,7 @@ class FlatPortCalibration:
 
 def _lens(cam: CameraModel, v: np.ndarray) -> CameraModel:
     K = np.array([[v[0], 0.0, v[2]], [0.0, v[1], v[3]], [0.0, 0.0, 1.0]])
-    return CameraModel(cam.width, cam.height, K, [*v[4:8], 0.0], "plumb_bob", cam.name)
+    return CameraModel(cam.width, cam.height, K, np.append(v[4:8], 0.0), "plumb_bob", cam.name)
 
 
 def _lens_vector(cam: CameraModel) -> np.ndarray:
@@ -93,7 +93,7 @@ class _Problem:
         cams = []
         for c in range(2):
             d0, nx, ny = x[3 * c : 3 * c + 3]
-            port = FlatPort(d0, [nx, ny, 1.0], self.cfg.thickness_m, self.cfg.n_glass,
+            port = FlatPort(d0, np.array([nx, ny, 1.0]), self.cfg.thickness_m, self.cfg.n_glass,
                             self.cfg.n_water)  # fmt: skip
             cams.append(RefractiveCamera(lenses[c], port))
         T_rl = make_T(Rotation.from_rotvec(x[6:9]).as_matrix(), x[9:12])
@@ -224,7 +224,11 @@ def calibrate_flat_ports(
             )
         base = [lenses.left, lenses.right]
     prob = _Problem(base, board.object_points(), uv, cfg, estimate)
-    ports = [FlatPort(cfg.d0_start_m, [0, 0, 1], cfg.thickness_m, cfg.n_glass, cfg.n_water)] * 2
+    ports = [
+        FlatPort(
+            cfg.d0_start_m, np.array([0.0, 0.0, 1.0]), cfg.thickness_m, cfg.n_glass, cfg.n_water
+        )
+    ] * 2
     rig0 = RefractiveRig(RefractiveCamera(base[0], ports[0]), RefractiveCamera(base[1], ports[1]),
                          start_T_right_left)  # fmt: skip
     x0 = prob.pack(rig0, np.asarray(start_Ts_cam_board, float))
