@@ -95,7 +95,8 @@ class BoardImager:
     Each pixel is split into `supersample` x `supersample` rays through the exact (distorted)
     camera model, intersected with the board plane and shaded black/white (grey outside the
     board), then averaged; Gaussian noise is added. Corner positions then match
-    camera.project of the board's corners to a few hundredths of a pixel.
+    camera.project of the board's corners to a few hundredths of a pixel. A camera behind a
+    flat port (`pipevision.housing.RefractiveCamera`) casts its exact water rays.
     """
 
     def __init__(self, camera: Any, supersample: int = 3) -> None:
@@ -105,7 +106,11 @@ class BoardImager:
         u, v = np.meshgrid(np.arange(camera.width, dtype=float), np.arange(camera.height))
         du, dv = np.meshgrid(offs, offs)
         uv = np.stack([u[..., None] + du.ravel(), v[..., None] + dv.ravel()], axis=-1)
-        self._rays = camera.unproject(uv.reshape(-1, 2))  # (H * W * n * n, 3)
+        self._origins: np.ndarray | None = None
+        if hasattr(camera, "water_rays"):
+            self._origins, self._rays = camera.water_rays(uv.reshape(-1, 2))
+        else:
+            self._rays = camera.unproject(uv.reshape(-1, 2))  # (H * W * n * n, 3)
         self._n = n * n
 
     def image(
@@ -121,9 +126,14 @@ class BoardImager:
         R, t = T_cam_board[:3, :3], T_cam_board[:3, 3]
         n = R[:, 2]
         d = self._rays
+        o = self._origins
         with np.errstate(divide="ignore", invalid="ignore"):
-            lam = (n @ t) / (d @ n)
-            P_b = (lam[:, None] * d - t) @ R  # board coordinates of the hits
+            if o is None:
+                lam = (n @ t) / (d @ n)
+                P_b = (lam[:, None] * d - t) @ R  # board coordinates of the hits
+            else:
+                lam = (n @ t - o @ n) / (d @ n)
+                P_b = (o + lam[:, None] * d - t) @ R
         x, y = P_b[:, 0] / square_m, P_b[:, 1] / square_m
         hit = np.isfinite(lam) & (lam > 0)
         on = hit & (x > -1.5) & (x < cols + 0.5) & (y > -1.5) & (y < rows + 0.5)
@@ -152,7 +162,7 @@ def board_views(
 
 
 def write_board_stereo_set(
-    rig: StereoRig,
+    rig: Any,
     Ts_cam_board: np.ndarray,
     cfg: SyntheticSetConfig,
     folder: str | Path,
@@ -160,6 +170,8 @@ def write_board_stereo_set(
     supersample: int = 2,
 ) -> tuple[list[str], list[str]]:
     """Write BoardImager stereo images of the board at each pose: left_NN.png, right_NN.png.
+
+    `rig`: a StereoRig, or a RefractiveRig (cameras behind flat ports).
 
     Returns:
         (left paths, right paths).

@@ -25,6 +25,12 @@ from pipevision.calib_files import (
 )
 from pipevision.calibration.arm_poses import load_joint_states, load_pose_file, match_joint_states
 from pipevision.calibration.corners import Board
+from pipevision.calibration.flat_port import PortConfig, calibrate_flat_ports
+from pipevision.calibration.flat_port_report import (
+    flat_port_report,
+    flat_port_summary,
+    plot_flat_port_residuals,
+)
 from pipevision.calibration.intrinsics import CalibConfig
 from pipevision.calibration.output import staged_folder
 from pipevision.calibration.report import (
@@ -44,6 +50,7 @@ from pipevision.calibration.system_calib import (
 )
 from pipevision.camera import CameraModel
 from pipevision.errors import CalibrationError, PipevisionError
+from pipevision.housing_files import HOUSING_FILE, save_housing
 from pipevision.transforms import check_T
 
 
@@ -68,6 +75,9 @@ def run_stereo(
     out: str | Path,
     config: CalibConfig | None = None,
     progress: bool = True,
+    housing: str | None = None,
+    air_calib: str | Path | None = None,
+    port: PortConfig | None = None,
 ) -> tuple[StereoCalibration, str]:
     """Calibrate a stereo rig from image globs and write the result folder.
 
@@ -75,13 +85,29 @@ def run_stereo(
     held at 0, which is all Kalibr's radtan model holds), report.json, per_view_error.png,
     coverage_left.png and coverage_right.png.
 
+    With housing="flat" (cameras behind flat ports) it also estimates the ports from the same
+    corners (`flat_port.calibrate_flat_ports`, the lenses from the in-air calibration folder
+    `air_calib`, or estimated with a warning when it is None; glass and water from `port`) and
+    writes housing.yaml, per_view_error_flat_port.png and report.json's `flat_port` section;
+    left.yaml/right.yaml are then the best in-water pinhole approximation.
+
     Returns:
         (the calibration, the one-screen summary).
     """
+    if housing not in (None, "flat"):
+        raise CalibrationError(f"housing must be 'flat' or None, got {housing!r}")
     config = config or CalibConfig()
     left = expand_glob(left_glob, "left")
     right = expand_glob(right_glob, "right")
+    lenses = None if air_calib is None else load_stereo(air_calib)
     cal = calibrate_stereo_files(left, right, board, config, progress=progress)
+    flat = None
+    if housing == "flat":
+        start_T = cal.rig.T_right_left if lenses is None else lenses.T_right_left
+        flat = calibrate_flat_ports(
+            cal.corners_left, cal.corners_right, board, cal.left.Ts_cam_board, start_T, lenses,
+            cal.rig, port,
+        )  # fmt: skip
     out = Path(out)
     files = ["left.yaml", "right.yaml"]
     stale: list[str] = []  # outputs of an earlier run into `out` that this one replaces by none
@@ -99,6 +125,13 @@ def run_stereo(
         plot_coverage(cal.corners_left, cal.rig.left.size, stage / "coverage_left.png", "left")
         plot_coverage(cal.corners_right, cal.rig.right.size, stage / "coverage_right.png", "right")
         files += ["report.json", "per_view_error.png", "coverage_left.png", "coverage_right.png"]
+        if flat is not None:
+            save_housing(flat.housing, stage / HOUSING_FILE)
+            plot_flat_port_residuals(flat, cal, stage / "per_view_error_flat_port.png")
+            files += [HOUSING_FILE, "per_view_error_flat_port.png"]
+            doc["flat_port"] = flat_port_report(flat, cal)
+        else:
+            stale += [HOUSING_FILE, "per_view_error_flat_port.png"]
         doc["files"] = files
         _write_json(stage / "report.json", doc)
     for name in stale:
@@ -106,6 +139,8 @@ def run_stereo(
     summary = stereo_summary(cal, board, [str(out / f) for f in files])
     if "camchain_note" in doc:
         summary += "\n" + doc["camchain_note"]
+    if flat is not None:
+        summary += "\n" + flat_port_summary(flat, cal)
     return cal, summary
 
 
