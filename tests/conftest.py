@@ -82,3 +82,27 @@ def _over_pipe():
 
 
 OVER_PIPE = _over_pipe()
+
+
+def ray_cylinder_mask(o: np.ndarray, d: np.ndarray, pipe, shape) -> np.ndarray:
+    """(H, W) bool: rays o + s d (world, s > 0) that hit the closed cylinder (quadric algebra)."""
+    a, c, r, h = pipe.direction_world, pipe.center_world, pipe.radius_m, pipe.length_m / 2
+    oc = o - c
+    d_perp = d - np.outer(d @ a, a)
+    oc_perp = oc - np.outer(oc @ a, a)
+    A = np.einsum("ij,ij->i", d_perp, d_perp)
+    B = 2 * np.einsum("ij,ij->i", d_perp, oc_perp)
+    C = np.einsum("ij,ij->i", oc_perp, oc_perp) - r**2
+    disc = B**2 - 4 * A * C
+    hit = np.zeros(len(d), bool)
+    ok = disc >= 0
+    for sign in (-1.0, 1.0):
+        s = np.where(ok, (-B + sign * np.sqrt(np.maximum(disc, 0))) / (2 * A), -1.0)
+        along = oc @ a + s * (d @ a)
+        hit |= ok & (s > 0) & (np.abs(along) <= h)
+    for cap in (-h, h):
+        s = (cap - oc @ a) / (d @ a)
+        p = oc + s[:, None] * d
+        radial = p - np.outer(p @ a, a)
+        hit |= (s > 0) & (np.einsum("ij,ij->i", radial, radial) <= r**2)
+    return hit.reshape(shape)

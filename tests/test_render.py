@@ -7,7 +7,7 @@ import dataclasses
 import cv2
 import numpy as np
 import pytest
-from conftest import make_scene
+from conftest import make_scene, ray_cylinder_mask
 
 from pipevision.errors import ConfigError
 from pipevision.sim.conditions import CONDITIONS, get_condition
@@ -20,29 +20,9 @@ from pipevision.transforms import invert_T, make_T, rot_x
 
 def analytic_cylinder_mask(cam, T_world_cam, pipe: Pipe) -> np.ndarray:
     """(H, W) bool: pixel-centre rays that hit the closed cylinder, by ray-quadric algebra."""
-    rays = cam.pixel_rays().reshape(-1, 3).astype(float)
-    d = rays @ T_world_cam[:3, :3].T
-    o = T_world_cam[:3, 3]
-    a, c, r, h = pipe.direction_world, pipe.center_world, pipe.radius_m, pipe.length_m / 2
-    oc = o - c
-    d_perp = d - np.outer(d @ a, a)
-    oc_perp = oc - (oc @ a) * a
-    A = np.einsum("ij,ij->i", d_perp, d_perp)
-    B = 2 * d_perp @ oc_perp
-    C = oc_perp @ oc_perp - r**2
-    disc = B**2 - 4 * A * C
-    hit = np.zeros(len(d), bool)
-    ok = disc >= 0
-    for sign in (-1.0, 1.0):
-        s = np.where(ok, (-B + sign * np.sqrt(np.maximum(disc, 0))) / (2 * A), -1.0)
-        along = oc @ a + s * (d @ a)
-        hit |= ok & (s > 0) & (np.abs(along) <= h)
-    for cap in (-h, h):
-        s = (cap - oc @ a) / (d @ a)
-        p = oc + s[:, None] * d
-        radial = p - np.outer(p @ a, a)
-        hit |= (s > 0) & (np.einsum("ij,ij->i", radial, radial) <= r**2)
-    return hit.reshape(cam.height, cam.width)
+    d = cam.pixel_rays().reshape(-1, 3).astype(float) @ T_world_cam[:3, :3].T
+    o = np.broadcast_to(T_world_cam[:3, 3], d.shape)
+    return ray_cylinder_mask(o, d, pipe, (cam.height, cam.width))
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:

@@ -213,20 +213,9 @@ def fit_axis(
     J = _jacobian(N @ B, L)
     H = np.einsum("kia,kib,k->ab", J, J, omega)
     chi2 = float(np.einsum("ki,ki,k->", e, e, omega))
-    cov_theta = np.linalg.inv(H)
-    # [point; direction] from theta = [beta, alpha]: the foot point also slides along u as u
-    # turns (d p = B beta + ((ref - p) . B alpha) u).
-    J_out = np.zeros((6, 4))
-    J_out[:3, :2] = B
-    J_out[:3, 2:] = np.outer(u, (ref - p) @ B)
-    J_out[3:, 2:] = B
-    cov = J_out @ cov_theta @ J_out.T
-
+    cov = axis_covariance(np.linalg.inv(H), p, u, B, ref)
     r_fit, r_sigma, note = _free_radius(N, dd, C, p, u, radius, w, omega, sigma_rad, radius_vif_max)
-    if u[np.argmax(np.abs(u))] < 0:
-        u = -u
-        cov[3:, :3] *= -1
-        cov[:3, 3:] *= -1
+    u, cov = canonical_direction(u, cov)
     return Axis(
         point=p,
         direction=u,
@@ -245,6 +234,32 @@ def fit_axis(
         method="known-radius, " + ("huber" if robust == "huber" else "least-squares"),
         reference=ref,
     )
+
+
+def axis_covariance(
+    cov_theta: np.ndarray, p: np.ndarray, u: np.ndarray, B: np.ndarray, ref: np.ndarray
+) -> np.ndarray:
+    """(6, 6) covariance of [point; direction] from that (4, 4) of theta = [beta, alpha].
+
+    theta moves the point by B beta and the direction by B alpha (B = perpendicular_basis(u));
+    the foot point closest to `ref` also slides along u as u turns:
+    d p = B beta + ((ref - p) . B alpha) u.
+    """
+    J_out = np.zeros((6, 4))
+    J_out[:3, :2] = B
+    J_out[:3, 2:] = np.outer(u, (ref - p) @ B)
+    J_out[3:, 2:] = B
+    return J_out @ cov_theta @ J_out.T
+
+
+def canonical_direction(u: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The direction with its largest |component| made positive, and the covariance to match."""
+    if u[np.argmax(np.abs(u))] >= 0:
+        return u, cov
+    cov = cov.copy()
+    cov[3:, :3] *= -1
+    cov[:3, 3:] *= -1
+    return -u, cov
 
 
 def perpendicular_basis(u: np.ndarray) -> np.ndarray:

@@ -18,7 +18,12 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from pipevision.vision.pose.cylinder import Axis, perpendicular_basis
+from pipevision.vision.pose.cylinder import (
+    Axis,
+    axis_covariance,
+    canonical_direction,
+    perpendicular_basis,
+)
 
 
 def ray_axis_distance(
@@ -126,17 +131,9 @@ def fit_axis_to_rays(
             break
     e, J, sig, B = system(p, u, radius)
     H = J.T @ (J * omega[:, None])
-    cov_theta = np.linalg.inv(H)
-    J_out = np.zeros((6, 4))
-    J_out[:3, :2] = B
-    J_out[:3, 2:] = np.outer(u, (ref - p) @ B)
-    J_out[3:, 2:] = B
-    cov = J_out @ cov_theta @ J_out.T
+    cov = axis_covariance(np.linalg.inv(H), p, u, B, ref)
     r_fit, r_sigma, note = _free_radius(system, p, u, radius, omega, radius_vif_max)
-    if u[np.argmax(np.abs(u))] < 0:
-        u = -u
-        cov[3:, :3] *= -1
-        cov[:3, 3:] *= -1
+    u, cov = canonical_direction(u, cov)
     used = sorted(set(cam_ids.tolist()))
     return Axis(
         point=p,
