@@ -109,6 +109,8 @@ def evaluate(calib: Path, n: int, seed: int) -> list[str]:
         frame = StereoFrame(pair.left, pair.right, i, q_arm=scene.q_arm,
                             gravity_cam=pair.truth.gravity_cam)  # fmt: skip
         tr = pair.truth.pipes[0]
+        line = [f"scene {i + 1}/{n}: {np.linalg.norm(tr.axis_point):.2f} m"
+                + (", arm over the pipe" if arm else "")]  # fmt: skip
         for name, pipe in models.items():
             det = pipe.process(frame)
             if det.axis is None:
@@ -122,7 +124,9 @@ def evaluate(calib: Path, n: int, seed: int) -> list[str]:
             if det.end is not None:
                 end = float(min(np.linalg.norm(det.end.point - e) for e in tr.end_points))
             errs[name].append((ang, dist, end))
-        print(f"scene {i + 1}/{n} done", flush=True)
+            short = ("pinhole", "flat calibrated", "flat true")[list(models).index(name)]
+            line.append(f"{short} {dist * 100:.2f}/{end * 100:.2f} cm ({det.axis.cameras_used})")
+        print("; ".join(line), flush=True)
     rows = ["| model | detected | angle median [deg] | axis distance median / p95 [cm] | "
             "end error median / p95 [cm] | ends |", "|---|---|---|---|---|---|"]  # fmt: skip
     for name in models:
@@ -145,10 +149,14 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--keep", type=Path, default=None, help="keep the images and calibration")
     ap.add_argument("--rendered", action="store_true", help="render the board set (slow)")
+    ap.add_argument("--calib", type=Path, default=None, help="reuse a calibration (--keep)/calib")
     args = ap.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="bench_refraction_"))
     try:
-        calib, t_cal = calibrate(args.views, args.seed, folder, args.rendered)
+        if args.calib is None:
+            calib, t_cal = calibrate(args.views, args.seed, folder, args.rendered)
+        else:
+            calib, t_cal = args.calib, 0.0
         t0 = time.perf_counter()
         rows = evaluate(calib, args.n, 1000 + args.seed)
         t_eval = time.perf_counter() - t0
