@@ -153,6 +153,18 @@ CASES: tuple[Case, ...] = (
     ),  # fmt: skip
     # calibrate
     C(
+        "air calibration without a housing",
+        f"{STEREO} {CAL} --air-calib {{tmp}}",
+        2,
+        ("--air-calib", "--housing flat"),
+    ),  # fmt: skip
+    C(
+        "water index below 1",
+        f"{STEREO} {CAL} --housing flat --n-water 0.5",
+        2,
+        ("n_water", "refractive index >= 1"),
+    ),  # fmt: skip
+    C(
         "negative subpix window",
         f"{STEREO} {CAL} --subpix-window -3",
         2,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from pipevision.cli import args as types
-from pipevision.errors import EXIT_USAGE
+from pipevision.errors import EXIT_USAGE, UsageError
 
 
 def _common(q: argparse.ArgumentParser) -> None:
@@ -41,6 +41,18 @@ def add(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--k3", action="store_true", help="plumb_bob: estimate k3 too (no camchain)")
     s.add_argument("--fix-intrinsics", action="store_true",
                    help="stereo step keeps the per-camera intrinsics")  # fmt: skip
+    s.add_argument("--housing", default="none", choices=("none", "flat"),
+                   help="flat: cameras behind flat ports, also estimate the ports "
+                   "(housing.yaml; docs/calibration.md)")  # fmt: skip
+    s.add_argument("--air-calib", metavar="DIR", default=None,
+                   help="--housing flat: the lenses' calibration folder, made in air "
+                   "(default: estimated from the in-water views, with a warning)")  # fmt: skip
+    s.add_argument("--port-thickness", type=types.positive, default=None, metavar="M",
+                   help="--housing flat: glass thickness [m] (0.010)")  # fmt: skip
+    s.add_argument("--n-glass", type=types.positive, default=None,
+                   help="--housing flat: glass refractive index (1.49, acrylic)")  # fmt: skip
+    s.add_argument("--n-water", type=types.positive, default=None,
+                   help="--housing flat: refractive index of the water (1.335)")  # fmt: skip
     s.set_defaults(run=run_stereo, parser=s)
 
     y = csub.add_parser("system", help="camera pose in the arm base from a board on the wrist")
@@ -69,6 +81,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 def run_stereo(args: argparse.Namespace) -> int:
     """Calibrate the rig; print the summary."""
     from pipevision.calibration.corners import Board
+    from pipevision.calibration.flat_port import PortConfig
     from pipevision.calibration.intrinsics import CalibConfig
     from pipevision.calibration.workflow import run_stereo as calibrate
 
@@ -83,9 +96,20 @@ def run_stereo(args: argparse.Namespace) -> int:
         check_grid=not args.plain_opencv_corners,
     )
     board = Board.parse(args.pattern, args.square)
+    port_values = {
+        "thickness_m": args.port_thickness, "n_glass": args.n_glass, "n_water": args.n_water,
+    }  # fmt: skip
+    given = {k: v for k, v in port_values.items() if v is not None}
+    if args.housing != "flat" and (given or args.air_calib):
+        flags = ["--air-calib"] * bool(args.air_calib) + [
+            "--" + {"thickness_m": "port-thickness"}.get(k, k.replace("_", "-")) for k in given
+        ]
+        raise UsageError(f"{', '.join(flags)}: only with --housing flat")
+    port = PortConfig(**given) if given else None
     _, summary = calibrate(
-        args.left, args.right, board, args.out, config, progress=not args.no_progress
-    )
+        args.left, args.right, board, args.out, config, progress=not args.no_progress,
+        housing="flat" if args.housing == "flat" else None, air_calib=args.air_calib, port=port,
+    )  # fmt: skip
     print(summary)
     return 0
 

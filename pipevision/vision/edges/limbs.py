@@ -161,7 +161,7 @@ def limb_from_points(
     along = q @ np.array([line[1], -line[0]])
     ends = np.array([q[np.argmin(along)], q[np.argmax(along)]])
     rms = float(np.sqrt(np.mean(r[inl] ** 2)))
-    return Line2D(line, ends, int(inl.sum()), rms, float(median(strength[inl]))), ""
+    return Line2D(line, ends, int(inl.sum()), rms, float(median(strength[inl])), pts[inl]), ""
 
 
 def blob_points(blob_hull: np.ndarray, shape: tuple[int, int], lut: np.ndarray) -> np.ndarray:
