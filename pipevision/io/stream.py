@@ -8,6 +8,7 @@ Wire format (DESIGN.md section 2): single-frame messages `b"pose " + JSON` with
     covariance                (6, 6) rows of (x, y, z, rx, ry, rz) [m, rad], or null
     axis_point, axis_dir, end_point, radius   as in `pipevision detect --json`
     publish_ns                wall-clock time of publishing [ns] (time.time_ns)
+    session                   random id of the publisher's run (a restart: a new session)
     age_s                     time from receiving the frame to publishing its pose [s]
     stale                     age_s > the publisher's max_age_s
 
@@ -24,6 +25,7 @@ order (up to the high-water marks). With `conflate=True` only the newest message
 from __future__ import annotations
 
 import json
+import secrets
 import threading
 import time
 from collections import deque
@@ -110,6 +112,7 @@ class PosePublisher:
             ) from err
         self.endpoint = self._sock.getsockopt_string(zmq.LAST_ENDPOINT)
         self.max_age_s = max_age_s
+        self.session = secrets.token_hex(4)  # receivers accept seq 0 again after a restart
         self.n_published = 0
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -136,6 +139,7 @@ class PosePublisher:
         """Publish one pair's result; `received_ns` (time.monotonic_ns) sets age_s and stale."""
         age = 0.0 if received_ns is None else (time.monotonic_ns() - received_ns) * 1e-9
         msg = pose_message(result, stamp_ns, seq, frame_id, age, self.max_age_s)
+        msg["session"] = self.session
         self._send(POSE_TOPIC, msg)
         self.n_published += 1
         return msg

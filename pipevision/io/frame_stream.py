@@ -1,0 +1,92 @@
+"""Stereo frames over ZeroMQ: the simulated plant publishes them, `pipevision stream sim:EP` reads.
+
+A frame message is `b"frame " + JSON + b"\\n" + left bytes + right bytes` (raw BGR, row-major)
+with the contract's stamp_ns, seq, frame_id, session (`pipevision.io.messages`) and
+`shape` [H, W, 3], `q_arm` (7,) [rad], `gravity_cam` (3,), `render_ns` (time.time_ns() when
+the pair was rendered, for the latency chain).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from pipevision.errors import PipevisionError
+from pipevision.io.messages import MessagePublisher, MessageSubscriber
+from pipevision.vision.frame import StereoFrame
+
+FRAME_TOPIC = b"frame "
+
+
+def publish_frame(pub: MessagePublisher, frame: StereoFrame, render_ns: int) -> dict[str, Any]:
+    """Publish one stereo frame (images as raw bytes after the JSON header)."""
+    body = {
+        "stamp_ns": frame.stamp_ns,
+        "frame_id": frame.frame_id,
+        "shape": list(frame.left.shape),
+        "q_arm": None if frame.q_arm is None else frame.q_arm.tolist(),
+        "gravity_cam": None if frame.gravity_cam is None else frame.gravity_cam.tolist(),
+        "render_ns": int(render_ns),
+    }
+    payload = np.ascontiguousarray(frame.left).tobytes() + np.ascontiguousarray(frame.right).tobytes()
+    return pub.publish(body, payload=payload, topic=FRAME_TOPIC)
+
+
+def frame_from_message(doc: dict[str, Any], source: str = "sim") -> StereoFrame:
+    """The StereoFrame of one received frame message."""
+    shape = tuple(int(v) for v in doc["shape"])
+    n = int(np.prod(shape))
+    raw = np.frombuffer(doc.get("_payload", b""), np.uint8)
+    if raw.size != 2 * n:
+        raise PipevisionError(
+            f"frame message seq {doc.get('seq')}: expected {2 * n} image bytes for two "
+            f"{shape} images, got {raw.size}; is the publisher `pipevision sim plant`?"
+        )
+    return StereoFrame(
+        left=raw[:n].reshape(shape).copy(),
+        right=raw[n:].reshape(shape).copy(),
+        stamp_ns=int(doc["stamp_ns"]),
+        q_arm=None if doc.get("q_arm") is None else np.asarray(doc["q_arm"], float),
+        gravity_cam=None if doc.get("gravity_cam") is None else np.asarray(doc["gravity_cam"]),
+        seq=int(doc["seq"]),
+        source=source,
+        frame_id=str(doc.get("frame_id", "cam")),
+    )
+
+
+class SimSource:
+    """A `FrameSource` of the frames a `pipevision sim plant` publishes (`sim:ENDPOINT`).
+
+    Iterating yields each new frame in order (newest only when the reader falls behind by more
+    than the socket's queue); it ends after `idle_timeout_s` without a frame, or `n` frames.
+
+    Args:
+        endpoint: the plant's endpoint (its `--bind`).
+        idle_timeout_s: stop when no frame arrives for this long [s] (the plant stopped).
+        n: stop after this many frames (None: until idle).
+    """
+
+    def __init__(self, endpoint: str, idle_timeout_s: float = 5.0, n: int | None = None) -> None:
+        self.endpoint, self.idle_timeout_s, self.n = endpoint, idle_timeout_s, n
+        self._sub = MessageSubscriber(endpoint, FRAME_TOPIC, max_age_s=idle_timeout_s)
+        self.render_ns: dict[int, int] = {}  # stamp_ns -> render_ns of recent frames
+
+    def __iter__(self) -> Iterator[StereoFrame]:
+        """Yield the frames as they arrive."""
+        count = 0
+        while self.n is None or count < self.n:
+            docs = self._sub.poll(self.idle_timeout_s)
+            if not docs:
+                return
+            doc = docs[-1]  # behind: the newest pair only, the way a live camera drops frames
+            self.render_ns[int(doc["stamp_ns"])] = int(doc.get("render_ns", 0))
+            while len(self.render_ns) > 64:
+                self.render_ns.pop(next(iter(self.render_ns)))
+            yield frame_from_message(doc, f"sim:{self.endpoint}")
+            count += 1
+
+    def close(self) -> None:
+        """Close the socket."""
+        self._sub.close()

@@ -1,0 +1,142 @@
+"""Message contract of the control adapter: round trips and the seq/session/stale rules."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from pipevision.io.frame_stream import FRAME_TOPIC, frame_from_message, publish_frame
+from pipevision.io.messages import (
+    REFS_TOPIC,
+    STATE_TOPIC,
+    MessageError,
+    MessagePublisher,
+    MessageSubscriber,
+    References,
+    RobotState,
+    SequenceGate,
+)
+from pipevision.vision.frame import StereoFrame
+
+
+def _state(rng: np.random.Generator) -> RobotState:
+    T = np.eye(4)
+    T[:3, 3] = rng.normal(size=3)
+    return RobotState(123, rng.normal(size=7), T, rng.normal(size=6), 0.3, 1.2, True, False, True)
+
+
+def test_state_and_refs_round_trip() -> None:
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        s = _state(rng)
+        back = RobotState.from_json(s.to_json())
+        np.testing.assert_array_equal(back.q_arm, s.q_arm)
+        np.testing.assert_array_equal(back.T_world_vehicle, s.T_world_vehicle)
+        assert (back.arm_valid, back.floor_contact, back.q_gripper) == (False, True, 0.3)
+        r = References(5, rng.normal(size=7), rng.normal(size=6), -1, True)
+        rb = References.from_json(r.to_json())
+        np.testing.assert_array_equal(rb.nu_vehicle_ref, r.nu_vehicle_ref)
+        assert (rb.gripper_cmd, rb.hold, rb.frame_id) == (-1, True, "vehicle")
+
+
+def test_misshapen_field_names_it() -> None:
+    doc = _state(np.random.default_rng(1)).to_json()
+    doc["q_arm"] = [0.0] * 6
+    with pytest.raises(MessageError, match=r"q_arm must have shape \(7,\), got \(6,\)"):
+        RobotState.from_json(doc)
+    with pytest.raises(MessageError, match="nu_vehicle_ref"):
+        References.from_json({"qdot_arm_ref": [0.0] * 7})
+
+
+def test_gate_drops_old_and_duplicate_seq_accepts_new_session() -> None:
+    g = SequenceGate(max_age_s=0.2)
+    seqs = [0, 1, 1, 3, 2, 4, 0]
+    got = [g.accept("a", s, now_ns=0) for s in seqs]
+    assert got == [True, True, False, True, False, True, False]
+    assert g.accept("b", 0, now_ns=0)  # the publisher restarted: a new session, seq 0
+    assert not g.accept("b", 0, now_ns=0)
+    assert g.accept("b", 1, now_ns=0)
+    assert (g.n_accepted, g.n_dropped, g.n_sessions) == (6, 4, 2)
+
+
+def test_gate_stale_after_max_age() -> None:
+    g = SequenceGate(max_age_s=0.2)
+    assert g.stale(now_ns=0)  # nothing yet
+    g.accept("a", 0, now_ns=1_000_000_000)
+    assert not g.stale(now_ns=1_150_000_000)
+    assert g.stale(now_ns=1_250_000_000)
+    assert g.age_s(now_ns=1_250_000_000) == pytest.approx(0.25)
+
+
+def _connect(pub: MessagePublisher, sub: MessageSubscriber, topic: bytes) -> None:
+    """Publish throw-away messages until the subscription is through (slow joiner)."""
+    for _ in range(200):
+        pub.publish({"stamp_ns": 0}, seq=-1, topic=topic)
+        if sub._sock.poll(10):
+            sub._sock.recv()
+            while sub._sock.poll(20):
+                sub._sock.recv()
+            return
+    raise AssertionError("subscriber never connected")
+
+
+def test_transport_drops_replays_and_accepts_restart() -> None:
+    pub = MessagePublisher("tcp://127.0.0.1:*", REFS_TOPIC)
+    sub = MessageSubscriber(pub.endpoint, REFS_TOPIC, max_age_s=0.5)
+    try:
+        _connect(pub, sub, REFS_TOPIC)
+        body = References(1).to_json()
+        for s in (0, 1, 2):
+            pub.publish(body, seq=s)
+        pub.publish(body, seq=1)  # duplicate
+        pub.publish(body, seq=0)  # out of order
+        got: list[dict] = []
+        deadline = time.monotonic() + 2.0
+        while len(got) < 3 and time.monotonic() < deadline:
+            got += sub.poll(0.1)
+        sub.poll(0.2)
+        assert [d["seq"] for d in got] == [0, 1, 2]
+        assert sub.gate.n_dropped >= 2
+        assert not sub.stale()
+        time.sleep(0.6)
+        assert sub.stale()
+        # the publisher restarts on the same endpoint: seq back at 0, a new session
+        endpoint, old = pub.endpoint, pub.session
+        pub.close()
+        pub = MessagePublisher(endpoint, REFS_TOPIC)
+        assert pub.session != old
+        _connect(pub, sub, REFS_TOPIC)
+        for s in (0, 1):
+            pub.publish(body)
+        again: list[dict] = []
+        deadline = time.monotonic() + 2.0
+        while len(again) < 2 and time.monotonic() < deadline:
+            again += sub.poll(0.1)
+        assert [(d["session"], d["seq"]) for d in again] == [(pub.session, 0), (pub.session, 1)]
+        assert not sub.stale()
+    finally:
+        sub.close()
+        pub.close()
+
+
+def test_frame_message_round_trip() -> None:
+    rng = np.random.default_rng(2)
+    left = rng.integers(0, 255, (6, 8, 3), dtype=np.uint8)
+    right = rng.integers(0, 255, (6, 8, 3), dtype=np.uint8)
+    frame = StereoFrame(left, right, 77, q_arm=np.arange(7.0), gravity_cam=np.array([0, 0, 1.0]))
+    pub = MessagePublisher("tcp://127.0.0.1:*", STATE_TOPIC)
+    sub = MessageSubscriber(pub.endpoint, FRAME_TOPIC)
+    try:
+        _connect(pub, sub, FRAME_TOPIC)
+        publish_frame(pub, frame, render_ns=5)
+        docs = sub.poll(2.0)
+        back = frame_from_message(docs[-1])
+        np.testing.assert_array_equal(back.left, left)
+        np.testing.assert_array_equal(back.right, right)
+        np.testing.assert_array_equal(back.q_arm, frame.q_arm)
+        assert back.stamp_ns == 77 and docs[-1]["render_ns"] == 5
+    finally:
+        sub.close()
+        pub.close()
