@@ -108,7 +108,7 @@ def test_transport_drops_replays_and_accepts_restart() -> None:
         pub = MessagePublisher(endpoint, REFS_TOPIC)
         assert pub.session != old
         _connect(pub, sub, REFS_TOPIC)
-        for s in (0, 1):
+        for _ in (0, 1):
             pub.publish(body)
         again: list[dict] = []
         deadline = time.monotonic() + 2.0

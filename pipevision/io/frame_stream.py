@@ -1,4 +1,4 @@
-"""Stereo frames over ZeroMQ: the simulated plant publishes them, `pipevision stream sim:EP` reads.
+r"""Stereo frames over ZeroMQ: the simulated plant publishes them, `pipevision stream sim:EP` reads.
 
 A frame message is `b"frame " + JSON + b"\\n" + left bytes + right bytes` (raw BGR, row-major)
 with the contract's stamp_ns, seq, frame_id, session (`pipevision.io.messages`) and
@@ -30,7 +30,9 @@ def publish_frame(pub: MessagePublisher, frame: StereoFrame, render_ns: int) -> 
         "gravity_cam": None if frame.gravity_cam is None else frame.gravity_cam.tolist(),
         "render_ns": int(render_ns),
     }
-    payload = np.ascontiguousarray(frame.left).tobytes() + np.ascontiguousarray(frame.right).tobytes()
+    payload = (
+        np.ascontiguousarray(frame.left).tobytes() + np.ascontiguousarray(frame.right).tobytes()
+    )
     return pub.publish(body, payload=payload, topic=FRAME_TOPIC)
 
 

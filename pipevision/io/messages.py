@@ -290,7 +290,7 @@ class MessageSubscriber:
         self.last_received_ns = 0  # time.time_ns() when it arrived
 
     def poll(self, timeout_s: float = 0.0) -> list[dict[str, Any]]:
-        """Accepted messages received within `timeout_s` (waits for the first only), oldest first."""
+        """Accepted messages within `timeout_s` (it waits for the first only), oldest first."""
         out: list[dict[str, Any]] = []
         ms = max(0, int(timeout_s * 1000))
         while self._sock.poll(ms):
