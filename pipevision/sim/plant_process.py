@@ -84,6 +84,7 @@ class PlantProcess:
         self.n_stale_steps = 0
         self.t_stale_since: float | None = None  # plant time the references went stale
         self.t_zeroed: list[float] = []  # plant times at which zero references began
+        self.zero_delays_s: list[float] = []  # wall time from the last reference to zeroing
         self.closure: tuple[float, float] | None = None  # true (ee error [m], angle [rad])
         self.t_close = float("nan")
         self._gripper_cmd = 0
@@ -129,6 +130,8 @@ class PlantProcess:
             if self.t_stale_since is None:
                 self.t_stale_since = t
                 self.t_zeroed.append(t)
+                if self.refs.last is not None:
+                    self.zero_delays_s.append((time.time_ns() - self.refs.last_received_ns) * 1e-9)
             return np.zeros(6), np.zeros(7)
         self.t_stale_since = None
         self._gripper_cmd = self.ref.gripper_cmd
@@ -188,6 +191,10 @@ class PlantProcess:
             "ee_angle_rad": a,
             "t_close_s": self.t_close,
             "stale_steps": self.n_stale_steps,
+            "t_zeroed_s": self.t_zeroed,
+            "zero_delays_s": self.zero_delays_s,
+            "refs_accepted": self.refs.gate.n_accepted,
+            "refs_dropped": self.refs.gate.n_dropped,
             "held": self.sim._T_ee_pipe_held is not None,
         }
 
