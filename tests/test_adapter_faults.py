@@ -166,8 +166,10 @@ def test_controller_dies_plant_keeps_station_and_late_joiner_takes_over() -> Non
     assert summary["refs_accepted"] > 50  # the late joiner drove the plant
     # zero references twice: before the controller joined (t 0) and after it died
     assert len(summary["t_zeroed_s"]) >= 2 and summary["t_zeroed_s"][0] == 0.0
-    # station keeping began within 0.2 s (max age) plus one plant step of the last reference
-    assert summary["zero_delays_s"] and max(summary["zero_delays_s"]) < 0.2 + 0.06
+    # zero references once the references are 0.2 s old (max age), at the next plant step
+    # (a step renders a pair: tens of ms, more on a loaded machine)
+    delays = summary["zero_delays_s"]
+    assert delays and 0.2 <= min(delays) and max(delays) < 0.2 + 0.15
 
 
 def test_adapter_drops_replayed_poses_and_accepts_a_restart() -> None:

@@ -15,7 +15,8 @@ Wire format: single-frame ZeroMQ messages `TOPIC + JSON`, on PUB/SUB like the po
     feedback [m/s, rad/s], nav_valid, arm_valid, floor_contact (wrist force sensor).
 `b"refs "` references (sensor_msgs/JointState velocity + geometry_msgs/TwistStamped):
     qdot_arm_ref (7,) [rad/s], nu_vehicle_ref (6,) [m/s, rad/s] body frame, gripper_cmd
-    (-1 open, 0 hold, +1 close), hold (the sender is holding: references are zero).
+    (-1 open, 0 hold, +1 close), hold (the sender is holding: references are zero),
+    pose_stamp_ns and pose_publish_ns of the newest pose used (the latency chain).
 
 Receiving rules (`SequenceGate`, `MessageSubscriber`): a message whose seq is not newer than the
 last accepted one of the same session is dropped (duplicates, reordering); a message of another
@@ -120,6 +121,8 @@ class References:
     gripper_cmd: int = 0  # -1 open, 0 hold, +1 close
     hold: bool = False  # the controller is holding (references zero)
     frame_id: str = "vehicle"
+    pose_stamp_ns: int = 0  # stamp of the newest pose used (0: none), for latency
+    pose_publish_ns: int = 0  # that pose's publish_ns (time.time_ns), for latency
 
     def to_json(self) -> dict[str, Any]:
         """The message body (without seq/session, which the publisher adds)."""
@@ -130,6 +133,8 @@ class References:
             "nu_vehicle_ref": np.asarray(self.nu_vehicle_ref, float).tolist(),
             "gripper_cmd": int(self.gripper_cmd),
             "hold": bool(self.hold),
+            "pose_stamp_ns": int(self.pose_stamp_ns),
+            "pose_publish_ns": int(self.pose_publish_ns),
         }
 
     @classmethod
@@ -142,6 +147,8 @@ class References:
             gripper_cmd=int(doc.get("gripper_cmd", 0)),
             hold=bool(doc.get("hold", False)),
             frame_id=str(doc.get("frame_id", "vehicle")),
+            pose_stamp_ns=int(doc.get("pose_stamp_ns", 0)),
+            pose_publish_ns=int(doc.get("pose_publish_ns", 0)),
         )
 
 

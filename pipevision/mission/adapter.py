@@ -92,6 +92,7 @@ class ControlAdapter:
         self._t_stale: float | None = None  # wall time the poses went stale
         self._t_first_state: float | None = None
         self.n_steps = self.n_held = 0
+        self._pose_ids = (0, 0)  # (stamp_ns, publish_ns) of the newest pose used
         self.latency: list[tuple[int, int, int]] = []  # (pose publish_ns, ref publish_ns, stamp)
 
     def _nav_at(self, stamp_ns: int) -> np.ndarray:
@@ -158,7 +159,11 @@ class ControlAdapter:
         m._v_sent = v
         m.metrics.control(sup.phase, qdot, s.nu_vehicle, s.nu_vehicle, v)
         self.n_steps += 1
-        refs = References(s.stamp_ns, qdot, v, sup.gripper_command, hold=stale)
+        if pose is not None:
+            self._pose_ids = (int(pose["stamp_ns"]), int(pose.get("publish_ns", 0)))
+        refs = References(
+            s.stamp_ns, qdot, v, sup.gripper_command, stale, "vehicle", *self._pose_ids
+        )
         doc = self.pub.publish(refs.to_json())
         if pose is not None:
             self.latency.append(

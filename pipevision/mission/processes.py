@@ -179,14 +179,19 @@ def format_summary(
     def s(x: float) -> str:
         return "-" if x is None or math.isnan(x) else f"{x:.1f} s"
 
+    lat = plant.get("latency", {})
+    links = ", ".join(
+        f"{k.replace('_to_', ' -> ')} {v[0] * 1e3:.0f} ms (p95 {v[1] * 1e3:.0f})"
+        for k, v in lat.items()
+    )
     return (
         f"{head}\n{outcome}: detected {s(ctrl['t_detected_s'])}, closing {s(ctrl['t_close_s'])}, "
         f"grasped {s(ctrl['t_grasped_s'])}, end {s(ctrl['t_end_s'])}; ee-to-axis error at "
         f"closure {plant['ee_error_m'] * 100:.1f} cm, "
         f"{math.degrees(plant['ee_angle_rad']):.1f} deg; "
         f"poses {ctrl['poses_accepted']} ({ctrl['poses_dropped']} dropped), held steps "
-        f"{ctrl['held_steps']}, pose -> reference median "
-        f"{ctrl['pose_to_ref_median_s'] * 1e3:.1f} ms"
+        f"{ctrl['held_steps']}, plant steps on zero references {plant['stale_steps']}\n"
+        f"latency (wall): {links or '-'}"
     )
 
 

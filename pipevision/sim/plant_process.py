@@ -89,6 +89,10 @@ class PlantProcess:
         self.t_close = float("nan")
         self._gripper_cmd = 0
         self.stop = False
+        self._render_ns: dict[int, int] = {}  # stamp_ns -> time.time_ns() of recent renders
+        self._last_pose_stamp = 0
+        #: (rendered, pose published, reference published, applied) time.time_ns() per pose
+        self.chain: list[tuple[int, int, int, int]] = []
 
     def _render(self, k: int) -> None:
         s, plant = self.sim, self.sim.plant
@@ -108,6 +112,9 @@ class PlantProcess:
         stamp = round(plant.t_s * 1e9)
         frame = StereoFrame(pair.left, pair.right, stamp, plant.arm.q.copy(), g_cam, seq=k)
         publish_frame(self.pub, frame, render_ns)
+        self._render_ns[stamp] = render_ns
+        while len(self._render_ns) > 100:
+            self._render_ns.pop(next(iter(self._render_ns)))
         if self.poses is not None:
             m = s.perception.measure(pair, plant.t_s, plant.arm.q, g_cam)
             result = {
@@ -124,6 +131,7 @@ class PlantProcess:
         docs = self.refs.poll(0.0)
         if docs:
             self.ref = References.from_json(docs[-1])
+            self._chain(docs[-1])
         t = self.sim.plant.t_s
         if self.refs.stale():
             self.n_stale_steps += 1
@@ -136,6 +144,16 @@ class PlantProcess:
         self.t_stale_since = None
         self._gripper_cmd = self.ref.gripper_cmd
         return self.ref.nu_vehicle_ref, self.ref.qdot_arm_ref
+
+    def _chain(self, doc: dict[str, Any]) -> None:
+        """Record the latency chain of the first reference computed from a new pose."""
+        stamp = self.ref.pose_stamp_ns
+        if stamp == self._last_pose_stamp or stamp not in self._render_ns:
+            return
+        self._last_pose_stamp = stamp
+        self.chain.append(
+            (self._render_ns[stamp], self.ref.pose_publish_ns, doc["publish_ns"], time.time_ns())
+        )
 
     def step(self, k: int) -> None:
         """One arm period: publish state (and a frame), apply references, advance the plant."""
@@ -196,6 +214,7 @@ class PlantProcess:
             "refs_accepted": self.refs.gate.n_accepted,
             "refs_dropped": self.refs.gate.n_dropped,
             "held": self.sim._T_ee_pipe_held is not None,
+            "latency": latency_table(self.chain),
         }
 
     def close(self) -> None:
@@ -234,3 +253,20 @@ def run_plant(
     out.write(json.dumps({"summary": summary}) + "\n")
     out.flush()
     return summary
+
+
+LINKS = ("render_to_pose", "pose_to_ref", "ref_to_applied", "render_to_applied")
+
+
+def latency_table(chain: list[tuple[int, int, int, int]]) -> dict[str, list[float]]:
+    """Median and p95 [s] of each link of (rendered, pose, reference, applied) stamps [ns]."""
+    if not chain:
+        return {}
+    a = np.asarray(chain, dtype=float) * 1e-9
+    d = {
+        LINKS[0]: a[:, 1] - a[:, 0],
+        LINKS[1]: a[:, 2] - a[:, 1],
+        LINKS[2]: a[:, 3] - a[:, 2],
+        LINKS[3]: a[:, 3] - a[:, 0],
+    }
+    return {k: [float(np.median(v)), float(np.percentile(v, 95)), len(v)] for k, v in d.items()}
