@@ -108,6 +108,21 @@ def _common(condition: str, seed: int, scale: float) -> list[str]:
     return ["--condition", condition, "--seed", str(seed), "--scale", str(scale)]
 
 
+def start_parts(
+    seed: int, scale: float, condition: str, rate: float
+) -> tuple[dict[str, subprocess.Popen], dict[str, list[dict]], list[threading.Thread]]:
+    """Start plant, vision and controller on free loopback ports; their JSON lines."""
+    state, poses, refs = free_endpoint(), free_endpoint(), free_endpoint()
+    common = _common(condition, seed, scale)
+    lines: dict[str, list[dict]] = {"plant": [], "vision": [], "control": []}
+    procs = {
+        "plant": _spawn(["plant", "--bind", state, "--refs", refs, "--rate", str(rate), *common]),
+        "vision": _spawn(["vision", "--frames", state, "--bind", poses, *common]),
+        "control": _spawn(["control", "--poses", poses, "--state", state, "--bind", refs, *common]),
+    }
+    return procs, lines, [_reader(p, n, lines) for n, p in procs.items()]
+
+
 def run_demo_processes(
     out: str | Path = "out/demo",
     seed: int = 0,
@@ -129,15 +144,7 @@ def run_demo_processes(
         timeout_s: wall-clock bound of the whole run [s].
     """
     stream = stream if stream is not None else sys.stderr
-    state, poses, refs = free_endpoint(), free_endpoint(), free_endpoint()
-    common = _common(condition, seed, scale)
-    lines: dict[str, list[dict]] = {"plant": [], "vision": [], "control": []}
-    procs = {
-        "plant": _spawn(["plant", "--bind", state, "--refs", refs, "--rate", str(rate), *common]),
-        "vision": _spawn(["vision", "--frames", state, "--bind", poses, *common]),
-        "control": _spawn(["control", "--poses", poses, "--state", state, "--bind", refs, *common]),
-    }
-    readers = [_reader(p, n, lines) for n, p in procs.items()]
+    procs, lines, readers = start_parts(seed, scale, condition, rate)
     wall0 = time.monotonic()
     try:
         while procs["control"].poll() is None and time.monotonic() - wall0 < timeout_s:
