@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -24,7 +23,7 @@ from pipevision.io.messages import (
 from pipevision.io.stream import PosePublisher
 from pipevision.mission.adapter import AdapterConfig, ControlAdapter
 from pipevision.mission.conditions import DEFAULT_CONDITION
-from pipevision.mission.processes import free_endpoint, stop_pid
+from pipevision.mission.processes import free_endpoint, pipevision_command, stop_pid
 from pipevision.mission.trial import TrialConfig
 
 SCALE = "0.125"
@@ -32,11 +31,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 class Part:
-    """A `python -m pipevision.mission.processes PART` subprocess with its JSON lines."""
+    """A `python -m pipevision CMD...` subprocess (the public command) with its JSON lines."""
 
     def __init__(self, *args: str) -> None:
         env = dict(os.environ, PYTHONPATH=str(ROOT))
-        cmd = [sys.executable, "-m", "pipevision.mission.processes", *args, "--scale", SCALE]
+        cmd = pipevision_command(*args, "--scale", SCALE)
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, env=env)
         self.lines: list[dict] = []
         self._th = threading.Thread(target=self._read, daemon=True)
@@ -145,7 +144,9 @@ def test_vision_stops_controller_holds_then_aborts() -> None:
 @pytest.mark.slow
 def test_controller_dies_plant_keeps_station_and_late_joiner_takes_over() -> None:
     state, truth, refs = free_endpoint(), free_endpoint(), free_endpoint()
-    plant = Part("plant", "--bind", state, "--refs", refs, "--truth-poses", truth, "--rate", "1")
+    plant = Part(
+        "sim", "plant", "--bind", state, "--refs", refs, "--truth-poses", truth, "--rate", "1"
+    )
     ctrl: Part | None = None
     try:
         assert plant.wait_for("state", 60.0) is not None

@@ -153,6 +153,23 @@ def endpoint(text: str) -> str:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
+def connect_endpoint(text: str) -> str:
+    """Type: a ZeroMQ endpoint to connect to (tcp://HOST:PORT with a real host and port, ipc://PATH).
+
+    A publisher's `*` (any interface, a free port) is for binding: a subscriber must name the
+    endpoint the publisher printed.
+    """
+    checked = endpoint(text)
+    if checked.startswith("tcp://"):
+        host, _, port = checked[len("tcp://") :].rpartition(":")
+        if port == "*" or host == "*":
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: '*' is for binding; to connect, give the publisher's host and port "
+                "as it printed them, e.g. tcp://127.0.0.1:5556"
+            )
+    return checked
+
+
 def out_dir(text: str) -> str:
     """Type: an output folder: it may exist as a folder, it must not be a file."""
     path = Path(text)

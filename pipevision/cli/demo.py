@@ -23,14 +23,42 @@ def add(sub: argparse._SubParsersAction) -> None:
         "renderer's truth plus noise",
     )
     p.add_argument("--no-record", action="store_true", help="no rerun recording")
+    p.add_argument(
+        "--processes",
+        action="store_true",
+        help="run the grasp as three processes on loopback (`sim plant`, `stream sim:`, "
+        "`control`), their output merged; writes OUT/processes.json instead of a recording",
+    )
+    p.add_argument(
+        "--rate",
+        type=types.positive,
+        default=0.25,
+        help="--processes: plant seconds per wall second (0.25: vision and control keep up on "
+        "a loaded machine)",
+    )
     p.set_defaults(run=run, parser=p)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the trial; exit 1 when it did not grasp."""
-    from pipevision.mission.conditions import DEFAULT_CONDITION
+    from pipevision.errors import UsageError
+    from pipevision.mission.conditions import DEFAULT_CONDITION, get_condition
     from pipevision.mission.demo import run_demo
+    from pipevision.mission.trial import TrialConfig
 
+    if args.processes:
+        from pipevision.mission.processes import run_demo_processes
+
+        if args.perception != "pipeline":
+            raise UsageError(
+                "--processes runs the vision pipeline in its own process: leave out "
+                f"--perception {args.perception}"
+            )
+        condition = get_condition(args.condition or DEFAULT_CONDITION).name
+        TrialConfig(seed=args.seed, image_scale=args.scale)  # ConfigError before starting
+        text, success = run_demo_processes(args.out, args.seed, args.scale, condition, args.rate)
+        print(text)
+        return 0 if success else EXIT_FAILED_RUN
     out = run_demo(
         args.out,
         args.condition or DEFAULT_CONDITION,

@@ -13,7 +13,18 @@ import sys
 import traceback
 from collections.abc import Sequence
 
-from pipevision.cli import bags, calibrate, config, demo, detect, render, sim, stream, view
+from pipevision.cli import (
+    bags,
+    calibrate,
+    config,
+    control,
+    demo,
+    detect,
+    render,
+    sim,
+    stream,
+    view,
+)
 from pipevision.cli.args import attach_vector_values
 from pipevision.cli.hints import unrecognized_hint
 from pipevision.errors import (
@@ -24,7 +35,7 @@ from pipevision.errors import (
     PipevisionError,
 )
 
-COMMANDS = (render, detect, demo, sim, calibrate, bags, stream, view, config)
+COMMANDS = (render, detect, demo, sim, control, calibrate, bags, stream, view, config)
 
 
 def build_parser() -> argparse.ArgumentParser:

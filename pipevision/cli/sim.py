@@ -1,4 +1,4 @@
-"""`pipevision sim trial|campaign`: closed-loop grasp trials and campaigns (Table I)."""
+"""`pipevision sim trial|campaign|plant`: grasp trials, campaigns (Table I), the plant process."""
 
 from __future__ import annotations
 
@@ -51,6 +51,42 @@ def add(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--out", type=types.out_dir, default="out/campaign", help="output folder")
     common(c)
     c.set_defaults(run=run_campaign, parser=c)
+    add_plant(ssub)
+
+
+def add_plant(ssub: argparse._SubParsersAction) -> None:
+    """Declare `sim plant`: the simulated plant and renderer as a process."""
+    q = ssub.add_parser(
+        "plant",
+        help="the simulated vehicle, arm and renderer as a process: robot state and stereo "
+        "frames out, references in (ZeroMQ)",
+        description="Publish robot state (50 Hz) and rendered stereo frames (10 Hz, read by "
+        "`pipevision stream sim:ENDPOINT`) on --bind, apply the references of --refs, and hold "
+        "station (zero references) when they are older than --refs-max-age. Runs until SIGTERM "
+        "or --duration; prints JSON lines: {'state': ENDPOINT}, then {'summary': ...}.",
+    )
+    q.add_argument("--bind", type=types.endpoint, required=True, metavar="ENDPOINT",
+                   help="where to bind the state and frame publisher: tcp://HOST:PORT (* for a "
+                   "free port) or ipc://PATH")  # fmt: skip
+    q.add_argument("--refs", type=types.connect_endpoint, required=True, metavar="ENDPOINT",
+                   help="the controller's references to connect to (`pipevision control "
+                   "--bind`)")  # fmt: skip
+    q.add_argument("--condition", default=None, help="(default dvl_filtered_compensation)")
+    q.add_argument("--seed", type=types.seed, default=0, help="seed of the world and noise (0)")
+    q.add_argument("--scale", type=types.positive, default=0.5,
+                   help="rendered image scale of 1292x964: 1, 0.5, 0.25, 0.125 (0.5)")  # fmt: skip
+    q.add_argument("--rate", type=types.positive, default=1.0,
+                   help="plant seconds per wall second (1: real time; below 1 when vision and "
+                   "control cannot keep up)")  # fmt: skip
+    q.add_argument("--duration", type=types.positive, default=600.0,
+                   help="stop after this much plant time [s] (600)")  # fmt: skip
+    q.add_argument("--refs-max-age", type=types.positive, default=0.2,
+                   help="references older than this (wall) are replaced by zero: station "
+                   "keeping [s] (0.2)")  # fmt: skip
+    q.add_argument("--truth-poses", type=types.endpoint, default=None, metavar="ENDPOINT",
+                   help="also publish the renderer's truth (plus noise) as poses here, for "
+                   "tests without a vision process")  # fmt: skip
+    q.set_defaults(run=run_plant, parser=q)
 
 
 def _config(args: argparse.Namespace, seed: int = 0) -> TrialConfig:
@@ -115,4 +151,20 @@ def run_campaign(args: argparse.Namespace) -> int:
     )  # fmt: skip
     print(out.table)
     print(f"wall {out.wall_s / 60:.1f} min; {out.csv_path}, {out.table_path}, {out.plot_path}")
+    return 0
+
+
+def run_plant(args: argparse.Namespace) -> int:
+    """Run the plant until SIGTERM/SIGINT or --duration."""
+    from pipevision.mission.conditions import DEFAULT_CONDITION, get_condition
+    from pipevision.mission.trial import TrialConfig
+    from pipevision.sim.plant_process import PlantProcessConfig
+    from pipevision.sim.plant_process import run_plant as plant
+
+    condition = get_condition(args.condition or DEFAULT_CONDITION).name
+    config = PlantProcessConfig(
+        rate=args.rate, refs_max_age_s=args.refs_max_age, duration_s=args.duration
+    )
+    trial = TrialConfig(seed=args.seed, image_scale=args.scale)
+    plant(args.bind, args.refs, condition, trial, config, args.truth_poses)
     return 0

@@ -12,8 +12,14 @@ from pipevision.cli.config import pipeline_config
 def add(sub: argparse._SubParsersAction) -> None:
     """Declare `stream`."""
     p = sub.add_parser("stream", help="run the pipeline on a source and publish poses (ZeroMQ)")
-    p.add_argument("source", help="'render', a bag (.bag or ROS 2 folder) or an image folder")
-    p.add_argument("--calib", default=None, help="calibration folder (render: the rendered rig)")
+    p.add_argument(
+        "source",
+        help="'render', sim:ENDPOINT (the frames of a `pipevision sim "
+        "plant --bind ENDPOINT`), a bag (.bag or ROS 2 folder) or an image folder",
+    )
+    p.add_argument("--calib", default=None,
+                   help="calibration folder (render: the rendered rig; sim: the plant's, "
+                   "calib/sim, at --scale)")  # fmt: skip
     p.add_argument("--endpoint", type=types.endpoint, default="tcp://127.0.0.1:5556",
                    help="ZeroMQ endpoint to bind: tcp://HOST:PORT (1-65535, * for a free one) "
                    "or ipc://PATH")  # fmt: skip
@@ -27,7 +33,19 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--n", type=types.count, default=100, help="render: number of frames")
     p.add_argument("--seed", type=types.seed, default=0, help="render: scene seed")
     p.add_argument("--condition", default="clear", help="render: water condition")
-    p.add_argument("--scale", type=types.positive, default=0.5, help="render: scale of calib/sim")
+    p.add_argument(
+        "--scale",
+        type=types.positive,
+        default=0.5,
+        help="render, sim: image scale of calib/sim (sim: the plant's --scale)",
+    )
+    p.add_argument(
+        "--idle-timeout",
+        type=types.positive,
+        default=10.0,
+        help="sim: stop when the plant sends no frame for this long [s] (10; the first "
+        "frame is awaited 60 s)",
+    )
     p.add_argument(
         "--rerun",
         type=types.rerun_target,
@@ -58,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         start_delay_s=args.start_delay,
         rerun=args.rerun,
         render={"n": args.n, "seed": args.seed, "condition": args.condition, "scale": args.scale},
+        sim={"scale": args.scale, "idle_timeout_s": args.idle_timeout},
         bag={
             "config": BagConfig(tolerance_s=args.tolerance_ms * 1e-3),
             "topics": dict(topic_overrides(args)),

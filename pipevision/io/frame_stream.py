@@ -2,8 +2,9 @@ r"""Stereo frames over ZeroMQ: the simulated plant publishes them, `pipevision s
 
 A frame message is `b"frame " + JSON + b"\\n" + left bytes + right bytes` (raw BGR, row-major)
 with the contract's stamp_ns, seq, frame_id, session (`pipevision.io.messages`) and
-`shape` [H, W, 3], `q_arm` (7,) [rad], `gravity_cam` (3,), `render_ns` (time.time_ns() when
-the pair was rendered, for the latency chain).
+`shape` [H, W, 3], `q_arm` (7,) [rad], `gravity_cam` (3,), `T_world_cam` (4, 4) rows (the
+left camera's pose from the navigation, for the line tracker's prediction), `render_ns`
+(time.time_ns() when the pair was rendered, for the latency chain).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ def publish_frame(pub: MessagePublisher, frame: StereoFrame, render_ns: int) -> 
         "shape": list(frame.left.shape),
         "q_arm": None if frame.q_arm is None else frame.q_arm.tolist(),
         "gravity_cam": None if frame.gravity_cam is None else frame.gravity_cam.tolist(),
+        "T_world_cam": None if frame.T_world_cam is None else frame.T_world_cam.tolist(),
         "render_ns": int(render_ns),
     }
     payload = (
@@ -55,6 +57,7 @@ def frame_from_message(doc: dict[str, Any], source: str = "sim") -> StereoFrame:
         seq=int(doc["seq"]),
         source=source,
         frame_id=str(doc.get("frame_id", "cam")),
+        T_world_cam=None if doc.get("T_world_cam") is None else np.asarray(doc["T_world_cam"]),
     )
 
 
@@ -62,16 +65,25 @@ class SimSource:
     """A `FrameSource` of the frames a `pipevision sim plant` publishes (`sim:ENDPOINT`).
 
     Iterating yields each new frame in order (newest only when the reader falls behind by more
-    than the socket's queue); it ends after `idle_timeout_s` without a frame, or `n` frames.
+    than the socket's queue); it ends after `idle_timeout_s` without a frame (`first_timeout_s`
+    before the first), or after `n` frames.
 
     Args:
         endpoint: the plant's endpoint (its `--bind`).
         idle_timeout_s: stop when no frame arrives for this long [s] (the plant stopped).
+        first_timeout_s: how long to wait for the first frame [s] (the plant is starting).
         n: stop after this many frames (None: until idle).
     """
 
-    def __init__(self, endpoint: str, idle_timeout_s: float = 5.0, n: int | None = None) -> None:
+    def __init__(
+        self,
+        endpoint: str,
+        idle_timeout_s: float = 5.0,
+        n: int | None = None,
+        first_timeout_s: float = 60.0,
+    ) -> None:
         self.endpoint, self.idle_timeout_s, self.n = endpoint, idle_timeout_s, n
+        self.first_timeout_s = first_timeout_s
         self._sub = MessageSubscriber(endpoint, FRAME_TOPIC, max_age_s=idle_timeout_s)
         self.render_ns: dict[int, int] = {}  # stamp_ns -> render_ns of recent frames
 
@@ -79,7 +91,7 @@ class SimSource:
         """Yield the frames as they arrive."""
         count = 0
         while self.n is None or count < self.n:
-            docs = self._sub.poll(self.idle_timeout_s)
+            docs = self._sub.poll(self.idle_timeout_s if count else self.first_timeout_s)
             if not docs:
                 return
             doc = docs[-1]  # behind: the newest pair only, the way a live camera drops frames

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 import zmq
 
-from pipevision.errors import PipevisionError
+from pipevision.errors import OutputError, PipevisionError
 
 STATE_TOPIC = b"state "
 REFS_TOPIC = b"refs "
@@ -227,7 +227,7 @@ class MessagePublisher:
             _bind(self._sock, endpoint)
         except zmq.ZMQError as err:
             self._sock.close(0)
-            raise PipevisionError(
+            raise OutputError(
                 f"cannot bind the {topic.decode().strip()} publisher to {endpoint} ({err}); "
                 "pick a free port (tcp://127.0.0.1:*) or another ipc:// path"
             ) from err

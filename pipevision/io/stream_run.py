@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -26,9 +27,10 @@ def is_bag(path: str | Path) -> bool:
 
 
 def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
-    """A FrameSource for "render", a bag, or an image folder.
+    """A FrameSource for "render", "sim:ENDPOINT", a bag, or an image folder.
 
-    Keyword arguments go to RenderSource (n, seed, condition, scale, ...), BagSource (config,
+    Keyword arguments go to RenderSource (n, seed, condition, scale, ...), SimSource
+    (idle_timeout_s, n; `open_sim_source`), BagSource (config,
     R_cam_imu, topic names) or ImageFolderSource (period_ns, gravity_cam, q_arm). A bag's
     pairs with a fault are skipped (counted in `StreamStats.faults`; the bag's `faults` list
     says why).
@@ -41,6 +43,8 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
 
     if str(spec) == "render":
         return RenderSource(**kwargs)
+    if str(spec).startswith(SIM_PREFIX):
+        return open_sim_source(str(spec), **kwargs)
     if is_bag(spec):
         from pipevision.io.bags import BagSource
 
@@ -56,8 +60,64 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
     if path.is_dir():
         return ImageFolderSource(spec, **kwargs)
     raise PipevisionError(
-        f"source {spec!r}: expected 'render', a .bag file, a ROS 2 bag folder or an image folder"
+        f"source {spec!r}: expected 'render', sim:ENDPOINT (a `pipevision sim plant`), a .bag "
+        "file, a ROS 2 bag folder or an image folder"
     )
+
+
+SIM_PREFIX = "sim:"
+
+
+def open_sim_source(spec: str, idle_timeout_s: float = 10.0, n: int | None = None) -> Any:
+    """The `SimSource` of `sim:ENDPOINT`: the frames of a `pipevision sim plant --bind ENDPOINT`.
+
+    Raises:
+        ConfigError: the endpoint is not one to connect to (`tcp://HOST:PORT`, `ipc://PATH`).
+    """
+    from pipevision.io.frame_stream import SimSource
+    from pipevision.io.stream import check_endpoint
+
+    endpoint = spec[len(SIM_PREFIX) :]
+    try:
+        check_endpoint(endpoint)
+    except ConfigError as err:
+        raise ConfigError(
+            f"source {spec!r}: after sim: give the plant's --bind endpoint, e.g. "
+            f"sim:tcp://127.0.0.1:6000 ({err})"
+        ) from None
+    if "*" in endpoint:
+        raise ConfigError(
+            f"source {spec!r}: '*' is for binding; give the host and port the plant printed"
+        )
+    return SimSource(endpoint, idle_timeout_s=idle_timeout_s, n=n)
+
+
+def sim_rig(scale: float, calib: str | Path | None = None) -> Any:
+    """The rig of the frames a `pipevision sim plant --scale SCALE` renders.
+
+    The plant renders with `calib/sim` (or `calib`) at `scale` of its 1292x964 resolution, as
+    the in-process mission does (`pipevision.mission.loop._renderer`: scale 1 full resolution,
+    below 1 the rig scaled by 2 * scale and binned 2x2), so the same rig is rebuilt here from
+    the same two numbers; the frames' size is checked against it (`check_sim_frame`).
+    """
+    from pipevision.calib_files import load_stereo
+    from pipevision.mission.trial import TrialConfig
+    from pipevision.sim.render_cli import DEFAULT_CALIB
+
+    TrialConfig(image_scale=scale)  # ConfigError for a scale the plant cannot render
+    rig = load_stereo(calib if calib is not None else DEFAULT_CALIB)
+    return rig if scale == 1.0 else rig.scaled(2.0 * scale).scaled(0.5)
+
+
+def check_sim_frame(frame: StereoFrame, rig: Any, scale: float) -> None:
+    """ConfigError when a plant's frame does not have the size of the rig at `scale`."""
+    h, w = frame.left.shape[:2]
+    if (w, h) != (rig.left.width, rig.left.height):
+        raise ConfigError(
+            f"{frame.source}: the plant renders {w}x{h} images, the calibration at --scale "
+            f"{scale} is for {rig.left.width}x{rig.left.height}; pass the plant's --scale "
+            f"(scale {w / (rig.left.width / scale):.3g})"
+        )
 
 
 @dataclass(frozen=True)
@@ -131,8 +191,10 @@ def run_stream(
 class StreamJob:
     """What `pipevision stream` runs: a source, a processor, where to publish.
 
-    `source` is "render", a bag, or an image folder (`open_source`); `calib` is required for
-    bags and folders (a rendered source brings its own rig); `processor` names a factory
+    `source` is "render", "sim:ENDPOINT", a bag, or an image folder (`open_source`); `calib` is
+    required for bags and folders (a rendered source brings its own rig; a `sim:` source's rig
+    is `calib/sim` at `sim["scale"]`, see `sim_rig`, unless `calib` is given); `processor` names
+    a factory
     "module:function" (None: the pipeline, tracking the lines unless `tracking` is False);
     `render` and `bag` hold the keyword arguments of
     RenderSource and BagSource (e.g. n, seed, condition, scale; config, topic names).
@@ -152,6 +214,7 @@ class StreamJob:
     config: PipelineConfig | None = None  # the pipeline's settings (--config), None: defaults
     render: dict[str, Any] = field(default_factory=dict)
     bag: dict[str, Any] = field(default_factory=dict)
+    sim: dict[str, Any] = field(default_factory=dict)  # scale, idle_timeout_s, n (sim:ENDPOINT)
 
     def __post_init__(self) -> None:
         """Check the numbers (the command line checks them too, with the flag's name)."""
@@ -176,22 +239,30 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
     """
     from pipevision.io.process_bag import load_factory
 
-    factory = load_factory(job.processor, tracking=job.tracking, config=job.config)
+    sim = job.source.startswith(SIM_PREFIX)
+    if sim and job.processor is None and job.config is None:
+        factory: Any = functools.partial(mission_processor, tracking=job.tracking)
+    else:
+        factory = load_factory(job.processor, tracking=job.tracking, config=job.config)
     kwargs: dict[str, Any] = {}
     if job.source == "render":
         kwargs = {"arm": "reach", **job.render}
+    elif sim:
+        kwargs = {k: v for k, v in job.sim.items() if k != "scale"}
     elif is_bag(job.source):
         kwargs = dict(job.bag)
-    if job.calib is None and job.source != "render":
+    if job.calib is None and not (job.source == "render" or sim):
         raise ConfigError(f"stream {job.source}: a bag or image folder needs --calib DIR")
+    scale = float(job.sim.get("scale", 0.5))
+    rig = sim_rig(scale, job.calib) if sim else None  # ConfigError before binding
     with PosePublisher(job.endpoint, max_age_s=job.max_age_s) as pub:  # bind first: fail fast
         source = open_source(job.source, **kwargs)
         with tempfile.TemporaryDirectory() as tmp:
-            calib = Path(job.calib) if job.calib is not None else Path(tmp)
-            if job.calib is None:
+            calib = Path(job.calib) if job.calib is not None and not sim else Path(tmp)
+            if job.calib is None or sim:
                 from pipevision.calib_files import save_stereo
 
-                save_stereo(source.rig, calib)  # type: ignore[attr-defined]
+                save_stereo(rig if rig is not None else source.rig, calib)  # type: ignore[attr-defined]
             if is_bag(job.source):
                 from pipevision.io.process_bag import bag_imu_rotation
 
@@ -201,9 +272,10 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
             on_result, logger = _rerun_hook(job.rerun, calib, source, process, say)
             say(f"publishing poses on {pub.endpoint}")
             time.sleep(job.start_delay_s)
+            frames: Any = _checked_sim(source, rig, scale) if sim else source
             try:
                 stats = run_stream(
-                    source,
+                    frames,
                     process,
                     pub,
                     realtime=job.realtime,
@@ -213,7 +285,34 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
             finally:
                 if logger is not None:
                     logger.close()
+                if sim:
+                    source.close()  # type: ignore[attr-defined]
     return stats
+
+
+def mission_processor(calib_dir: Path, tracking: bool = True) -> Processor:
+    """The pipeline as the in-process mission runs it (`PipelinePerception`), for `sim:` sources.
+
+    The edge lines are tracked between frames (unless `tracking` is False) with the camera's
+    motion from the frames' `T_world_cam`; there is no end-pose tracker (`track` off): the
+    controller's grasp target filters the poses, as in `pipevision demo`.
+    """
+    from pipevision.vision.frame import as_processor
+    from pipevision.vision.pipeline import Pipeline, PipelineConfig
+    from pipevision.vision.tracking import TrackingConfig
+
+    config = PipelineConfig(tracking=TrackingConfig(enabled=tracking))
+    return as_processor(Pipeline.from_calib(calib_dir, config))
+
+
+def _checked_sim(source: Any, rig: Any, scale: float) -> Iterator[StereoFrame]:
+    """The source's frames, the first checked against the rig (`check_sim_frame`)."""
+    first = True
+    for frame in source:
+        if first:
+            check_sim_frame(frame, rig, scale)
+            first = False
+        yield frame
 
 
 def _rerun_hook(

@@ -1,23 +1,21 @@
 r"""The grasp as three processes on loopback: plant + renderer, vision stream, controller.
 
-`run_demo_processes` starts `python -m pipevision.mission.processes plant|vision|control` as
-subprocesses on free loopback ports, merges their JSON-line output into one progress line and
-one summary, waits for the controller to finish and stops the others by PID.
+`run_demo_processes` (`pipevision demo --processes`) starts the three parts through the public
+command line (`python -m pipevision ...`) as subprocesses on free loopback ports, merges their
+output into one progress line and one summary, waits for the controller to finish and stops the
+others by PID. The same three commands run the parts by hand, on one machine or on three:
 
-Run one part by hand (the `pipevision control`, `sim plant` and `stream sim:EP` commands call the
-same functions):
+    pipevision sim plant --bind tcp://127.0.0.1:6000 --refs tcp://127.0.0.1:6002 --rate 0.25
+    pipevision stream sim:tcp://127.0.0.1:6000 --endpoint tcp://127.0.0.1:6001
+    pipevision control --poses tcp://127.0.0.1:6001 --state tcp://127.0.0.1:6000 \\
+        --bind tcp://127.0.0.1:6002
 
-    python -m pipevision.mission.processes plant --bind tcp://127.0.0.1:6000 \\
-        --refs tcp://127.0.0.1:6002
-    python -m pipevision.mission.processes vision --frames tcp://127.0.0.1:6000 \\
-        --bind tcp://127.0.0.1:6001
-    python -m pipevision.mission.processes control --poses tcp://127.0.0.1:6001 \\
-        --state tcp://127.0.0.1:6000 --bind tcp://127.0.0.1:6002
+(the same --seed, --scale and --condition for the plant and the controller, and the plant's
+--scale for the stream).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -31,34 +29,6 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from pipevision.mission.conditions import DEFAULT_CONDITION
-from pipevision.mission.trial import TrialConfig
-
-
-def run_vision(frames: str, bind: str, condition: str, trial: TrialConfig) -> dict[str, Any]:
-    """`pipevision stream sim:FRAMES --endpoint BIND`: the pipeline on the plant's frames."""
-    from pipevision.io.frame_stream import SimSource
-    from pipevision.io.stream import PosePublisher
-    from pipevision.io.stream_run import run_stream
-    from pipevision.mission.conditions import get_condition
-    from pipevision.mission.loop import _renderer
-    from pipevision.mission.perception import PipelinePerception
-    from pipevision.sim.render_cli import DEFAULT_CALIB
-
-    cond = get_condition(condition)
-    rig = _renderer(
-        str(DEFAULT_CALIB), trial.image_scale, cond.water, trial.pipe_segments, trial.supersample
-    ).out_rig
-    process = PipelinePerception(rig)._process
-    source = SimSource(frames, idle_timeout_s=10.0)
-    with PosePublisher(bind) as pub:
-        print(json.dumps({"poses": pub.endpoint}), flush=True)
-        stats = run_stream(source, process, pub)
-    source.close()
-    return {
-        "frames": stats.frames,
-        "valid": stats.valid,
-        "latency_median_s": stats.latency_median_s,
-    }
 
 
 def free_endpoint() -> str:
@@ -68,14 +38,18 @@ def free_endpoint() -> str:
         return f"tcp://127.0.0.1:{s.getsockname()[1]}"
 
 
+def pipevision_command(*args: str) -> list[str]:
+    """The argv that runs `pipevision ARGS...` with this interpreter (`python -m pipevision`)."""
+    return [sys.executable, "-m", "pipevision", *args]
+
+
 def _spawn(args: list[str]) -> subprocess.Popen:
-    env = dict(os.environ)
     return subprocess.Popen(
-        [sys.executable, "-m", "pipevision.mission.processes", *args],
+        pipevision_command(*args),
         stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
         text=True,
-        env=env,
+        env=dict(os.environ),
     )
 
 
@@ -90,18 +64,47 @@ def stop_pid(proc: subprocess.Popen, timeout_s: float = 5.0) -> None:
             proc.wait(timeout_s)
 
 
-def _reader(proc: subprocess.Popen, name: str, lines: dict[str, list[dict]]) -> threading.Thread:
-    def read() -> None:
+Lines = dict[str, list[dict[str, Any]]]
+
+
+def stop_parts(procs: dict[str, subprocess.Popen], readers: list[threading.Thread]) -> None:
+    """Stop the parts by PID: the controller, the plant, then the vision stream.
+
+    The plant prints its summary on SIGTERM; the vision stream ends on its own once the plant's
+    frames stop (printing its statistics line), or is stopped too.
+    """
+    stop_pid(procs["control"])
+    stop_pid(procs["plant"])
+    try:
+        procs["vision"].wait(8.0)
+    except subprocess.TimeoutExpired:
+        pass
+    stop_pid(procs["vision"])
+    for th in readers:
+        th.join(2.0)
+
+
+def _reader(proc: subprocess.Popen, name: str, lines: Lines) -> list[threading.Thread]:
+    """Threads collecting a part's stdout (JSON lines; other text as {"text": ...}) and stderr."""
+
+    def read_out() -> None:
         assert proc.stdout is not None
         for raw in proc.stdout:
             try:
-                lines[name].append(json.loads(raw))
+                doc = json.loads(raw)
             except ValueError:
-                continue
+                doc = None
+            lines[name].append(doc if isinstance(doc, dict) else {"text": raw.rstrip()})
 
-    th = threading.Thread(target=read, daemon=True)
-    th.start()
-    return th
+    def read_err() -> None:
+        assert proc.stderr is not None
+        for raw in proc.stderr:
+            lines[name].append({"stderr": raw.rstrip()})
+
+    threads = [threading.Thread(target=f, daemon=True) for f in (read_out, read_err)]
+    for th in threads:
+        th.start()
+    return threads
 
 
 def _common(condition: str, seed: int, scale: float) -> list[str]:
@@ -110,17 +113,25 @@ def _common(condition: str, seed: int, scale: float) -> list[str]:
 
 def start_parts(
     seed: int, scale: float, condition: str, rate: float
-) -> tuple[dict[str, subprocess.Popen], dict[str, list[dict]], list[threading.Thread]]:
-    """Start plant, vision and controller on free loopback ports; their JSON lines."""
+) -> tuple[dict[str, subprocess.Popen], Lines, list[threading.Thread]]:
+    """Start plant, vision and controller on free loopback ports; their output lines."""
     state, poses, refs = free_endpoint(), free_endpoint(), free_endpoint()
     common = _common(condition, seed, scale)
-    lines: dict[str, list[dict]] = {"plant": [], "vision": [], "control": []}
+    lines: Lines = {"plant": [], "vision": [], "control": []}
+    vision = [f"sim:{state}", "--endpoint", poses, "--scale", str(scale), "--start-delay", "0"]
     procs = {
-        "plant": _spawn(["plant", "--bind", state, "--refs", refs, "--rate", str(rate), *common]),
-        "vision": _spawn(["vision", "--frames", state, "--bind", poses, *common]),
-        "control": _spawn(["control", "--poses", poses, "--state", state, "--bind", refs, *common]),
-    }
-    return procs, lines, [_reader(p, n, lines) for n, p in procs.items()]
+        "plant": _spawn(["sim", "plant", "--bind", state, "--refs", refs, "--rate", str(rate),
+                         *common]),
+        "vision": _spawn(["stream", *vision, "--idle-timeout", "2"]),
+        "control": _spawn(["control", "--poses", poses, "--state", state, "--bind", refs,
+                           *common]),
+    }  # fmt: skip
+    threads = [th for n, p in procs.items() for th in _reader(p, n, lines)]
+    return procs, lines, threads
+
+
+def _last(lines: list[dict[str, Any]], key: str) -> Any:
+    return next((d[key] for d in reversed(lines) if key in d), None)
 
 
 def run_demo_processes(
@@ -131,8 +142,11 @@ def run_demo_processes(
     rate: float = 0.25,
     stream: TextIO | None = None,
     timeout_s: float = 1800.0,
-) -> str:
-    """`pipevision demo --processes`: the demo's grasp with three processes; the summary text.
+) -> tuple[str, bool]:
+    """`pipevision demo --processes`: the demo's grasp with three processes.
+
+    Returns:
+        The summary text, and whether the grasp succeeded.
 
     Args:
         out: output folder (the summary is written there as processes.json).
@@ -156,17 +170,22 @@ def run_demo_processes(
                 stream.write("\r" + f"{text}  (wall {time.monotonic() - wall0:5.1f} s)".ljust(90))
                 stream.flush()
     finally:
-        for name in ("control", "vision", "plant"):
-            stop_pid(procs[name])
-        for th in readers:
-            th.join(2.0)
+        stop_parts(procs, readers)
     stream.write("\n")
-    ctrl = next((d["summary"] for d in lines["control"] if "summary" in d), None)
-    plant = next((d["summary"] for d in lines["plant"] if "summary" in d), None)
-    doc = {"control": ctrl, "plant": plant, "pids": {n: p.pid for n, p in procs.items()}}
+    ctrl, plant = _last(lines["control"], "summary"), _last(lines["plant"], "summary")
+    vision = _last(lines["vision"], "text")
+    errors = {n: _last(ls, "stderr") for n, ls in lines.items() if _last(ls, "stderr")}
+    doc = {
+        "control": ctrl,
+        "plant": plant,
+        "vision": vision,
+        "errors": errors,
+        "pids": {n: p.pid for n, p in procs.items()},
+    }
     Path(out).mkdir(parents=True, exist_ok=True)
     (Path(out) / "processes.json").write_text(json.dumps(doc, indent=1))
-    return format_summary(ctrl, plant, condition, seed, scale)
+    text = format_summary(ctrl, plant, condition, seed, scale, vision, errors)
+    return text, bool(ctrl is not None and ctrl["success"])
 
 
 def format_summary(
@@ -175,12 +194,15 @@ def format_summary(
     condition: str,
     seed: int,
     scale: float,
+    vision: str | None = None,
+    errors: dict[str, str] | None = None,
 ) -> str:
-    """One summary of the controller's and the plant's JSON summaries."""
+    """One summary of the controller's, the plant's and the vision stream's outputs."""
     head = f"condition {condition} (seed {seed}), three processes, image scale {scale}"
     if ctrl is None or plant is None:
         missing = "controller" if ctrl is None else "plant"
-        return f"{head}\nFAILED: the {missing} gave no summary (it crashed or was killed)"
+        why = "".join(f"\n  {n}: {e}" for n, e in (errors or {}).items())
+        return f"{head}\nFAILED: the {missing} gave no summary (it crashed or was killed){why}"
     outcome = "SUCCESS" if ctrl["success"] else f"FAILED ({ctrl['reason']})"
 
     def s(x: float) -> str:
@@ -198,51 +220,6 @@ def format_summary(
         f"{math.degrees(plant['ee_angle_rad']):.1f} deg; "
         f"poses {ctrl['poses_accepted']} ({ctrl['poses_dropped']} dropped), held steps "
         f"{ctrl['held_steps']}, plant steps on zero references {plant['stale_steps']}\n"
+        f"vision stream: {vision or '-'}\n"
         f"latency (wall): {links or '-'}"
     )
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Entry of `python -m pipevision.mission.processes {plant,vision,control,demo}`."""
-    ap = argparse.ArgumentParser(prog="python -m pipevision.mission.processes")
-    sub = ap.add_subparsers(dest="part", required=True)
-    parts = {n: sub.add_parser(n) for n in ("plant", "vision", "control", "demo")}
-    for p in parts.values():
-        p.add_argument("--condition", default=DEFAULT_CONDITION)
-        p.add_argument("--seed", type=int, default=0)
-        p.add_argument("--scale", type=float, default=0.5)
-    parts["plant"].add_argument("--bind", required=True)
-    parts["plant"].add_argument("--refs", required=True)
-    parts["plant"].add_argument("--rate", type=float, default=1.0)
-    parts["plant"].add_argument("--truth-poses", default=None)
-    parts["vision"].add_argument("--frames", required=True)
-    parts["vision"].add_argument("--bind", required=True)
-    for flag in ("--poses", "--state", "--bind"):
-        parts["control"].add_argument(flag, required=True)
-    parts["control"].add_argument("--stale-abort", type=float, default=3.0)
-    parts["demo"].add_argument("--out", default="out/demo")
-    parts["demo"].add_argument("--rate", type=float, default=0.25)
-    a = ap.parse_args(argv)
-    trial = TrialConfig(seed=a.seed, image_scale=a.scale)
-    if a.part == "plant":
-        from pipevision.sim.plant_process import PlantProcessConfig, run_plant
-
-        run_plant(
-            a.bind, a.refs, a.condition, trial, PlantProcessConfig(rate=a.rate), a.truth_poses
-        )
-    elif a.part == "vision":
-        run_vision(a.frames, a.bind, a.condition, trial)
-    elif a.part == "control":
-        from pipevision.mission.adapter import AdapterConfig, run_control
-
-        summary = run_control(
-            a.poses, a.state, a.bind, a.condition, trial, AdapterConfig(stale_abort_s=a.stale_abort)
-        )
-        return 0 if summary["success"] else 1
-    else:
-        print(run_demo_processes(a.out, a.seed, a.scale, a.condition, a.rate))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -94,7 +94,8 @@ class PlantProcess:
         #: (rendered, pose published, reference published, applied) time.time_ns() per pose
         self.chain: list[tuple[int, int, int, int]] = []
 
-    def _render(self, k: int) -> None:
+    def _render(self, k: int, step: int) -> None:
+        """Render and publish frame `k` at arm step `step` (its noise seeded as in-process)."""
         s, plant = self.sim, self.sim.plant
         T_wv = true_pose(plant)
         scene = Scene(
@@ -104,13 +105,16 @@ class PlantProcess:
             q_arm=plant.arm.q.copy(),
             q_fingers=plant.gripper.angle_rad,
         )
-        pair = s.renderer.render(scene, seed=s.config.seed * 1_000_003 + k)
+        pair = s.renderer.render(scene, seed=s.config.seed * 1_000_003 + step)
         render_ns = time.time_ns()
         T_wv_est = nav_pose(plant)
         R_world_cam = T_wv_est[:3, :3] @ s.robot.T_vehicle_cam[:3, :3]
         g_cam = R_world_cam.T @ np.array([0.0, 0.0, 1.0])
         stamp = round(plant.t_s * 1e9)
-        frame = StereoFrame(pair.left, pair.right, stamp, plant.arm.q.copy(), g_cam, seq=k)
+        T_world_cam = T_wv_est @ s.robot.T_vehicle_cam  # odometry, as the in-process loop's
+        frame = StereoFrame(
+            pair.left, pair.right, stamp, plant.arm.q.copy(), g_cam, seq=k, T_world_cam=T_world_cam
+        )
         publish_frame(self.pub, frame, render_ns)
         self._render_ns[stamp] = render_ns
         while len(self._render_ns) > 100:
@@ -178,7 +182,7 @@ class PlantProcess:
         self.pub.publish(state.to_json())
         every = round(s.config.vision_period_s / dt)
         if k % every == 0:
-            self._render(k // every)
+            self._render(k // every, k)
         v, qdot = self._apply()
         if self._gripper_cmd == 1 and self.closure is None:
             self.closure = ee_axis_error(T_world_ee, s._T_world_pipe, s.world.pipe.length_m)
