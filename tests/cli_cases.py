@@ -37,6 +37,9 @@ PAIR = "--calib {pair}/calib {pair}/left.png {pair}/right.png"
 CAL = "--pattern 9x6 --square 0.025 --out {tmp}/cal --no-progress"
 STEREO = "calibrate stereo --left '{pair}/left*.png' --right '{pair}/right*.png'"
 BAG = "process-bag {tmp}/none.bag --out {tmp}/out --no-progress"
+CTL_IN = "--poses tcp://127.0.0.1:6001 --state tcp://127.0.0.1:6000"
+CTL = f"{CTL_IN} --bind tcp://127.0.0.1:*"
+PLANT = "--bind tcp://127.0.0.1:* --refs tcp://127.0.0.1:6002"
 STREAM = "stream render --n 1 --scale 0.25 --start-delay 0 --endpoint tcp://127.0.0.1:*"
 
 CASES: tuple[Case, ...] = (
@@ -291,6 +294,85 @@ CASES: tuple[Case, ...] = (
         70,
         ("internal error", "--debug"),
     ),  # fmt: skip
+    C("sim: source without an endpoint", "stream sim:", 2, ("sim:", "tcp://127.0.0.1:6000")),
+    C("sim: source with an http endpoint", "stream sim:http://x:80", 2, ("sim:", "tcp://")),
+    C("sim: source on port *", "stream sim:tcp://127.0.0.1:*", 2, ("sim:", "binding")),
+    C(
+        "sim: unsupported scale",
+        "stream sim:tcp://127.0.0.1:6000 --scale 0.3",
+        2,
+        ("image_scale", "0.25"),
+    ),
+    C(
+        "sim: zero idle timeout",
+        "stream sim:tcp://127.0.0.1:6000 --idle-timeout 0",
+        2,
+        ("--idle-timeout", "> 0"),
+    ),
+    # control (the adapter process)
+    C("control without flags", "control", 2, ("--poses", "--state", "--bind", "required")),
+    C("control: no --bind", f"control {CTL_IN}", 2, ("--bind", "required")),
+    C(
+        "control: http --poses",
+        "control --poses http://x:80 --state tcp://127.0.0.1:6000 --bind tcp://127.0.0.1:*",
+        2,
+        ("--poses", "tcp://"),
+    ),
+    C(
+        "control: --state on port *",
+        "control --poses tcp://127.0.0.1:6001 --state tcp://127.0.0.1:* --bind tcp://127.0.0.1:*",
+        2,
+        ("--state", "binding"),
+    ),
+    C(
+        "control: --bind without port",
+        f"control {CTL_IN} --bind tcp://127.0.0.1",
+        2,
+        ("--bind", "PORT"),
+    ),
+    C(
+        "control: --bind port 70000",
+        f"control {CTL_IN} --bind tcp://127.0.0.1:70000",
+        2,
+        ("--bind", "1-65535"),
+    ),
+    C("control: unknown condition", f"control {CTL} --condition murky", 2, ("murky", "clear")),
+    C("control: unsupported scale", f"control {CTL} --scale 0.3", 2, ("image_scale", "0.25")),
+    C("control: zero stale abort", f"control {CTL} --stale-abort 0", 2, ("--stale-abort", "> 0")),
+    C("control: unknown start", f"control {CTL} --start beach", 2, ("--start", "invalid choice")),
+    # sim plant (the plant process)
+    C("plant without flags", "sim plant", 2, ("--bind", "--refs", "required")),
+    C("plant: no --refs", "sim plant --bind tcp://127.0.0.1:*", 2, ("--refs", "required")),
+    C(
+        "plant: --refs on port *",
+        "sim plant --bind tcp://127.0.0.1:* --refs tcp://*:6002",
+        2,
+        ("--refs", "binding"),
+    ),
+    C(
+        "plant: --bind ftp",
+        "sim plant --bind ftp://x:1 --refs tcp://127.0.0.1:6002",
+        2,
+        ("--bind", "tcp://"),
+    ),
+    C("plant: zero rate", f"sim plant {PLANT} --rate 0", 2, ("--rate", "> 0")),
+    C("plant: negative duration", f"sim plant {PLANT} --duration -1", 2, ("--duration", "> 0")),
+    C("plant: unknown condition", f"sim plant {PLANT} --condition murky", 2, ("murky", "clear")),
+    C("plant: unsupported scale", f"sim plant {PLANT} --scale 0.3", 2, ("image_scale", "0.25")),
+    # demo --processes
+    C(
+        "demo --processes with truth perception",
+        "demo --processes --perception truth",
+        2,
+        ("--processes", "--perception truth"),
+    ),
+    C("demo --processes: zero rate", "demo --processes --rate 0", 2, ("--rate", "> 0")),
+    C(
+        "demo --processes: unsupported scale",
+        "demo --processes --scale 0.3",
+        2,
+        ("image_scale", "0.25"),
+    ),
     # view
     C("missing recording", "view {tmp}/none.rrd --verify", 3, ("none.rrd", "not found")),
     C("view port 0", "view x.rrd --web --port 0", 2, ("--port", "1-65535")),

@@ -69,7 +69,7 @@ def _check_doc_row(case: Case, message: str) -> None:
 def test_the_table_covers_every_subcommand():
     commands = {c.argv.split()[0] for c in CASES if c.argv}
     assert commands >= {"render", "detect", "demo", "sim", "calibrate", "process-bag", "stream",
-                        "view"}  # fmt: skip
+                        "view", "control"}  # fmt: skip
     assert len(CASES) >= 60
     assert len({c.argv for c in CASES}) == len({c.what for c in CASES}) == len(CASES)
 

@@ -54,6 +54,17 @@ def add(sub: argparse._SubParsersAction) -> None:
         help="image scale of the poses' camera, as the plant's (0.5)",
     )
     p.add_argument(
+        "--start",
+        choices=("survey", "over_pipe"),
+        default=None,
+        help="survey or over_pipe, as the plant's (default: the condition's)",
+    )
+    p.add_argument(
+        "--end-at-grasp",
+        action="store_true",
+        help="success once the pipe is held (no lift and transport)",
+    )
+    p.add_argument(
         "--stale-abort",
         type=types.positive,
         default=3.0,
@@ -70,12 +81,13 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the adapter until the mission ends; exit 1 when it did not grasp."""
+    from pipevision.cli.sim import _condition  # the one place a condition's start is changed
     from pipevision.mission.adapter import AdapterConfig, run_control
     from pipevision.mission.conditions import DEFAULT_CONDITION, get_condition
     from pipevision.mission.trial import TrialConfig
 
-    condition = get_condition(args.condition or DEFAULT_CONDITION).name
-    trial = TrialConfig(seed=args.seed, image_scale=args.scale)
+    condition = _condition(get_condition(args.condition or DEFAULT_CONDITION).name, args.start)
+    trial = TrialConfig(seed=args.seed, image_scale=args.scale, end_at_grasp=args.end_at_grasp)
     config = AdapterConfig(stale_abort_s=args.stale_abort, pose_max_age_s=args.pose_max_age)
     summary = run_control(args.poses, args.state, args.bind, condition, trial, config)
     return 0 if summary["success"] else EXIT_FAILED_RUN

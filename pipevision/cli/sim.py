@@ -75,6 +75,12 @@ def add_plant(ssub: argparse._SubParsersAction) -> None:
     q.add_argument("--seed", type=types.seed, default=0, help="seed of the world and noise (0)")
     q.add_argument("--scale", type=types.positive, default=0.5,
                    help="rendered image scale of 1292x964: 1, 0.5, 0.25, 0.125 (0.5)")  # fmt: skip
+    q.add_argument(
+        "--start",
+        choices=("survey", "over_pipe"),
+        default=None,
+        help="survey or over_pipe, as the controller's (default: the condition's)",
+    )
     q.add_argument("--rate", type=types.positive, default=1.0,
                    help="plant seconds per wall second (1: real time; below 1 when vision and "
                    "control cannot keep up)")  # fmt: skip
@@ -161,7 +167,7 @@ def run_plant(args: argparse.Namespace) -> int:
     from pipevision.sim.plant_process import PlantProcessConfig
     from pipevision.sim.plant_process import run_plant as plant
 
-    condition = get_condition(args.condition or DEFAULT_CONDITION).name
+    condition = _condition(get_condition(args.condition or DEFAULT_CONDITION).name, args.start)
     config = PlantProcessConfig(
         rate=args.rate, refs_max_age_s=args.refs_max_age, duration_s=args.duration
     )

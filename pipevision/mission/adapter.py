@@ -39,6 +39,7 @@ from pipevision.io.messages import (
     SequenceGate,
 )
 from pipevision.io.stream import PoseSubscriber
+from pipevision.mission.conditions import MissionCondition
 from pipevision.mission.loop import Trial, grasp_error
 from pipevision.mission.perception import measurement_from_json
 from pipevision.mission.supervisor import Observation
@@ -75,7 +76,7 @@ class ControlAdapter:
         poses: str,
         state: str,
         bind: str,
-        condition: str,
+        condition: str | MissionCondition,
         trial: TrialConfig | None = None,
         config: AdapterConfig | None = None,
     ) -> None:
@@ -251,7 +252,7 @@ def run_control(
     poses: str,
     state: str,
     bind: str,
-    condition: str,
+    condition: str | MissionCondition,
     trial: TrialConfig | None = None,
     config: AdapterConfig | None = None,
     stream: TextIO | None = None,

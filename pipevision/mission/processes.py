@@ -107,16 +107,22 @@ def _reader(proc: subprocess.Popen, name: str, lines: Lines) -> list[threading.T
     return threads
 
 
-def _common(condition: str, seed: int, scale: float) -> list[str]:
-    return ["--condition", condition, "--seed", str(seed), "--scale", str(scale)]
-
-
 def start_parts(
-    seed: int, scale: float, condition: str, rate: float
+    seed: int,
+    scale: float,
+    condition: str,
+    rate: float,
+    start: str | None = None,
+    end_at_grasp: bool = False,
 ) -> tuple[dict[str, subprocess.Popen], Lines, list[threading.Thread]]:
-    """Start plant, vision and controller on free loopback ports; their output lines."""
+    """Start plant, vision and controller on free loopback ports; their output lines.
+
+    `start` ("survey", "over_pipe" or None: the condition's) goes to the plant and the
+    controller, `end_at_grasp` to the controller (`pipevision sim trial`'s flags).
+    """
     state, poses, refs = free_endpoint(), free_endpoint(), free_endpoint()
-    common = _common(condition, seed, scale)
+    common = ["--condition", condition, "--seed", str(seed), "--scale", str(scale)]
+    common += [] if start is None else ["--start", start]
     lines: Lines = {"plant": [], "vision": [], "control": []}
     vision = [f"sim:{state}", "--endpoint", poses, "--scale", str(scale), "--start-delay", "0"]
     procs = {
@@ -124,7 +130,7 @@ def start_parts(
                          *common]),
         "vision": _spawn(["stream", *vision, "--idle-timeout", "2"]),
         "control": _spawn(["control", "--poses", poses, "--state", state, "--bind", refs,
-                           *common]),
+                           *common, *(["--end-at-grasp"] if end_at_grasp else [])]),
     }  # fmt: skip
     threads = [th for n, p in procs.items() for th in _reader(p, n, lines)]
     return procs, lines, threads
@@ -142,6 +148,8 @@ def run_demo_processes(
     rate: float = 0.25,
     stream: TextIO | None = None,
     timeout_s: float = 1800.0,
+    start: str | None = None,
+    end_at_grasp: bool = False,
 ) -> tuple[str, bool]:
     """`pipevision demo --processes`: the demo's grasp with three processes.
 
@@ -156,9 +164,11 @@ def run_demo_processes(
         rate: plant seconds per wall second (below 1 when vision and control cannot keep up).
         stream: where the progress line goes (default stderr).
         timeout_s: wall-clock bound of the whole run [s].
+        start: "survey", "over_pipe" or None (the condition's start).
+        end_at_grasp: success once the pipe is held (no lift and transport).
     """
     stream = stream if stream is not None else sys.stderr
-    procs, lines, readers = start_parts(seed, scale, condition, rate)
+    procs, lines, readers = start_parts(seed, scale, condition, rate, start, end_at_grasp)
     wall0 = time.monotonic()
     try:
         while procs["control"].poll() is None and time.monotonic() - wall0 < timeout_s:

@@ -36,6 +36,7 @@ from pipevision.io.messages import (
     RobotState,
 )
 from pipevision.io.stream import PosePublisher
+from pipevision.mission.conditions import MissionCondition
 from pipevision.mission.loop import Trial, _pipe_at, nav_pose, true_pose
 from pipevision.mission.metrics import ee_axis_error
 from pipevision.mission.trial import TrialConfig
@@ -69,7 +70,7 @@ class PlantProcess:
         self,
         bind: str,
         refs: str,
-        condition: str,
+        condition: str | MissionCondition,
         trial: TrialConfig | None = None,
         config: PlantProcessConfig | None = None,
         truth_poses: str | None = None,
@@ -232,7 +233,7 @@ class PlantProcess:
 def run_plant(
     bind: str,
     refs: str,
-    condition: str,
+    condition: str | MissionCondition,
     trial: TrialConfig | None = None,
     config: PlantProcessConfig | None = None,
     truth_poses: str | None = None,
