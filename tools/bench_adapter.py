@@ -1,50 +1,70 @@
 """Latency of the three-process chain against the in-process loop, both timed in this run.
 
-Three processes (plant + renderer, vision stream, controller) on loopback: per pose, the wall
-time from the pair rendered -> pose published (vision) -> reference published (controller) ->
-reference applied (plant), median and p95. In-process reference: `Trial.step` on the steps that
-render a pair (render, pipeline, target, TPIK 1/2, plant step: the same chain without transport).
+Three processes (`pipevision sim plant`, `stream sim:EP`, `control`) on loopback: per pose, the
+wall time from the pair rendered -> pose published (vision) -> reference published
+(controller) -> reference applied (plant), median and p95 (the plant's `latency` summary).
+In-process reference, the same chain without transport: `Trial.step` on the steps that render a
+pair, timed around its parts: the pipeline (render -> pose), then the target, TPIK 1/2 and the
+plant step (pose -> applied); render -> applied is the step without the rendering itself.
+
+The processes' links include waiting: the controller steps on each new robot state and the
+plant applies references at its next step, one arm period (0.02 s of plant time) apart, i.e.
+0.02 / rate s of wall time; at --rate 0.25 a link waits up to 80 ms.
 
     PYTHONPATH=. .venv/bin/python tools/bench_adapter.py [--scale 0.125] [--seconds 40]
+        [--rate 0.25]
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 import numpy as np
 
 from pipevision.mission.conditions import DEFAULT_CONDITION
 from pipevision.mission.loop import Trial
-from pipevision.mission.processes import start_parts, stop_pid
+from pipevision.mission.processes import start_parts, stop_parts
 from pipevision.mission.trial import TrialConfig
+from pipevision.sim.plant_process import LINKS
 
 
-def in_process(scale: float, sim_s: float) -> np.ndarray:
-    """Wall time [s] of the loop's vision steps (render -> pipeline -> control -> plant)."""
+def in_process(scale: float, sim_s: float) -> dict[str, list[float]]:
+    """The in-process loop's links [s] (median, p95, n) over `sim_s` of plant time."""
     trial = Trial(DEFAULT_CONDITION, TrialConfig(image_scale=scale, perception="pipeline"))
-    every = round(trial.config.vision_period_s / trial.config.arm_period_s)
-    out = []
+    marks: dict[str, float] = {}
+
+    def timed(name: str, fn: Any) -> Any:
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            out = fn(*args, **kwargs)
+            marks[name] = time.perf_counter()
+            return out
+
+        return wrapper
+
+    trial.renderer.render = timed("rendered", trial.renderer.render)  # type: ignore[method-assign]
+    trial.perception.measure = timed("pose", trial.perception.measure)  # type: ignore[method-assign]
+    rows = []
     while trial.k * trial.config.arm_period_s < sim_s:
-        vision = trial.k % every == 0
-        t0 = time.perf_counter()
+        marks.clear()
         trial.step()
-        if vision:
-            out.append(time.perf_counter() - t0)
-    return np.asarray(out)
+        end = time.perf_counter()
+        if "pose" in marks:
+            r, p = marks["rendered"], marks["pose"]
+            rows.append((p - r, end - p, end - r))
+    a = np.asarray(rows)
+    cols = {LINKS[0]: a[:, 0], "pose_to_applied": a[:, 1], LINKS[3]: a[:, 2]}
+    return {k: [float(np.median(v)), float(np.percentile(v, 95)), len(v)] for k, v in cols.items()}
 
 
-def processes(scale: float, seconds: float, rate: float) -> dict:
+def processes(scale: float, seconds: float, rate: float) -> dict[str, list[float]]:
     """The plant's latency table after `seconds` of the three-process demo."""
     procs, lines, readers = start_parts(0, scale, DEFAULT_CONDITION, rate)
     try:
         time.sleep(seconds)
     finally:
-        for name in ("control", "vision", "plant"):
-            stop_pid(procs[name])
-        for th in readers:
-            th.join(2.0)
+        stop_parts(procs, readers)
     summary = next(d["summary"] for d in lines["plant"] if "summary" in d)
     return summary["latency"]
 
@@ -59,15 +79,19 @@ def main() -> None:
     a = ap.parse_args()
     lat = processes(a.scale, a.seconds, a.rate)
     ref = in_process(a.scale, a.sim)
-    ref_med, ref_p95 = float(np.median(ref)), float(np.percentile(ref, 95))
-    print(f"image scale {a.scale}, plant rate {a.rate}; ratio: median against the in-process step")
-    print(f"{'link':28s} {'median ms':>10s} {'p95 ms':>8s} {'n':>5s} {'ratio':>6s}")
-    for name, (med, p95, n) in lat.items():
-        print(f"{name:28s} {med * 1e3:10.1f} {p95 * 1e3:8.1f} {n:5d} {med / ref_med:6.2f}")
+    base = ref[LINKS[3]][0]
     print(
-        f"{'in-process vision step':28s} {ref_med * 1e3:10.1f} {ref_p95 * 1e3:8.1f} "
-        f"{ref.size:5d} {1.0:6.2f}"
+        f"image scale {a.scale}, plant rate {a.rate} (a state every {20 / a.rate:.0f} ms wall); "
+        "ratio: median / the in-process render -> applied"
     )
+    print("| chain | link | median ms | p95 ms | n | ratio |\n|---|---|---|---|---|---|")
+    for chain, table in (("three processes", lat), ("in-process loop", ref)):
+        for name, (med, p95, n) in table.items():
+            link = name.replace("_to_", " -> ")
+            print(
+                f"| {chain} | {link} | {med * 1e3:.1f} | {p95 * 1e3:.1f} | {int(n)} | "
+                f"{med / base:.2f} |"
+            )
 
 
 if __name__ == "__main__":
