@@ -192,8 +192,8 @@ def test_sim_campaign_hands_its_values_to_run_campaign(monkeypatch, tmp_path, ca
 
     seen = {}
 
-    def fake(out, names, n, seed, workers, config, progress):
-        seen.update(out=out, names=names, n=n, seed=seed, workers=workers)
+    def fake(out, names, n, seed, workers, config, progress, schemes=None):
+        seen.update(out=out, names=names, n=n, seed=seed, workers=workers, schemes=schemes)
         p = tmp_path / "c"
         return SimpleNamespace(table="| table |", wall_s=6.0, csv_path=p, table_path=p,
                                plot_path=p)  # fmt: skip
@@ -203,5 +203,16 @@ def test_sim_campaign_hands_its_values_to_run_campaign(monkeypatch, tmp_path, ca
             "--n", "3", "--seed", "7", "--workers", "1", "--out", str(tmp_path / "c")]  # fmt: skip
     assert main(argv) == 0
     assert seen == {"out": str(tmp_path / "c"), "n": 3, "seed": 7, "workers": 1,
-                    "names": ["bad_visibility_manual", "no_dvl_no_compensation"]}  # fmt: skip
+                    "names": ["bad_visibility_manual", "no_dvl_no_compensation"],
+                    "schemes": ["icat"]}  # fmt: skip
     assert "| table |" in capsys.readouterr().out
+    argv = ["sim", "campaign", "--conditions", "no_dvl_no_compensation", "--schemes",
+            "sequential,icat", "--start", "over_pipe", "--out", str(tmp_path / "c")]  # fmt: skip
+    assert main(argv) == 0
+    (cond,) = seen["names"]
+    assert (cond.name, cond.start, cond.dvl) == (
+        "no_dvl_no_compensation_over_pipe",
+        "over_pipe",
+        False,
+    )
+    assert seen["schemes"] == ["sequential", "icat"]

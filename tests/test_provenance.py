@@ -282,7 +282,7 @@ def test_campaign_writes_a_manifest(tmp_path, monkeypatch):
 
     def fake(condition, config):
         values = (1.0, 5.0, 6.0, 9.0, 0.01, 0.02, 0.01, 0.9, 90, 0.05, 0.02, 0.03, 10.0)
-        return TrialResult(condition, config.seed, True, "", *values)
+        return TrialResult(condition.name, config.seed, True, "", *values)
 
     monkeypatch.setattr(campaign, "_run_one", fake)
     config = TrialConfig(image_scale=0.5)

@@ -64,14 +64,16 @@ def _config(args: argparse.Namespace, seed: int = 0) -> TrialConfig:
 
 
 def _condition(name: str, start: str | None) -> Any:
-    """The condition `name`, started as `start` says (renamed NAME_over_pipe etc. when changed)."""
+    """`name`, or its condition started as `start` says (renamed NAME_over_pipe etc.)."""
     import dataclasses
 
     from pipevision.mission.conditions import get_condition
 
+    if start is None:
+        return name
     cond = get_condition(name)
-    if start is None or start == cond.start:
-        return cond
+    if start == cond.start:
+        return name
     return dataclasses.replace(cond, name=f"{cond.name}_{start}", start=start)
 
 
