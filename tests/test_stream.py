@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 
 import numpy as np
@@ -166,3 +167,8 @@ def test_cli_stream_render_with_rerun(tmp_path, capsys):
         and "publishing poses on tcp://127.0.0.1:" in out
     )
     assert verify_recording(rrd)[0]
+    manifest = json.loads((tmp_path / "s.manifest.json").read_text())
+    assert manifest["kind"] == "stream-recording" and manifest["inputs"] == []
+    assert manifest["config"]["job"]["source"] == "render"
+    assert manifest["config"]["job"]["render"]["n"] == 2
+    assert len(manifest["calibration"]["sha256"]) == 64

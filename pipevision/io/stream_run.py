@@ -199,6 +199,8 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
                 source.R_cam_imu = R  # type: ignore[attr-defined]
             process = factory(calib)
             on_result, logger = _rerun_hook(job.rerun, calib, source, process, say)
+            if job.rerun is not None and job.rerun.endswith(".rrd"):
+                recording_manifest(job, calib, getattr(process, "config", None))
             say(f"publishing poses on {pub.endpoint}")
             time.sleep(job.start_delay_s)
             try:
@@ -214,6 +216,21 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
                 if logger is not None:
                     logger.close()
     return stats
+
+
+def recording_manifest(job: StreamJob, calib: Path, pipeline_config: Any = None) -> Path:
+    """FILE.manifest.json beside a stream's FILE.rrd: how the recording was made.
+
+    The job, the pipeline's config, the calibration's hash and the source (a bag or folder, with
+    sizes and mtimes), as `pipevision.provenance.make_record` writes for every output.
+    """
+    from pipevision.provenance import calibration_record, make_record, write_json_atomic
+
+    rrd = Path(str(job.rerun))
+    inputs = [job.source] if job.source != "render" and Path(job.source).exists() else []
+    config = {"job": job, "pipeline": pipeline_config}
+    record = make_record("stream-recording", config, calibration_record(calib), inputs)
+    return write_json_atomic(rrd.with_name(rrd.stem + ".manifest.json"), record)
 
 
 def _rerun_hook(
