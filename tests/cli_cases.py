@@ -336,7 +336,12 @@ CASES: tuple[Case, ...] = (
         2,
         ("--bind", "1-65535"),
     ),
-    C("control: unknown condition", f"control {CTL} --condition murky", 2, ("murky", "clear")),
+    C(
+        "control: unknown condition",
+        f"control {CTL} --condition murky",
+        2,
+        ("murky", "dvl_filtered_compensation"),
+    ),
     C("control: unsupported scale", f"control {CTL} --scale 0.3", 2, ("image_scale", "0.25")),
     C("control: zero stale abort", f"control {CTL} --stale-abort 0", 2, ("--stale-abort", "> 0")),
     C("control: unknown start", f"control {CTL} --start beach", 2, ("--start", "invalid choice")),
@@ -357,7 +362,12 @@ CASES: tuple[Case, ...] = (
     ),
     C("plant: zero rate", f"sim plant {PLANT} --rate 0", 2, ("--rate", "> 0")),
     C("plant: negative duration", f"sim plant {PLANT} --duration -1", 2, ("--duration", "> 0")),
-    C("plant: unknown condition", f"sim plant {PLANT} --condition murky", 2, ("murky", "clear")),
+    C(
+        "plant: unknown condition",
+        f"sim plant {PLANT} --condition murky",
+        2,
+        ("murky", "dvl_filtered_compensation"),
+    ),
     C("plant: unsupported scale", f"sim plant {PLANT} --scale 0.3", 2, ("image_scale", "0.25")),
     # demo --processes
     C(
