@@ -1,0 +1,40 @@
+"""`pipevision stream sim:EP`: the rig rebuilt for the plant's frames, and the size check."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipevision.errors import ConfigError
+from pipevision.io.stream_run import check_sim_frame, open_source, sim_rig
+from pipevision.mission.loop import _renderer
+from pipevision.sim.render_cli import DEFAULT_CALIB
+from pipevision.vision.frame import StereoFrame
+
+
+@pytest.mark.parametrize("scale", [0.125, 0.25, 0.5])
+def test_sim_rig_is_the_rig_the_plant_renders_with(scale: float) -> None:
+    out = _renderer(str(DEFAULT_CALIB), scale, "clear", 48, False).out_rig  # the plant's
+    rig = sim_rig(scale)
+    for mine, plant in ((rig.left, out.left), (rig.right, out.right)):
+        assert (mine.width, mine.height) == (plant.width, plant.height)
+        np.testing.assert_allclose(mine.K, plant.K, atol=1e-12)
+    np.testing.assert_allclose(rig.T_right_left, out.T_right_left, atol=1e-12)
+    # the sizes the docs give for these scales of the 1292x964 rig
+    sizes = {0.125: (162, 120), 0.25: (323, 241), 0.5: (646, 482)}
+    assert (rig.left.width, rig.left.height) == sizes[scale]
+
+
+def test_a_frame_of_another_scale_is_refused_with_the_fix() -> None:
+    rig = sim_rig(0.5)
+    small = np.zeros((120, 162, 3), np.uint8)
+    frame = StereoFrame(small, small, 0, source="sim:tcp://127.0.0.1:6000")
+    with pytest.raises(ConfigError, match=r"renders 162x120 images.*--scale 0.5.*646x482"):
+        check_sim_frame(frame, rig, 0.5)
+    check_sim_frame(StereoFrame(small, small, 0), sim_rig(0.125), 0.125)  # the right one passes
+
+
+@pytest.mark.parametrize("spec", ["sim:", "sim:http://x:1", "sim:tcp://127.0.0.1:*"])
+def test_a_sim_source_needs_an_endpoint_to_connect_to(spec: str) -> None:
+    with pytest.raises(ConfigError, match="sim:"):
+        open_source(spec)
