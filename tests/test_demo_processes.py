@@ -15,7 +15,7 @@ import os
 import pytest
 
 from pipevision.mission.conditions import DEFAULT_CONDITION
-from pipevision.mission.processes import run_demo_processes
+from pipevision.mission.processes import format_summary, run_demo_processes
 
 
 @pytest.mark.slow
@@ -42,3 +42,31 @@ def test_three_process_demo_grasps_the_demo_seed(tmp_path) -> None:  # noqa: ANN
     assert all(v[0] > 0 and v[2] > 5 for v in lat.values())
     assert "render -> pose" in text and "frames" in doc["vision"]
     assert "t =" in progress.getvalue() and "pairs" in progress.getvalue()
+
+
+def test_summary_names_the_part_that_gave_none_and_why() -> None:
+    err = "pipevision control: error: cannot bind the refs publisher to tcp://127.0.0.1:1"
+    text = format_summary(None, None, DEFAULT_CONDITION, 0, 0.125, None, {"control": err})
+    assert "FAILED: the controller gave no summary" in text and err in text
+
+
+@pytest.mark.parametrize("success, code", [(True, 0), (False, 1)])
+def test_demo_processes_hands_its_values_on_and_exits_by_the_result(
+    monkeypatch, tmp_path, capsys, success, code
+) -> None:  # noqa: ANN001
+    import pipevision.mission.processes as processes
+    from pipevision.cli import main
+
+    seen = {}
+
+    def fake(out, seed, scale, condition, rate):  # noqa: ANN001, ANN202
+        seen.update(out=out, seed=seed, scale=scale, condition=condition, rate=rate)
+        return "the summary", success
+
+    monkeypatch.setattr(processes, "run_demo_processes", fake)
+    argv = ["demo", "--processes", "--seed", "3", "--scale", "0.25", "--rate", "0.5",
+            "--out", str(tmp_path)]  # fmt: skip
+    assert main(argv) == code
+    assert seen == {"out": str(tmp_path), "seed": 3, "scale": 0.25,
+                    "condition": DEFAULT_CONDITION, "rate": 0.5}  # fmt: skip
+    assert "the summary" in capsys.readouterr().out

@@ -185,6 +185,8 @@ def run_demo_processes(
     ctrl, plant = _last(lines["control"], "summary"), _last(lines["plant"], "summary")
     vision = _last(lines["vision"], "text")
     errors = {n: _last(ls, "stderr") for n, ls in lines.items() if _last(ls, "stderr")}
+    if ctrl is None and time.monotonic() - wall0 >= timeout_s:
+        errors["control"] = f"stopped at the wall-clock bound of {timeout_s:.0f} s"
     doc = {
         "control": ctrl,
         "plant": plant,
