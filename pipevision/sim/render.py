@@ -29,7 +29,7 @@ from pipevision.sim.lighting import light_arrays, shadow_mask
 from pipevision.sim.meshes import board_mesh, cast_rays, mesh_vertices, pipe_mesh, shape_mesh
 from pipevision.sim.port_rays import air_points, check_lenses, floor_hits_from, from_centre
 from pipevision.sim.scene import Scene
-from pipevision.sim.shading import floor_hits, shade
+from pipevision.sim.shading import floor_hits, shade, smooth_pipe_normals
 from pipevision.sim.textures import board_params, floor_params
 from pipevision.sim.truth import (
     LABEL_ARM,
@@ -275,7 +275,7 @@ class Renderer:
             t[sel] = th[closer]
             label[sel] = obj.labels[gid[closer]]
             normal[sel] = nrm[closer]
-        _smooth_pipe_normals(o, d, t, label, normal, scene)
+        smooth_pipe_normals(o, d, t, label, normal, scene)
         if origins_cam is not None:
             return from_centre(T_world_cam[:3, 3], o, d, (t, label, normal))
         return d, (t, label, normal), None
@@ -383,20 +383,3 @@ def _silhouette_pixels(label_img: np.ndarray) -> np.ndarray:
     edge[1:, :] |= dv
     edge[:-1, :] |= dv
     return np.flatnonzero(edge)
-
-
-def _smooth_pipe_normals(
-    o: np.ndarray, d: np.ndarray, t: np.ndarray, label: np.ndarray, n: np.ndarray, scene: Scene
-) -> None:
-    """Replace the facet normals of pipe sides by the exact cylinder normals (o: (3,) or (N, 3))."""
-    for i, pipe in enumerate(scene.pipes):
-        sel = np.flatnonzero(label == LABEL_PIPE + i)
-        if not len(sel):
-            continue
-        r = (o if o.ndim == 1 else o[sel]) + t[sel, None] * d[sel] - pipe.center_world
-        a = pipe.direction_world
-        along = r @ a
-        radial = r - along[:, None] * a
-        rn = np.linalg.norm(radial, axis=1)
-        ok = (np.abs(along) < pipe.length_m / 2 - 1e-4) & (rn > 1e-9)
-        n[sel[ok]] = radial[ok] / rn[ok, None]

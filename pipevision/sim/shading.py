@@ -16,8 +16,9 @@ import math
 import numba
 import numpy as np
 
+from pipevision.sim.scene import Scene
 from pipevision.sim.textures import board_albedo, floor_albedo
-from pipevision.sim.truth import LABEL_BOARD, LABEL_FLOOR, LABEL_WATER
+from pipevision.sim.truth import LABEL_BOARD, LABEL_FLOOR, LABEL_PIPE, LABEL_WATER
 
 # Layout of the `light` array: [ambient, sun, sun_x, sun_y, sun_z] (sun direction of travel, unit).
 # Layout of each `lamps` row: [x, y, z, axis_x, axis_y, axis_z, intensity, half_angle_rad].
@@ -176,3 +177,20 @@ def floor_hits(
             t[i] = np.inf
             label[i] = LABEL_WATER
     return d, t, label, normal
+
+
+def smooth_pipe_normals(
+    o: np.ndarray, d: np.ndarray, t: np.ndarray, label: np.ndarray, n: np.ndarray, scene: Scene
+) -> None:
+    """Replace the facet normals of pipe sides by the exact cylinder normals (o: (3,) or (N, 3))."""
+    for i, pipe in enumerate(scene.pipes):
+        sel = np.flatnonzero(label == LABEL_PIPE + i)
+        if not len(sel):
+            continue
+        r = (o if o.ndim == 1 else o[sel]) + t[sel, None] * d[sel] - pipe.center_world
+        a = pipe.direction_world
+        along = r @ a
+        radial = r - along[:, None] * a
+        rn = np.linalg.norm(radial, axis=1)
+        ok = (np.abs(along) < pipe.length_m / 2 - 1e-4) & (rn > 1e-9)
+        n[sel[ok]] = radial[ok] / rn[ok, None]
