@@ -41,15 +41,16 @@ if TYPE_CHECKING:
     from pipevision.sim.scenario import ScenarioConfig, random_scene
     from pipevision.stereo import StereoRig
     from pipevision.vision.config_file import dump_pipeline_config, load_pipeline_config
+    from pipevision.vision.detection import Detection
     from pipevision.vision.frame import FrameSource, StereoFrame
-    from pipevision.vision.pipeline import Detection, Pipeline, PipelineConfig
+    from pipevision.vision.pipeline import Pipeline, PipelineConfig
 
 # public name -> the module that defines it (imported on first use)
 _LAZY: dict[str, str] = {
     # vision
     "Pipeline": "pipevision.vision.pipeline",
     "PipelineConfig": "pipevision.vision.pipeline",
-    "Detection": "pipevision.vision.pipeline",
+    "Detection": "pipevision.vision.detection",
     "StereoFrame": "pipevision.vision.frame",
     "FrameSource": "pipevision.vision.frame",
     "load_pipeline_config": "pipevision.vision.config_file",

@@ -9,8 +9,9 @@ import numpy as np
 
 from pipevision.errors import OutputError
 from pipevision.io.images import read_bgr
+from pipevision.vision.detection import Detection
 from pipevision.vision.frame import StereoFrame
-from pipevision.vision.pipeline import Detection, Pipeline, PipelineConfig
+from pipevision.vision.pipeline import Pipeline, PipelineConfig
 
 
 @dataclass(frozen=True)
