@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from pipevision.errors import ConfigError
-from pipevision.io.stream_run import check_sim_frame, open_source, sim_rig
+from pipevision.io.frame_stream import check_sim_frame, sim_rig
+from pipevision.io.stream_run import open_source
 from pipevision.mission.loop import _renderer
 from pipevision.sim.render_cli import DEFAULT_CALIB
 from pipevision.vision.frame import StereoFrame

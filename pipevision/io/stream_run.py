@@ -5,7 +5,7 @@ from __future__ import annotations
 import functools
 import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -13,6 +13,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pipevision.errors import BagFormatError, ConfigError, PipevisionError, UsageError
+from pipevision.io.frame_stream import (
+    SIM_PREFIX,
+    checked_sim_frames,
+    mission_processor,
+    open_sim_source,
+    sim_rig,
+)
 from pipevision.io.stream import PosePublisher
 from pipevision.vision.frame import FrameSource, Processor, StereoFrame
 
@@ -44,7 +51,7 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
     if str(spec) == "render":
         return RenderSource(**kwargs)
     if str(spec).startswith(SIM_PREFIX):
-        return open_sim_source(str(spec), **kwargs)
+        return open_sim_source(str(spec), **kwargs)  # a SimSource
     if is_bag(spec):
         from pipevision.io.bags import BagSource
 
@@ -63,61 +70,6 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
         f"source {spec!r}: expected 'render', sim:ENDPOINT (a `pipevision sim plant`), a .bag "
         "file, a ROS 2 bag folder or an image folder"
     )
-
-
-SIM_PREFIX = "sim:"
-
-
-def open_sim_source(spec: str, idle_timeout_s: float = 10.0, n: int | None = None) -> Any:
-    """The `SimSource` of `sim:ENDPOINT`: the frames of a `pipevision sim plant --bind ENDPOINT`.
-
-    Raises:
-        ConfigError: the endpoint is not one to connect to (`tcp://HOST:PORT`, `ipc://PATH`).
-    """
-    from pipevision.io.frame_stream import SimSource
-    from pipevision.io.stream import check_endpoint
-
-    endpoint = spec[len(SIM_PREFIX) :]
-    try:
-        check_endpoint(endpoint)
-    except ConfigError as err:
-        raise ConfigError(
-            f"source {spec!r}: after sim: give the plant's --bind endpoint, e.g. "
-            f"sim:tcp://127.0.0.1:6000 ({err})"
-        ) from None
-    if "*" in endpoint:
-        raise ConfigError(
-            f"source {spec!r}: '*' is for binding; give the host and port the plant printed"
-        )
-    return SimSource(endpoint, idle_timeout_s=idle_timeout_s, n=n)
-
-
-def sim_rig(scale: float, calib: str | Path | None = None) -> Any:
-    """The rig of the frames a `pipevision sim plant --scale SCALE` renders.
-
-    The plant renders with `calib/sim` (or `calib`) at `scale` of its 1292x964 resolution, as
-    the in-process mission does (`pipevision.mission.loop._renderer`: scale 1 full resolution,
-    below 1 the rig scaled by 2 * scale and binned 2x2), so the same rig is rebuilt here from
-    the same two numbers; the frames' size is checked against it (`check_sim_frame`).
-    """
-    from pipevision.calib_files import load_stereo
-    from pipevision.mission.trial import TrialConfig
-    from pipevision.sim.render_cli import DEFAULT_CALIB
-
-    TrialConfig(image_scale=scale)  # ConfigError for a scale the plant cannot render
-    rig = load_stereo(calib if calib is not None else DEFAULT_CALIB)
-    return rig if scale == 1.0 else rig.scaled(2.0 * scale).scaled(0.5)
-
-
-def check_sim_frame(frame: StereoFrame, rig: Any, scale: float) -> None:
-    """ConfigError when a plant's frame does not have the size of the rig at `scale`."""
-    h, w = frame.left.shape[:2]
-    if (w, h) != (rig.left.width, rig.left.height):
-        raise ConfigError(
-            f"{frame.source}: the plant renders {w}x{h} images, the calibration at --scale "
-            f"{scale} is for {rig.left.width}x{rig.left.height}; pass the plant's --scale "
-            f"(scale {w / (rig.left.width / scale):.3g})"
-        )
 
 
 @dataclass(frozen=True)
@@ -274,7 +226,7 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
                 recording_manifest(job, calib, getattr(process, "config", None))
             say(f"publishing poses on {pub.endpoint}")
             time.sleep(job.start_delay_s)
-            frames: Any = _checked_sim(source, rig, scale) if sim else source
+            frames: Any = checked_sim_frames(source, rig, scale) if sim else source
             try:
                 stats = run_stream(
                     frames,
@@ -290,33 +242,6 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
                 if sim:
                     source.close()  # type: ignore[attr-defined]
     return stats
-
-
-def mission_processor(calib_dir: Path, tracking: bool = True) -> Processor:
-    """The pipeline as the in-process mission runs it (`PipelinePerception`), for `sim:` sources.
-
-    The edge lines are tracked between frames (unless `tracking` is False) with the camera's
-    motion from the frames' `T_world_cam`; there is no end-pose tracker (`track` off): the
-    controller's grasp target filters the poses, as in `pipevision demo`.
-    """
-    from pipevision.vision.frame import as_processor
-    from pipevision.vision.pipeline import Pipeline, PipelineConfig
-    from pipevision.vision.tracking import TrackingConfig
-
-    config = PipelineConfig(tracking=TrackingConfig(enabled=tracking))
-    process = as_processor(Pipeline.from_calib(calib_dir, config))
-    setattr(process, "config", config)  # noqa: B010  (recorded in a recording's manifest)
-    return process
-
-
-def _checked_sim(source: Any, rig: Any, scale: float) -> Iterator[StereoFrame]:
-    """The source's frames, the first checked against the rig (`check_sim_frame`)."""
-    first = True
-    for frame in source:
-        if first:
-            check_sim_frame(frame, rig, scale)
-            first = False
-        yield frame
 
 
 def recording_manifest(job: StreamJob, calib: Path, pipeline_config: Any = None) -> Path:
