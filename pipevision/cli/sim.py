@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from pipevision.cli import args as types
 from pipevision.errors import EXIT_FAILED_RUN, EXIT_USAGE
@@ -105,20 +105,6 @@ def _config(args: argparse.Namespace, seed: int = 0) -> TrialConfig:
     )  # fmt: skip
 
 
-def _condition(name: str, start: str | None) -> Any:
-    """`name`, or its condition started as `start` says (renamed NAME_over_pipe etc.)."""
-    import dataclasses
-
-    from pipevision.mission.conditions import get_condition
-
-    if start is None:
-        return name
-    cond = get_condition(name)
-    if start == cond.start:
-        return name
-    return dataclasses.replace(cond, name=f"{cond.name}_{start}", start=start)
-
-
 def _schemes(text: str) -> list[str]:
     """The schemes of `--schemes` (all: every one); ConfigError naming an unknown one."""
     from pipevision.mission.schemes import SCHEMES, check_scheme
@@ -129,12 +115,13 @@ def _schemes(text: str) -> list[str]:
 
 def run_trial(args: argparse.Namespace) -> int:
     """One trial; exit 1 when it did not grasp."""
+    from pipevision.mission.conditions import started
     from pipevision.mission.loop import closed_loop
     from pipevision.mission.recording import TrialRecorder
 
     config = _config(args, seed=args.seed)
     recorder = TrialRecorder(args.record) if args.record else None
-    result = closed_loop(_condition(args.condition, args.start), config, recorder=recorder)
+    result = closed_loop(started(args.condition, args.start), config, recorder=recorder)
     print(result.summary())
     if recorder is not None:
         print(f"recording: {result.recording}")
@@ -144,11 +131,11 @@ def run_trial(args: argparse.Namespace) -> int:
 def run_campaign(args: argparse.Namespace) -> int:
     """The campaign; prints the table and the files written."""
     from pipevision.mission.campaign import run_campaign as campaign
-    from pipevision.mission.conditions import CONDITIONS
+    from pipevision.mission.conditions import CONDITIONS, started
     from pipevision.mission.trial import TrialResult
 
     names = list(CONDITIONS) if args.conditions == "all" else args.conditions.split(",")
-    conds = [_condition(name, args.start) for name in names]
+    conds = [started(name, args.start) for name in names]
 
     def progress(i: int, n: int, r: TrialResult) -> None:
         print(f"[{i}/{n}] {r.condition} seed {r.seed}: {r.summary()}", flush=True)
@@ -164,12 +151,12 @@ def run_campaign(args: argparse.Namespace) -> int:
 
 def run_plant(args: argparse.Namespace) -> int:
     """Run the plant until SIGTERM/SIGINT or --duration."""
-    from pipevision.mission.conditions import DEFAULT_CONDITION, get_condition
+    from pipevision.mission.conditions import DEFAULT_CONDITION, get_condition, started
     from pipevision.mission.trial import TrialConfig
     from pipevision.sim.plant_process import PlantProcessConfig
     from pipevision.sim.plant_process import run_plant as plant
 
-    condition = _condition(get_condition(args.condition or DEFAULT_CONDITION).name, args.start)
+    condition = started(get_condition(args.condition or DEFAULT_CONDITION).name, args.start)
     config = PlantProcessConfig(
         rate=args.rate, refs_max_age_s=args.refs_max_age, duration_s=args.duration
     )

@@ -9,6 +9,7 @@ was controlled, VI-B). Nothing else differs between conditions: the outcomes fol
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from pipevision.errors import ConfigError
@@ -94,3 +95,15 @@ def get_condition(name: str | MissionCondition) -> MissionCondition:
         raise ConfigError(
             f"unknown mission condition {name!r}; expected one of {sorted(CONDITIONS)}"
         ) from err
+
+
+def started(name: str, start: str | None) -> str | MissionCondition:
+    """The condition `name` started as `start` says ("survey" or "over_pipe"; None: its own).
+
+    Returns the name itself when the start is the condition's own, else the changed condition
+    renamed NAME_START (so trial rows tell them apart).
+    """
+    cond = get_condition(name)
+    if start is None or start == cond.start:
+        return name
+    return dataclasses.replace(cond, name=f"{cond.name}_{start}", start=start)
