@@ -8,11 +8,13 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck pytest setup clean
+.PHONY: demo test lint typecheck pytest setup system-packages clean
 
-setup: $(STAMP)
+setup: system-packages $(STAMP)
 
-$(STAMP): pyproject.toml
+# Checked on every run (not only when the venv is made): a machine whose venv exists but
+# lacks the packages still gets them before the tests.
+system-packages:
 	@ldconfig -p | grep -q 'libusb-1.0.so.0' || \
 		{ echo "installing libusb-1.0-0 (needed by open3d)"; \
 		  (apt-get update -qq && apt-get install -y -qq libusb-1.0-0) >/dev/null || \
@@ -22,6 +24,8 @@ $(STAMP): pyproject.toml
 		  (apt-get update -qq && apt-get install -y -qq chromium) >/dev/null || \
 		  { echo "could not install chromium: run 'sudo apt-get install chromium'"; \
 		    if [ "$$CI" = true ]; then exit 1; fi; echo "the browser test will be skipped"; }; }
+
+$(STAMP): pyproject.toml | system-packages
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q -e '.[dev]'
 	@touch $(STAMP)
@@ -36,7 +40,7 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy pipevision
 
-pytest: $(STAMP)
+pytest: system-packages $(STAMP)
 	$(BIN)/python -m pytest -q
 
 test: lint typecheck pytest

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import REPO
 from scipy.optimize import minimize
 
 from pipevision.calib_files.housing import find_housing, load_housing, save_housing
@@ -155,3 +156,25 @@ def test_housing_yaml_errors(tmp_path, sim_rig):
     path.write_text(text.replace("model: flat_port", "model: dome_port"))
     with pytest.raises(CalibrationError, match="expected 'flat_port'"):
         load_housing(path)
+
+
+def test_round_trip_over_the_whole_full_resolution_image_of_calib_sim_port():
+    """Every border pixel and a 3 px grid of calib/sim_port's 1292x964 ported cameras."""
+    rig = load_housing(REPO / "calib" / "sim_port")
+    for cam in (rig.left, rig.right):
+        w, h = cam.width, cam.height
+        assert (w, h) == (1292, 964)
+        u, v = np.meshgrid(np.arange(0.0, w, 3.0), np.arange(0.0, h, 3.0))
+        edge_u, edge_v = np.arange(-0.5, w - 0.5 + 1e-9, 1.0), np.arange(-0.5, h - 0.5 + 1e-9, 1.0)
+        border = np.vstack([
+            np.column_stack([edge_u, np.full_like(edge_u, -0.5)]),
+            np.column_stack([edge_u, np.full_like(edge_u, h - 0.5)]),
+            np.column_stack([np.full_like(edge_v, -0.5), edge_v]),
+            np.column_stack([np.full_like(edge_v, w - 0.5), edge_v]),
+        ])  # fmt: skip
+        uv = np.vstack([np.column_stack([u.ravel(), v.ravel()]), border])
+        o, d = cam.water_rays(uv)
+        rng = np.random.default_rng(3)
+        for r in (0.3, 1.0, 3.0):
+            back = cam.project(o + (r * rng.uniform(0.8, 1.2, len(uv)))[:, None] * d)
+            assert np.max(np.abs(back - uv)) < 1e-6

@@ -5,13 +5,14 @@ viewer of a short recording over the DevTools protocol, waits until the panels h
 and checks the screenshot: the left camera panel shows the logged image's colours where no
 mask is drawn (no tint), the 3D panel holds coloured entities, the time-series panel has
 lines across it. The screenshot is kept in `out/test-artifacts/rerun_viewer.png`
-(`PIPEVISION_ARTIFACTS` overrides the folder). Skipped without Chromium outside CI; in CI
-(CI=true) a missing Chromium fails.
+(`PIPEVISION_ARTIFACTS` overrides the folder). A missing Chromium fails in CI (CI=true) and
+wherever apt-get could install it (`make setup` does); it is skipped only where apt is unavailable.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import time
 from pathlib import Path
@@ -31,13 +32,27 @@ WIDTH, HEIGHT = 1600, 1000
 LOAD_TIMEOUT_S = 300.0  # software WebGL on a busy 2-core machine draws a frame in 10-50 s
 
 
+def chromium_missing_verdict(env: dict[str, str], apt: str | None) -> str:
+    """What a missing Chromium means: "fail" in CI or where apt could install it, else "skip"."""
+    if env.get("CI", "").lower() == "true" or apt is not None:
+        return "fail"
+    return "skip"
+
+
 def _need_chromium() -> None:
-    if chromium_executable() is None:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(
-                "chromium is missing: CI must install it (make setup: apt-get install chromium)"
-            )
-        pytest.skip("chromium is not installed (outside CI): apt-get install -y chromium")
+    if chromium_executable() is not None:
+        return
+    if chromium_missing_verdict(dict(os.environ), shutil.which("apt-get")) == "fail":
+        pytest.fail("chromium is missing: `make setup` installs it (apt-get install -y chromium)")
+    pytest.skip("chromium is not installed and apt-get is unavailable here: install Chromium")
+
+
+def test_a_missing_chromium_is_skipped_only_without_apt_and_outside_ci():
+    assert chromium_missing_verdict({}, None) == "skip"
+    assert chromium_missing_verdict({}, "/usr/bin/apt-get") == "fail"
+    assert chromium_missing_verdict({"CI": "true"}, None) == "fail"
+    assert chromium_missing_verdict({"CI": "TRUE"}, None) == "fail"
+    assert chromium_missing_verdict({"CI": "false"}, None) == "skip"
 
 
 def _saturated(rgb: np.ndarray) -> np.ndarray:
