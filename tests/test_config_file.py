@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import types
 import typing
 
 import numpy as np
@@ -161,6 +162,9 @@ def _wrong_values(t: object) -> st.SearchStrategy:
         return st.one_of(texts, st.integers(), st.floats(allow_nan=False), lists, maps)
     if t is str:
         return st.one_of(st.integers(), st.floats(allow_nan=False), st.booleans(), lists, maps)
+    options = [a for a in typing.get_args(t) if a is not type(None)]
+    if typing.get_origin(t) is types.UnionType and len(options) == 1:  # X | None: None is valid
+        return _wrong_values(options[0])
     if typing.get_origin(t) is tuple:
         n = len(typing.get_args(t))
         bad_len = st.lists(st.floats(allow_nan=False), max_size=6).filter(lambda v: len(v) != n)

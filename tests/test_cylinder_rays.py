@@ -17,8 +17,8 @@ def _axis(rng):
     return p, u / np.linalg.norm(u)
 
 
-def tangent_rays(p, u, centre, n, rng, spread_m=0.01):
-    """n rays from origins scattered about `centre`, each tangent to the cylinder (r = R).
+def tangent_rays(p, u, centre, n, rng, spread_m=0.01, radius=R):
+    """n rays from origins scattered about `centre`, each tangent to the cylinder (r = radius).
 
     From an origin o, each tangent plane touches the cylinder along a generator line; the ray
     from o to a point of that line lies in the plane, so it touches the cylinder there.
@@ -26,17 +26,17 @@ def tangent_rays(p, u, centre, n, rng, spread_m=0.01):
     Org, D = [], []
     for i in range(n):
         o = centre + rng.uniform(-spread_m, spread_m, 3)
-        plane = tangent_planes(p, u, R, o)[i % 2]
-        foot = p - (plane[:3] @ p + plane[3] - R) * plane[:3] - R * plane[:3]  # on the generator
+        plane = tangent_planes(p, u, radius, o)[i % 2]
+        foot = p - (plane[:3] @ p + plane[3] - radius) * plane[:3] - radius * plane[:3]
         g = foot + rng.uniform(-0.4, 0.4) * u
         Org.append(o)
         D.append((g - o) / np.linalg.norm(g - o))
     return np.array(Org), np.array(D)
 
 
-def _stereo_rays(rng, p, u, n=40):
-    Ol, Dl = tangent_rays(p, u, np.array([0.0, 0.0, 0.04]), n, rng)
-    Or, Dr = tangent_rays(p, u, np.array([0.28, 0.0, 0.04]), n, rng)
+def _stereo_rays(rng, p, u, n=40, radius=R):
+    Ol, Dl = tangent_rays(p, u, np.array([0.0, 0.0, 0.04]), n, rng, radius=radius)
+    Or, Dr = tangent_rays(p, u, np.array([0.28, 0.0, 0.04]), n, rng, radius=radius)
     return np.vstack([Ol, Or]), np.vstack([Dl, Dr]), np.repeat([0, 1], n)
 
 
@@ -138,3 +138,39 @@ def test_bad_input_is_refused():
         fit_axis_to_rays(np.zeros((3, 3)), np.ones((3, 3)), R, np.zeros(3), [1, 0, 0])
     with pytest.raises(ValueError, match="robust"):
         fit_axis_to_rays(np.zeros((5, 3)), np.ones((5, 3)), R, np.zeros(3), [1, 0, 0], robust="x")
+
+
+def _axis_miss(ax, p):
+    w = p - ax.point
+    return float(np.linalg.norm(w - (w @ ax.direction) * ax.direction))
+
+
+def test_radius_prior_lets_stereo_undo_a_common_edge_bias():
+    """Edges 0.3 mm inside both silhouettes: a fixed radius moves the axis ~1 cm in depth."""
+    rng = np.random.default_rng(8)
+    p = np.array([0.1, 0.05, 2.6])
+    u = np.array([1.0, 0.08, -0.06]) / np.linalg.norm([1.0, 0.08, -0.06])
+    Org, D, cams = _stereo_rays(rng, p, u, n=100, radius=R - 3e-4)
+    fixed = fit_axis_to_rays(Org, D, R, p, u, cameras=cams, sigma_rad=2.6e-4)
+    prior = fit_axis_to_rays(Org, D, R, p, u, cameras=cams, sigma_rad=2.6e-4, radius_sigma=5e-4)
+    assert fixed is not None and prior is not None
+    assert fixed.radius == R and _axis_miss(fixed, p) > 0.008
+    # the prior pulls r a little towards R (0.5 mm sigma against the rays' evidence)
+    assert R - 3e-4 < prior.radius < R - 2e-4 and _axis_miss(prior, p) < 0.3 * _axis_miss(fixed, p)
+    assert prior.method == "rays, radius prior, huber" and fixed.method.startswith("rays, known")
+    # the covariance grows by the radius' share of the depth uncertainty
+    assert np.trace(prior.cov[:3, :3]) > np.trace(fixed.cov[:3, :3])
+    # exact rays of the true radius: the prior does not move anything
+    Org, D, cams = _stereo_rays(rng, p, u, n=40)
+    exact = fit_axis_to_rays(Org, D, R, p, u, cameras=cams, radius_sigma=5e-4)
+    assert exact is not None and abs(exact.radius - R) < 1e-9 and _axis_miss(exact, p) < 1e-8
+
+
+def test_radius_prior_needs_both_cameras_and_a_positive_sigma():
+    rng = np.random.default_rng(9)
+    p, u = _axis(rng)
+    Org, D = tangent_rays(p, u, np.zeros(3), 60, rng, radius=R - 3e-4)
+    mono = fit_axis_to_rays(Org, D, R, p, u, sigma_rad=2.6e-4, radius_sigma=5e-4)
+    assert mono is not None and mono.radius == R and mono.cameras_used == "left"
+    with pytest.raises(ValueError, match="radius_sigma must be > 0"):
+        fit_axis_to_rays(Org, D, R, p, u, radius_sigma=0.0)

@@ -6,12 +6,14 @@
    into water, n 1.335; `tools/make_sim_port.py`). An in-water checkerboard set is imaged
    through the ports at full resolution (1292x964, 0.6-1.6 m; `BoardImager`'s exact water rays,
    or with --rendered the renderer with the board on the arm) and calibrated once with
-   `run_stereo(..., housing="flat", air_calib=calib/sim_port/air)`: its left.yaml/right.yaml
-   are the in-water pinhole calibration (what MARIS did, what `calibrate stereo` gives), its
-   housing.yaml the flat-port model with the in-air lenses.
+   `pipevision calibrate stereo ... --housing flat --air-calib calib/sim_port/air`: its
+   left.yaml/right.yaml are the in-water pinhole calibration (what MARIS did, what `calibrate
+   stereo` gives without --housing), its housing.yaml the flat-port model with the in-air lenses.
 2. N seeded pipe scenes at 1-3 m (every third with the arm reaching over the pipe) are rendered
-   through the ports and detected three ways: the in-water pinhole calibration, the calibrated
-   flat-port model, and the true flat-port model (the floor the 2D edges leave).
+   through the ports and detected four ways: the in-water pinhole calibration, the calibrated
+   flat-port model (as `Pipeline.from_calib` runs it: with both cameras the radius is estimated
+   about the nominal one, `PipelineConfig.port_radius_sigma_m`), the same with the radius fixed,
+   and the true flat-port model (the floor the 2D edges leave).
 Errors as in tools/bench_pose.py: the axis angle, the distance of the true pipe centre from the
 fitted axis line, the end point from the nearer true end-cap centre.
 """
@@ -38,10 +40,9 @@ def calibrate(views: int, seed: int, folder: Path, rendered: bool) -> tuple[Path
     """
     from pipevision.calib_files.housing import load_housing
     from pipevision.calibration.board_images import SyntheticSetConfig, write_board_stereo_set
-    from pipevision.calibration.corners import Board
     from pipevision.calibration.port_views import port_board_views
     from pipevision.calibration.synthetic import render_calibration_set, write_calibration_set
-    from pipevision.calibration.workflow import run_stereo
+    from pipevision.cli import main
 
     t0 = time.perf_counter()
     truth = load_housing(PORT)
@@ -53,12 +54,15 @@ def calibrate(views: int, seed: int, folder: Path, rendered: bool) -> tuple[Path
         rng = np.random.default_rng(seed)
         Ts = port_board_views(truth, cfg, views, rng)
         write_board_stereo_set(truth, Ts, cfg, folder / "images", rng, supersample=2)
-    _, summary = run_stereo(
-        str(folder / "images" / "left_*.png"), str(folder / "images" / "right_*.png"),
-        Board(cfg.cols, cfg.rows, cfg.square_m), folder / "calib", housing="flat",
-        air_calib=PORT / "air",
-    )  # fmt: skip
-    print(summary)
+    # the command a user runs (it prints the summary)
+    code = main([
+        "calibrate", "stereo", "--left", str(folder / "images" / "left_*.png"),
+        "--right", str(folder / "images" / "right_*.png"), "--pattern", f"{cfg.cols}x{cfg.rows}",
+        "--square", str(cfg.square_m), "--out", str(folder / "calib"), "--no-progress",
+        "--housing", "flat", "--air-calib", str(PORT / "air"),
+    ])  # fmt: skip
+    if code != 0:
+        raise SystemExit(f"calibrate stereo failed (exit {code})")
     return folder / "calib", time.perf_counter() - t0
 
 
@@ -88,15 +92,17 @@ def evaluate(calib: Path, n: int, seed: int) -> list[str]:
     from pipevision.sim.render import Renderer
     from pipevision.sim.scenario import ScenarioConfig, random_scene
     from pipevision.vision.frame import StereoFrame
-    from pipevision.vision.pipeline import Pipeline
+    from pipevision.vision.pipeline import Pipeline, PipelineConfig
 
     robot = RobotModel.load()
     truth = load_housing(PORT)
     renderer = Renderer(truth.lens_rig(), "clear", robot=robot, housing=truth)
     approx = load_stereo(calib)
+    fixed_r = PipelineConfig(port_radius_sigma_m=None)
     models = {
         "in-water pinhole calibration": Pipeline(approx, robot=robot),
         "flat port, calibrated (air lenses)": Pipeline.from_calib(calib, robot=robot),
+        "flat port, calibrated, radius fixed": Pipeline.from_calib(calib, fixed_r, robot=robot),
         "flat port, true model": Pipeline(load_stereo(PORT), robot=robot, housing=truth),
     }
     errs: dict[str, list[tuple[float, float, float]]] = {k: [] for k in models}
@@ -124,7 +130,9 @@ def evaluate(calib: Path, n: int, seed: int) -> list[str]:
             if det.end is not None:
                 end = float(min(np.linalg.norm(det.end.point - e) for e in tr.end_points))
             errs[name].append((ang, dist, end))
-            short = ("pinhole", "flat calibrated", "flat true")[list(models).index(name)]
+            short = ("pinhole", "flat calibrated", "flat r fixed", "flat true")[
+                list(models).index(name)
+            ]
             line.append(f"{short} {dist * 100:.2f}/{end * 100:.2f} cm ({det.axis.cameras_used})")
         print("; ".join(line), flush=True)
     rows = ["| model | detected | angle median [deg] | axis distance median / p95 [cm] | "

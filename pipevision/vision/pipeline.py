@@ -61,12 +61,17 @@ class PipelineConfig:
     roll_sigma_deg: float = 0.5  # error of gravity's direction (IMU tilt), the pose's roll [deg]
     end_cluster_m: float = 0.05  # terminal crossings this close belong to the same end [m]
     tracking: TrackingConfig = field(default_factory=TrackingConfig)  # line tracking (sequences)
+    # flat ports (housing.yaml), both cameras: the radius is estimated about radius_m with this
+    # prior sigma [m] (stereo cancels the edges' common inward bias; None: radius_m fixed)
+    port_radius_sigma_m: float | None = 0.0005
 
     def __post_init__(self) -> None:
         """Check the lengths (a zero or negative radius has no cylinder)."""
         check_positive("PipelineConfig.radius_m", self.radius_m, " (the pipe radius [m])")
         check_positive("PipelineConfig.line_sigma_px", self.line_sigma_px)
         check_positive("PipelineConfig.max_axis_rms_m", self.max_axis_rms_m)
+        if self.port_radius_sigma_m is not None:
+            check_positive("PipelineConfig.port_radius_sigma_m", self.port_radius_sigma_m)
 
 
 @dataclass(frozen=True)
@@ -345,7 +350,7 @@ class Pipeline:
             for ln in (d.lines.upper, d.lines.lower)
         ]
         sigma = self.cfg.line_sigma_px / self.rig.left.fx
-        axis = axis_from_rays(self.ports, limbs, start, sigma)
+        axis = axis_from_rays(self.ports, limbs, start, sigma, self.cfg.port_radius_sigma_m)
         if axis is None:
             return None, "axis", "the limb rays do not define an axis"
         return axis, None, None

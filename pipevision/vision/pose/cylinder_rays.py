@@ -11,9 +11,18 @@ standard deviation `sigma_rad` / sqrt(w); at the tangent point, a distance L alo
 moves it by L sigma, so a residual's standard deviation is L sigma_rad / sqrt(w). The refinement
 is Gauss-Newton on the whitened residuals with Huber weights (IRLS), as `cylinder.fit_axis`, and
 gives the axis covariance the same way.
+
+The radius: known (fixed) by default. With `radius_sigma` and rays from both cameras it is a fifth
+parameter with the prior r ~ N(radius, radius_sigma^2). Stereo then measures it: a sub-pixel edge
+bias that narrows the pipe in both images by the same amount (blur and limb shading put the
+gradient maximum ~0.1 px inside the silhouette) leaves the limbs' centre, and so the stereo depth,
+in place, while a fixed radius turns that narrowing into depth (an error growing with range^2:
+1 cm at 2.6 m). One camera's rays hardly measure r: it stays fixed there.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -68,6 +77,7 @@ def fit_axis_to_rays(
     huber_k: float = 2.0,
     max_iter: int = 30,
     radius_vif_max: float = 1e3,
+    radius_sigma: float | None = None,
 ) -> Axis | None:
     """Fit the axis of a cylinder of known radius to k >= 4 tangent rays, from a start.
 
@@ -85,10 +95,14 @@ def fit_axis_to_rays(
         huber_k: Huber threshold on each ray's whitened residual [sigma].
         max_iter: Gauss-Newton iterations at most.
         radius_vif_max: largest accepted variance inflation factor of the free radius.
+        radius_sigma: prior standard deviation of the radius [m] (with rays of both cameras the
+            radius is estimated about `radius`; the axis covariance includes its uncertainty);
+            None keeps it fixed.
 
     Returns:
-        The Axis (`n_planes` counts the rays, `tilt_residuals` are zeros), or None when the rays
-        do not determine it (the normal matrix is singular).
+        The Axis (`n_planes` counts the rays, `tilt_residuals` are zeros, `radius` the radius
+        used: the estimate with `radius_sigma` and both cameras), or None when the rays do not
+        determine it (the normal matrix is singular).
     """
     Org = np.asarray(origins, float).reshape(-1, 3)
     D = np.asarray(directions, float).reshape(-1, 3)
@@ -97,6 +111,8 @@ def fit_axis_to_rays(
         raise ValueError(f"need finite (k, 3) origins and directions, k >= 4; got {Org.shape}")
     if robust not in ("huber", "none"):
         raise ValueError(f"robust must be 'huber' or 'none', got {robust!r}")
+    if radius_sigma is not None and not radius_sigma > 0:
+        raise ValueError(f"radius_sigma must be > 0 [m] or None, got {radius_sigma}")
     D = D / np.linalg.norm(D, axis=1, keepdims=True)
     w = np.ones(k) if weights is None else np.asarray(weights, float).reshape(k)
     cam_ids = np.zeros(k, int) if cameras is None else np.asarray(cameras, int).reshape(k)
@@ -114,25 +130,42 @@ def fit_axis_to_rays(
         J = np.column_stack([(gp @ B), (gu @ B)]) * (sign / sig)[:, None]
         return (sign * dist - r) / sig, J, sig, B
 
+    free_r = radius_sigma is not None and len(set(cam_ids.tolist())) == 2
+    r = float(radius)
+
+    def normal(p: np.ndarray, u: np.ndarray, r: float, omega: np.ndarray) -> tuple[Any, ...]:
+        """(H, gradient, e, sig, B) of the weighted system; with free_r, r is the 5th unknown."""
+        e, J, sig, B = system(p, u, r)
+        if free_r:
+            J = np.column_stack([J, -1.0 / sig])
+        H = J.T @ (J * omega[:, None])
+        g = J.T @ (e * omega)
+        if free_r:
+            assert radius_sigma is not None
+            H[4, 4] += 1.0 / radius_sigma**2  # the prior's residual (r - radius) / radius_sigma
+            g[4] += (r - radius) / radius_sigma**2
+        return H, g, e, sig, B
+
     omega = np.ones(k)
     for _ in range(max_iter):
-        e, J, _, B = system(p, u, radius)
+        e = system(p, u, r)[0]
         if robust == "huber":
             omega = np.where(np.abs(e) <= huber_k, 1.0, huber_k / np.maximum(np.abs(e), 1e-300))
-        H = J.T @ (J * omega[:, None])
+        H, g, e, _, B = normal(p, u, r, omega)
         if np.linalg.cond(H) > 1e14:
             return None
-        step = -np.linalg.solve(H, J.T @ (e * omega))
+        step = -np.linalg.solve(H, g)
         p = p + B @ step[:2]
-        u = u + B @ step[2:]
+        u = u + B @ step[2:4]
         u /= np.linalg.norm(u)
+        if free_r:
+            r += float(step[4])
         p = p + ((ref - p) @ u) * u
         if np.linalg.norm(step) < 1e-12:
             break
-    e, J, sig, B = system(p, u, radius)
-    H = J.T @ (J * omega[:, None])
-    cov = axis_covariance(np.linalg.inv(H), p, u, B, ref)
-    r_fit, r_sigma, note = _free_radius(system, p, u, radius, omega, radius_vif_max)
+    H, _, e, sig, B = normal(p, u, r, omega)
+    cov = axis_covariance(np.linalg.inv(H)[:4, :4], p, u, B, ref)
+    r_fit, r_sigma, note = _free_radius(system, p, u, r, omega, radius_vif_max)
     u, cov = canonical_direction(u, cov)
     used = sorted(set(cam_ids.tolist()))
     return Axis(
@@ -144,13 +177,14 @@ def fit_axis_to_rays(
         weights=omega,
         chi2=float(np.sum(omega * e * e)),
         dof=k - 4,
-        radius=float(radius),
+        radius=r,
         radius_fit=r_fit,
         radius_sigma=r_sigma,
         radius_note=note,
         n_planes=k,
         cameras_used="both" if len(used) == 2 else ("left" if used == [0] else "right"),
-        method="rays, known-radius, " + ("huber" if robust == "huber" else "least-squares"),
+        method=("rays, radius prior, " if free_r else "rays, known-radius, ")
+        + ("huber" if robust == "huber" else "least-squares"),
         reference=ref,
     )
 

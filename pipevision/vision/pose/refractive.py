@@ -64,6 +64,7 @@ def axis_from_rays(
     limbs: list[tuple[Line2D, bool]],
     start: Axis,
     sigma_rad: float,
+    radius_sigma: float | None = None,
 ) -> Axis | None:
     """Refit an axis (started from the pinhole one) to the water rays of limb lines.
 
@@ -72,6 +73,8 @@ def axis_from_rays(
         limbs: (line, right camera?) of every limb found.
         start: the pinhole approximation's axis.
         sigma_rad: standard deviation of one edge point's ray [rad] (~ sigma_px / f).
+        radius_sigma: prior sigma of the radius [m] when both cameras see limbs (the radius is
+            then estimated, `fit_axis_to_rays`); None keeps `start.radius` fixed.
     """
     Os, Ds, cams = [], [], []
     for line, right in limbs:
@@ -85,7 +88,7 @@ def axis_from_rays(
         return None
     return fit_axis_to_rays(
         O_all, D_all, start.radius, start.point, start.direction, cameras=np.concatenate(cams),
-        sigma_rad=sigma_rad, reference=start.reference,
+        sigma_rad=sigma_rad, reference=start.reference, radius_sigma=radius_sigma,
     )  # fmt: skip
 
 
