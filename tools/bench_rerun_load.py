@@ -9,7 +9,11 @@ screenshot take seconds, so this is coarse (one screenshot's time) and an upper 
 per file: size, `rerun rrd stats` chunks against rerun's lower bound (and whether rerun flags
 the file), the bytes of the viewer's gRPC stream and when its last byte arrived, the load time
 and its RATIO to the first file's, timed in the same run (nan: not within TIMEOUT_S, counted
-as TIMEOUT_S for the ratio). The last screenshot of each goes to --shots.
+as TIMEOUT_S for the ratio), and the CPU seconds that Chromium's processes and the viewer's
+server spent from navigation to loaded (on a shared machine the wall time mostly measures the
+other jobs; the CPU time does not: on an idle 2-core machine the load takes about CPU s / 2 or
+more, never less than the stream's time). The 1-minute load average at the start is printed.
+The last screenshot of each goes to --shots.
 """
 
 from __future__ import annotations
@@ -31,10 +35,40 @@ from tests.cdp_pipe import Chromium  # noqa: E402
 from tests.test_rerun_view import free_port_pair, start_view, wait_listening  # noqa: E402
 
 TIMEOUT_S = 420.0
+TICKS = os.sysconf("SC_CLK_TCK")
 
 
-def load_time(path: Path, shot: Path) -> tuple[float, float, int]:
-    """(s to a complete, still screen; s to the stream's last byte; bytes streamed).
+def cpu_seconds(pids: list[int]) -> float:
+    """User + system CPU seconds of these processes and all their descendants (alive now).
+
+    Read from /proc (Linux, as the Chromium this runs): field 4 of /proc/PID/stat is the parent,
+    14 and 15 the user and system clock ticks.
+    """
+    stats: dict[int, tuple[int, float]] = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:  # gone meanwhile
+            continue
+        stats[int(d.name)] = (int(fields[1]), (int(fields[11]) + int(fields[12])) / TICKS)
+    children: dict[int, list[int]] = {}
+    for pid, (ppid, _) in stats.items():
+        children.setdefault(ppid, []).append(pid)
+    total, todo, seen = 0.0, list(pids), set()
+    while todo:
+        pid = todo.pop()
+        if pid in seen or pid not in stats:
+            continue
+        seen.add(pid)
+        total += stats[pid][1]
+        todo += children.get(pid, [])
+    return total
+
+
+def load_time(path: Path, shot: Path) -> tuple[float, float, int, float]:
+    """(s to a complete, still screen; s to the stream's last byte; bytes streamed; CPU s).
 
     Complete and still: two screenshots in a row that are the same (mean difference < 0.5
     levels) and show data (the camera panel is not blank). Its time is when the first of the
@@ -47,10 +81,13 @@ def load_time(path: Path, shot: Path) -> tuple[float, float, int]:
         wait_listening(port + 1)
         with Chromium(1600, 1000) as browser:
             grpc = f"rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{port + 1}%2Fproxy"
+            pids = [browser.proc.pid, view.pid]
+            cpu0 = cpu_seconds(pids)
             start = time.monotonic()
             browser.open(f"http://127.0.0.1:{port}/?url={grpc}")
             t0, streams, last, total = None, set(), 0.0, 0
             previous, asked_before, loaded = None, 0.0, float("nan")
+            cpu = float("nan")
             img = np.zeros((1000, 1600, 3), np.uint8)
             while time.monotonic() - start < TIMEOUT_S:
                 asked = time.monotonic() - start
@@ -76,12 +113,13 @@ def load_time(path: Path, shot: Path) -> tuple[float, float, int]:
                 if previous is not None and shows_data:
                     if np.abs(img.astype(float) - previous).mean() < 0.5:
                         loaded = asked_before
+                        cpu = cpu_seconds(pids) - cpu0  # includes the last two screenshots
                         break
                 previous, asked_before = img.astype(float), asked
                 time.sleep(2.0)
             cv2.imwrite(str(shot), img[:, :, ::-1])
             streamed = (last - t0) if t0 is not None and last else float("nan")
-            return loaded, streamed, total
+            return loaded, streamed, total, cpu
     finally:
         os.kill(view.pid, signal.SIGTERM)
         view.wait(timeout=30)
@@ -93,16 +131,18 @@ def main() -> int:
     ap.add_argument("--shots", type=Path, default=Path("out/bench_rerun_load"))
     args = ap.parse_args()
     args.shots.mkdir(parents=True, exist_ok=True)
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'recording':32s} {'MB':>6s} {'chunks':>7s} {'bound':>6s} {'flagged':>7s} "
-          f"{'streamed MB':>11s} {'stream s':>8s} {'loaded s':>8s} {'ratio':>6s}")  # fmt: skip
+          f"{'streamed MB':>11s} {'stream s':>8s} {'loaded s':>8s} {'ratio':>6s} "
+          f"{'CPU s':>6s}")  # fmt: skip
     ref = None
     for i, f in enumerate(args.files):
         st = chunk_stats(f)
-        t, streamed, total = load_time(f, args.shots / f"viewer_{i}.png")
+        t, streamed, total, cpu = load_time(f, args.shots / f"viewer_{i}.png")
         ref = (t if t == t else TIMEOUT_S) if ref is None else ref  # nan: not within the timeout
         print(f"{str(f)[-32:]:32s} {f.stat().st_size / 1e6:6.1f} {st.num_chunks:7d} "
               f"{st.lower_bound:6d} {str(st.flagged):>7s} {total / 1e6:11.1f} {streamed:8.1f} "
-              f"{t:8.1f} {t / ref:6.2f}", flush=True)  # fmt: skip
+              f"{t:8.1f} {t / ref:6.2f} {cpu:6.1f}", flush=True)  # fmt: skip
     return 0
 
 
