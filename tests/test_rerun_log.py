@@ -293,6 +293,12 @@ def test_masks_keep_the_background_clear_and_the_blueprint_names_the_eye(tmp_pat
     assert _read_back(path, None, "TimePanelBlueprint:timeline", blueprint=True) == [[TIMELINE]]
     (eye_at,) = _read_back(path, None, "EyeControls3D:position", blueprint=True)
     np.testing.assert_allclose(np.ravel(eye_at), CAM_EYE.position)
+    # both camera panels open on the whole image (legend in its corner included)
+    ranges = _read_back(path, None, "VisualBounds2D:range", blueprint=True)
+    w, h = src.rig.left.width, src.rig.left.height
+    assert len(ranges) == 2
+    for (r,) in ranges:
+        assert r == {"x_range": [0.0, w], "y_range": [0.0, h]}
 
 
 def test_eye_frames_the_points_from_above_and_across_their_line():

@@ -126,6 +126,7 @@ def blueprint(
     scene_origin: str | None = None,
     series: Sequence[tuple[str, str]] = (),
     eye: Eye | None = None,
+    image_size: tuple[int, int] | None = None,
 ) -> rrb.Blueprint:
     """Both images beside the 3D view and the pose time series, on the `stamp` timeline.
 
@@ -135,6 +136,9 @@ def blueprint(
         series: extra time-series views as (name, origin entity path), in a third column.
         eye: the 3D view's starting eye in the origin's frame (default: `CAM_EYE` when the
             origin is the cam frame, rerun's own otherwise).
+        image_size: (width, height) [px] of the logged images: the camera panels open showing
+            all of them, legend included (rerun's own bounds crop a panel narrower than the
+            image's aspect); None: rerun's.
     """
     root = "/" + root.strip("/")
     if eye is None and scene_origin is None:
@@ -150,10 +154,15 @@ def blueprint(
         name="3D (cam frame)" if scene_origin is None else f"3D ({scene_origin.strip('/')})",
         eye_controls=controls,
     )
+    bounds = (
+        None
+        if image_size is None
+        else rrb.VisualBounds2D(x_range=[0.0, image_size[0]], y_range=[0.0, image_size[1]])
+    )
     columns: list[Any] = [
         rrb.Vertical(
-            rrb.Spatial2DView(origin=f"{root}/left", name="left camera"),
-            rrb.Spatial2DView(origin=f"{root}/right", name="right camera"),
+            rrb.Spatial2DView(origin=f"{root}/left", name="left camera", visual_bounds=bounds),
+            rrb.Spatial2DView(origin=f"{root}/right", name="right camera", visual_bounds=bounds),
         ),
         rrb.Vertical(scene, rrb.TimeSeriesView(origin="/pose", name="pipe position in cam [m]")),
     ]

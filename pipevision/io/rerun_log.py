@@ -111,7 +111,8 @@ class RerunLogger(EntityLogging):
         self.rec = rr.RecordingStream(app_id, batcher_config=batcher)
         self.url: str | None = None
         target = str(target)
-        bp = blueprint(self.root, scene_origin, series, eye)
+        size = None if rig is None else (int(rig.left.width), int(rig.left.height))
+        bp = blueprint(self.root, scene_origin, series, eye, size)
         self._server: Any = None
         if target == "web":  # a local server (127.0.0.1), stopped on close
             self._server, grpc_url, self.url = serve_web()
