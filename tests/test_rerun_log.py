@@ -290,6 +290,13 @@ def test_masks_keep_the_background_clear_and_the_blueprint_names_the_eye(tmp_pat
     assert _read_back(path, "/world/right/masks", "Clear:is_recursive")  # none on the right
     labels = _read_back(path, "/world/left/legend", "Points2D:labels")[0]
     assert any("ROI" in x for x in labels) and any("arm" in x for x in labels)
+    # labels are centred on their dots: the longest needs room on the left (half of it at
+    # ~7 UI points a character, the image shown 300 points wide or more)
+    (xy,) = _read_back(path, "/world/left/legend", "Points2D:positions")
+    w = truth.left.arm_mask.shape[1]
+    room_points = min(x for x, _ in xy) / w * 300
+    assert room_points > 0.5 * 7 * max(len(x) for x in labels)
+    assert max(x for x, _ in xy) < 0.4 * w  # inside the corner the browser test leaves out
     assert _read_back(path, None, "TimePanelBlueprint:timeline", blueprint=True) == [[TIMELINE]]
     (eye_at,) = _read_back(path, None, "EyeControls3D:position", blueprint=True)
     np.testing.assert_allclose(np.ravel(eye_at), CAM_EYE.position)

@@ -100,8 +100,16 @@ def annotation_context() -> rr.AnnotationContext:
     return rr.AnnotationContext([(i, name, color) for i, name, color in MASK_CLASSES])
 
 
+#: The legend dots' x, as a fraction of the image width (labels are centred on them).
+LEGEND_X = 0.2
+
+
 def legend(width: int, height: int) -> rr.Points2D:
     """A legend in a camera's image corner: one labelled dot per mask class and line kind.
+
+    rerun centres a label on its dot, in UI points: dots at `LEGEND_X` of the width leave room
+    for half a label (about 60 points) on the left of a panel showing the image 300 points wide
+    or more, so the labels are not cut by the panel's edge.
 
     Args:
         width: image width [px].
@@ -110,7 +118,7 @@ def legend(width: int, height: int) -> rr.Points2D:
     items = [(name, color[:3]) for i, name, color in MASK_CLASSES if i > 0]
     items += [(f"{kind} line", color) for kind, color in LINE_COLORS.items()]
     step = max(0.045 * height, 12.0)
-    positions = [(0.025 * width, 0.04 * height + k * step) for k in range(len(items))]
+    positions = [(LEGEND_X * width, 0.04 * height + k * step) for k in range(len(items))]
     return rr.Points2D(
         positions,
         colors=[c for _, c in items],
