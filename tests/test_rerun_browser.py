@@ -6,7 +6,8 @@ and checks the screenshot: the left camera panel shows the logged image's colour
 mask is drawn (no tint), the 3D panel holds coloured entities, the time-series panel has
 lines across it. The screenshot is kept in `out/test-artifacts/rerun_viewer.png`
 (`PIPEVISION_ARTIFACTS` overrides the folder). A missing Chromium fails in CI (CI=true) and
-wherever apt-get could install it (`make setup` does); it is skipped only where apt is unavailable.
+wherever apt-get could install it (present, and run as root as `make setup` does); it is
+skipped only where apt is unavailable.
 """
 
 from __future__ import annotations
@@ -32,27 +33,32 @@ WIDTH, HEIGHT = 1600, 1000
 LOAD_TIMEOUT_S = 300.0  # software WebGL on a busy 2-core machine draws a frame in 10-50 s
 
 
-def chromium_missing_verdict(env: dict[str, str], apt: str | None) -> str:
+def chromium_missing_verdict(env: dict[str, str], apt_usable: bool) -> str:
     """What a missing Chromium means: "fail" in CI or where apt could install it, else "skip"."""
-    if env.get("CI", "").lower() == "true" or apt is not None:
+    if env.get("CI", "").lower() == "true" or apt_usable:
         return "fail"
     return "skip"
+
+
+def apt_usable() -> bool:
+    """apt-get is here and we may run it as `make setup` does (root, no sudo)."""
+    return shutil.which("apt-get") is not None and os.geteuid() == 0
 
 
 def _need_chromium() -> None:
     if chromium_executable() is not None:
         return
-    if chromium_missing_verdict(dict(os.environ), shutil.which("apt-get")) == "fail":
+    if chromium_missing_verdict(dict(os.environ), apt_usable()) == "fail":
         pytest.fail("chromium is missing: `make setup` installs it (apt-get install -y chromium)")
-    pytest.skip("chromium is not installed and apt-get is unavailable here: install Chromium")
+    pytest.skip("chromium is not installed and apt-get is not usable here: install Chromium")
 
 
 def test_a_missing_chromium_is_skipped_only_without_apt_and_outside_ci():
-    assert chromium_missing_verdict({}, None) == "skip"
-    assert chromium_missing_verdict({}, "/usr/bin/apt-get") == "fail"
-    assert chromium_missing_verdict({"CI": "true"}, None) == "fail"
-    assert chromium_missing_verdict({"CI": "TRUE"}, None) == "fail"
-    assert chromium_missing_verdict({"CI": "false"}, None) == "skip"
+    assert chromium_missing_verdict({}, False) == "skip"
+    assert chromium_missing_verdict({}, True) == "fail"
+    assert chromium_missing_verdict({"CI": "true"}, False) == "fail"
+    assert chromium_missing_verdict({"CI": "TRUE"}, False) == "fail"
+    assert chromium_missing_verdict({"CI": "false"}, False) == "skip"
 
 
 def _saturated(rgb: np.ndarray) -> np.ndarray:
