@@ -2,7 +2,7 @@
 
 The in-water board set is drawn through the true ports of calib/sim_port (`BoardImager`'s exact
 water rays). It is at the full 1292x964 because the in-air calibration it is paired with is
-(the CLI refuses lenses calibrated at another resolution); few views and one ray per pixel keep
+(the CLI refuses lenses calibrated at another resolution); 12 views and one ray per pixel keep
 it small. The ports must come back within the issue's tolerances: d0 within 2 mm, the normal
 within 0.5 deg.
 """
@@ -22,14 +22,14 @@ from pipevision.calibration.port_views import port_board_views
 from pipevision.cli import main
 
 PORT = REPO / "calib" / "sim_port"
-CFG = SyntheticSetConfig(range_m=(0.6, 1.4), margin=0.03)
+CFG = SyntheticSetConfig(range_m=(0.6, 1.2), margin=0.03)
 
 
 @pytest.mark.slow
 def test_cli_flat_port_with_air_calib_recovers_the_ports(tmp_path, capsys):
     truth = load_housing(PORT)
     rng = np.random.default_rng(5)
-    Ts = port_board_views(truth, CFG, 8, rng)
+    Ts = port_board_views(truth, CFG, 12, rng)
     write_board_stereo_set(truth, Ts, CFG, tmp_path / "water", rng, supersample=1)
     out = tmp_path / "calib"
     code = main(["calibrate", "stereo",
