@@ -290,9 +290,22 @@ def test_masks_keep_the_background_clear_and_the_blueprint_names_the_eye(tmp_pat
     assert _read_back(path, "/world/right/masks", "Clear:is_recursive")  # none on the right
     labels = _read_back(path, "/world/left/legend", "Points2D:labels")[0]
     assert any("ROI" in x for x in labels) and any("arm" in x for x in labels)
+    # labels are centred on their dots: the longest needs room on the left (half of it at
+    # ~7 UI points a character, the image shown 300 points wide or more)
+    (xy,) = _read_back(path, "/world/left/legend", "Points2D:positions")
+    w = truth.left.arm_mask.shape[1]
+    room_points = min(x for x, _ in xy) / w * 300
+    assert room_points > 0.5 * 7 * max(len(x) for x in labels)
+    assert max(x for x, _ in xy) < 0.4 * w  # inside the corner the browser test leaves out
     assert _read_back(path, None, "TimePanelBlueprint:timeline", blueprint=True) == [[TIMELINE]]
     (eye_at,) = _read_back(path, None, "EyeControls3D:position", blueprint=True)
     np.testing.assert_allclose(np.ravel(eye_at), CAM_EYE.position)
+    # both camera panels open on the whole image (legend in its corner included)
+    ranges = _read_back(path, None, "VisualBounds2D:range", blueprint=True)
+    w, h = src.rig.left.width, src.rig.left.height
+    assert len(ranges) == 2
+    for (r,) in ranges:
+        assert r == {"x_range": [0.0, w], "y_range": [0.0, h]}
 
 
 def test_eye_frames_the_points_from_above_and_across_their_line():
