@@ -88,6 +88,11 @@ def test_tracking_follows_the_approach_as_well_as_detection(small_rig, robot, ap
                 assert angle_between_lines_deg(lt.upper.line, ld.upper.line) < 1.0
                 mid = ld.upper.endpoints.mean(axis=0)
                 assert abs(lt.upper.line @ np.append(mid, 1.0)) < 1.0
+                # every terminal the detection finds, the tracking finds too (a terminal
+                # missed near its prediction is searched as the detection does)
+                for td in ld.terminals:
+                    apex = td.endpoints.mean(axis=0)
+                    assert min(abs(tt.line @ np.append(apex, 1.0)) for tt in lt.terminals) < 1.0
 
 
 def test_every_row_says_its_mode_and_total_time(small_rig, robot, approach):
@@ -196,3 +201,24 @@ def test_the_kalman_line_filter_tracks_too(small_rig, robot, approach):
     for (pair, _), d in zip(pipe, dets, strict=False):
         angle, dist = axis_error(d, pair.truth.pipes[0])
         assert angle < 2.0 and dist < 0.04
+
+
+def test_a_terminal_missed_near_its_prediction_is_searched_as_detected(small_rig, robot, approach):
+    pipe, _ = approach
+    frames = frames_of(pipe[:2])
+    p = Pipeline(small_rig, PipelineConfig(tracking=TrackingConfig(enabled=True)), robot=robot)
+    p.process(frames[0])
+    preds = p.sequence.predictions(frames[1])
+    assert not isinstance(preds, str)
+    det = p.detector.detectors[0]
+    detected = det.detect(frames[1].left)
+    assert detected.found and detected.lines.terminals
+    # every predicted terminal moved 12 px out of the pipe: its +- 5 px band misses the end
+    wrong = tuple(t - np.array([0.0, 0.0, -12.0]) for t in preds[0].terminals)
+    assert wrong
+    pred = PredictedLines(preds[0].limbs, wrong, preds[0].extent, 5.0)
+    tracked = det.track(frames[1].left, None, pred, BandConfig())
+    assert tracked.found
+    for td in detected.lines.terminals:
+        apex = td.endpoints.mean(axis=0)
+        assert min(abs(tt.line @ np.append(apex, 1.0)) for tt in tracked.lines.terminals) < 1.0

@@ -80,15 +80,22 @@ class ImageLineTrack:
         self.trackers = PipeLinesTracker(ref, self.cfg.lines, self.cfg.filter)
         self.last: PipeLines | None = None
         self.hits = 0  # consecutive frames with lines
+        self.gains: np.ndarray | None = None  # grey-world gains of the last full-frame detection
 
-    def update(self, lines: PipeLines | None, dt_s: float) -> None:
-        """Fold in this frame's lines (None: the pipe was not found in this image)."""
+    def update(self, lines: PipeLines | None, dt_s: float, gains: np.ndarray | None = None) -> None:
+        """Fold in this frame's lines (None: the pipe was not found in this image).
+
+        `gains`: the grey-world gains of a full-frame detection of this frame (kept for the
+        tracked frames that follow; None: keep the last ones).
+        """
         if lines is None:
             self.reset()
             return
         self.trackers.update(lines, dt_s)
         self.last = lines
         self.hits += 1
+        if gains is not None:
+            self.gains = np.asarray(gains, float)
 
     def predict(self, dt_s: float, motion: PredictedLines | None = None) -> PredictedLines | None:
         """The lines expected dt_s [s] after the last update (None: nothing to track).
@@ -240,11 +247,11 @@ class SequenceTracker:
         arm_ms = (time.perf_counter() - t0) * 1e3
         out: list[Detection2D] = []
         why = []
-        for side, img, det, mask, pred in zip(
+        for side, img, det, mask, pred, track in zip(
             ("left", "right"), (frame.left, frame.right), detector.detectors, masks, preds,
-            strict=True,
+            self.tracks, strict=True,
         ):  # fmt: skip
-            d = det.track(img, mask, pred, self.cfg.band)
+            d = det.track(img, mask, pred, self.cfg.band, track.gains)
             if not d.found:
                 why.append(f"{side}: {d.diagnostics.reason}")
                 d = det.detect(img, mask)
@@ -268,8 +275,9 @@ class SequenceTracker:
                 t.reset()
             self._axis = self._end = None
         else:
-            self.tracks[0].update(s2d.left.lines, dt)
-            self.tracks[1].update(s2d.right.lines, dt)
+            for track, d in zip(self.tracks, (s2d.left, s2d.right), strict=True):
+                full = d.diagnostics.stage != "track"  # whole-image gains: kept for tracking
+                track.update(d.lines, dt, d.diagnostics.gains if full else None)
             self._axis, self._end = axis, end
         self._stamp_ns = frame.stamp_ns
         self._T_world_cam = frame.T_world_cam

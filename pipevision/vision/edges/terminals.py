@@ -40,7 +40,8 @@ def find_terminals(
 
     `R` (N, 2) are undistorted full-resolution pixels of the ROI: the ends searched are the
     extreme ones of those between the limbs. At an end with a `predicted` terminal line (3,)
-    (tracking), only narrow passes around the prediction are made (+- `band_px` first).
+    (tracking), narrow passes around the prediction are made first (+- `band_px`); the
+    detection's search runs at that end when they find nothing.
     Returns 0, 1 or 2 lines, in no particular order.
     """
     mid = upper.line - lower.line  # the bisector between the limbs
@@ -61,10 +62,11 @@ def find_terminals(
         t_out = sign * t
         # a predicted terminal of this end faces into the pipe: its normal is along -t_out
         pred = [ln for ln in predicted if float(np.asarray(ln)[:2] @ t_out) < -0.5]
+        term = None
         if pred:
             a_pred = -(pred[0][:2] @ o + pred[0][2]) / float(pred[0][:2] @ t_out)
             term = _terminal(frame, upper, lower, o, t_out, m, float(a_pred), cfg, band_px)
-        else:
+        if term is None:  # no prediction, or not found near it: the detection's search
             term = _terminal(frame, upper, lower, o, t_out, m, a_end * sign, cfg)
         if term is not None:
             out.append(term)

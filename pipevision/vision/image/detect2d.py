@@ -31,9 +31,8 @@ from pipevision.vision.edges.find import (
     Line2D,
     PipeLines,
     find_pipe_lines,
-    search_frame,
 )
-from pipevision.vision.edges.profiles import undistortion_table
+from pipevision.vision.edges.profiles import SearchFrame, undistortion_table
 from pipevision.vision.edges.profiles import warm_up as _warm_up_edge_kernels
 from pipevision.vision.image.armmask import ArmMaskConfig, ArmMasker
 from pipevision.vision.image.color import GreyWorldConfig, apply_gains, grey_world_gains
@@ -170,11 +169,15 @@ class PipeDetector2D:
         arm_mask: np.ndarray | None,
         pred: PredictedLines,
         band: BandConfig | None = None,
+        gains: np.ndarray | None = None,
     ) -> Detection2D:
         """Search the pipe only near its predicted lines (`pipevision.vision.edges.band_search`).
 
-        The grey-world gains come from a sparse sample of the whole image (every 8th full-res
-        pixel); the gains are applied and the ROI computed on the bands' bounding box only.
+        Nothing outside the bands' bounding box is read: the colour restoration, the ROI and
+        the arm mask (and its neighbourhood) are computed on the box only. `gains` are the
+        grey-world gains to apply (the sequence passes those of the camera's last full-frame
+        detection: a box full of yellow pipe would bias gains of its own); None: from a sparse
+        sample of the whole image (every 8th full-resolution pixel, the arm left out).
         `diagnostics.stage` is "track"; `reason` says why the tracked search failed (the
         caller then runs `detect`).
 
@@ -206,12 +209,14 @@ class PipeDetector2D:
         if (X1 - X0, Y1 - Y0) != (x1 - x0, y1 - y0):
             crop = cv2.resize(crop, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
         t1 = time.perf_counter()
-        gains = self._sparse_gains(bgr, arm)
+        gains = self._sparse_gains(bgr, arm) if gains is None else np.asarray(gains, float)
         restored = apply_gains(crop, gains)
         t2 = time.perf_counter()
         arm_box = None if arm is None else np.ascontiguousarray(arm[y0:y1, x0:x1])
+        if not roi_box_has(arm_box):
+            arm_box = None
         roi_box = find_roi(restored, cfg.roi, arm_box)
-        mask, in_band = empty.copy(), empty.copy()
+        mask, in_band = np.zeros_like(empty), np.zeros_like(empty)
         mask[y0:y1, x0:x1] = roi_box.mask
         in_band[y0:y1, x0:x1] = roi_box.band
         shift = np.array([x0, y0])
@@ -226,12 +231,22 @@ class PipeDetector2D:
             reason = f"ROI test: {roi.reason} in the band box"
             return Detection2D(None, roi, Diagnostics("track", reason, gains, 0, -1, times))
         # the arm matters only where the search looks: no arm in the box, no arm tests
-        frame = search_frame(bgr, gains, cam, scale, mask, arm if roi_box_has(arm_box) else None)
+        frame = SearchFrame(bgr, gains, cam, scale, mask, None, None)
+        if arm is not None and arm_box is not None:
+            frame = replace(frame, arm=self._box_only(arm, box), arm_near=_near_in_box(arm, box))
         lut = undistortion_table(cam, round(scale, 6))
         res = search_bands(frame, pred, box, lut, edges, band)
         times["edges"] = (time.perf_counter() - t3) * 1e3
         diag = Diagnostics("track", res.reason, gains, len(roi.blobs), res.blob_index, times)
         return Detection2D(res.lines, roi, diag)
+
+    @staticmethod
+    def _box_only(mask: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+        """A copy of a ROI-resolution mask, cleared outside the box."""
+        x0, y0, x1, y1 = box
+        out = np.zeros(mask.shape, bool)
+        out[y0:y1, x0:x1] = mask[y0:y1, x0:x1]
+        return out
 
     def _sparse_gains(self, bgr: np.ndarray, arm: np.ndarray | None) -> np.ndarray:
         """Grey-world gains from every 8th full-resolution pixel, the arm left out."""
@@ -275,6 +290,17 @@ class PipeDetector2D:
             f"arm mask is {m.shape[1]}x{m.shape[0]}; expected {rc.width}x{rc.height} (ROI) "
             f"or {cam.width}x{cam.height} (full resolution)"
         )
+
+
+def _near_in_box(arm: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+    """The arm mask dilated by 2 px (as `search_frame`'s), computed in the box only."""
+    x0, y0, x1, y1 = box
+    h, w = arm.shape
+    X0, Y0, X1, Y1 = max(x0 - 2, 0), max(y0 - 2, 0), min(x1 + 2, w), min(y1 + 2, h)
+    sub = cv2.dilate(arm[Y0:Y1, X0:X1].view(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    out = np.zeros(arm.shape, bool)
+    out[y0:y1, x0:x1] = sub[y0 - Y0 : y1 - Y0, x0 - X0 : x1 - X0]
+    return out
 
 
 @dataclass(frozen=True)
