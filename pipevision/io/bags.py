@@ -11,6 +11,7 @@ read before it; a fault of one pair skips only that pair (`pipevision.io.pair_fa
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import math
@@ -121,9 +122,45 @@ def _pixel_bytes(encoding: str) -> int:
     return depth // 8 * nchan
 
 
+_HEAP_KEPT: list[bool] = []
+
+
+def keep_large_buffers() -> None:
+    """Let glibc serve the multi-megabyte image buffers from its heap, and keep them there.
+
+    rosbags copies every message out of its chunk into a fresh `bytes` (a raw 1292x964 pair is
+    7.5 MB). By default glibc maps each allocation above its mmap threshold afresh and unmaps
+    it when freed, so every copy first faults its pages in: reading a raw bag costs ~3x the
+    CPU of the copies themselves. Raising the mmap threshold to 32 MB and the trim threshold
+    to 128 MB (`mallopt`) keeps freed buffers for the next message. Once per process; no-op
+    where glibc is not the allocator.
+    """
+    if _HEAP_KEPT:
+        return
+    _HEAP_KEPT.append(True)
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        m_trim_threshold, m_mmap_threshold = -1, -3
+        libc.mallopt(m_mmap_threshold, 32 << 20)
+        libc.mallopt(m_trim_threshold, 128 << 20)
+    except (OSError, AttributeError):  # not glibc (macOS, musl, Windows)
+        pass
+
+
 @contextmanager
 def open_bag(path: str | Path) -> Iterator[AnyReader]:
     """An open AnyReader on a ROS 1 .bag file or a ROS 2 bag folder; errors as BagFormatError."""
+    reader = open_reader(path)
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def open_reader(path: str | Path) -> AnyReader:
+    """An opened AnyReader (the caller closes it); errors as BagFormatError (`open_bag`)."""
     path = Path(path)
     if not path.exists():
         raise BagFormatError(f"{path}: bag not found; check the path")
@@ -142,10 +179,7 @@ def open_bag(path: str | Path) -> Iterator[AnyReader]:
             "short) must be repaired first: `rosbag reindex` (ROS 1), `mcap recover` (mcap), "
             "`ros2 bag reindex` (ROS 2)"
         ) from err
-    try:
-        yield reader
-    finally:
-        reader.close()
+    return reader
 
 
 def camera_info_fields(msg: Any) -> dict[str, Any]:
@@ -204,7 +238,11 @@ class BagSource:
         self.stats: dict[str, int] = {}
         self.faults: list[PairFault] = []
         self._fault_lock = threading.Lock()
-        with open_bag(self.path) as reader:
+        # the reader that found the topics is kept for the first pass over the pairs: opening a
+        # bag parses its metadata and builds the deserialisers of its types (~0.1 s)
+        self._spare: AnyReader | None = None
+        reader = open_reader(self.path)
+        try:
             self.is_ros2 = bool(reader.is2)
             info = reader.topics
             self.types = {t: i.msgtype for t, i in info.items()}
@@ -219,6 +257,24 @@ class BagSource:
                         f"published nothing while recording. The bag has:\n{self.describe()}"
                     )
             self._infos = self._read_infos(reader)
+        except BaseException:
+            reader.close()
+            raise
+        self._spare = reader  # kept open for the first pass: see pending()
+
+    def close(self) -> None:
+        """Close the reader kept from the constructor (if no pass over the pairs took it)."""
+        spare, self._spare = getattr(self, "_spare", None), None
+        if spare is not None:
+            spare.close()
+
+    def __del__(self) -> None:
+        self.close()
+
+    def _reader(self) -> AnyReader:
+        """The reader kept from the constructor (once), else a newly opened one."""
+        spare, self._spare = self._spare, None
+        return spare if spare is not None else open_reader(self.path)
 
     def __len__(self) -> int:
         return min(self.counts[self.topics.left], self.counts[self.topics.right])
@@ -282,7 +338,8 @@ class BagSource:
         self.stats["faults"] = 0
         self.faults = []
         left, right = self.topics.left, self.topics.right
-        with open_bag(self.path) as reader:
+        keep_large_buffers()
+        with contextlib.closing(self._reader()) as reader:
             signals = read_signals(
                 functools.partial(self._messages, reader),
                 self.topics,
