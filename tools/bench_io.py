@@ -1,8 +1,11 @@
 """Benchmark the I/O edges: process-bag pairs per second, and the pose stream's latency.
 
-    .venv/bin/python tools/bench_io.py --n 20 --scale 1.0
+    .venv/bin/python tools/bench_io.py --n 20 --repeat 6 --scale 1.0
 
-1. Sample bags (ROS 1 raw, mcap raw, mcap JPEG) of `n` rendered pairs.
+1. Sample bags (ROS 1 raw, mcap raw, mcap JPEG) of `n` rendered pairs (`RenderSource`, the arm
+   reaching), each written `repeat` times with new stamps: n * repeat pairs per bag, enough that
+   the per-command costs (opening the bag, building the pipeline, the pose bag) are weighed
+   against a realistic length of bag.
 2. process-bag with a null processor (reading, matching, decoding, rows, pose bag: the I/O
    cost alone), then with the pipeline (if `pipevision.vision.pipeline` is there), against the
    pipeline alone on the same frames in memory.
@@ -13,6 +16,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import tempfile
 import threading
@@ -22,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.io.bag_writer import make_sample_bag
+from pipevision.io.bag_writer import write_stereo_bag
 from pipevision.io.bags import BagSource
 from pipevision.io.process_bag import (
     ProcessBagConfig,
@@ -30,8 +34,10 @@ from pipevision.io.process_bag import (
     pipeline_processor,
     process_bag,
 )
+from pipevision.io.sources import RenderSource
 from pipevision.io.stream import PosePublisher, PoseSubscriber
 from pipevision.io.stream_run import run_stream
+from pipevision.robot import RobotModel
 from pipevision.vision.frame import StereoFrame
 
 
@@ -52,17 +58,42 @@ def _pipeline_or_none(calib: Path) -> Any:
         return None
 
 
-def bench_bags(root: Path, n: int, scale: float) -> None:
+def sample_frames(n: int, repeat: int, scale: float) -> tuple[list[StereoFrame], Any]:
+    """The `n` rendered pairs repeated `repeat` times, stamped every 0.1 s, and the rig."""
+    src = RenderSource(n=n, seed=0, scale=scale, condition="clear", arm="reach")
+    one = list(src)
+    frames = []
+    for r in range(repeat):
+        for i, f in enumerate(one):
+            k = r * len(one) + i
+            frames.append(dataclasses.replace(f, stamp_ns=(k + 1) * 100_000_000, seq=k))
+    return frames, src.rig
+
+
+def _alone_rate(calib: Path, frames: list[StereoFrame]) -> float:
+    """Pairs per second of a fresh pipeline (as process-bag builds it) on decoded frames."""
+    process = pipeline_processor(calib)
+    t = time.perf_counter()
+    for f in frames:
+        process(f)
+    return len(frames) / (time.perf_counter() - t)
+
+
+def bench_bags(root: Path, n: int, scale: float, repeat: int = 1) -> None:
     """Pairs per second of process-bag, with and without the pipeline."""
-    print(f"process-bag, {n} pairs per bag, scale {scale}:")
     kinds = (
         ("ros1", "raw", "ros1_raw.bag"),
         ("mcap", "raw", "mcap_raw"),
         ("mcap", "compressed", "mcap_jpeg"),
     )
-    pipeline_rate = None
+    rendered, rig = sample_frames(n, repeat, scale)
+    n = len(rendered)
+    print(f"process-bag, {n} pairs per bag ({n // repeat} rendered x {repeat}), scale {scale}:")
+    R_vehicle_cam = RobotModel.load().T_vehicle_cam[:3, :3]
     for fmt, image, name in kinds:
-        bag = make_sample_bag(root / name, n, fmt=fmt, image=image, scale=scale)
+        bag = write_stereo_bag(
+            root / name, rendered, rig, fmt=fmt, image=image, R_imu_cam=R_vehicle_cam
+        )
         t = time.perf_counter()
         frames = list(BagSource(bag))
         read = n / (time.perf_counter() - t)
@@ -74,21 +105,17 @@ def bench_bags(root: Path, n: int, scale: float) -> None:
             f"process-bag (null processor) {r.pairs / r.seconds:7.1f} pairs/s"
         )
         calib = output_paths(bag, cfg)["calib"]
-        process = (
-            _pipeline_or_none(calib) if pipeline_rate is None or image == "compressed" else None
-        )
+        process = _pipeline_or_none(calib)
         if process is None:
             continue
-        t = time.perf_counter()
-        for f in frames:
-            process(f)
-        pipeline_rate = n / (time.perf_counter() - t)
-        with PosePublisher("tcp://127.0.0.1:*") as pub:
-            s = run_stream(frames, pipeline_processor(calib), pub)
-        print(
-            f"  {'':12s} stream with pipeline: frame -> publish latency median "
-            f"{s.latency_median_s * 1e3:.1f} ms, p95 {s.latency_p95_s * 1e3:.1f} ms"
-        )
+        alone = [_alone_rate(calib, frames)]
+        if name == kinds[0][2]:
+            with PosePublisher("tcp://127.0.0.1:*") as pub:
+                s = run_stream(frames, pipeline_processor(calib), pub)
+            print(
+                f"  {'':12s} stream with pipeline: frame -> publish latency median "
+                f"{s.latency_median_s * 1e3:.1f} ms, p95 {s.latency_p95_s * 1e3:.1f} ms"
+            )
         stamps: list[float] = []
         r = process_bag(
             bag,
@@ -96,11 +123,15 @@ def bench_bags(root: Path, n: int, scale: float) -> None:
             ProcessBagConfig(out_dir=root / f"out_pipe_{name}"),
             progress=lambda _, s=stamps: s.append(time.perf_counter()),
         )
+        alone.append(_alone_rate(calib, frames))  # before and after: the load drifts
+        del frames
+        pipeline_rate = float(np.mean(alone))
         # steady state: from the first row to the last (the bag opened, the pipeline built)
         steady = (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) > 1 else float("nan")
         whole = r.pairs / r.seconds
         print(
-            f"  {'':12s} pipeline alone {pipeline_rate:7.2f} pairs/s, "
+            f"  {'':12s} pipeline alone {pipeline_rate:7.2f} pairs/s (mean of "
+            f"{alone[0]:.2f} before and {alone[1]:.2f} after), "
             f"process-bag with pipeline {whole:7.2f} pairs/s whole command "
             f"({whole / pipeline_rate:.2f}), {steady:7.2f} pairs/s first to last row "
             f"({steady / pipeline_rate:.2f}) ({r.detected}/{r.pairs} detected)"
@@ -141,12 +172,13 @@ def bench_stream(n: int) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmarks."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--n", type=int, default=20, help="pairs per bag")
+    p.add_argument("--n", type=int, default=20, help="pairs rendered per bag")
+    p.add_argument("--repeat", type=int, default=1, help="the rendered pairs written R times")
     p.add_argument("--scale", type=float, default=1.0, help="image scale of calib/sim")
     p.add_argument("--messages", type=int, default=2000, help="poses for the stream latency")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
-        bench_bags(Path(tmp), args.n, args.scale)
+        bench_bags(Path(tmp), args.n, args.scale, args.repeat)
     bench_stream(args.messages)
     return 0
 
