@@ -70,13 +70,16 @@ def sample_frames(n: int, repeat: int, scale: float) -> tuple[list[StereoFrame],
     return frames, src.rig
 
 
-def _alone_rate(calib: Path, frames: list[StereoFrame]) -> float:
-    """Pairs per second of a fresh pipeline (as process-bag builds it) on decoded frames."""
+def _alone_rate(calib: Path, frames: list[StereoFrame]) -> tuple[float, float]:
+    """Pairs per second of a fresh pipeline (as process-bag builds it) on decoded frames.
+
+    Returns (pairs per wall second, pairs per CPU second of this thread).
+    """
     process = pipeline_processor(calib)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.thread_time()
     for f in frames:
         process(f)
-    return len(frames) / (time.perf_counter() - t)
+    return len(frames) / (time.perf_counter() - t), len(frames) / (time.thread_time() - c)
 
 
 def bench_bags(root: Path, n: int, scale: float, repeat: int = 1) -> None:
@@ -117,24 +120,32 @@ def bench_bags(root: Path, n: int, scale: float, repeat: int = 1) -> None:
                 f"{s.latency_median_s * 1e3:.1f} ms, p95 {s.latency_p95_s * 1e3:.1f} ms"
             )
         stamps: list[float] = []
+        c0, p0 = time.thread_time(), time.process_time()
         r = process_bag(
             bag,
             pipeline_processor,
             ProcessBagConfig(out_dir=root / f"out_pipe_{name}"),
             progress=lambda _, s=stamps: s.append(time.perf_counter()),
         )
+        main_cpu, all_cpu = time.thread_time() - c0, time.process_time() - p0
         alone.append(_alone_rate(calib, frames))  # before and after: the load drifts
         del frames
-        pipeline_rate = float(np.mean(alone))
+        pipeline_rate = float(np.mean([a[0] for a in alone]))
+        cpu_rate = float(np.mean([a[1] for a in alone]))
         # steady state: from the first row to the last (the bag opened, the pipeline built)
         steady = (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) > 1 else float("nan")
         whole = r.pairs / r.seconds
         print(
             f"  {'':12s} pipeline alone {pipeline_rate:7.2f} pairs/s (mean of "
-            f"{alone[0]:.2f} before and {alone[1]:.2f} after), "
+            f"{alone[0][0]:.2f} before and {alone[1][0]:.2f} after), "
             f"process-bag with pipeline {whole:7.2f} pairs/s whole command "
             f"({whole / pipeline_rate:.2f}), {steady:7.2f} pairs/s first to last row "
             f"({steady / pipeline_rate:.2f}) ({r.detected}/{r.pairs} detected)"
+        )
+        print(
+            f"  {'':12s} CPU: pipeline alone {cpu_rate:7.2f} pairs per CPU s; process-bag's "
+            f"main thread {r.pairs / main_cpu:7.2f} ({r.pairs / main_cpu / cpu_rate:.2f}), all "
+            f"its threads {r.pairs / all_cpu:7.2f} ({r.pairs / all_cpu / cpu_rate:.2f})"
         )
 
 
