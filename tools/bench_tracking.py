@@ -12,7 +12,11 @@
    frames only), the ratio to per-frame detection in the same run, the fraction of frames whose
    axis is within 1 deg and 2 cm of the truth, the frames until the pipe is found again after
    it left the view for `--loss` frames, false detections on pipe-free frames, and the stream's
-   frame -> publish latency (`pipevision.io.stream_run.run_stream`).
+   frame -> publish latency (`pipevision.io.stream_run.run_stream`, tcp://127.0.0.1).
+
+With `--repeats R` the approach and the stream runs are made R times, alternating the modes;
+per frame the least time counts (the load of a shared machine only adds time), the stream
+latency is that of the run with the least median.
 """
 
 from __future__ import annotations
@@ -89,25 +93,41 @@ def stereo_frames(items: list[Any], period_s: float) -> list[StereoFrame]:
     ]
 
 
-def run_modes(rig: Any, frames: list[StereoFrame], truths: list[Any]) -> dict[str, list[dict]]:
-    """Every mode on the frames, interleaved; per frame: mode, ms, detected, errors."""
-    pipes = {name: Pipeline(rig, PipelineConfig(tracking=tc)) for name, tc in MODES.items()}
-    rows: dict[str, list[dict]] = {name: [] for name in MODES}
+def run_modes(
+    rig: Any, frames: list[StereoFrame], truths: list[Any], repeats: int = 1
+) -> dict[str, list[dict]]:
+    """Every mode on the frames, interleaved; per frame: mode, ms, detected, errors.
+
+    With `repeats` > 1 the whole sequence runs that many times (fresh pipelines, the same
+    results); a frame's wall and CPU times are the least over the runs (the shared machine's
+    load only ever adds time).
+    """
     names = list(MODES)
-    for i, (f, truth) in enumerate(zip(frames, truths, strict=True)):
-        order = names if i % 2 == 0 else names[::-1]
-        for name in order:
-            c0 = time.process_time()
-            d = pipes[name].process(f)
-            cpu_ms = (time.process_time() - c0) * 1e3
-            row = {"mode": d.mode, "ms": d.times_ms["total"], "cpu": cpu_ms, "detected": d.detected}
-            if d.detected and truth is not None:
-                u, p = d.axis.direction, d.axis.point
-                row["angle_deg"] = float(np.degrees(np.arccos(min(1.0, abs(u @ truth[1])))))
-                w = truth[0] - p
-                row["dist_m"] = float(np.linalg.norm(w - (w @ u) * u))
-            rows[name].append(row)
-    return rows
+    runs: list[dict[str, list[dict]]] = []
+    for _ in range(max(1, repeats)):
+        pipes = {name: Pipeline(rig, PipelineConfig(tracking=tc)) for name, tc in MODES.items()}
+        rows: dict[str, list[dict]] = {name: [] for name in MODES}
+        for i, (f, truth) in enumerate(zip(frames, truths, strict=True)):
+            order = names if i % 2 == 0 else names[::-1]
+            for name in order:
+                c0 = time.thread_time()
+                d = pipes[name].process(f)
+                cpu_ms = (time.thread_time() - c0) * 1e3
+                row = {"mode": d.mode, "ms": d.times_ms["total"], "cpu": cpu_ms}
+                row["detected"] = d.detected
+                if d.detected and truth is not None:
+                    u, p = d.axis.direction, d.axis.point
+                    row["angle_deg"] = float(np.degrees(np.arccos(min(1.0, abs(u @ truth[1])))))
+                    w = truth[0] - p
+                    row["dist_m"] = float(np.linalg.norm(w - (w @ u) * u))
+                rows[name].append(row)
+        runs.append(rows)
+    out = runs[0]
+    for name in names:
+        for i, row in enumerate(out[name]):
+            row["ms"] = min(r[name][i]["ms"] for r in runs)
+            row["cpu"] = min(r[name][i]["cpu"] for r in runs)
+    return out
 
 
 def stream_latency(rig: Any, frames: list[StereoFrame], tracking: bool) -> tuple[float, float]:
@@ -128,6 +148,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="scene seed")
     ap.add_argument("--loss", type=int, default=3, help="frames without the pipe (induced loss)")
     ap.add_argument("--cache", type=Path, default=None, help="pickle of the renders (reused)")
+    ap.add_argument(
+        "--repeats", type=int, default=1, help="approach runs; per frame the least time counts"
+    )
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
     t = time.perf_counter()
@@ -141,15 +164,24 @@ def main(argv: list[str] | None = None) -> int:
     free_range = range(n // 3, n // 3 + 12)
     free_items = [pipe[i] for i in range(n // 3)] + [data["free"][i] for i in free_range]
     runs = {
-        "approach": run_modes(rig, stereo_frames(pipe, period), [it[5] for it in pipe]),
+        "approach": run_modes(
+            rig, stereo_frames(pipe, period), [it[5] for it in pipe], args.repeats
+        ),
         "loss": run_modes(rig, stereo_frames(loss_items, period), [it[5] for it in loss_items]),
         "free": run_modes(rig, stereo_frames(free_items, period), [it[5] for it in free_items]),
     }
     frames = stereo_frames(pipe, period)
-    lat = {m: stream_latency(rig, frames, m != "detect") for m in ("detect", "track")}
+    lat: dict[str, tuple[float, float]] = {}
+    for _ in range(max(1, args.repeats)):  # alternating; per mode the run of least median
+        for m in ("detect", "track"):
+            got = stream_latency(rig, frames, m != "detect")
+            lat[m] = min(lat.get(m, got), got)
     base = float(np.median([r["ms"] for r in runs["approach"]["detect"]]))
     base_cpu = float(np.median([r["cpu"] for r in runs["approach"]["detect"]]))
-    print(f"\n{n} frames, loss of {args.loss} frames at {k0}, {len(free_range)} pipe-free frames")
+    print(
+        f"\n{n} frames ({args.repeats} runs, per frame the least time), loss of {args.loss} "
+        f"frames at {k0}, {len(free_range)} pipe-free frames"
+    )
     print(
         "| mode | ms per pair, median / p95 | tracked frames: median ms | ratio to detect "
         "(all / tracked) | CPU ms per pair, median (ratio) | frames tracked | "
