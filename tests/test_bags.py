@@ -19,7 +19,7 @@ from pipevision.io.bag_writer import (
     truth_path,
     write_stereo_bag,
 )
-from pipevision.io.bags import BagConfig, BagSource, decode_image, imu_rotation
+from pipevision.io.bags import BagConfig, BagSource, decode_image, imu_rotation, open_bag
 from pipevision.io.process_bag import ProcessBagConfig, process_bag, process_bags
 from pipevision.io.results import read_rows
 from pipevision.io.stamps import StampMatcher
@@ -469,3 +469,39 @@ def test_real_pipeline_round_trip(tmp_path, bags):
             d = np.asarray(r["axis_point"]) - t["axis_point"]
             off = d - np.dot(d, t["axis_dir"]) * np.asarray(t["axis_dir"])
             assert np.linalg.norm(off) < 0.05 * np.linalg.norm(t["axis_point"])
+
+
+def test_one_pass_signals_match_the_whole_bag_with_slow_signals(tmp_path, rendered):
+    """Images and signals are read in one pass; a pair waits for the samples after it."""
+    import dataclasses
+    import functools
+
+    from pipevision.io.bag_signals import read_signals
+
+    src, frames = rendered
+
+    def slow(topic, msg, seq):  # joints every 2nd frame (moving), the IMU every 3rd
+        if topic.endswith("joint_states"):
+            return None if seq % 2 else dataclasses.replace(msg, position=msg.position + 0.1 * seq)
+        if topic.endswith("imu/data") and seq % 3:
+            return None
+        return msg
+
+    bag = write_stereo_bag(tmp_path / "slow.bag", frames, src.rig, fmt="ros1", tamper=slow)
+    source = BagSource(bag, R_cam_imu=np.eye(3))
+    with open_bag(bag) as reader:
+        whole = read_signals(
+            functools.partial(source._messages, reader), source.topics,
+            source.config.joint_names, with_imu=True,
+        )  # fmt: skip
+    got = [(c.args, c()) for c in source.pending()]
+    assert len(got) == N
+    for (_snapshot, *pair), frame in got:
+        ref = source._pair(whole, *pair)
+        assert isinstance(frame, StereoFrame) and isinstance(ref, StereoFrame)
+        np.testing.assert_array_equal(frame.q_arm, ref.q_arm)
+        np.testing.assert_array_equal(frame.gravity_cam, ref.gravity_cam)
+    # frame 1 lies between the joint samples of frames 0 and 2: interpolated, not held
+    q = [f.q_arm for _, f in got]
+    np.testing.assert_allclose(q[1], 0.5 * (q[0] + q[2]), atol=1e-12)
+    assert not np.allclose(q[1], q[0])

@@ -3,7 +3,9 @@
 `read_signals` makes one pass over the JointState, Imu and CameraInfo topics of a bag (none of
 them is required) and keeps every sample by stamp. A sample that cannot be used (a NaN, a wrong
 number of values) is kept as NaN, so a pair interpolated from it is recognised, and its reason is
-kept by stamp for the pair's fault row (`pipevision.io.pair_faults`).
+kept by stamp for the pair's fault row (`pipevision.io.pair_faults`). `SignalStream` is the same
+fed message by message: `BagSource.pending` reads the signals in the images' pass (a pair waits
+until the signals cover its stamp) instead of a whole pass over the bag before the first pair.
 """
 
 from __future__ import annotations
@@ -115,3 +117,161 @@ def gravity_at(
         return None
     # An accelerometer at rest measures the reaction to gravity: gravity points along -a.
     return R_cam_imu @ (-a / n)
+
+
+class _Growing:
+    """Samples appended in stamp order; `view()` is an immutable snapshot without a copy."""
+
+    def __init__(self, width: int) -> None:
+        self.stamps = np.empty(64, np.int64)
+        self.values = np.empty((64, width)) if width else None
+        self.n = 0
+        self.in_order = True
+
+    def append(self, stamp: int, value: np.ndarray | None = None) -> None:
+        if self.n == self.stamps.size:  # doubled: earlier views keep the old buffers
+            self.stamps = np.concatenate([self.stamps, np.empty_like(self.stamps)])
+            if self.values is not None:
+                self.values = np.concatenate([self.values, np.empty_like(self.values)])
+        if self.n and stamp < self.stamps[self.n - 1]:
+            self.in_order = False
+        self.stamps[self.n] = stamp
+        if self.values is not None:
+            self.values[self.n] = value
+        self.n += 1
+
+    def signal(self) -> SampledSignal | None:
+        """The samples so far as a SampledSignal (None without samples)."""
+        if not self.n:
+            return None
+        assert self.values is not None
+        t, v = self.stamps[: self.n], self.values[: self.n]
+        if not self.in_order:
+            return SampledSignal(t, v)  # sorts (a copy)
+        sig = SampledSignal.__new__(SampledSignal)
+        sig.stamps_ns, sig.values = t, v
+        return sig
+
+    def sorted_stamps(self) -> np.ndarray:
+        t = self.stamps[: self.n]
+        return t if self.in_order else np.sort(t)
+
+
+class SignalStream:
+    """`read_signals` fed message by message, read in the same pass as the images.
+
+    The images' pass (`pipevision.io.bags.BagSource.pending`) reads these topics too and holds
+    each matched pair until `covers` its stamp: every signal topic has either sent all its
+    messages (the bag's index counts) or reached a sample stamped at or after the pair (joints;
+    the IMU's window; camera_info's matching distance). The pair's `snapshot()` then gives what
+    `read_signals` over the whole bag gives at that stamp, for topics whose stamps increase in
+    bag order (a topic whose samples arrive out of stamp order is sorted, and is exact once it
+    is read to the stamp). The camera_info period is the median gap of the stamps so far (the
+    first 64 gaps: a dropped message later does not change it).
+
+    Args:
+        topics: the bag's topics.
+        joint_names: the arm joints, in order.
+        with_imu: read the IMU's acceleration.
+        counts: messages per topic (the bag's index).
+        tolerance_ns: the pairs' stamp tolerance (the right image's stamp may be this late).
+        imu_half_ns: half the IMU averaging window.
+    """
+
+    def __init__(
+        self,
+        topics: BagTopics,
+        joint_names: tuple[str, ...],
+        with_imu: bool,
+        counts: dict[str, int],
+        tolerance_ns: int,
+        imu_half_ns: int,
+    ) -> None:
+        wanted = {
+            topics.joints: "joints",
+            topics.imu if with_imu else None: "imu",
+            topics.left_info: "left",
+            topics.right_info: "right",
+        }
+        wanted.pop(None, None)
+        self.wanted: dict[str, str] = {t: w for t, w in wanted.items() if t is not None}
+        self.joint_names = joint_names
+        self.remaining = {t: int(counts.get(t, 0)) for t in self.wanted}
+        self.latest = {t: -(2**62) for t in self.wanted}
+        self.tolerance_ns, self.imu_half_ns = tolerance_ns, imu_half_ns
+        self.bad: dict[str, dict[int, str]] = {}
+        self.joints = _Growing(len(joint_names))
+        self.acc = _Growing(3)
+        self.infos = {"left": _Growing(0), "right": _Growing(0)}
+        self._half: dict[str, int] = {}
+
+    @property
+    def topics(self) -> list[str]:
+        """The signal topics to read."""
+        return list(self.wanted)
+
+    def add(self, topic: str, t_bag: int, msg: Any) -> None:
+        """Fold in one message of a signal topic (as `read_signals` does)."""
+        what, t = self.wanted[topic], header_stamp_ns(msg, t_bag)
+        self.remaining[topic] -= 1
+        self.latest[topic] = max(self.latest[topic], t)
+        if what == "joints":
+            names = [str(n) for n in msg.name]
+            if names and not set(self.joint_names) <= set(names):
+                return  # not the arm's JointState (another part of the robot)
+            position = np.asarray(msg.position, float).reshape(-1)
+            problem = joint_sample_problem(names, position, self.joint_names)
+            if problem:
+                self.bad.setdefault(topic, {})[t] = problem
+                q = np.full(len(self.joint_names), np.nan)
+            elif names:
+                index = {n: i for i, n in enumerate(names)}
+                q = position[[index[n] for n in self.joint_names]]
+            else:
+                q = position
+            if q.size != len(self.joint_names):  # read_signals would fail on it as well
+                q = np.full(len(self.joint_names), np.nan)
+            self.joints.append(t, q)
+        elif what == "imu":
+            a = msg.linear_acceleration
+            v = np.array([a.x, a.y, a.z], float)
+            if not np.all(np.isfinite(v)):
+                self.bad.setdefault(topic, {})[t] = f"linear_acceleration is not finite ({v})"
+            self.acc.append(t, v)
+        else:
+            self.infos[what].append(t)
+
+    def _half_period(self, side: str) -> int:
+        if side in self._half:
+            return self._half[side]
+        g = self.infos[side]
+        stamps = g.sorted_stamps()
+        half = int(np.median(np.diff(stamps)) // 2) if stamps.size > 1 else 0
+        if stamps.size > 64:
+            self._half[side] = half  # frozen from the first 64 gaps
+        return half
+
+    def covers(self, stamp_ns: int) -> bool:
+        """True when every signal topic is read far enough for a pair at `stamp_ns`."""
+        t = stamp_ns + self.tolerance_ns
+        for topic, what in self.wanted.items():
+            if self.remaining[topic] <= 0:
+                continue
+            ahead = 0
+            if what == "imu":
+                ahead = self.imu_half_ns
+            elif what in ("left", "right"):
+                ahead = max(self.tolerance_ns, self._half_period(what))
+            if self.latest[topic] < t + ahead:
+                return False
+        return True
+
+    def snapshot(self) -> BagSignals:
+        """The signals read so far (immutable: later messages do not change it)."""
+        out = BagSignals(self.joints.signal(), self.acc.signal())
+        out.bad = {k: dict(v) for k, v in self.bad.items()}
+        for side, g in self.infos.items():
+            if g.n:
+                out.info_stamps[side] = g.sorted_stamps()
+                out.info_half_period_ns[side] = self._half_period(side)
+        return out

@@ -11,6 +11,7 @@ read before it; a fault of one pair skips only that pair (`pipevision.io.pair_fa
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import dataclasses
 import functools
@@ -28,7 +29,7 @@ from rosbags.image import ImageError as RosImageError
 from rosbags.image import message_to_cvimage
 
 from pipevision.errors import BagFormatError, UsageError
-from pipevision.io.bag_signals import BagSignals, gravity_at, header_stamp_ns, read_signals
+from pipevision.io.bag_signals import BagSignals, SignalStream, gravity_at, header_stamp_ns
 from pipevision.io.pair_faults import PairFault, has_stamp_near, nearest_reason
 from pipevision.io.stamps import StampMatcher
 from pipevision.io.topics import COMPRESSED, BagTopics, describe_topics, discover_topics
@@ -39,6 +40,9 @@ ARM_JOINT_NAMES = tuple(f"arm_joint_{i}" for i in range(1, 8))
 # IMU axes -> `cam` for the IMU frames `imu_rotation` knows (vehicle: SNAME x fwd, y stbd, z down;
 # vehicle_flu: ROS REP 103 base_link x fwd, y left, z up).
 IMU_FRAMES = ("cam", "vehicle", "vehicle_flu")
+# matched pairs held at most while the signals catch up (a slow IMU, a lagging JointState): a
+# raw 1292x964 pair is 7.5 MB
+_MAX_WAITING = 32
 
 
 @dataclass(frozen=True)
@@ -338,26 +342,44 @@ class BagSource:
         self.stats["faults"] = 0
         self.faults = []
         left, right = self.topics.left, self.topics.right
+        tol = int(round(cfg.tolerance_s * 1e9))
+        # one pass over images and signals; a pair waits until the signals cover its stamp
+        stream = SignalStream(
+            self.topics, cfg.joint_names, self.R_cam_imu is not None, self.counts, tol,
+            int(cfg.imu_window_s * 1e9),
+        )  # fmt: skip
+        waiting: collections.deque[tuple[int, Any, Any, int]] = collections.deque()
+
+        def release(all_: bool) -> Iterator[Callable[[], StereoFrame | PairFault]]:
+            while waiting and (all_ or len(waiting) > _MAX_WAITING or stream.covers(waiting[0][0])):
+                t_left, msg_l, msg_r, s = waiting.popleft()
+                yield functools.partial(self._checked, stream.snapshot(), t_left, msg_l, msg_r, s)
+
         keep_large_buffers()
         with contextlib.closing(self._reader()) as reader:
-            signals = read_signals(
-                functools.partial(self._messages, reader),
-                self.topics,
-                cfg.joint_names,
-                with_imu=self.R_cam_imu is not None,
-            )
             seq = 0
-            for topic, t_bag, msg in self._messages(reader, left, right):
-                pair = matcher.push(0 if topic == left else 1, header_stamp_ns(msg, t_bag), msg)
-                if pair is None:
-                    continue
-                t_left, msg_l, msg_r = pair
-                seq += 1
-                self.stats["pairs"] = seq
-                if t_left in self.skip_stamps:
-                    self.stats["skipped"] += 1
-                    continue
-                yield functools.partial(self._checked, signals, t_left, msg_l, msg_r, seq - 1)
+            try:
+                for topic, t_bag, msg in self._messages(reader, left, right, *stream.topics):
+                    if topic != left and topic != right:
+                        stream.add(topic, t_bag, msg)
+                        yield from release(False)
+                        continue
+                    side = 0 if topic == left else 1
+                    pair = matcher.push(side, header_stamp_ns(msg, t_bag), msg)
+                    if pair is None:
+                        continue
+                    t_left, msg_l, msg_r = pair
+                    seq += 1
+                    self.stats["pairs"] = seq
+                    if t_left in self.skip_stamps:
+                        self.stats["skipped"] += 1
+                        continue
+                    waiting.append((t_left, msg_l, msg_r, seq - 1))
+                    yield from release(False)
+            except BagFormatError:
+                yield from release(True)  # the pairs read before the bag's fault
+                raise
+            yield from release(True)  # the bag ended: every signal is complete
             matcher.finish()
             self.stats["unmatched_left"], self.stats["unmatched_right"] = matcher.unmatched
 
