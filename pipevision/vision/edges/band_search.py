@@ -82,7 +82,19 @@ class _Axis:
     a_range: tuple[float, float]  # the last extent along t about o [px]
 
 
+_LAST_AXIS: list[tuple[PredictedLines, _Axis | None]] = []  # band_box, then search_bands
+
+
 def _axis(pred: PredictedLines) -> _Axis | None:
+    last = _LAST_AXIS[0] if _LAST_AXIS else None
+    if last is not None and last[0] is pred:
+        return last[1]
+    ax = _axis_of(pred)
+    _LAST_AXIS[:] = [(pred, ax)]
+    return ax
+
+
+def _axis_of(pred: PredictedLines) -> _Axis | None:
     up, lo = (np.asarray(ln, float) for ln in pred.limbs)
     mid = up - lo  # both normals point into the pipe: their difference is across it
     n = float(np.hypot(mid[0], mid[1]))

@@ -53,12 +53,22 @@ def find_terminals(
     s_u = _across(upper.line, o, t, m, 0.0)
     s_l = _across(lower.line, o, t, m, 0.0)
     half_w = 0.5 * abs(s_u - s_l)
-    a_r, s_r = (R - o) @ t, (R - o) @ m
-    inside = np.abs(s_r) < 0.8 * half_w
-    if inside.sum() < 3:
+    ends: list[tuple[float, float]] = []  # the ROI's extent between the limbs (when needed)
+
+    def roi_ends() -> list[tuple[float, float]]:
+        if not ends:
+            a_r, s_r = (R - o) @ t, (R - o) @ m
+            inside = np.abs(s_r) < 0.8 * half_w
+            if inside.sum() >= 3:
+                ends.extend([(-1.0, float(a_r[inside].min())), (1.0, float(a_r[inside].max()))])
+            else:
+                ends.append((0.0, 0.0))  # too few ROI pixels between the limbs: no terminal
+        return ends
+
+    if not predicted and len(roi_ends()) < 2:
         return []
     out = []
-    for sign, a_end in ((-1.0, float(a_r[inside].min())), (1.0, float(a_r[inside].max()))):
+    for k, sign in enumerate((-1.0, 1.0)):
         t_out = sign * t
         # a predicted terminal of this end faces into the pipe: its normal is along -t_out
         pred = [ln for ln in predicted if float(np.asarray(ln)[:2] @ t_out) < -0.5]
@@ -67,7 +77,10 @@ def find_terminals(
             a_pred = -(pred[0][:2] @ o + pred[0][2]) / float(pred[0][:2] @ t_out)
             term = _terminal(frame, upper, lower, o, t_out, m, float(a_pred), cfg, band_px)
         if term is None:  # no prediction, or not found near it: the detection's search
-            term = _terminal(frame, upper, lower, o, t_out, m, a_end * sign, cfg)
+            found = roi_ends()
+            if len(found) < 2:
+                continue
+            term = _terminal(frame, upper, lower, o, t_out, m, found[k][1] * sign, cfg)
         if term is not None:
             out.append(term)
     return out
