@@ -505,3 +505,55 @@ def test_one_pass_signals_match_the_whole_bag_with_slow_signals(tmp_path, render
     q = [f.q_arm for _, f in got]
     np.testing.assert_allclose(q[1], 0.5 * (q[0] + q[2]), atol=1e-12)
     assert not np.allclose(q[1], q[0])
+
+
+def test_odometry_gives_each_frame_its_camera_pose(tmp_path, rendered):
+    """A nav_msgs/Odometry topic (base_link in odom) becomes StereoFrame.T_world_cam."""
+    from scipy.spatial.transform import Rotation
+
+    from pipevision.io.bags import odometry_camera
+    from pipevision.robot import RobotModel
+    from pipevision.transforms import invert_T
+
+    src, frames = rendered
+    T_child_cam = odometry_camera(RobotModel.load().T_vehicle_cam)
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    T = ts.types
+    truth = [src.truths[f.stamp_ns].T_world_cam for f in frames]
+
+    def odometry(topic, msg, seq):  # the IMU's messages replaced by the vehicle's odometry
+        if not topic.endswith("imu/data"):
+            return msg
+        T_odom_child = truth[seq] @ invert_T(T_child_cam)
+        x, y, z, w = Rotation.from_matrix(T_odom_child[:3, :3]).as_quat()
+        if seq == 1:  # the other hemisphere: the same rotation
+            x, y, z, w = -x, -y, -z, -w
+        p = T_odom_child[:3, 3]
+        pose = T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=p[0], y=p[1], z=p[2]),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
+        )
+        cov = np.zeros(36)
+        twist = T["geometry_msgs/msg/Twist"](
+            linear=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+            angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+        )
+        return T["nav_msgs/msg/Odometry"](
+            header=msg.header,
+            child_frame_id="base_link",
+            pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov),
+            twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=cov),
+        )
+
+    R_imu_cam = np.eye(3)
+    bag = write_stereo_bag(
+        tmp_path / "odom.bag", frames, src.rig, fmt="ros1", R_imu_cam=R_imu_cam, tamper=odometry
+    )
+    source = BagSource(bag)
+    assert source.topics.odom == "/imu/data" and source.topics.imu is None
+    assert all(f.T_world_cam is None for f in source)  # not asked for
+    source.T_child_cam = T_child_cam
+    got = list(source)
+    assert len(got) == N
+    for f, T_true in zip(got, truth, strict=True):
+        np.testing.assert_allclose(f.T_world_cam, T_true, atol=1e-9)

@@ -33,6 +33,29 @@ class BagSignals:
     bad: dict[str, dict[int, str]] = field(default_factory=dict)  # topic -> {stamp: problem}
     info_stamps: dict[str, np.ndarray] = field(default_factory=dict)  # side -> sorted stamps
     info_half_period_ns: dict[str, int] = field(default_factory=dict)  # side -> median gap / 2
+    odom: SampledSignal | None = None  # (N, 7) vehicle position [m] + quaternion (w, x, y, z)
+
+
+def odom_pose(odom: SampledSignal | None, t: int, gap_ns: int) -> np.ndarray | None:
+    """(4, 4) the odometry's pose (child frame in its fixed frame) at `t`, or None.
+
+    Position and quaternion are interpolated linearly (the quaternion renormalised: the
+    rotation between two samples is small); None without a sample within `gap_ns`.
+    """
+    if odom is None:
+        return None
+    v = odom.interpolate(t, gap_ns)
+    if v is None:
+        return None
+    w, x, y, z = v[3:] / np.linalg.norm(v[3:])
+    T = np.eye(4)
+    T[:3, :3] = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+    T[:3, 3] = v[:3]
+    return T
 
 
 def header_stamp_ns(msg: Any, fallback_ns: int) -> int:
@@ -186,12 +209,14 @@ class SignalStream:
         counts: dict[str, int],
         tolerance_ns: int,
         imu_half_ns: int,
+        with_odom: bool = False,
     ) -> None:
         wanted = {
             topics.joints: "joints",
             topics.imu if with_imu else None: "imu",
             topics.left_info: "left",
             topics.right_info: "right",
+            topics.odom if with_odom else None: "odom",
         }
         wanted.pop(None, None)
         self.wanted: dict[str, str] = {t: w for t, w in wanted.items() if t is not None}
@@ -203,6 +228,7 @@ class SignalStream:
         self.joints = _Growing(len(joint_names))
         self.acc = _Growing(3)
         self.infos = {"left": _Growing(0), "right": _Growing(0)}
+        self.odom = _Growing(7)  # position (3) [m], quaternion (w, x, y, z), one hemisphere
         self._half: dict[str, int] = {}
 
     @property
@@ -238,6 +264,18 @@ class SignalStream:
             if not np.all(np.isfinite(v)):
                 self.bad.setdefault(topic, {})[t] = f"linear_acceleration is not finite ({v})"
             self.acc.append(t, v)
+        elif what == "odom":
+            pose = msg.pose.pose
+            p, q = pose.position, pose.orientation
+            v = np.array([p.x, p.y, p.z, q.w, q.x, q.y, q.z], float)
+            n = float(np.linalg.norm(v[3:]))
+            if not (np.all(np.isfinite(v)) and n > 0):
+                return  # an unusable pose is no sample (the tracking predicts without it)
+            v[3:] /= n
+            g = self.odom
+            if g.n and float(v[3:] @ g.values[g.n - 1, 3:]) < 0:  # type: ignore[index]
+                v[3:] = -v[3:]  # the same rotation, next to the last (interpolation)
+            g.append(t, v)
         else:
             self.infos[what].append(t)
 
@@ -268,7 +306,7 @@ class SignalStream:
 
     def snapshot(self) -> BagSignals:
         """The signals read so far (immutable: later messages do not change it)."""
-        out = BagSignals(self.joints.signal(), self.acc.signal())
+        out = BagSignals(self.joints.signal(), self.acc.signal(), odom=self.odom.signal())
         out.bad = {k: dict(v) for k, v in self.bad.items()}
         for side, g in self.infos.items():
             if g.n:

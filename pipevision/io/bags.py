@@ -29,7 +29,13 @@ from rosbags.image import ImageError as RosImageError
 from rosbags.image import message_to_cvimage
 
 from pipevision.errors import BagFormatError, UsageError
-from pipevision.io.bag_signals import BagSignals, SignalStream, gravity_at, header_stamp_ns
+from pipevision.io.bag_signals import (
+    BagSignals,
+    SignalStream,
+    gravity_at,
+    header_stamp_ns,
+    odom_pose,
+)
 from pipevision.io.pair_faults import PairFault, has_stamp_near, nearest_reason
 from pipevision.io.stamps import StampMatcher
 from pipevision.io.topics import COMPRESSED, BagTopics, describe_topics, discover_topics
@@ -83,6 +89,16 @@ def imu_rotation(imu_frame: str, T_vehicle_cam: np.ndarray | None = None) -> np.
         raise BagFormatError(f"imu frame {imu_frame!r} needs T_vehicle_cam (system extrinsics)")
     R_cam_vehicle = np.asarray(T_vehicle_cam, float)[:3, :3].T
     return R_cam_vehicle @ (np.diag([1.0, -1.0, -1.0]) if imu_frame == "vehicle_flu" else np.eye(3))
+
+
+def odometry_camera(T_vehicle_cam: np.ndarray) -> np.ndarray:
+    """(4, 4) the camera in a nav_msgs/Odometry child frame, from `cam` in the vehicle frame.
+
+    The child frame is ROS REP 103's base_link (x forward, y left, z up); the vehicle frame is
+    x forward, y starboard, z down (`pipevision.robot`).
+    """
+    T_flu_vehicle = np.diag([1.0, -1.0, -1.0, 1.0])
+    return T_flu_vehicle @ np.asarray(T_vehicle_cam, float)
 
 
 def decode_image(msg: Any, where: str) -> np.ndarray:
@@ -222,7 +238,10 @@ class BagSource:
 
     Attributes:
         topics: the topics read. stats: pairs, unmatched_left/right, skipped, faults (after
-        iterating). faults: the `PairFault`s of the last iteration.
+        iterating). faults: the `PairFault`s of the last iteration. T_child_cam: (4, 4) the
+        camera in the odometry's child frame (`odometry_camera`); when set and the bag has a
+        nav_msgs/Odometry topic, each frame's `T_world_cam` is the odometry's pose at its stamp
+        times it (None: the odometry is not read).
     """
 
     def __init__(
@@ -237,6 +256,9 @@ class BagSource:
         self.path = Path(path)
         self.config = config or BagConfig()
         self.R_cam_imu = None if R_cam_imu is None else np.asarray(R_cam_imu, float)
+        # (4, 4) the camera in the odometry's child frame (`odometry_camera`); None: the
+        # bag's nav_msgs/Odometry is not read (the line tracking predicts without it)
+        self.T_child_cam: np.ndarray | None = None
         self.skip_stamps = frozenset(skip_stamps)
         self.image_size = image_size
         self.stats: dict[str, int] = {}
@@ -346,7 +368,7 @@ class BagSource:
         # one pass over images and signals; a pair waits until the signals cover its stamp
         stream = SignalStream(
             self.topics, cfg.joint_names, self.R_cam_imu is not None, self.counts, tol,
-            int(cfg.imu_window_s * 1e9),
+            int(cfg.imu_window_s * 1e9), with_odom=self.T_child_cam is not None,
         )  # fmt: skip
         waiting: collections.deque[tuple[int, Any, Any, int]] = collections.deque()
 
@@ -448,6 +470,10 @@ class BagSource:
         if gravity is not None and not np.all(np.isfinite(gravity)) and tops.imu:
             t_bad, why = nearest_reason(sig.bad.get(tops.imu), t_left)
             return fault(tops.imu, t_bad, "imu", why)
+        T_world_cam = None
+        if self.T_child_cam is not None:
+            T_odom_child = odom_pose(sig.odom, t_left, gap)
+            T_world_cam = None if T_odom_child is None else T_odom_child @ self.T_child_cam
         return StereoFrame(
             left=images[0],
             right=images[1],
@@ -457,6 +483,7 @@ class BagSource:
             seq=seq,
             source=str(self.path),
             frame_id=str(msg_l.header.frame_id) or "cam",
+            T_world_cam=T_world_cam,
         )
 
     def _read_error(self, err: Exception, topics: tuple[str, ...]) -> BagFormatError:

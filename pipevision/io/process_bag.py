@@ -52,7 +52,7 @@ from pipevision.io.bag_outputs import (
     write_calibration,
     write_poses,
 )
-from pipevision.io.bags import BagConfig, BagSource, imu_rotation
+from pipevision.io.bags import BagConfig, BagSource, imu_rotation, odometry_camera
 from pipevision.io.pair_faults import PairFault, fault_result
 from pipevision.io.prefetch import decoded
 from pipevision.io.results import ResultsWriter
@@ -162,16 +162,19 @@ def bag_imu_rotation(source: BagSource, imu_frame: str, calib: Path) -> np.ndarr
         return None
     if imu_frame == "cam":
         return np.eye(3)
+    return imu_rotation(imu_frame, _vehicle_cam(calib))
+
+
+def _vehicle_cam(calib: Path) -> np.ndarray:
+    """T_vehicle_cam: `calib/system_extrinsics.yaml` when there, else the robot model's."""
     from pipevision.calib_files import find_system_extrinsics
 
     system = find_system_extrinsics(calib)
     if system is not None:
-        T_vehicle_cam = system.T_vehicle_cam
-    else:
-        from pipevision.robot import RobotModel
+        return np.asarray(system.T_vehicle_cam, float)
+    from pipevision.robot import RobotModel
 
-        T_vehicle_cam = RobotModel.load().T_vehicle_cam
-    return imu_rotation(imu_frame, T_vehicle_cam)
+    return np.asarray(RobotModel.load().T_vehicle_cam, float)
 
 
 def _prepare(
@@ -235,6 +238,8 @@ def process_bag(
     try:
         source.skip_stamps = frozenset(writer.done)
         source.R_cam_imu = bag_imu_rotation(source, cfg.imu_frame, calib)
+        if source.topics.odom is not None:  # the camera's motion for the line tracking
+            source.T_child_cam = odometry_camera(_vehicle_cam(calib))
         from pipevision.calib_files import load_stereo
 
         rig = load_stereo(calib)

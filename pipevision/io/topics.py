@@ -3,7 +3,8 @@
 Found without flags when they follow the ROS conventions: a pair of image topics that differ only
 in `left` / `right` (`/stereo/left/image_raw`, `/stereo/right/image_raw`), each image's
 `camera_info` beside it (`<ns>/left/camera_info`), image_transport's `<image topic>/compressed`
-for CompressedImage, `/joint_states` and `/imu/data`. Any of them can be named explicitly.
+for CompressedImage, `/joint_states`, `/imu/data` and `/odom` (nav_msgs/Odometry). Any of them
+can be named explicitly.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ COMPRESSED = "sensor_msgs/msg/CompressedImage"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 IMU = "sensor_msgs/msg/Imu"
+ODOMETRY = "nav_msgs/msg/Odometry"
 # Preference among image topic names (lower is better): unrectified first, the pipeline
 # undistorts itself; rectified images are taken only when nothing else is there.
 _NAME_RANK = (("image_raw", 0), ("image_color", 1), ("image", 2), ("image_mono", 3))
@@ -36,6 +38,7 @@ class BagTopics:
     right_info: str | None = None
     joints: str | None = None  # sensor_msgs/JointState with the arm joints
     imu: str | None = None  # sensor_msgs/Imu (gravity from linear_acceleration)
+    odom: str | None = None  # nav_msgs/Odometry (the camera's motion, for the line tracking)
 
 
 def _rank(topic: str, msgtype: str) -> tuple[int, int, str]:
@@ -122,6 +125,7 @@ def discover_topics(
     right_info: str | None = None,
     joints: str | None = None,
     imu: str | None = None,
+    odom: str | None = None,
     counts: Mapping[str, int] | None = None,
     where: str = "bag",
 ) -> BagTopics:
@@ -175,6 +179,7 @@ def discover_topics(
         check(name, (CAMERA_INFO,), what)
     check(joints, (JOINT_STATE,), "joint state")
     check(imu, (IMU,), "IMU")
+    check(odom, (ODOMETRY,), "odometry")
     if left_info is None and types.get(info_topic(left)) == CAMERA_INFO:
         left_info = info_topic(left)
     if right_info is None and types.get(info_topic(right)) == CAMERA_INFO:
@@ -186,4 +191,5 @@ def discover_topics(
         right_info=right_info,
         joints=joints if joints is not None else _pick(types, JOINT_STATE, "/joint_states"),
         imu=imu if imu is not None else _pick(types, IMU, "/imu/data"),
+        odom=odom if odom is not None else _pick(types, ODOMETRY, "/odom"),
     )
