@@ -229,7 +229,7 @@ class SignalStream:
         self.acc = _Growing(3)
         self.infos = {"left": _Growing(0), "right": _Growing(0)}
         self.odom = _Growing(7)  # position (3) [m], quaternion (w, x, y, z), one hemisphere
-        self._half: dict[str, int] = {}
+        self._half: dict[str, tuple[int, int]] = {}  # side -> (stamps seen, half period)
 
     @property
     def topics(self) -> list[str]:
@@ -280,13 +280,13 @@ class SignalStream:
             self.infos[what].append(t)
 
     def _half_period(self, side: str) -> int:
-        if side in self._half:
-            return self._half[side]
         g = self.infos[side]
+        n, half = self._half.get(side, (-1, 0))
+        if n == g.n or n > 64:  # unchanged, or frozen from the first 64 gaps
+            return half
         stamps = g.sorted_stamps()
         half = int(np.median(np.diff(stamps)) // 2) if stamps.size > 1 else 0
-        if stamps.size > 64:
-            self._half[side] = half  # frozen from the first 64 gaps
+        self._half[side] = (g.n, half)
         return half
 
     def covers(self, stamp_ns: int) -> bool:
