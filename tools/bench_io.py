@@ -82,7 +82,7 @@ def _alone_rate(calib: Path, frames: list[StereoFrame]) -> tuple[float, float]:
     return len(frames) / (time.perf_counter() - t), len(frames) / (time.thread_time() - c)
 
 
-def bench_bags(root: Path, n: int, scale: float, repeat: int = 1) -> None:
+def bench_bags(root: Path, n: int, scale: float, repeat: int = 1, repeats: int = 1) -> None:
     """Pairs per second of process-bag, with and without the pipeline."""
     kinds = (
         ("ros1", "raw", "ros1_raw.bag"),
@@ -119,25 +119,38 @@ def bench_bags(root: Path, n: int, scale: float, repeat: int = 1) -> None:
                 f"  {'':12s} stream with pipeline: frame -> publish latency median "
                 f"{s.latency_median_s * 1e3:.1f} ms, p95 {s.latency_p95_s * 1e3:.1f} ms"
             )
-        stamps: list[float] = []
-        c0, p0 = time.thread_time(), time.process_time()
-        r = process_bag(
-            bag,
-            pipeline_processor,
-            ProcessBagConfig(out_dir=root / f"out_pipe_{name}"),
-            progress=lambda _, s=stamps: s.append(time.perf_counter()),
-        )
-        main_cpu, all_cpu = time.thread_time() - c0, time.process_time() - p0
+        best: tuple[float, Any, list[float], float, float] | None = None
+        for k in range(max(1, repeats)):  # alternating with the pipeline alone; the best run
+            if k:
+                alone.append(_alone_rate(calib, frames))
+            stamps: list[float] = []
+            c0, p0, t0 = time.thread_time(), time.process_time(), time.perf_counter()
+            r = process_bag(
+                bag,
+                pipeline_processor,
+                ProcessBagConfig(out_dir=root / f"out_pipe_{name}", resume=False),
+                progress=lambda _, s=stamps: s.append(time.perf_counter()),
+            )
+            run = (time.perf_counter() - t0, r, stamps, time.thread_time() - c0,
+                   time.process_time() - p0)  # fmt: skip
+            best = run if best is None or run[0] < best[0] else best
+        assert best is not None
+        _, r, stamps, main_cpu, all_cpu = best
         alone.append(_alone_rate(calib, frames))  # before and after: the load drifts
+        how = "best" if repeats > 1 else "mean"
         del frames
-        pipeline_rate = float(np.mean([a[0] for a in alone]))
-        cpu_rate = float(np.mean([a[1] for a in alone]))
+        pipeline_rate = (
+            max(a[0] for a in alone) if repeats > 1 else float(np.mean([a[0] for a in alone]))
+        )
+        cpu_rate = (
+            max(a[1] for a in alone) if repeats > 1 else float(np.mean([a[1] for a in alone]))
+        )
         # steady state: from the first row to the last (the bag opened, the pipeline built)
         steady = (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) > 1 else float("nan")
         whole = r.pairs / r.seconds
         print(
-            f"  {'':12s} pipeline alone {pipeline_rate:7.2f} pairs/s (mean of "
-            f"{alone[0][0]:.2f} before and {alone[1][0]:.2f} after), "
+            f"  {'':12s} pipeline alone {pipeline_rate:7.2f} pairs/s ({how} of "
+            f"{', '.join(f'{a[0]:.2f}' for a in alone)}), "
             f"process-bag with pipeline {whole:7.2f} pairs/s whole command "
             f"({whole / pipeline_rate:.2f}), {steady:7.2f} pairs/s first to last row "
             f"({steady / pipeline_rate:.2f}) ({r.detected}/{r.pairs} detected)"
@@ -185,11 +198,17 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--n", type=int, default=20, help="pairs rendered per bag")
     p.add_argument("--repeat", type=int, default=1, help="the rendered pairs written R times")
+    p.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="process-bag runs alternating with the pipeline alone; the best of each counts",
+    )
     p.add_argument("--scale", type=float, default=1.0, help="image scale of calib/sim")
     p.add_argument("--messages", type=int, default=2000, help="poses for the stream latency")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
-        bench_bags(Path(tmp), args.n, args.scale, args.repeat)
+        bench_bags(Path(tmp), args.n, args.scale, args.repeat, args.repeats)
     bench_stream(args.messages)
     return 0
 
