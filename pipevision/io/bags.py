@@ -11,6 +11,8 @@ read before it; a fault of one pair skips only that pair (`pipevision.io.pair_fa
 
 from __future__ import annotations
 
+import collections
+import contextlib
 import dataclasses
 import functools
 import math
@@ -27,7 +29,13 @@ from rosbags.image import ImageError as RosImageError
 from rosbags.image import message_to_cvimage
 
 from pipevision.errors import BagFormatError, UsageError
-from pipevision.io.bag_signals import BagSignals, gravity_at, header_stamp_ns, read_signals
+from pipevision.io.bag_signals import (
+    BagSignals,
+    SignalStream,
+    gravity_at,
+    header_stamp_ns,
+    odom_pose,
+)
 from pipevision.io.pair_faults import PairFault, has_stamp_near, nearest_reason
 from pipevision.io.stamps import StampMatcher
 from pipevision.io.topics import COMPRESSED, BagTopics, describe_topics, discover_topics
@@ -38,6 +46,9 @@ ARM_JOINT_NAMES = tuple(f"arm_joint_{i}" for i in range(1, 8))
 # IMU axes -> `cam` for the IMU frames `imu_rotation` knows (vehicle: SNAME x fwd, y stbd, z down;
 # vehicle_flu: ROS REP 103 base_link x fwd, y left, z up).
 IMU_FRAMES = ("cam", "vehicle", "vehicle_flu")
+# matched pairs held at most while the signals catch up (a slow IMU, a lagging JointState): a
+# raw 1292x964 pair is 7.5 MB
+_MAX_WAITING = 32
 
 
 @dataclass(frozen=True)
@@ -78,6 +89,16 @@ def imu_rotation(imu_frame: str, T_vehicle_cam: np.ndarray | None = None) -> np.
         raise BagFormatError(f"imu frame {imu_frame!r} needs T_vehicle_cam (system extrinsics)")
     R_cam_vehicle = np.asarray(T_vehicle_cam, float)[:3, :3].T
     return R_cam_vehicle @ (np.diag([1.0, -1.0, -1.0]) if imu_frame == "vehicle_flu" else np.eye(3))
+
+
+def odometry_camera(T_vehicle_cam: np.ndarray) -> np.ndarray:
+    """(4, 4) the camera in a nav_msgs/Odometry child frame, from `cam` in the vehicle frame.
+
+    The child frame is ROS REP 103's base_link (x forward, y left, z up); the vehicle frame is
+    x forward, y starboard, z down (`pipevision.robot`).
+    """
+    T_flu_vehicle = np.diag([1.0, -1.0, -1.0, 1.0])
+    return T_flu_vehicle @ np.asarray(T_vehicle_cam, float)
 
 
 def decode_image(msg: Any, where: str) -> np.ndarray:
@@ -121,9 +142,45 @@ def _pixel_bytes(encoding: str) -> int:
     return depth // 8 * nchan
 
 
+_HEAP_KEPT: list[bool] = []
+
+
+def keep_large_buffers() -> None:
+    """Let glibc serve the multi-megabyte image buffers from its heap, and keep them there.
+
+    rosbags copies every message out of its chunk into a fresh `bytes` (a raw 1292x964 pair is
+    7.5 MB). By default glibc maps each allocation above its mmap threshold afresh and unmaps
+    it when freed, so every copy first faults its pages in: reading a raw bag costs ~3x the
+    CPU of the copies themselves. Raising the mmap threshold to 32 MB and the trim threshold
+    to 128 MB (`mallopt`) keeps freed buffers for the next message. Once per process; no-op
+    where glibc is not the allocator.
+    """
+    if _HEAP_KEPT:
+        return
+    _HEAP_KEPT.append(True)
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        m_trim_threshold, m_mmap_threshold = -1, -3
+        libc.mallopt(m_mmap_threshold, 32 << 20)
+        libc.mallopt(m_trim_threshold, 128 << 20)
+    except (OSError, AttributeError):  # not glibc (macOS, musl, Windows)
+        pass
+
+
 @contextmanager
 def open_bag(path: str | Path) -> Iterator[AnyReader]:
     """An open AnyReader on a ROS 1 .bag file or a ROS 2 bag folder; errors as BagFormatError."""
+    reader = open_reader(path)
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def open_reader(path: str | Path) -> AnyReader:
+    """An opened AnyReader (the caller closes it); errors as BagFormatError (`open_bag`)."""
     path = Path(path)
     if not path.exists():
         raise BagFormatError(f"{path}: bag not found; check the path")
@@ -142,10 +199,7 @@ def open_bag(path: str | Path) -> Iterator[AnyReader]:
             "short) must be repaired first: `rosbag reindex` (ROS 1), `mcap recover` (mcap), "
             "`ros2 bag reindex` (ROS 2)"
         ) from err
-    try:
-        yield reader
-    finally:
-        reader.close()
+    return reader
 
 
 def camera_info_fields(msg: Any) -> dict[str, Any]:
@@ -184,7 +238,10 @@ class BagSource:
 
     Attributes:
         topics: the topics read. stats: pairs, unmatched_left/right, skipped, faults (after
-        iterating). faults: the `PairFault`s of the last iteration.
+        iterating). faults: the `PairFault`s of the last iteration. T_child_cam: (4, 4) the
+        camera in the odometry's child frame (`odometry_camera`); when set and the bag has a
+        nav_msgs/Odometry topic, each frame's `T_world_cam` is the odometry's pose at its stamp
+        times it (None: the odometry is not read).
     """
 
     def __init__(
@@ -199,12 +256,19 @@ class BagSource:
         self.path = Path(path)
         self.config = config or BagConfig()
         self.R_cam_imu = None if R_cam_imu is None else np.asarray(R_cam_imu, float)
+        # (4, 4) the camera in the odometry's child frame (`odometry_camera`); None: the
+        # bag's nav_msgs/Odometry is not read (the line tracking predicts without it)
+        self.T_child_cam: np.ndarray | None = None
         self.skip_stamps = frozenset(skip_stamps)
         self.image_size = image_size
         self.stats: dict[str, int] = {}
         self.faults: list[PairFault] = []
         self._fault_lock = threading.Lock()
-        with open_bag(self.path) as reader:
+        # the reader that found the topics is kept for the first pass over the pairs: opening a
+        # bag parses its metadata and builds the deserialisers of its types (~0.1 s)
+        self._spare: AnyReader | None = None
+        reader = open_reader(self.path)
+        try:
             self.is_ros2 = bool(reader.is2)
             info = reader.topics
             self.types = {t: i.msgtype for t, i in info.items()}
@@ -219,6 +283,24 @@ class BagSource:
                         f"published nothing while recording. The bag has:\n{self.describe()}"
                     )
             self._infos = self._read_infos(reader)
+        except BaseException:
+            reader.close()
+            raise
+        self._spare = reader  # kept open for the first pass: see pending()
+
+    def close(self) -> None:
+        """Close the reader kept from the constructor (if no pass over the pairs took it)."""
+        spare, self._spare = getattr(self, "_spare", None), None
+        if spare is not None:
+            spare.close()
+
+    def __del__(self) -> None:
+        self.close()
+
+    def _reader(self) -> AnyReader:
+        """The reader kept from the constructor (once), else a newly opened one."""
+        spare, self._spare = self._spare, None
+        return spare if spare is not None else open_reader(self.path)
 
     def __len__(self) -> int:
         return min(self.counts[self.topics.left], self.counts[self.topics.right])
@@ -282,25 +364,44 @@ class BagSource:
         self.stats["faults"] = 0
         self.faults = []
         left, right = self.topics.left, self.topics.right
-        with open_bag(self.path) as reader:
-            signals = read_signals(
-                functools.partial(self._messages, reader),
-                self.topics,
-                cfg.joint_names,
-                with_imu=self.R_cam_imu is not None,
-            )
+        tol = int(round(cfg.tolerance_s * 1e9))
+        # one pass over images and signals; a pair waits until the signals cover its stamp
+        stream = SignalStream(
+            self.topics, cfg.joint_names, self.R_cam_imu is not None, self.counts, tol,
+            int(cfg.imu_window_s * 1e9), with_odom=self.T_child_cam is not None,
+        )  # fmt: skip
+        waiting: collections.deque[tuple[int, Any, Any, int]] = collections.deque()
+
+        def release(all_: bool) -> Iterator[Callable[[], StereoFrame | PairFault]]:
+            while waiting and (all_ or len(waiting) > _MAX_WAITING or stream.covers(waiting[0][0])):
+                t_left, msg_l, msg_r, s = waiting.popleft()
+                yield functools.partial(self._checked, stream.snapshot(), t_left, msg_l, msg_r, s)
+
+        keep_large_buffers()
+        with contextlib.closing(self._reader()) as reader:
             seq = 0
-            for topic, t_bag, msg in self._messages(reader, left, right):
-                pair = matcher.push(0 if topic == left else 1, header_stamp_ns(msg, t_bag), msg)
-                if pair is None:
-                    continue
-                t_left, msg_l, msg_r = pair
-                seq += 1
-                self.stats["pairs"] = seq
-                if t_left in self.skip_stamps:
-                    self.stats["skipped"] += 1
-                    continue
-                yield functools.partial(self._checked, signals, t_left, msg_l, msg_r, seq - 1)
+            try:
+                for topic, t_bag, msg in self._messages(reader, left, right, *stream.topics):
+                    if topic != left and topic != right:
+                        stream.add(topic, t_bag, msg)
+                        yield from release(False)
+                        continue
+                    side = 0 if topic == left else 1
+                    pair = matcher.push(side, header_stamp_ns(msg, t_bag), msg)
+                    if pair is None:
+                        continue
+                    t_left, msg_l, msg_r = pair
+                    seq += 1
+                    self.stats["pairs"] = seq
+                    if t_left in self.skip_stamps:
+                        self.stats["skipped"] += 1
+                        continue
+                    waiting.append((t_left, msg_l, msg_r, seq - 1))
+                    yield from release(False)
+            except BagFormatError:
+                yield from release(True)  # the pairs read before the bag's fault
+                raise
+            yield from release(True)  # the bag ended: every signal is complete
             matcher.finish()
             self.stats["unmatched_left"], self.stats["unmatched_right"] = matcher.unmatched
 
@@ -369,6 +470,10 @@ class BagSource:
         if gravity is not None and not np.all(np.isfinite(gravity)) and tops.imu:
             t_bad, why = nearest_reason(sig.bad.get(tops.imu), t_left)
             return fault(tops.imu, t_bad, "imu", why)
+        T_world_cam = None
+        if self.T_child_cam is not None:
+            T_odom_child = odom_pose(sig.odom, t_left, gap)
+            T_world_cam = None if T_odom_child is None else T_odom_child @ self.T_child_cam
         return StereoFrame(
             left=images[0],
             right=images[1],
@@ -378,6 +483,7 @@ class BagSource:
             seq=seq,
             source=str(self.path),
             frame_id=str(msg_l.header.frame_id) or "cam",
+            T_world_cam=T_world_cam,
         )
 
     def _read_error(self, err: Exception, topics: tuple[str, ...]) -> BagFormatError:
