@@ -12,6 +12,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from pipevision.errors import BagFormatError
+from pipevision.io.bag_reader import decode_image, open_bag
 from pipevision.io.bag_writer import (
     POSE_TOPIC,
     STATUS_TOPIC,
@@ -19,7 +20,7 @@ from pipevision.io.bag_writer import (
     truth_path,
     write_stereo_bag,
 )
-from pipevision.io.bags import BagConfig, BagSource, decode_image, imu_rotation, open_bag
+from pipevision.io.bags import BagConfig, BagSource, imu_rotation
 from pipevision.io.process_bag import ProcessBagConfig, process_bag, process_bags
 from pipevision.io.results import read_rows
 from pipevision.io.stamps import StampMatcher
