@@ -153,6 +153,16 @@ def endpoint(text: str) -> str:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
+def scheduler_address(text: str) -> str:
+    """Type: a Dask scheduler address, tcp://HOST:PORT (PORT 1-65535)."""
+    from pipevision.cluster import check_address  # imports distributed: only when it is needed
+
+    try:
+        return check_address(text)
+    except ConfigError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def out_dir(text: str) -> str:
     """Type: an output folder: it may exist as a folder, it must not be a file."""
     path = Path(text)

@@ -57,7 +57,13 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--calib", default=None, help="calibration folder (default: camera_info)")
     p.add_argument("--out", type=types.out_dir, required=True, help="output folder (created)")
     p.add_argument("--format", default="jsonl", choices=("jsonl", "csv"), help="row file format")
-    p.add_argument("--workers", type=types.count, default=1, help="bags processed in parallel")
+    p.add_argument("--workers", type=types.count, default=None,
+                   help="bags processed in parallel in local processes (1)")  # fmt: skip
+    p.add_argument("--scheduler", type=types.scheduler_address, default=None,
+                   metavar="tcp://HOST:PORT",
+                   help="process the bags on this Dask scheduler's workers, one task per "
+                   "bag; they must see the bags and --out at the same paths "
+                   "(docs/scale-out.md)")  # fmt: skip
     p.add_argument("--no-resume", action="store_true", help="start afresh, ignore earlier rows")
     p.add_argument("--rerun", action="store_true", help="also write OUT/<bag>.rrd")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -77,6 +83,12 @@ def run(args: argparse.Namespace) -> int:
         process_bags,
     )
 
+    if args.scheduler is not None and args.workers is not None:
+        from pipevision.errors import UsageError
+
+        raise UsageError(
+            "--workers N runs local processes, --scheduler the cluster's workers: give one"
+        )
     cfg = ProcessBagConfig(
         out_dir=Path(args.out),
         calib=Path(args.calib) if args.calib else None,
@@ -90,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
     config = pipeline_config(args) if args.config else None
     factory = load_factory(args.processor, tracking=not args.no_tracking, config=config)
     reports = process_bags(
-        args.bags, factory, cfg, workers=args.workers, show_progress=not args.no_progress
-    )
+        args.bags, factory, cfg, workers=args.workers or 1, show_progress=not args.no_progress,
+        scheduler=args.scheduler,
+    )  # fmt: skip
     print(format_reports(reports))
     return 0 if all(r.complete for r in reports) else EXIT_FAILED_RUN

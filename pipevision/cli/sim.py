@@ -47,8 +47,18 @@ def add(sub: argparse._SubParsersAction) -> None:
                    "(icat)")  # fmt: skip
     c.add_argument("--n", type=types.count, default=20, help="trials per condition (20)")
     c.add_argument("--seed", type=types.seed, default=0, help="seed of trial 0 (trial i: seed + i)")
-    c.add_argument("--workers", type=types.count, default=2, help="worker processes (2)")
-    c.add_argument("--out", type=types.out_dir, default="out/campaign", help="output folder")
+    c.add_argument("--workers", type=types.count, default=None,
+                   help="local worker processes on this machine (2)")  # fmt: skip
+    c.add_argument("--scheduler", type=types.scheduler_address, default=None,
+                   metavar="tcp://HOST:PORT",
+                   help="run the trials on this Dask scheduler's workers instead "
+                   "(docs/scale-out.md)")  # fmt: skip
+    c.add_argument("--out", type=types.out_dir, default="out/campaign",
+                   help="output folder; a rerun with the same settings resumes the campaign "
+                   "there")  # fmt: skip
+    c.add_argument("--no-resume", action="store_true",
+                   help="start afresh: drop the trials already in OUT/campaign.csv")  # fmt: skip
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
     common(c)
     c.set_defaults(run=run_campaign, parser=c)
 
@@ -99,19 +109,27 @@ def run_trial(args: argparse.Namespace) -> int:
 
 def run_campaign(args: argparse.Namespace) -> int:
     """The campaign; prints the table and the files written."""
+    from tqdm import tqdm
+
+    from pipevision.errors import UsageError
     from pipevision.mission.campaign import run_campaign as campaign
     from pipevision.mission.conditions import CONDITIONS
     from pipevision.mission.trial import TrialResult
 
+    if args.scheduler is not None and args.workers is not None:
+        raise UsageError(
+            "--workers N runs local processes, --scheduler the cluster's workers: give one"
+        )
     names = list(CONDITIONS) if args.conditions == "all" else args.conditions.split(",")
     conds = [_condition(name, args.start) for name in names]
 
     def progress(i: int, n: int, r: TrialResult) -> None:
-        print(f"[{i}/{n}] {r.condition} seed {r.seed}: {r.summary()}", flush=True)
+        tqdm.write(f"[{i}/{n}] {r.condition} seed {r.seed}: {r.summary()}")
 
     out = campaign(
-        args.out, conds, args.n, args.seed, args.workers, _config(args), progress,
-        schemes=_schemes(args.schemes),
+        args.out, conds, args.n, args.seed, 2 if args.workers is None else args.workers,
+        _config(args), progress, schemes=_schemes(args.schemes), scheduler=args.scheduler,
+        resume=not args.no_resume, show_progress=not args.no_progress,
     )  # fmt: skip
     print(out.table)
     print(f"wall {out.wall_s / 60:.1f} min; {out.csv_path}, {out.table_path}, {out.plot_path}")

@@ -296,12 +296,17 @@ def process_bags(
     cfg: ProcessBagConfig,
     workers: int = 1,
     show_progress: bool = True,
+    scheduler: str | None = None,
 ) -> list[BagReport]:
     """Process several bags, `workers` at a time in worker processes (1: in this process).
 
     Every bag is checked first (`check_bags`): a bag that cannot be processed raises before
     any is started. `make_processor` must be picklable (a module-level function) when
-    workers > 1.
+    workers > 1 or with a `scheduler`.
+
+    `scheduler` (tcp://HOST:PORT): process the bags on that Dask cluster, one task per bag
+    (`pipevision.cluster`); its workers read the bags and write into `cfg.out_dir` at the same
+    paths (a shared file system). The bar then moves by a bag's pairs when the bag is done.
     """
     names = [bag_name(b) for b in bags]
     if len(set(names)) != len(names):
@@ -309,12 +314,18 @@ def process_bags(
             f"bags with the same name would share outputs: {names}; process them into "
             "separate --out folders"
         )
+    if scheduler is not None:
+        from pipevision.cluster import probe
+
+        scheduler = probe(scheduler)  # before anything is written
     make_out_dir(Path(cfg.out_dir))
     from tqdm import tqdm
 
     total = check_bags(bags, cfg)
     bar = tqdm(total=total, unit="pair", disable=not show_progress)
     try:
+        if scheduler is not None:
+            return _cluster_bags(bags, make_processor, cfg, scheduler, bar)
         if workers <= 1 or len(bags) == 1:
 
             def update(n: int) -> None:
@@ -340,6 +351,32 @@ def process_bags(
             return [f.result() for f in futures]
     finally:
         bar.close()
+
+
+def _cluster_bags(
+    bags: Sequence[str | Path],
+    make_processor: ProcessorFactory,
+    cfg: ProcessBagConfig,
+    scheduler: str,
+    bar: Any,
+) -> list[BagReport]:
+    """The bags' reports, in their order, from one task per bag on the Dask cluster."""
+    from pipevision.cluster import connect, run_tasks
+    from pipevision.vision.edges.profiles import warm_up
+
+    items = [(str(Path(b).resolve()), make_processor, _absolute(cfg)) for b in bags]
+    reports: dict[int, BagReport] = {}
+    with connect(scheduler, warm_up) as client:
+        for i, report in run_tasks(client, process_bag, items, name="bag"):
+            reports[i] = report
+            bar.update(report.processed + report.skipped)
+    return [reports[i] for i in range(len(bags))]
+
+
+def _absolute(cfg: ProcessBagConfig) -> ProcessBagConfig:
+    """`cfg` with absolute output and calibration paths (a worker's working folder differs)."""
+    calib = None if cfg.calib is None else Path(cfg.calib).resolve()
+    return dataclasses.replace(cfg, out_dir=Path(cfg.out_dir).resolve(), calib=calib)
 
 
 def format_reports(reports: Sequence[BagReport]) -> str:

@@ -11,7 +11,7 @@ import csv
 import math
 import time
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Generator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, fields
 from multiprocessing import get_context
@@ -220,18 +220,18 @@ def plot_campaign(
     plt.close(fig)
 
 
-def _write_manifest(
-    out: Path,
+def _manifest_record(
     config: TrialConfig,
     conds: list[str],
     schemes: list[str],
     n: int,
     seed: int,
-    workers: int,
-    wall: float,
-) -> None:
-    """OUT/manifest.json: the trials' config, conditions and seeds, the rendered rig's hash."""
-    from pipevision.provenance import calibration_record, make_record, write_manifest
+    workers: int | None,
+    scheduler: str | None,
+    wall: float | None,
+) -> dict[str, Any]:
+    """The campaign's record: the trials' config, conditions and seeds, the rig's hash."""
+    from pipevision.provenance import calibration_record, make_record
     from pipevision.sim.render_cli import DEFAULT_CALIB
 
     settings = {
@@ -241,11 +241,121 @@ def _write_manifest(
         "n": n,
         "seed": seed,
         "workers": workers,
+        "scheduler": scheduler,
     }
-    record = make_record(
-        "sim-campaign", settings, calibration_record(DEFAULT_CALIB), [], wall_s=round(wall, 1)
+    wall_s = None if wall is None else round(wall, 1)
+    return make_record(
+        "sim-campaign", settings, calibration_record(DEFAULT_CALIB), [], wall_s=wall_s
     )
-    write_manifest(out, record)
+
+
+#: Settings that do not change a trial's result: a campaign may resume with other values.
+_RUN_SETTINGS = ("workers", "scheduler")
+_Key = tuple[str, str, int]  # (condition, scheme, seed) of a trial
+
+
+def _key(r: TrialResult) -> _Key:
+    return (r.condition, r.scheme, r.seed)
+
+
+def _finished_rows(out: Path, record: dict[str, Any], resume: bool) -> dict[_Key, TrialResult]:
+    """The trials already in OUT/campaign.csv that this campaign may keep (resume).
+
+    A row cut off by an interruption (no line end) is dropped. The CSV is rewritten with the
+    rows kept, so that new rows are appended to whole lines.
+
+    Raises:
+        ProvenanceError: the rows there were made with other settings (or without a manifest).
+    """
+    from pipevision.errors import ProvenanceError
+    from pipevision.provenance import read_manifest, record_changes
+
+    path = out / "campaign.csv"
+    if not resume or not path.is_file():
+        path.unlink(missing_ok=True)
+        return {}
+    text = path.read_text()
+    if "\n" in text and not text.endswith("\n"):
+        text = text[: text.rindex("\n") + 1]  # the last row was cut off
+    fix = "pass --no-resume to start afresh, or another --out"
+    old = read_manifest(out)
+    if old is None or old.get("kind") != "sim-campaign":
+        raise ProvenanceError(
+            f"{path} was not written by a campaign with a manifest.json beside it: it cannot "
+            f"be resumed; {fix}"
+        )
+    changes = record_changes(old, record, ignore_config=_RUN_SETTINGS)
+    if changes:
+        raise ProvenanceError(
+            f"{out} holds a campaign made with other settings: {'; '.join(changes)}; rerun "
+            f"with its settings to resume it, {fix}"
+        )
+    path.write_text(text)
+    try:
+        rows = read_csv(path)
+    except (KeyError, TypeError, ValueError) as err:
+        raise ProvenanceError(f"{path}: unreadable rows ({err!r}); {fix}") from err
+    return {_key(r): r for r in rows}
+
+
+def _append(path: Path, result: TrialResult) -> None:
+    """Append one row to the campaign CSV (with its header when new), on disk at once."""
+    import os
+
+    names = [f.name for f in fields(TrialResult)]
+    new = not path.is_file() or path.stat().st_size == 0
+    with path.open("a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=names)
+        if new:
+            w.writeheader()
+        w.writerow(result.to_row())
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _warm(conditions: Sequence[MissionCondition], config: TrialConfig) -> None:
+    """Fill a worker's caches: robot model, a renderer per water, the numba kernels.
+
+    A few steps of a trial per condition render a pair and run TPIK once (`Trial` takes the
+    robot model and renderer from the per-process caches of `pipevision.mission.loop`).
+    """
+    from pipevision.mission.loop import Trial
+
+    for cond in {c.water: c for c in conditions}.values():
+        trial = Trial(cond, config)
+        for _ in range(round(config.vision_period_s / config.arm_period_s) + 1):
+            trial.step()
+
+
+def _local_results(
+    jobs: Sequence[tuple[MissionCondition, TrialConfig]], workers: int
+) -> Generator[TrialResult, None, None]:
+    """The jobs' results as they finish: in this process (1 worker) or a spawned pool."""
+    if workers <= 1 or len(jobs) <= 1:
+        for c, cfg in jobs:
+            yield _run_one(c, cfg)
+        return
+    pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=get_context("spawn"))
+    try:
+        futures = [pool.submit(_run_one, c, cfg) for c, cfg in jobs]
+        for f in as_completed(futures):
+            yield f.result()
+    finally:  # an interruption: drop the trials not started, keep the rows written
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _cluster_results(
+    jobs: Sequence[tuple[MissionCondition, TrialConfig]],
+    scheduler: str,
+    conds: Sequence[MissionCondition],
+    config: TrialConfig,
+) -> Generator[TrialResult, None, None]:
+    """The jobs' results as they finish on the Dask cluster at `scheduler` (one task each)."""
+    from pipevision.cluster import connect, run_tasks
+
+    with connect(scheduler, _warm, (list(conds), config)) as client:
+        for _, result in run_tasks(client, _run_one, jobs, name="trial"):
+            yield result
 
 
 def run_campaign(
@@ -257,6 +367,10 @@ def run_campaign(
     config: TrialConfig | None = None,
     progress: Callable[[int, int, TrialResult], None] | None = None,
     schemes: Sequence[str] | None = None,
+    *,
+    scheduler: str | None = None,
+    resume: bool = True,
+    show_progress: bool = False,
 ) -> CampaignOutput:
     """Run `n` trials per condition and scheme on `workers` processes; write campaign.csv/.md/.png.
 
@@ -264,14 +378,26 @@ def run_campaign(
     pipe). `schemes` (names of `pipevision.mission.schemes.SCHEMES`): each runs the same seeds;
     None: the scheme of `config` (icat by default).
 
+    `scheduler` (tcp://HOST:PORT): run the trials on that Dask cluster, one task per trial
+    (`pipevision.cluster`), instead of `workers` local processes. Either way each finished
+    trial's row is appended to campaign.csv as it arrives; a rerun into the same folder with
+    the same settings (`resume`) runs only the trials not in it (other settings:
+    ProvenanceError; `resume=False` starts afresh). At the end the CSV is rewritten sorted by
+    condition, scheme and seed: the same file whatever ran the trials. `show_progress`: a tqdm
+    bar with the trials done, the successes and the time left.
+
     Also writes manifest.json (`pipevision.provenance`): the TrialConfig, conditions, schemes, n,
-    seed, workers and the hash of the rendered rig's calibration (calib/sim).
+    seed, workers, scheduler and the hash of the rendered rig's calibration (calib/sim).
     """
     if n < 1 or workers < 1 or seed < 0:
         raise ConfigError(
             f"a campaign needs n >= 1 trials per condition, workers >= 1 and seed >= 0; "
             f"got n={n}, workers={workers}, seed={seed}"
         )
+    if scheduler is not None:
+        from pipevision.cluster import probe
+
+        scheduler = probe(scheduler)  # before anything is written
     by_name = {get_condition(c).name: get_condition(c) for c in conditions}
     conds = list(by_name)
     if not conds:
@@ -286,26 +412,48 @@ def run_campaign(
         for c in conds
         for s in schs
     ]
-    results: list[TrialResult] = []
+    run_workers = None if scheduler else workers
+
+    def record(wall: float | None) -> dict[str, Any]:
+        return _manifest_record(base, conds, schs, n, seed, run_workers, scheduler, wall)
+
+    done = _finished_rows(out, record(None), resume)
+    from pipevision.provenance import write_manifest
+
+    write_manifest(out, record(None))  # before the first row: an interrupted run can resume
+    todo = [(c, cfg) for c, cfg in jobs if (c.name, cfg.scheme, cfg.seed) not in done]
+    csv_path, table_path, plot_path = (out / f"campaign.{e}" for e in ("csv", "md", "png"))
+    results = list(done.values())
     t0 = time.perf_counter()
-    if workers <= 1:
-        for c, cfg in jobs:
-            results.append(_run_one(c, cfg))
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=len(jobs), initial=len(results), unit="trial", disable=not show_progress,
+        desc="campaign", postfix={"successes": sum(r.success for r in results)},
+    )  # fmt: skip
+    gen = (
+        _cluster_results(todo, scheduler, list(by_name.values()), base)
+        if scheduler and todo
+        else _local_results(todo, workers)
+    )
+    try:
+        for result in gen:
+            _append(csv_path, result)
+            results.append(result)
+            bar.set_postfix(successes=sum(r.success for r in results), refresh=False)
+            bar.update(1)
             if progress:
-                progress(len(results), len(jobs), results[-1])
-    else:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(_run_one, c, cfg) for c, cfg in jobs]
-            for f in as_completed(futures):
-                results.append(f.result())
-                if progress:
-                    progress(len(results), len(jobs), results[-1])
+                progress(len(results), len(jobs), result)
+    finally:
+        gen.close()
+        bar.close()
     wall = time.perf_counter() - t0
     results.sort(key=lambda r: (conds.index(r.condition), schs.index(r.scheme), r.seed))
-    csv_path, table_path, plot_path = (out / f"campaign.{e}" for e in ("csv", "md", "png"))
-    write_csv(results, csv_path)
+    tmp = csv_path.with_name(".campaign.csv.tmp")
+    write_csv(results, tmp)
+    tmp.replace(csv_path)
     table = summary_table(results, conds, schs)
     table_path.write_text(table)
     plot_campaign(results, conds, plot_path, schemes=schs)
-    _write_manifest(out, base, conds, schs, n, seed, workers, wall)
+    write_manifest(out, record(wall))
     return CampaignOutput(tuple(results), csv_path, table_path, plot_path, table, wall)
