@@ -151,6 +151,42 @@ CASES: tuple[Case, ...] = (
         2,
         ("pandora", "no_activations"),
     ),  # fmt: skip
+    C(
+        "campaign: --scheduler not tcp://",
+        "sim campaign --scheduler http://10.0.0.5:8786 --out {tmp}/c",
+        2,
+        ("--scheduler", "tcp://HOST:PORT", "http://10.0.0.5:8786"),
+    ),  # fmt: skip
+    C(
+        "campaign: --scheduler without a port",
+        "sim campaign --scheduler tcp://10.0.0.5 --out {tmp}/c",
+        2,
+        ("--scheduler", "tcp://HOST:PORT"),
+    ),  # fmt: skip
+    C(
+        "campaign: --scheduler port 70000",
+        "sim campaign --scheduler tcp://127.0.0.1:70000 --out {tmp}/c",
+        2,
+        ("--scheduler", "tcp://HOST:PORT", "70000"),
+    ),  # fmt: skip
+    C(
+        "campaign: no scheduler at the address",
+        "sim campaign --scheduler tcp://127.0.0.1:1 --n 1 --no-progress --out {tmp}/c",
+        4,
+        ("no Dask scheduler answers at tcp://127.0.0.1:1", "dask scheduler"),
+    ),  # fmt: skip
+    C(
+        "campaign: unknown scheduler host",
+        "sim campaign --scheduler tcp://no-such-host.invalid:8786 --n 1 --out {tmp}/c",
+        4,
+        ("unknown host", "no-such-host.invalid"),
+    ),  # fmt: skip
+    C(
+        "campaign: --workers and --scheduler",
+        "sim campaign --workers 2 --scheduler tcp://127.0.0.1:1 --out {tmp}/c",
+        2,
+        ("--workers", "--scheduler", "give one"),
+    ),  # fmt: skip
     # calibrate
     C(
         "air calibration without a housing",
@@ -253,6 +289,18 @@ CASES: tuple[Case, ...] = (
     ),  # fmt: skip
     C("bag: imu frame up", f"{BAG} --imu-frame up", 2, ("--imu-frame", "invalid choice")),
     C("bag: no bag given", "process-bag --out {tmp}/out", 2, ("BAG",)),
+    C(
+        "bag: --scheduler not tcp://",
+        f"{BAG} --scheduler 10.0.0.5:8786",
+        2,
+        ("--scheduler", "tcp://HOST:PORT"),
+    ),  # fmt: skip
+    C(
+        "bag: no scheduler at the address",
+        f"{BAG} --scheduler tcp://127.0.0.1:1",
+        4,
+        ("no Dask scheduler answers at tcp://127.0.0.1:1",),
+    ),  # fmt: skip
     C(
         "bag: not a bag",
         "process-bag {file} --out {tmp}/out --no-progress",

@@ -37,10 +37,10 @@ class LoopbackCluster:
             try:
                 socket.create_connection(("127.0.0.1", self.port), timeout=1).close()
                 break
-            except OSError:
+            except OSError as err:
                 if self.scheduler.poll() is not None or time.monotonic() > deadline:
                     self.stop()
-                    raise RuntimeError(f"scheduler did not start: {self.log('scheduler')}")
+                    raise RuntimeError(f"scheduler did not start: {self.log('scheduler')}") from err
                 time.sleep(0.1)
 
     def _start(self, name: str, args: list[str]) -> subprocess.Popen:

@@ -192,8 +192,9 @@ def test_sim_campaign_hands_its_values_to_run_campaign(monkeypatch, tmp_path, ca
 
     seen = {}
 
-    def fake(out, names, n, seed, workers, config, progress, schemes=None):
+    def fake(out, names, n, seed, workers, config, progress, schemes=None, **kw):
         seen.update(out=out, names=names, n=n, seed=seed, workers=workers, schemes=schemes)
+        seen.update(kw)
         p = tmp_path / "c"
         return SimpleNamespace(table="| table |", wall_s=6.0, csv_path=p, table_path=p,
                                plot_path=p)  # fmt: skip
@@ -204,7 +205,8 @@ def test_sim_campaign_hands_its_values_to_run_campaign(monkeypatch, tmp_path, ca
     assert main(argv) == 0
     assert seen == {"out": str(tmp_path / "c"), "n": 3, "seed": 7, "workers": 1,
                     "names": ["bad_visibility_manual", "no_dvl_no_compensation"],
-                    "schemes": ["icat"]}  # fmt: skip
+                    "schemes": ["icat"], "scheduler": None, "resume": True,
+                    "show_progress": True}  # fmt: skip
     assert "| table |" in capsys.readouterr().out
     argv = ["sim", "campaign", "--conditions", "no_dvl_no_compensation", "--schemes",
             "sequential,icat", "--start", "over_pipe", "--out", str(tmp_path / "c")]  # fmt: skip
@@ -216,3 +218,11 @@ def test_sim_campaign_hands_its_values_to_run_campaign(monkeypatch, tmp_path, ca
         False,
     )
     assert seen["schemes"] == ["sequential", "icat"]
+    argv = ["sim", "campaign", "--scheduler", "tcp://10.0.0.5:8786", "--no-resume",
+            "--no-progress", "--out", str(tmp_path / "c")]  # fmt: skip
+    assert main(argv) == 0
+    assert (seen["scheduler"], seen["resume"], seen["show_progress"]) == (
+        "tcp://10.0.0.5:8786",
+        False,
+        False,
+    )
