@@ -97,8 +97,13 @@ class WarmState(WorkerPlugin):
         self.warm = warm
         self.args = args
 
-    def setup(self, worker: Any) -> None:
-        """Called by the worker: build the state (errors are logged by the worker)."""
+    async def setup(self, worker: Any) -> None:
+        """Called by the worker: build the state in a thread (the worker keeps answering)."""
+        import asyncio
+
+        await asyncio.to_thread(self._warm)
+
+    def _warm(self) -> None:
         with _TASK_LOCK:
             self.warm(*self.args)
 

@@ -30,6 +30,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
+import warnings  # noqa: E402
 from contextlib import ExitStack  # noqa: E402
 
 from distributed import LocalCluster  # noqa: E402
@@ -76,6 +77,7 @@ def round_trip(client) -> float:
 
 
 def main() -> None:
+    warnings.filterwarnings("ignore", "Port 8787 is already in use")  # the schedulers' http server
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--per-worker", type=int, default=2, help="trials per worker (2)")
     ap.add_argument("--quick", action="store_true", help="trials of ~2.5 s simulated time")
