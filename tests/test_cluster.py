@@ -140,6 +140,7 @@ def _truths(bag: Path) -> dict[int, dict]:
     return {d["stamp_ns"]: d for d in map(json.loads, lines)}
 
 
+@pytest.mark.slow
 def test_process_bag_of_two_bags_through_the_scheduler(cluster, tmp_path, capsys):
     from pipevision.io.bag_writer import make_sample_bag
 

@@ -13,6 +13,10 @@ workers are warm and stops at the last result.
   task's wall time; and the 1-worker run's wall time not spent inside the task bodies, per task
   (scheduling, sending the task and its result), as a fraction of a task. Target <= 2 %.
 
+The mean CPU time of a task, beside its wall time, tells the machine's other load apart from
+contention between the workers: the same CPU time with 1 and 2 workers and a longer wall time
+means the workers waited for cores that other processes held.
+
 Trials: truth perception, 162x120 (--scale 0.125), started over the pipe, ending at the grasp
 (`sim campaign --start over_pipe --end-at-grasp`); `--quick`: timeouts of 2 s of simulated time
 (a trial of about 2.5 s simulated).
@@ -45,11 +49,11 @@ def _noop() -> None:
     return None
 
 
-def _timed_trial(cond, config: TrialConfig) -> tuple[TrialResult, float]:
-    """A trial and the wall time of the whole task body (building the trial included) [s]."""
-    t = time.perf_counter()
+def _timed_trial(cond, config: TrialConfig) -> tuple[TrialResult, float, float]:
+    """A trial, the wall and the CPU time of the whole task body (building the trial included)."""
+    t, c = time.perf_counter(), time.process_time()
     result = _run_one(cond, config)
-    return result, time.perf_counter() - t
+    return result, time.perf_counter() - t, time.process_time() - c
 
 
 def timed(client, jobs: list) -> dict:
@@ -61,8 +65,9 @@ def timed(client, jobs: list) -> dict:
         "trials": len(out),
         "wall_s": wall,
         "per_min": 60.0 * len(out) / wall,
-        "task_s": statistics.mean(t for _, t in out),
-        "inside_s": sum(t for _, t in out),
+        "task_s": statistics.mean(t for _, t, _ in out),
+        "cpu_s": statistics.mean(c for _, _, c in out),
+        "inside_s": sum(t for _, t, _ in out),
     }
 
 
@@ -121,12 +126,15 @@ def main() -> None:
     )
     trip = trips[1] / statistics.median(r["task_s"] for r in ones)
     print(f"\nload average at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print("| round | workers | trials | wall [s] | trials / min | mean task wall [s] |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| round | workers | trials | wall [s] | trials / min | mean task wall [s] | "
+        "mean task CPU [s] |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for i, w, r in rows:
         print(
             f"| {i} | {w} | {r['trials']} | {r['wall_s']:.1f} | {r['per_min']:.2f} | "
-            f"{r['task_s']:.2f} |"
+            f"{r['task_s']:.2f} | {r['cpu_s']:.2f} |"
         )
     print(f"\nefficiency rate2 / (2 rate1) per round: {', '.join(f'{e:.2f}' for e in effs)}; "
           f"median {statistics.median(effs):.2f} (target >= 0.85)")  # fmt: skip
