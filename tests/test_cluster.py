@@ -218,3 +218,59 @@ def test_no_scheduler_at_the_address_is_a_clear_error_before_anything_is_written
     with pytest.raises(OutputError, match=f"no Dask scheduler answers at {address}"):
         run_campaign(tmp_path / "c", [_condition()], 1, config=CHEAP, scheduler=address)
     assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize(
+    ("address", "ok"),
+    [
+        ("tcp://127.0.0.1:8786", True),
+        ("tcp://node-07.cluster.lab:8786", True),
+        ("tcp://[::1]:8786", True),
+        ("tcp://127.0.0.1:0", False),
+        ("tcp://127.0.0.1:65536", False),
+        ("tcp://127.0.0.1", False),
+        ("127.0.0.1:8786", False),
+        ("tls://127.0.0.1:8786", False),
+        ("tcp://:8786", False),
+    ],
+)
+def test_scheduler_addresses(address, ok):
+    from pipevision.cluster import check_address
+    from pipevision.errors import ConfigError
+
+    if ok:
+        assert check_address(address) == address
+    else:
+        with pytest.raises(ConfigError, match="tcp://HOST:PORT"):
+            check_address(address)
+
+
+def test_workers_with_another_pipevision_are_refused_by_name():
+    from types import SimpleNamespace
+
+    from pipevision.cluster import _check_workers, worker_info
+    from pipevision.errors import ConfigError
+
+    mine = worker_info()
+    answers = {
+        "tcp://10.0.0.6:40000": mine,
+        "tcp://10.0.0.7:40000": {**mine, "version": "0.0.1"},
+        "tcp://10.0.0.8:40000": ModuleNotFoundError("No module named 'pipevision'"),
+    }
+    client = SimpleNamespace(
+        wait_for_workers=lambda n, timeout: None, run=lambda fn, on_error: answers
+    )
+    with pytest.raises(ConfigError) as err:
+        _check_workers(client, "tcp://10.0.0.5:8786", 1.0)
+    text = str(err.value)
+    assert "tcp://10.0.0.7:40000: 0.0.1" in text and "10.0.0.8:40000: cannot run pipevision" in text
+    assert "10.0.0.6" not in text and f"pipevision {mine['version']}" in text
+    client.run = lambda fn, on_error: {"tcp://10.0.0.6:40000": mine}
+    _check_workers(client, "tcp://10.0.0.5:8786", 1.0)  # the same version: accepted
+
+    def no_worker(n, timeout):
+        raise TimeoutError
+
+    client.wait_for_workers = no_worker
+    with pytest.raises(OutputError, match="no worker after 1 s; start workers with `dask worker"):
+        _check_workers(client, "tcp://10.0.0.5:8786", 1.0)
