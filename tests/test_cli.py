@@ -29,15 +29,16 @@ SUBCOMMANDS = (
 def test_parser_knows_every_subcommand():
     sub = next(a for a in build_parser()._actions if a.dest == "command")
     assert set(sub.choices) == {
-        "render", "detect", "demo", "sim", "calibrate", "process-bag", "stream", "view", "config"
+        "render", "detect", "demo", "sim", "control", "calibrate", "process-bag", "stream", "view",
+        "config",
     }  # fmt: skip
 
 
 def test_top_level_help_lists_every_subcommand_and_the_exit_codes(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    for name in ("render", "detect", "demo", "sim", "calibrate", "process-bag", "stream", "view",
-                 "config"):  # fmt: skip
+    for name in ("render", "detect", "demo", "sim", "control", "calibrate", "process-bag",
+                 "stream", "view", "config"):  # fmt: skip
         assert name in out
     assert "exit codes" in out and "70 internal error" in out
 

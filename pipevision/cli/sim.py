@@ -1,9 +1,9 @@
-"""`pipevision sim trial|campaign`: closed-loop grasp trials and campaigns (Table I)."""
+"""`pipevision sim trial|campaign|plant`: grasp trials, campaigns (Table I), the plant process."""
 
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from pipevision.cli import args as types
 from pipevision.errors import EXIT_FAILED_RUN, EXIT_USAGE
@@ -61,6 +61,48 @@ def add(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     common(c)
     c.set_defaults(run=run_campaign, parser=c)
+    add_plant(ssub)
+
+
+def add_plant(ssub: argparse._SubParsersAction) -> None:
+    """Declare `sim plant`: the simulated plant and renderer as a process."""
+    q = ssub.add_parser(
+        "plant",
+        help="the simulated vehicle, arm and renderer as a process: robot state and stereo "
+        "frames out, references in (ZeroMQ)",
+        description="Publish robot state (50 Hz) and rendered stereo frames (10 Hz, read by "
+        "`pipevision stream sim:ENDPOINT`) on --bind, apply the references of --refs, and hold "
+        "station (zero references) when they are older than --refs-max-age. Runs until SIGTERM "
+        "or --duration; prints JSON lines: {'state': ENDPOINT}, then {'summary': ...}.",
+    )
+    q.add_argument("--bind", type=types.endpoint, required=True, metavar="ENDPOINT",
+                   help="where to bind the state and frame publisher: tcp://HOST:PORT (* for a "
+                   "free port) or ipc://PATH")  # fmt: skip
+    q.add_argument("--refs", type=types.connect_endpoint, required=True, metavar="ENDPOINT",
+                   help="the controller's references to connect to (`pipevision control "
+                   "--bind`)")  # fmt: skip
+    q.add_argument("--condition", default=None, help="(default dvl_filtered_compensation)")
+    q.add_argument("--seed", type=types.seed, default=0, help="seed of the world and noise (0)")
+    q.add_argument("--scale", type=types.positive, default=0.5,
+                   help="rendered image scale of 1292x964: 1, 0.5, 0.25, 0.125 (0.5)")  # fmt: skip
+    q.add_argument(
+        "--start",
+        choices=("survey", "over_pipe"),
+        default=None,
+        help="survey or over_pipe, as the controller's (default: the condition's)",
+    )
+    q.add_argument("--rate", type=types.positive, default=1.0,
+                   help="plant seconds per wall second (1: real time; below 1 when vision and "
+                   "control cannot keep up)")  # fmt: skip
+    q.add_argument("--duration", type=types.positive, default=600.0,
+                   help="stop after this much plant time [s] (600)")  # fmt: skip
+    q.add_argument("--refs-max-age", type=types.positive, default=0.2,
+                   help="references older than this (wall) are replaced by zero: station "
+                   "keeping [s] (0.2)")  # fmt: skip
+    q.add_argument("--truth-poses", type=types.endpoint, default=None, metavar="ENDPOINT",
+                   help="also publish the renderer's truth (plus noise) as poses here, for "
+                   "tests without a vision process")  # fmt: skip
+    q.set_defaults(run=run_plant, parser=q)
 
 
 def _config(args: argparse.Namespace, seed: int = 0) -> TrialConfig:
@@ -73,20 +115,6 @@ def _config(args: argparse.Namespace, seed: int = 0) -> TrialConfig:
     )  # fmt: skip
 
 
-def _condition(name: str, start: str | None) -> Any:
-    """`name`, or its condition started as `start` says (renamed NAME_over_pipe etc.)."""
-    import dataclasses
-
-    from pipevision.mission.conditions import get_condition
-
-    if start is None:
-        return name
-    cond = get_condition(name)
-    if start == cond.start:
-        return name
-    return dataclasses.replace(cond, name=f"{cond.name}_{start}", start=start)
-
-
 def _schemes(text: str) -> list[str]:
     """The schemes of `--schemes` (all: every one); ConfigError naming an unknown one."""
     from pipevision.mission.schemes import SCHEMES, check_scheme
@@ -97,12 +125,13 @@ def _schemes(text: str) -> list[str]:
 
 def run_trial(args: argparse.Namespace) -> int:
     """One trial; exit 1 when it did not grasp."""
+    from pipevision.mission.conditions import started
     from pipevision.mission.loop import closed_loop
     from pipevision.mission.recording import TrialRecorder
 
     config = _config(args, seed=args.seed)
     recorder = TrialRecorder(args.record) if args.record else None
-    result = closed_loop(_condition(args.condition, args.start), config, recorder=recorder)
+    result = closed_loop(started(args.condition, args.start), config, recorder=recorder)
     print(result.summary())
     if recorder is not None:
         print(f"recording: {result.recording}")
@@ -115,7 +144,7 @@ def run_campaign(args: argparse.Namespace) -> int:
 
     from pipevision.errors import UsageError
     from pipevision.mission.campaign import run_campaign as campaign
-    from pipevision.mission.conditions import CONDITIONS
+    from pipevision.mission.conditions import CONDITIONS, started
     from pipevision.mission.trial import TrialResult
 
     if args.scheduler is not None and args.workers is not None:
@@ -123,7 +152,7 @@ def run_campaign(args: argparse.Namespace) -> int:
             "--workers N runs local processes, --scheduler the cluster's workers: give one"
         )
     names = list(CONDITIONS) if args.conditions == "all" else args.conditions.split(",")
-    conds = [_condition(name, args.start) for name in names]
+    conds = [started(name, args.start) for name in names]
 
     def progress(i: int, n: int, r: TrialResult) -> None:
         tqdm.write(f"[{i}/{n}] {r.condition} seed {r.seed}: {r.summary()}")
@@ -135,4 +164,20 @@ def run_campaign(args: argparse.Namespace) -> int:
     )  # fmt: skip
     print(out.table)
     print(f"wall {out.wall_s / 60:.1f} min; {out.csv_path}, {out.table_path}, {out.plot_path}")
+    return 0
+
+
+def run_plant(args: argparse.Namespace) -> int:
+    """Run the plant until SIGTERM/SIGINT or --duration."""
+    from pipevision.mission.conditions import DEFAULT_CONDITION, get_condition, started
+    from pipevision.mission.trial import TrialConfig
+    from pipevision.sim.plant_process import PlantProcessConfig
+    from pipevision.sim.plant_process import run_plant as plant
+
+    condition = started(get_condition(args.condition or DEFAULT_CONDITION).name, args.start)
+    config = PlantProcessConfig(
+        rate=args.rate, refs_max_age_s=args.refs_max_age, duration_s=args.duration
+    )
+    trial = TrialConfig(seed=args.seed, image_scale=args.scale)
+    plant(args.bind, args.refs, condition, trial, config, args.truth_poses)
     return 0

@@ -100,8 +100,16 @@ def annotation_context() -> rr.AnnotationContext:
     return rr.AnnotationContext([(i, name, color) for i, name, color in MASK_CLASSES])
 
 
+#: The legend dots' x, as a fraction of the image width (labels are centred on them).
+LEGEND_X = 0.2
+
+
 def legend(width: int, height: int) -> rr.Points2D:
     """A legend in a camera's image corner: one labelled dot per mask class and line kind.
+
+    rerun centres a label on its dot, in UI points: dots at `LEGEND_X` of the width leave room
+    for half a label (about 60 points) on the left of a panel showing the image 300 points wide
+    or more, so the labels are not cut by the panel's edge.
 
     Args:
         width: image width [px].
@@ -110,7 +118,7 @@ def legend(width: int, height: int) -> rr.Points2D:
     items = [(name, color[:3]) for i, name, color in MASK_CLASSES if i > 0]
     items += [(f"{kind} line", color) for kind, color in LINE_COLORS.items()]
     step = max(0.045 * height, 12.0)
-    positions = [(0.025 * width, 0.04 * height + k * step) for k in range(len(items))]
+    positions = [(LEGEND_X * width, 0.04 * height + k * step) for k in range(len(items))]
     return rr.Points2D(
         positions,
         colors=[c for _, c in items],
@@ -126,6 +134,7 @@ def blueprint(
     scene_origin: str | None = None,
     series: Sequence[tuple[str, str]] = (),
     eye: Eye | None = None,
+    image_size: tuple[int, int] | None = None,
 ) -> rrb.Blueprint:
     """Both images beside the 3D view and the pose time series, on the `stamp` timeline.
 
@@ -135,6 +144,9 @@ def blueprint(
         series: extra time-series views as (name, origin entity path), in a third column.
         eye: the 3D view's starting eye in the origin's frame (default: `CAM_EYE` when the
             origin is the cam frame, rerun's own otherwise).
+        image_size: (width, height) [px] of the logged images: the camera panels open showing
+            all of them, legend included (rerun's own bounds crop a panel narrower than the
+            image's aspect); None: rerun's.
     """
     root = "/" + root.strip("/")
     if eye is None and scene_origin is None:
@@ -150,10 +162,15 @@ def blueprint(
         name="3D (cam frame)" if scene_origin is None else f"3D ({scene_origin.strip('/')})",
         eye_controls=controls,
     )
+    bounds = (
+        None
+        if image_size is None
+        else rrb.VisualBounds2D(x_range=[0.0, image_size[0]], y_range=[0.0, image_size[1]])
+    )
     columns: list[Any] = [
         rrb.Vertical(
-            rrb.Spatial2DView(origin=f"{root}/left", name="left camera"),
-            rrb.Spatial2DView(origin=f"{root}/right", name="right camera"),
+            rrb.Spatial2DView(origin=f"{root}/left", name="left camera", visual_bounds=bounds),
+            rrb.Spatial2DView(origin=f"{root}/right", name="right camera", visual_bounds=bounds),
         ),
         rrb.Vertical(scene, rrb.TimeSeriesView(origin="/pose", name="pipe position in cam [m]")),
     ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import tempfile
 import time
 from collections.abc import Callable
@@ -12,6 +13,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pipevision.errors import BagFormatError, ConfigError, PipevisionError, UsageError
+from pipevision.io.frame_stream import (
+    SIM_PREFIX,
+    checked_sim_frames,
+    mission_processor,
+    open_sim_source,
+    sim_rig,
+)
 from pipevision.io.stream import PosePublisher
 from pipevision.vision.frame import FrameSource, Processor, StereoFrame
 
@@ -26,9 +34,10 @@ def is_bag(path: str | Path) -> bool:
 
 
 def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
-    """A FrameSource for "render", a bag, or an image folder.
+    """A FrameSource for "render", "sim:ENDPOINT", a bag, or an image folder.
 
-    Keyword arguments go to RenderSource (n, seed, condition, scale, ...), BagSource (config,
+    Keyword arguments go to RenderSource (n, seed, condition, scale, ...), SimSource
+    (idle_timeout_s, n; `open_sim_source`), BagSource (config,
     R_cam_imu, topic names) or ImageFolderSource (period_ns, gravity_cam, q_arm). A bag's
     pairs with a fault are skipped (counted in `StreamStats.faults`; the bag's `faults` list
     says why).
@@ -41,6 +50,8 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
 
     if str(spec) == "render":
         return RenderSource(**kwargs)
+    if str(spec).startswith(SIM_PREFIX):
+        return open_sim_source(str(spec), **kwargs)  # a SimSource
     if is_bag(spec):
         from pipevision.io.bags import BagSource
 
@@ -56,7 +67,8 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
     if path.is_dir():
         return ImageFolderSource(spec, **kwargs)
     raise PipevisionError(
-        f"source {spec!r}: expected 'render', a .bag file, a ROS 2 bag folder or an image folder"
+        f"source {spec!r}: expected 'render', sim:ENDPOINT (a `pipevision sim plant`), a .bag "
+        "file, a ROS 2 bag folder or an image folder"
     )
 
 
@@ -131,8 +143,10 @@ def run_stream(
 class StreamJob:
     """What `pipevision stream` runs: a source, a processor, where to publish.
 
-    `source` is "render", a bag, or an image folder (`open_source`); `calib` is required for
-    bags and folders (a rendered source brings its own rig); `processor` names a factory
+    `source` is "render", "sim:ENDPOINT", a bag, or an image folder (`open_source`); `calib` is
+    required for bags and folders (a rendered source brings its own rig; a `sim:` source's rig
+    is `calib/sim` at `sim["scale"]`, see `sim_rig`, unless `calib` is given); `processor` names
+    a factory
     "module:function" (None: the pipeline, tracking the lines unless `tracking` is False);
     `render` and `bag` hold the keyword arguments of
     RenderSource and BagSource (e.g. n, seed, condition, scale; config, topic names).
@@ -152,6 +166,7 @@ class StreamJob:
     config: PipelineConfig | None = None  # the pipeline's settings (--config), None: defaults
     render: dict[str, Any] = field(default_factory=dict)
     bag: dict[str, Any] = field(default_factory=dict)
+    sim: dict[str, Any] = field(default_factory=dict)  # scale, idle_timeout_s, n (sim:ENDPOINT)
 
     def __post_init__(self) -> None:
         """Check the numbers (the command line checks them too, with the flag's name)."""
@@ -176,22 +191,30 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
     """
     from pipevision.io.process_bag import load_factory
 
-    factory = load_factory(job.processor, tracking=job.tracking, config=job.config)
+    sim = job.source.startswith(SIM_PREFIX)
+    if sim and job.processor is None and job.config is None:
+        factory: Any = functools.partial(mission_processor, tracking=job.tracking)
+    else:
+        factory = load_factory(job.processor, tracking=job.tracking, config=job.config)
     kwargs: dict[str, Any] = {}
     if job.source == "render":
         kwargs = {"arm": "reach", **job.render}
+    elif sim:
+        kwargs = {k: v for k, v in job.sim.items() if k != "scale"}
     elif is_bag(job.source):
         kwargs = dict(job.bag)
-    if job.calib is None and job.source != "render":
+    if job.calib is None and not (job.source == "render" or sim):
         raise ConfigError(f"stream {job.source}: a bag or image folder needs --calib DIR")
+    scale = float(job.sim.get("scale", 0.5))
+    rig = sim_rig(scale, job.calib) if sim else None  # ConfigError before binding
     with PosePublisher(job.endpoint, max_age_s=job.max_age_s) as pub:  # bind first: fail fast
         source = open_source(job.source, **kwargs)
         with tempfile.TemporaryDirectory() as tmp:
-            calib = Path(job.calib) if job.calib is not None else Path(tmp)
-            if job.calib is None:
+            calib = Path(job.calib) if job.calib is not None and not sim else Path(tmp)
+            if job.calib is None or sim:
                 from pipevision.calib_files import save_stereo
 
-                save_stereo(source.rig, calib)  # type: ignore[attr-defined]
+                save_stereo(rig if rig is not None else source.rig, calib)  # type: ignore[attr-defined]
             if is_bag(job.source):
                 from pipevision.io.process_bag import bag_imu_rotation
 
@@ -203,9 +226,10 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
                 recording_manifest(job, calib, getattr(process, "config", None))
             say(f"publishing poses on {pub.endpoint}")
             time.sleep(job.start_delay_s)
+            frames: Any = checked_sim_frames(source, rig, scale) if sim else source
             try:
                 stats = run_stream(
-                    source,
+                    frames,
                     process,
                     pub,
                     realtime=job.realtime,
@@ -215,6 +239,8 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
             finally:
                 if logger is not None:
                     logger.close()
+                if sim:
+                    source.close()  # type: ignore[attr-defined]
     return stats
 
 
