@@ -30,9 +30,9 @@ CHEAP = TrialConfig(
 
 
 def _condition():
-    from pipevision.cli.sim import _condition
+    from pipevision.mission.conditions import started
 
-    return _condition("dvl_filtered_compensation", "over_pipe")
+    return started("dvl_filtered_compensation", "over_pipe")
 
 
 def _rows(path: Path) -> list[dict[str, str]]:

@@ -39,9 +39,9 @@ from contextlib import ExitStack  # noqa: E402
 
 from distributed import LocalCluster  # noqa: E402
 
-from pipevision.cli.sim import _condition  # noqa: E402
 from pipevision.cluster import _call, connect, run_tasks  # noqa: E402
 from pipevision.mission.campaign import _run_one, _warm  # noqa: E402
+from pipevision.mission.conditions import started  # noqa: E402
 from pipevision.mission.trial import TrialConfig, TrialResult  # noqa: E402
 
 
@@ -90,7 +90,7 @@ def main() -> None:
     args = ap.parse_args()
     quick = dict(survey_timeout_s=2.0, grasp_timeout_s=2.0, abort_s=0.5) if args.quick else {}
     config = TrialConfig(image_scale=0.125, end_at_grasp=True, **quick)
-    cond = _condition("dvl_filtered_compensation", "over_pipe")
+    cond = started("dvl_filtered_compensation", "over_pipe")
     k = args.per_worker
     jobs = {
         w: [
