@@ -153,6 +153,16 @@ def endpoint(text: str) -> str:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
+def scheduler_address(text: str) -> str:
+    """Type: a Dask scheduler address, tcp://HOST:PORT (PORT 1-65535)."""
+    from pipevision.cluster import check_address  # imports distributed: only when it is needed
+
+    try:
+        return check_address(text)
+    except ConfigError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def connect_endpoint(text: str) -> str:
     """Type: a ZeroMQ endpoint to connect to (tcp://HOST:PORT with a real host and port, ipc://PATH).
 
