@@ -9,7 +9,7 @@ import pytest
 from conftest import make_scene
 
 from pipevision.errors import ConfigError
-from pipevision.mission.campaign import summary_table, wilson, write_csv
+from pipevision.mission.campaign_table import summary_table, wilson, write_csv
 from pipevision.mission.capture import GripperGeometry
 from pipevision.mission.conditions import CONDITIONS, get_condition
 from pipevision.mission.loop import grasp_error
