@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 
 from pipevision.cli import args as types
 from pipevision.cli import build_parser
-from pipevision.cli.args import attach_vector_values
 from pipevision.cli.hints import unrecognized_hint
+from pipevision.cli.vectors import attach_vector_values, vector
 
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 
@@ -39,7 +39,7 @@ def test_joints_with_negative_angles_parse(q):
 @given(st.text(max_size=30))
 def test_a_vector_type_returns_a_finite_vector_or_refuses(text):
     try:
-        v = types.vector(3, nonzero=True)(text)
+        v = vector(3, nonzero=True)(text)
     except argparse.ArgumentTypeError as err:
         assert "expected" in str(err) or "zero vector" in str(err)
     else:

@@ -8,6 +8,7 @@ import sys
 
 from pipevision.cli import args as types
 from pipevision.cli.config import add_config, pipeline_config
+from pipevision.cli.vectors import add_vector
 from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
 
 
@@ -17,7 +18,7 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--calib", required=True, help="calibration folder (left.yaml/right.yaml)")
     p.add_argument("left", help="left image file")
     p.add_argument("right", help="right image file")
-    types.add_vector(
+    add_vector(
         p,
         "--gravity",
         3,
@@ -25,7 +26,7 @@ def add(sub: argparse._SubParsersAction) -> None:
         "negative values work as written: --gravity -0.03,0.6,0.8",
         nonzero=True,
     )
-    types.add_vector(p, "--joints", 7, "arm joint angles q1,...,q7 [rad] (masks the arm)")
+    add_vector(p, "--joints", 7, "arm joint angles q1,...,q7 [rad] (masks the arm)")
     add_config(p)
     p.add_argument("--radius", type=types.positive, default=None,
                    help=f"pipe radius [m] (default: the config's, {PIPE_RADIUS_M})")  # fmt: skip

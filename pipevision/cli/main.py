@@ -25,8 +25,8 @@ from pipevision.cli import (
     stream,
     view,
 )
-from pipevision.cli.args import attach_vector_values
 from pipevision.cli.hints import unrecognized_hint
+from pipevision.cli.vectors import attach_vector_values
 from pipevision.errors import (
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
