@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from pipevision.cli import args as types
 from pipevision.cli.config import add_config, pipeline_config
 from pipevision.errors import EXIT_FAILED_RUN
+
+if TYPE_CHECKING:
+    from pipevision.io.process_bag import BagReport
 
 TOPIC_FLAGS = ("left", "right", "left_info", "right_info", "joints", "imu")
 
@@ -78,7 +83,6 @@ def run(args: argparse.Namespace) -> int:
     from pipevision.io.bags import BagConfig
     from pipevision.io.process_bag import (
         ProcessBagConfig,
-        format_reports,
         load_factory,
         process_bags,
     )
@@ -107,3 +111,22 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     print(format_reports(reports))
     return 0 if all(r.complete for r in reports) else EXIT_FAILED_RUN
+
+
+def format_reports(reports: Sequence[BagReport]) -> str:
+    """A short human summary: one line per bag, and one more for a bag with skipped pairs."""
+    lines = []
+    for r in reports:
+        status = "ok" if r.complete else f"ERROR: {r.error}"
+        lines.append(
+            f"{r.bag}: {r.pairs} pairs ({r.processed} new, {r.skipped} resumed), "
+            f"{r.detected} detected, {r.poses} poses, {r.faults} faults, unmatched "
+            f"{r.unmatched_left} left / {r.unmatched_right} right, {r.seconds:.1f} s "
+            f"-> {r.rows}  [{status}]"
+        )
+        if r.faults:
+            lines.append(
+                f"  {r.faults} pairs skipped for a fault (reasons in the rows' "
+                f"diagnostics.reason), the first: {r.first_fault}"
+            )
+    return "\n".join(lines)

@@ -382,22 +382,3 @@ def _absolute(cfg: ProcessBagConfig) -> ProcessBagConfig:
     """`cfg` with absolute output and calibration paths (a worker's working folder differs)."""
     calib = None if cfg.calib is None else Path(cfg.calib).resolve()
     return dataclasses.replace(cfg, out_dir=Path(cfg.out_dir).resolve(), calib=calib)
-
-
-def format_reports(reports: Sequence[BagReport]) -> str:
-    """A short human summary: one line per bag, and one more for a bag with skipped pairs."""
-    lines = []
-    for r in reports:
-        status = "ok" if r.complete else f"ERROR: {r.error}"
-        lines.append(
-            f"{r.bag}: {r.pairs} pairs ({r.processed} new, {r.skipped} resumed), "
-            f"{r.detected} detected, {r.poses} poses, {r.faults} faults, unmatched "
-            f"{r.unmatched_left} left / {r.unmatched_right} right, {r.seconds:.1f} s "
-            f"-> {r.rows}  [{status}]"
-        )
-        if r.faults:
-            lines.append(
-                f"  {r.faults} pairs skipped for a fault (reasons in the rows' "
-                f"diagnostics.reason), the first: {r.first_fault}"
-            )
-    return "\n".join(lines)
