@@ -140,3 +140,27 @@ def test_frame_message_round_trip() -> None:
     finally:
         sub.close()
         pub.close()
+
+
+def test_state_and_refs_publishers_refuse_a_busy_endpoint_naming_themselves(tmp_path):
+    """They bind through the pose publisher's checks: a second publisher on one ipc:// path, a
+    busy tcp port (after the retry) and a malformed endpoint are errors, not a silent takeover."""
+    from pipevision.errors import ConfigError, OutputError
+
+    path = f"ipc://{tmp_path}/state.sock"
+    first = MessagePublisher(path, STATE_TOPIC)
+    try:
+        with pytest.raises(OutputError, match="state publisher"):
+            MessagePublisher(path, STATE_TOPIC)
+    finally:
+        first.close()
+    tcp = MessagePublisher("tcp://127.0.0.1:*", REFS_TOPIC)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(OutputError, match=r"refs publisher to tcp://127\.0\.0\.1:\d+"):
+            MessagePublisher(tcp.endpoint, REFS_TOPIC)
+        assert time.monotonic() - t0 >= 1.9  # retried while the port might be closing
+    finally:
+        tcp.close()
+    with pytest.raises(ConfigError):
+        MessagePublisher("tcp://127.0.0.1:99999", REFS_TOPIC)

@@ -29,14 +29,15 @@ from __future__ import annotations
 import json
 import secrets
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 import zmq
 
-from pipevision.errors import OutputError, PipevisionError
+from pipevision.errors import PipevisionError
+from pipevision.io.stream import bind_publisher
 
 STATE_TOPIC = b"state "
 REFS_TOPIC = b"refs "
@@ -191,19 +192,6 @@ class SequenceGate:
         return self.age_s(now_ns) > self.max_age_s
 
 
-def _bind(sock: zmq.Socket, endpoint: str, retry_s: float = 2.0) -> None:
-    """Bind, retrying while the port is still held by a publisher that just closed."""
-    deadline = time.monotonic() + retry_s
-    while True:
-        try:
-            sock.bind(endpoint)
-            return
-        except zmq.ZMQError as err:
-            if err.errno != zmq.EADDRINUSE or time.monotonic() > deadline:
-                raise
-            time.sleep(0.05)
-
-
 class MessagePublisher:
     """Binds a PUB socket and publishes `topic + JSON` with seq, session and publish_ns.
 
@@ -221,16 +209,9 @@ class MessagePublisher:
         session: str | None = None,
         context: zmq.Context | None = None,
     ) -> None:
-        self._sock = (context or zmq.Context.instance()).socket(zmq.PUB)
-        self._sock.setsockopt(zmq.LINGER, 200)
-        try:
-            _bind(self._sock, endpoint)
-        except zmq.ZMQError as err:
-            self._sock.close(0)
-            raise OutputError(
-                f"cannot bind the {topic.decode().strip()} publisher to {endpoint} ({err}); "
-                "pick a free port (tcp://127.0.0.1:*) or another ipc:// path"
-            ) from err
+        ctx = context or zmq.Context.instance()
+        what = topic.decode().strip()
+        self._sock = bind_publisher(ctx, endpoint, what, linger_ms=200, retry_s=2.0)
         self.endpoint = self._sock.getsockopt_string(zmq.LAST_ENDPOINT)
         self.topic = topic
         self.session = session or new_session()
@@ -326,3 +307,22 @@ class MessageSubscriber:
     def close(self) -> None:
         """Close the socket."""
         self._sock.close(0)
+
+
+def run_reporting(
+    out: TextIO, hello: dict[str, Any], run: Callable[[], dict[str, Any]], close: Callable[[], None]
+) -> dict[str, Any]:
+    """Run a process part and report on `out` as JSON lines (the parent process reads them).
+
+    First `hello` (e.g. the endpoint it bound), then {"summary": run()}; `close` runs whatever
+    happens.
+    """
+    try:
+        out.write(json.dumps(hello) + "\n")
+        out.flush()
+        summary = run()
+    finally:
+        close()
+    out.write(json.dumps({"summary": summary}) + "\n")
+    out.flush()
+    return summary

@@ -69,7 +69,7 @@ def check_endpoint(endpoint: str) -> str:
     return endpoint
 
 
-def _check_ipc_free(endpoint: str) -> None:
+def _check_ipc_free(endpoint: str, what: str) -> None:
     """OutputError when another process listens on this ipc:// path (ZeroMQ would steal it)."""
     import socket
     from pathlib import Path
@@ -85,7 +85,7 @@ def _check_ipc_free(endpoint: str) -> None:
     finally:
         probe.close()
     raise OutputError(
-        f"cannot bind the pose publisher to {endpoint}: another process is publishing there; "
+        f"cannot bind the {what} publisher to {endpoint}: another process is publishing there; "
         "stop it or pick another ipc:// path"
     )
 
@@ -125,6 +125,45 @@ def pose_message(
     return msg
 
 
+def bind_publisher(
+    context: zmq.Context,
+    endpoint: str,
+    what: str,
+    linger_ms: int,
+    hwm: int | None = None,
+    retry_s: float = 0.0,
+) -> zmq.Socket:
+    """A PUB socket bound to `endpoint` (checked first: `check_endpoint`, a busy ipc:// path).
+
+    A tcp port still held by a publisher that just closed is retried for `retry_s`.
+
+    Raises:
+        ConfigError: a malformed endpoint.
+        OutputError: the endpoint cannot be bound (`what` names the publisher).
+    """
+    check_endpoint(endpoint)
+    if endpoint.startswith("ipc://"):
+        _check_ipc_free(endpoint, what)
+    sock = context.socket(zmq.PUB)
+    if hwm is not None:
+        sock.setsockopt(zmq.SNDHWM, hwm)
+    sock.setsockopt(zmq.LINGER, linger_ms)
+    deadline = time.monotonic() + retry_s
+    while True:
+        try:
+            sock.bind(endpoint)
+            return sock
+        except zmq.ZMQError as err:
+            if err.errno == zmq.EADDRINUSE and time.monotonic() < deadline:
+                time.sleep(0.05)
+                continue
+            sock.close(0)
+            raise OutputError(
+                f"cannot bind the {what} publisher to {endpoint} ({err}); "
+                "pick a free port (tcp://127.0.0.1:*) or another ipc:// path"
+            ) from err
+
+
 class PosePublisher:
     """Publishes pose messages on a bound PUB socket, with heartbeats from a background thread.
 
@@ -143,21 +182,8 @@ class PosePublisher:
         max_age_s: float = 0.5,
         context: zmq.Context | None = None,
     ) -> None:
-        check_endpoint(endpoint)
-        if endpoint.startswith("ipc://"):
-            _check_ipc_free(endpoint)
         self._ctx = context or zmq.Context.instance()
-        self._sock = self._ctx.socket(zmq.PUB)
-        self._sock.setsockopt(zmq.SNDHWM, 10_000)
-        self._sock.setsockopt(zmq.LINGER, 500)
-        try:
-            self._sock.bind(endpoint)
-        except zmq.ZMQError as err:
-            self._sock.close(0)
-            raise OutputError(
-                f"cannot bind the pose publisher to {endpoint} ({err}); "
-                "pick a free port or another ipc:// path"
-            ) from err
+        self._sock = bind_publisher(self._ctx, endpoint, "pose", linger_ms=500, hwm=10_000)
         self.endpoint = self._sock.getsockopt_string(zmq.LAST_ENDPOINT)
         self.max_age_s = max_age_s
         self.session = secrets.token_hex(4)  # receivers accept seq 0 again after a restart

@@ -37,6 +37,7 @@ from pipevision.io.messages import (
     References,
     RobotState,
     SequenceGate,
+    run_reporting,
 )
 from pipevision.io.stream import PoseSubscriber
 from pipevision.mission.conditions import MissionCondition
@@ -261,12 +262,5 @@ def run_control(
     """`pipevision control`: run the adapter until the mission ends; prints JSON lines."""
     out = stream if stream is not None else sys.stdout
     adapter = ControlAdapter(poses, state, bind, condition, trial, config)
-    try:
-        out.write(json.dumps({"refs": adapter.pub.endpoint}) + "\n")
-        out.flush()
-        summary = adapter.run(out, max_wall_s)
-    finally:
-        adapter.close()
-    out.write(json.dumps({"summary": summary}) + "\n")
-    out.flush()
-    return summary
+    hello = {"refs": adapter.pub.endpoint}
+    return run_reporting(out, hello, lambda: adapter.run(out, max_wall_s), adapter.close)

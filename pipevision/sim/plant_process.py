@@ -16,7 +16,6 @@ plant, renderer, contact geometry and arm coupling this process runs.
 from __future__ import annotations
 
 import dataclasses
-import json
 import signal
 import sys
 import threading
@@ -34,6 +33,7 @@ from pipevision.io.messages import (
     MessageSubscriber,
     References,
     RobotState,
+    run_reporting,
 )
 from pipevision.io.stream import PosePublisher
 from pipevision.mission.conditions import MissionCondition
@@ -249,15 +249,7 @@ def run_plant(
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _stop)
         signal.signal(signal.SIGINT, _stop)
-    try:
-        out.write(json.dumps({"state": proc.pub.endpoint}) + "\n")
-        out.flush()
-        summary = proc.run()
-    finally:
-        proc.close()
-    out.write(json.dumps({"summary": summary}) + "\n")
-    out.flush()
-    return summary
+    return run_reporting(out, {"state": proc.pub.endpoint}, proc.run, proc.close)
 
 
 LINKS = ("render_to_pose", "pose_to_ref", "ref_to_applied", "render_to_applied")
