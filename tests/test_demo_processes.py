@@ -12,6 +12,7 @@ import io
 import json
 import os
 
+import numpy as np
 import pytest
 
 from pipevision.mission.conditions import DEFAULT_CONDITION
@@ -42,6 +43,15 @@ def test_three_process_demo_grasps_the_demo_seed(tmp_path) -> None:  # noqa: ANN
     assert all(v[0] > 0 and v[2] > 5 for v in lat.values())
     assert "render -> pose" in text and "frames" in doc["vision"]
     assert "t =" in progress.getvalue() and "pairs" in progress.getvalue()
+    # the recording holds every link's latency per pose, the same numbers as the table
+    from pipevision.io.rerun_view import verify_recording
+
+    rrd = tmp_path / "processes.rrd"
+    assert doc["recording"] == str(rrd) and verify_recording(rrd)[0]
+    chain = np.asarray(plant["chain_ns"], float)
+    assert len(chain) == lat["render_to_applied"][2]
+    end_to_end = np.median(chain[:, 3] - chain[:, 0]) * 1e-9
+    assert end_to_end == pytest.approx(lat["render_to_applied"][0], abs=1e-6)  # ns in float64
 
 
 def test_summary_names_the_part_that_gave_none_and_why() -> None:
@@ -59,8 +69,8 @@ def test_demo_processes_hands_its_values_on_and_exits_by_the_result(
 
     seen = {}
 
-    def fake(out, seed, scale, condition, rate):  # noqa: ANN001, ANN202
-        seen.update(out=out, seed=seed, scale=scale, condition=condition, rate=rate)
+    def fake(out, seed, scale, condition, rate, record):  # noqa: ANN001, ANN202
+        seen.update(out=out, seed=seed, scale=scale, condition=condition, rate=rate, record=record)
         return "the summary", success
 
     monkeypatch.setattr(processes, "run_demo_processes", fake)
@@ -68,5 +78,5 @@ def test_demo_processes_hands_its_values_on_and_exits_by_the_result(
             "--out", str(tmp_path)]  # fmt: skip
     assert main(argv) == code
     assert seen == {"out": str(tmp_path), "seed": 3, "scale": 0.25,
-                    "condition": DEFAULT_CONDITION, "rate": 0.5}  # fmt: skip
+                    "condition": DEFAULT_CONDITION, "rate": 0.5, "record": True}  # fmt: skip
     assert "the summary" in capsys.readouterr().out

@@ -27,7 +27,8 @@ def add(sub: argparse._SubParsersAction) -> None:
         "--processes",
         action="store_true",
         help="run the grasp as three processes on loopback (`sim plant`, `stream sim:`, "
-        "`control`), their output merged; writes OUT/processes.json instead of a recording",
+        "`control`), their output merged; writes OUT/processes.json and a recording of each "
+        "link's latency (OUT/processes.rrd)",
     )
     p.add_argument(
         "--rate",
@@ -56,7 +57,9 @@ def run(args: argparse.Namespace) -> int:
             )
         condition = get_condition(args.condition or DEFAULT_CONDITION).name
         TrialConfig(seed=args.seed, image_scale=args.scale)  # ConfigError before starting
-        text, success = run_demo_processes(args.out, args.seed, args.scale, condition, args.rate)
+        text, success = run_demo_processes(
+            args.out, args.seed, args.scale, condition, args.rate, record=not args.no_record
+        )
         print(text)
         return 0 if success else EXIT_FAILED_RUN
     out = run_demo(

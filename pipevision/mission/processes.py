@@ -150,6 +150,7 @@ def run_demo_processes(
     timeout_s: float = 1800.0,
     start: str | None = None,
     end_at_grasp: bool = False,
+    record: bool = True,
 ) -> tuple[str, bool]:
     """`pipevision demo --processes`: the demo's grasp with three processes.
 
@@ -166,6 +167,7 @@ def run_demo_processes(
         timeout_s: wall-clock bound of the whole run [s].
         start: "survey", "over_pipe" or None (the condition's start).
         end_at_grasp: success once the pipe is held (no lift and transport).
+        record: also write OUT/processes.rrd, each link's latency per pose (rerun).
     """
     stream = stream if stream is not None else sys.stderr
     procs, lines, readers = start_parts(seed, scale, condition, rate, start, end_at_grasp)
@@ -195,8 +197,15 @@ def run_demo_processes(
         "pids": {n: p.pid for n, p in procs.items()},
     }
     Path(out).mkdir(parents=True, exist_ok=True)
+    if record and plant is not None:
+        from pipevision.sim.plant_process import record_latency
+
+        rrd = record_latency(plant.get("chain_ns", []), Path(out) / "processes.rrd")
+        doc["recording"] = str(rrd)
     (Path(out) / "processes.json").write_text(json.dumps(doc, indent=1))
     text = format_summary(ctrl, plant, condition, seed, scale, vision, errors)
+    if "recording" in doc:
+        text += f"\nrecording: {doc['recording']} (latency per link; pipevision view --web)"
     return text, bool(ctrl is not None and ctrl["success"])
 
 

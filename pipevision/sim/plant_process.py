@@ -21,6 +21,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
@@ -220,6 +221,7 @@ class PlantProcess:
             "refs_dropped": self.refs.gate.n_dropped,
             "held": self.sim._T_ee_pipe_held is not None,
             "latency": latency_table(self.chain),
+            "chain_ns": [list(c) for c in self.chain],  # (rendered, pose, reference, applied)
         }
 
     def close(self) -> None:
@@ -267,3 +269,28 @@ def latency_table(chain: list[tuple[int, int, int, int]]) -> dict[str, list[floa
         LINKS[3]: a[:, 3] - a[:, 0],
     }
     return {k: [float(np.median(v)), float(np.percentile(v, 95)), len(v)] for k, v in d.items()}
+
+
+def record_latency(
+    chain: list[tuple[int, int, int, int]] | list[list[int]], path: str | Path
+) -> Path:
+    """A rerun recording of each link's latency [ms] per pose, on the `rendered` timeline.
+
+    `chain`: the (rendered, pose published, reference published, applied) wall stamps [ns] of
+    each pose (`PlantProcess.chain`); the time series are `latency/<link>` (`LINKS`).
+    """
+    import rerun as rr
+
+    path = Path(path)
+    rec = rr.RecordingStream("pipevision_processes")
+    rec.save(str(path))
+    if chain:
+        t0 = int(chain[0][0])
+        for rendered, pose, ref, applied in chain:
+            rec.set_time("rendered", duration=np.timedelta64(int(rendered) - t0, "ns"))
+            links = (pose - rendered, ref - pose, applied - ref, applied - rendered)
+            for name, ns in zip(LINKS, links, strict=True):
+                rec.log(f"latency/{name}", rr.Scalars(float(ns) * 1e-6))
+    rec.flush()
+    rec.disconnect()
+    return path
