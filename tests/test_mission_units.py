@@ -273,3 +273,17 @@ def test_conditions_and_config_errors():
         TrialConfig(image_scale=0.3)
     with pytest.raises(ConfigError, match="multiple of the arm period"):
         TrialConfig(vision_rate_hz=7.0)
+
+
+def test_gyro_noise_of_a_trial_reaches_the_plant_and_its_navigation():
+    from pipevision.mission.loop import Trial
+    from pipevision.sim.sensors import GyroConfig
+
+    assert TrialConfig().gyro_noise_std_rad_s == GyroConfig().noise_std_rad_s
+    with pytest.raises(ConfigError, match="gyro_noise_std_rad_s must be >= 0"):
+        TrialConfig(gyro_noise_std_rad_s=-0.01)
+    tr = Trial(
+        "dvl_filtered_compensation", TrialConfig(image_scale=0.125, gyro_noise_std_rad_s=0.06)
+    )
+    assert tr.plant.sensors.gyro.config.noise_std_rad_s == 0.06
+    assert tr.plant.navigation.config.gyro_std_rad_s == 0.06

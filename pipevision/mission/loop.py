@@ -42,7 +42,7 @@ from pipevision.sim.plant import Plant, PlantConfig
 from pipevision.sim.render import Renderer
 from pipevision.sim.render_cli import DEFAULT_CALIB
 from pipevision.sim.scene import Pipe, Scene
-from pipevision.sim.sensors import DvlConfig, SensorSuiteConfig
+from pipevision.sim.sensors import DvlConfig, GyroConfig, SensorSuiteConfig
 from pipevision.sim.vehicle import VehicleParams
 from pipevision.transforms import invert_T, make_T
 
@@ -111,7 +111,9 @@ class Trial:
             self.robot,
         )
         sensors = SensorSuiteConfig(
-            dvl=DvlConfig(enabled=cond.dvl, floor_depth_m=w.floor.depth_m), seed=c.seed
+            dvl=DvlConfig(enabled=cond.dvl, floor_depth_m=w.floor.depth_m),
+            gyro=GyroConfig(noise_std_rad_s=c.gyro_noise_std_rad_s),
+            seed=c.seed,
         )
         pc = PlantConfig(
             vehicle=VehicleParams(current_ned_m_s=tuple(w.current_ned_m_s)),

@@ -56,6 +56,7 @@ class TrialConfig:
     pipe_segments: int = 64  # facets of the rendered pipe (256 at full quality)
     supersample: bool = False  # anti-aliased silhouettes (slower)
     arm_coupling: bool = True  # the arm's reaction on the vehicle (-M_vq qddot)
+    gyro_noise_std_rad_s: float = 0.02  # white gyro noise per axis (GyroConfig's default)
     survey_speed_m_s: float = 0.15  # transect speed cap of the survey [m/s]
     vehicle_v_max: tuple[float, ...] = (0.2, 0.2, 0.15, 0.2, 0.2, 0.1)  # TPIK 1 Sat limits
     survey_timeout_s: float = 60.0
@@ -87,6 +88,11 @@ class TrialConfig:
         check_scheme(self.scheme)
         if self.perception not in ("truth", "pipeline"):
             raise ConfigError(f"perception must be 'truth' or 'pipeline', got {self.perception!r}")
+        if not self.gyro_noise_std_rad_s >= 0:
+            raise ConfigError(
+                f"TrialConfig.gyro_noise_std_rad_s must be >= 0 [rad/s], "
+                f"got {self.gyro_noise_std_rad_s}"
+            )
         check_positive("TrialConfig.vision_rate_hz", self.vision_rate_hz, " [Hz]")
         check_positive("TrialConfig.arm_period_s", self.arm_period_s, " [s]")
         k = self.vision_period_s / self.arm_period_s
