@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import statistics
 import sys
 from pathlib import Path
 
@@ -46,14 +47,19 @@ def merge(chunks: list[Path], common_seeds: bool) -> list[TrialResult]:
 
 def detected_table(results: list[TrialResult], conds: list[str], schemes: list[str]) -> str:
     """Success among the trials that detected the pipe (the schemes differ after detection)."""
-    lines = ["| condition | scheme | detected | grasped | rate |", "|---|---|---|---|---|"]
+    lines = [
+        "| condition | scheme | detected | grasped | rate | detection to grasp (median) |",
+        "|---|---|---|---|---|---|",
+    ]
     for c in conds:
         for s in schemes:
             rs = [r for r in results if r.condition == c and r.scheme == s]
             det = [r for r in rs if not math.isnan(r.t_detected_s)]
             k = sum(r.success for r in det)
             rate = f"{k / len(det):.0%}" if det else "-"
-            lines.append(f"| {c} | {s} | {len(det)} of {len(rs)} | {k} | {rate} |")
+            dt = [r.t_grasped_s - r.t_detected_s for r in det if r.success]
+            med = f"{statistics.median(dt):.1f} s" if dt else "-"
+            lines.append(f"| {c} | {s} | {len(det)} of {len(rs)} | {k} | {rate} | {med} |")
     return "\n".join(lines) + "\n"
 
 
