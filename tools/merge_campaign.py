@@ -42,7 +42,8 @@ def merge(chunks: list[Path], common_seeds: bool) -> list[TrialResult]:
             seeds = set.intersection(*({r.seed for r in rs if r.scheme == s} for s in schemes))
             keep += [r for r in rs if r.seed in seeds]
         results = keep
-    return sorted(results, key=lambda r: (r.condition, r.scheme, r.seed))
+    order = {c: i for i, c in enumerate(dict.fromkeys(r.condition for r in results))}
+    return sorted(results, key=lambda r: (order[r.condition], r.scheme, r.seed))
 
 
 def detected_table(results: list[TrialResult], conds: list[str], schemes: list[str]) -> str:
