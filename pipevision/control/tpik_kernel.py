@@ -56,20 +56,31 @@ def _gram(B: np.ndarray, Q: np.ndarray, eta: float, rows: bool) -> np.ndarray:
     else:
         inner, r = B.shape
     out = np.empty((r, r))
+    if rows:
+        for i in range(r):
+            for j in range(i + 1):
+                t = 0.0
+                for k in range(inner):
+                    t += B[i, k] * B[j, k]
+                out[i, j] = t
+                out[j, i] = t
+        return out
+    Bt = np.ascontiguousarray(B.T)  # rows of Bt: columns of B
+    Dt = np.empty((r, r))  # (I - Q)^T, row i: column i of I - Q
+    if eta != 0.0:
+        for i in range(r):
+            for k in range(r):
+                Dt[i, k] = (k == i) - Q[k, i]
     for i in range(r):
         for j in range(i + 1):
             t = 0.0
-            if rows:
-                for k in range(inner):
-                    t += B[i, k] * B[j, k]
-            else:
-                for k in range(inner):
-                    t += B[k, i] * B[k, j]
-                if eta != 0.0:
-                    c = 0.0
-                    for k in range(r):
-                        c += ((k == i) - Q[k, i]) * ((k == j) - Q[k, j])
-                    t += eta * c
+            for k in range(inner):
+                t += Bt[i, k] * Bt[j, k]
+            if eta != 0.0:
+                c = 0.0
+                for k in range(r):
+                    c += Dt[i, k] * Dt[j, k]
+                t += eta * c
             out[i, j] = t
             out[j, i] = t
     return out
