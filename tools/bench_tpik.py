@@ -57,6 +57,31 @@ def median_time(fn: Callable[[], object], solves: int, batch: int = 50) -> tuple
     return statistics.median(wall), statistics.median(cpu)
 
 
+def paired_median_times(
+    fast: Callable[[], object], plain: Callable[[], object], solves: int, batch: int = 50
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Median (wall, CPU) time of one call of `fast` and of `plain` [s], timed alternately.
+
+    Batches of `batch` calls of `fast` alternate with batches of `batch // 5` calls of `plain`
+    (`solves // batch` rounds), so that both see the same machine: on a shared or throttled
+    machine its speed drifts within seconds, and timing one after the other puts that drift
+    into the ratio.
+    """
+    fast()
+    plain()  # warm-up
+    nb = max(1, batch // 5)
+    times: list[list[float]] = [[], [], [], []]
+    for _ in range(max(1, solves // batch)):
+        for fn, k, i in ((fast, batch, 0), (plain, nb, 2)):
+            t0, c0 = time.perf_counter(), time.process_time()
+            for _ in range(k):
+                fn()
+            times[i].append((time.perf_counter() - t0) / k)
+            times[i + 1].append((time.process_time() - c0) / k)
+    m = [statistics.median(t) for t in times]
+    return (m[0], m[1]), (m[2], m[3])
+
+
 def generic_levels(seed: int = 0):
     rng = np.random.default_rng(seed)
     levels = [
@@ -114,15 +139,19 @@ def main() -> None:
         # every action level half active, as in the middle of an action change
         forced = hier[:1] + [(J, np.full_like(a, 0.5), x) for J, a, x in hier[1:-1]] + hier[-1:]
         rows.append((f"grasp {name}, every level at activation 0.5, Sat on", forced, lim))
-    print(f"\nmedian time of one TPIK solve, one core, {args.solves} solves each (literal: 1/5):")
+    print(
+        f"\nmedian time of one TPIK solve, one core, {args.solves} solves each (literal: 1/5), "
+        "batches of the two alternating:"
+    )
     print("  tpik wall/CPU [ms]  literal wall/CPU [ms]  ratio (CPU)  hierarchy")
     worst = 0.0
     for label, hier, lim in rows:
         ref = tpik_literal(hier, N, limits=lim)
         err = float(np.abs(tpik(hier, N, limits=lim) - ref).max())
-        fast = median_time(lambda h=hier, li=lim: tpik(h, N, limits=li), args.solves)
-        plain = median_time(
-            lambda h=hier, li=lim: tpik_literal(h, N, limits=li), max(100, args.solves // 5)
+        fast, plain = paired_median_times(
+            lambda h=hier, li=lim: tpik(h, N, limits=li),
+            lambda h=hier, li=lim: tpik_literal(h, N, limits=li),
+            args.solves,
         )
         ratio = fast[1] / plain[1]
         worst = max(worst, ratio)

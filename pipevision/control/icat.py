@@ -215,22 +215,31 @@ def stack_levels(
         ValueError: if a level's J is not (m, n), its xdot not (m,) or its activations neither
             (m,) nor an (m, m) diagonal matrix. (Negative activations: `tpik` reports them.)
     """
-    Js, vectors, offsets = [], [], [0]
+    Js, vectors, xdots, offsets = [], [], [], [0]
+    nd, f64 = np.ndarray, _F64
+    total = 0
     for k, (J, A, xdot) in enumerate(levels):
-        J, A, xdot = _float_array(J), _float_array(A), _float_array(xdot)
+        # the checks of _float_array inline: this loop is most of a solve's Python side
+        if type(J) is not nd or J.dtype != f64:
+            J = np.asarray(J, dtype=float)
+        if type(A) is not nd or A.dtype != f64:
+            A = np.asarray(A, dtype=float)
+        if type(xdot) is not nd or xdot.dtype != f64:
+            xdot = np.asarray(xdot, dtype=float)
         shape = J.shape
-        if len(shape) != 2 or shape[1] != n or xdot.shape != shape[:1]:
+        m = shape[0] if len(shape) == 2 else -1
+        if m < 0 or shape[1] != n or xdot.shape != (m,):
             raise ValueError(
                 f"level {k}: expected J (m, {n}) and xdot (m,), got J {shape}, xdot {xdot.shape}"
             )
         Js.append(J)
-        vectors.append(A if A.shape == shape[:1] else activation_vector(A, shape[0]))
-        offsets.append(offsets[-1] + shape[0])
+        vectors.append(A if A.shape == (m,) else activation_vector(A, m))
+        xdots.append(xdot)
+        total += m
+        offsets.append(total)
     if not Js:
         return np.zeros((0, n)), np.zeros(0), np.zeros(0), np.zeros(1, dtype=np.int64)
-    vectors += [lv[2] for lv in levels]
-    ax = np.concatenate(vectors)
-    total = offsets[-1]
+    ax = np.concatenate(vectors + xdots)
     return np.concatenate(Js), ax[:total], ax[total:], np.array(offsets, dtype=np.int64)
 
 

@@ -49,8 +49,11 @@ def _matmul(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _gram(B: np.ndarray, Q: np.ndarray, eta: float, rows: bool) -> np.ndarray:
-    """B B^T (rows) or B^T B + eta (I - Q)^T (I - Q) (eta term only if eta != 0), symmetric."""
+def _gram(B: np.ndarray, Bt: np.ndarray, Q: np.ndarray, eta: float, rows: bool) -> np.ndarray:
+    """B B^T (rows) or B^T B + eta (I - Q)^T (I - Q) (eta term only if eta != 0), symmetric.
+
+    Bt is B^T, contiguous (its rows are the columns of B).
+    """
     if rows:
         r, inner = B.shape
     else:
@@ -65,8 +68,7 @@ def _gram(B: np.ndarray, Q: np.ndarray, eta: float, rows: bool) -> np.ndarray:
                 out[i, j] = t
                 out[j, i] = t
         return out
-    Bt = np.ascontiguousarray(B.T)  # rows of Bt: columns of B
-    Dt = np.empty((r, r))  # (I - Q)^T, row i: column i of I - Q
+    Dt = np.empty((r, r) if eta != 0.0 else (0, 0))  # (I - Q)^T, row i: column i of I - Q
     if eta != 0.0:
         for i in range(r):
             for k in range(r):
@@ -150,6 +152,26 @@ def _saturate(delta: np.ndarray, rho: np.ndarray, limits: np.ndarray) -> np.ndar
 
 
 @numba.njit(cache=True)
+def _any_zero(X: np.ndarray) -> bool:
+    """Some entry of X is exactly 0 (np.any(X == 0.0) without the temporary)."""
+    for i in range(X.shape[0]):
+        for j in range(X.shape[1]):
+            if X[i, j] == 0.0:
+                return True
+    return False
+
+
+@numba.njit(cache=True)
+def _any_nonzero(X: np.ndarray) -> bool:
+    """Some entry of X is not 0 (np.any(X != 0.0) without the temporary)."""
+    for i in range(X.shape[0]):
+        for j in range(X.shape[1]):
+            if X[i, j] != 0.0:
+                return True
+    return False
+
+
+@numba.njit(cache=True)
 def _drop_frozen(Q: np.ndarray, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
     """Restrict Q to the DOFs whose row or column is not exactly zero; say if that is I."""
     f = Q.shape[0]
@@ -226,7 +248,7 @@ def solve_stacked(
         if pending:
             Q = Q - _matmul(T1p, Bp)
             q_eye, pending = False, False
-            if np.any(Q == 0.0):
+            if _any_zero(Q):
                 Q, sel, q_eye = _drop_frozen(Q, sel)
                 if sel.size == 0:
                     break  # Q = 0: nothing below can move any DOF
@@ -238,20 +260,23 @@ def solve_stacked(
             for j in range(f):
                 Js[i, j] = J[rows[i], sel[j]] * sa[i]
         B = Js if q_eye else _matmul(Js, Q)  # A^(1/2) X, X = J Q_{k-1}
-        if not np.any(B != 0.0):
+        if not _any_nonzero(B):
             continue  # the level needs only frozen DOFs: T = 0 and W = 0 again
         # Z = M^reg B^T with M = B^T B, from the smaller of B B^T (m, m) and B^T B (f, f)
         Bt = np.ascontiguousarray(B.T)
         if m <= f:
-            Z = np.ascontiguousarray(_reg_apply(_gram(B, Q, 0.0, True), B, lam, threshold).T)
+            Z = np.ascontiguousarray(_reg_apply(_gram(B, Bt, Q, 0.0, True), B, lam, threshold).T)
         else:
-            Z = _reg_apply(_gram(B, Q, 0.0, False), Bt, lam, threshold)
-        Za = Z * a[rows]  # T' = Z A: T = T' A^(1/2)
+            Z = _reg_apply(_gram(B, Bt, Q, 0.0, False), Bt, lam, threshold)
+        Za = np.empty((Z.shape[0], m))  # T' = Z A: T = T' A^(1/2)
+        for i in range(Z.shape[0]):
+            for j in range(m):
+                Za[i, j] = Z[i, j] * a[rows[j]]
         if q_eye:  # M' = M: W's factor Wb = B M^reg B^T
             T1 = Za
             Wb = _matmul(B, Z)
         else:  # M' = B^T B + eta (I - Q)^T (I - Q)
-            Mp = _gram(B, Q, eta, False)
+            Mp = _gram(B, Bt, Q, eta, False)
             Wb = _matmul(B, _reg_apply(Mp, Bt, lam, threshold))
             T1 = _matmul(Q, Za)
         # Q T W (xdot - J rho) = (Q T') Wb A^(3/2) (xdot - J rho)
