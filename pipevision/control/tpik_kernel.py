@@ -49,27 +49,40 @@ def _matmul(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _gram(B: np.ndarray, Q: np.ndarray, eta: float, rows: bool) -> np.ndarray:
-    """B B^T (rows) or B^T B + eta (I - Q)^T (I - Q) (eta term only if eta != 0), symmetric."""
+def _gram(B: np.ndarray, Bt: np.ndarray, Q: np.ndarray, eta: float, rows: bool) -> np.ndarray:
+    """B B^T (rows) or B^T B + eta (I - Q)^T (I - Q) (eta term only if eta != 0), symmetric.
+
+    Bt is B^T, contiguous (its rows are the columns of B).
+    """
     if rows:
         r, inner = B.shape
     else:
         inner, r = B.shape
     out = np.empty((r, r))
+    if rows:
+        for i in range(r):
+            for j in range(i + 1):
+                t = 0.0
+                for k in range(inner):
+                    t += B[i, k] * B[j, k]
+                out[i, j] = t
+                out[j, i] = t
+        return out
+    Dt = np.empty((r, r) if eta != 0.0 else (0, 0))  # (I - Q)^T, row i: column i of I - Q
+    if eta != 0.0:
+        for i in range(r):
+            for k in range(r):
+                Dt[i, k] = (k == i) - Q[k, i]
     for i in range(r):
         for j in range(i + 1):
             t = 0.0
-            if rows:
-                for k in range(inner):
-                    t += B[i, k] * B[j, k]
-            else:
-                for k in range(inner):
-                    t += B[k, i] * B[k, j]
-                if eta != 0.0:
-                    c = 0.0
-                    for k in range(r):
-                        c += ((k == i) - Q[k, i]) * ((k == j) - Q[k, j])
-                    t += eta * c
+            for k in range(inner):
+                t += Bt[i, k] * Bt[j, k]
+            if eta != 0.0:
+                c = 0.0
+                for k in range(r):
+                    c += Dt[i, k] * Dt[j, k]
+                t += eta * c
             out[i, j] = t
             out[j, i] = t
     return out
@@ -136,6 +149,26 @@ def _saturate(delta: np.ndarray, rho: np.ndarray, limits: np.ndarray) -> np.ndar
     if alpha < 1.0:
         delta *= alpha
     return delta
+
+
+@numba.njit(cache=True)
+def _any_zero(X: np.ndarray) -> bool:
+    """Some entry of X is exactly 0 (np.any(X == 0.0) without the temporary)."""
+    for i in range(X.shape[0]):
+        for j in range(X.shape[1]):
+            if X[i, j] == 0.0:
+                return True
+    return False
+
+
+@numba.njit(cache=True)
+def _any_nonzero(X: np.ndarray) -> bool:
+    """Some entry of X is not 0 (np.any(X != 0.0) without the temporary)."""
+    for i in range(X.shape[0]):
+        for j in range(X.shape[1]):
+            if X[i, j] != 0.0:
+                return True
+    return False
 
 
 @numba.njit(cache=True)
@@ -215,7 +248,7 @@ def solve_stacked(
         if pending:
             Q = Q - _matmul(T1p, Bp)
             q_eye, pending = False, False
-            if np.any(Q == 0.0):
+            if _any_zero(Q):
                 Q, sel, q_eye = _drop_frozen(Q, sel)
                 if sel.size == 0:
                     break  # Q = 0: nothing below can move any DOF
@@ -227,20 +260,23 @@ def solve_stacked(
             for j in range(f):
                 Js[i, j] = J[rows[i], sel[j]] * sa[i]
         B = Js if q_eye else _matmul(Js, Q)  # A^(1/2) X, X = J Q_{k-1}
-        if not np.any(B != 0.0):
+        if not _any_nonzero(B):
             continue  # the level needs only frozen DOFs: T = 0 and W = 0 again
         # Z = M^reg B^T with M = B^T B, from the smaller of B B^T (m, m) and B^T B (f, f)
         Bt = np.ascontiguousarray(B.T)
         if m <= f:
-            Z = np.ascontiguousarray(_reg_apply(_gram(B, Q, 0.0, True), B, lam, threshold).T)
+            Z = np.ascontiguousarray(_reg_apply(_gram(B, Bt, Q, 0.0, True), B, lam, threshold).T)
         else:
-            Z = _reg_apply(_gram(B, Q, 0.0, False), Bt, lam, threshold)
-        Za = Z * a[rows]  # T' = Z A: T = T' A^(1/2)
+            Z = _reg_apply(_gram(B, Bt, Q, 0.0, False), Bt, lam, threshold)
+        Za = np.empty((Z.shape[0], m))  # T' = Z A: T = T' A^(1/2)
+        for i in range(Z.shape[0]):
+            for j in range(m):
+                Za[i, j] = Z[i, j] * a[rows[j]]
         if q_eye:  # M' = M: W's factor Wb = B M^reg B^T
             T1 = Za
             Wb = _matmul(B, Z)
         else:  # M' = B^T B + eta (I - Q)^T (I - Q)
-            Mp = _gram(B, Q, eta, False)
+            Mp = _gram(B, Bt, Q, eta, False)
             Wb = _matmul(B, _reg_apply(Mp, Bt, lam, threshold))
             T1 = _matmul(Q, Za)
         # Q T W (xdot - J rho) = (Q T') Wb A^(3/2) (xdot - J rho)
