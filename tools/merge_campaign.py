@@ -19,7 +19,7 @@ import statistics
 import sys
 from pathlib import Path
 
-from pipevision.mission.campaign import plot_campaign, read_csv, summary_table, write_csv
+from pipevision.mission.campaign_table import plot_campaign, read_csv, summary_table, write_csv
 from pipevision.mission.trial import TrialResult
 
 
