@@ -214,12 +214,13 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
             if job.calib is None or sim:
                 from pipevision.calib_files import save_stereo
 
-                save_stereo(rig if rig is not None else source.rig, calib)  # type: ignore[attr-defined]
+                save_stereo(rig if rig is not None else getattr(source, "rig"), calib)  # noqa: B009
             if is_bag(job.source):
+                from pipevision.io.bags import BagSource
                 from pipevision.io.process_bag import bag_imu_rotation
 
-                R = bag_imu_rotation(source, job.imu_frame, calib)  # type: ignore[arg-type]
-                source.R_cam_imu = R  # type: ignore[attr-defined]
+                assert isinstance(source, BagSource)
+                source.R_cam_imu = bag_imu_rotation(source, job.imu_frame, calib)
             process = factory(calib)
             on_result, logger = _rerun_hook(job.rerun, calib, source, process, say)
             if job.rerun is not None and job.rerun.endswith(".rrd"):
@@ -240,7 +241,7 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
                 if logger is not None:
                     logger.close()
                 if sim:
-                    source.close()  # type: ignore[attr-defined]
+                    getattr(source, "close")()  # noqa: B009  (a SimSource's sockets)
     return stats
 
 
