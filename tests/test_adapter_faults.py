@@ -99,16 +99,6 @@ class FakeState:
         self.pub.close()
 
 
-def _refs(endpoint: str, seconds: float) -> list[dict]:
-    sub = MessageSubscriber(endpoint, REFS_TOPIC)
-    got: list[dict] = []
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        got += sub.poll(0.05)
-    sub.close()
-    return got
-
-
 def test_vision_stops_controller_holds_then_aborts() -> None:
     state = FakeState()
     poses = PosePublisher("tcp://127.0.0.1:*")
@@ -119,15 +109,22 @@ def test_vision_stops_controller_holds_then_aborts() -> None:
     )  # fmt: skip
     try:
         assert ctrl.wait_for("refs", 60.0) is not None, "controller did not start"
+        sub = MessageSubscriber(refs, REFS_TOPIC)  # one subscriber: no slow joins in a window
         t0 = time.monotonic()
-        k = 0
-        while time.monotonic() - t0 < 2.0:  # poses flowing: no pipe in view
+        k, before = 0, []
+        # poses flowing (no pipe in view) for 2 s, and until references came in the last 0.5 s
+        # of it (a loaded machine may start the controller's loop late; 20 s at most)
+        while time.monotonic() - t0 < 2.0 or (not before and time.monotonic() - t0 < 20.0):
             poses.publish({"detected": False}, k * 100_000_000, k)
             k += 1
-            time.sleep(0.1)
-        before = _refs(refs, 0.3)
+            got = sub.poll(0.1)
+            before = [*before, *got] if time.monotonic() - t0 > 1.5 else []
         poses.close()  # the vision stream stops
-        after = _refs(refs, 1.2)  # stale after 0.5 s, abort 1.5 s later
+        after: list[dict] = []
+        t1 = time.monotonic()
+        while time.monotonic() - t1 < 1.2:  # stale after 0.5 s, abort 1.5 s later
+            after += sub.poll(0.05)
+        sub.close()
         summary = ctrl.wait_for("summary", 30.0)
     finally:
         ctrl.stop()

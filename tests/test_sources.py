@@ -102,7 +102,7 @@ def test_as_processor_converts_detections():
 
 
 def test_open_source_dispatch(tmp_path):
-    with pytest.raises(PipevisionError, match="expected 'render', a .bag file"):
+    with pytest.raises(PipevisionError, match="expected 'render', sim:ENDPOINT .*, a .bag file"):
         open_source(tmp_path / "missing")
     assert isinstance(open_source("render", n=1), RenderSource)
     (tmp_path / "left").mkdir()
