@@ -111,18 +111,26 @@ def test_vision_stops_controller_holds_then_aborts() -> None:
         assert ctrl.wait_for("refs", 60.0) is not None, "controller did not start"
         sub = MessageSubscriber(refs, REFS_TOPIC)  # one subscriber: no slow joins in a window
         t0 = time.monotonic()
-        k, before = 0, []
-        # poses flowing (no pipe in view) for 2 s, and until references came in the last 0.5 s
-        # of it (a loaded machine may start the controller's loop late; 20 s at most)
-        while time.monotonic() - t0 < 2.0 or (not before and time.monotonic() - t0 < 20.0):
+        k, live = 0, False
+
+        def flow() -> list[dict]:  # one pose (no pipe in view), then the references that came
+            nonlocal k
             poses.publish({"detected": False}, k * 100_000_000, k)
             k += 1
-            got = sub.poll(0.1)
-            before = [*before, *got] if time.monotonic() - t0 > 1.5 else []
+            return sub.poll(0.1)
+
+        # poses flowing for 2 s, and until the controller has taken one (a reference that does
+        # not hold: on a loaded machine its subscription can join late; 20 s at most)
+        while (time.monotonic() - t0 < 2.0 or not live) and time.monotonic() - t0 < 20.0:
+            live |= any(not d["hold"] for d in flow())
+        before: list[dict] = []
+        t1 = time.monotonic()
+        while time.monotonic() - t1 < 0.5:  # the window checked: poses fresh, nothing held
+            before += flow()
         poses.close()  # the vision stream stops
         after: list[dict] = []
-        t1 = time.monotonic()
-        while time.monotonic() - t1 < 1.2:  # stale after 0.5 s, abort 1.5 s later
+        t2 = time.monotonic()
+        while time.monotonic() - t2 < 1.2:  # stale after 0.5 s, abort 1.5 s later
             after += sub.poll(0.05)
         sub.close()
         summary = ctrl.wait_for("summary", 30.0)
