@@ -116,27 +116,33 @@ def material_mask(vals: np.ndarray, step: float, min_chroma: float) -> np.ndarra
 
     The mean colours over 1.5-3.5 px before and after gradient sample j (profile index j + 2),
     each normalised to unit length, differ by at least `min_chroma` (Euclidean).
+
+    The window sums are differences of each row's running sums in float64: exact (the float32
+    samples of one channel are multiples of one power of two, far fewer than 2^29 of them), so
+    the same as summing each window in turn.
     """
     a = int(round(1.5 / step))
     b = int(round(3.5 / step))
     n, K = vals.shape[0], vals.shape[1]
     G = K - 4
     out = np.zeros((n, max(G, 0)), np.bool_)
+    S = np.empty((K + 1, 3))
     m_out = np.empty(3)
     m_in = np.empty(3)
     for i in range(n):
+        for c in range(3):
+            S[0, c] = 0.0
+        for m in range(K):
+            for c in range(3):
+                S[m + 1, c] = S[m, c] + vals[i, m, c]
         for j in range(G):
             idx = j + 2
             lo_o, hi_o = min(max(idx - b, 0), K), min(max(idx - a + 1, 0), K)
             lo_i, hi_i = min(max(idx + a, 0), K), min(max(idx + b + 1, 0), K)
             no, ni = max(hi_o - lo_o, 1), max(hi_i - lo_i, 1)
             for c in range(3):
-                so = 0.0
-                for m in range(lo_o, hi_o):
-                    so += vals[i, m, c]
-                si = 0.0
-                for m in range(lo_i, hi_i):
-                    si += vals[i, m, c]
+                so = S[hi_o, c] - S[lo_o, c] if hi_o > lo_o else 0.0
+                si = S[hi_i, c] - S[lo_i, c] if hi_i > lo_i else 0.0
                 m_out[c], m_in[c] = so / no, si / ni
             lo_n = max(math.sqrt(m_out[0] ** 2 + m_out[1] ** 2 + m_out[2] ** 2), 1e-6)
             li_n = max(math.sqrt(m_in[0] ** 2 + m_in[1] ** 2 + m_in[2] ** 2), 1e-6)
