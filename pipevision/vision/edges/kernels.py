@@ -111,6 +111,17 @@ def colour_gradients(raw: np.ndarray, gains: np.ndarray, step: float) -> tuple[n
 
 
 @numba.njit(cache=True)
+def _unit_mean(S: np.ndarray, lo: int, hi: int, out: np.ndarray) -> None:
+    """The unit-length mean colour of samples lo..hi - 1 from running sums S (K + 1, 3)."""
+    n = max(hi - lo, 1)
+    for c in range(3):
+        out[c] = (S[hi, c] - S[lo, c] if hi > lo else 0.0) / n
+    nrm = max(math.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2), 1e-6)
+    for c in range(3):
+        out[c] = out[c] / nrm
+
+
+@numba.njit(cache=True)
 def material_mask(vals: np.ndarray, step: float, min_chroma: float) -> np.ndarray:
     """(N, G) bool: the chromaticity either side of each gradient sample differs.
 
@@ -119,36 +130,45 @@ def material_mask(vals: np.ndarray, step: float, min_chroma: float) -> np.ndarra
 
     The window sums are differences of each row's running sums in float64: exact (the float32
     samples of one channel are multiples of one power of two, far fewer than 2^29 of them), so
-    the same as summing each window in turn.
+    the same as summing each window in turn. A window inside the row is the inner one of one
+    sample and the outer one of another: its unit mean is computed once.
     """
     a = int(round(1.5 / step))
     b = int(round(3.5 / step))
     n, K = vals.shape[0], vals.shape[1]
     G = K - 4
     out = np.zeros((n, max(G, 0)), np.bool_)
+    L = b - a + 1  # the window length
+    n_win = max(K - L + 1, 0)
     S = np.empty((K + 1, 3))
-    m_out = np.empty(3)
-    m_in = np.empty(3)
+    U = np.empty((max(n_win, 1), 3))  # unit means of the windows start..start + L - 1
+    u_out = np.empty(3)
+    u_in = np.empty(3)
     for i in range(n):
         for c in range(3):
             S[0, c] = 0.0
         for m in range(K):
             for c in range(3):
                 S[m + 1, c] = S[m, c] + vals[i, m, c]
+        for w0 in range(n_win):
+            _unit_mean(S, w0, w0 + L, U[w0])
         for j in range(G):
             idx = j + 2
             lo_o, hi_o = min(max(idx - b, 0), K), min(max(idx - a + 1, 0), K)
             lo_i, hi_i = min(max(idx + a, 0), K), min(max(idx + b + 1, 0), K)
-            no, ni = max(hi_o - lo_o, 1), max(hi_i - lo_i, 1)
-            for c in range(3):
-                so = S[hi_o, c] - S[lo_o, c] if hi_o > lo_o else 0.0
-                si = S[hi_i, c] - S[lo_i, c] if hi_i > lo_i else 0.0
-                m_out[c], m_in[c] = so / no, si / ni
-            lo_n = max(math.sqrt(m_out[0] ** 2 + m_out[1] ** 2 + m_out[2] ** 2), 1e-6)
-            li_n = max(math.sqrt(m_in[0] ** 2 + m_in[1] ** 2 + m_in[2] ** 2), 1e-6)
+            if idx - b >= 0 and idx - a + 1 <= K and L > 0:
+                for c in range(3):
+                    u_out[c] = U[lo_o, c]
+            else:
+                _unit_mean(S, lo_o, hi_o, u_out)
+            if idx + a >= 0 and idx + b + 1 <= K and L > 0:
+                for c in range(3):
+                    u_in[c] = U[lo_i, c]
+            else:
+                _unit_mean(S, lo_i, hi_i, u_in)
             d2 = 0.0
             for c in range(3):
-                d = m_in[c] / li_n - m_out[c] / lo_n
+                d = u_in[c] - u_out[c]
                 d2 += d * d
             out[i, j] = math.sqrt(d2) >= min_chroma
     return out
