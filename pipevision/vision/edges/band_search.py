@@ -192,11 +192,13 @@ def search_bands(
     R = roi_points(np.ascontiguousarray(frame.roi[y0:y1, x0:x1]), lut[y0:y1, x0:x1])
     if len(R) < 10:
         return EdgeResult(None, f"ROI test: {len(R)} ROI pixels in the band box", -1)
-    a_r, s_r = (R - ax.o) @ ax.t, (R - ax.o) @ ax.m
+    D = R - ax.o
+    a_r, s_r = D @ ax.t, D @ ax.m
     near = (s_r > s_lo - 0.5 * width) & (s_r < s_hi + 0.5 * width)
-    if near.sum() < 10:
+    a_near = a_r[near]
+    if len(a_near) < 10:
         return EdgeResult(None, "ROI test: no ROI pixels between the predicted limbs", -1)
-    lo, hi = float(a_r[near].min()), float(a_r[near].max())
+    lo, hi = float(a_near.min()), float(a_near.max())
     # the ROI test: the ROI must fill the predicted pipe over the ROI's extent
     a_s = np.arange(lo, hi + 1e-9, 2.0 * cfg.station_step_px)
     s_s = s_lo + np.linspace(0.15, 0.85, 5) * width

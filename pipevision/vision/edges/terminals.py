@@ -57,7 +57,8 @@ def find_terminals(
 
     def roi_ends() -> list[tuple[float, float]]:
         if not ends:
-            a_r, s_r = (R - o) @ t, (R - o) @ m
+            D = R - o
+            a_r, s_r = D @ t, D @ m
             inside = np.abs(s_r) < 0.8 * half_w
             if inside.sum() >= 3:
                 ends.extend([(-1.0, float(a_r[inside].min())), (1.0, float(a_r[inside].max()))])
