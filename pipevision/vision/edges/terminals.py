@@ -192,7 +192,7 @@ def _outline(
         coef, inl = _fit_quadratic(s[ok] - s_mid, a_i[ok], cfg.tukey_px)
         if inl.sum() < 5:
             return None
-        a_fit = a_end + np.polyval(coef, s - s_mid)
+        a_fit = a_end + _quadratic(coef, s - s_mid)
     st = float(median(strength[ok][inl]))
     if st < cfg.terminal_min_ratio * mean_abs or st < cfg.terminal_rel_gradient * min(
         upper.contrast, lower.contrast
@@ -203,7 +203,7 @@ def _outline(
     s_star = -c1 / (2.0 * c2) if abs(c2) > 1e-9 else 0.0
     s_star = float(np.clip(s_star, -lim, lim))
     slope = c1 + 2.0 * c2 * s_star
-    a_star = float(np.polyval(coef, s_star))
+    a_star = float(_quadratic(coef, s_star))
     P = o + (a_end + a_star) * t_out + (s_mid + s_star) * m
     d = m + slope * t_out
     d = d / np.linalg.norm(d)
@@ -211,10 +211,15 @@ def _outline(
     if nrm @ n_in < 0:
         nrm = -nrm
     line = np.array([nrm[0], nrm[1], -nrm @ P])
-    res = a_i[ok][inl] - np.polyval(coef, s[ok][inl] - s_mid)
+    res = a_i[ok][inl] - _quadratic(coef, s[ok][inl] - s_mid)
     ends = np.array([P - lim * d, P + lim * d])
     rms = float(np.sqrt(np.mean(res**2)))
     return Line2D(line, ends, int(inl.sum()), rms, st)
+
+
+def _quadratic(coef: np.ndarray, x: np.ndarray | float) -> np.ndarray:
+    """c2 x^2 + c1 x + c0 as `np.polyval` evaluates it (Horner), without its overhead."""
+    return (coef[0] * x + coef[1]) * x + coef[2]
 
 
 def _fit_quadratic(x: np.ndarray, y: np.ndarray, tukey: float) -> tuple[np.ndarray, np.ndarray]:
