@@ -60,8 +60,9 @@ def find_terminals(
             D = R - o
             a_r, s_r = D @ t, D @ m
             inside = np.abs(s_r) < 0.8 * half_w
-            if inside.sum() >= 3:
-                ends.extend([(-1.0, float(a_r[inside].min())), (1.0, float(a_r[inside].max()))])
+            a_in = a_r[inside]
+            if len(a_in) >= 3:
+                ends.extend([(-1.0, float(a_in.min())), (1.0, float(a_in.max()))])
             else:
                 ends.append((0.0, 0.0))  # too few ROI pixels between the limbs: no terminal
         return ends
