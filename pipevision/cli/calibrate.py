@@ -96,16 +96,16 @@ def run_stereo(args: argparse.Namespace) -> int:
         check_grid=not args.plain_opencv_corners,
     )
     board = Board.parse(args.pattern, args.square)
-    port_values = {
-        "thickness_m": args.port_thickness, "n_glass": args.n_glass, "n_water": args.n_water,
-    }  # fmt: skip
-    given = {k: v for k, v in port_values.items() if v is not None}
+    port_flags = {  # flag: (PortConfig field, value given or None)
+        "--port-thickness": ("thickness_m", args.port_thickness),
+        "--n-glass": ("n_glass", args.n_glass),
+        "--n-water": ("n_water", args.n_water),
+    }
+    given = {flag: fv for flag, fv in port_flags.items() if fv[1] is not None}
     if args.housing != "flat" and (given or args.air_calib):
-        flags = ["--air-calib"] * bool(args.air_calib) + [
-            "--" + {"thickness_m": "port-thickness"}.get(k, k.replace("_", "-")) for k in given
-        ]
+        flags = ["--air-calib"] * bool(args.air_calib) + list(given)
         raise UsageError(f"{', '.join(flags)}: only with --housing flat")
-    port = PortConfig(**given) if given else None
+    port = PortConfig(**dict(given.values())) if given else None
     _, summary = calibrate(
         args.left, args.right, board, args.out, config, progress=not args.no_progress,
         housing="flat" if args.housing == "flat" else None, air_calib=args.air_calib, port=port,

@@ -20,6 +20,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -257,23 +258,28 @@ def run_plant(
 LINKS = ("render_to_pose", "pose_to_ref", "ref_to_applied", "render_to_applied")
 
 
-def latency_table(chain: list[tuple[int, int, int, int]]) -> dict[str, list[float]]:
-    """Median and p95 [s] of each link of (rendered, pose, reference, applied) stamps [ns]."""
-    if not chain:
-        return {}
-    a = np.asarray(chain, dtype=float) * 1e-9
-    d = {
+def link_latencies(chain: Sequence[Sequence[int]]) -> dict[str, np.ndarray]:
+    """Each link's latency [ns] per pose (`LINKS`), from (rendered, pose, reference, applied)."""
+    a = np.asarray(chain, dtype=np.int64).reshape(-1, 4)
+    return {
         LINKS[0]: a[:, 1] - a[:, 0],
         LINKS[1]: a[:, 2] - a[:, 1],
         LINKS[2]: a[:, 3] - a[:, 2],
         LINKS[3]: a[:, 3] - a[:, 0],
     }
-    return {k: [float(np.median(v)), float(np.percentile(v, 95)), len(v)] for k, v in d.items()}
 
 
-def record_latency(
-    chain: list[tuple[int, int, int, int]] | list[list[int]], path: str | Path
-) -> Path:
+def latency_table(chain: Sequence[Sequence[int]]) -> dict[str, list[float]]:
+    """Median and p95 [s] of each link of (rendered, pose, reference, applied) stamps [ns]."""
+    if not chain:
+        return {}
+    return {
+        k: [float(np.median(v)) * 1e-9, float(np.percentile(v, 95)) * 1e-9, len(v)]
+        for k, v in link_latencies(chain).items()
+    }
+
+
+def record_latency(chain: Sequence[Sequence[int]], path: str | Path) -> Path:
     """A rerun recording of each link's latency [ms] per pose, on the `rendered` timeline.
 
     `chain`: the (rendered, pose published, reference published, applied) wall stamps [ns] of
@@ -284,13 +290,11 @@ def record_latency(
     path = Path(path)
     rec = rr.RecordingStream("pipevision_processes")
     rec.save(str(path))
-    if chain:
-        t0 = int(chain[0][0])
-        for rendered, pose, ref, applied in chain:
-            rec.set_time("rendered", duration=np.timedelta64(int(rendered) - t0, "ns"))
-            links = (pose - rendered, ref - pose, applied - ref, applied - rendered)
-            for name, ns in zip(LINKS, links, strict=True):
-                rec.log(f"latency/{name}", rr.Scalars(float(ns) * 1e-6))
+    links = link_latencies(chain)
+    for i, (rendered, *_) in enumerate(chain):
+        rec.set_time("rendered", duration=np.timedelta64(int(rendered) - int(chain[0][0]), "ns"))
+        for name, ns in links.items():
+            rec.log(f"latency/{name}", rr.Scalars(float(ns[i]) * 1e-6))
     rec.flush()
     rec.disconnect()
     return path
