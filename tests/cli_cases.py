@@ -433,6 +433,7 @@ CASES: tuple[Case, ...] = (
     ),
     # view
     C("missing recording", "view {tmp}/none.rrd --verify", 3, ("none.rrd", "not found")),
+    C("not a recording", "view {file} --verify", 3, ("truth.json", "not a rerun recording")),
     C("view port 0", "view x.rrd --web --port 0", 2, ("--port", "1-65535")),
     C("view port 70000", "view x.rrd --web --port 70000", 2, ("--port", "1-65535")),
     # config (settings files)

@@ -57,9 +57,21 @@ def _rerun(*args: str, timeout_s: float = 600.0) -> subprocess.CompletedProcess[
     )
 
 
+_RRD_MAGIC = b"RRF2"  # the first bytes of every rerun recording
+
+
 def _existing(path: str | Path) -> Path:
+    """`path` if it is a rerun recording file; PipevisionError naming what it is otherwise."""
     if not Path(path).is_file():
         raise PipevisionError(f"{path}: recording not found; pass a .rrd written with --rerun")
+    with open(path, "rb") as f:
+        head = f.read(len(_RRD_MAGIC))
+    if head != _RRD_MAGIC:
+        what = "an empty file" if not head else f"a file starting with {head!r}"
+        raise PipevisionError(
+            f"{path}: not a rerun recording ({what}; a .rrd starts with {_RRD_MAGIC!r}); pass "
+            "a .rrd written with --rerun (a bag goes to `pipevision process-bag --rerun`)"
+        )
     return Path(path)
 
 
