@@ -13,6 +13,7 @@ images of a stereo pair, the views of a hand-eye set) pick one with `align_to` o
 
 from __future__ import annotations
 
+import multiprocessing
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -307,7 +308,10 @@ def detect_files(
     bar = tqdm(total=len(jobs), desc=desc, unit="img", disable=not progress, leave=False)
     try:
         if workers > 1 and len(jobs) >= _PARALLEL_MIN_IMAGES:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            # spawned, not forked: a fork copies OpenCV's thread-pool locks as they are, and a
+            # lock held by one of its threads at that moment deadlocks the child in cv2
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
                 out = []
                 for det in pool.map(_detect_file, jobs, chunksize=2):
                     out.append(det)
