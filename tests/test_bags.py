@@ -508,8 +508,8 @@ def test_one_pass_signals_match_the_whole_bag_with_slow_signals(tmp_path, render
     assert not np.allclose(q[1], q[0])
 
 
-def test_odometry_gives_each_frame_its_camera_pose(tmp_path, rendered):
-    """A nav_msgs/Odometry topic (base_link in odom) becomes StereoFrame.T_world_cam."""
+def _odometry_bag(tmp_path, rendered):
+    """A ROS 1 bag whose /imu/data holds the vehicle's nav_msgs/Odometry; (bag, T_world_cam)."""
     from scipy.spatial.transform import Rotation
 
     from pipevision.io.bags import odometry_camera
@@ -550,6 +550,16 @@ def test_odometry_gives_each_frame_its_camera_pose(tmp_path, rendered):
     bag = write_stereo_bag(
         tmp_path / "odom.bag", frames, src.rig, fmt="ros1", R_imu_cam=R_imu_cam, tamper=odometry
     )
+    return bag, truth
+
+
+def test_odometry_gives_each_frame_its_camera_pose(tmp_path, rendered):
+    """A nav_msgs/Odometry topic (base_link in odom) becomes StereoFrame.T_world_cam."""
+    from pipevision.io.bags import odometry_camera
+    from pipevision.robot import RobotModel
+
+    bag, truth = _odometry_bag(tmp_path, rendered)
+    T_child_cam = odometry_camera(RobotModel.load().T_vehicle_cam)
     source = BagSource(bag)
     assert source.topics.odom == "/imu/data" and source.topics.imu is None
     assert all(f.T_world_cam is None for f in source)  # not asked for
@@ -558,3 +568,40 @@ def test_odometry_gives_each_frame_its_camera_pose(tmp_path, rendered):
     assert len(got) == N
     for f, T_true in zip(got, truth, strict=True):
         np.testing.assert_allclose(f.T_world_cam, T_true, atol=1e-9)
+
+
+MOTION: list[tuple[int, np.ndarray | None]] = []
+
+
+def motion_recorder(calib_dir):
+    """A processor that keeps each frame's camera pose (for the odometry tests)."""
+
+    def process(frame):
+        MOTION.append((frame.stamp_ns, frame.T_world_cam))
+        return {"detected": False, "T_cam_pipe": None, "diagnostics": {"failed_stage": "none"}}
+
+    return process
+
+
+def test_odometry_reaches_process_bag_and_stream(tmp_path, rendered, capsys):
+    """Both commands give their processor the camera pose of the bag's Odometry; `--odom`
+    names the topic, and a topic the bag does not have is an input error naming it."""
+    from pipevision.cli import main
+
+    bag, truth = _odometry_bag(tmp_path, rendered)
+    out = tmp_path / "out"
+    runs = {
+        "process-bag": ["process-bag", str(bag), "--out", str(out), "--no-progress"],
+        "stream": ["stream", str(bag), "--calib", str(out / "odom_calib"), "--endpoint",
+                   f"ipc://{tmp_path}/o.ipc", "--start-delay", "0"],
+    }  # fmt: skip
+    for name, argv in runs.items():
+        MOTION.clear()
+        code = main([*argv, "--odom", "/imu/data", "--processor", "test_bags:motion_recorder"])
+        assert code == 0, (name, capsys.readouterr().err)
+        assert len(MOTION) == N, name
+        for (_, T), T_true in zip(MOTION, truth, strict=True):
+            np.testing.assert_allclose(T, T_true, atol=1e-9)
+    code = main([*runs["process-bag"], "--no-resume", "--odom", "/nav/odom"])
+    err = capsys.readouterr().err
+    assert code == 3 and "/nav/odom" in err and "Traceback" not in err, err

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import sys
 import tempfile
 import threading
@@ -33,6 +34,7 @@ from pipevision.io.process_bag import (
     output_paths,
     pipeline_processor,
     process_bag,
+    set_bag_motion,
 )
 from pipevision.io.sources import RenderSource
 from pipevision.io.stream import PosePublisher, PoseSubscriber
@@ -70,20 +72,29 @@ def sample_frames(n: int, repeat: int, scale: float) -> tuple[list[StereoFrame],
     return frames, src.rig
 
 
-def _alone_rate(calib: Path, frames: list[StereoFrame]) -> tuple[float, float]:
+def _alone_rate(
+    calib: Path, frames: list[StereoFrame], tracking: bool = True
+) -> tuple[float, float]:
     """Pairs per second of a fresh pipeline (as process-bag builds it) on decoded frames.
 
     Returns (pairs per wall second, pairs per CPU second of this thread).
     """
-    process = pipeline_processor(calib)
+    process = pipeline_processor(calib, tracking=tracking)
     t, c = time.perf_counter(), time.thread_time()
     for f in frames:
         process(f)
     return len(frames) / (time.perf_counter() - t), len(frames) / (time.thread_time() - c)
 
 
-def bench_bags(root: Path, n: int, scale: float, repeat: int = 1, repeats: int = 1) -> None:
-    """Pairs per second of process-bag, with and without the pipeline."""
+def bench_bags(
+    root: Path,
+    n: int,
+    scale: float,
+    repeat: int = 1,
+    repeats: int = 1,
+    modes: tuple[bool, ...] = (True,),
+) -> None:
+    """Pairs per second of process-bag, with and without the pipeline (tracking on/off)."""
     kinds = (
         ("ros1", "raw", "ros1_raw.bag"),
         ("mcap", "raw", "mcap_raw"),
@@ -108,10 +119,11 @@ def bench_bags(root: Path, n: int, scale: float, repeat: int = 1, repeats: int =
             f"process-bag (null processor) {r.pairs / r.seconds:7.1f} pairs/s"
         )
         calib = output_paths(bag, cfg)["calib"]
-        process = _pipeline_or_none(calib)
-        if process is None:
+        if _pipeline_or_none(calib) is None:
             continue
-        alone = [_alone_rate(calib, frames)]
+        src = BagSource(bag)  # the frames as process-bag makes them (gravity from the IMU)
+        set_bag_motion(src, cfg.imu_frame, calib)
+        frames = list(src)
         if name == kinds[0][2]:
             with PosePublisher("tcp://127.0.0.1:*") as pub:
                 s = run_stream(frames, pipeline_processor(calib), pub)
@@ -119,47 +131,63 @@ def bench_bags(root: Path, n: int, scale: float, repeat: int = 1, repeats: int =
                 f"  {'':12s} stream with pipeline: frame -> publish latency median "
                 f"{s.latency_median_s * 1e3:.1f} ms, p95 {s.latency_p95_s * 1e3:.1f} ms"
             )
-        best: tuple[float, Any, list[float], float, float] | None = None
-        for k in range(max(1, repeats)):  # alternating with the pipeline alone; the best run
-            if k:
-                alone.append(_alone_rate(calib, frames))
-            stamps: list[float] = []
-            c0, p0, t0 = time.thread_time(), time.process_time(), time.perf_counter()
-            r = process_bag(
-                bag,
-                pipeline_processor,
-                ProcessBagConfig(out_dir=root / f"out_pipe_{name}", resume=False),
-                progress=lambda _, s=stamps: s.append(time.perf_counter()),
-            )
-            run = (time.perf_counter() - t0, r, stamps, time.thread_time() - c0,
-                   time.process_time() - p0)  # fmt: skip
-            best = run if best is None or run[0] < best[0] else best
-        assert best is not None
-        _, r, stamps, main_cpu, all_cpu = best
-        alone.append(_alone_rate(calib, frames))  # before and after: the load drifts
-        how = "best" if repeats > 1 else "mean"
-        del frames
-        pipeline_rate = (
-            max(a[0] for a in alone) if repeats > 1 else float(np.mean([a[0] for a in alone]))
+        for tracking in modes:
+            _bench_pipeline(root, name, bag, calib, frames, tracking, repeats)
+
+
+def _bench_pipeline(
+    root: Path,
+    name: str,
+    bag: Path,
+    calib: Path,
+    frames: list[StereoFrame],
+    tracking: bool,
+    repeats: int,
+) -> None:
+    """process-bag with the pipeline against the pipeline alone on the same frames."""
+    make = functools.partial(pipeline_processor, tracking=tracking)
+    alone = [_alone_rate(calib, frames, tracking)]
+    best: tuple[float, Any, list[float], float, float] | None = None
+    for k in range(max(1, repeats)):  # alternating with the pipeline alone; the best run
+        if k:
+            alone.append(_alone_rate(calib, frames, tracking))
+        stamps: list[float] = []
+        c0, p0, t0 = time.thread_time(), time.process_time(), time.perf_counter()
+        r = process_bag(
+            bag,
+            make,
+            ProcessBagConfig(out_dir=root / f"out_pipe_{name}", resume=False),
+            progress=lambda _, s=stamps: s.append(time.perf_counter()),
         )
-        cpu_rate = (
-            max(a[1] for a in alone) if repeats > 1 else float(np.mean([a[1] for a in alone]))
-        )
-        # steady state: from the first row to the last (the bag opened, the pipeline built)
-        steady = (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) > 1 else float("nan")
-        whole = r.pairs / r.seconds
-        print(
-            f"  {'':12s} pipeline alone {pipeline_rate:7.2f} pairs/s ({how} of "
-            f"{', '.join(f'{a[0]:.2f}' for a in alone)}), "
-            f"process-bag with pipeline {whole:7.2f} pairs/s whole command "
-            f"({whole / pipeline_rate:.2f}), {steady:7.2f} pairs/s first to last row "
-            f"({steady / pipeline_rate:.2f}) ({r.detected}/{r.pairs} detected)"
-        )
-        print(
-            f"  {'':12s} CPU: pipeline alone {cpu_rate:7.2f} pairs per CPU s; process-bag's "
-            f"main thread {r.pairs / main_cpu:7.2f} ({r.pairs / main_cpu / cpu_rate:.2f}), all "
-            f"its threads {r.pairs / all_cpu:7.2f} ({r.pairs / all_cpu / cpu_rate:.2f})"
-        )
+        run = (time.perf_counter() - t0, r, stamps, time.thread_time() - c0,
+               time.process_time() - p0)  # fmt: skip
+        best = run if best is None or run[0] < best[0] else best
+    assert best is not None
+    _, r, stamps, main_cpu, all_cpu = best
+    alone.append(_alone_rate(calib, frames, tracking))  # before and after: the load drifts
+    how = "best" if repeats > 1 else "mean"
+    pipeline_rate = (
+        max(a[0] for a in alone) if repeats > 1 else float(np.mean([a[0] for a in alone]))
+    )
+    cpu_rate = max(a[1] for a in alone) if repeats > 1 else float(np.mean([a[1] for a in alone]))
+    # steady state: from the first row to the last (the bag opened, the pipeline built)
+    steady = (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) > 1 else float("nan")
+    whole = r.pairs / r.seconds
+    fixed = r.seconds - r.pairs / steady  # opening, calibration files, manifest, pose bag
+    mode = "tracking" if tracking else "per-frame detection (--no-tracking)"
+    print(
+        f"  {'':12s} {mode}: pipeline alone {pipeline_rate:7.2f} pairs/s ({how} of "
+        f"{', '.join(f'{a[0]:.2f}' for a in alone)}), "
+        f"process-bag with pipeline {whole:7.2f} pairs/s whole command "
+        f"({whole / pipeline_rate:.2f}), {steady:7.2f} pairs/s first to last row "
+        f"({steady / pipeline_rate:.2f}) ({r.detected}/{r.pairs} detected); per-bag cost "
+        f"{fixed:.3f} s"
+    )
+    print(
+        f"  {'':12s} CPU: pipeline alone {cpu_rate:7.2f} pairs per CPU s; process-bag's "
+        f"main thread {r.pairs / main_cpu:7.2f} ({r.pairs / main_cpu / cpu_rate:.2f}), all "
+        f"its threads {r.pairs / all_cpu:7.2f} ({r.pairs / all_cpu / cpu_rate:.2f})"
+    )
 
 
 def bench_stream(n: int) -> None:
@@ -206,9 +234,16 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--scale", type=float, default=1.0, help="image scale of calib/sim")
     p.add_argument("--messages", type=int, default=2000, help="poses for the stream latency")
+    p.add_argument(
+        "--tracking",
+        choices=("on", "off", "both"),
+        default="on",
+        help="the pipeline's mode (process-bag's default: on; off = --no-tracking)",
+    )
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
-        bench_bags(Path(tmp), args.n, args.scale, args.repeat, args.repeats)
+        modes = {"on": (True,), "off": (False,), "both": (True, False)}[args.tracking]
+        bench_bags(Path(tmp), args.n, args.scale, args.repeat, args.repeats, modes)
     bench_stream(args.messages)
     return 0
 

@@ -13,7 +13,7 @@ from pipevision.errors import EXIT_FAILED_RUN
 if TYPE_CHECKING:
     from pipevision.io.process_bag import BagReport
 
-TOPIC_FLAGS = ("left", "right", "left_info", "right_info", "joints", "imu")
+TOPIC_FLAGS = ("left", "right", "left_info", "right_info", "joints", "imu", "odom")
 
 
 def add_topic_arguments(p: argparse.ArgumentParser) -> None:
@@ -22,7 +22,8 @@ def add_topic_arguments(p: argparse.ArgumentParser) -> None:
         TOPIC_FLAGS,
         ("left image topic (Image or CompressedImage)", "right image topic",
          "left camera_info topic", "right camera_info topic", "sensor_msgs/JointState topic",
-         "sensor_msgs/Imu topic"),
+         "sensor_msgs/Imu topic",
+         "nav_msgs/Odometry topic (the camera's motion, for the line tracking)"),
         strict=True,
     ):  # fmt: skip
         flag = "--" + name.replace("_", "-")

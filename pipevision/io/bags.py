@@ -19,7 +19,7 @@ import threading
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from rosbags.highlevel import AnyReader
@@ -38,6 +38,7 @@ from pipevision.io.bag_signals import (
     header_stamp_ns,
     odom_pose,
 )
+from pipevision.io.bag_views import message_views
 from pipevision.io.pair_faults import PairFault, has_stamp_near, nearest_reason
 from pipevision.io.stamps import StampMatcher
 from pipevision.io.topics import COMPRESSED, BagTopics, describe_topics, discover_topics
@@ -198,10 +199,12 @@ class BagSource:
         if not conns:  # AnyReader.messages(connections=[]) would yield EVERY message
             return
         try:
-            items = reader.messages(connections=conns)
+            # views of the file where the chunks allow it (no copies), else rosbags' reading
+            items = message_views(reader, conns) or reader.messages(connections=conns)
             while (item := next(items, None)) is not None:
                 conn, t_bag, raw = item
-                msg = reader.deserialize(raw, conn.msgtype)
+                # AnyReader.deserialize is annotated bytes; its deserialisers take any buffer
+                msg = reader.deserialize(cast(bytes, raw), conn.msgtype)
                 yield conn.topic, t_bag, msg
         except Exception as err:  # truncated or corrupt data, whatever layer of rosbags noticed
             raise self._read_error(err, topics) from err

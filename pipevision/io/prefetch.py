@@ -32,8 +32,8 @@ def prefetched(frames: Iterable[T], depth: int = 4, workers: int = 2) -> Iterato
         The source's items, in order.
     """
     pending: Callable[[], Iterable[Callable[[], T]]] | None = getattr(frames, "pending", None)
-    if pending is not None:
-        return decoded(pending(), depth, workers)
+    if pending is not None:  # raw images are views of the bag file: no pool needed
+        return decoded(pending(), depth, workers if getattr(frames, "compressed", True) else 0)
     return _ahead(frames, depth, None)
 
 
@@ -41,9 +41,12 @@ def decoded(calls: Iterable[Callable[[], T]], depth: int = 4, workers: int = 2) 
     """The results of `calls`, in order.
 
     They are iterated in a reader thread and called in a pool of `workers` threads, at most
-    `depth` ahead.
+    `depth` ahead; with `workers` 0 they are called in the reader thread itself (cheap calls,
+    such as a raw image's view: a hop through a pool would cost more than the call).
     """
-    return _ahead(calls, depth, ThreadPoolExecutor(max_workers=max(1, workers)))
+    if workers <= 0:
+        return _ahead((call() for call in calls), depth, None)
+    return _ahead(calls, depth, ThreadPoolExecutor(max_workers=workers))
 
 
 def _ahead(items: Iterable[Any], depth: int, pool: ThreadPoolExecutor | None) -> Iterator[Any]:

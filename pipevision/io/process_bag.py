@@ -165,6 +165,17 @@ def bag_imu_rotation(source: BagSource, imu_frame: str, calib: Path) -> np.ndarr
     return imu_rotation(imu_frame, _vehicle_cam(calib))
 
 
+def set_bag_motion(source: BagSource, imu_frame: str, calib: Path) -> None:
+    """Give a bag's frames their gravity (IMU) and, with an Odometry topic, their camera pose.
+
+    The camera's motion between frames (`StereoFrame.T_world_cam`) is what the line tracking
+    predicts with; process-bag and stream read both the same way.
+    """
+    source.R_cam_imu = bag_imu_rotation(source, imu_frame, calib)
+    if source.topics.odom is not None:
+        source.T_child_cam = odometry_camera(_vehicle_cam(calib))
+
+
 def _vehicle_cam(calib: Path) -> np.ndarray:
     """T_vehicle_cam: `calib/system_extrinsics.yaml` when there, else the robot model's."""
     from pipevision.calib_files import find_system_extrinsics
@@ -237,9 +248,7 @@ def process_bag(
     logger = None
     try:
         source.skip_stamps = frozenset(writer.done)
-        source.R_cam_imu = bag_imu_rotation(source, cfg.imu_frame, calib)
-        if source.topics.odom is not None:  # the camera's motion for the line tracking
-            source.T_child_cam = odometry_camera(_vehicle_cam(calib))
+        set_bag_motion(source, cfg.imu_frame, calib)
         from pipevision.calib_files import load_stereo
 
         rig = load_stereo(calib)
@@ -248,7 +257,9 @@ def process_bag(
             from pipevision.io.rerun_log import RerunLogger, detection_overlays
 
             logger = RerunLogger(paths["rrd"], rig=rig, app_id=bag_name(bag))
-        for frame in decoded(source.pending()):
+        # compressed images are decoded by a pool (imdecode releases the GIL); raw images are
+        # views of the file (io.bag_views): made in the reader thread itself
+        for frame in decoded(source.pending(), workers=2 if source.compressed else 0):
             if isinstance(frame, PairFault):  # skipped; the reason goes into its row
                 writer.write(fault_result(frame), frame.stamp_ns, frame.seq)
                 if progress is not None:

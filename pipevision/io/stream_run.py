@@ -217,10 +217,10 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
                 save_stereo(rig if rig is not None else getattr(source, "rig"), calib)  # noqa: B009
             if is_bag(job.source):
                 from pipevision.io.bags import BagSource
-                from pipevision.io.process_bag import bag_imu_rotation
+                from pipevision.io.process_bag import set_bag_motion
 
                 assert isinstance(source, BagSource)
-                source.R_cam_imu = bag_imu_rotation(source, job.imu_frame, calib)
+                set_bag_motion(source, job.imu_frame, calib)  # gravity; odometry when there
             process = factory(calib)
             on_result, logger = _rerun_hook(job.rerun, calib, source, process, say)
             if job.rerun is not None and job.rerun.endswith(".rrd"):
