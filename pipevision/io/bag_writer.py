@@ -10,6 +10,7 @@ geometry_msgs/PoseStamped per pair with a pose, and a diagnostic_msgs/Diagnostic
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
@@ -36,6 +37,16 @@ PROVENANCE_TOPIC = "/pipevision/provenance"  # std_msgs/String: the manifest rec
 GRAVITY_MPS2 = 9.80665
 
 
+@functools.cache
+def _typestore(store: Stores) -> Any:
+    """The typestore of `store`, one per process.
+
+    rosbags compiles a serialiser per message type on a typestore's first use of it: ~20 ms per
+    output bag with a fresh typestore each.
+    """
+    return get_typestore(store)
+
+
 class _BagOut:
     """One output bag of any BAG_FORMATS, with message builders from the matching typestore."""
 
@@ -47,7 +58,7 @@ class _BagOut:
         self.path, self.ros1 = Path(path), fmt == "ros1"
         if self.path.exists():
             raise BagFormatError(f"{self.path} exists; remove it or choose another name")
-        self.ts = get_typestore(Stores.ROS1_NOETIC if self.ros1 else Stores.ROS2_HUMBLE)
+        self.ts = _typestore(Stores.ROS1_NOETIC if self.ros1 else Stores.ROS2_HUMBLE)
         self.T = self.ts.types
         if self.ros1:
             self.writer: Any = Writer1(self.path)
