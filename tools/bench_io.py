@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import os
 import sys
 import tempfile
 import threading
@@ -108,9 +109,10 @@ def bench_bags(
         bag = write_stereo_bag(
             root / name, rendered, rig, fmt=fmt, image=image, R_imu_cam=R_vehicle_cam
         )
-        t = time.perf_counter()
-        frames = list(BagSource(bag))
-        read = n / (time.perf_counter() - t)
+        opened = BagSource(bag)  # (the open's fixed cost is counted in process-bag's per bag)
+        t, c = time.perf_counter(), time.thread_time()
+        frames = list(opened)  # read and decoded on this thread alone
+        read, read_cpu_s = n / (time.perf_counter() - t), (time.thread_time() - c) / n
         cfg = ProcessBagConfig(out_dir=root / f"out_null_{name}")
         r = process_bag(bag, null_processor, cfg)
         w, h = frames[0].size
@@ -132,7 +134,7 @@ def bench_bags(
                 f"{s.latency_median_s * 1e3:.1f} ms, p95 {s.latency_p95_s * 1e3:.1f} ms"
             )
         for tracking in modes:
-            _bench_pipeline(root, name, bag, calib, frames, tracking, repeats)
+            _bench_pipeline(root, name, bag, calib, frames, tracking, repeats, read_cpu_s)
 
 
 def _bench_pipeline(
@@ -143,8 +145,14 @@ def _bench_pipeline(
     frames: list[StereoFrame],
     tracking: bool,
     repeats: int,
+    read_cpu_s: float,
 ) -> None:
-    """process-bag with the pipeline against the pipeline alone on the same frames."""
+    """process-bag with the pipeline against the pipeline alone on the same frames.
+
+    Also prints the bound the machine sets: with `read_cpu_s` of reading and decoding per pair
+    beside the pipeline's CPU, c cores give at most pipeline / max(pipeline, (pipeline +
+    reading) / c) of the pipeline's rate (the GIL aside).
+    """
     make = functools.partial(pipeline_processor, tracking=tracking)
     alone = [_alone_rate(calib, frames, tracking)]
     best: tuple[float, Any, list[float], float, float] | None = None
@@ -182,6 +190,13 @@ def _bench_pipeline(
         f"({whole / pipeline_rate:.2f}), {steady:7.2f} pairs/s first to last row "
         f"({steady / pipeline_rate:.2f}) ({r.detected}/{r.pairs} detected); per-bag cost "
         f"{fixed:.3f} s"
+    )
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    pipe_s = 1.0 / cpu_rate
+    bound = pipe_s / max(pipe_s, (pipe_s + read_cpu_s) / max(1, cores or 1))
+    print(
+        f"  {'':12s} reading+decoding {read_cpu_s * 1e3:.2f} ms CPU per pair beside the "
+        f"pipeline's {pipe_s * 1e3:.2f}: at most {bound:.2f} on {cores} cores"
     )
     print(
         f"  {'':12s} CPU: pipeline alone {cpu_rate:7.2f} pairs per CPU s; process-bag's "
