@@ -28,6 +28,7 @@ import numpy as np
 
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError
+from pipevision.vision.edges.band_passes import band_edges, compiled
 from pipevision.vision.edges.find import pair_limbs
 from pipevision.vision.edges.limbs import (
     fit_line_robust,
@@ -257,7 +258,10 @@ def _track_limbs(
     n0, n1 = len(centres[0]), len(centres[1])
     C = np.concatenate([centres[0], gap, centres[1]])
     N = np.concatenate([np.repeat(normals[0][None], n0 + 1, 0), np.repeat(normals[1][None], n1, 0)])
-    p, st, ok = profile_edges(frame, C, N, (-band, band), edge_cfg, None, True)
+    if compiled(frame.camera):
+        p, st, ok = band_edges(frame, C, N, (-band, band), edge_cfg, True)
+    else:
+        p, st, ok = profile_edges(frame, C, N, (-band, band), edge_cfg, None, True)
     out = []
     for k, sl in enumerate((slice(0, n0), slice(n0 + 1, n0 + 1 + n1))):
         limb, why = _fit_tracked(frame, centres[k], normals[k], np.asarray(pred.limbs[k], float),

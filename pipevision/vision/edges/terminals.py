@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipevision.vision.edges import kernels as kern
+from pipevision.vision.edges.band_passes import band_terminal, compiled
 from pipevision.vision.edges.line_geometry import canonical_axis_direction
 from pipevision.vision.edges.profiles import (
     SearchFrame,
@@ -110,6 +111,8 @@ def _terminal(
     With `band_px` (tracking), a_end is the predicted outline apex: the wide search is
     skipped and the first per-profile pass spans +- band_px around it.
     """
+    if band_px is not None and compiled(frame.camera):  # the tracked pass, compiled
+        return band_terminal(frame, upper, lower, o, t_out, m, a_end, cfg, band_px)
     s_u = _across(upper.line, o, t_out, m, a_end)
     s_l = _across(lower.line, o, t_out, m, a_end)
     s_mid, half = 0.5 * (s_u + s_l), 0.5 * abs(s_u - s_l)
