@@ -7,11 +7,13 @@ equidistant camera the callers use the detection's passes (`profiles.profile_edg
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
 from pipevision.camera import CameraModel
+from pipevision.vision.edges import band_fits as bf
 from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges.profiles import SearchFrame
 from pipevision.vision.edges.types import EdgeConfig, Line2D
@@ -91,7 +93,7 @@ def band_terminal(
     weakest = cfg.terminal_rel_gradient * min(upper.contrast, lower.contrast)
     par = np.array([cfg.terminal_span, cfg.terminal_search_px, cfg.terminal_search_width,
                     cfg.border_px, cfg.arm_px, cfg.min_chroma, cfg.tukey_px, weakest])  # fmt: skip
-    status, line, ends, info = bk.terminal_pass(
+    status, line, ends, info = bf.terminal_pass(
         np.ascontiguousarray(frame.bgr), frame.gains.astype(np.float32), lens, D, arm, has_arm,
         frame.scale, limbs,
         oa, _fractions(cfg.terminal_stations), _offsets((-band_px, band_px), cfg.sample_step_px),
@@ -100,6 +102,70 @@ def band_terminal(
     if status != 0:
         return None
     return Line2D(line, ends, int(info[0]), float(info[1]), float(info[2]))
+
+
+@dataclass(frozen=True)
+class TrackedLimbs:
+    """Both limbs' searches near their predictions (`band_fits.track_limbs`)."""
+
+    status: np.ndarray  # (2,) 0 found, 1 few stations, 2 few edges, 3 few points on the line
+    counts: np.ndarray  # (2, 2) stations inside the ROI, edges kept
+    lines: np.ndarray  # (2, 3) the fitted lines (the pipe on their positive side)
+    inliers: np.ndarray  # (2,) edge points within the Tukey cut-off of each line
+    limbs: tuple[Line2D | None, Line2D | None]  # the limbs of status 0
+    stations: tuple[np.ndarray, np.ndarray]  # (n, 2) each limb's stations inside the ROI
+
+
+def band_limbs(
+    frame: SearchFrame,
+    predicted: tuple[np.ndarray, np.ndarray],
+    o_t_m: np.ndarray,
+    probe_px: float,
+    a: np.ndarray,
+    band_px: float,
+    cfg: EdgeConfig,
+    min_samples: int,
+) -> TrackedLimbs:
+    """Both limbs from one band pass around their predicted lines, in one compiled call.
+
+    Args:
+        frame: the image searched.
+        predicted: the two predicted limb lines (3,).
+        o_t_m: (6,) the predicted axis frame: origin, direction along, direction across.
+        probe_px: how far inside a limb a station's ROI test looks [px].
+        a: (A,) station positions along the axis [px].
+        band_px: half-width of the band [px].
+        cfg: edge settings.
+        min_samples: fewest edge samples per limb.
+    """
+    lens, D = _lens(frame.camera)
+    arm, has_arm = _arm(frame)
+    axis = np.append(np.asarray(o_t_m, float), probe_px)
+    need = max(cfg.min_points, min_samples)
+    par = np.array([cfg.min_chroma, cfg.min_gradient, cfg.rel_gradient, cfg.min_coverage,
+                    cfg.tukey_px, cfg.min_points, need], float)  # fmt: skip
+    status, counts, lines, ends, info, inl, stations = bf.track_limbs(
+        np.ascontiguousarray(frame.bgr), frame.gains.astype(np.float32), lens, D,
+        np.ascontiguousarray(frame.roi), arm, has_arm, frame.scale, np.array(predicted, float),
+        axis, np.ascontiguousarray(a, dtype=float),
+        _offsets((-band_px, band_px), cfg.sample_step_px), par,
+    )  # fmt: skip
+    out: list[Line2D | None] = [None, None]
+    m0 = int(info[0, 0]) if status[0] == 0 else 0
+    for j in range(2):
+        if status[j] == 0:
+            pts = inl[:m0] if j == 0 else inl[m0:]
+            out[j] = Line2D(lines[j], ends[j], int(info[j, 0]), float(info[j, 1]),
+                            float(info[j, 2]), pts)  # fmt: skip
+    n0 = int(counts[0, 0])
+    return TrackedLimbs(
+        status,
+        counts,
+        lines,
+        info[:, 0].astype(int),
+        (out[0], out[1]),
+        (stations[:n0], stations[n0:]),
+    )
 
 
 def warm_up() -> None:
@@ -115,5 +181,7 @@ def warm_up() -> None:
         band_edges(frame, centres, normals, (-1.0, 1.0), cfg, True)
         line = Line2D(np.array([0.0, 1.0, -2.0]), np.zeros((2, 2)), 12, 0.1, 10.0)
         low = Line2D(np.array([0.0, -1.0, 6.0]), np.zeros((2, 2)), 12, 0.1, 10.0)
+        band_limbs(frame, (line.line, low.line), np.array([4.0, 4.0, 1.0, 0.0, 0.0, 1.0]), 1.0,
+                   np.array([-1.0, 0.0, 1.0]), 2.0, cfg, 1)  # fmt: skip
         band_terminal(frame, line, low, np.array([4.0, 4.0]), np.array([1.0, 0.0]),
                       np.array([0.0, 1.0]), 1.0, cfg, 2.0)  # fmt: skip

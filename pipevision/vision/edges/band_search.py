@@ -28,7 +28,7 @@ import numpy as np
 
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError
-from pipevision.vision.edges.band_passes import band_edges, compiled
+from pipevision.vision.edges.band_passes import band_limbs, compiled
 from pipevision.vision.edges.find import pair_limbs
 from pipevision.vision.edges.limbs import (
     fit_line_robust,
@@ -239,6 +239,8 @@ def _track_limbs(
     """
     band = pred.band_px
     probe = min(max(0.3 * width, 2.0), 8.0)
+    if compiled(frame.camera):
+        return _track_limbs_compiled(frame, pred, ax, a, probe, edge_cfg, cfg)
     rows, normals = [], []
     for line in pred.limbs:
         n_in = np.asarray(line[:2], float)
@@ -258,14 +260,47 @@ def _track_limbs(
     n0, n1 = len(centres[0]), len(centres[1])
     C = np.concatenate([centres[0], gap, centres[1]])
     N = np.concatenate([np.repeat(normals[0][None], n0 + 1, 0), np.repeat(normals[1][None], n1, 0)])
-    if compiled(frame.camera):
-        p, st, ok = band_edges(frame, C, N, (-band, band), edge_cfg, True)
-    else:
-        p, st, ok = profile_edges(frame, C, N, (-band, band), edge_cfg, None, True)
+    p, st, ok = profile_edges(frame, C, N, (-band, band), edge_cfg, None, True)
     out = []
     for k, sl in enumerate((slice(0, n0), slice(n0 + 1, n0 + 1 + n1))):
         limb, why = _fit_tracked(frame, centres[k], normals[k], np.asarray(pred.limbs[k], float),
                                  (p[sl], st[sl], ok[sl]), band, edge_cfg, cfg)  # fmt: skip
+        if limb is None:
+            return None, f"limb {k}: {why}"
+        out.append(limb)
+    return out, ""
+
+
+def _track_limbs_compiled(
+    frame: SearchFrame,
+    pred: PredictedLines,
+    ax: _Axis,
+    a: np.ndarray,
+    probe: float,
+    edge_cfg: EdgeConfig,
+    cfg: BandConfig,
+) -> tuple[list[Line2D] | None, str]:
+    """`_track_limbs` in one compiled call (`band_passes.band_limbs`), the same outcomes."""
+    band = pred.band_px
+    found = band_limbs(frame, pred.limbs, np.concatenate([ax.o, ax.t, ax.m]), probe, a, band,
+                       edge_cfg, cfg.min_samples)  # fmt: skip
+    for k in range(2):
+        if found.status[k] == 1:
+            n = int(found.counts[k, 0])
+            return None, f"limb {k}: too few edge samples: {n} profiles inside the ROI"
+    out = []
+    for k in range(2):
+        n_try, n_keep = (int(c) for c in found.counts[k])
+        if found.status[k] == 2:
+            why = f"too few edge samples: {n_keep} of {n_try} profiles found an edge"
+            return None, f"limb {k}: {why}"
+        if band > cfg.band_px:  # a wide first band: one more narrow pass around the fit
+            n_in = np.asarray(pred.limbs[k][:2], float)
+            limb, why = refine_limb(frame, found.stations[k], n_in, found.lines[k],
+                                    (edge_cfg.final_px,), n_try, edge_cfg)  # fmt: skip
+        else:
+            limb = found.limbs[k]
+            why = f"only {int(found.inliers[k])} edge points agree on a line"
         if limb is None:
             return None, f"limb {k}: {why}"
         out.append(limb)
