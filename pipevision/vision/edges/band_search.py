@@ -28,13 +28,13 @@ import numpy as np
 
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError
+from pipevision.vision.edges.band_kernels import mask_points
 from pipevision.vision.edges.band_passes import band_limbs, compiled
 from pipevision.vision.edges.find import pair_limbs
 from pipevision.vision.edges.limbs import (
     fit_line_robust,
     limb_from_points,
     refine_limb,
-    roi_points,
 )
 from pipevision.vision.edges.line_geometry import canonical_axis_direction
 from pipevision.vision.edges.profiles import SearchFrame, distort_px, median, profile_edges
@@ -190,7 +190,7 @@ def search_bands(
     s_lo, s_hi = min(ax.s_limbs), max(ax.s_limbs)
     width = s_hi - s_lo
     x0, y0, x1, y1 = box
-    R = roi_points(np.ascontiguousarray(frame.roi[y0:y1, x0:x1]), lut[y0:y1, x0:x1])
+    R = mask_points(frame.roi[y0:y1, x0:x1], lut[y0:y1, x0:x1], 6000)  # as `roi_points`
     if len(R) < 10:
         return EdgeResult(None, f"ROI test: {len(R)} ROI pixels in the band box", -1)
     D = R - ax.o

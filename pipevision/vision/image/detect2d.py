@@ -218,7 +218,7 @@ class PipeDetector2D:
         if not roi_box_has(arm_box):
             arm_box = None
         roi_box = find_roi(restored, cfg.roi, arm_box)
-        mask, in_band = np.zeros_like(empty), np.zeros_like(empty)
+        mask, in_band = np.zeros(empty.shape, bool), np.zeros(empty.shape, bool)  # calloc
         mask[y0:y1, x0:x1] = roi_box.mask
         in_band[y0:y1, x0:x1] = roi_box.band
         shift = np.array([x0, y0])
