@@ -217,7 +217,7 @@ class PipeDetector2D:
         arm_box = None if arm is None else np.ascontiguousarray(arm[y0:y1, x0:x1])
         if not roi_box_has(arm_box):
             arm_box = None
-        roi_box = find_roi(restored, cfg.roi, arm_box)
+        roi_box = find_roi(restored, cfg.roi, arm_box, shape_stats=False)
         mask, in_band = np.zeros(empty.shape, bool), np.zeros(empty.shape, bool)  # calloc
         mask[y0:y1, x0:x1] = roi_box.mask
         in_band[y0:y1, x0:x1] = roi_box.band

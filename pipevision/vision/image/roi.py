@@ -123,7 +123,10 @@ def band_mask(bgr: np.ndarray, cfg: RoiConfig) -> np.ndarray:
 
 
 def find_roi(
-    bgr: np.ndarray, cfg: RoiConfig | None = None, arm_mask: np.ndarray | None = None
+    bgr: np.ndarray,
+    cfg: RoiConfig | None = None,
+    arm_mask: np.ndarray | None = None,
+    shape_stats: bool = True,
 ) -> RoiResult:
     """Candidate pipe blobs in a (grey-world restored) BGR image.
 
@@ -131,6 +134,8 @@ def find_roi(
         bgr: (h, w, 3) uint8 image, usually at half resolution.
         cfg: band and clean-up settings; defaults to `RoiConfig()`.
         arm_mask: optional (h, w) bool, True on the arm (removed before anything else).
+        shape_stats: False: the blobs' centroid and elongation are not computed (nan); the
+            tracking mode needs only the mask (the blobs kept are the same).
 
     Returns:
         The `RoiResult`; `reason` says why no blob was kept.
@@ -172,7 +177,7 @@ def find_roi(
         if area < cfg.min_area_px:
             n_small += 1
             continue
-        blob = _describe(hull, area, band, (h, w))
+        blob = _describe(hull, area, band, (h, w), shape_stats)
         if blob is None or blob.support_px < cfg.min_support * area:
             n_sparse += 1
             continue
@@ -195,23 +200,29 @@ def find_roi(
 
 
 def _describe(
-    hull: np.ndarray, area: float, band: np.ndarray, shape: tuple[int, int]
+    hull: np.ndarray, area: float, band: np.ndarray, shape: tuple[int, int], stats: bool = True
 ) -> RoiBlob | None:
-    """Support, centroid and elongation of the in-band pixels inside a hull."""
+    """Support, centroid and elongation (nan without `stats`) of the in-band pixels in a hull."""
     h, w = shape
     x0, y0 = hull.min(axis=0)
     x1, y1 = hull.max(axis=0) + 1
     sub = np.zeros((y1 - y0, x1 - x0), np.uint8)
     cv2.fillConvexPoly(sub, hull - [x0, y0], 1)
     inside = cv2.bitwise_and(sub, band[y0:y1, x0:x1])
+    touches = bool(x0 <= 0 or y0 <= 0 or x1 >= w or y1 >= h)
+    if not stats:
+        n = int(cv2.countNonZero(inside))
+        if n < 3:
+            return None
+        nan = float("nan")
+        return RoiBlob(hull.astype(np.int32), area, n, np.array([nan, nan]), nan, touches)
     mom = cv2.moments(inside, binaryImage=True)
     n = int(round(mom["m00"]))
     if n < 3:
         return None
     centroid = np.array([mom["m10"] / mom["m00"] + x0, mom["m01"] / mom["m00"] + y0])
-    # the pixels' scatter (np.cov normalisation) from the central moments
-    cov = np.array([[mom["mu20"], mom["mu11"]], [mom["mu11"], mom["mu02"]]]) / (n - 1)
-    ev = np.linalg.eigvalsh(cov)
-    elong = float(np.sqrt(ev[1] / max(ev[0], 1e-9)))
-    touches = bool(x0 <= 0 or y0 <= 0 or x1 >= w or y1 >= h)
+    # the eigenvalues of the pixels' scatter (np.cov normalisation) from the central moments
+    a, b, c = mom["mu20"] / (n - 1), mom["mu11"] / (n - 1), mom["mu02"] / (n - 1)
+    mean, dev = 0.5 * (a + c), float(np.hypot(0.5 * (a - c), b))
+    elong = float(np.sqrt((mean + dev) / max(mean - dev, 1e-9)))
     return RoiBlob(hull.astype(np.int32), area, n, centroid, elong, touches)
