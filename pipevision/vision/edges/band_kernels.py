@@ -245,3 +245,81 @@ def mask_points(mask: np.ndarray, lut: np.ndarray, most: int) -> np.ndarray:
                     q += 1
                 idx += 1
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def box_extent(
+    frame_oa: np.ndarray, a_lim: np.ndarray, s_lim: np.ndarray, s_mid: float, lens: np.ndarray,
+    D: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """The distorted extent of a box in the axis frame (`band_search.band_box`).
+
+    `frame_oa` (6,) is o, t, m; the box spans a_lim (2,) along t and s_lim (2,) along m; its
+    outline is sampled at 5 points a side (the lens bends it). Returns (6,) u_min, v_min,
+    u_max, v_max of the outline and u, v of o + s_mid m [full-resolution px].
+    """
+    o, t, m = frame_oa[0:2], frame_oa[2:4], frame_oa[4:6]
+    corners = np.empty((4, 2))
+    for q, (i, j) in enumerate(((0, 0), (0, 1), (1, 1), (1, 0))):
+        for c in range(2):
+            corners[q, c] = o[c] + a_lim[i] * t[c] + s_lim[j] * m[c]
+    pts = np.empty((21, 2))
+    for q in range(4):
+        nxt = (q + 1) % 4
+        for f in range(5):
+            for c in range(2):
+                pts[5 * q + f, c] = corners[q, c] + 0.25 * f * (corners[nxt, c] - corners[q, c])
+    for c in range(2):
+        pts[20, c] = o[c] + s_mid * m[c]
+    uv = kern.distort_radtan(pts, lens[0], lens[1], lens[2], lens[3], D)
+    out = np.array([np.inf, np.inf, -np.inf, -np.inf, uv[20, 0], uv[20, 1]])
+    for q in range(20):
+        for c in range(2):
+            out[c] = min(out[c], uv[q, c])
+            out[2 + c] = max(out[2 + c], uv[q, c])
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def roi_fill(
+    R: np.ndarray, frame_oa: np.ndarray, s_lim: np.ndarray, s_frac: np.ndarray, step: float,
+    roi: np.ndarray, lens: np.ndarray, D: np.ndarray, scale: float,
+) -> tuple[int, float, float, float]:  # fmt: skip
+    """The ROI test of `band_search.search_bands`: (ROI points near the axis, a_lo, a_hi, fill).
+
+    `R` (N, 2) are ROI points (undistorted px); near: between s_lim (2,) widened by half the
+    width either side; a_lo, a_hi their extent along t; fill: the fraction of the grid every
+    `step` along t over that extent, at s_lim[0] + s_frac (F,) x width across, that falls on
+    the (h, w) bool `roi` at `scale`.
+    """
+    o, t, m = frame_oa[0:2], frame_oa[2:4], frame_oa[4:6]
+    width = s_lim[1] - s_lim[0]
+    lo_s, hi_s = s_lim[0] - 0.5 * width, s_lim[1] + 0.5 * width
+    n_near = 0
+    lo, hi = np.inf, -np.inf
+    for i in range(R.shape[0]):
+        dx, dy = R[i, 0] - o[0], R[i, 1] - o[1]
+        s = dx * m[0] + dy * m[1]
+        if lo_s < s < hi_s:
+            a = dx * t[0] + dy * t[1]
+            n_near += 1
+            lo, hi = min(lo, a), max(hi, a)
+    if n_near < 10:
+        return n_near, lo, hi, 0.0
+    n_a = max(int(math.ceil((hi + 1e-9 - lo) / step)), 0)
+    F = s_frac.shape[0]
+    grid = np.empty((n_a * F, 2))
+    for i in range(n_a):
+        a = lo + i * step
+        for j in range(F):
+            s = s_lim[0] + s_frac[j] * width
+            for c in range(2):
+                grid[i * F + j, c] = o[c] + a * t[c] + s * m[c]
+    uv = kern.distort_radtan(grid, lens[0], lens[1], lens[2], lens[3], D)
+    h, w = roi.shape
+    hits = 0
+    for i in range(uv.shape[0]):
+        uu = int(min(max(np.rint((uv[i, 0] + 0.5) * scale - 0.5), 0), w - 1))
+        vv = int(min(max(np.rint((uv[i, 1] + 0.5) * scale - 0.5), 0), h - 1))
+        hits += roi[vv, uu]
+    return n_near, lo, hi, hits / max(uv.shape[0], 1)

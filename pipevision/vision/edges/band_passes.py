@@ -27,7 +27,8 @@ def compiled(camera: CameraModel) -> bool:
 
 
 @lru_cache(maxsize=8)
-def _lens(camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
+def lens_of(camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
+    """(fx, fy, cx, cy) and the distortion coefficients of a camera, as the kernels take them."""
     lens = np.array([camera.fx, camera.fy, camera.cx, camera.cy], float)
     return lens, np.array(camera.D, float)
 
@@ -63,7 +64,7 @@ def band_edges(
 
     `normals` is (N, 2), one direction per profile.
     """
-    lens, D = _lens(frame.camera)
+    lens, D = lens_of(frame.camera)
     arm, has_arm = _arm(frame)
     n = len(centres)
     return bk.band_pass(
@@ -86,7 +87,7 @@ def band_terminal(
     band_px: float,
 ) -> Line2D | None:
     """The terminal near its predicted apex o + a_end t_out (`terminals._terminal`), or None."""
-    lens, D = _lens(frame.camera)
+    lens, D = lens_of(frame.camera)
     arm, has_arm = _arm(frame)
     limbs = np.array([upper.line, lower.line], float)
     oa = np.array([o[0], o[1], t_out[0], t_out[1], m[0], m[1], a_end], float)
@@ -138,7 +139,7 @@ def band_limbs(
         cfg: edge settings.
         min_samples: fewest edge samples per limb.
     """
-    lens, D = _lens(frame.camera)
+    lens, D = lens_of(frame.camera)
     arm, has_arm = _arm(frame)
     axis = np.append(np.asarray(o_t_m, float), probe_px)
     need = max(cfg.min_points, min_samples)

@@ -22,14 +22,15 @@ falls back to the full-frame detection.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError
-from pipevision.vision.edges.band_kernels import mask_points
-from pipevision.vision.edges.band_passes import band_limbs, compiled
+from pipevision.vision.edges.band_kernels import box_extent, mask_points, roi_fill
+from pipevision.vision.edges.band_passes import band_limbs, compiled, lens_of
 from pipevision.vision.edges.find import pair_limbs
 from pipevision.vision.edges.limbs import (
     fit_line_robust,
@@ -143,21 +144,27 @@ def band_box(
     a = np.array([ax.a_range[0] - along, ax.a_range[1] + along])
     s_lo, s_hi = min(ax.s_limbs), max(ax.s_limbs)
     s = np.array([s_lo - pred.band_px - 4.0, s_hi + pred.band_px + 4.0])
-    grid = ax.o + a[:, None, None] * ax.t + s[None, :, None] * ax.m
-    # the box's edges between its corners: the lens bends them
-    f = np.linspace(0.0, 1.0, 5)
-    c = grid.reshape(4, 2)[[0, 1, 3, 2]]
-    pts = np.concatenate([c[i] + f[:, None] * (c[(i + 1) % 4] - c[i]) for i in range(4)])
     w, h = roi_size
     scale = w / camera.width
-    uv = distort_px(camera, pts) * scale
-    x0, y0 = np.floor(uv.min(axis=0)).astype(int) - 2
-    x1, y1 = np.ceil(uv.max(axis=0)).astype(int) + 3
-    x0, y0, x1, y1 = max(int(x0), 0), max(int(y0), 0), min(int(x1), w), min(int(y1), h)
+    if compiled(camera):
+        lens, D = lens_of(camera)
+        ext = box_extent(np.concatenate([ax.o, ax.t, ax.m]), a, s, 0.5 * sum(ax.s_limbs), lens, D)
+        lo_uv, hi_uv, mid = ext[0:2] * scale, ext[2:4] * scale, ext[4:6] * scale
+    else:
+        grid = ax.o + a[:, None, None] * ax.t + s[None, :, None] * ax.m
+        # the box's edges between its corners: the lens bends them
+        f = np.linspace(0.0, 1.0, 5)
+        c = grid.reshape(4, 2)[[0, 1, 3, 2]]
+        pts = np.concatenate([c[i] + f[:, None] * (c[(i + 1) % 4] - c[i]) for i in range(4)])
+        uv = distort_px(camera, pts) * scale
+        lo_uv, hi_uv = uv.min(axis=0), uv.max(axis=0)
+        mid = distort_px(camera, ax.o + 0.5 * sum(ax.s_limbs) * ax.m) * scale
+    x0, y0 = math.floor(lo_uv[0]) - 2, math.floor(lo_uv[1]) - 2
+    x1, y1 = math.ceil(hi_uv[0]) + 3, math.ceil(hi_uv[1]) + 3
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
     if x1 - x0 < 4 or y1 - y0 < 4:
         return None
     # the predicted pipe's middle must be in the image
-    mid = distort_px(camera, ax.o + 0.5 * sum(ax.s_limbs) * ax.m) * scale
     if not (0 <= mid[0] < w and 0 <= mid[1] < h):
         return None
     return x0, y0, x1, y1
@@ -193,18 +200,9 @@ def search_bands(
     R = mask_points(frame.roi[y0:y1, x0:x1], lut[y0:y1, x0:x1], 6000)  # as `roi_points`
     if len(R) < 10:
         return EdgeResult(None, f"ROI test: {len(R)} ROI pixels in the band box", -1)
-    D = R - ax.o
-    a_r, s_r = D @ ax.t, D @ ax.m
-    near = (s_r > s_lo - 0.5 * width) & (s_r < s_hi + 0.5 * width)
-    a_near = a_r[near]
-    if len(a_near) < 10:
+    n_near, lo, hi, fill = _roi_test(frame, ax, R, (s_lo, s_hi), 2.0 * cfg.station_step_px)
+    if n_near < 10:
         return EdgeResult(None, "ROI test: no ROI pixels between the predicted limbs", -1)
-    lo, hi = float(a_near.min()), float(a_near.max())
-    # the ROI test: the ROI must fill the predicted pipe over the ROI's extent
-    a_s = np.arange(lo, hi + 1e-9, 2.0 * cfg.station_step_px)
-    s_s = s_lo + np.linspace(0.15, 0.85, 5) * width
-    grid = ax.o + a_s[:, None, None] * ax.t + s_s[None, :, None] * ax.m
-    fill = float(frame.lookup(frame.roi, distort_px(frame.camera, grid)).mean())
     if fill < cfg.min_fill:
         return EdgeResult(
             None,
@@ -222,6 +220,33 @@ def search_bands(
     if lines is None:
         return EdgeResult(None, why, -1)
     return EdgeResult(lines, None, 0)
+
+
+_FILL_ACROSS = np.linspace(0.15, 0.85, 5)  # where across the predicted pipe the fill is tested
+
+
+def _roi_test(
+    frame: SearchFrame, ax: _Axis, R: np.ndarray, s_lim: tuple[float, float], step: float
+) -> tuple[int, float, float, float]:
+    """ROI points near the predicted axis, their extent along it, the fill of the pipe."""
+    if compiled(frame.camera):
+        lens, D = lens_of(frame.camera)
+        oa = np.concatenate([ax.o, ax.t, ax.m])
+        return roi_fill(R, oa, np.array(s_lim), _FILL_ACROSS, step, frame.roi, lens, D,
+                        frame.scale)  # fmt: skip
+    s_lo, s_hi = s_lim
+    width = s_hi - s_lo
+    D = R - ax.o
+    a_r, s_r = D @ ax.t, D @ ax.m
+    a_near = a_r[(s_r > s_lo - 0.5 * width) & (s_r < s_hi + 0.5 * width)]
+    if len(a_near) < 10:
+        return len(a_near), 0.0, 0.0, 0.0
+    lo, hi = float(a_near.min()), float(a_near.max())
+    a_s = np.arange(lo, hi + 1e-9, step)
+    s_s = s_lo + _FILL_ACROSS * width
+    grid = ax.o + a_s[:, None, None] * ax.t + s_s[None, :, None] * ax.m
+    fill = float(frame.lookup(frame.roi, distort_px(frame.camera, grid)).mean())
+    return len(a_near), lo, hi, fill
 
 
 def _track_limbs(

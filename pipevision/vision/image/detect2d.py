@@ -176,7 +176,7 @@ class PipeDetector2D:
         """Search the pipe only near its predicted lines (`pipevision.vision.edges.band_search`).
 
         Nothing outside the bands' bounding box is read: the colour restoration, the ROI and
-        the arm mask (and its neighbourhood) are computed on the box only. `gains` are the
+        the arm mask are computed on the box only. `gains` are the
         grey-world gains to apply (the sequence passes those of the camera's last full-frame
         detection: a box full of yellow pipe would bias gains of its own); None: from a sparse
         sample of the whole image (every 8th full-resolution pixel, the arm left out).
@@ -195,9 +195,9 @@ class PipeDetector2D:
         reach = max(edges.terminal_search_px, edges.terminal_search_width * 40.0)
         scale = rc.width / cam.width
         box = band_box(pred, cam, (rc.width, rc.height), band, reach)
-        empty = np.zeros((rc.height, rc.width), bool)
         times: dict[str, float] = {}
         if box is None:
+            empty = np.zeros((rc.height, rc.width), bool)
             times["resize"] = (time.perf_counter() - t0) * 1e3
             roi = RoiResult(empty, empty, (), "prediction leaves the image")
             return Detection2D(
@@ -218,7 +218,7 @@ class PipeDetector2D:
         if not roi_box_has(arm_box):
             arm_box = None
         roi_box = find_roi(restored, cfg.roi, arm_box, shape_stats=False)
-        mask, in_band = np.zeros(empty.shape, bool), np.zeros(empty.shape, bool)  # calloc
+        mask, in_band = np.zeros((2, rc.height, rc.width), bool)
         mask[y0:y1, x0:x1] = roi_box.mask
         in_band[y0:y1, x0:x1] = roi_box.band
         shift = np.array([x0, y0])
@@ -232,10 +232,10 @@ class PipeDetector2D:
         if not roi.found:
             reason = f"ROI test: {roi.reason} in the band box"
             return Detection2D(None, roi, Diagnostics("track", reason, gains, 0, -1, times))
-        # the arm matters only where the search looks: no arm in the box, no arm tests
-        frame = SearchFrame(bgr, gains, cam, scale, mask, None, None)
-        if arm is not None and arm_box is not None:
-            frame = replace(frame, arm=self._box_only(arm, box), arm_near=_near_in_box(arm, box))
+        # the arm matters only where the search looks: no arm in the box, no arm tests (the
+        # arm's neighbourhood `arm_near` is only for the detection's blob outlines)
+        arm_in_box = None if arm is None or arm_box is None else self._box_only(arm, box)
+        frame = SearchFrame(bgr, gains, cam, scale, mask, arm_in_box, None)
         lut = undistortion_table(cam, round(scale, 6))
         res = search_bands(frame, pred, box, lut, edges, band)
         times["edges"] = (time.perf_counter() - t3) * 1e3
@@ -292,17 +292,6 @@ class PipeDetector2D:
             f"arm mask is {m.shape[1]}x{m.shape[0]}; expected {rc.width}x{rc.height} (ROI) "
             f"or {cam.width}x{cam.height} (full resolution)"
         )
-
-
-def _near_in_box(arm: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
-    """The arm mask dilated by 2 px (as `search_frame`'s), computed in the box only."""
-    x0, y0, x1, y1 = box
-    h, w = arm.shape
-    X0, Y0, X1, Y1 = max(x0 - 2, 0), max(y0 - 2, 0), min(x1 + 2, w), min(y1 + 2, h)
-    sub = cv2.dilate(arm[Y0:Y1, X0:X1].view(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    out = np.zeros(arm.shape, bool)
-    out[y0:y1, x0:x1] = sub[y0 - Y0 : y1 - Y0, x0 - X0 : x1 - X0]
-    return out
 
 
 @dataclass(frozen=True)
