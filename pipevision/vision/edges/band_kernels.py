@@ -104,24 +104,9 @@ def band_pass(
         smooth: average each gradient with its valid neighbours' (stations along a line).
     """
     n, K = centres.shape[0], k.shape[0]
-    H, W = bgr.shape[0], bgr.shape[1]
-    ends = np.empty((3 * n, 2))
-    a0, b0, b1, a2 = k[0], k[(K - 1) // 2], k[K // 2], k[K - 1]
-    for i in range(n):
-        for c in range(2):
-            p, d, s = centres[i, c], normals[i, c], offsets[i]
-            ends[3 * i, c] = p + (s + a0) * d
-            ends[3 * i + 1, c] = 0.5 * ((p + (s + b0) * d) + (p + (s + b1) * d))
-            ends[3 * i + 2, c] = p + (s + a2) * d
-    ends_d = kern.distort_radtan(ends, lens[0], lens[1], lens[2], lens[3], D)
-    uv, valid = kern.profile_map(ends_d.reshape((n, 3, 2)), K, W, H)
-    if has_arm and n > 0:
-        touch = kern.rows_touching(arm, uv, scale)
-        for i in range(n):
-            valid[i] = valid[i] and not touch[i]
-    raw = sample_bilinear(bgr, uv)
+    vals, g, valid = profiles(bgr, gains, lens, D, centres, normals, offsets, k, arm, has_arm,
+                              scale)  # fmt: skip
     step = k[1] - k[0]
-    vals, g = kern.colour_gradients(raw, gains, step)
     allowed = kern.material_mask(vals, step, min_chroma)
     G = g.shape[1]
     gm = np.empty((n, G))
@@ -138,6 +123,45 @@ def band_pass(
             pts[i, c] = centres[i, c] + (t[i] + offsets[i]) * normals[i, c]
         ok[i] = ok[i] and valid[i]
     return pts, strength, ok
+
+
+@numba.njit(cache=True, nogil=True)
+def profiles(
+    bgr: np.ndarray,
+    gains: np.ndarray,
+    lens: np.ndarray,
+    D: np.ndarray,
+    centres: np.ndarray,
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    k: np.ndarray,
+    arm: np.ndarray,
+    has_arm: bool,
+    scale: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`profiles.gradient_profiles`: gained colours (N, K, 3), gradients (N, K - 4), valid (N,).
+
+    The arguments are those of `band_pass`.
+    """
+    n, K = centres.shape[0], k.shape[0]
+    H, W = bgr.shape[0], bgr.shape[1]
+    ends = np.empty((3 * n, 2))
+    a0, b0, b1, a2 = k[0], k[(K - 1) // 2], k[K // 2], k[K - 1]
+    for i in range(n):
+        for c in range(2):
+            p, d, s = centres[i, c], normals[i, c], offsets[i]
+            ends[3 * i, c] = p + (s + a0) * d
+            ends[3 * i + 1, c] = 0.5 * ((p + (s + b0) * d) + (p + (s + b1) * d))
+            ends[3 * i + 2, c] = p + (s + a2) * d
+    ends_d = kern.distort_radtan(ends, lens[0], lens[1], lens[2], lens[3], D)
+    uv, valid = kern.profile_map(ends_d.reshape((n, 3, 2)), K, W, H)
+    if has_arm and n > 0:
+        touch = kern.rows_touching(arm, uv, scale)
+        for i in range(n):
+            valid[i] = valid[i] and not touch[i]
+    raw = sample_bilinear(bgr, uv)
+    vals, g = kern.colour_gradients(raw, gains, k[1] - k[0])
+    return vals, g, valid
 
 
 @numba.njit(cache=True, nogil=True)

@@ -15,6 +15,7 @@ import numpy as np
 from pipevision.camera import CameraModel
 from pipevision.vision.edges import band_fits as bf
 from pipevision.vision.edges import band_kernels as bk
+from pipevision.vision.edges import band_terminals as bt
 from pipevision.vision.edges.profiles import SearchFrame
 from pipevision.vision.edges.types import EdgeConfig, Line2D
 
@@ -79,27 +80,34 @@ def band_terminal(
     frame: SearchFrame,
     upper: Line2D,
     lower: Line2D,
-    o: np.ndarray,
-    t_out: np.ndarray,
-    m: np.ndarray,
+    o_t_m: tuple[np.ndarray, np.ndarray, np.ndarray],
     a_end: float,
     cfg: EdgeConfig,
-    band_px: float,
+    band_px: float | None,
 ) -> Line2D | None:
-    """The terminal near its predicted apex o + a_end t_out (`terminals._terminal`), or None."""
+    """The terminal at o + a_end t_out (`terminals._terminal`) in one compiled call, or None.
+
+    With `band_px`, a_end is the predicted outline apex and one +- band_px pass looks around
+    it (`band_terminals.terminal_pass`); None: the detection's search from the ROI's end
+    a_end (`band_terminals.terminal_search`).
+    """
     lens, D = lens_of(frame.camera)
     arm, has_arm = _arm(frame)
+    o, t_out, m = o_t_m
     limbs = np.array([upper.line, lower.line], float)
     oa = np.array([o[0], o[1], t_out[0], t_out[1], m[0], m[1], a_end], float)
     weakest = cfg.terminal_rel_gradient * min(upper.contrast, lower.contrast)
     par = np.array([cfg.terminal_span, cfg.terminal_search_px, cfg.terminal_search_width,
-                    cfg.border_px, cfg.arm_px, cfg.min_chroma, cfg.tukey_px, weakest])  # fmt: skip
-    status, line, ends, info = bf.terminal_pass(
-        np.ascontiguousarray(frame.bgr), frame.gains.astype(np.float32), lens, D, arm, has_arm,
-        frame.scale, limbs,
-        oa, _fractions(cfg.terminal_stations), _offsets((-band_px, band_px), cfg.sample_step_px),
-        par,
-    )  # fmt: skip
+                    cfg.border_px, cfg.arm_px, cfg.min_chroma, cfg.tukey_px, weakest,
+                    cfg.inner_px, cfg.terminal_strong_fraction, cfg.noise_factor,
+                    cfg.terminal_min_ratio, cfg.sample_step_px], float)  # fmt: skip
+    args = (np.ascontiguousarray(frame.bgr), frame.gains.astype(np.float32), lens, D, arm,
+            has_arm, frame.scale, limbs, oa, _fractions(cfg.terminal_stations))  # fmt: skip
+    if band_px is not None:
+        status, line, ends, info = bt.terminal_pass(*args, float(band_px), par)
+    else:
+        halves = np.array([cfg.refine_px, cfg.final_px], float)
+        status, line, ends, info = bt.terminal_search(*args, halves, par)
     if status != 0:
         return None
     return Line2D(line, ends, int(info[0]), float(info[1]), float(info[2]))
@@ -184,5 +192,6 @@ def warm_up() -> None:
         low = Line2D(np.array([0.0, -1.0, 6.0]), np.zeros((2, 2)), 12, 0.1, 10.0)
         band_limbs(frame, (line.line, low.line), np.array([4.0, 4.0, 1.0, 0.0, 0.0, 1.0]), 1.0,
                    np.array([-1.0, 0.0, 1.0]), 2.0, cfg, 1)  # fmt: skip
-        band_terminal(frame, line, low, np.array([4.0, 4.0]), np.array([1.0, 0.0]),
-                      np.array([0.0, 1.0]), 1.0, cfg, 2.0)  # fmt: skip
+        o_t_m = (np.array([4.0, 4.0]), np.array([1.0, 0.0]), np.array([0.0, 1.0]))
+        for band_px in (2.0, None):
+            band_terminal(frame, line, low, o_t_m, 1.0, cfg, band_px)

@@ -215,7 +215,7 @@ def search_bands(
     if limbs is None:
         return EdgeResult(None, why, -1)
     lines, why = pair_limbs(
-        frame, limbs[0], limbs[1], R, edge_cfg, tuple(pred.terminals), pred.band_px
+        frame, limbs[0], limbs[1], R, edge_cfg, tuple(pred.terminals), pred.band_px, True
     )
     if lines is None:
         return EdgeResult(None, why, -1)

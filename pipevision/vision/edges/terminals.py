@@ -36,13 +36,15 @@ def find_terminals(
     cfg: EdgeConfig,
     predicted: tuple[np.ndarray, ...] = (),
     band_px: float = 6.0,
+    tracked: bool = False,
 ) -> list[Line2D]:
     """Terminal lines at the ends of the pipe that are neither cut by the border nor the arm.
 
     `R` (N, 2) are undistorted full-resolution pixels of the ROI: the ends searched are the
     extreme ones of those between the limbs. At an end with a `predicted` terminal line (3,)
     (tracking), narrow passes around the prediction are made first (+- `band_px`); the
-    detection's search runs at that end when they find nothing.
+    detection's search runs at that end when they find nothing. `tracked` (the tracking
+    mode): every search of a compiled lens model by the kernels of `band_terminals`.
     Returns 0, 1 or 2 lines, in no particular order.
     """
     mid = upper.line - lower.line  # the bisector between the limbs
@@ -78,12 +80,13 @@ def find_terminals(
         term = None
         if pred:
             a_pred = -(pred[0][:2] @ o + pred[0][2]) / float(pred[0][:2] @ t_out)
-            term = _terminal(frame, upper, lower, o, t_out, m, float(a_pred), cfg, band_px)
+            term = _terminal(frame, upper, lower, o, t_out, m, float(a_pred), cfg, band_px, True)
         if term is None:  # no prediction, or not found near it: the detection's search
             found = roi_ends()
             if len(found) < 2:
                 continue
-            term = _terminal(frame, upper, lower, o, t_out, m, found[k][1] * sign, cfg)
+            term = _terminal(frame, upper, lower, o, t_out, m, found[k][1] * sign, cfg, None,
+                             tracked)  # fmt: skip
         if term is not None:
             out.append(term)
     return out
@@ -105,14 +108,16 @@ def _terminal(
     a_end: float,
     cfg: EdgeConfig,
     band_px: float | None = None,
+    tracked: bool = False,
 ) -> Line2D | None:
     """The terminal at o + a_end t_out (t_out points out of the pipe), or None.
 
     With `band_px` (tracking), a_end is the predicted outline apex: the wide search is
-    skipped and the first per-profile pass spans +- band_px around it.
+    skipped and the first per-profile pass spans +- band_px around it. `tracked`: the same
+    search by the compiled kernels (`band_passes.band_terminal`) when the lens is compiled.
     """
-    if band_px is not None and compiled(frame.camera):  # the tracked pass, compiled
-        return band_terminal(frame, upper, lower, o, t_out, m, a_end, cfg, band_px)
+    if tracked and compiled(frame.camera):  # the tracking mode's searches, compiled
+        return band_terminal(frame, upper, lower, (o, t_out, m), a_end, cfg, band_px)
     s_u = _across(upper.line, o, t_out, m, a_end)
     s_l = _across(lower.line, o, t_out, m, a_end)
     s_mid, half = 0.5 * (s_u + s_l), 0.5 * abs(s_u - s_l)
