@@ -14,7 +14,6 @@ import numpy as np
 
 from pipevision.camera import CameraModel
 from pipevision.vision.edges import band_fits as bf
-from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import band_terminals as bt
 from pipevision.vision.edges.profiles import SearchFrame
 from pipevision.vision.edges.types import EdgeConfig, Line2D
@@ -53,64 +52,38 @@ def _arm(frame: SearchFrame) -> tuple[np.ndarray, bool]:
     return (_NO_ARM, False) if frame.arm is None else (frame.arm, True)
 
 
-def band_edges(
-    frame: SearchFrame,
-    centres: np.ndarray,
-    normals: np.ndarray,
-    window: tuple[float, float],
-    cfg: EdgeConfig,
-    smooth_stations: bool,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`profiles.profile_edges` (no offsets) in one compiled call; (points, strengths, ok).
-
-    `normals` is (N, 2), one direction per profile.
-    """
-    lens, D = lens_of(frame.camera)
-    arm, has_arm = _arm(frame)
-    n = len(centres)
-    return bk.band_pass(
-        np.ascontiguousarray(frame.bgr), frame.gains.astype(np.float32), lens, D,
-        np.ascontiguousarray(centres, dtype=float), np.ascontiguousarray(normals, dtype=float),
-        np.zeros(n), _offsets(window, cfg.sample_step_px), arm, has_arm, frame.scale,
-        cfg.min_chroma, smooth_stations,
-    )  # fmt: skip
+def _terminal_par(cfg: EdgeConfig, upper: Line2D, lower: Line2D) -> np.ndarray:
+    """The settings vector of `band_terminals` (its module docstring)."""
+    weakest = cfg.terminal_rel_gradient * min(upper.contrast, lower.contrast)
+    return np.array([cfg.terminal_span, cfg.terminal_search_px, cfg.terminal_search_width,
+                     cfg.border_px, cfg.arm_px, cfg.min_chroma, cfg.tukey_px, weakest,
+                     cfg.inner_px, cfg.terminal_strong_fraction, cfg.noise_factor,
+                     cfg.terminal_min_ratio, cfg.sample_step_px], float)  # fmt: skip
 
 
-def band_terminal(
+def band_find_terminals(
     frame: SearchFrame,
     upper: Line2D,
     lower: Line2D,
-    o_t_m: tuple[np.ndarray, np.ndarray, np.ndarray],
-    a_end: float,
+    R: np.ndarray,
     cfg: EdgeConfig,
-    band_px: float | None,
-) -> Line2D | None:
-    """The terminal at o + a_end t_out (`terminals._terminal`) in one compiled call, or None.
-
-    With `band_px`, a_end is the predicted outline apex and one +- band_px pass looks around
-    it (`band_terminals.terminal_pass`); None: the detection's search from the ROI's end
-    a_end (`band_terminals.terminal_search`).
-    """
+    predicted: tuple[np.ndarray, ...],
+    band_px: float,
+) -> list[Line2D]:
+    """`terminals.find_terminals` of a tracked image in one compiled call (the same lines)."""
     lens, D = lens_of(frame.camera)
     arm, has_arm = _arm(frame)
-    o, t_out, m = o_t_m
-    limbs = np.array([upper.line, lower.line], float)
-    oa = np.array([o[0], o[1], t_out[0], t_out[1], m[0], m[1], a_end], float)
-    weakest = cfg.terminal_rel_gradient * min(upper.contrast, lower.contrast)
-    par = np.array([cfg.terminal_span, cfg.terminal_search_px, cfg.terminal_search_width,
-                    cfg.border_px, cfg.arm_px, cfg.min_chroma, cfg.tukey_px, weakest,
-                    cfg.inner_px, cfg.terminal_strong_fraction, cfg.noise_factor,
-                    cfg.terminal_min_ratio, cfg.sample_step_px], float)  # fmt: skip
-    args = (np.ascontiguousarray(frame.bgr), frame.gains.astype(np.float32), lens, D, arm,
-            has_arm, frame.scale, limbs, oa, _fractions(cfg.terminal_stations))  # fmt: skip
-    if band_px is not None:
-        status, line, ends, info = bt.terminal_pass(*args, float(band_px), par)
-    else:
-        halves = np.array([cfg.refine_px, cfg.final_px], float)
-        status, line, ends, info = bt.terminal_search(*args, halves, par)
-    if status != 0:
-        return None
-    return Line2D(line, ends, int(info[0]), float(info[1]), float(info[2]))
+    pred = np.array(predicted, float).reshape(-1, 3)
+    count, lines, ends, info = bt.find_terminals(
+        np.ascontiguousarray(frame.bgr), frame.gains.astype(np.float32), lens, D, arm, has_arm,
+        frame.scale, np.array([upper.line, lower.line], float),
+        np.concatenate([upper.endpoints, lower.endpoints]).astype(float),
+        np.ascontiguousarray(R, dtype=float), pred, _fractions(cfg.terminal_stations),
+        float(band_px), np.array([cfg.refine_px, cfg.final_px], float),
+        _terminal_par(cfg, upper, lower),
+    )  # fmt: skip
+    return [Line2D(lines[i], ends[i], int(info[i, 0]), float(info[i, 1]), float(info[i, 2]))
+            for i in range(count)]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -178,20 +151,21 @@ def band_limbs(
 
 
 def warm_up() -> None:
-    """Load (or compile) the kernels for the argument types the tracking mode passes."""
+    """Load (or compile) the kernels for the argument types the tracking mode passes.
+
+    With `cache=True` that is a load from `__pycache__` (~0.3 s); the first compile of all of
+    them takes ~10 s. `PipeDetector2D` calls this once per process, on construction.
+    """
     cam = CameraModel(8, 8, np.array([[8.0, 0, 4], [0, 8.0, 4], [0, 0, 1]]), np.zeros(5))
     roi = np.zeros((4, 4), bool)
     roi[1:3] = True
     cfg = EdgeConfig()
+    centres = np.array([[3.0, 2.0 + i] for i in range(4)])
+    up = Line2D(np.array([0.0, 1.0, -2.0]), np.zeros((2, 2)), 12, 0.1, 10.0)
+    low = Line2D(np.array([0.0, -1.0, 6.0]), np.zeros((2, 2)), 12, 0.1, 10.0)
     for arm in (None, ~roi):
         frame = SearchFrame(np.full((8, 8, 3), 128, np.uint8), np.ones(3), cam, 0.5, roi, arm)
-        centres = np.array([[3.0, 2.0 + i] for i in range(4)])
-        normals = np.repeat(np.array([[0.0, 1.0]]), 4, axis=0)
-        band_edges(frame, centres, normals, (-1.0, 1.0), cfg, True)
-        line = Line2D(np.array([0.0, 1.0, -2.0]), np.zeros((2, 2)), 12, 0.1, 10.0)
-        low = Line2D(np.array([0.0, -1.0, 6.0]), np.zeros((2, 2)), 12, 0.1, 10.0)
-        band_limbs(frame, (line.line, low.line), np.array([4.0, 4.0, 1.0, 0.0, 0.0, 1.0]), 1.0,
+        band_limbs(frame, (up.line, low.line), np.array([4.0, 4.0, 1.0, 0.0, 0.0, 1.0]), 1.0,
                    np.array([-1.0, 0.0, 1.0]), 2.0, cfg, 1)  # fmt: skip
-        o_t_m = (np.array([4.0, 4.0]), np.array([1.0, 0.0]), np.array([0.0, 1.0]))
-        for band_px in (2.0, None):
-            band_terminal(frame, line, low, o_t_m, 1.0, cfg, band_px)
+        for pred in ((), (np.array([1.0, 0.0, -3.0]),)):
+            band_find_terminals(frame, up, low, centres, cfg, pred, 2.0)

@@ -282,3 +282,68 @@ def terminal_search(
     a_fit = np.full(S, a_end - t0[0])
     return _outline(bgr, gains, lens, D, arm, has_arm, scale, frame_oa, s, (s_mid, half),
                     a_fit, mean_abs, halves, par)  # fmt: skip
+
+
+@numba.njit(cache=True, nogil=True)
+def find_terminals(
+    bgr: np.ndarray, gains: np.ndarray, lens: np.ndarray, D: np.ndarray, arm: np.ndarray,
+    has_arm: bool, scale: float, limbs: np.ndarray, limb_ends: np.ndarray, R: np.ndarray,
+    predicted: np.ndarray, lin: np.ndarray, band_px: float, halves: np.ndarray,
+    par: np.ndarray,
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """`terminals.find_terminals` of a tracked image: (count, lines (2, 3), ends, info (2, 3)).
+
+    `limb_ends` (4, 2) are the upper and lower limbs' endpoints, `R` (N, 2) the ROI points,
+    `predicted` (P, 3) the predicted terminal lines; the rest as `terminal_search`.
+    """
+    lines = np.zeros((2, 3))
+    ends = np.zeros((2, 2, 2))
+    info = np.zeros((2, 3))
+    mid = limbs[0] - limbs[1]  # the bisector between the limbs
+    mid = mid / math.hypot(mid[0], mid[1])
+    t = np.array([mid[1], -mid[0]])
+    t /= math.sqrt(t[0] * t[0] + t[1] * t[1])
+    if t[0] < 0 or (t[0] == 0 and t[1] < 0):
+        t = -t
+    m = np.array([-t[1], t[0]])
+    c = np.zeros(2)
+    for i in range(4):
+        c += limb_ends[i]
+    c /= 4.0
+    off = mid[0] * c[0] + mid[1] * c[1] + mid[2]
+    o = np.array([c[0] - off * mid[0], c[1] - off * mid[1]])  # on the bisector
+    half_w = 0.5 * abs(_across(limbs[0], o, t, m, 0.0) - _across(limbs[1], o, t, m, 0.0))
+    # the ROI's extent between the limbs, when an end has no prediction or none was found
+    n_in, a_lo, a_hi = -1, np.inf, -np.inf
+    n_pred = predicted.shape[0]
+    count = 0
+    for k in range(2):
+        sign = -1.0 if k == 0 else 1.0
+        oa = np.array([o[0], o[1], sign * t[0], sign * t[1], m[0], m[1], 0.0])
+        status = -1
+        for q in range(n_pred):  # a predicted terminal of this end faces into the pipe
+            ln = predicted[q]
+            along = ln[0] * oa[2] + ln[1] * oa[3]
+            if along < -0.5:
+                oa[6] = -(ln[0] * o[0] + ln[1] * o[1] + ln[2]) / along
+                status, line, e, inf = terminal_pass(bgr, gains, lens, D, arm, has_arm, scale,
+                                                     limbs, oa, lin, band_px, par)  # fmt: skip
+                break
+        if status != 0:  # no prediction, or not found near it: the detection's search
+            if n_in < 0:
+                n_in = 0
+                for i in range(R.shape[0]):
+                    dx, dy = R[i, 0] - o[0], R[i, 1] - o[1]
+                    if abs(dx * m[0] + dy * m[1]) < 0.8 * half_w:
+                        a = dx * t[0] + dy * t[1]
+                        n_in += 1
+                        a_lo, a_hi = min(a_lo, a), max(a_hi, a)
+            if n_in < 3:
+                continue
+            oa[6] = a_lo * sign if k == 0 else a_hi * sign
+            status, line, e, inf = terminal_search(bgr, gains, lens, D, arm, has_arm, scale,
+                                                   limbs, oa, lin, halves, par)  # fmt: skip
+        if status == 0:
+            lines[count], ends[count], info[count] = line, e, inf
+            count += 1
+    return count, lines, ends, info

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipevision.vision.edges import kernels as kern
-from pipevision.vision.edges.band_passes import band_terminal, compiled
+from pipevision.vision.edges.band_passes import band_find_terminals, compiled
 from pipevision.vision.edges.line_geometry import canonical_axis_direction
 from pipevision.vision.edges.profiles import (
     SearchFrame,
@@ -44,9 +44,11 @@ def find_terminals(
     extreme ones of those between the limbs. At an end with a `predicted` terminal line (3,)
     (tracking), narrow passes around the prediction are made first (+- `band_px`); the
     detection's search runs at that end when they find nothing. `tracked` (the tracking
-    mode): every search of a compiled lens model by the kernels of `band_terminals`.
+    mode): the same searches by `band_terminals.find_terminals` when the lens is compiled.
     Returns 0, 1 or 2 lines, in no particular order.
     """
+    if tracked and compiled(frame.camera):
+        return band_find_terminals(frame, upper, lower, R, cfg, predicted, band_px)
     mid = upper.line - lower.line  # the bisector between the limbs
     mid = mid / np.hypot(mid[0], mid[1])
     t = canonical_axis_direction(np.array([mid[1], -mid[0]]))
@@ -80,13 +82,12 @@ def find_terminals(
         term = None
         if pred:
             a_pred = -(pred[0][:2] @ o + pred[0][2]) / float(pred[0][:2] @ t_out)
-            term = _terminal(frame, upper, lower, o, t_out, m, float(a_pred), cfg, band_px, True)
+            term = _terminal(frame, upper, lower, o, t_out, m, float(a_pred), cfg, band_px)
         if term is None:  # no prediction, or not found near it: the detection's search
             found = roi_ends()
             if len(found) < 2:
                 continue
-            term = _terminal(frame, upper, lower, o, t_out, m, found[k][1] * sign, cfg, None,
-                             tracked)  # fmt: skip
+            term = _terminal(frame, upper, lower, o, t_out, m, found[k][1] * sign, cfg)
         if term is not None:
             out.append(term)
     return out
@@ -108,16 +109,12 @@ def _terminal(
     a_end: float,
     cfg: EdgeConfig,
     band_px: float | None = None,
-    tracked: bool = False,
 ) -> Line2D | None:
     """The terminal at o + a_end t_out (t_out points out of the pipe), or None.
 
     With `band_px` (tracking), a_end is the predicted outline apex: the wide search is
-    skipped and the first per-profile pass spans +- band_px around it. `tracked`: the same
-    search by the compiled kernels (`band_passes.band_terminal`) when the lens is compiled.
+    skipped and the first per-profile pass spans +- band_px around it.
     """
-    if tracked and compiled(frame.camera):  # the tracking mode's searches, compiled
-        return band_terminal(frame, upper, lower, (o, t_out, m), a_end, cfg, band_px)
     s_u = _across(upper.line, o, t_out, m, a_end)
     s_l = _across(lower.line, o, t_out, m, a_end)
     s_mid, half = 0.5 * (s_u + s_l), 0.5 * abs(s_u - s_l)
