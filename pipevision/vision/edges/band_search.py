@@ -37,7 +37,6 @@ from pipevision.vision.edges.limbs import (
     limb_from_points,
     refine_limb,
 )
-from pipevision.vision.edges.line_geometry import canonical_axis_direction
 from pipevision.vision.edges.profiles import SearchFrame, distort_px, median, profile_edges
 from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D
 
@@ -97,24 +96,32 @@ def _axis(pred: PredictedLines) -> _Axis | None:
 
 
 def _axis_of(pred: PredictedLines) -> _Axis | None:
-    up, lo = (np.asarray(ln, float) for ln in pred.limbs)
-    mid = up - lo  # both normals point into the pipe: their difference is across it
-    n = float(np.hypot(mid[0], mid[1]))
+    # scalar arithmetic: a handful of 2-vectors, where numpy's per-call cost would dominate
+    (ua, ub, uc), (la, lb, lc) = (map(float, ln) for ln in pred.limbs)
+    ma, mb, mc = ua - la, ub - lb, uc - lc  # both normals point into the pipe: across it
+    n = math.hypot(ma, mb)
     if n < 1e-9:
         return None
-    mid = mid / n
-    t = canonical_axis_direction(np.array([mid[1], -mid[0]]))
-    m = np.array([-t[1], t[0]])
-    c = np.asarray(pred.extent, float).mean(axis=0)
-    o = c - (mid @ np.append(c, 1.0)) * mid[:2]
+    ma, mb, mc = ma / n, mb / n, mc / n
+    tx, ty = mb, -ma  # along the bisector, canonical (`canonical_axis_direction`)
+    nt = math.hypot(tx, ty)
+    tx, ty = tx / nt, ty / nt
+    if tx < 0 or (tx == 0 and ty < 0):
+        tx, ty = -tx, -ty
+    mx, my = -ty, tx
+    ext = [(float(u), float(v)) for u, v in pred.extent]
+    cx, cy = sum(p[0] for p in ext) / len(ext), sum(p[1] for p in ext) / len(ext)
+    off = ma * cx + mb * cy + mc
+    ox, oy = cx - off * ma, cy - off * mb
     s_l = []
-    for ln in (up, lo):
-        den = float(ln[:2] @ m)
+    for a, b, c in ((ua, ub, uc), (la, lb, lc)):
+        den = a * mx + b * my
         if abs(den) < 0.3:  # limbs far from parallel to the bisector
             return None
-        s_l.append(float(-(ln[:2] @ o + ln[2]) / den))
-    a = (np.asarray(pred.extent, float) - o) @ t
-    return _Axis(o, t, m, (s_l[0], s_l[1]), (float(a.min()), float(a.max())))
+        s_l.append(-(a * ox + b * oy + c) / den)
+    along = [(u - ox) * tx + (v - oy) * ty for u, v in ext]
+    o, t, m = np.array([ox, oy]), np.array([tx, ty]), np.array([mx, my])
+    return _Axis(o, t, m, (s_l[0], s_l[1]), (min(along), max(along)))
 
 
 def band_box(
