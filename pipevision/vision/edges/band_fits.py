@@ -15,7 +15,7 @@ import numba
 import numpy as np
 
 from pipevision.vision.edges import kernels as kern
-from pipevision.vision.edges.band_kernels import band_pass
+from pipevision.vision.edges.band_kernels import band_pass, mask_at
 
 
 @numba.njit(cache=True, nogil=True)
@@ -104,6 +104,7 @@ def track_limbs(
     lens: np.ndarray,
     D: np.ndarray,
     roi: np.ndarray,
+    roi_at: np.ndarray,
     arm: np.ndarray,
     has_arm: bool,
     scale: float,
@@ -120,7 +121,8 @@ def track_limbs(
         gains: (3,) float32 grey-world gains.
         lens: (4,) fx, fy, cx, cy.
         D: the radial-tangential distortion coefficients.
-        roi: (h, w) bool ROI mask at ROI resolution.
+        roi: (h, w) bool ROI mask at ROI resolution, of the whole image or a part of it.
+        roi_at: (4,) int where `roi` is: its first pixel (x, y), the image's width and height.
         arm: (h, w) bool arm mask at ROI resolution.
         has_arm: False: no arm.
         scale: ROI resolution / full resolution.
@@ -159,12 +161,9 @@ def track_limbs(
                 rows[j, i, c] = o[c] + a[i] * t[c] + s * m[c]
                 inner[j * A + i, c] = rows[j, i, c] + probe * ln[c]
     uv = kern.distort_radtan(inner, lens[0], lens[1], lens[2], lens[3], D)
-    h, w = roi.shape
     keep = np.empty(2 * A, np.bool_)
     for i in range(2 * A):
-        uu = int(min(max(np.rint((uv[i, 0] + 0.5) * scale - 0.5), 0), w - 1))
-        vv = int(min(max(np.rint((uv[i, 1] + 0.5) * scale - 0.5), 0), h - 1))
-        keep[i] = roi[vv, uu]
+        keep[i] = mask_at(roi, roi_at, uv[i, 0], uv[i, 1], scale)
     for j in range(2):
         for i in range(A):
             counts[j, 0] += keep[j * A + i]

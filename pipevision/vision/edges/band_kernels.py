@@ -305,16 +305,28 @@ def box_extent(
 
 
 @numba.njit(cache=True, nogil=True)
+def mask_at(mask: np.ndarray, at: np.ndarray, u: float, v: float, scale: float) -> bool:
+    """`SearchFrame.lookup` of one full-resolution distorted pixel in a part of a mask.
+
+    `mask` (h, w) bool covers the ROI-resolution pixels from at[0], at[1] (x, y) of an image
+    at[2] x at[3] (width, height) pixels; the image is False outside it.
+    """
+    uu = int(min(max(np.rint((u + 0.5) * scale - 0.5), 0), at[2] - 1)) - at[0]
+    vv = int(min(max(np.rint((v + 0.5) * scale - 0.5), 0), at[3] - 1)) - at[1]
+    return 0 <= uu < mask.shape[1] and 0 <= vv < mask.shape[0] and mask[vv, uu]
+
+
+@numba.njit(cache=True, nogil=True)
 def roi_fill(
     R: np.ndarray, frame_oa: np.ndarray, s_lim: np.ndarray, s_frac: np.ndarray, step: float,
-    roi: np.ndarray, lens: np.ndarray, D: np.ndarray, scale: float,
+    roi: np.ndarray, roi_at: np.ndarray, lens: np.ndarray, D: np.ndarray, scale: float,
 ) -> tuple[int, float, float, float]:  # fmt: skip
     """The ROI test of `band_search.search_bands`: (ROI points near the axis, a_lo, a_hi, fill).
 
     `R` (N, 2) are ROI points (undistorted px); near: between s_lim (2,) widened by half the
     width either side; a_lo, a_hi their extent along t; fill: the fraction of the grid every
     `step` along t over that extent, at s_lim[0] + s_frac (F,) x width across, that falls on
-    the (h, w) bool `roi` at `scale`.
+    the (h, w) bool `roi` at `scale` (placed in its image by `roi_at`, as `mask_at`).
     """
     o, t, m = frame_oa[0:2], frame_oa[2:4], frame_oa[4:6]
     width = s_lim[1] - s_lim[0]
@@ -340,10 +352,7 @@ def roi_fill(
             for c in range(2):
                 grid[i * F + j, c] = o[c] + a * t[c] + s * m[c]
     uv = kern.distort_radtan(grid, lens[0], lens[1], lens[2], lens[3], D)
-    h, w = roi.shape
     hits = 0
     for i in range(uv.shape[0]):
-        uu = int(min(max(np.rint((uv[i, 0] + 0.5) * scale - 0.5), 0), w - 1))
-        vv = int(min(max(np.rint((uv[i, 1] + 0.5) * scale - 0.5), 0), h - 1))
-        hits += roi[vv, uu]
+        hits += mask_at(roi, roi_at, uv[i, 0], uv[i, 1], scale)
     return n_near, lo, hi, hits / max(uv.shape[0], 1)

@@ -128,7 +128,8 @@ def band_limbs(
                     cfg.tukey_px, cfg.min_points, need], float)  # fmt: skip
     status, counts, lines, ends, info, inl, stations = bf.track_limbs(
         np.ascontiguousarray(frame.bgr), frame.gains.astype(np.float32), lens, D,
-        np.ascontiguousarray(frame.roi), arm, has_arm, frame.scale, np.array(predicted, float),
+        np.ascontiguousarray(frame.roi), frame.roi_placement(), arm, has_arm, frame.scale,
+        np.array(predicted, float),
         axis, np.ascontiguousarray(a, dtype=float),
         _offsets((-band_px, band_px), cfg.sample_step_px), par,
     )  # fmt: skip

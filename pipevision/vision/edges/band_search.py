@@ -204,7 +204,12 @@ def search_bands(
     s_lo, s_hi = min(ax.s_limbs), max(ax.s_limbs)
     width = s_hi - s_lo
     x0, y0, x1, y1 = box
-    R = mask_points(frame.roi[y0:y1, x0:x1], lut[y0:y1, x0:x1], 6000)  # as `roi_points`
+    roi = frame.roi if frame.roi_at is not None else frame.roi[y0:y1, x0:x1]
+    if frame.roi_at is not None and (
+        frame.roi_at[:2] != (x0, y0) or roi.shape != (y1 - y0, x1 - x0)
+    ):
+        raise ValueError(f"the frame's ROI is not that of the band box {box}")
+    R = mask_points(roi, lut[y0:y1, x0:x1], 6000)  # as `roi_points`
     if len(R) < 10:
         return EdgeResult(None, f"ROI test: {len(R)} ROI pixels in the band box", -1)
     n_near, lo, hi, fill = _roi_test(frame, ax, R, (s_lo, s_hi), 2.0 * cfg.station_step_px)
@@ -239,8 +244,8 @@ def _roi_test(
     if compiled(frame.camera):
         lens, D = lens_of(frame.camera)
         oa = np.concatenate([ax.o, ax.t, ax.m])
-        return roi_fill(R, oa, np.array(s_lim), _FILL_ACROSS, step, frame.roi, lens, D,
-                        frame.scale)  # fmt: skip
+        return roi_fill(R, oa, np.array(s_lim), _FILL_ACROSS, step, frame.roi,
+                        frame.roi_placement(), lens, D, frame.scale)  # fmt: skip
     s_lo, s_hi = s_lim
     width = s_hi - s_lo
     D = R - ax.o

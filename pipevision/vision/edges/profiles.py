@@ -82,6 +82,17 @@ class SearchFrame:
     roi: np.ndarray  # (h, w) bool ROI mask (all blobs)
     arm: np.ndarray | None  # (h, w) bool arm mask at ROI resolution
     arm_near: np.ndarray | None = None  # (h, w) bool the arm mask dilated by 2 ROI px
+    # where `roi` is, when it covers only a box of the image (a tracked image's band box, for
+    # the compiled searches): (x, y) of its first pixel and the image's (width, height) at ROI
+    # resolution; None: the whole image (as `lookup` needs it)
+    roi_at: tuple[int, int, int, int] | None = None
+
+    def roi_placement(self) -> np.ndarray:
+        """(4,) int64 x, y of the ROI mask's first pixel, the image's width and height."""
+        if self.roi_at is None:
+            h, w = self.roi.shape
+            return np.array([0, 0, w, h], np.int64)
+        return np.array(self.roi_at, np.int64)
 
     def lookup(self, mask: np.ndarray, uv_d: np.ndarray) -> np.ndarray:
         """Mask at the ROI pixels nearest to full-resolution distorted pixels (..., 2)."""

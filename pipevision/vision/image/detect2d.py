@@ -25,6 +25,7 @@ from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError, ImageError
 from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
+from pipevision.vision.edges.band_passes import compiled
 from pipevision.vision.edges.band_passes import warm_up as _warm_up_band_kernels
 from pipevision.vision.edges.band_search import BandConfig, PredictedLines, band_box, search_bands
 from pipevision.vision.edges.find import (
@@ -218,15 +219,13 @@ class PipeDetector2D:
         if not roi_box_has(arm_box):
             arm_box = None
         roi_box = find_roi(restored, cfg.roi, arm_box, shape_stats=False)
-        mask, in_band = np.zeros((2, rc.height, rc.width), bool)
-        mask[y0:y1, x0:x1] = roi_box.mask
-        in_band[y0:y1, x0:x1] = roi_box.band
         shift = np.array([x0, y0])
         blobs = tuple(
             replace(b, hull=(b.hull + shift).astype(np.int32), centroid=b.centroid + shift)
             for b in roi_box.blobs
         )
-        roi = RoiResult(in_band, mask, blobs, roi_box.reason)
+        # the ROI of the box only (its masks placed at `origin`): nothing else was computed
+        roi = RoiResult(roi_box.band, roi_box.mask, blobs, roi_box.reason, (x0, y0))
         t3 = time.perf_counter()
         times.update(resize=(t1 - t0) * 1e3, grey=(t2 - t1) * 1e3, roi=(t3 - t2) * 1e3)
         if not roi.found:
@@ -235,7 +234,14 @@ class PipeDetector2D:
         # the arm matters only where the search looks: no arm in the box, no arm tests (the
         # arm's neighbourhood `arm_near` is only for the detection's blob outlines)
         arm_in_box = None if arm is None or arm_box is None else self._box_only(arm, box)
-        frame = SearchFrame(bgr, gains, cam, scale, mask, arm_in_box, None)
+        empty_shape = (rc.height, rc.width)
+        if compiled(cam):  # the compiled searches take the box's ROI where it is
+            roi_at = (x0, y0, rc.width, rc.height)
+            frame = SearchFrame(bgr, gains, cam, scale, roi.mask, arm_in_box, None, roi_at)
+        else:
+            frame = SearchFrame(
+                bgr, gains, cam, scale, roi.whole_mask(empty_shape), arm_in_box, None
+            )
         lut = undistortion_table(cam, round(scale, 6))
         res = search_bands(frame, pred, box, lut, edges, band)
         times["edges"] = (time.perf_counter() - t3) * 1e3

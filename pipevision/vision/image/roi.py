@@ -91,13 +91,26 @@ class RoiResult:
 
     band: np.ndarray  # (h, w) bool raw in-band pixels (arm removed)
     mask: np.ndarray  # (h, w) bool union of the kept blobs' filled hulls, arm removed
-    blobs: tuple[RoiBlob, ...]  # best first
+    blobs: tuple[RoiBlob, ...]  # best first (hulls in pixels of the whole image)
     reason: str | None  # None when a blob was kept, else why not
+    # (x, y) of the masks' first pixel in the image: (0, 0) when they cover all of it; a
+    # tracked image's ROI is that of its band box only, placed here (nothing else computed)
+    origin: tuple[int, int] = (0, 0)
 
     @property
     def found(self) -> bool:
         """True when at least one blob was kept."""
         return bool(self.blobs)
+
+    def whole_mask(self, shape: tuple[int, int]) -> np.ndarray:
+        """(H, W) bool `mask` in an image of `shape` (False outside the masks' box)."""
+        if self.origin == (0, 0) and self.mask.shape == tuple(shape):
+            return self.mask
+        out = np.zeros(shape, bool)
+        x0, y0 = self.origin
+        h, w = self.mask.shape
+        out[y0 : y0 + h, x0 : x0 + w] = self.mask
+        return out
 
 
 def band_mask(bgr: np.ndarray, cfg: RoiConfig) -> np.ndarray:
