@@ -30,7 +30,7 @@ import numpy as np
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError
 from pipevision.vision.edges.band_kernels import box_extent, mask_points, roi_fill
-from pipevision.vision.edges.band_passes import band_limbs, compiled, lens_of
+from pipevision.vision.edges.band_passes import band_limbs, band_pair, compiled, lens_of
 from pipevision.vision.edges.find import pair_limbs
 from pipevision.vision.edges.limbs import (
     fit_line_robust,
@@ -226,9 +226,8 @@ def search_bands(
     limbs, why = _track_limbs(frame, pred, ax, a, width, edge_cfg, cfg)
     if limbs is None:
         return EdgeResult(None, why, -1)
-    lines, why = pair_limbs(
-        frame, limbs[0], limbs[1], R, edge_cfg, tuple(pred.terminals), pred.band_px, True
-    )
+    pair = band_pair if compiled(frame.camera) else pair_limbs
+    lines, why = pair(frame, limbs[0], limbs[1], R, edge_cfg, tuple(pred.terminals), pred.band_px)
     if lines is None:
         return EdgeResult(None, why, -1)
     return EdgeResult(lines, None, 0)

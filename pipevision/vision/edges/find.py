@@ -178,7 +178,6 @@ def pair_limbs(
     cfg: EdgeConfig,
     predicted_terminals: tuple[np.ndarray, ...] = (),
     band_px: float = 6.0,
-    tracked: bool = False,
 ) -> tuple[PipeLines | None, str]:
     """Check two limbs against each other; find the terminals (`find_terminals`)."""
     ang = angle_between_lines_deg(l1.line, l2.line)
@@ -192,6 +191,6 @@ def pair_limbs(
     width = 0.5 * (d_ul + d_lu)
     if not (d_ul > 0 and d_lu > 0) or width < cfg.min_width_px:
         return None, f"limbs do not enclose a pipe (width {width:.1f} px)"
-    terminals = find_terminals(frame, upper, lower, R, cfg, predicted_terminals, band_px, tracked)
+    terminals = find_terminals(frame, upper, lower, R, cfg, predicted_terminals, band_px)
     terminals.sort(key=lambda ln: -ln.contrast)
     return PipeLines(upper, lower, tuple(terminals), width), ""

@@ -14,7 +14,6 @@ from __future__ import annotations
 import numpy as np
 
 from pipevision.vision.edges import kernels as kern
-from pipevision.vision.edges.band_passes import band_find_terminals, compiled
 from pipevision.vision.edges.line_geometry import canonical_axis_direction
 from pipevision.vision.edges.profiles import (
     SearchFrame,
@@ -36,19 +35,15 @@ def find_terminals(
     cfg: EdgeConfig,
     predicted: tuple[np.ndarray, ...] = (),
     band_px: float = 6.0,
-    tracked: bool = False,
 ) -> list[Line2D]:
     """Terminal lines at the ends of the pipe that are neither cut by the border nor the arm.
 
     `R` (N, 2) are undistorted full-resolution pixels of the ROI: the ends searched are the
     extreme ones of those between the limbs. At an end with a `predicted` terminal line (3,)
     (tracking), narrow passes around the prediction are made first (+- `band_px`); the
-    detection's search runs at that end when they find nothing. `tracked` (the tracking
-    mode): the same searches by `band_terminals.find_terminals` when the lens is compiled.
+    detection's search runs at that end when they find nothing.
     Returns 0, 1 or 2 lines, in no particular order.
     """
-    if tracked and compiled(frame.camera):
-        return band_find_terminals(frame, upper, lower, R, cfg, predicted, band_px)
     mid = upper.line - lower.line  # the bisector between the limbs
     mid = mid / np.hypot(mid[0], mid[1])
     t = canonical_axis_direction(np.array([mid[1], -mid[0]]))
