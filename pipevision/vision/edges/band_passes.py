@@ -15,6 +15,7 @@ import numpy as np
 
 from pipevision.camera import CameraModel
 from pipevision.vision.edges import band_fits as bf
+from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import band_terminals as bt
 from pipevision.vision.edges.profiles import SearchFrame
 from pipevision.vision.edges.types import EdgeConfig, Line2D, PipeLines
@@ -206,3 +207,13 @@ def warm_up() -> None:
                    np.array([-1.0, 0.0, 1.0]), 2.0, cfg, 1)  # fmt: skip
         for pred in ((), (np.array([1.0, 0.0, -3.0]),)):
             band_find_terminals(frame, up, low, centres, cfg, pred, 2.0)
+    # the band box and the ROI test (`band_search`), with the argument types it passes
+    lens, D = lens_of(cam)
+    oa = np.array([4.0, 4.0, 1.0, 0.0, 0.0, 1.0])
+    bk.box_extent(oa, np.array([-2.0, 2.0]), np.array([-1.0, 1.0]), 0.0, lens, D)
+    lut = np.zeros((4, 4, 2), np.float32)
+    lut.setflags(write=False)  # as `profiles.undistortion_table`'s
+    R = bk.mask_points(np.ascontiguousarray(roi[1:3, 1:3]), lut[1:3, 1:3], 6000)
+    at = np.array([0, 0, 4, 4], np.int64)
+    bk.roi_fill(R, oa, np.array([-1.0, 1.0]), np.linspace(0.15, 0.85, 5), 8.0, roi, at, lens, D,
+                0.5)  # fmt: skip
