@@ -79,7 +79,13 @@ def plane_to_line(K: npt.ArrayLike, n: npt.ArrayLike) -> np.ndarray:
     The line's positive side is the image of the plane's positive side (points in front).
     """
     K = np.asarray(K, dtype=float)
-    return normalize_line(np.linalg.solve(K.T, np.asarray(n, dtype=float).reshape(3)))
+    n = np.asarray(n, dtype=float).reshape(3)
+    if K[1, 0] == 0 and K[2, 0] == 0 and K[2, 1] == 0 and K[2, 2] == 1:
+        # a camera's K is upper triangular: K^T l = n by forward substitution
+        l0 = n[0] / K[0, 0]
+        l1 = (n[1] - K[0, 1] * l0) / K[1, 1]
+        return normalize_line(np.array([l0, l1, n[2] - K[0, 2] * l0 - K[1, 2] * l1]))
+    return normalize_line(np.linalg.solve(K.T, n))
 
 
 def true_limb_lines(
