@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pipevision.errors import ConfigError
-from pipevision.vision.image.roi import RoiConfig, band_mask, find_roi, hue_to_full
+from pipevision.vision.image.roi import RoiConfig, RoiResult, band_mask, find_roi, hue_to_full
 
 
 def _bgr_of_hue(deg: float, s: float = 0.8, v: float = 0.8) -> np.ndarray:
@@ -72,6 +72,32 @@ def test_blobs_are_ranked_and_speckle_dropped():
     assert big.elongation > 5.0
     assert cv2.pointPolygonTest(big.hull.reshape(-1, 1, 2), (155.0, 105.0), False) > 0
     assert res.mask[105, 155] and not res.mask[20, 300]
+
+
+def test_without_shape_stats_the_same_blobs_and_mask():
+    full, lean = find_roi(_scene()), find_roi(_scene(), shape_stats=False)
+    assert np.array_equal(full.mask, lean.mask) and np.array_equal(full.band, lean.band)
+    assert [b.support_px for b in full.blobs] == [b.support_px for b in lean.blobs]
+    for a, b in zip(full.blobs, lean.blobs, strict=True):
+        assert np.array_equal(a.hull, b.hull) and np.isnan(b.elongation)
+        assert np.isnan(b.centroid).all() and np.isfinite(a.centroid).all()
+    # the scatter's eigenvalues in closed form: those of numpy's covariance of the pixels
+    big = full.blobs[0]
+    inside = np.zeros(full.band.shape, np.uint8)
+    cv2.fillConvexPoly(inside, big.hull, 1)
+    vs, us = np.nonzero(inside.astype(bool) & full.band)
+    ev = np.linalg.eigvalsh(np.cov(np.vstack([us, vs]).astype(float)))
+    assert big.elongation == pytest.approx(np.sqrt(ev[1] / ev[0]), rel=1e-9)
+    assert big.centroid == pytest.approx([us.mean(), vs.mean()], rel=1e-12)
+
+
+def test_a_box_roi_placed_in_its_image():
+    res = find_roi(_scene()[40:200, 60:300])
+    placed = RoiResult(res.band, res.mask, res.blobs, res.reason, (60, 40))
+    whole = placed.whole_mask((240, 320))
+    assert whole.shape == (240, 320) and whole.sum() == res.mask.sum()
+    assert np.array_equal(whole[40:200, 60:300], res.mask)
+    assert res.whole_mask(res.mask.shape) is res.mask
 
 
 def test_arm_mask_removes_pixels_and_splits_the_pipe():
