@@ -177,12 +177,12 @@ class PipeDetector2D:
         """Search the pipe only near its predicted lines (`pipevision.vision.edges.band_search`).
 
         Nothing outside the bands' bounding box is read: the colour restoration, the ROI and
-        the arm mask are computed on the box only. `gains` are the
-        grey-world gains to apply (the sequence passes those of the camera's last full-frame
-        detection: a box full of yellow pipe would bias gains of its own); None: from a sparse
-        sample of the whole image (every 8th full-resolution pixel, the arm left out).
-        `diagnostics.stage` is "track"; `reason` says why the tracked search failed (the
-        caller then runs `detect`).
+        the arm mask are computed on the box only, and the result's `roi` is the box's (its
+        masks placed by `RoiResult.origin`). `gains` are the grey-world gains to apply (the
+        sequence passes those of the camera's last full-frame detection: a box full of yellow
+        pipe would bias gains of its own); None: from a sparse sample of the whole image
+        (every 8th full-resolution pixel, the arm left out). `diagnostics.stage` is "track";
+        `reason` says why the tracked search failed (the caller then runs `detect`).
 
         Raises:
             ImageError: the image or mask does not have the camera's size.
@@ -234,14 +234,12 @@ class PipeDetector2D:
         # the arm matters only where the search looks: no arm in the box, no arm tests (the
         # arm's neighbourhood `arm_near` is only for the detection's blob outlines)
         arm_in_box = None if arm is None or arm_box is None else self._box_only(arm, box)
-        empty_shape = (rc.height, rc.width)
         if compiled(cam):  # the compiled searches take the box's ROI where it is
             roi_at = (x0, y0, rc.width, rc.height)
             frame = SearchFrame(bgr, gains, cam, scale, roi.mask, arm_in_box, None, roi_at)
-        else:
-            frame = SearchFrame(
-                bgr, gains, cam, scale, roi.whole_mask(empty_shape), arm_in_box, None
-            )
+        else:  # the numpy searches look the ROI up in the whole image
+            whole = roi.whole_mask((rc.height, rc.width))
+            frame = SearchFrame(bgr, gains, cam, scale, whole, arm_in_box, None)
         lut = undistortion_table(cam, round(scale, 6))
         res = search_bands(frame, pred, box, lut, edges, band)
         times["edges"] = (time.perf_counter() - t3) * 1e3
