@@ -18,6 +18,11 @@ wide first pass of summed profiles):
 
 Too few edge samples, a failed ROI test or a failed pair test returns the reason: the caller
 falls back to the full-frame detection.
+
+For a radial-tangential lens the steps run in compiled kernels (`band_passes`: the band box,
+the ROI points and test, both limbs in one call, the pair test, the terminals in one call), on
+the band box's ROI where it is (`SearchFrame.roi_at`); the numpy code here is the path of an
+equidistant lens, and the reference the kernels are tested against.
 """
 
 from __future__ import annotations
