@@ -18,24 +18,30 @@ wide first pass of summed profiles):
 
 Too few edge samples, a failed ROI test or a failed pair test returns the reason: the caller
 falls back to the full-frame detection.
+
+For a radial-tangential lens the steps run in compiled kernels (`band_passes`: the band box,
+the ROI points and test, both limbs in one call, the pair test, the terminals in one call), on
+the band box's ROI where it is (`SearchFrame.roi_at`); the numpy code here is the path of an
+equidistant lens, and the reference the kernels are tested against.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError
+from pipevision.vision.edges.band_kernels import box_extent, mask_points, roi_fill
+from pipevision.vision.edges.band_passes import band_limbs, band_pair, compiled, lens_of
 from pipevision.vision.edges.find import pair_limbs
 from pipevision.vision.edges.limbs import (
     fit_line_robust,
     limb_from_points,
     refine_limb,
-    roi_points,
 )
-from pipevision.vision.edges.line_geometry import canonical_axis_direction
 from pipevision.vision.edges.profiles import SearchFrame, distort_px, median, profile_edges
 from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D
 
@@ -95,24 +101,32 @@ def _axis(pred: PredictedLines) -> _Axis | None:
 
 
 def _axis_of(pred: PredictedLines) -> _Axis | None:
-    up, lo = (np.asarray(ln, float) for ln in pred.limbs)
-    mid = up - lo  # both normals point into the pipe: their difference is across it
-    n = float(np.hypot(mid[0], mid[1]))
+    # scalar arithmetic: a handful of 2-vectors, where numpy's per-call cost would dominate
+    (ua, ub, uc), (la, lb, lc) = (map(float, ln) for ln in pred.limbs)
+    ma, mb, mc = ua - la, ub - lb, uc - lc  # both normals point into the pipe: across it
+    n = math.hypot(ma, mb)
     if n < 1e-9:
         return None
-    mid = mid / n
-    t = canonical_axis_direction(np.array([mid[1], -mid[0]]))
-    m = np.array([-t[1], t[0]])
-    c = np.asarray(pred.extent, float).mean(axis=0)
-    o = c - (mid @ np.append(c, 1.0)) * mid[:2]
+    ma, mb, mc = ma / n, mb / n, mc / n
+    tx, ty = mb, -ma  # along the bisector, canonical (`canonical_axis_direction`)
+    nt = math.hypot(tx, ty)
+    tx, ty = tx / nt, ty / nt
+    if tx < 0 or (tx == 0 and ty < 0):
+        tx, ty = -tx, -ty
+    mx, my = -ty, tx
+    ext = [(float(u), float(v)) for u, v in pred.extent]
+    cx, cy = sum(p[0] for p in ext) / len(ext), sum(p[1] for p in ext) / len(ext)
+    off = ma * cx + mb * cy + mc
+    ox, oy = cx - off * ma, cy - off * mb
     s_l = []
-    for ln in (up, lo):
-        den = float(ln[:2] @ m)
+    for a, b, c in ((ua, ub, uc), (la, lb, lc)):
+        den = a * mx + b * my
         if abs(den) < 0.3:  # limbs far from parallel to the bisector
             return None
-        s_l.append(float(-(ln[:2] @ o + ln[2]) / den))
-    a = (np.asarray(pred.extent, float) - o) @ t
-    return _Axis(o, t, m, (s_l[0], s_l[1]), (float(a.min()), float(a.max())))
+        s_l.append(-(a * ox + b * oy + c) / den)
+    along = [(u - ox) * tx + (v - oy) * ty for u, v in ext]
+    o, t, m = np.array([ox, oy]), np.array([tx, ty]), np.array([mx, my])
+    return _Axis(o, t, m, (s_l[0], s_l[1]), (min(along), max(along)))
 
 
 def band_box(
@@ -142,21 +156,27 @@ def band_box(
     a = np.array([ax.a_range[0] - along, ax.a_range[1] + along])
     s_lo, s_hi = min(ax.s_limbs), max(ax.s_limbs)
     s = np.array([s_lo - pred.band_px - 4.0, s_hi + pred.band_px + 4.0])
-    grid = ax.o + a[:, None, None] * ax.t + s[None, :, None] * ax.m
-    # the box's edges between its corners: the lens bends them
-    f = np.linspace(0.0, 1.0, 5)
-    c = grid.reshape(4, 2)[[0, 1, 3, 2]]
-    pts = np.concatenate([c[i] + f[:, None] * (c[(i + 1) % 4] - c[i]) for i in range(4)])
     w, h = roi_size
     scale = w / camera.width
-    uv = distort_px(camera, pts) * scale
-    x0, y0 = np.floor(uv.min(axis=0)).astype(int) - 2
-    x1, y1 = np.ceil(uv.max(axis=0)).astype(int) + 3
-    x0, y0, x1, y1 = max(int(x0), 0), max(int(y0), 0), min(int(x1), w), min(int(y1), h)
+    if compiled(camera):
+        lens, D = lens_of(camera)
+        ext = box_extent(np.concatenate([ax.o, ax.t, ax.m]), a, s, 0.5 * sum(ax.s_limbs), lens, D)
+        lo_uv, hi_uv, mid = ext[0:2] * scale, ext[2:4] * scale, ext[4:6] * scale
+    else:
+        grid = ax.o + a[:, None, None] * ax.t + s[None, :, None] * ax.m
+        # the box's edges between its corners: the lens bends them
+        f = np.linspace(0.0, 1.0, 5)
+        c = grid.reshape(4, 2)[[0, 1, 3, 2]]
+        pts = np.concatenate([c[i] + f[:, None] * (c[(i + 1) % 4] - c[i]) for i in range(4)])
+        uv = distort_px(camera, pts) * scale
+        lo_uv, hi_uv = uv.min(axis=0), uv.max(axis=0)
+        mid = distort_px(camera, ax.o + 0.5 * sum(ax.s_limbs) * ax.m) * scale
+    x0, y0 = math.floor(lo_uv[0]) - 2, math.floor(lo_uv[1]) - 2
+    x1, y1 = math.ceil(hi_uv[0]) + 3, math.ceil(hi_uv[1]) + 3
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
     if x1 - x0 < 4 or y1 - y0 < 4:
         return None
     # the predicted pipe's middle must be in the image
-    mid = distort_px(camera, ax.o + 0.5 * sum(ax.s_limbs) * ax.m) * scale
     if not (0 <= mid[0] < w and 0 <= mid[1] < h):
         return None
     return x0, y0, x1, y1
@@ -189,21 +209,17 @@ def search_bands(
     s_lo, s_hi = min(ax.s_limbs), max(ax.s_limbs)
     width = s_hi - s_lo
     x0, y0, x1, y1 = box
-    R = roi_points(np.ascontiguousarray(frame.roi[y0:y1, x0:x1]), lut[y0:y1, x0:x1])
+    roi = frame.roi if frame.roi_at is not None else frame.roi[y0:y1, x0:x1]
+    if frame.roi_at is not None and (
+        frame.roi_at[:2] != (x0, y0) or roi.shape != (y1 - y0, x1 - x0)
+    ):
+        raise ValueError(f"the frame's ROI is not that of the band box {box}")
+    R = mask_points(roi, lut[y0:y1, x0:x1], 6000)  # as `roi_points`
     if len(R) < 10:
         return EdgeResult(None, f"ROI test: {len(R)} ROI pixels in the band box", -1)
-    D = R - ax.o
-    a_r, s_r = D @ ax.t, D @ ax.m
-    near = (s_r > s_lo - 0.5 * width) & (s_r < s_hi + 0.5 * width)
-    a_near = a_r[near]
-    if len(a_near) < 10:
+    n_near, lo, hi, fill = _roi_test(frame, ax, R, (s_lo, s_hi), 2.0 * cfg.station_step_px)
+    if n_near < 10:
         return EdgeResult(None, "ROI test: no ROI pixels between the predicted limbs", -1)
-    lo, hi = float(a_near.min()), float(a_near.max())
-    # the ROI test: the ROI must fill the predicted pipe over the ROI's extent
-    a_s = np.arange(lo, hi + 1e-9, 2.0 * cfg.station_step_px)
-    s_s = s_lo + np.linspace(0.15, 0.85, 5) * width
-    grid = ax.o + a_s[:, None, None] * ax.t + s_s[None, :, None] * ax.m
-    fill = float(frame.lookup(frame.roi, distort_px(frame.camera, grid)).mean())
     if fill < cfg.min_fill:
         return EdgeResult(
             None,
@@ -215,12 +231,38 @@ def search_bands(
     limbs, why = _track_limbs(frame, pred, ax, a, width, edge_cfg, cfg)
     if limbs is None:
         return EdgeResult(None, why, -1)
-    lines, why = pair_limbs(
-        frame, limbs[0], limbs[1], R, edge_cfg, tuple(pred.terminals), pred.band_px
-    )
+    pair = band_pair if compiled(frame.camera) else pair_limbs
+    lines, why = pair(frame, limbs[0], limbs[1], R, edge_cfg, tuple(pred.terminals), pred.band_px)
     if lines is None:
         return EdgeResult(None, why, -1)
     return EdgeResult(lines, None, 0)
+
+
+_FILL_ACROSS = np.linspace(0.15, 0.85, 5)  # where across the predicted pipe the fill is tested
+
+
+def _roi_test(
+    frame: SearchFrame, ax: _Axis, R: np.ndarray, s_lim: tuple[float, float], step: float
+) -> tuple[int, float, float, float]:
+    """ROI points near the predicted axis, their extent along it, the fill of the pipe."""
+    if compiled(frame.camera):
+        lens, D = lens_of(frame.camera)
+        oa = np.concatenate([ax.o, ax.t, ax.m])
+        return roi_fill(R, oa, np.array(s_lim), _FILL_ACROSS, step, frame.roi,
+                        frame.roi_placement(), lens, D, frame.scale)  # fmt: skip
+    s_lo, s_hi = s_lim
+    width = s_hi - s_lo
+    D = R - ax.o
+    a_r, s_r = D @ ax.t, D @ ax.m
+    a_near = a_r[(s_r > s_lo - 0.5 * width) & (s_r < s_hi + 0.5 * width)]
+    if len(a_near) < 10:
+        return len(a_near), 0.0, 0.0, 0.0
+    lo, hi = float(a_near.min()), float(a_near.max())
+    a_s = np.arange(lo, hi + 1e-9, step)
+    s_s = s_lo + _FILL_ACROSS * width
+    grid = ax.o + a_s[:, None, None] * ax.t + s_s[None, :, None] * ax.m
+    fill = float(frame.lookup(frame.roi, distort_px(frame.camera, grid)).mean())
+    return len(a_near), lo, hi, fill
 
 
 def _track_limbs(
@@ -238,6 +280,8 @@ def _track_limbs(
     """
     band = pred.band_px
     probe = min(max(0.3 * width, 2.0), 8.0)
+    if compiled(frame.camera):
+        return _track_limbs_compiled(frame, pred, ax, a, probe, edge_cfg, cfg)
     rows, normals = [], []
     for line in pred.limbs:
         n_in = np.asarray(line[:2], float)
@@ -262,6 +306,42 @@ def _track_limbs(
     for k, sl in enumerate((slice(0, n0), slice(n0 + 1, n0 + 1 + n1))):
         limb, why = _fit_tracked(frame, centres[k], normals[k], np.asarray(pred.limbs[k], float),
                                  (p[sl], st[sl], ok[sl]), band, edge_cfg, cfg)  # fmt: skip
+        if limb is None:
+            return None, f"limb {k}: {why}"
+        out.append(limb)
+    return out, ""
+
+
+def _track_limbs_compiled(
+    frame: SearchFrame,
+    pred: PredictedLines,
+    ax: _Axis,
+    a: np.ndarray,
+    probe: float,
+    edge_cfg: EdgeConfig,
+    cfg: BandConfig,
+) -> tuple[list[Line2D] | None, str]:
+    """`_track_limbs` in one compiled call (`band_passes.band_limbs`), the same outcomes."""
+    band = pred.band_px
+    found = band_limbs(frame, pred.limbs, np.concatenate([ax.o, ax.t, ax.m]), probe, a, band,
+                       edge_cfg, cfg.min_samples)  # fmt: skip
+    for k in range(2):
+        if found.status[k] == 1:
+            n = int(found.counts[k, 0])
+            return None, f"limb {k}: too few edge samples: {n} profiles inside the ROI"
+    out = []
+    for k in range(2):
+        n_try, n_keep = (int(c) for c in found.counts[k])
+        if found.status[k] == 2:
+            why = f"too few edge samples: {n_keep} of {n_try} profiles found an edge"
+            return None, f"limb {k}: {why}"
+        if band > cfg.band_px:  # a wide first band: one more narrow pass around the fit
+            n_in = np.asarray(pred.limbs[k][:2], float)
+            limb, why = refine_limb(frame, found.stations[k], n_in, found.lines[k],
+                                    (edge_cfg.final_px,), n_try, edge_cfg)  # fmt: skip
+        else:
+            limb = found.limbs[k]
+            why = f"only {int(found.inliers[k])} edge points agree on a line"
         if limb is None:
             return None, f"limb {k}: {why}"
         out.append(limb)

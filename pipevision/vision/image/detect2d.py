@@ -25,6 +25,8 @@ from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError, ImageError
 from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
+from pipevision.vision.edges.band_passes import compiled
+from pipevision.vision.edges.band_passes import warm_up as _warm_up_band_kernels
 from pipevision.vision.edges.band_search import BandConfig, PredictedLines, band_box, search_bands
 from pipevision.vision.edges.find import (
     EdgeConfig,
@@ -102,6 +104,7 @@ def _warm_up_kernels() -> None:
     """Load the edge stage's compiled kernels once per process, before the first image."""
     if not _WARM:
         _warm_up_edge_kernels()
+        _warm_up_band_kernels()
         _WARM.append(True)
 
 
@@ -174,12 +177,12 @@ class PipeDetector2D:
         """Search the pipe only near its predicted lines (`pipevision.vision.edges.band_search`).
 
         Nothing outside the bands' bounding box is read: the colour restoration, the ROI and
-        the arm mask (and its neighbourhood) are computed on the box only. `gains` are the
-        grey-world gains to apply (the sequence passes those of the camera's last full-frame
-        detection: a box full of yellow pipe would bias gains of its own); None: from a sparse
-        sample of the whole image (every 8th full-resolution pixel, the arm left out).
-        `diagnostics.stage` is "track"; `reason` says why the tracked search failed (the
-        caller then runs `detect`).
+        the arm mask are computed on the box only, and the result's `roi` is the box's (its
+        masks placed by `RoiResult.origin`). `gains` are the grey-world gains to apply (the
+        sequence passes those of the camera's last full-frame detection: a box full of yellow
+        pipe would bias gains of its own); None: from a sparse sample of the whole image
+        (every 8th full-resolution pixel, the arm left out). `diagnostics.stage` is "track";
+        `reason` says why the tracked search failed (the caller then runs `detect`).
 
         Raises:
             ImageError: the image or mask does not have the camera's size.
@@ -193,9 +196,9 @@ class PipeDetector2D:
         reach = max(edges.terminal_search_px, edges.terminal_search_width * 40.0)
         scale = rc.width / cam.width
         box = band_box(pred, cam, (rc.width, rc.height), band, reach)
-        empty = np.zeros((rc.height, rc.width), bool)
         times: dict[str, float] = {}
         if box is None:
+            empty = np.zeros((rc.height, rc.width), bool)
             times["resize"] = (time.perf_counter() - t0) * 1e3
             roi = RoiResult(empty, empty, (), "prediction leaves the image")
             return Detection2D(
@@ -215,25 +218,28 @@ class PipeDetector2D:
         arm_box = None if arm is None else np.ascontiguousarray(arm[y0:y1, x0:x1])
         if not roi_box_has(arm_box):
             arm_box = None
-        roi_box = find_roi(restored, cfg.roi, arm_box)
-        mask, in_band = np.zeros_like(empty), np.zeros_like(empty)
-        mask[y0:y1, x0:x1] = roi_box.mask
-        in_band[y0:y1, x0:x1] = roi_box.band
+        roi_box = find_roi(restored, cfg.roi, arm_box, shape_stats=False)
         shift = np.array([x0, y0])
         blobs = tuple(
             replace(b, hull=(b.hull + shift).astype(np.int32), centroid=b.centroid + shift)
             for b in roi_box.blobs
         )
-        roi = RoiResult(in_band, mask, blobs, roi_box.reason)
+        # the ROI of the box only (its masks placed at `origin`): nothing else was computed
+        roi = RoiResult(roi_box.band, roi_box.mask, blobs, roi_box.reason, (x0, y0))
         t3 = time.perf_counter()
         times.update(resize=(t1 - t0) * 1e3, grey=(t2 - t1) * 1e3, roi=(t3 - t2) * 1e3)
         if not roi.found:
             reason = f"ROI test: {roi.reason} in the band box"
             return Detection2D(None, roi, Diagnostics("track", reason, gains, 0, -1, times))
-        # the arm matters only where the search looks: no arm in the box, no arm tests
-        frame = SearchFrame(bgr, gains, cam, scale, mask, None, None)
-        if arm is not None and arm_box is not None:
-            frame = replace(frame, arm=self._box_only(arm, box), arm_near=_near_in_box(arm, box))
+        # the arm matters only where the search looks: no arm in the box, no arm tests (the
+        # arm's neighbourhood `arm_near` is only for the detection's blob outlines)
+        arm_in_box = None if arm is None or arm_box is None else self._box_only(arm, box)
+        if compiled(cam):  # the compiled searches take the box's ROI where it is
+            roi_at = (x0, y0, rc.width, rc.height)
+            frame = SearchFrame(bgr, gains, cam, scale, roi.mask, arm_in_box, None, roi_at)
+        else:  # the numpy searches look the ROI up in the whole image
+            whole = roi.whole_mask((rc.height, rc.width))
+            frame = SearchFrame(bgr, gains, cam, scale, whole, arm_in_box, None)
         lut = undistortion_table(cam, round(scale, 6))
         res = search_bands(frame, pred, box, lut, edges, band)
         times["edges"] = (time.perf_counter() - t3) * 1e3
@@ -290,17 +296,6 @@ class PipeDetector2D:
             f"arm mask is {m.shape[1]}x{m.shape[0]}; expected {rc.width}x{rc.height} (ROI) "
             f"or {cam.width}x{cam.height} (full resolution)"
         )
-
-
-def _near_in_box(arm: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
-    """The arm mask dilated by 2 px (as `search_frame`'s), computed in the box only."""
-    x0, y0, x1, y1 = box
-    h, w = arm.shape
-    X0, Y0, X1, Y1 = max(x0 - 2, 0), max(y0 - 2, 0), min(x1 + 2, w), min(y1 + 2, h)
-    sub = cv2.dilate(arm[Y0:Y1, X0:X1].view(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    out = np.zeros(arm.shape, bool)
-    out[y0:y1, x0:x1] = sub[y0 - Y0 : y1 - Y0, x0 - X0 : x1 - X0]
-    return out
 
 
 @dataclass(frozen=True)
