@@ -125,8 +125,8 @@ def open_reader(path: str | Path) -> AnyReader:
 def camera_info_fields(msg: Any) -> dict[str, Any]:
     """K (3, 3), D (n,), R (3, 3), P (3, 4), size and model of a CameraInfo (ROS 1 or ROS 2)."""
 
-    def get(name: str) -> np.ndarray:
-        return np.asarray(getattr(msg, name if hasattr(msg, name) else name.lower()), float)
+    def get(name: str) -> np.ndarray:  # a copy: not a view keeping the message's chunk alive
+        return np.array(getattr(msg, name if hasattr(msg, name) else name.lower()), float)
 
     return {
         "width": int(msg.width),

@@ -83,6 +83,7 @@ def read_at(fd: int, offset: int, size: int, error: type[Exception]) -> memoryvi
                 "is truncated (cut while being read, or copied incompletely)"
             )
         done += n
+    buf.flags.writeable = False  # as rosbags' bytes: the images made of it are read-only
     return buf.data
 
 
