@@ -304,3 +304,56 @@ def test_perpendicular_basis_is_orthonormal_and_right_handed():
         np.testing.assert_allclose(B.T @ B, np.eye(2), atol=1e-12)
         np.testing.assert_allclose(B.T @ u, 0, atol=1e-12)
         np.testing.assert_allclose(np.cross(B[:, 0], B[:, 1]), u, atol=1e-12)
+
+
+def _numpy_refinement(N, dd, C, w, radius, sigma, ref, p, u, huber_k, max_iter):
+    """The Gauss-Newton of `fit_axis` written with the module's numpy functions (reference)."""
+    from pipevision.vision.pose.cylinder import _jacobian, _whitened
+
+    omega = np.ones(len(dd))
+    B = perpendicular_basis(u)
+    for _ in range(max_iter):
+        e, L = _whitened(N, dd, C, p, u, radius, w, sigma)
+        m = np.linalg.norm(e, axis=1)
+        omega = np.where(m <= huber_k, 1.0, huber_k / np.maximum(m, 1e-300))
+        J = _jacobian(N @ B, L)
+        H = np.einsum("kia,kib,k->ab", J, J, omega)
+        step = -np.linalg.solve(H, np.einsum("kia,ki,k->a", J, e, omega))
+        u = u + B @ step[2:]
+        u /= np.linalg.norm(u)
+        p = p + B @ step[:2]
+        p = p + ((ref - p) @ u) * u
+        B = perpendicular_basis(u)
+        if np.linalg.norm(step) < 1e-13:
+            break
+    return p, u, omega
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_refinement_is_the_numpy_gauss_newton(seed):
+    """axis_kernel.refine_axis against the same loop in numpy: noisy stereo planes, an outlier
+    plane (Huber weights below 1), a start off the truth; and its basis as perpendicular_basis."""
+    from pipevision.vision.pose.axis_kernel import basis, refine_axis
+
+    rng = np.random.default_rng(seed)
+    p_true, u_true = _random_cylinder(rng)
+    planes, C = _stereo_planes(p_true, u_true, R_PIPE, _random_rig(rng))
+    planes = _perturb(planes, C, 2e-3, rng)
+    planes[seed % 4, 3] += 0.02  # an outlier
+    N, dd = np.ascontiguousarray(planes[:, :3]), np.ascontiguousarray(planes[:, 3])
+    w, ref = rng.uniform(0.5, 2.0, 4), np.zeros(3)
+    u0 = u_true + rng.normal(scale=0.02, size=3)
+    u0 /= np.linalg.norm(u0)
+    p0 = p_true + rng.normal(scale=0.01, size=3)
+    args = (N, dd, C, w, R_PIPE, 1e-3, ref, p0, u0)
+    p, u, omega = refine_axis(*args, True, 2.0, 20)
+    p_ref, u_ref, omega_ref = _numpy_refinement(*args, 2.0, 20)
+    np.testing.assert_allclose(p, p_ref, atol=1e-12)
+    np.testing.assert_allclose(u, u_ref, atol=1e-12)
+    np.testing.assert_allclose(omega, omega_ref, atol=1e-9)
+    assert omega.min() < 1.0, "the outlier plane is down-weighted"
+    for v in (u, np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.6, 0.8]), -u0):
+        b1, b2 = basis(v / np.linalg.norm(v))
+        np.testing.assert_allclose(
+            np.column_stack([b1, b2]), perpendicular_basis(v / np.linalg.norm(v))
+        )

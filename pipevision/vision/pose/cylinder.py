@@ -21,6 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pipevision.transforms import check_T
+from pipevision.vision.pose.axis_kernel import refine_axis
 
 _MIN_NORMAL_SPREAD = 1e-9  # sqrt(lambda_1 / trace): below it the planes share one normal
 
@@ -194,24 +195,12 @@ def fit_axis(
     y = np.linalg.lstsq(A * sw[:, None], (radius - dd - N @ ref) * sw, rcond=None)[0]
     p = ref + B @ y
 
-    omega = np.ones(k)
-    H = np.eye(4)
-    for _ in range(max_iter):
-        e, L = _whitened(N, dd, C, p, u, radius, w, sigma_rad)
-        if robust == "huber":
-            m = np.linalg.norm(e, axis=1)
-            omega = np.where(m <= huber_k, 1.0, huber_k / np.maximum(m, 1e-300))
-        J = _jacobian(N @ B, L)  # (k, 2, 4)
-        H = np.einsum("kia,kib,k->ab", J, J, omega)
-        g = np.einsum("kia,ki,k->a", J, e, omega)
-        step = -np.linalg.solve(H, g)
-        u = u + B @ step[2:]
-        u /= np.linalg.norm(u)
-        p = p + B @ step[:2]
-        p = p + ((ref - p) @ u) * u
-        B = perpendicular_basis(u)
-        if np.linalg.norm(step) < 1e-13:
-            break
+    # the robust Gauss-Newton, compiled (axis_kernel; the numpy helpers below are its arithmetic)
+    N, dd, C, w = (np.ascontiguousarray(a) for a in (N, dd, C, w))
+    p, u, omega = refine_axis(
+        N, dd, C, w, radius, sigma_rad, ref, p, u, robust == "huber", huber_k, max_iter
+    )
+    B = perpendicular_basis(u)
     e, L = _whitened(N, dd, C, p, u, radius, w, sigma_rad)
     J = _jacobian(N @ B, L)
     H = np.einsum("kia,kib,k->ab", J, J, omega)
@@ -304,22 +293,29 @@ def _whitened(
     s_au = a @ u - na * nu
     s_uu = 1.0 - nu**2
     var = sigma**2 / np.maximum(w, 1e-300)
-    cov = np.empty((len(dd), 2, 2))
-    cov[:, 0, 0] = s_aa * var
-    cov[:, 0, 1] = cov[:, 1, 0] = s_au * var
-    cov[:, 1, 1] = s_uu * var
-    cov[:, 0, 0] *= 1.0 + 1e-12  # keeps it positive definite when P a is parallel to P u
-    L = np.linalg.inv(np.linalg.cholesky(cov))
-    res = np.column_stack([N @ p + dd - radius, nu])
-    return np.einsum("kij,kj->ki", L, res), L
+    # the 2x2 covariance [[c00, c01], [c01, c11]] per plane, its Cholesky factor l and L = l^-1
+    # in closed form (np.linalg on stacks of 2x2 matrices costs more than the arithmetic)
+    c00 = s_aa * var * (1.0 + 1e-12)  # keeps it positive definite when P a is parallel to P u
+    c01, c11 = s_au * var, s_uu * var
+    l00 = np.sqrt(c00)
+    l10 = c01 / l00
+    l11 = np.sqrt(c11 - l10 * l10)
+    L = np.zeros((len(dd), 2, 2))
+    L[:, 0, 0] = 1.0 / l00
+    L[:, 1, 0] = -l10 / (l00 * l11)
+    L[:, 1, 1] = 1.0 / l11
+    r0 = N @ p + dd - radius
+    e = np.column_stack([L[:, 0, 0] * r0, L[:, 1, 0] * r0 + L[:, 1, 1] * nu])
+    return e, L
 
 
 def _jacobian(A: np.ndarray, L: np.ndarray) -> np.ndarray:
     """(k, 2, 4) whitened Jacobian of [offset, tilt] w.r.t. [beta (2), alpha (2)]."""
     J = np.zeros((len(A), 2, 4))
-    J[:, 0, :2] = A
-    J[:, 1, 2:] = A
-    return np.einsum("kij,kjb->kib", L, J)
+    J[:, 0, :2] = L[:, 0, 0, None] * A  # L is lower triangular
+    J[:, 1, :2] = L[:, 1, 0, None] * A
+    J[:, 1, 2:] = L[:, 1, 1, None] * A
+    return J
 
 
 def _free_radius(
@@ -373,7 +369,7 @@ def _free_radius(
 def _cameras_used(C: np.ndarray, unknown: bool, N: np.ndarray, dd: np.ndarray) -> str:
     if unknown:
         return "left" if np.all(np.abs(dd) < 1e-9) else "unknown"
-    distinct = np.unique(np.round(C, 6), axis=0)
-    if len(distinct) > 1:
+    pivots = np.round(C, 6)
+    if np.any(pivots != pivots[0]):  # more than one distinct pivot (np.unique costs ~40 us)
         return "both"
-    return "left" if np.linalg.norm(distinct[0]) < 1e-6 else "right"
+    return "left" if np.linalg.norm(pivots[0]) < 1e-6 else "right"
