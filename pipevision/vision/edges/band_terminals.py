@@ -29,6 +29,21 @@ from pipevision.vision.edges.band_kernels import band_pass, profiles, tukey_quad
 
 
 @numba.njit(cache=True, nogil=True)
+def _profile_frames(
+    o: np.ndarray, t: np.ndarray, m: np.ndarray, a_end: float, s: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Profile centres at `a_end` along the axis (o, t), offsets `s` along m; normals -t."""
+    S = s.shape[0]
+    centres = np.empty((S, 2))
+    normals = np.empty((S, 2))
+    for i in range(S):
+        for c in range(2):
+            centres[i, c] = o[c] + a_end * t[c] + s[i] * m[c]
+            normals[i, c] = -t[c]
+    return centres, normals
+
+
+@numba.njit(cache=True, nogil=True)
 def _arange(start: float, stop: float, step: float) -> np.ndarray:
     """np.arange(start, stop, step) as numpy fills it (start + i * (second - first))."""
     n = max(int(math.ceil((stop - start) / step)), 0)
@@ -111,12 +126,7 @@ def _outline(
     ends = np.zeros((2, 2))
     info = np.zeros(3)
     S = s.shape[0]
-    centres = np.empty((S, 2))
-    normals = np.empty((S, 2))
-    for i in range(S):
-        for c in range(2):
-            centres[i, c] = o[c] + a_end * t[c] + s[i] * m[c]
-            normals[i, c] = -t[c]
+    centres, normals = _profile_frames(o, t, m, a_end, s)
     fit = a_fit.copy()
     coef = np.zeros(3)
     x, y, st, inl = np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.bool_)
@@ -250,12 +260,7 @@ def terminal_search(
     # 1. the summed profiles' outermost strong material edge (a cap facing the camera has a
     # second, often stronger, edge inside: its rim)
     S = s.shape[0]
-    centres = np.empty((S, 2))
-    normals = np.empty((S, 2))
-    for i in range(S):
-        for c in range(2):
-            centres[i, c] = o[c] + a_end * t[c] + s[i] * m[c]
-            normals[i, c] = -t[c]
+    centres, normals = _profile_frames(o, t, m, a_end, s)
     k = _arange(-reach - 2 * step, inner_px + 2 * step + 1e-9, step)
     vals, g, valid = profiles(bgr, gains, lens, D, centres, normals, np.zeros(S), k, arm,
                               has_arm, scale)  # fmt: skip
