@@ -22,11 +22,11 @@ from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_typestore
-from scipy.spatial.transform import Rotation
 
 from pipevision.errors import BagFormatError
 from pipevision.io.bags import ARM_JOINT_NAMES
 from pipevision.stereo import StereoRig
+from pipevision.transforms import quat_xyzw
 from pipevision.vision.frame import StereoFrame
 
 BAG_FORMATS = ("ros1", "sqlite3", "mcap")
@@ -243,7 +243,7 @@ def result_to_pose_stamped(
     if T is None:
         return None
     T = np.asarray(T, float).reshape(4, 4)
-    x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()  # scipy: quat_xyzw
+    x, y, z, w = quat_xyzw(T[:3, :3])
     types = typestore.types
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
     stamp = types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec)

@@ -1,0 +1,25 @@
+"""Rotation helpers of pipevision.transforms against scipy's."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from pipevision.transforms import quat_xyzw, rot_x, rot_y, rot_z
+
+
+def test_quat_xyzw_is_scipys_canonical_quaternion():
+    """Seeded random rotations, the identity and half turns about each axis and about a
+    diagonal (where the trace branch fails and the largest diagonal element decides)."""
+    rng = np.random.default_rng(7)
+    Rs = list(Rotation.random(500, random_state=rng).as_matrix())
+    Rs += [np.eye(3), rot_x(np.pi), rot_y(np.pi), rot_z(np.pi), rot_x(np.pi - 1e-9)]
+    Rs.append(Rotation.from_rotvec(np.pi * np.array([1.0, 1.0, 1.0]) / np.sqrt(3)).as_matrix())
+    for R in Rs:
+        q = quat_xyzw(R)
+        ref = Rotation.from_matrix(R).as_quat(canonical=True)
+        assert abs(np.linalg.norm(q) - 1.0) < 1e-12 and q[3] >= 0
+        if abs(q[3]) < 1e-9:  # a half turn: q and -q are both canonical up to w = 0
+            q = q * np.sign(q @ ref)
+        np.testing.assert_allclose(q, ref, atol=1e-12)
+        np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), R, atol=1e-12)
