@@ -91,12 +91,13 @@ def two_frames(small_rig, robot):
     return [renderer.render(scenes[i], i) for i in (4, 5)]
 
 
-def _prediction(det) -> PredictedLines:
-    """The next frame's prediction: the lines of this one (the camera moves ~1 px a frame)."""
+def _prediction(det, band_px: float = 5.0, terminals: bool = True) -> PredictedLines:
+    """The next frame's prediction: the lines of this one (the camera moves ~1 px a frame);
+    a wide band (the first tracked frame) and no terminals run the other branches."""
     lines = det.lines
     extent = np.vstack([lines.upper.endpoints, lines.lower.endpoints])
-    terms = tuple(t.line for t in lines.terminals)
-    return PredictedLines((lines.upper.line, lines.lower.line), terms, extent, 5.0)
+    terms = tuple(t.line for t in lines.terminals) if terminals else ()
+    return PredictedLines((lines.upper.line, lines.lower.line), terms, extent, band_px)
 
 
 def test_band_pass_is_the_detections_profile_pass(small_rig, two_frames):
@@ -121,8 +122,13 @@ def test_band_pass_is_the_detections_profile_pass(small_rig, two_frames):
     assert np.allclose(got[1][ref[2]], ref[1][ref[2]], rtol=1e-4)
 
 
-def test_a_tracked_image_is_the_numpy_search(small_rig, two_frames, monkeypatch):
-    """The compiled searches give the lines of the code they replace (the equidistant path)."""
+@pytest.mark.parametrize("band_px, terminals", [(5.0, True), (14.0, False)])
+def test_a_tracked_image_is_the_numpy_search(
+    small_rig, two_frames, monkeypatch, band_px, terminals
+):
+    """The compiled searches give the lines of the code they replace (the equidistant path):
+    a narrow band with predicted terminals, and a wide band (the first tracked frame's) whose
+    terminals are searched as the detection does."""
     f0, f1 = two_frames
     cases = [(small_rig.left, f0.left, f1.left, False),
              (small_rig.right, f0.right, f1.right, False),
@@ -131,7 +137,7 @@ def test_a_tracked_image_is_the_numpy_search(small_rig, two_frames, monkeypatch)
     for cam, img0, img1, with_arm in cases:
         det = PipeDetector2D(cam)
         d0 = det.detect(img0)
-        pred, gains = _prediction(d0), d0.diagnostics.gains
+        pred, gains = _prediction(d0, band_px, terminals), d0.diagnostics.gains
         arm = None
         if with_arm:  # a block over the pipe's middle: the arm tests of the stations and ends
             arm = np.zeros(d0.roi.mask.shape, bool)

@@ -168,6 +168,8 @@ def test_a_prediction_outside_the_image_has_no_band_box(small_rig):
     )
     x0, y0, x1, y1 = band_box(inside, cam, (cam.width // 2, cam.height // 2), BandConfig(), 14.0)
     assert 0 <= x0 < x1 <= cam.width // 2 and 0 <= y0 < 50 < y1 <= cam.height // 2
+    broken = PredictedLines(inside.limbs, (), np.full((4, 2), np.nan), 5.0)  # a bad track
+    assert band_box(broken, cam, (cam.width // 2, cam.height // 2), BandConfig(), 14.0) is None
 
 
 @pytest.mark.parametrize("cls", [AlphaBetaLineTracker, KalmanLineTracker])
@@ -222,3 +224,21 @@ def test_a_terminal_missed_near_its_prediction_is_searched_as_detected(small_rig
     for td in detected.lines.terminals:
         apex = td.endpoints.mean(axis=0)
         assert min(abs(tt.line @ np.append(apex, 1.0)) for tt in tracked.lines.terminals) < 1.0
+
+
+def test_a_tracked_frames_roi_overlay_lies_on_the_detections(small_rig, robot, approach):
+    """A tracked image's ROI covers its band box only: the rerun overlay places it in the
+    image, on the ROI a full-frame detection of the same images finds (not stretched)."""
+    from pipevision.io.rerun_draw import detection_overlays
+
+    pipe, _ = approach
+    frames = frames_of(pipe)[:3]
+    tracked = run(small_rig, robot, frames, enabled=True)[2]
+    detected = run(small_rig, robot, frames)[2]
+    assert tracked.mode == "track" and detected.mode == "detect"
+    shape = frames[2].left.shape[:2]
+    for side in ("left", "right"):
+        t = detection_overlays(tracked, shape)[0][f"{side}/roi"]
+        d = detection_overlays(detected, shape)[0][f"{side}/roi"]
+        assert t.shape == d.shape == shape and t.sum() > 100
+        assert (t & d).sum() / t.sum() > 0.9, side

@@ -173,8 +173,11 @@ def detection_overlays(raw: Any, shape: tuple[int, int]) -> tuple[dict[str, Any]
             m = cv2.resize(np.asarray(arm, np.uint8), shape[::-1], interpolation=cv2.INTER_NEAREST)
             masks[f"{side}/arm"] = m.astype(bool)
         d = getattr(s2d, side, None)
-        roi = getattr(getattr(d, "roi", None), "mask", None)
-        if roi is not None:
+        found = getattr(d, "roi", None)
+        roi = getattr(found, "mask", None)
+        if roi is not None:  # a tracked image's ROI covers its band box: placed in the image
+            whole = getattr(found, "whole_mask", None)
+            roi = whole() if whole is not None else roi
             m = cv2.resize(np.asarray(roi, np.uint8), shape[::-1], interpolation=cv2.INTER_NEAREST)
             masks[f"{side}/roi"] = m.astype(bool)
         pl = getattr(d, "lines", None)

@@ -171,6 +171,8 @@ def band_box(
         uv = distort_px(camera, pts) * scale
         lo_uv, hi_uv = uv.min(axis=0), uv.max(axis=0)
         mid = distort_px(camera, ax.o + 0.5 * sum(ax.s_limbs) * ax.m) * scale
+    if not (np.all(np.isfinite(lo_uv)) and np.all(np.isfinite(hi_uv))):
+        return None  # a prediction the lens cannot image (a bad track): as leaving the image
     x0, y0 = math.floor(lo_uv[0]) - 2, math.floor(lo_uv[1]) - 2
     x1, y1 = math.ceil(hi_uv[0]) + 3, math.ceil(hi_uv[1]) + 3
     x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)

@@ -225,7 +225,8 @@ class PipeDetector2D:
             for b in roi_box.blobs
         )
         # the ROI of the box only (its masks placed at `origin`): nothing else was computed
-        roi = RoiResult(roi_box.band, roi_box.mask, blobs, roi_box.reason, (x0, y0))
+        size = (rc.width, rc.height)
+        roi = RoiResult(roi_box.band, roi_box.mask, blobs, roi_box.reason, (x0, y0), size)
         t3 = time.perf_counter()
         times.update(resize=(t1 - t0) * 1e3, grey=(t2 - t1) * 1e3, roi=(t3 - t2) * 1e3)
         if not roi.found:

@@ -96,14 +96,21 @@ class RoiResult:
     # (x, y) of the masks' first pixel in the image: (0, 0) when they cover all of it; a
     # tracked image's ROI is that of its band box only, placed here (nothing else computed)
     origin: tuple[int, int] = (0, 0)
+    # (width, height) of the image the masks belong to when they cover only its box (tracked)
+    image_size: tuple[int, int] | None = None
 
     @property
     def found(self) -> bool:
         """True when at least one blob was kept."""
         return bool(self.blobs)
 
-    def whole_mask(self, shape: tuple[int, int]) -> np.ndarray:
-        """(H, W) bool `mask` in an image of `shape` (False outside the masks' box)."""
+    def whole_mask(self, shape: tuple[int, int] | None = None) -> np.ndarray:
+        """(H, W) bool `mask` in an image of `shape` (False outside the masks' box).
+
+        `shape` defaults to that of `image_size` (a tracked image's box), else the mask's own.
+        """
+        if shape is None:
+            shape = self.mask.shape if self.image_size is None else self.image_size[::-1]
         if self.origin == (0, 0) and self.mask.shape == tuple(shape):
             return self.mask
         out = np.zeros(shape, bool)

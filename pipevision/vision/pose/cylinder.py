@@ -197,9 +197,9 @@ def fit_axis(
 
     # the robust Gauss-Newton, compiled (axis_kernel; the numpy helpers below are its arithmetic)
     N, dd, C, w = (np.ascontiguousarray(a) for a in (N, dd, C, w))
-    p, u, omega = refine_axis(
-        N, dd, C, w, radius, sigma_rad, ref, p, u, robust == "huber", huber_k, max_iter
-    )
+    huber = robust == "huber"  # floats and ints: one compiled signature
+    args = (float(radius), float(sigma_rad), ref, p, u, huber, float(huber_k), int(max_iter))
+    p, u, omega = refine_axis(N, dd, C, w, *args)
     B = perpendicular_basis(u)
     e, L = _whitened(N, dd, C, p, u, radius, w, sigma_rad)
     J = _jacobian(N @ B, L)
