@@ -210,6 +210,20 @@ def _stations(
 
 
 @numba.njit(cache=True, nogil=True)
+def _end_setup(
+    bgr: np.ndarray, lens: np.ndarray, D: np.ndarray, arm: np.ndarray, has_arm: bool,
+    scale: float, limbs: np.ndarray, frame_oa: np.ndarray, lin: np.ndarray, par: np.ndarray,
+) -> tuple[int, np.ndarray, float, float]:  # fmt: skip
+    """(status, stations, middle, half width) at an end: 1 too narrow, else `_end_checks`'."""
+    s, s_mid, half = _stations(limbs, frame_oa, lin, par[0])
+    if half < 1.0:
+        return 1, s, s_mid, half
+    shape = (bgr.shape[0], bgr.shape[1])
+    code = _end_checks(shape, lens, D, arm, has_arm, scale, frame_oa, (s_mid, half), par)
+    return code, s, s_mid, half
+
+
+@numba.njit(cache=True, nogil=True)
 def terminal_pass(
     bgr: np.ndarray, gains: np.ndarray, lens: np.ndarray, D: np.ndarray, arm: np.ndarray,
     has_arm: bool, scale: float, limbs: np.ndarray, frame_oa: np.ndarray, lin: np.ndarray,
@@ -223,11 +237,7 @@ def terminal_pass(
     predicted apex along t_out), `lin` (S,) np.linspace(-1, 1, S), `par` the settings
     (module docstring).
     """
-    s, s_mid, half = _stations(limbs, frame_oa, lin, par[0])
-    if half < 1.0:
-        return 1, np.zeros(3), np.zeros((2, 2)), np.zeros(3)
-    shape = (bgr.shape[0], bgr.shape[1])
-    code = _end_checks(shape, lens, D, arm, has_arm, scale, frame_oa, (s_mid, half), par)
+    code, s, s_mid, half = _end_setup(bgr, lens, D, arm, has_arm, scale, limbs, frame_oa, lin, par)
     if code:
         return code, np.zeros(3), np.zeros((2, 2)), np.zeros(3)
     a0 = np.full(s.shape[0], frame_oa[6])
@@ -245,11 +255,7 @@ def terminal_search(
 
     As `terminal_pass`; a_end is the ROI's end, `halves` (refine_px, final_px).
     """
-    s, s_mid, half = _stations(limbs, frame_oa, lin, par[0])
-    if half < 1.0:
-        return 1, np.zeros(3), np.zeros((2, 2)), np.zeros(3)
-    shape = (bgr.shape[0], bgr.shape[1])
-    code = _end_checks(shape, lens, D, arm, has_arm, scale, frame_oa, (s_mid, half), par)
+    code, s, s_mid, half = _end_setup(bgr, lens, D, arm, has_arm, scale, limbs, frame_oa, lin, par)
     if code:
         return code, np.zeros(3), np.zeros((2, 2)), np.zeros(3)
     o, t, m, a_end = frame_oa[0:2], frame_oa[2:4], frame_oa[4:6], frame_oa[6]
