@@ -8,7 +8,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck pytest setup system-packages clean
+.PHONY: demo test lint typecheck pytest setup system-packages numba-caches clean
 
 setup: system-packages $(STAMP)
 
@@ -30,7 +30,14 @@ $(STAMP): pyproject.toml | system-packages
 	$(BIN)/pip install -q -e '.[dev]'
 	@touch $(STAMP)
 
-demo: $(STAMP)
+# numba invalidates a cached kernel only when its own file changes, and the edge kernels
+# call each other across files (vision/edges/band_*.py -> band_kernels.py -> kernels.py):
+# caches older than the newest of those files are dropped (compiled again on first use).
+KERNELS := $(wildcard pipevision/vision/edges/kernels.py pipevision/vision/edges/band_*.py)
+numba-caches:
+	@newest=$$(ls -t $(KERNELS) | head -1); find pipevision -name '*.nb[ic]' ! -newer $$newest -delete
+
+demo: $(STAMP) numba-caches
 	$(BIN)/pipevision demo
 
 lint: $(STAMP)
@@ -40,7 +47,7 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy pipevision
 
-pytest: system-packages $(STAMP)
+pytest: system-packages $(STAMP) numba-caches
 	$(BIN)/python -m pytest -q
 
 test: lint typecheck pytest

@@ -194,7 +194,8 @@ def warm_up() -> None:
     With `cache=True` that is a load from `__pycache__` (~0.3 s); the first compile of all of
     them takes ~10-25 s (load dependent). `PipeDetector2D` calls this once per process, on
     construction. numba invalidates a cached kernel only when its own file changes: after
-    editing `kernels.py` (whose functions these call) clear the `__pycache__` folders.
+    editing `kernels.py` (whose functions these call) the older caches are stale: `make test`
+    and `make demo` drop them (`make numba-caches`).
     """
     cam = CameraModel(8, 8, np.array([[8.0, 0, 4], [0, 8.0, 4], [0, 0, 1]]), np.zeros(5))
     roi = np.zeros((4, 4), bool)
