@@ -54,7 +54,7 @@ from pipevision.io.bag_outputs import (
 )
 from pipevision.io.bags import BagConfig, BagSource, imu_rotation, odometry_camera
 from pipevision.io.pair_faults import PairFault, fault_result
-from pipevision.io.prefetch import decoded
+from pipevision.io.prefetch import prefetched
 from pipevision.io.results import ResultsWriter
 from pipevision.vision.frame import Processor, as_processor
 
@@ -152,28 +152,18 @@ def load_factory(
         raise PipevisionError(f"--processor {spec!r}: cannot import it ({err})") from err
 
 
-def bag_imu_rotation(source: BagSource, imu_frame: str, calib: Path) -> np.ndarray | None:
-    """R_cam_imu for a bag's IMU (None without an IMU topic).
-
-    The vehicle frames need T_vehicle_cam: from `calib/system_extrinsics.yaml` when there,
-    else the packaged robot model's.
-    """
-    if source.topics.imu is None:
-        return None
-    if imu_frame == "cam":
-        return np.eye(3)
-    return imu_rotation(imu_frame, _vehicle_cam(calib))
-
-
 def set_bag_motion(source: BagSource, imu_frame: str, calib: Path) -> None:
     """Give a bag's frames their gravity (IMU) and, with an Odometry topic, their camera pose.
 
-    The camera's motion between frames (`StereoFrame.T_world_cam`) is what the line tracking
-    predicts with; process-bag and stream read both the same way.
+    `source.R_cam_imu`: None without an IMU topic, else the rotation of `imu_frame` into `cam`;
+    `source.T_child_cam`: the camera in the odometry's child frame. The camera's motion between
+    frames (`StereoFrame.T_world_cam`) is what the line tracking predicts with; process-bag and
+    stream read both the same way. The vehicle frames need T_vehicle_cam (`_vehicle_cam`).
     """
-    source.R_cam_imu = bag_imu_rotation(source, imu_frame, calib)
-    if source.topics.odom is not None:
-        source.T_child_cam = odometry_camera(_vehicle_cam(calib))
+    imu, odom = source.topics.imu is not None, source.topics.odom is not None
+    vehicle = _vehicle_cam(calib) if odom or (imu and imu_frame != "cam") else None
+    source.R_cam_imu = imu_rotation(imu_frame, vehicle) if imu else None
+    source.T_child_cam = odometry_camera(vehicle) if vehicle is not None and odom else None
 
 
 def _vehicle_cam(calib: Path) -> np.ndarray:
@@ -257,9 +247,7 @@ def process_bag(
             from pipevision.io.rerun_log import RerunLogger, detection_overlays
 
             logger = RerunLogger(paths["rrd"], rig=rig, app_id=bag_name(bag))
-        # compressed images are decoded by a pool (imdecode releases the GIL); raw images are
-        # views of the file (io.bag_views): made in the reader thread itself
-        for frame in decoded(source.pending(), workers=2 if source.compressed else 0):
+        for frame in prefetched(source):  # read ahead; compressed images decoded by a pool
             if isinstance(frame, PairFault):  # skipped; the reason goes into its row
                 writer.write(fault_result(frame), frame.stamp_ns, frame.seq)
                 if progress is not None:

@@ -156,7 +156,7 @@ class StreamJob:
     calib: str | Path | None = None
     endpoint: str = "tcp://127.0.0.1:5556"
     processor: str | None = None
-    imu_frame: str = "vehicle"  # axes of a bag's IMU (see process_bag.bag_imu_rotation)
+    imu_frame: str = "vehicle"  # axes of a bag's IMU (see process_bag.set_bag_motion)
     realtime: bool = False  # pace the frames by their stamps
     max_frames: int | None = None  # stop after this many (>= 1), None: all
     max_age_s: float = 0.5  # poses older than this are flagged stale [s]
