@@ -40,7 +40,9 @@ from typing import Any, cast
 
 import numpy as np
 from rosbags.rosbag1.reader import ReaderError as Ros1ReaderError
+from rosbags.rosbag1.reader import decompressors
 from rosbags.rosbag2.errors import ReaderError as Ros2ReaderError
+from rosbags.rosbag2.storage_mcap import decompress
 
 View = tuple[Any, int, memoryview]
 
@@ -124,8 +126,6 @@ def _ros1_records(
 
 
 def _ros1_decompressed(ch: Any, data: memoryview) -> memoryview:
-    from rosbags.rosbag1.reader import decompressors
-
     if ch.decompressor is decompressors["none"]:
         return data
     return memoryview(ch.decompressor(data.tobytes()))
@@ -204,8 +204,6 @@ def _mcap_chunk(
     fd: int, ch: Any, channels: dict[int, Any]
 ) -> Iterator[tuple[int, int, int, Any, memoryview]]:
     """The chunk's messages of `channels` sorted by stamp; read when the merge reaches it."""
-    from rosbags.rosbag2.storage_mcap import decompress
-
     yield ch.message_start_time, ch.chunk_start_offset, -1, None, memoryview(b"")  # a marker
     head = read_at(fd, ch.chunk_start_offset + 9 + 24, 4, Ros2ReaderError)
     (crc,) = _U32.unpack_from(head, 0)

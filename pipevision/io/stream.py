@@ -35,10 +35,10 @@ from typing import Any
 
 import numpy as np
 import zmq
-from scipy.spatial.transform import Rotation
 
 from pipevision.errors import ConfigError, OutputError
 from pipevision.io.results import plain_json
+from pipevision.transforms import quat_xyzw
 
 DEFAULT_ENDPOINT = "tcp://127.0.0.1:5556"
 POSE_TOPIC = b"pose "
@@ -116,7 +116,7 @@ def pose_message(
         T = np.asarray(T, float).reshape(4, 4)
         msg["T_cam_pipe"] = T.tolist()
         msg["position"] = T[:3, 3].tolist()
-        msg["quat_xyzw"] = Rotation.from_matrix(T[:3, :3]).as_quat().tolist()
+        msg["quat_xyzw"] = quat_xyzw(T[:3, :3]).tolist()
     for key in ("axis_point", "axis_dir", "end_point", "radius"):
         msg[key] = plain_json(result.get(key))
     msg["publish_ns"] = time.time_ns()
