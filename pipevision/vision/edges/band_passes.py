@@ -7,7 +7,6 @@ equidistant camera the callers use the detection's passes (`profiles.profile_edg
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -18,7 +17,7 @@ from pipevision.vision.edges import band_fits as bf
 from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import band_terminals as bt
 from pipevision.vision.edges.profiles import SearchFrame
-from pipevision.vision.edges.types import EdgeConfig, Line2D, PipeLines
+from pipevision.vision.edges.types import EdgeConfig, Line2D
 
 _NO_ARM = np.zeros((1, 1), bool)
 
@@ -86,41 +85,6 @@ def band_find_terminals(
     )  # fmt: skip
     return [Line2D(lines[i], ends[i], int(info[i, 0]), float(info[i, 1]), float(info[i, 2]))
             for i in range(count)]  # fmt: skip
-
-
-def band_pair(
-    frame: SearchFrame,
-    l1: Line2D,
-    l2: Line2D,
-    R: np.ndarray,
-    cfg: EdgeConfig,
-    predicted: tuple[np.ndarray, ...],
-    band_px: float,
-) -> tuple[PipeLines | None, str]:
-    """`find.pair_limbs` of a tracked image (scalar arithmetic), terminals `band_find_terminals`."""
-    a1, b1, _ = (float(x) for x in l1.line)
-    a2, b2, _ = (float(x) for x in l2.line)
-    c = abs(a1 * a2 + b1 * b2) / (math.hypot(a1, b1) * math.hypot(a2, b2))
-    ang = math.degrees(math.acos(min(max(c, 0.0), 1.0)))
-    if ang > cfg.max_pair_angle_deg:
-        return None, f"limbs {ang:.1f} deg from parallel (max {cfg.max_pair_angle_deg})"
-    # upper and lower (`line_geometry.split_upper_lower`)
-    tx, ty = b1 - b2, -(a1 - a2)
-    nt = math.hypot(tx, ty)
-    tx, ty = tx / nt, ty / nt
-    if tx < 0 or (tx == 0 and ty < 0):
-        tx, ty = -tx, -ty
-    upper, lower = (l1, l2) if a1 * -ty + b1 * tx > 0 else (l2, l1)
-    (ux, uy), (lx, ly) = upper.endpoints.mean(axis=0), lower.endpoints.mean(axis=0)
-    au, bu, cu = (float(x) for x in upper.line)
-    al, bl, cl = (float(x) for x in lower.line)
-    d_ul, d_lu = al * ux + bl * uy + cl, au * lx + bu * ly + cu
-    width = 0.5 * (d_ul + d_lu)
-    if not (d_ul > 0 and d_lu > 0) or width < cfg.min_width_px:
-        return None, f"limbs do not enclose a pipe (width {width:.1f} px)"
-    terminals = band_find_terminals(frame, upper, lower, R, cfg, predicted, band_px)
-    terminals.sort(key=lambda ln: -ln.contrast)
-    return PipeLines(upper, lower, tuple(terminals), width), ""
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,12 @@ import numpy as np
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError
 from pipevision.vision.edges.band_kernels import box_extent, mask_points, roi_fill
-from pipevision.vision.edges.band_passes import band_limbs, band_pair, compiled, lens_of
+from pipevision.vision.edges.band_passes import (
+    band_find_terminals,
+    band_limbs,
+    compiled,
+    lens_of,
+)
 from pipevision.vision.edges.find import pair_limbs
 from pipevision.vision.edges.limbs import (
     fit_line_robust,
@@ -43,6 +48,7 @@ from pipevision.vision.edges.limbs import (
     refine_limb,
 )
 from pipevision.vision.edges.profiles import SearchFrame, distort_px, median, profile_edges
+from pipevision.vision.edges.terminals import find_terminals
 from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D
 
 
@@ -233,8 +239,9 @@ def search_bands(
     limbs, why = _track_limbs(frame, pred, ax, a, width, edge_cfg, cfg)
     if limbs is None:
         return EdgeResult(None, why, -1)
-    pair = band_pair if compiled(frame.camera) else pair_limbs
-    lines, why = pair(frame, limbs[0], limbs[1], R, edge_cfg, tuple(pred.terminals), pred.band_px)
+    terminals_of = band_find_terminals if compiled(frame.camera) else find_terminals
+    lines, why = pair_limbs(frame, limbs[0], limbs[1], R, edge_cfg, tuple(pred.terminals),
+                            pred.band_px, terminals_of)  # fmt: skip
     if lines is None:
         return EdgeResult(None, why, -1)
     return EdgeResult(lines, None, 0)

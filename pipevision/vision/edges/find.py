@@ -18,6 +18,8 @@ This module is the public home of the edge stage: `find_pipe_lines` and the name
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import cv2
 import numpy as np
 
@@ -178,8 +180,12 @@ def pair_limbs(
     cfg: EdgeConfig,
     predicted_terminals: tuple[np.ndarray, ...] = (),
     band_px: float = 6.0,
+    terminals_of: Callable[..., list[Line2D]] = find_terminals,
 ) -> tuple[PipeLines | None, str]:
-    """Check two limbs against each other; find the terminals (`find_terminals`)."""
+    """Check two limbs against each other; find the terminals (`terminals_of`).
+
+    The tracked search passes the compiled `band_passes.band_find_terminals`.
+    """
     ang = angle_between_lines_deg(l1.line, l2.line)
     if ang > cfg.max_pair_angle_deg:
         return None, f"limbs {ang:.1f} deg from parallel (max {cfg.max_pair_angle_deg})"
@@ -191,6 +197,6 @@ def pair_limbs(
     width = 0.5 * (d_ul + d_lu)
     if not (d_ul > 0 and d_lu > 0) or width < cfg.min_width_px:
         return None, f"limbs do not enclose a pipe (width {width:.1f} px)"
-    terminals = find_terminals(frame, upper, lower, R, cfg, predicted_terminals, band_px)
+    terminals = terminals_of(frame, upper, lower, R, cfg, predicted_terminals, band_px)
     terminals.sort(key=lambda ln: -ln.contrast)
     return PipeLines(upper, lower, tuple(terminals), width), ""

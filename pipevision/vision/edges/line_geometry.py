@@ -6,6 +6,8 @@ K, signed so that the pipe lies on their positive side (`pipevision.vision.edges
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
@@ -45,15 +47,17 @@ def split_upper_lower(l1: npt.ArrayLike, l2: npt.ArrayLike) -> tuple[np.ndarray,
     """
     l1 = np.asarray(l1, dtype=float).reshape(3)
     l2 = np.asarray(l2, dtype=float).reshape(3)
-    m0 = l1[:2] - l2[:2]  # both normals point into the pipe: they are nearly opposite
-    t = canonical_axis_direction(np.array([m0[1], -m0[0]]))
-    m = np.array([-t[1], t[0]])
-    return (l1, l2) if l1[:2] @ m > 0 else (l2, l1)
+    a1, b1, a2, b2 = float(l1[0]), float(l1[1]), float(l2[0]), float(l2[1])
+    # both normals point into the pipe (nearly opposite): t along their difference, canonical
+    tx, ty = b1 - b2, a2 - a1
+    if tx < 0 or (tx == 0 and ty < 0):  # `canonical_axis_direction` (its scale does not matter)
+        tx, ty = -tx, -ty
+    return (l1, l2) if a1 * -ty + b1 * tx > 0 else (l2, l1)  # (a1, b1) @ m, m = (-t_v, t_u)
 
 
 def angle_between_lines_deg(l1: npt.ArrayLike, l2: npt.ArrayLike) -> float:
     """Unsigned angle [deg] between the directions of two lines (0-90)."""
-    n1 = np.asarray(l1, dtype=float).reshape(3)[:2]
-    n2 = np.asarray(l2, dtype=float).reshape(3)[:2]
-    c = abs(float(n1 @ n2)) / (np.linalg.norm(n1) * np.linalg.norm(n2))
-    return float(np.degrees(np.arccos(np.clip(c, 0.0, 1.0))))
+    a1, b1 = (float(x) for x in np.asarray(l1, dtype=float).reshape(3)[:2])
+    a2, b2 = (float(x) for x in np.asarray(l2, dtype=float).reshape(3)[:2])
+    c = abs(a1 * a2 + b1 * b2) / (math.hypot(a1, b1) * math.hypot(a2, b2))
+    return math.degrees(math.acos(min(max(c, 0.0), 1.0)))  # scalars: numpy's per-call cost
