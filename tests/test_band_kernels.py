@@ -83,6 +83,30 @@ def test_compiled_helpers_match_numpy():
     assert np.array_equal(got, frame.lookup(whole, uv))
 
 
+def test_nan_pixels_look_up_nothing():
+    """A NaN pixel (from degenerate lines) indexes no memory: int(NaN) is undefined in numba
+    (it gives -2**63, an index far outside the mask)."""
+    rng = np.random.default_rng(4)
+    mask = rng.uniform(size=(48, 64)) < 0.3
+    uv = rng.uniform(0.0, 127.0, (6, 5, 2))
+    clean = kern.rows_touching(mask, uv, 0.5)
+    uv[2, 3, 0] = uv[4, 0, 1] = np.nan
+    got = kern.rows_touching(mask, uv, 0.5)
+    assert got[2] and got[4]  # dropped: no pixel to test
+    keep = [0, 1, 3, 5]
+    assert np.array_equal(got[keep], clean[keep])
+    at = np.array([0, 0, 64, 48], np.int64)
+    assert not bk.mask_at(np.ones((48, 64), bool), at, np.nan, 10.0, 0.5)
+    assert bk.mask_at(np.ones((48, 64), bool), at, 10.0, 10.0, 0.5)
+    # the end region of a terminal: inside (0), by the arm (3), NaN (2, as outside the image)
+    lens, D, par = np.array([100.0, 100.0, 64.0, 48.0]), np.zeros(5), np.array([0, 8, 1, 3, 2.0])
+    for arm_on, a_end, code in ((False, 0.0, 0), (True, 0.0, 3), (True, np.nan, 2)):
+        arm = np.full((48, 64), arm_on)
+        frame_oa = np.array([40.0, 48.0, 1.0, 0.0, 0.0, 1.0, a_end])
+        got_code = bt._end_checks((96, 128), lens, D, arm, True, 0.5, frame_oa, (0.0, 6.0), par)
+        assert got_code == code, (arm_on, a_end)
+
+
 @pytest.fixture(scope="module")
 def two_frames(small_rig, robot):
     """Frames 4 and 5 of an approach (the arm stowed) and their renderer truth."""

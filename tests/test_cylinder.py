@@ -357,3 +357,26 @@ def test_compiled_refinement_is_the_numpy_gauss_newton(seed):
         np.testing.assert_allclose(
             np.column_stack([b1, b2]), perpendicular_basis(v / np.linalg.norm(v))
         )
+
+
+def test_a_pivot_on_the_axis_gives_no_axis_not_an_error():
+    """A plane pivoting at the axis point has offset residuals with no variance: the numpy
+    whitening (`cylinder._whitened`) and the compiled loop both raise LinAlgError (they used to
+    give NaNs and ZeroDivisionError), and fit_axis returns None (a failed frame, not a crash)."""
+    from pipevision.vision.pose.axis_kernel import refine_axis
+
+    rng = np.random.default_rng(7)
+    p_true, u_true = _random_cylinder(rng)
+    planes, C = _stereo_planes(p_true, u_true, R_PIPE, _random_rig(rng))
+    N, dd = np.ascontiguousarray(planes[:, :3]), np.ascontiguousarray(planes[:, 3])
+    args = (N, dd, C, np.ones(4), R_PIPE, 1e-3, np.zeros(3), C[0].copy(), u_true)
+    with pytest.raises(np.linalg.LinAlgError):
+        _numpy_refinement(*args, 2.0, 20)
+    with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
+        refine_axis(*args, True, 2.0, 20)
+    start = fit_axis(planes, R_PIPE, centres=C, max_iter=0)  # the closed-form start point
+    assert start is not None
+    C_bad = C.copy()
+    C_bad[0] = start.point
+    assert fit_axis(planes, R_PIPE, centres=C_bad) is None
+    assert fit_axis(planes, R_PIPE, centres=C) is not None

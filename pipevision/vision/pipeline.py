@@ -233,7 +233,8 @@ class Pipeline:
             sigma_rad=self.cfg.line_sigma_px / f, refit_radius=refit_radius,
         )  # fmt: skip
         if axis is None:
-            return None, "axis", "the limb planes do not define a line (parallel normals)"
+            why = "the limb planes do not define an axis (parallel normals, or degenerate)"
+            return None, "axis", why
         rms = float(np.sqrt(np.mean(axis.residuals**2)))
         if len(planes) == 4 and rms > self.cfg.max_axis_rms_m:
             return None, "axis", f"the planes miss the fitted axis by {rms:.3f} m RMS"

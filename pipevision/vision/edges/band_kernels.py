@@ -311,6 +311,8 @@ def mask_at(mask: np.ndarray, at: np.ndarray, u: float, v: float, scale: float) 
     `mask` (h, w) bool covers the ROI-resolution pixels from at[0], at[1] (x, y) of an image
     at[2] x at[3] (width, height) pixels; the image is False outside it.
     """
+    if np.isnan(u) or np.isnan(v):
+        return False  # no pixel (int() of NaN is undefined)
     uu = int(min(max(np.rint((u + 0.5) * scale - 0.5), 0), at[2] - 1)) - at[0]
     vv = int(min(max(np.rint((v + 0.5) * scale - 0.5), 0), at[3] - 1)) - at[1]
     return 0 <= uu < mask.shape[1] and 0 <= vv < mask.shape[0] and mask[vv, uu]

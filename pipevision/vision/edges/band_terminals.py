@@ -84,8 +84,8 @@ def _end_checks(
     uv = kern.distort_radtan(grid, lens[0], lens[1], lens[2], lens[3], D)
     for i in range(9):
         u, v = uv[i, 0], uv[i, 1]
-        if u < border or v < border or u > W - 1 - border or v > H - 1 - border:
-            return 2
+        if not (border <= u <= W - 1 - border and border <= v <= H - 1 - border):
+            return 2  # (a NaN point, from degenerate lines, is outside too)
     if has_arm:
         h, w = arm.shape
         al = _arange(-2.0 * half, reach + arm_px, 2.0)
@@ -97,6 +97,8 @@ def _end_checks(
                     g2[i * len(ac) + j, c] = o[c] + (a_end + al[i]) * t[c] + (s_mid + ac[j]) * m[c]
         uv2 = kern.distort_radtan(g2, lens[0], lens[1], lens[2], lens[3], D)
         for i in range(uv2.shape[0]):
+            if np.isnan(uv2[i, 0]) or np.isnan(uv2[i, 1]):
+                return 3  # no pixel to test: as if the arm were there (no index from NaN)
             uu = int(min(max(np.rint((uv2[i, 0] + 0.5) * scale - 0.5), 0), w - 1))
             vv = int(min(max(np.rint((uv2[i, 1] + 0.5) * scale - 0.5), 0), h - 1))
             if arm[vv, uu]:

@@ -63,6 +63,7 @@ def rows_touching(mask: np.ndarray, uv: np.ndarray, scale: float) -> np.ndarray:
     """(N,) bool: profile i has a sample whose nearest pixel of the scaled `mask` is set.
 
     `uv` (N, K, 2) are full-resolution pixels; `mask` (h, w) bool is at `scale` times that.
+    A profile with a NaN sample counts as touching (it is dropped).
     """
     h, w = mask.shape
     n, K = uv.shape[0], uv.shape[1]
@@ -71,6 +72,9 @@ def rows_touching(mask: np.ndarray, uv: np.ndarray, scale: float) -> np.ndarray:
     half = _F32(0.5)
     for i in range(n):
         for k in range(K):
+            if np.isnan(uv[i, k, 0]) or np.isnan(uv[i, k, 1]):
+                out[i] = True  # no pixel to look up (int() of NaN is undefined): dropped
+                break
             u = int(min(max(np.rint((uv[i, k, 0] + half) * s - half), 0), w - 1))
             v = int(min(max(np.rint((uv[i, k, 1] + half) * s - half), 0), h - 1))
             if mask[v, u]:

@@ -53,6 +53,9 @@ def refine_axis(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(point, unit direction, robust weights) after at most `max_iter` Gauss-Newton steps.
 
+    Raises np.linalg.LinAlgError as numpy's Cholesky and solve would: a plane whose residual
+    covariance is not positive definite (its pivot on the axis' cylinder), a singular step.
+
     Args:
         N: (k, 3) unit normals of the planes.
         dd: (k,) their offsets.
@@ -85,9 +88,12 @@ def refine_axis(
             var = sigma * sigma / max(w[i], 1e-300)
             c00 = s_aa * var * (1.0 + 1e-12)
             c01, c11 = s_au * var, s_uu * var
-            l00 = np.sqrt(c00)
-            l10 = c01 / l00
-            l11 = np.sqrt(c11 - l10 * l10)
+            l00 = np.sqrt(c00) if c00 > 0.0 else 0.0
+            l10 = c01 / l00 if l00 > 0.0 else 0.0
+            d11 = c11 - l10 * l10
+            if not (l00 > 0.0 and d11 > 0.0):  # (NaN too) as np.linalg.cholesky raises
+                raise np.linalg.LinAlgError("a plane's 2x2 covariance is not positive definite")
+            l11 = np.sqrt(d11)
             L00, L10, L11 = 1.0 / l00, -l10 / (l00 * l11), 1.0 / l11
             r0 = n0 * p[0] + n1 * p[1] + n2 * p[2] + dd[i] - radius
             e[i, 0] = L00 * r0

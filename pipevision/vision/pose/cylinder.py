@@ -163,7 +163,8 @@ def fit_axis(
             says it was not re-fitted; the tracking mode's frames skip it).
 
     Returns:
-        The Axis, or None when the planes do not define a line (all normals parallel).
+        The Axis, or None when the planes do not define one: all normals parallel, or a
+        degenerate fit (a plane's pivot on the cylinder: its residuals have no covariance).
     """
     P = np.asarray(planes, float)
     if P.ndim != 2 or P.shape[1] != 4 or P.shape[0] < 2 or not np.all(np.isfinite(P)):
@@ -199,13 +200,17 @@ def fit_axis(
     N, dd, C, w = (np.ascontiguousarray(a) for a in (N, dd, C, w))
     huber = robust == "huber"  # floats and ints: one compiled signature
     args = (float(radius), float(sigma_rad), ref, p, u, huber, float(huber_k), int(max_iter))
-    p, u, omega = refine_axis(N, dd, C, w, *args)
-    B = perpendicular_basis(u)
-    e, L = _whitened(N, dd, C, p, u, radius, w, sigma_rad)
-    J = _jacobian(N @ B, L)
-    H = np.einsum("kia,kib,k->ab", J, J, omega)
+    try:
+        p, u, omega = refine_axis(N, dd, C, w, *args)
+        B = perpendicular_basis(u)
+        e, L = _whitened(N, dd, C, p, u, radius, w, sigma_rad)
+        J = _jacobian(N @ B, L)
+        H = np.einsum("kia,kib,k->ab", J, J, omega)
+        cov_theta = np.linalg.inv(H)
+    except np.linalg.LinAlgError:  # a pivot on the cylinder, a singular step: no axis
+        return None
     chi2 = float(np.einsum("ki,ki,k->", e, e, omega))
-    cov = axis_covariance(np.linalg.inv(H), p, u, B, ref)
+    cov = axis_covariance(cov_theta, p, u, B, ref)
     r_fit, r_sigma, note = (
         _free_radius(N, dd, C, p, u, radius, w, omega, sigma_rad, radius_vif_max)
         if refit_radius
@@ -297,9 +302,14 @@ def _whitened(
     # in closed form (np.linalg on stacks of 2x2 matrices costs more than the arithmetic)
     c00 = s_aa * var * (1.0 + 1e-12)  # keeps it positive definite when P a is parallel to P u
     c01, c11 = s_au * var, s_uu * var
+    if not np.all(c00 > 0.0):  # (NaN too) a pivot on the cylinder: no offset variance
+        raise np.linalg.LinAlgError("a plane's 2x2 covariance is not positive definite")
     l00 = np.sqrt(c00)
     l10 = c01 / l00
-    l11 = np.sqrt(c11 - l10 * l10)
+    d11 = c11 - l10 * l10
+    if not np.all(d11 > 0.0):
+        raise np.linalg.LinAlgError("a plane's 2x2 covariance is not positive definite")
+    l11 = np.sqrt(d11)
     L = np.zeros((len(dd), 2, 2))
     L[:, 0, 0] = 1.0 / l00
     L[:, 1, 0] = -l10 / (l00 * l11)
