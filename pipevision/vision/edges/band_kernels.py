@@ -226,24 +226,15 @@ def tukey_quadratic_ne(x: np.ndarray, y: np.ndarray, tukey: float) -> tuple[np.n
 
     A singular system keeps the last coefficients (zeros at the first solve).
     """
-    n = x.shape[0]
-    w = np.ones(n)
+    w = np.ones(x.shape[0])
     coef = np.zeros(3)
     for _ in range(6):
         c, solved = solve_quadratic(x, y, w)
         if solved:
             coef = c
-        tot = 0.0
-        for i in range(n):
-            r = (y[i] - ((coef[0] * x[i] + coef[1]) * x[i] + coef[2])) / tukey
-            w[i] = max(1.0 - r * r, 0.0) ** 2
-            tot += w[i]
-        if tot < 3:
+        if kern.tukey_reweight(x, y, coef, tukey, w) < 3:
             break
-    inl = np.empty(n, np.bool_)
-    for i in range(n):
-        inl[i] = abs(y[i] - ((coef[0] * x[i] + coef[1]) * x[i] + coef[2])) < tukey
-    return coef, inl
+    return coef, kern.quadratic_inliers(x, y, coef, tukey)
 
 
 @numba.njit(cache=True, nogil=True)

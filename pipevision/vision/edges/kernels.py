@@ -333,7 +333,7 @@ def tukey_line(
 
 @numba.njit(cache=True)
 def tukey_quadratic(x: np.ndarray, y: np.ndarray, tukey: float) -> tuple[np.ndarray, np.ndarray]:
-    """Tukey-weighted least squares y = c2 x^2 + c1 x + c0 over (N,) x, y; (coef (3,), inliers).
+    """Tukey-weighted least squares y = c0 x^2 + c1 x + c2 over (N,) x, y; (coef (3,), inliers).
 
     Six reweighted least-squares solves (SVD, numpy's cut-off), stopping early when the
     weights sum to less than 3; inliers are |residual| < tukey.
@@ -353,14 +353,28 @@ def tukey_quadratic(x: np.ndarray, y: np.ndarray, tukey: float) -> tuple[np.ndar
             Aw[i, 0], Aw[i, 1], Aw[i, 2] = A[i, 0] * sw, A[i, 1] * sw, A[i, 2] * sw
             yw[i] = y[i] * sw
         coef[:] = np.linalg.lstsq(Aw, yw, rcond)[0]
-        tot = 0.0
-        for i in range(n):
-            r = (y[i] - (A[i, 0] * coef[0] + A[i, 1] * coef[1] + A[i, 2] * coef[2])) / tukey
-            w[i] = max(1.0 - r * r, 0.0) ** 2
-            tot += w[i]
-        if tot < 3:
+        if tukey_reweight(x, y, coef, tukey, w) < 3:
             break
-    inl = np.empty(n, np.bool_)
-    for i in range(n):
-        inl[i] = abs(y[i] - (A[i, 0] * coef[0] + A[i, 1] * coef[1] + A[i, 2] * coef[2])) < tukey
-    return coef, inl
+    return coef, quadratic_inliers(x, y, coef, tukey)
+
+
+@numba.njit(cache=True)
+def tukey_reweight(
+    x: np.ndarray, y: np.ndarray, coef: np.ndarray, tukey: float, w: np.ndarray
+) -> float:
+    """Tukey's biweights (into `w`) of the residuals of y = c0 x^2 + c1 x + c2; their sum."""
+    tot = 0.0
+    for i in range(x.shape[0]):
+        r = (y[i] - (x[i] ** 2 * coef[0] + x[i] * coef[1] + coef[2])) / tukey
+        w[i] = max(1.0 - r * r, 0.0) ** 2
+        tot += w[i]
+    return tot
+
+
+@numba.njit(cache=True)
+def quadratic_inliers(x: np.ndarray, y: np.ndarray, coef: np.ndarray, tukey: float) -> np.ndarray:
+    """(N,) bool: |y - (c0 x^2 + c1 x + c2)| < tukey."""
+    inl = np.empty(x.shape[0], np.bool_)
+    for i in range(x.shape[0]):
+        inl[i] = abs(y[i] - (x[i] ** 2 * coef[0] + x[i] * coef[1] + coef[2])) < tukey
+    return inl
