@@ -380,3 +380,9 @@ def test_a_pivot_on_the_axis_gives_no_axis_not_an_error():
     C_bad[0] = start.point
     assert fit_axis(planes, R_PIPE, centres=C_bad) is None
     assert fit_axis(planes, R_PIPE, centres=C) is not None
+    # the radius re-fit's own iterates: a degenerate one ends the re-fit with a reason
+    from pipevision.vision.pose.cylinder import _free_radius
+
+    fit = (N, dd, C_bad, start.point, start.direction, R_PIPE, np.ones(4), np.ones(4), 1e-3, 1e3)
+    r_fit, r_sigma, why = _free_radius(*fit)
+    assert r_fit is None and r_sigma is None and "degenerate" in why

@@ -217,7 +217,8 @@ def search_bands(
     s_lo, s_hi = min(ax.s_limbs), max(ax.s_limbs)
     width = s_hi - s_lo
     x0, y0, x1, y1 = box
-    roi = frame.roi if frame.roi_at is not None else frame.roi[y0:y1, x0:x1]
+    # (contiguous either way: the one compiled signature `warm_up` builds)
+    roi = frame.roi if frame.roi_at is not None else np.ascontiguousarray(frame.roi[y0:y1, x0:x1])
     if frame.roi_at is not None and (
         frame.roi_at[:2] != (x0, y0) or roi.shape != (y1 - y0, x1 - x0)
     ):

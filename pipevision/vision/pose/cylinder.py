@@ -346,7 +346,10 @@ def _free_radius(
     r = radius
     for _ in range(10):
         B = perpendicular_basis(u)
-        e, L = _whitened(N, dd, C, p, u, r, w, sigma)
+        try:
+            e, L = _whitened(N, dd, C, p, u, r, w, sigma)
+        except np.linalg.LinAlgError:  # an iterate with a pivot on the cylinder (fit_axis)
+            return None, None, "the radius re-fit reached a degenerate axis (a pivot on it)"
         J = np.zeros((len(dd), 2, 5))
         J[:, :, :4] = _jacobian(N @ B, L)
         J[:, :, 4] = -L[:, :, 0]  # d offset / d r = -1
