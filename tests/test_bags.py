@@ -475,9 +475,8 @@ def test_real_pipeline_round_trip(tmp_path, bags):
 def test_one_pass_signals_match_the_whole_bag_with_slow_signals(tmp_path, rendered):
     """Images and signals are read in one pass; a pair waits for the samples after it."""
     import dataclasses
-    import functools
 
-    from pipevision.io.bag_signals import read_signals
+    from pipevision.io.bag_signals import SignalStream
 
     src, frames = rendered
 
@@ -490,11 +489,15 @@ def test_one_pass_signals_match_the_whole_bag_with_slow_signals(tmp_path, render
 
     bag = write_stereo_bag(tmp_path / "slow.bag", frames, src.rig, fmt="ros1", tamper=slow)
     source = BagSource(bag, R_cam_imu=np.eye(3))
-    with open_bag(bag) as reader:
-        whole = read_signals(
-            functools.partial(source._messages, reader), source.topics,
-            source.config.joint_names, with_imu=True,
-        )  # fmt: skip
+    cfg = source.config
+    stream = SignalStream(
+        source.topics, cfg.joint_names, True, source.counts, int(round(cfg.tolerance_s * 1e9)),
+        int(cfg.imu_window_s * 1e9),
+    )  # fmt: skip
+    with open_bag(bag) as reader:  # the whole bag's signals, before any pair
+        for message in source._messages(reader, *stream.topics):
+            stream.add(*message)
+    whole = stream.snapshot()
     got = [(c.args, c()) for c in source.pending()]
     assert len(got) == N
     for (_snapshot, *pair), frame in got:
@@ -506,6 +509,31 @@ def test_one_pass_signals_match_the_whole_bag_with_slow_signals(tmp_path, render
     q = [f.q_arm for _, f in got]
     np.testing.assert_allclose(q[1], 0.5 * (q[0] + q[2]), atol=1e-12)
     assert not np.allclose(q[1], q[0])
+
+
+def test_late_signal_samples_go_in_stamp_order_and_leave_earlier_views_alone():
+    """A topic whose stamps go back now and then: the stream keeps its samples sorted as they
+    come (as SampledSignal's stable sort of all of them) and every view taken before a late
+    sample still holds what it held (a pair's snapshot is immutable)."""
+    from pipevision.io.bag_signals import _Growing
+    from pipevision.io.stamps import SampledSignal
+
+    rng = np.random.default_rng(3)
+    stamps = np.arange(300, dtype=np.int64) * 10
+    for i in rng.choice(299, 40, replace=False):  # late by one place, or ties
+        stamps[i], stamps[i + 1] = stamps[i + 1], stamps[i] - 10 * rng.integers(0, 2)
+    values = np.column_stack([np.arange(300.0), rng.normal(size=300)])
+    g, views = _Growing(2), []
+    for k in range(300):
+        g.append(int(stamps[k]), values[k])
+        if k % 23 == 0:
+            views.append((k + 1, g.signal()))
+    assert not np.all(np.diff(stamps) >= 0)  # the test has late samples
+    for n, view in [*views, (300, g.signal())]:
+        ref = SampledSignal(stamps[:n], values[:n])
+        np.testing.assert_array_equal(view.stamps_ns, ref.stamps_ns)
+        np.testing.assert_array_equal(view.values, ref.values)
+    np.testing.assert_array_equal(g.sorted_stamps(), np.sort(stamps))
 
 
 def _odometry_bag(tmp_path, rendered):

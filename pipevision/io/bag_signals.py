@@ -1,16 +1,14 @@
 """The signals a bag's stereo pairs need besides images: joint angles, accelerations, camera_info.
 
-`read_signals` makes one pass over the JointState, Imu and CameraInfo topics of a bag (none of
-them is required) and keeps every sample by stamp. A sample that cannot be used (a NaN, a wrong
-number of values) is kept as NaN, so a pair interpolated from it is recognised, and its reason is
-kept by stamp for the pair's fault row (`pipevision.io.pair_faults`). `SignalStream` is the same
-fed message by message: `BagSource.pending` reads the signals in the images' pass (a pair waits
-until the signals cover its stamp) instead of a whole pass over the bag before the first pair.
+`SignalStream` is fed the JointState, Imu, CameraInfo and Odometry messages of a bag (none of
+them is required) in the images' pass (`BagSource.pending`: a pair waits until the signals cover
+its stamp) and keeps every sample by stamp. A sample that cannot be used (a NaN, a wrong number
+of values) is kept as NaN, so a pair interpolated from it is recognised, and its reason is kept
+by stamp for the pair's fault row (`pipevision.io.pair_faults`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,9 +17,6 @@ import numpy as np
 from pipevision.io.pair_faults import joint_sample_problem
 from pipevision.io.stamps import SampledSignal
 from pipevision.io.topics import BagTopics
-
-# messages(topic, ...) -> (topic, bag stamp, message) in bag order; errors as BagFormatError
-Messages = Callable[..., Iterator[tuple[str, int, Any]]]
 
 
 @dataclass
@@ -64,61 +59,6 @@ def header_stamp_ns(msg: Any, fallback_ns: int) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec) or int(fallback_ns)
 
 
-def read_signals(
-    messages: Messages, topics: BagTopics, joint_names: tuple[str, ...], with_imu: bool
-) -> BagSignals:
-    """Read the joint, IMU (when `with_imu`) and camera_info topics of a bag in one pass.
-
-    A JointState without the arm's joints (another robot part) is not a sample; one with them
-    whose values are unusable is a bad sample.
-    """
-    wanted = {
-        topics.joints: "joints",
-        topics.imu if with_imu else None: "imu",
-        topics.left_info: "left",
-        topics.right_info: "right",
-    }
-    wanted.pop(None, None)
-    out = BagSignals()
-    joints: tuple[list[int], list[np.ndarray]] = ([], [])
-    acc: tuple[list[int], list[np.ndarray]] = ([], [])
-    infos: dict[str, list[int]] = {"left": [], "right": []}
-    for topic, t_bag, msg in messages(*[t for t in wanted if t is not None]):
-        what, t = wanted[topic], header_stamp_ns(msg, t_bag)
-        if what == "joints":
-            names = [str(n) for n in msg.name]
-            if names and not set(joint_names) <= set(names):
-                continue  # not the arm's JointState (another part of the robot)
-            position = np.asarray(msg.position, float).reshape(-1)
-            problem = joint_sample_problem(names, position, joint_names)
-            if problem:
-                out.bad.setdefault(topic, {})[t] = problem
-                q = np.full(len(joint_names), np.nan)
-            elif names:
-                index = {n: i for i, n in enumerate(names)}
-                q = position[[index[n] for n in joint_names]]
-            else:
-                q = position
-            joints[0].append(t)
-            joints[1].append(q)
-        elif what == "imu":
-            a = msg.linear_acceleration
-            v = np.array([a.x, a.y, a.z], float)
-            if not np.all(np.isfinite(v)):
-                out.bad.setdefault(topic, {})[t] = f"linear_acceleration is not finite ({v})"
-            acc[0].append(t)
-            acc[1].append(v)
-        else:
-            infos[what].append(t)
-    out.joints = SampledSignal(*joints) if joints[0] else None
-    out.acc = SampledSignal(*acc) if acc[0] else None
-    out.info_stamps = {s: np.sort(np.asarray(v, np.int64)) for s, v in infos.items() if v}
-    for side, stamps in out.info_stamps.items():
-        gaps = np.diff(stamps)
-        out.info_half_period_ns[side] = int(np.median(gaps) // 2) if gaps.size else 0
-    return out
-
-
 def gravity_at(
     acc: SampledSignal | None, R_cam_imu: np.ndarray | None, t: int, half_ns: int, gap_ns: int
 ) -> np.ndarray | None:
@@ -143,51 +83,58 @@ def gravity_at(
 
 
 class _Growing:
-    """Samples appended in stamp order; `view()` is an immutable snapshot without a copy."""
+    """Samples kept in stamp order as they come; `signal()` is an immutable view, no copy.
+
+    A sample stamped before the last goes into a new buffer at its place (after equal stamps,
+    as a stable sort puts it): views taken before keep the old buffer. Appending in order
+    writes past every view's end.
+    """
 
     def __init__(self, width: int) -> None:
         self.stamps = np.empty(64, np.int64)
         self.values = np.empty((64, width)) if width else None
         self.n = 0
-        self.in_order = True
 
     def append(self, stamp: int, value: np.ndarray | None = None) -> None:
-        if self.n == self.stamps.size:  # doubled: earlier views keep the old buffers
-            self.stamps = np.concatenate([self.stamps, np.empty_like(self.stamps)])
+        n = self.n
+        late = n > 0 and stamp < self.stamps[n - 1]
+        i = int(np.searchsorted(self.stamps[:n], stamp, side="right")) if late else n
+        if late or n == self.stamps.size:  # new buffers (doubled when full)
+            size = 2 * self.stamps.size if n == self.stamps.size else self.stamps.size
+            self.stamps = _spread(self.stamps, n, i, size)
             if self.values is not None:
-                self.values = np.concatenate([self.values, np.empty_like(self.values)])
-        if self.n and stamp < self.stamps[self.n - 1]:
-            self.in_order = False
-        self.stamps[self.n] = stamp
+                self.values = _spread(self.values, n, i, size)
+        self.stamps[i] = stamp
         if self.values is not None:
-            self.values[self.n] = value
-        self.n += 1
+            self.values[i] = value
+        self.n = n + 1
 
     def signal(self) -> SampledSignal | None:
         """The samples so far as a SampledSignal (None without samples)."""
         if not self.n:
             return None
         assert self.values is not None
-        t, v = self.stamps[: self.n], self.values[: self.n]
-        if not self.in_order:
-            return SampledSignal(t, v)  # sorts (a copy)
-        sig = SampledSignal.__new__(SampledSignal)
-        sig.stamps_ns, sig.values = t, v
-        return sig
+        return SampledSignal.presorted(self.stamps[: self.n], self.values[: self.n])
 
     def sorted_stamps(self) -> np.ndarray:
-        t = self.stamps[: self.n]
-        return t if self.in_order else np.sort(t)
+        return self.stamps[: self.n]
+
+
+def _spread(a: np.ndarray, n: int, i: int, size: int) -> np.ndarray:
+    """A new buffer of `size` rows holding a[:n] with row i left free (the rest moved down)."""
+    out = np.empty((size, *a.shape[1:]), a.dtype)
+    out[:i], out[i + 1 : n + 1] = a[:i], a[i:n]
+    return out
 
 
 class SignalStream:
-    """`read_signals` fed message by message, read in the same pass as the images.
+    """A bag's signal topics, fed message by message in the same pass as the images.
 
     The images' pass (`pipevision.io.bags.BagSource.pending`) reads these topics too and holds
     each matched pair until `covers` its stamp: every signal topic has either sent all its
     messages (the bag's index counts) or reached a sample stamped at or after the pair (joints;
     the IMU's window; camera_info's matching distance). The pair's `snapshot()` then gives what
-    `read_signals` over the whole bag gives at that stamp, for topics whose stamps increase in
+    the stream fed the whole bag gives at that stamp, for topics whose stamps increase in
     bag order (a topic whose samples arrive out of stamp order is sorted, and is exact once it
     is read to the stamp). The camera_info period is the median gap of the stamps so far (the
     first 64 gaps: a dropped message later does not change it).
@@ -237,7 +184,7 @@ class SignalStream:
         return list(self.wanted)
 
     def add(self, topic: str, t_bag: int, msg: Any) -> None:
-        """Fold in one message of a signal topic (as `read_signals` does)."""
+        """Fold in one message of a signal topic."""
         what, t = self.wanted[topic], header_stamp_ns(msg, t_bag)
         self.remaining[topic] -= 1
         self.latest[topic] = max(self.latest[topic], t)
@@ -255,7 +202,7 @@ class SignalStream:
                 q = position[[index[n] for n in self.joint_names]]
             else:
                 q = position
-            if q.size != len(self.joint_names):  # read_signals would fail on it as well
+            if q.size != len(self.joint_names):  # unusable as the arm's angles
                 q = np.full(len(self.joint_names), np.nan)
             self.joints.append(t, q)
         elif what == "imu":

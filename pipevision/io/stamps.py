@@ -79,6 +79,13 @@ class SampledSignal:
         order = np.argsort(t, kind="stable")
         self.stamps_ns, self.values = t[order], v[order]
 
+    @classmethod
+    def presorted(cls, stamps_ns: np.ndarray, values: np.ndarray) -> SampledSignal:
+        """The signal of (N,) int64 stamps already in order and (N, k) float values, uncopied."""
+        sig = cls.__new__(cls)
+        sig.stamps_ns, sig.values = stamps_ns, values
+        return sig
+
     def __len__(self) -> int:
         return int(self.stamps_ns.size)
 
