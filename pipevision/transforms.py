@@ -5,6 +5,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
@@ -93,6 +95,19 @@ def frame_from_axis_and_gravity(d: ArrayLike, g: ArrayLike) -> np.ndarray:
     z = z / nz
     y = np.cross(z, x)
     return np.column_stack([x, y, z])
+
+
+def R_from_quat_wxyz(q: Sequence[float]) -> list[float]:
+    """Row-major 9 entries of the rotation of a unit quaternion (w, x, y, z).
+
+    (R_ned_body of the simulated vehicle's attitude; R_odom_child of a bag's Odometry.)
+    """
+    w, x, y, z = q
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
+    return [1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
+            2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
+            2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)]  # fmt: skip
 
 
 def quat_xyzw(R: ArrayLike) -> np.ndarray:

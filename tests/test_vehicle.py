@@ -7,12 +7,12 @@ from scipy.spatial.transform import Rotation
 from pipevision.errors import ConfigError
 from pipevision.sim.clock import euler_step, get_integrator, heun_step, rk4_step
 from pipevision.sim.vehicle import (
-    R_from_quat_wxyz,
     VehicleModel,
     VehicleParams,
     quat_wxyz_from_rpy,
     rpy_from_quat_wxyz,
 )
+from pipevision.transforms import R_from_quat_wxyz
 
 ZERO6 = [0.0] * 6
 

@@ -17,6 +17,7 @@ import numpy as np
 from pipevision.io.pair_faults import joint_sample_problem
 from pipevision.io.stamps import SampledSignal
 from pipevision.io.topics import BagTopics
+from pipevision.transforms import R_from_quat_wxyz, make_T
 
 
 @dataclass
@@ -42,15 +43,8 @@ def odom_pose(odom: SampledSignal | None, t: int, gap_ns: int) -> np.ndarray | N
     v = odom.interpolate(t, gap_ns)
     if v is None:
         return None
-    w, x, y, z = v[3:] / np.linalg.norm(v[3:])
-    T = np.eye(4)
-    T[:3, :3] = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ]
-    T[:3, 3] = v[:3]
-    return T
+    R = np.reshape(R_from_quat_wxyz(v[3:] / np.linalg.norm(v[3:])), (3, 3))
+    return make_T(R, v[:3])
 
 
 def header_stamp_ns(msg: Any, fallback_ns: int) -> int:

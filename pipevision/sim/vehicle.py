@@ -25,6 +25,7 @@ import numpy as np
 
 from pipevision.errors import ConfigError
 from pipevision.sim.clock import get_integrator
+from pipevision.transforms import R_from_quat_wxyz
 
 Vec3 = tuple[float, float, float]
 Vec6 = tuple[float, float, float, float, float, float]
@@ -102,16 +103,6 @@ class VehicleState:
         """(3,) roll, pitch, yaw (ZYX Euler) [rad]."""
         x, y, z, w = self.quat_xyzw
         return np.array(rpy_from_quat_wxyz((w, x, y, z)))
-
-
-def R_from_quat_wxyz(q: Sequence[float]) -> list[float]:
-    """Row-major 9 entries of R_ned_body from a unit quaternion (w, x, y, z)."""
-    w, x, y, z = q
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
-    return [1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
-            2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
-            2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)]  # fmt: skip
 
 
 def quat_wxyz_from_rpy(rpy: Sequence[float] | np.ndarray) -> list[float]:
