@@ -111,11 +111,14 @@ def bench_bags(
         )
         opened = BagSource(bag)  # (the open's fixed cost is counted in process-bag's per bag)
         t, c = time.perf_counter(), time.thread_time()
-        frames = list(opened)  # read and decoded on this thread alone
+        size = None
+        for f in opened:  # read and decoded on this thread alone (not kept: 7.5 MB a raw pair)
+            size = size or f.size
         read, read_cpu_s = n / (time.perf_counter() - t), (time.thread_time() - c) / n
         cfg = ProcessBagConfig(out_dir=root / f"out_null_{name}")
         r = process_bag(bag, null_processor, cfg)
-        w, h = frames[0].size
+        assert size is not None
+        w, h = size
         print(
             f"  {name:12s} {w}x{h}: read+decode {read:7.1f} pairs/s, "
             f"process-bag (null processor) {r.pairs / r.seconds:7.1f} pairs/s"

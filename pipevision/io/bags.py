@@ -42,6 +42,7 @@ from pipevision.io.bag_views import message_views
 from pipevision.io.pair_faults import PairFault, has_stamp_near, nearest_reason
 from pipevision.io.stamps import StampMatcher
 from pipevision.io.topics import COMPRESSED, BagTopics, describe_topics, discover_topics
+from pipevision.transforms import make_T
 from pipevision.vision.frame import StereoFrame
 
 # The arm's joints in a JointState (pipevision.robot.ARM_JOINT_NAMES, without importing pin).
@@ -49,6 +50,8 @@ ARM_JOINT_NAMES = tuple(f"arm_joint_{i}" for i in range(1, 8))
 # IMU axes -> `cam` for the IMU frames `imu_rotation` knows (vehicle: SNAME x fwd, y stbd, z down;
 # vehicle_flu: ROS REP 103 base_link x fwd, y left, z up).
 IMU_FRAMES = ("cam", "vehicle", "vehicle_flu")
+# between the vehicle frame and REP 103's base_link (y, z flipped): R_vehicle_flu = R_flu_vehicle
+_R_VEHICLE_FLU = np.diag([1.0, -1.0, -1.0])
 # matched pairs held at most while the signals catch up (a slow IMU, a lagging JointState): a
 # raw 1292x964 pair is 7.5 MB
 _MAX_WAITING = 32
@@ -91,7 +94,7 @@ def imu_rotation(imu_frame: str, T_vehicle_cam: np.ndarray | None = None) -> np.
     if T_vehicle_cam is None:
         raise BagFormatError(f"imu frame {imu_frame!r} needs T_vehicle_cam (system extrinsics)")
     R_cam_vehicle = np.asarray(T_vehicle_cam, float)[:3, :3].T
-    return R_cam_vehicle @ (np.diag([1.0, -1.0, -1.0]) if imu_frame == "vehicle_flu" else np.eye(3))
+    return R_cam_vehicle @ (_R_VEHICLE_FLU if imu_frame == "vehicle_flu" else np.eye(3))
 
 
 def odometry_camera(T_vehicle_cam: np.ndarray) -> np.ndarray:
@@ -100,8 +103,7 @@ def odometry_camera(T_vehicle_cam: np.ndarray) -> np.ndarray:
     The child frame is ROS REP 103's base_link (x forward, y left, z up); the vehicle frame is
     x forward, y starboard, z down (`pipevision.robot`).
     """
-    T_flu_vehicle = np.diag([1.0, -1.0, -1.0, 1.0])
-    return T_flu_vehicle @ np.asarray(T_vehicle_cam, float)
+    return make_T(_R_VEHICLE_FLU, np.zeros(3)) @ np.asarray(T_vehicle_cam, float)  # T_flu_vehicle
 
 
 class BagSource:
@@ -245,12 +247,12 @@ class BagSource:
         runs); it may run in another thread (`pipevision.io.prefetch` decodes several at once).
         """
         cfg = self.config
-        matcher = StampMatcher(int(round(cfg.tolerance_s * 1e9)), cfg.max_pending)
+        tol = int(round(cfg.tolerance_s * 1e9))
+        matcher = StampMatcher(tol, cfg.max_pending)
         self.stats = {"pairs": 0, "unmatched_left": 0, "unmatched_right": 0, "skipped": 0}
         self.stats["faults"] = 0
         self.faults = []
         left, right = self.topics.left, self.topics.right
-        tol = int(round(cfg.tolerance_s * 1e9))
         # one pass over images and signals; a pair waits until the signals cover its stamp
         stream = SignalStream(
             self.topics, cfg.joint_names, self.R_cam_imu is not None, self.counts, tol,
