@@ -68,10 +68,12 @@ def test_compiled_helpers_match_numpy():
     rng = np.random.default_rng(2)
     mask = rng.uniform(size=(90, 120)) < 0.7
     lut = rng.uniform(0.0, 500.0, (90, 120, 2)).astype(np.float32)
-    assert np.array_equal(bk.mask_points(mask, lut, 6000), roi_points(mask, lut))
     vs, us = np.nonzero(mask)
+    step = len(us) // 6000
+    assert np.array_equal(roi_points(mask, lut), lut[vs, us][:: max(step, 1)].astype(float))
+    assert np.array_equal(roi_points(mask.view(np.uint8) * 255, lut), roi_points(mask, lut))
     step = len(us) // 1000
-    assert step > 1 and np.array_equal(bk.mask_points(mask, lut, 1000), lut[vs, us][::step])
+    assert step > 1 and np.array_equal(kern.mask_points(mask, lut, 1000), lut[vs, us][::step])
     # mask_at: a box of a mask looks up as the whole mask does
     frame = SearchFrame(np.zeros((180, 240, 3), np.uint8), np.ones(3), None, 0.5, mask, None)
     uv = rng.uniform(-5.0, 245.0, (500, 2))

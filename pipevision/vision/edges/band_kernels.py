@@ -238,31 +238,6 @@ def tukey_quadratic_ne(x: np.ndarray, y: np.ndarray, tukey: float) -> tuple[np.n
 
 
 @numba.njit(cache=True, nogil=True)
-def mask_points(mask: np.ndarray, lut: np.ndarray, most: int) -> np.ndarray:
-    """(M, 2) float64 table entries `lut` (h, w, 2) of every step-th set pixel of `mask` (h, w).
-
-    Row by row as np.nonzero orders them; step = max(1, count // most) (`limbs.roi_points`).
-    """
-    h, w = mask.shape
-    count = 0
-    for v in range(h):
-        for u in range(w):
-            count += mask[v, u]
-    step = max(1, count // most)
-    out = np.empty(((count + step - 1) // step, 2))
-    idx = 0
-    q = 0
-    for v in range(h):
-        for u in range(w):
-            if mask[v, u]:
-                if idx % step == 0:
-                    out[q, 0], out[q, 1] = lut[v, u, 0], lut[v, u, 1]
-                    q += 1
-                idx += 1
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
 def box_extent(
     frame_oa: np.ndarray, a_lim: np.ndarray, s_lim: np.ndarray, s_mid: float, lens: np.ndarray,
     D: np.ndarray,

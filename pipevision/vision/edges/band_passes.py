@@ -16,6 +16,7 @@ from pipevision.camera import CameraModel
 from pipevision.vision.edges import band_fits as bf
 from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import band_terminals as bt
+from pipevision.vision.edges.limbs import roi_points
 from pipevision.vision.edges.profiles import SearchFrame
 from pipevision.vision.edges.types import EdgeConfig, Line2D
 
@@ -180,7 +181,7 @@ def warm_up() -> None:
     bk.box_extent(oa, np.array([-2.0, 2.0]), np.array([-1.0, 1.0]), 0.0, lens, D)
     lut = np.zeros((4, 4, 2), np.float32)
     lut.setflags(write=False)  # as `profiles.undistortion_table`'s
-    R = bk.mask_points(np.ascontiguousarray(roi[1:3, 1:3]), lut[1:3, 1:3], 6000)
+    R = roi_points(np.ascontiguousarray(roi[1:3, 1:3]), lut[1:3, 1:3])
     at = np.array([0, 0, 4, 4], np.int64)
     bk.roi_fill(R, oa, np.array([-1.0, 1.0]), np.linspace(0.15, 0.85, 5), 8.0, roi, at, lens, D,
                 0.5)  # fmt: skip

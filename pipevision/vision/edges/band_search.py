@@ -34,7 +34,7 @@ import numpy as np
 
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError
-from pipevision.vision.edges.band_kernels import box_extent, mask_points, roi_fill
+from pipevision.vision.edges.band_kernels import box_extent, roi_fill
 from pipevision.vision.edges.band_passes import (
     band_find_terminals,
     band_limbs,
@@ -46,6 +46,7 @@ from pipevision.vision.edges.limbs import (
     fit_line_robust,
     limb_from_points,
     refine_limb,
+    roi_points,
 )
 from pipevision.vision.edges.profiles import SearchFrame, distort_px, median, profile_edges
 from pipevision.vision.edges.terminals import find_terminals
@@ -223,7 +224,7 @@ def search_bands(
         frame.roi_at[:2] != (x0, y0) or roi.shape != (y1 - y0, x1 - x0)
     ):
         raise ValueError(f"the frame's ROI is not that of the band box {box}")
-    R = mask_points(roi, lut[y0:y1, x0:x1], 6000)  # as `roi_points`
+    R = roi_points(roi, lut[y0:y1, x0:x1])
     if len(R) < 10:
         return EdgeResult(None, f"ROI test: {len(R)} ROI pixels in the band box", -1)
     n_near, lo, hi, fill = _roi_test(frame, ax, R, (s_lo, s_hi), 2.0 * cfg.station_step_px)

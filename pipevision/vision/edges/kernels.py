@@ -378,3 +378,29 @@ def quadratic_inliers(x: np.ndarray, y: np.ndarray, coef: np.ndarray, tukey: flo
     for i in range(x.shape[0]):
         inl[i] = abs(y[i] - (x[i] ** 2 * coef[0] + x[i] * coef[1] + coef[2])) < tukey
     return inl
+
+
+@numba.njit(cache=True, nogil=True)
+def mask_points(mask: np.ndarray, lut: np.ndarray, most: int) -> np.ndarray:
+    """(M, 2) float64 table entries `lut` (h, w, 2) of every step-th set pixel of `mask` (h, w).
+
+    Row by row as np.nonzero orders them; step = max(1, count // most) (`limbs.roi_points`,
+    the detection's and the tracked search's ROI pixels).
+    """
+    h, w = mask.shape
+    count = 0
+    for v in range(h):
+        for u in range(w):
+            count += mask[v, u]
+    step = max(1, count // most)
+    out = np.empty(((count + step - 1) // step, 2))
+    idx = 0
+    q = 0
+    for v in range(h):
+        for u in range(w):
+            if mask[v, u]:
+                if idx % step == 0:
+                    out[q, 0], out[q, 1] = lut[v, u, 0], lut[v, u, 1]
+                    q += 1
+                idx += 1
+    return out

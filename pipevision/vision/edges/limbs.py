@@ -199,9 +199,7 @@ def hull_points(blob_hull: np.ndarray, lut: np.ndarray, arm_near: np.ndarray | N
 
 def roi_points(roi: np.ndarray, lut: np.ndarray) -> np.ndarray:
     """(N, 2) undistorted full-resolution pixels of (at most ~6000 of) the ROI's pixels."""
-    us, vs = _nonzero_uv(roi.view(np.uint8) if roi.dtype == bool else roi)
-    step = max(1, len(us) // 6000)
-    return lut[vs[::step], us[::step]].astype(float)
+    return kern.mask_points(roi if roi.dtype == bool else roi != 0, lut, 6000)
 
 
 def _nonzero_uv(mask_u8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -219,3 +219,6 @@ def warm_up() -> None:
     profile_edges(frame, centres, normal, (-1.0, 1.0), cfg, np.zeros(4), False)
     kern.tukey_line(centres, 1.5, np.array([1.0, 0.0, -3.0]), True, 1)
     kern.tukey_quadratic(centres[:, 1].copy(), centres[:, 0].copy(), 1.5)
+    lut = np.zeros((4, 4, 2), np.float32)
+    lut.setflags(write=False)  # as `undistortion_table`'s
+    kern.mask_points(roi, lut, 6000)  # `limbs.roi_points` of the detection
