@@ -27,6 +27,7 @@ equidistant lens, and the reference the kernels are tested against.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -48,6 +49,7 @@ from pipevision.vision.edges.limbs import (
     refine_limb,
     roi_points,
 )
+from pipevision.vision.edges.line_geometry import canonical_sign
 from pipevision.vision.edges.profiles import SearchFrame, distort_px, median, profile_edges
 from pipevision.vision.edges.terminals import find_terminals
 from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D
@@ -83,6 +85,11 @@ class PredictedLines:
     extent: np.ndarray  # (4, 2) the last frame's limb endpoints [px]
     band_px: float  # half-width of the limb bands [px]
 
+    @functools.cached_property
+    def axis(self) -> _Axis | None:
+        """The predicted pipe's frame (None: degenerate), once for band_box and search_bands."""
+        return _axis_of(self)
+
 
 @dataclass(frozen=True)
 class _Axis:
@@ -94,17 +101,10 @@ class _Axis:
     s_limbs: tuple[float, float]  # the limbs' offsets along m at o [px]
     a_range: tuple[float, float]  # the last extent along t about o [px]
 
-
-_LAST_AXIS: list[tuple[PredictedLines, _Axis | None]] = []  # band_box, then search_bands
-
-
-def _axis(pred: PredictedLines) -> _Axis | None:
-    last = _LAST_AXIS[0] if _LAST_AXIS else None
-    if last is not None and last[0] is pred:
-        return last[1]
-    ax = _axis_of(pred)
-    _LAST_AXIS[:] = [(pred, ax)]
-    return ax
+    @functools.cached_property
+    def oa(self) -> np.ndarray:
+        """(6,) o, t, m in one array, as the compiled kernels take the frame."""
+        return np.concatenate([self.o, self.t, self.m])
 
 
 def _axis_of(pred: PredictedLines) -> _Axis | None:
@@ -115,11 +115,8 @@ def _axis_of(pred: PredictedLines) -> _Axis | None:
     if n < 1e-9:
         return None
     ma, mb, mc = ma / n, mb / n, mc / n
-    tx, ty = mb, -ma  # along the bisector, canonical (`canonical_axis_direction`)
-    nt = math.hypot(tx, ty)
-    tx, ty = tx / nt, ty / nt
-    if tx < 0 or (tx == 0 and ty < 0):
-        tx, ty = -tx, -ty
+    nt = math.hypot(mb, ma)
+    tx, ty = canonical_sign(mb / nt, -ma / nt)  # along the bisector
     mx, my = -ty, tx
     ext = [(float(u), float(v)) for u, v in pred.extent]
     cx, cy = sum(p[0] for p in ext) / len(ext), sum(p[1] for p in ext) / len(ext)
@@ -156,7 +153,7 @@ def band_box(
         The box (clipped to the image; x1, y1 exclusive), or None when the prediction is
         degenerate or leaves the image.
     """
-    ax = _axis(pred)
+    ax = pred.axis
     if ax is None:
         return None
     along = cfg.extend_px + reach_px
@@ -167,7 +164,7 @@ def band_box(
     scale = w / camera.width
     if compiled(camera):
         lens, D = lens_of(camera)
-        ext = box_extent(np.concatenate([ax.o, ax.t, ax.m]), a, s, 0.5 * sum(ax.s_limbs), lens, D)
+        ext = box_extent(ax.oa, a, s, 0.5 * sum(ax.s_limbs), lens, D)
         lo_uv, hi_uv, mid = ext[0:2] * scale, ext[2:4] * scale, ext[4:6] * scale
     else:
         grid = ax.o + a[:, None, None] * ax.t + s[None, :, None] * ax.m
@@ -212,7 +209,7 @@ def search_bands(
     Returns:
         An `EdgeResult` (blob index 0 when found).
     """
-    ax = _axis(pred)
+    ax = pred.axis
     if ax is None:
         return EdgeResult(None, "prediction: the limbs are not near parallel", -1)
     s_lo, s_hi = min(ax.s_limbs), max(ax.s_limbs)
@@ -258,8 +255,7 @@ def _roi_test(
     """ROI points near the predicted axis, their extent along it, the fill of the pipe."""
     if compiled(frame.camera):
         lens, D = lens_of(frame.camera)
-        oa = np.concatenate([ax.o, ax.t, ax.m])
-        return roi_fill(R, oa, np.array(s_lim), _FILL_ACROSS, step, frame.roi,
+        return roi_fill(R, ax.oa, np.array(s_lim), _FILL_ACROSS, step, frame.roi,
                         frame.roi_placement(), lens, D, frame.scale)  # fmt: skip
     s_lo, s_hi = s_lim
     width = s_hi - s_lo
@@ -334,7 +330,7 @@ def _track_limbs_compiled(
 ) -> tuple[list[Line2D] | None, str]:
     """`_track_limbs` in one compiled call (`band_passes.band_limbs`), the same outcomes."""
     band = pred.band_px
-    found = band_limbs(frame, pred.limbs, np.concatenate([ax.o, ax.t, ax.m]), probe, a, band,
+    found = band_limbs(frame, pred.limbs, ax.oa, probe, a, band,
                        edge_cfg, cfg.min_samples)  # fmt: skip
     for k in range(2):
         if found.status[k] == 1:

@@ -31,9 +31,16 @@ def canonical_axis_direction(t: npt.ArrayLike) -> np.ndarray:
     """(2,) unit image direction t flipped so that t_u > 0 (or t_u == 0 and t_v > 0)."""
     v = np.asarray(t, dtype=float).reshape(2)
     v = v / np.linalg.norm(v)
-    if v[0] < 0 or (v[0] == 0 and v[1] < 0):
-        v = -v
-    return v
+    return np.array(canonical_sign(float(v[0]), float(v[1])))
+
+
+def canonical_sign(tx: float, ty: float) -> tuple[float, float]:
+    """(tx, ty) or its negation, the one with tx > 0 (or tx == 0 and ty > 0); any scale.
+
+    The sign rule of `canonical_axis_direction` on scalars (numpy's per-call cost would
+    dominate the few 2-vectors of a tracked frame).
+    """
+    return (-tx, -ty) if tx < 0 or (tx == 0 and ty < 0) else (tx, ty)
 
 
 def split_upper_lower(l1: npt.ArrayLike, l2: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -49,9 +56,7 @@ def split_upper_lower(l1: npt.ArrayLike, l2: npt.ArrayLike) -> tuple[np.ndarray,
     l2 = np.asarray(l2, dtype=float).reshape(3)
     a1, b1, a2, b2 = float(l1[0]), float(l1[1]), float(l2[0]), float(l2[1])
     # both normals point into the pipe (nearly opposite): t along their difference, canonical
-    tx, ty = b1 - b2, a2 - a1
-    if tx < 0 or (tx == 0 and ty < 0):  # `canonical_axis_direction` (its scale does not matter)
-        tx, ty = -tx, -ty
+    tx, ty = canonical_sign(b1 - b2, a2 - a1)
     return (l1, l2) if a1 * -ty + b1 * tx > 0 else (l2, l1)  # (a1, b1) @ m, m = (-t_v, t_u)
 
 
