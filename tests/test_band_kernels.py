@@ -8,12 +8,13 @@ code it replaces (the same lines), and the tracked lines against the renderer's 
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 import pytest
 
 import pipevision.vision.edges.band_search as band_search
-import pipevision.vision.image.detect2d as detect2d
 from pipevision.sim.approach import ApproachConfig, approach_scenes
 from pipevision.sim.render import Renderer
 from pipevision.sim.true_lines import axis_in_camera, true_limb_lines
@@ -83,6 +84,9 @@ def test_compiled_helpers_match_numpy():
     whole[20:70, 30:100] = box
     got = [bk.mask_at(box, at, u, v, 0.5) for u, v in uv]
     assert np.array_equal(got, frame.lookup(whole, uv))
+    placed = dataclasses.replace(frame, roi=box, roi_at=(30, 20, 120, 90))  # SearchFrame's own
+    assert np.array_equal(placed.roi_lookup(uv), frame.lookup(whole, uv))
+    assert np.array_equal(frame.roi_lookup(uv), frame.lookup(mask, uv))
 
 
 def test_nan_pixels_look_up_nothing():
@@ -172,7 +176,6 @@ def test_a_tracked_image_is_the_numpy_search(
         fast = det.track(img1, arm, pred, gains=gains)
         with monkeypatch.context() as mp:
             mp.setattr(band_search, "compiled", lambda camera: False)
-            mp.setattr(detect2d, "compiled", lambda camera: False)
             slow = det.track(img1, arm, pred, gains=gains)
         assert fast.found and slow.found and fast.roi.origin != (0, 0)
         assert slow.roi.origin == fast.roi.origin

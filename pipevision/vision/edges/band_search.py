@@ -20,9 +20,10 @@ Too few edge samples, a failed ROI test or a failed pair test returns the reason
 falls back to the full-frame detection.
 
 For a radial-tangential lens the steps run in compiled kernels (`band_passes`: the band box,
-the ROI points and test, both limbs in one call, the pair test, the terminals in one call), on
-the band box's ROI where it is (`SearchFrame.roi_at`); the numpy code here is the path of an
-equidistant lens, and the reference the kernels are tested against.
+the ROI points and test, both limbs in one call, the pair test, the terminals in one call); the
+numpy code here is the path of an equidistant lens, and the reference the kernels are tested
+against. Both look the band box's ROI up where it is (`SearchFrame.roi_at`: `roi_lookup`, and
+`band_kernels.mask_at` in the kernels).
 """
 
 from __future__ import annotations
@@ -268,7 +269,7 @@ def _roi_test(
     a_s = np.arange(lo, hi + 1e-9, step)
     s_s = s_lo + _FILL_ACROSS * width
     grid = ax.o + a_s[:, None, None] * ax.t + s_s[None, :, None] * ax.m
-    fill = float(frame.lookup(frame.roi, distort_px(frame.camera, grid)).mean())
+    fill = float(frame.roi_lookup(distort_px(frame.camera, grid)).mean())
     return len(a_near), lo, hi, fill
 
 
@@ -296,7 +297,7 @@ def _track_limbs(
         rows.append(ax.o + a[:, None] * ax.t + s[:, None] * ax.m)
         normals.append(n_in)
     inner = np.concatenate([rows[0] + probe * normals[0], rows[1] + probe * normals[1]])
-    keep = frame.lookup(frame.roi, distort_px(frame.camera, inner))
+    keep = frame.roi_lookup(distort_px(frame.camera, inner))
     k0 = keep[: len(a)]
     centres = [rows[0][k0], rows[1][keep[len(a) :]]]
     need = max(edge_cfg.min_points, cfg.min_samples)

@@ -88,7 +88,7 @@ def fit_limb(
     """Fine fit of one limb near the coarse line x0 + a t, the pipe towards n_in."""
     a = np.arange(a_range[0], a_range[1] + 1e-9, cfg.station_step_px)
     centres = x0 + a[:, None] * t
-    keep = frame.lookup(frame.roi, distort_px(frame.camera, centres + probe_px * n_in))
+    keep = frame.roi_lookup(distort_px(frame.camera, centres + probe_px * n_in))
     centres = centres[keep]
     n_try = len(centres)
     if n_try < cfg.min_points:

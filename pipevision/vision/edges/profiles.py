@@ -82,9 +82,9 @@ class SearchFrame:
     roi: np.ndarray  # (h, w) bool ROI mask (all blobs)
     arm: np.ndarray | None  # (h, w) bool arm mask at ROI resolution
     arm_near: np.ndarray | None = None  # (h, w) bool the arm mask dilated by 2 ROI px
-    # where `roi` is, when it covers only a box of the image (a tracked image's band box, for
-    # the compiled searches): (x, y) of its first pixel and the image's (width, height) at ROI
-    # resolution; None: the whole image (as `lookup` needs it)
+    # where `roi` is, when it covers only a box of the image (a tracked image's band box): (x,
+    # y) of its first pixel and the image's (width, height) at ROI resolution; None: the whole
+    # image (`roi_lookup` and the compiled searches' `mask_at` place it)
     roi_at: tuple[int, int, int, int] | None = None
 
     def roi_placement(self) -> np.ndarray:
@@ -97,9 +97,26 @@ class SearchFrame:
     def lookup(self, mask: np.ndarray, uv_d: np.ndarray) -> np.ndarray:
         """Mask at the ROI pixels nearest to full-resolution distorted pixels (..., 2)."""
         h, w = mask.shape
+        return mask[self._pixels(uv_d, w, h)]
+
+    def roi_lookup(self, uv_d: np.ndarray) -> np.ndarray:
+        """`lookup` of the ROI where `roi_at` places it (False outside its box), as `mask_at`."""
+        x0, y0, W, H = (int(x) for x in self.roi_placement())
+        if (x0, y0) == (0, 0) and self.roi.shape == (H, W):
+            return self.lookup(self.roi, uv_d)
+        v, u = self._pixels(uv_d, W, H)
+        h, w = self.roi.shape
+        u, v = u - x0, v - y0
+        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        out = np.zeros(u.shape, bool)
+        out[inside] = self.roi[v[inside], u[inside]]
+        return out
+
+    def _pixels(self, uv_d: np.ndarray, w: int, h: int) -> tuple[np.ndarray, np.ndarray]:
+        """(v, u) int indices of the ROI-resolution pixels nearest to `uv_d`, in a w x h image."""
         u = np.clip(np.rint((uv_d[..., 0] + 0.5) * self.scale - 0.5), 0, w - 1).astype(int)
         v = np.clip(np.rint((uv_d[..., 1] + 0.5) * self.scale - 0.5), 0, h - 1).astype(int)
-        return mask[v, u]
+        return v, u
 
 
 def gradient_profiles(

@@ -25,7 +25,6 @@ from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError, ImageError
 from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
-from pipevision.vision.edges.band_passes import compiled
 from pipevision.vision.edges.band_passes import warm_up as _warm_up_band_kernels
 from pipevision.vision.edges.band_search import BandConfig, PredictedLines, band_box, search_bands
 from pipevision.vision.edges.find import (
@@ -235,12 +234,8 @@ class PipeDetector2D:
         # the arm matters only where the search looks: no arm in the box, no arm tests (the
         # arm's neighbourhood `arm_near` is only for the detection's blob outlines)
         arm_in_box = None if arm is None or arm_box is None else self._box_only(arm, box)
-        if compiled(cam):  # the compiled searches take the box's ROI where it is
-            roi_at = (x0, y0, rc.width, rc.height)
-            frame = SearchFrame(bgr, gains, cam, scale, roi.mask, arm_in_box, None, roi_at)
-        else:  # the numpy searches look the ROI up in the whole image
-            whole = roi.whole_mask((rc.height, rc.width))
-            frame = SearchFrame(bgr, gains, cam, scale, whole, arm_in_box, None)
+        roi_at = (*roi.origin, *size)  # the box's ROI where it is
+        frame = SearchFrame(bgr, gains, cam, scale, roi.mask, arm_in_box, None, roi_at)
         lut = undistortion_table(cam, round(scale, 6))
         res = search_bands(frame, pred, box, lut, edges, band)
         times["edges"] = (time.perf_counter() - t3) * 1e3
