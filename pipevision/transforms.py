@@ -63,6 +63,13 @@ def rot_z(angle: float) -> np.ndarray:
     return Rotation.from_rotvec([0.0, 0.0, angle]).as_matrix()
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of (..., 3) arrays (np.cross costs some 20 us even on two 3-vectors)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+
+
 def skew(v: ArrayLike) -> np.ndarray:
     """Cross-product matrix S (3, 3) of a (3,) vector a: S @ b == cross(a, b)."""
     x, y, z = np.asarray(v, dtype=float).reshape(3)

@@ -91,13 +91,6 @@ def upper_bound(
     return np.atleast_1d(increasing_bell(x, x_max - width, x_max)), gain * (x_max - width - x)
 
 
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of (..., 3) arrays (np.cross costs some 20 us even on two 3-vectors)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
-
-
 def clip_norm(v: np.ndarray, v_max: float) -> np.ndarray:
     """Scale v down so that its Euclidean norm is at most v_max (a reference-rate cap)."""
     norm = float(np.linalg.norm(v))

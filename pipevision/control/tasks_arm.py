@@ -12,12 +12,12 @@ from pipevision.control.tasks import (
     TaskOutput,
     arm_selector,
     clip_norm,
-    cross3,
     inactive,
     lower_bound,
     upper_bound,
 )
 from pipevision.control.uvms import N_ARM, N_DOF, UvmsKinematics
+from pipevision.transforms import cross3
 
 
 @dataclass(frozen=True)

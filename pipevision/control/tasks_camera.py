@@ -11,9 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipevision.control.icat import increasing_bell
-from pipevision.control.tasks import TaskContext, TaskOutput, cross3, inactive, lower_bound
+from pipevision.control.tasks import TaskContext, TaskOutput, inactive, lower_bound
 from pipevision.control.uvms import N_DOF, UvmsKinematics
-from pipevision.transforms import skew
+from pipevision.transforms import cross3, skew
 
 #: Centre of the T-shaped cross-bar of the elbow link, in `arm_link_3` [m] (docs/robot.md).
 ELBOW_POINT = np.array([-0.075, 0.0, 0.07])

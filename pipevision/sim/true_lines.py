@@ -27,14 +27,8 @@ import numpy as np
 import numpy.typing as npt
 
 from pipevision.camera import line_distance, normalize_line
+from pipevision.transforms import cross3
 from pipevision.vision.edges.line_geometry import angle_between_lines_deg, split_upper_lower
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The cross product a x b of two (3,) vectors (np.cross's arithmetic, not its overhead)."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
 
 
 def _unit(v: np.ndarray, what: str) -> np.ndarray:
@@ -68,7 +62,7 @@ def limb_planes(axis_point: npt.ArrayLike, axis_dir: npt.ArrayLike, radius: floa
             f"camera centre is {D:.4f} m from the axis, inside the cylinder of radius {radius} m"
         )
     e1 = p_perp / D
-    e2 = _cross(d, e1)
+    e2 = cross3(d, e1)
     c, s = radius / D, np.sqrt(1.0 - (radius / D) ** 2)
     return np.array([c * e1 + s * e2, c * e1 - s * e2])
 
@@ -114,7 +108,7 @@ def true_axis_line(
     """(3,) image of the cylinder axis (sign arbitrary) in the undistorted pixel frame."""
     p = np.asarray(axis_point, dtype=float).reshape(3)
     d = np.asarray(axis_dir, dtype=float).reshape(3)
-    return plane_to_line(K, _unit(_cross(p, d), "axis_point x axis_dir"))
+    return plane_to_line(K, _unit(cross3(p, d), "axis_point x axis_dir"))
 
 
 def true_terminal_line(
@@ -135,8 +129,8 @@ def true_terminal_line(
     K = np.asarray(K, dtype=float)
     e = np.asarray(end_point, dtype=float).reshape(3)
     d = _unit(np.asarray(axis_dir_out, dtype=float).reshape(3), "axis_dir_out")
-    u = _unit(_cross(d, e), "axis_dir_out x end_point (the axis points at the camera)")
-    w = _cross(d, u)
+    u = _unit(cross3(d, e), "axis_dir_out x end_point (the axis points at the camera)")
+    w = cross3(d, u)
 
     def proj(X: np.ndarray) -> np.ndarray:
         x = K @ X
@@ -145,7 +139,7 @@ def true_terminal_line(
     out_img = proj(e + 1e-3 * d) - proj(e)
     best = max((1.0, -1.0), key=lambda s: float((proj(e + s * radius * w) - proj(e)) @ out_img))
     X1 = e + best * radius * w
-    line = plane_to_line(K, _cross(X1, u))
+    line = plane_to_line(K, cross3(X1, u))
     inside = proj(e - 2.0 * radius * d)
     if line_distance(line, inside)[0] < 0:
         line = -line
