@@ -25,7 +25,7 @@ import numba
 import numpy as np
 
 from pipevision.vision.edges import kernels as kern
-from pipevision.vision.edges.band_kernels import band_pass, profiles, tukey_quadratic_ne
+from pipevision.vision.edges.band_kernels import band_pass, mask_at, profiles, tukey_quadratic_ne
 
 
 @numba.njit(cache=True, nogil=True)
@@ -96,12 +96,11 @@ def _end_checks(
                 for c in range(2):
                     g2[i * len(ac) + j, c] = o[c] + (a_end + al[i]) * t[c] + (s_mid + ac[j]) * m[c]
         uv2 = kern.distort_radtan(g2, lens[0], lens[1], lens[2], lens[3], D)
+        whole = np.array([0, 0, w, h], np.int64)  # the arm mask covers the image
         for i in range(uv2.shape[0]):
             if np.isnan(uv2[i, 0]) or np.isnan(uv2[i, 1]):
-                return 3  # no pixel to test: as if the arm were there (no index from NaN)
-            uu = int(min(max(np.rint((uv2[i, 0] + 0.5) * scale - 0.5), 0), w - 1))
-            vv = int(min(max(np.rint((uv2[i, 1] + 0.5) * scale - 0.5), 0), h - 1))
-            if arm[vv, uu]:
+                return 3  # no pixel to test: as if the arm were there
+            if mask_at(arm, whole, uv2[i, 0], uv2[i, 1], scale):
                 return 3
     return 0
 
