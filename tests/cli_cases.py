@@ -461,6 +461,22 @@ def broken_factory(calib_dir: Path) -> object:
     raise ValueError("a bug in the processor factory")
 
 
+def interrupted_in_c_factory(calib_dir: Path) -> object:
+    """A Ctrl-C that C code calling Python back catches, then its caller fails: what numba does
+    when interrupted while compiling (llvmlite's object-cache callback gets the KeyboardInterrupt,
+    numba then raises "no compiled object yet")."""
+    import ctypes
+
+    compare = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p)
+
+    def interrupted(a: int, b: int) -> int:
+        raise KeyboardInterrupt
+
+    values = (ctypes.c_int * 2)(2, 1)
+    ctypes.CDLL(None).qsort(values, 2, ctypes.sizeof(ctypes.c_int), compare(interrupted))
+    raise RuntimeError("no compiled object yet for <Library 'band_pass'>")
+
+
 def _write_bad_images(pair: Path, w: int, h: int) -> None:
     """{pair}/grey.png (one channel), cut.jpg (truncated), deep.png (16-bit, values > 4095)."""
     import cv2

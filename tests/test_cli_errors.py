@@ -111,6 +111,8 @@ def _pipevision() -> list[str]:
         (["detect", "--calib", "{pair}/nope", "a.png", "b.png"], 3),
         (["stream", "{pair}", "--calib", "{pair}/calib", "--processor",
           "cli_cases:broken_factory"], 70),
+        (["stream", "{pair}", "--calib", "{pair}/calib", "--processor",
+          "cli_cases:interrupted_in_c_factory"], 130),  # Ctrl-C while numba compiles
     ],
 )  # fmt: skip
 def test_the_installed_command_prints_no_traceback(argv, code, fixtures):

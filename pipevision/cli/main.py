@@ -9,9 +9,11 @@ traceback as well.
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import traceback
 from collections.abc import Sequence
+from typing import Any
 
 from pipevision.cli import (
     bags,
@@ -76,6 +78,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     prog = args.parser.prog
+    swallowed: list[BaseException] = []  # a Ctrl-C that C code, calling Python back, caught
+    hook, sys.unraisablehook = sys.unraisablehook, functools.partial(_unraisable, swallowed)
     try:
         return int(args.run(args))
     except PipevisionError as err:
@@ -87,10 +91,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f"{err.filename}: " if err.filename else ""
         return _fail(prog, f"{where}{err.strerror or err}", EXIT_IO, debug)
     except Exception as err:
+        if swallowed:  # e.g. numba compiling: llvmlite's callback caught the Ctrl-C, numba then
+            if debug:  # failed with "no compiled object yet": the user's interrupt, not a bug
+                traceback.print_exc()
+            print(f"{prog}: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
         text = f"internal error ({type(err).__name__}: {err}); this is a bug"
         if not debug:
             text += ": rerun with --debug to see the traceback, and report it"
         return _fail(prog, text, EXIT_INTERNAL, debug)
+    finally:
+        sys.unraisablehook = hook
+
+
+def _unraisable(swallowed: list[BaseException], info: Any) -> None:
+    """sys.unraisablehook: a Ctrl-C that C code caught (numba compiling) is kept, not printed.
+
+    If the C code's caller then fails, the command ends as interrupted, not as a bug; if it
+    goes on, the user is told to press Ctrl-C again. Anything else goes to Python's own hook.
+    """
+    if isinstance(info.exc_value, KeyboardInterrupt):
+        swallowed.append(info.exc_value)
+        note = "pipevision: Ctrl-C came while numba compiled; if the command goes on, press again"
+        print(note, file=sys.stderr)
+    else:
+        sys.__unraisablehook__(info)
 
 
 def _fail(prog: str, message: str, code: int, debug: bool) -> int:
