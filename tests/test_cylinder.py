@@ -346,11 +346,18 @@ def test_compiled_refinement_is_the_numpy_gauss_newton(seed):
     u0 /= np.linalg.norm(u0)
     p0 = p_true + rng.normal(scale=0.01, size=3)
     args = (N, dd, C, w, R_PIPE, 1e-3, ref, p0, u0)
-    p, u, omega = refine_axis(*args, True, 2.0, 20)
+    p, u, omega, e, H = refine_axis(*args, True, 2.0, 20)
     p_ref, u_ref, omega_ref = _numpy_refinement(*args, 2.0, 20)
     np.testing.assert_allclose(p, p_ref, atol=1e-12)
     np.testing.assert_allclose(u, u_ref, atol=1e-12)
     np.testing.assert_allclose(omega, omega_ref, atol=1e-9)
+    # the residuals and normal matrix it returns: numpy's at the returned axis
+    from pipevision.vision.pose.cylinder import _jacobian, _whitened
+
+    e_ref, L = _whitened(N, dd, C, p, u, R_PIPE, w, 1e-3)
+    J = _jacobian(N @ perpendicular_basis(u), L)
+    np.testing.assert_allclose(e, e_ref, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(H, np.einsum("kia,kib,k->ab", J, J, omega), rtol=1e-9)
     assert omega.min() < 1.0, "the outlier plane is down-weighted"
     for v in (u, np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.6, 0.8]), -u0):
         b1, b2 = basis(v / np.linalg.norm(v))

@@ -37,6 +37,59 @@ def basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, nogil=True)
+def _whiten(
+    N: np.ndarray, dd: np.ndarray, C: np.ndarray, w: np.ndarray, radius: float, sigma: float,
+    p: np.ndarray, u: np.ndarray, b1: np.ndarray, b2: np.ndarray, e: np.ndarray, J: np.ndarray,
+) -> None:  # fmt: skip
+    """Whitened residuals e (k, 2) and Jacobian J (k, 2, 4) at (p, u), written in place.
+
+    The arithmetic of `cylinder._whitened` and `cylinder._jacobian`.
+    """
+    for i in range(N.shape[0]):
+        ax, ay, az = p[0] - C[i, 0], p[1] - C[i, 1], p[2] - C[i, 2]
+        n0, n1, n2 = N[i, 0], N[i, 1], N[i, 2]
+        na = n0 * ax + n1 * ay + n2 * az
+        nu = n0 * u[0] + n1 * u[1] + n2 * u[2]
+        s_aa = ax * ax + ay * ay + az * az - na * na
+        s_au = ax * u[0] + ay * u[1] + az * u[2] - na * nu
+        s_uu = 1.0 - nu * nu
+        var = sigma * sigma / max(w[i], 1e-300)
+        c00 = s_aa * var * (1.0 + 1e-12)
+        c01, c11 = s_au * var, s_uu * var
+        l00 = np.sqrt(c00) if c00 > 0.0 else 0.0
+        l10 = c01 / l00 if l00 > 0.0 else 0.0
+        d11 = c11 - l10 * l10
+        if not (l00 > 0.0 and d11 > 0.0):  # (NaN too) as np.linalg.cholesky raises
+            raise np.linalg.LinAlgError("a plane's 2x2 covariance is not positive definite")
+        l11 = np.sqrt(d11)
+        L00, L10, L11 = 1.0 / l00, -l10 / (l00 * l11), 1.0 / l11
+        r0 = n0 * p[0] + n1 * p[1] + n2 * p[2] + dd[i] - radius
+        e[i, 0] = L00 * r0
+        e[i, 1] = L10 * r0 + L11 * nu
+        A0 = n0 * b1[0] + n1 * b1[1] + n2 * b1[2]
+        A1 = n0 * b2[0] + n1 * b2[1] + n2 * b2[2]
+        J[i, 0, 0], J[i, 0, 1], J[i, 0, 2], J[i, 0, 3] = L00 * A0, L00 * A1, 0.0, 0.0
+        J[i, 1, 0], J[i, 1, 1] = L10 * A0, L10 * A1
+        J[i, 1, 2], J[i, 1, 3] = L11 * A0, L11 * A1
+
+
+@njit(cache=True, nogil=True)
+def _normal_equations(
+    J: np.ndarray, e: np.ndarray, omega: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(H (4, 4), g (4,)): the weighted sums of J^T J and J^T e over the planes."""
+    H = np.zeros((4, 4))
+    g = np.zeros(4)
+    for i in range(J.shape[0]):
+        for r in range(2):
+            for a in range(4):
+                g[a] += J[i, r, a] * e[i, r] * omega[i]
+                for b in range(4):
+                    H[a, b] += J[i, r, a] * J[i, r, b] * omega[i]
+    return H, g
+
+
+@njit(cache=True, nogil=True)
 def refine_axis(
     N: np.ndarray,
     dd: np.ndarray,
@@ -50,8 +103,11 @@ def refine_axis(
     huber: bool,
     huber_k: float,
     max_iter: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(point, unit direction, robust weights) after at most `max_iter` Gauss-Newton steps.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(point, unit direction, robust weights, e, H) after at most `max_iter` Gauss-Newton steps.
+
+    e (k, 2) are the whitened residuals and H (4, 4) the normal matrix at the returned axis
+    (with the returned weights): what `fit_axis` needs for chi^2 and the covariance.
 
     Raises np.linalg.LinAlgError as numpy's Cholesky and solve would: a plane whose residual
     covariance is not positive definite (its pivot on the axis' cylinder), a singular step.
@@ -77,43 +133,12 @@ def refine_axis(
     e = np.empty((k, 2))
     J = np.empty((k, 2, 4))
     for _ in range(max_iter):
-        for i in range(k):
-            ax, ay, az = p[0] - C[i, 0], p[1] - C[i, 1], p[2] - C[i, 2]
-            n0, n1, n2 = N[i, 0], N[i, 1], N[i, 2]
-            na = n0 * ax + n1 * ay + n2 * az
-            nu = n0 * u[0] + n1 * u[1] + n2 * u[2]
-            s_aa = ax * ax + ay * ay + az * az - na * na
-            s_au = ax * u[0] + ay * u[1] + az * u[2] - na * nu
-            s_uu = 1.0 - nu * nu
-            var = sigma * sigma / max(w[i], 1e-300)
-            c00 = s_aa * var * (1.0 + 1e-12)
-            c01, c11 = s_au * var, s_uu * var
-            l00 = np.sqrt(c00) if c00 > 0.0 else 0.0
-            l10 = c01 / l00 if l00 > 0.0 else 0.0
-            d11 = c11 - l10 * l10
-            if not (l00 > 0.0 and d11 > 0.0):  # (NaN too) as np.linalg.cholesky raises
-                raise np.linalg.LinAlgError("a plane's 2x2 covariance is not positive definite")
-            l11 = np.sqrt(d11)
-            L00, L10, L11 = 1.0 / l00, -l10 / (l00 * l11), 1.0 / l11
-            r0 = n0 * p[0] + n1 * p[1] + n2 * p[2] + dd[i] - radius
-            e[i, 0] = L00 * r0
-            e[i, 1] = L10 * r0 + L11 * nu
-            A0 = n0 * b1[0] + n1 * b1[1] + n2 * b1[2]
-            A1 = n0 * b2[0] + n1 * b2[1] + n2 * b2[2]
-            J[i, 0, 0], J[i, 0, 1], J[i, 0, 2], J[i, 0, 3] = L00 * A0, L00 * A1, 0.0, 0.0
-            J[i, 1, 0], J[i, 1, 1] = L10 * A0, L10 * A1
-            J[i, 1, 2], J[i, 1, 3] = L11 * A0, L11 * A1
-            if huber:
+        _whiten(N, dd, C, w, radius, sigma, p, u, b1, b2, e, J)
+        if huber:
+            for i in range(k):
                 m = np.sqrt(e[i, 0] * e[i, 0] + e[i, 1] * e[i, 1])
                 omega[i] = 1.0 if m <= huber_k else huber_k / max(m, 1e-300)
-        H = np.zeros((4, 4))
-        g = np.zeros(4)
-        for i in range(k):
-            for r in range(2):
-                for a in range(4):
-                    g[a] += J[i, r, a] * e[i, r] * omega[i]
-                    for b in range(4):
-                        H[a, b] += J[i, r, a] * J[i, r, b] * omega[i]
+        H, g = _normal_equations(J, e, omega)
         step = -np.linalg.solve(H, g)
         for j in range(3):
             u[j] += b1[j] * step[2] + b2[j] * step[3]
@@ -126,4 +151,6 @@ def refine_axis(
         b1, b2 = basis(u)
         if np.sqrt(step @ step) < 1e-13:
             break
-    return p, u, omega
+    _whiten(N, dd, C, w, radius, sigma, p, u, b1, b2, e, J)
+    H, _g = _normal_equations(J, e, omega)
+    return p, u, omega, e, H

@@ -200,17 +200,13 @@ def fit_axis(
     N, dd, C, w = (np.ascontiguousarray(a) for a in (N, dd, C, w))
     huber = robust == "huber"  # floats and ints: one compiled signature
     args = (float(radius), float(sigma_rad), ref, p, u, huber, float(huber_k), int(max_iter))
-    try:
-        p, u, omega = refine_axis(N, dd, C, w, *args)
-        B = perpendicular_basis(u)
-        e, L = _whitened(N, dd, C, p, u, radius, w, sigma_rad)
-        J = _jacobian(N @ B, L)
-        H = np.einsum("kia,kib,k->ab", J, J, omega)
+    try:  # (e and H at the returned axis, from the same compiled arithmetic)
+        p, u, omega, e, H = refine_axis(N, dd, C, w, *args)
         cov_theta = np.linalg.inv(H)
     except np.linalg.LinAlgError:  # a pivot on the cylinder, a singular step: no axis
         return None
     chi2 = float(np.einsum("ki,ki,k->", e, e, omega))
-    cov = axis_covariance(cov_theta, p, u, B, ref)
+    cov = axis_covariance(cov_theta, p, u, perpendicular_basis(u), ref)
     r_fit, r_sigma, note = (
         _free_radius(N, dd, C, p, u, radius, w, omega, sigma_rad, radius_vif_max)
         if refit_radius
