@@ -1,14 +1,21 @@
 # pipevision: `make demo` runs the main job, `make test` runs every check.
 # Both set up what they need on a fresh machine: the Debian packages libusb-1.0-0
-# (open3d cannot import without it) and chromium (the web viewer's browser test), a .venv,
-# and the package with its dev extras.
+# (open3d cannot import without it) and chromium (the web viewer's browser test), uv (pinned
+# with hashes in tools/uv-requirements.txt, in its own venv .uv), and .venv holding exactly
+# the versions in uv.lock: the package, its dependencies and the dev tools.
+# `make upgrade` is the one step that moves those versions (see README.md, "Set-up").
 
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+UV_HOME := .uv
+UV := $(UV_HOME)/bin/uv
+# uv uses this machine's Python (never downloads one) and makes .venv here.
+export UV_PYTHON_DOWNLOADS := never
+export UV_PROJECT_ENVIRONMENT := $(VENV)
 
-.PHONY: demo test lint typecheck pytest setup system-packages numba-caches clean
+.PHONY: demo test lint typecheck pytest setup system-packages numba-caches upgrade clean
 
 setup: system-packages $(STAMP)
 
@@ -25,9 +32,16 @@ system-packages:
 		  { echo "could not install chromium: run 'sudo apt-get install chromium'"; \
 		    if [ "$$CI" = true ]; then exit 1; fi; echo "the browser test will be skipped"; }; }
 
-$(STAMP): pyproject.toml | system-packages
-	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install -q -e '.[dev]'
+$(UV): tools/uv-requirements.txt
+	@test -x $(UV_HOME)/bin/python || $(PYTHON) -m venv $(UV_HOME)
+	$(UV_HOME)/bin/pip install -q --disable-pip-version-check --require-hashes \
+		-r tools/uv-requirements.txt
+	@touch $(UV)
+
+# A changed lock (or pyproject.toml) reinstalls. --locked refuses a lock that is out of date
+# with pyproject.toml instead of quietly re-resolving it; the sync removes what the lock lacks.
+$(STAMP): uv.lock pyproject.toml $(UV) | system-packages
+	$(UV) sync --locked --extra dev --python $(PYTHON)
 	@touch $(STAMP)
 
 # numba invalidates a cached kernel only when its own file changes, and the edge kernels
@@ -52,5 +66,13 @@ pytest: system-packages $(STAMP) numba-caches
 
 test: lint typecheck pytest
 
+# The deliberate step that moves versions: uv itself and every locked package to the newest
+# release as of now (the cut-off date in pyproject.toml's [tool.uv] exclude-newer), prints
+# what moved, installs it, and runs every check. Commit uv.lock, pyproject.toml and
+# tools/uv-requirements.txt when it passes.
+upgrade: $(UV)
+	$(UV_HOME)/bin/python tools/upgrade.py --uv $(UV)
+	$(MAKE) test
+
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) $(UV_HOME) .pytest_cache .mypy_cache .ruff_cache
