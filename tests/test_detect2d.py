@@ -162,3 +162,27 @@ def test_wrong_image_size_raises(sim_rig):
         det.detect(np.zeros((480, 640, 3), np.uint8))
     with pytest.raises(ImageError, match="arm mask"):
         det.detect(np.zeros((964, 1292, 3), np.uint8), np.zeros((10, 10), bool))
+
+
+def test_sparse_gains_leave_the_arm_out(small_rig):
+    """The tracked path's grey-world gains from every 8th pixel, the arm mask (at ROI resolution)
+    sampled at those pixels, against np.ix_'s open mesh and grey_world_gains as the reference."""
+    from dataclasses import replace
+
+    from pipevision.vision.image.color import grey_world_gains
+
+    det = PipeDetector2D(small_rig.left)
+    cam = small_rig.left
+    rng = np.random.default_rng(3)
+    bgr = rng.integers(0, 255, (cam.height, cam.width, 3), dtype=np.uint8)
+    arm = np.zeros((det.roi_camera.height, det.roi_camera.width), bool)
+    arm[: arm.shape[0] // 2, : arm.shape[1] // 3] = True
+    bgr[: cam.height // 2, : cam.width // 3] = (255, 0, 0)  # the arm: saturated blue
+    sub = bgr[::8, ::8]
+    rows = np.minimum(np.arange(sub.shape[0]) * 8 * arm.shape[0] // cam.height, arm.shape[0] - 1)
+    cols = np.minimum(np.arange(sub.shape[1]) * 8 * arm.shape[1] // cam.width, arm.shape[1] - 1)
+    want = grey_world_gains(sub, replace(det.cfg.grey, stride_px=1), ~arm[np.ix_(rows, cols)])
+    for _ in range(2):  # the second call reuses the cached index
+        assert np.array_equal(det._sparse_gains(bgr, arm), want)
+    with_arm = grey_world_gains(sub, replace(det.cfg.grey, stride_px=1))
+    assert not np.allclose(with_arm, want)  # the arm's blue would have tinted the gains

@@ -257,13 +257,17 @@ class PipeDetector2D:
         keep = None
         if arm is not None:
             h, w = sub.shape[:2]
-            if self._gain_index is None or self._gain_index[0].shape != (h, 1):
+            index = self._gain_index
+            if index is None or index[0].shape != (h, 1) or index[1].shape != (1, w):
+                # The open mesh np.ix_ makes of two index vectors, with its (2,) type kept.
                 rows = np.arange(h) * step * arm.shape[0] // bgr.shape[0]
                 cols = np.arange(w) * step * arm.shape[1] // bgr.shape[1]
-                self._gain_index = np.ix_(
-                    np.minimum(rows, arm.shape[0] - 1), np.minimum(cols, arm.shape[1] - 1)
+                index = (
+                    np.minimum(rows, arm.shape[0] - 1)[:, None],
+                    np.minimum(cols, arm.shape[1] - 1)[None, :],
                 )
-            keep = ~arm[self._gain_index]
+                self._gain_index = index
+            keep = ~arm[index]
         return grey_world_gains(sub, self._grey_sparse, keep)
 
     def _check(self, bgr: np.ndarray) -> np.ndarray:
