@@ -226,8 +226,57 @@ def test_inactive_inequality_task_changes_nothing():
     for at in range(len(levels)):
         with_idle = levels[:at] + [idle] + levels[at:]
         np.testing.assert_array_equal(tpik(with_idle, n), tpik(levels, n))
-        # the operator itself, without the skip, agrees: A = 0 gives T = 0 and W = 0
-        np.testing.assert_allclose(tpik_literal(with_idle, n), tpik(levels, n), atol=1e-12)
+        np.testing.assert_array_equal(tpik_literal(with_idle, n), tpik_literal(levels, n))
+    # why both may skip it: the operator with A = 0 is exactly 0, so T = 0 and W = 0
+    X, Q = idle[0], np.diag(rng.uniform(size=n))
+    for P in (np.eye(n), Q):
+        np.testing.assert_array_equal(icat_pinv(X, idle[1], P), np.zeros((n, 7)))
+
+
+@pytest.mark.parametrize("eta", [1.0, 10.0])
+def test_literal_reference_skips_zero_activation_levels_as_tpik_does(monkeypatch, eta):
+    """tpik_literal decomposes only the levels with some activation > 0 (two SVDs each), its
+    result does not depend on the Jacobian of a level at A = 0, and it agrees with `tpik`."""
+    rng = np.random.default_rng(11)
+    n = 13
+    dims = [6, 7, 1, 1, 2, 3, 3, 7]
+    levels = random_problem(rng, n, dims, act_choices=(0.0, 0.4, 1.0, None))
+    off = [1, 3, 6]  # levels of all-zero activation, some of them between active ones
+    for k in off:
+        J, _, x = levels[k]
+        levels[k] = (J, np.zeros(dims[k]), x)
+    levels[0] = (levels[0][0], np.ones(dims[0]), levels[0][2])  # some level active for certain
+    active = [k for k, (_, a, _) in enumerate(levels) if np.any(a > 0.0)]
+    assert len(active) == len(levels) - len(off)
+    _, free = tpik_with_free_dofs(levels, n, eta=eta)
+    assert [k for k in range(len(levels)) if free[k] < 0] == off  # tpik skips the same levels
+
+    calls = []
+    inverse = regularized_inverse
+
+    def counting(M, lam=1e-4, threshold=0.01):
+        calls.append(M.shape)
+        return inverse(M, lam, threshold)
+
+    monkeypatch.setattr("pipevision.control.icat.regularized_inverse", counting)
+    limits = rng.uniform(0.05, 0.5, n)
+    for lim in (None, limits):
+        calls.clear()
+        rho = tpik_literal(levels, n, eta=eta, limits=lim)
+        assert calls == [(n, n)] * (2 * len(active))  # two decompositions per active level
+        np.testing.assert_allclose(tpik(levels, n, eta=eta, limits=lim), rho, rtol=0, atol=1e-12)
+        # the skipped levels' Jacobians (arbitrary, NaN-free) and references do not matter
+        other = list(levels)
+        for k in off:
+            other[k] = (
+                1e6 * rng.standard_normal((dims[k], n)),
+                levels[k][1],
+                rng.uniform(size=dims[k]),
+            )
+        np.testing.assert_array_equal(tpik_literal(other, n, eta=eta, limits=lim), rho)
+        np.testing.assert_array_equal(
+            tpik_literal([levels[k] for k in active], n, eta=eta, limits=lim), rho
+        )
 
 
 @pytest.mark.parametrize("level", [0, 1, 2])

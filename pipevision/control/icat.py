@@ -12,8 +12,9 @@ The math of DESIGN.md section 4 (Simetti & Casalino, JIRS 2016), for a system of
     rho_k = rho_{k-1} + Sat(Q_{k-1} (J_k Q_{k-1})^{#,A_k,I} W_k (xdot_k - J_k rho_{k-1}))
 
 `icat_pinv` writes the operator literally and `tpik_literal` the recursion with it, n x n
-everywhere (the plain reference); `tpik` computes the same recursion, exactly up to rounding, in
-the compiled kernel of `pipevision.control.tpik_kernel`, at each level's actual size.
+everywhere, skipping the levels whose activations are all 0 (the plain reference); `tpik`
+computes the same recursion, exactly up to rounding, in the compiled kernel of
+`pipevision.control.tpik_kernel`, at each level's actual size.
 """
 
 from __future__ import annotations
@@ -255,11 +256,16 @@ def tpik_literal(
     """The TPIK recursion written out with `icat_pinv`, n x n everywhere: the plain reference.
 
     Same arguments and result as `tpik` (up to rounding); two SVDs of (n, n) matrices per level.
+    A level whose activations are all exactly 0 is skipped, by the rule of `tpik` (the lab's C++,
+    GRAAL-Lab tpik, skips a level where Eigen's `A.isZero()`, all |a| <= 1e-12): with A = 0,
+    X^{#,A,Q} = M^reg X^T A A = 0, so T = 0 and W = 0 and the level changes neither rho nor Q.
     """
     kw = {"lam": lam, "threshold": threshold, "eta": eta}
     eye = np.eye(n)
     rho, Q = np.zeros(n), eye
     for J, A, xdot in levels:
+        if not activation_vector(A, np.shape(J)[0]).any():
+            continue  # A = 0: T = 0 and W = 0
         X = J @ Q
         W = X @ icat_pinv(X, A, Q, **kw)
         T = icat_pinv(X, A, eye, **kw)
