@@ -2,9 +2,15 @@
 
 Prints, per hierarchy, the median time of one solve of the project's `tpik` (the compiled kernel of
 `pipevision.control.tpik_kernel`) and of the plain numpy reference `tpik_literal` (the literal n x n
-recursion: `icat_pinv` twice per level, SVDs of 13 x 13 matrices) timed on the same hierarchy in the
-same run, and their ratio. One core: the process is pinned to one CPU and BLAS to one thread. The
-ratio uses CPU time (time.process_time), the steadier measure on a shared machine. Hierarchies:
+recursion: `icat_pinv` twice per level whose activations are not all 0, SVDs of 13 x 13 matrices;
+levels at activation 0 are skipped, as `tpik` skips them) on the same hierarchy, and the ratio of
+their CPU times, at two settings of eta, the weight of the higher-priority term:
+- eta 1, the value the lab's C++ (GRAAL-Lab tpik) has fixed in its iCAT level;
+- the project's eta, `KclConfig.eta` (pipevision/control/kcl.py, the default of `tpik`).
+The four (tpik and tpik_literal at either eta) are timed in alternating batches in the same run, so
+that every ratio compares things timed side by side. One core: the process is pinned to one CPU and
+BLAS to one thread. The ratio uses CPU time (time.process_time), the steadier measure on a shared
+machine. Everything printed is measured in this run; the bench builds and times no C++. Hierarchies:
 - the generic hierarchy of issue 16: dense random Jacobians of dims 6, 7, 1, 1, 2, 3, 3, 7 plus
   the final level (I, I, 0), activations uniform in [0.2, 1] (nothing to exploit);
 - the MARIS grasp action's full hierarchy on the UVMS model (underactuation on top, then joint
@@ -29,8 +35,8 @@ from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from pipevision.control.icat import tpik, tpik_literal  # noqa: E402
-from pipevision.control.kcl import KinematicControl  # noqa: E402
+from pipevision.control.icat import tpik, tpik_literal, tpik_with_free_dofs  # noqa: E402
+from pipevision.control.kcl import KclConfig, KinematicControl  # noqa: E402
 from pipevision.control.maris import Q_ARM_STOW, maris_actions  # noqa: E402
 from pipevision.control.tasks import TaskContext  # noqa: E402
 from pipevision.control.uvms import UvmsModel  # noqa: E402
@@ -40,46 +46,36 @@ from pipevision.transforms import make_T, rot_z  # noqa: E402
 N = 13
 
 
-def median_time(fn: Callable[[], object], solves: int, batch: int = 50) -> tuple[float, float]:
-    """Median wall and CPU time of one call [s], over `solves` calls timed in batches.
+def interleaved_median_times(
+    fns: list[tuple[Callable[[], object], int]], rounds: int
+) -> list[tuple[float, float]]:
+    """Median (wall, CPU) time of one call of each function [s], the functions timed alternately.
 
-    The CPU time (time.process_time) leaves out the time the process waited for its core while
-    other processes ran: on a shared machine it is the steadier measure of the work done.
+    `fns` holds (function, calls per batch); each of `rounds` rounds times one batch of each in
+    turn, so that all see the same machine: on a shared or throttled machine its speed drifts
+    within seconds, and timing one after the other would put that drift into their ratios.
     """
-    fn()  # warm-up
-    wall, cpu = [], []
-    for _ in range(max(1, solves // batch)):
-        t0, c0 = time.perf_counter(), time.process_time()
-        for _ in range(batch):
-            fn()
-        wall.append((time.perf_counter() - t0) / batch)
-        cpu.append((time.process_time() - c0) / batch)
-    return statistics.median(wall), statistics.median(cpu)
-
-
-def paired_median_times(
-    fast: Callable[[], object], plain: Callable[[], object], solves: int, batch: int = 50
-) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Median (wall, CPU) time of one call of `fast` and of `plain` [s], timed alternately.
-
-    Batches of `batch` calls of `fast` alternate with batches of `batch // 5` calls of `plain`
-    (`solves // batch` rounds), so that both see the same machine: on a shared or throttled
-    machine its speed drifts within seconds, and timing one after the other puts that drift
-    into the ratio.
-    """
-    fast()
-    plain()  # warm-up
-    nb = max(1, batch // 5)
-    times: list[list[float]] = [[], [], [], []]
-    for _ in range(max(1, solves // batch)):
-        for fn, k, i in ((fast, batch, 0), (plain, nb, 2)):
+    for fn, _ in fns:
+        fn()  # warm-up
+    wall: list[list[float]] = [[] for _ in fns]
+    cpu: list[list[float]] = [[] for _ in fns]
+    for _ in range(max(1, rounds)):
+        for i, (fn, k) in enumerate(fns):
             t0, c0 = time.perf_counter(), time.process_time()
             for _ in range(k):
                 fn()
-            times[i].append((time.perf_counter() - t0) / k)
-            times[i + 1].append((time.process_time() - c0) / k)
-    m = [statistics.median(t) for t in times]
-    return (m[0], m[1]), (m[2], m[3])
+            wall[i].append((time.perf_counter() - t0) / k)
+            cpu[i].append((time.process_time() - c0) / k)
+    return [(statistics.median(w), statistics.median(c)) for w, c in zip(wall, cpu, strict=True)]
+
+
+def load_average() -> str:
+    """The 1, 5 and 15 minute load averages of /proc/loadavg ('n/a' where there is none)."""
+    try:
+        with open("/proc/loadavg") as f:
+            return " ".join(f.read().split()[:3])
+    except OSError:
+        return "n/a"
 
 
 def generic_levels(seed: int = 0):
@@ -128,10 +124,11 @@ def grasp_levels() -> dict[str, tuple[list, np.ndarray]]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--solves", type=int, default=2000, help="solves per measurement")
+    parser.add_argument("--solves", type=int, default=2000, help="tpik solves per measurement")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    print(f"load average at the start (/proc/loadavg): {load_average()}")
     rows = [("generic 13-DOF, dims 6,7,1,1,2,3,3,7 + final", generic_levels(), None)]
     print("grasp hierarchy on the UVMS model:")
     for name, (hier, lim) in grasp_levels().items():
@@ -139,28 +136,49 @@ def main() -> None:
         # every action level half active, as in the middle of an action change
         forced = hier[:1] + [(J, np.full_like(a, 0.5), x) for J, a, x in hier[1:-1]] + hier[-1:]
         rows.append((f"grasp {name}, every level at activation 0.5, Sat on", forced, lim))
+    ours = KclConfig().eta
+    etas = [(1.0, "1 (the lab's)"), (ours, f"{ours:g} (ours)")]
+    batch, plain_batch = 50, 10
+    rounds = max(1, args.solves // batch)
     print(
-        f"\nmedian time of one TPIK solve, one core, {args.solves} solves each (literal: 1/5), "
-        "batches of the two alternating:"
+        f"\nmedian time of one TPIK solve, one core: {rounds} rounds, each a batch of {batch} tpik "
+        f"and one of {plain_batch} tpik_literal solves\nat eta 1 and at eta {ours:g} "
+        "(ours, KclConfig.eta), the four alternating; ratio: tpik / tpik_literal CPU time"
     )
-    print("  tpik wall/CPU [ms]  literal wall/CPU [ms]  ratio (CPU)  hierarchy")
-    worst = 0.0
+    worst = {eta: 0.0 for eta, _ in etas}
+    best = {eta: np.inf for eta, _ in etas}
     for label, hier, lim in rows:
-        ref = tpik_literal(hier, N, limits=lim)
-        err = float(np.abs(tpik(hier, N, limits=lim) - ref).max())
-        fast, plain = paired_median_times(
-            lambda h=hier, li=lim: tpik(h, N, limits=li),
-            lambda h=hier, li=lim: tpik_literal(h, N, limits=li),
-            args.solves,
-        )
-        ratio = fast[1] / plain[1]
-        worst = max(worst, ratio)
+        zero = sum(not np.any(np.asarray(a) > 0.0) for _, a, _ in hier)
+        skipped = int(np.count_nonzero(tpik_with_free_dofs(hier, N, limits=lim)[1] < 0))
+        fns: list[tuple[Callable[[], object], int]] = []
+        errs = []
+        for eta, _ in etas:
+            ref = tpik_literal(hier, N, eta=eta, limits=lim)
+            errs.append(float(np.abs(tpik(hier, N, eta=eta, limits=lim) - ref).max()))
+            fns.append((lambda h=hier, li=lim, e=eta: tpik(h, N, eta=e, limits=li), batch))
+            fns.append(
+                (lambda h=hier, li=lim, e=eta: tpik_literal(h, N, eta=e, limits=li), plain_batch)
+            )
+        times = interleaved_median_times(fns, rounds)
         print(
-            f"  {fast[0] * 1e3:7.3f} {fast[1] * 1e3:7.3f}"
-            f"     {plain[0] * 1e3:7.3f} {plain[1] * 1e3:7.3f}        {ratio:6.3f}"
-            f"     {label} (max |diff| {err:.1e})"
+            f"\n{label}: {len(hier)} levels, {zero} at activation 0; "
+            f"levels skipped: tpik_literal {zero}, tpik {skipped}\n"
+            "  eta             tpik wall/CPU [ms]  literal wall/CPU [ms]  ratio (CPU)  max |diff|"
         )
-    print(f"\nworst ratio {worst:.3f} (target <= 0.08: faster than the lab's C++ at 0.12-0.21)")
+        for i, (eta, name) in enumerate(etas):
+            fast, plain = times[2 * i], times[2 * i + 1]
+            ratio = fast[1] / plain[1]
+            worst[eta] = max(worst[eta], ratio)
+            best[eta] = min(best[eta], ratio)
+            print(
+                f"  {name:15s} {fast[0] * 1e3:7.3f} {fast[1] * 1e3:7.3f}"
+                f"       {plain[0] * 1e3:7.3f} {plain[1] * 1e3:7.3f}      {ratio:6.3f}"
+                f"      {errs[i]:.1e}"
+            )
+    print()
+    for eta, name in etas:
+        print(f"ratio at eta {name}: {best[eta]:.3f}-{worst[eta]:.3f} over {len(rows)} hierarchies")
+    print(f"load average at the end (/proc/loadavg): {load_average()}")
 
 
 if __name__ == "__main__":
