@@ -41,6 +41,16 @@ class CalibrationError(PipevisionError):
     """A calibration file or data set is missing, malformed or inconsistent."""
 
 
+class ImplausibleCalibration(CalibrationError):
+    """A calibration converged on a result no real rig gives.
+
+    A 280 m baseline, a hand-eye error of kilometres: nothing is written unless the user
+    insists (--accept-implausible).
+    """
+
+    exit_code = EXIT_FAILED_RUN
+
+
 class ModelError(PipevisionError):
     """A robot model (URDF) cannot be loaded or lacks a needed link or joint."""
 

@@ -10,6 +10,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from pipevision.calibration.flat_port import FlatPortCalibration
+from pipevision.calibration.report import FAIR_RMS_PX, GOOD_RMS_PX, grade
 from pipevision.calibration.stereo_calib import StereoCalibration
 
 
@@ -36,6 +37,7 @@ def flat_port_report(flat: FlatPortCalibration, cal: StereoCalibration) -> dict[
         "model": "flat_port",
         "lens_source": "estimated in water" if flat.lens_estimated else "in-air calibration",
         "rms_px": flat.rms_px,
+        "verdict": grade(flat.rms_px, GOOD_RMS_PX, FAIR_RMS_PX),
         "pinhole_rms_px": cal.rms_px,
         "per_view_rms_px": flat.per_view_rms_px.tolist(),
         "left": _port_doc(h.left, flat.d0_sigma_m[0], flat.normal_sigma_deg[0]),
@@ -52,7 +54,8 @@ def flat_port_summary(flat: FlatPortCalibration, cal: StereoCalibration) -> str:
     h = flat.housing
     lines = [
         f"flat ports (lenses {'estimated in water' if flat.lens_estimated else 'from air'}): "
-        f"refracted RMS {flat.rms_px:.3f} px (in-water pinhole {cal.rms_px:.3f} px)"
+        f"refracted RMS {flat.rms_px:.3f} px ({grade(flat.rms_px, GOOD_RMS_PX, FAIR_RMS_PX)}; "
+        f"in-water pinhole {cal.rms_px:.3f} px)"
     ]
     for side, cam, s_d, s_n in (
         ("left", h.left, flat.d0_sigma_m[0], flat.normal_sigma_deg[0]),

@@ -35,6 +35,12 @@ from pipevision.calibration.flat_port_report import (
 )
 from pipevision.calibration.intrinsics import CalibConfig
 from pipevision.calibration.output import calibration_manifest, staged_folder
+from pipevision.calibration.plausibility import (
+    flat_port_doubts,
+    refuse_implausible,
+    stereo_doubts,
+    system_doubts,
+)
 from pipevision.calibration.report import (
     plot_board_errors,
     plot_coverage,
@@ -77,8 +83,19 @@ def expand_glob(pattern: str, what: str) -> list[str]:
     return files
 
 
+def _finite_or_null(value: object) -> object:
+    """`value` with every NaN or inf float replaced by None (JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if np.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_or_null(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_or_null(v) for v in value]
+    return value
+
+
 def _write_json(path: Path, doc: dict) -> None:
-    path.write_text(json.dumps(doc, indent=1))
+    path.write_text(json.dumps(_finite_or_null(doc), indent=1, allow_nan=False))
 
 
 def run_stereo(
@@ -91,6 +108,7 @@ def run_stereo(
     housing: str | None = None,
     air_calib: str | Path | None = None,
     port: PortConfig | None = None,
+    accept_implausible: bool = False,
 ) -> tuple[StereoCalibration, str]:
     """Calibrate a stereo rig from image globs and write the result folder.
 
@@ -104,8 +122,16 @@ def run_stereo(
     writes housing.yaml, per_view_error_flat_port.png and report.json's `flat_port` section;
     left.yaml/right.yaml are then the best in-water pinhole approximation.
 
+    A result without physical sense (`calibration.plausibility`: a baseline beyond metres or
+    under a millimetre, a flat-port fit worse than the in-water pinhole or a port beyond 100 mm,
+    NaN) raises `ImplausibleCalibration` and writes nothing, unless `accept_implausible`
+    (then written, its doubts in the summary and in report.json's `implausible`).
+
     Returns:
         (the calibration, the one-screen summary).
+
+    Raises:
+        ImplausibleCalibration: see above.
     """
     if housing not in (None, "flat"):
         raise CalibrationError(f"housing must be 'flat' or None, got {housing!r}")
@@ -121,6 +147,8 @@ def run_stereo(
             cal.corners_left, cal.corners_right, board, cal.left.Ts_cam_board, start_T, lenses,
             cal.rig, port,
         )  # fmt: skip
+    doubts = stereo_doubts(cal, board) + ([] if flat is None else flat_port_doubts(flat, cal))
+    doubts = refuse_implausible(doubts, accept_implausible, "the stereo calibration")
     out = Path(out)
     files = ["left.yaml", "right.yaml"]
     stale: list[str] = []  # outputs of an earlier run into `out` that this one replaces by none
@@ -147,6 +175,7 @@ def run_stereo(
         else:
             stale += [HOUSING_FILE, "per_view_error_flat_port.png"]
         doc["files"] = files
+        doc["implausible"] = doubts
         _write_json(stage / "report.json", doc)
     for name in stale:
         (out / name).unlink(missing_ok=True)
@@ -155,7 +184,7 @@ def run_stereo(
         summary += "\n" + doc["camchain_note"]
     if flat is not None:
         summary += "\n" + flat_port_summary(flat, cal)
-    return cal, summary
+    return cal, summary + "".join(f"\nWARNING (accepted): {d}" for d in doubts)
 
 
 def load_camera(path: str | Path) -> CameraModel:
@@ -215,6 +244,7 @@ def run_system(
     calib: str | None = None,
     board_transform: str | None = None,
     progress: bool = True,
+    accept_implausible: bool = False,
 ) -> tuple[SystemCalibration, str]:
     """Calibrate the system extrinsics from an image glob and arm poses; write the folder.
 
@@ -222,8 +252,15 @@ def run_system(
     system_extrinsics.yaml (T_base_cam, and T_vehicle_cam through the robot model's
     T_vehicle_base).
 
+    A result without physical sense (a median board error beyond centimetres, a camera metres
+    from its mount, NaN: joints in degrees, poses in the wrong unit, a board in centimetres)
+    raises `ImplausibleCalibration` and writes nothing, unless `accept_implausible`.
+
     Returns:
         (the calibration, the one-screen summary).
+
+    Raises:
+        ImplausibleCalibration: see above.
     """
     config = config or SystemConfig()
     images = expand_glob(images_glob, "calibration")
@@ -236,6 +273,8 @@ def run_system(
     camera = load_camera(calib) if calib else None
     W = load_transform(board_transform) if board_transform else None
     cal = calibrate_system_files(images, Ts, board, config, camera, W, progress=progress)
+    doubts = system_doubts(cal, board, arm.poses_unit if arm.poses else "m")
+    doubts = refuse_implausible(doubts, accept_implausible, "the system calibration")
     out = Path(out)
     files = []
     T_vehicle_cam = None
@@ -257,5 +296,7 @@ def run_system(
         plot_board_errors(cal, stage / "board_error.png")
         files += ["report.json", "board_error.png"]
         doc["files"] = files
+        doc["implausible"] = doubts
         _write_json(stage / "report.json", doc)
-    return cal, system_summary(cal, [str(out / f) for f in files], T_vehicle_cam)
+    summary = system_summary(cal, [str(out / f) for f in files], T_vehicle_cam)
+    return cal, summary + "".join(f"\nWARNING (accepted): {d}" for d in doubts)

@@ -25,6 +25,10 @@ def _common(q: argparse.ArgumentParser) -> None:
                    help="no grid check/repair of the corners (to compare with OpenCV)")  # fmt: skip
     q.add_argument("--workers", type=types.count, default=2, help="corner detection processes")
     q.add_argument("--no-progress", action="store_true", help="no progress bars")
+    q.add_argument("--accept-implausible", action="store_true",
+                   help="write a result without physical sense (a baseline beyond metres, "
+                   "a hand-eye error beyond centimetres) instead of refusing it (exit 1)",
+                   )  # fmt: skip
 
 
 def add(sub: argparse._SubParsersAction) -> None:
@@ -109,6 +113,7 @@ def run_stereo(args: argparse.Namespace) -> int:
     _, summary = calibrate(
         args.left, args.right, board, args.out, config, progress=not args.no_progress,
         housing="flat" if args.housing == "flat" else None, air_calib=args.air_calib, port=port,
+        accept_implausible=args.accept_implausible,
     )  # fmt: skip
     print(summary)
     return 0
@@ -146,7 +151,7 @@ def run_system(args: argparse.Namespace) -> int:
     board = Board.parse(args.pattern, args.square)
     _, summary = calibrate(
         args.images, arm, board, args.out, config, args.calib, args.board_transform,
-        progress=not args.no_progress,
+        progress=not args.no_progress, accept_implausible=args.accept_implausible,
     )  # fmt: skip
     print(summary)
     return 0

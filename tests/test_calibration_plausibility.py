@@ -1,0 +1,136 @@
+"""Calibrations without physical sense are refused, with the likely cause, and nothing written.
+
+Units a user gets wrong (a square in millimetres, poses in millimetres read as metres), a fit
+worse than no model and NaN: exit 1 (`ImplausibleCalibration`), no output folder, unless
+--accept-implausible (written, the doubts in the summary and in report.json; NaN never).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from conftest import SHARED_DATA, needs_shared
+
+from pipevision.calibration.board_images import (
+    SyntheticSetConfig,
+    board_views,
+    write_board_stereo_set,
+)
+from pipevision.calibration.plausibility import (
+    MAX_PORT_DISTANCE_M,
+    flat_port_doubts,
+    refuse_implausible,
+)
+from pipevision.calibration.workflow import _finite_or_null
+from pipevision.camera import CameraModel
+from pipevision.cli import main
+from pipevision.errors import EXIT_FAILED_RUN, CalibrationError, ImplausibleCalibration
+from pipevision.stereo import StereoRig
+from pipevision.transforms import make_T
+
+TABB = SHARED_DATA / "handeye_tabb1"
+CFG = SyntheticSetConfig(cols=7, rows=5, square_m=0.03, range_m=(0.3, 0.45), max_tilt_deg=45)
+
+
+@pytest.fixture(scope="module")
+def stereo_set(tmp_path_factory):
+    K = np.array([[300.0, 0, 160], [0, 300, 120], [0, 0, 1]])
+    cam = CameraModel(320, 240, K, [-0.1, 0.02, 0, 0, 0], "plumb_bob", "c")
+    rig = StereoRig(cam, cam, make_T(np.eye(3), [-0.1, 0, 0]))
+    rng = np.random.default_rng(12)
+    folder = tmp_path_factory.mktemp("plausibility_set")
+    write_board_stereo_set(rig, board_views(rig, CFG, 8, rng), CFG, folder, rng)
+    return folder
+
+
+def _stereo(folder: Path, out: Path, square: str, *extra: str) -> list[str]:
+    return ["calibrate", "stereo", "--left", str(folder / "left_*.png"),
+            "--right", str(folder / "right_*.png"), "--pattern", "7x5", "--square", square,
+            "--out", str(out), "--no-progress", *extra]  # fmt: skip
+
+
+def test_square_in_millimetres_is_refused_with_the_cause(stereo_set, tmp_path, capsys):
+    out = tmp_path / "mm"
+    assert main(_stereo(stereo_set, out, "30")) == EXIT_FAILED_RUN
+    err = capsys.readouterr().err
+    assert (
+        re.search(r"baseline (99\.9|100\.0)\d* m", err)
+        and "is --square in metres (0.04 for 40 mm squares)?" in err
+    )
+    assert "--accept-implausible" in err
+    assert not out.exists()
+
+
+def test_insisting_writes_it_with_the_doubts(stereo_set, tmp_path, capsys):
+    out = tmp_path / "mm"
+    assert main(_stereo(stereo_set, out, "30", "--accept-implausible")) == 0
+    text = capsys.readouterr().out
+    assert re.search(r"WARNING \(accepted\): baseline (99\.9|100\.0)", text)
+    doc = json.loads((out / "report.json").read_text())
+    assert len(doc["implausible"]) == 1 and "is --square in metres" in doc["implausible"][0]
+    assert (out / "left.yaml").is_file()
+
+
+def test_a_plausible_calibration_records_no_doubts(stereo_set, tmp_path, capsys):
+    out = tmp_path / "ok"
+    assert main(_stereo(stereo_set, out, "0.03")) == 0
+    assert "WARNING" not in capsys.readouterr().out
+    assert json.loads((out / "report.json").read_text())["implausible"] == []
+
+
+@needs_shared(TABB)
+def test_hand_eye_poses_in_the_wrong_unit_are_refused(tmp_path, capsys):
+    """The TABB poses are in millimetres: read as metres, the arm is 1000x too large."""
+    out = tmp_path / "tabb"
+    code = main(["calibrate", "system", "--images", str(TABB / "image*.png"),
+                 "--poses", str(TABB / "robot_cali.txt"), "--poses-convention", "T_gripper_base",
+                 "--poses-unit", "m", "--arrangement", "eye-in-hand", "--pattern", "8x6",
+                 "--square", "0.0285", "--out", str(out), "--no-progress"])  # fmt: skip
+    assert code == EXIT_FAILED_RUN
+    err = capsys.readouterr().err
+    assert "is beyond centimetres" in err and "is --poses-unit right" in err
+    assert "radians" in err
+    assert not out.exists()
+
+
+def _flat(rms: float, d0: float, lens_estimated: bool = False) -> SimpleNamespace:
+    cam = SimpleNamespace(port=SimpleNamespace(d0_m=d0))
+    housing = SimpleNamespace(left=cam, right=cam, T_right_left=np.eye(4))
+    return SimpleNamespace(rms_px=rms, housing=housing, lens_estimated=lens_estimated)
+
+
+def test_flat_port_fits_worse_than_no_ports_or_ports_far_away_are_doubted():
+    cal = SimpleNamespace(rms_px=0.196)
+    assert flat_port_doubts(_flat(0.15, 0.03), cal) == []  # type: ignore[arg-type]
+    assert flat_port_doubts(_flat(0.21, 0.03), cal) == []  # as good, within the fits' noise
+    (worse,) = flat_port_doubts(_flat(2.312, 0.03), cal)  # type: ignore[arg-type]
+    assert "2.312 px against 0.196 px" in worse and "--air-calib" in worse
+    far = flat_port_doubts(_flat(0.15, 7.09), cal)  # type: ignore[arg-type]
+    assert len(far) == 2 and all("7090 mm is outside 0-100 mm" in d for d in far)
+    assert len(flat_port_doubts(_flat(0.15, -0.001), cal)) == 2  # type: ignore[arg-type]
+    assert flat_port_doubts(_flat(0.15, MAX_PORT_DISTANCE_M), cal) == []  # type: ignore[arg-type]
+    (nan,) = flat_port_doubts(_flat(math.nan, 0.03), cal)  # type: ignore[arg-type]
+    assert "NaN or inf" in nan
+
+
+def test_nan_is_refused_even_when_the_user_insists():
+    assert refuse_implausible([], accept=False, what="x") == []
+    assert refuse_implausible(["far"], accept=True, what="x") == ["far"]
+    with pytest.raises(ImplausibleCalibration, match="x makes no physical sense: far"):
+        refuse_implausible(["far"], accept=False, what="x")
+    with pytest.raises(ImplausibleCalibration, match=r"\(nothing was written\)"):
+        refuse_implausible(["the result holds NaN or inf: the solver diverged"], True, "x")
+    assert issubclass(ImplausibleCalibration, CalibrationError)
+    assert ImplausibleCalibration.exit_code == EXIT_FAILED_RUN
+
+
+def test_report_json_holds_null_where_a_figure_is_nan():
+    doc = {"std_t_m": [math.nan, 1.0], "a": {"b": math.inf}, "n": 3, "s": "x"}
+    assert _finite_or_null(doc) == {"std_t_m": [None, 1.0], "a": {"b": None}, "n": 3, "s": "x"}
+    json.dumps(_finite_or_null(doc), allow_nan=False)
