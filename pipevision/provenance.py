@@ -143,16 +143,51 @@ def camera_info_record(infos: Mapping[str, Mapping[str, Any]], topics: Any = Non
     return out
 
 
+SAMPLE_BYTES, SAMPLES, TAIL_BYTES = 1 << 16, 16, 1 << 20  # what sampled_sha256 reads
+
+
+def sampled_sha256(path: str | Path) -> str:
+    """sha256 of a file's size, 16 evenly spaced 64 KiB samples and its last 1 MiB.
+
+    Cheap for a bag of any size (at most 2 MiB read) and different for another recording that
+    happens to have the same name, size and mtime: a bag's index (ROS 1's chunk infos, the mcap
+    summary) lies in its tail, and the samples cover its messages.
+    """
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        h.update(size.to_bytes(8, "little"))
+        stops = {min(size, (size * i) // SAMPLES) for i in range(SAMPLES)}
+        for start in sorted(stops | {max(0, size - TAIL_BYTES)}):
+            f.seek(start)
+            h.update(f.read(TAIL_BYTES if start == max(0, size - TAIL_BYTES) else SAMPLE_BYTES))
+    return h.hexdigest()
+
+
 def input_record(path: str | Path) -> dict[str, Any]:
-    """{"path", "size", "mtime_ns"} of a file; a folder lists its files (`files`) as well."""
+    """{"path", "size", "mtime_ns", "sampled_sha256"} of a file; a folder lists its files too.
+
+    The content is identified by `sampled_sha256` (a folder's by that of its files' hashes),
+    so a resume into the rows of another recording with the same name, size and mtime is
+    refused (`record_changes`).
+    """
     p = Path(path).resolve()
     st = p.stat()
     if not p.is_dir():
-        return {"path": str(p), "size": st.st_size, "mtime_ns": st.st_mtime_ns}
-    files = {}
+        return {
+            "path": str(p),
+            "size": st.st_size,
+            "mtime_ns": st.st_mtime_ns,
+            "sampled_sha256": sampled_sha256(p),
+        }
+    files: dict[str, dict[str, Any]] = {}
     for f in sorted(x for x in p.rglob("*") if x.is_file()):
         s = f.stat()
-        files[str(f.relative_to(p))] = {"size": s.st_size, "mtime_ns": s.st_mtime_ns}
+        files[str(f.relative_to(p))] = {
+            "size": s.st_size,
+            "mtime_ns": s.st_mtime_ns,
+            "sampled_sha256": sampled_sha256(f),
+        }
     size = sum(v["size"] for v in files.values())
     mtime = max((v["mtime_ns"] for v in files.values()), default=st.st_mtime_ns)
     return {"path": str(p), "size": size, "mtime_ns": mtime, "files": files}
@@ -289,9 +324,21 @@ def _input_changes(old: list[Mapping[str, Any]], new: list[Mapping[str, Any]]) -
             a, b = o[name], n[name]
             if a.get("size") != b.get("size"):
                 out.append(f"input {name} modified (size {a.get('size')} -> {b.get('size')} bytes)")
+            elif _content(a) != _content(b):
+                out.append(
+                    f"input {name} has other contents (sampled sha256 {_short(_content(a))} -> "
+                    f"{_short(_content(b))}) under the same name and size: another recording?"
+                )
             elif a.get("mtime_ns") != b.get("mtime_ns") or a.get("files") != b.get("files"):
                 out.append(f"input {name} modified (mtime {_when(a)} -> {_when(b)})")
     return out
+
+
+def _content(item: Mapping[str, Any]) -> Any:
+    """The content hash of an input record: its own, or its files' (None in older records)."""
+    if "files" in item:
+        return [f.get("sampled_sha256") for f in item["files"].values()]
+    return item.get("sampled_sha256")
 
 
 def _when(item: Mapping[str, Any]) -> str:

@@ -23,10 +23,13 @@ from pipevision.io.bags import BagConfig
 from pipevision.io.process_bag import ProcessBagConfig, process_bag, process_bags
 from pipevision.io.results import ResultsWriter, read_rows
 from pipevision.provenance import (
+    _input_changes,
     calibration_record,
+    input_record,
     package_info,
     read_manifest,
     record_changes,
+    sampled_sha256,
     to_jsonable,
 )
 
@@ -139,8 +142,9 @@ def test_same_inputs_resume_and_the_manifest_records_them(tmp_path, bag):
     assert rec["calibration"]["source"] == "camera_info"
     assert rec["calibration"]["sha256"] == report.calib_sha256
     assert rec["inputs"] == [
-        {"path": str(bag.resolve()), "size": bag.stat().st_size, "mtime_ns": bag.stat().st_mtime_ns}
-    ]
+        {"path": str(bag.resolve()), "size": bag.stat().st_size, "mtime_ns": bag.stat().st_mtime_ns,
+         "sampled_sha256": sampled_sha256(bag)}
+    ]  # fmt: skip
     assert rec["config"]["bag"]["tolerance_s"] == 0.005
     assert rec["config"]["processor"]["config"]["radius_m"] == 0.05
     assert rec["config"]["processor"]["factory"] == "test_provenance:configured_processor"
@@ -321,3 +325,32 @@ def test_a_run_that_failed_before_its_first_row_is_not_resumed(tmp_path):
         bag, configured_processor, dataclasses.replace(cfg, calib=tmp_path / "calib")
     )
     assert report.complete and report.processed == N
+
+
+def test_another_recording_with_the_same_name_size_and_mtime_is_told_apart(tmp_path):
+    """Provenance by content: two bags alike in name, size and mtime but not in bytes."""
+    size = 3 * (1 << 20) + 12345
+    rng = np.random.default_rng(0)
+    a, b = tmp_path / "a" / "run" / "run_0.db3", tmp_path / "b" / "run" / "run_0.db3"
+    for p in (a, b):
+        p.parent.mkdir(parents=True)
+    data = rng.integers(0, 256, size, dtype=np.uint8).tobytes()
+    a.write_bytes(data)
+    for where in (size - 10, size * 5 // 16):  # in the index tail, at a sample's start
+        changed = bytearray(data)
+        changed[where] ^= 0xFF
+        b.write_bytes(bytes(changed))
+        os.utime(b, ns=(a.stat().st_atime_ns, a.stat().st_mtime_ns))
+        ra, rb = input_record(a), input_record(b)
+        assert (ra["size"], ra["mtime_ns"]) == (rb["size"], rb["mtime_ns"])
+        (line,) = _input_changes([ra], [rb])
+        assert "has other contents" in line and "another recording?" in line
+    b.write_bytes(data)
+    os.utime(b, ns=(a.stat().st_atime_ns, a.stat().st_mtime_ns))
+    assert _input_changes([input_record(a)], [input_record(b)]) == []  # a copy is the same
+    folder_a, folder_b = a.parent, b.parent  # a ROS 2 bag is a folder
+    assert _input_changes([input_record(folder_a)], [input_record(folder_b)]) == []
+    b.write_bytes(bytes(changed))
+    os.utime(b, ns=(a.stat().st_atime_ns, a.stat().st_mtime_ns))
+    (line,) = _input_changes([input_record(folder_a)], [input_record(folder_b)])
+    assert "has other contents" in line

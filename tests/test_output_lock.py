@@ -1,0 +1,78 @@
+"""One writer per output folder: a second run is refused with the holder's name, a dead one's lock
+is taken over, and a killed holder (SIGKILL: no clean-up at all) leaves no lock behind."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from pipevision.errors import OutputError
+from pipevision.output_lock import LOCK_NAME, lock_holder, output_lock
+
+HOLD = """
+import sys, time
+from pipevision.output_lock import output_lock
+with output_lock(sys.argv[1], "process-bag"):
+    print("held", flush=True)
+    time.sleep(60)
+"""
+
+
+def test_a_second_writer_is_refused_and_named(tmp_path):
+    with output_lock(tmp_path / "out", "process-bag") as folder:
+        assert folder == tmp_path / "out"
+        held = lock_holder(folder)
+        assert held is not None and held["pid"] == os.getpid()
+        assert held["command"] == "process-bag"
+        with pytest.raises(OutputError, match=r"being written by `pipevision process-bag` \(pid"):
+            with output_lock(folder, "sim campaign"):
+                pass
+    assert lock_holder(tmp_path / "out") is None  # released: empty
+    with output_lock(tmp_path / "out", "sim campaign"):  # and free again
+        assert lock_holder(tmp_path / "out")["command"] == "sim campaign"  # type: ignore[index]
+
+
+def test_another_process_is_refused_until_it_is_killed(tmp_path):
+    out = tmp_path / "out"
+    holder = subprocess.Popen([sys.executable, "-c", HOLD, str(out)], stdout=subprocess.PIPE,
+                              text=True)  # fmt: skip
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        with pytest.raises(OutputError, match=f"pid {holder.pid} on"):
+            with output_lock(out, "process-bag"):
+                pass
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait(10)
+    assert lock_holder(out)["pid"] == holder.pid  # type: ignore[index]  # left as it was
+    with output_lock(out, "process-bag"):  # the kernel released the dead holder's flock
+        assert lock_holder(out)["pid"] == os.getpid()  # type: ignore[index]
+
+
+def test_a_stale_lock_file_is_taken_over_with_a_word(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    done = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    stale = {"command": "process-bag", "pid": int(done.stdout), "host": "h", "since_utc": "t"}
+    (out / LOCK_NAME).write_text(json.dumps(stale))
+    t0 = time.perf_counter()
+    with output_lock(out, "process-bag"):
+        pass
+    assert time.perf_counter() - t0 < 1.0  # no waiting on a stale lock
+    err = capsys.readouterr().err
+    assert f"taking over the lock left by `pipevision process-bag` (pid {stale['pid']}" in err
+
+
+def test_an_unwritable_place_is_an_output_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(OutputError, match="cannot create the output lock"):
+        with output_lock(blocker / "out", "process-bag"):
+            pass
