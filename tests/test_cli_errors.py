@@ -127,10 +127,11 @@ def test_the_installed_command_prints_no_traceback(argv, code, fixtures):
 def test_debug_shows_the_traceback(tmp_path, capsys):
     from pipevision.cli import main
 
-    assert main(["render", "--condition", "murky", "--out", str(tmp_path / "x"), "--debug"]) == 2
+    nope = str(tmp_path / "nope")
+    assert main(["render", "--calib", nope, "--out", str(tmp_path / "x"), "--debug"]) == 3
     err = capsys.readouterr().err
-    assert "Traceback" in err and "ConfigError" in err
-    assert err.strip().splitlines()[-1].startswith("pipevision render: error: unknown condition")
+    assert "Traceback" in err and "CalibrationError" in err
+    assert err.strip().splitlines()[-1].startswith(f"pipevision render: error: {nope}")
 
 
 def test_demo_exits_1_when_the_trial_fails(monkeypatch, capsys):

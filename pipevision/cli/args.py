@@ -13,6 +13,20 @@ from pathlib import Path
 
 from pipevision.errors import ConfigError
 
+# The names a --condition flag takes: a mission condition (Table I: sensors, water, start; the
+# keys of mission.conditions.CONDITIONS) or a water condition (the renderer's, of
+# sim.conditions.CONDITIONS). Written here so that building the parser imports neither package
+# (tests/test_cli_voice.py holds them equal to the registries).
+MISSION_CONDITIONS = (
+    "bad_visibility_manual",
+    "no_dvl_no_compensation",
+    "dvl_filtered_compensation",
+    "dvl_unfiltered_compensation",
+)
+WATER_CONDITIONS = ("clear", "night", "slightly_turbid", "very_turbid")
+MISSION_NAMES = ", ".join(MISSION_CONDITIONS)
+WATER_NAMES = ", ".join(WATER_CONDITIONS)
+
 
 def _number(text: str) -> float:
     try:

@@ -29,7 +29,7 @@ def add_topic_arguments(p: argparse.ArgumentParser) -> None:
         flag = "--" + name.replace("_", "-")
         p.add_argument(flag, metavar="TOPIC", help=f"{what} (default: found by convention)")
     p.add_argument("--tolerance-ms", type=types.positive, default=5.0,
-                   help="largest left/right stamp difference of a pair [ms] (5)")  # fmt: skip
+                   help="largest left/right stamp difference of a pair [ms]")  # fmt: skip
     p.add_argument(
         "--imu-frame",
         default="vehicle",

@@ -18,8 +18,8 @@ def _common(q: argparse.ArgumentParser) -> None:
     q.add_argument("--square", type=types.positive, required=True, help="square side [m]")
     q.add_argument("--out", type=types.out_dir, required=True, help="output folder")
     q.add_argument("--drop-outliers", action="store_true", help="recalibrate without them")
-    q.add_argument("--min-views", type=types.count, default=6, help="fewest usable views (6)")
-    q.add_argument("--subpix-window", type=types.count, default=None, metavar="PX",
+    q.add_argument("--min-views", type=types.count, default=6, help="fewest usable views")
+    q.add_argument("--subpix-window", type=types.count, default=None, metavar="PIXELS",
                    help="cornerSubPix half-window (default: 0.4 x spacing, <= 11)")  # fmt: skip
     q.add_argument("--plain-opencv-corners", action="store_true",
                    help="no grid check/repair of the corners (to compare with OpenCV)")  # fmt: skip
@@ -41,7 +41,8 @@ def add(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--left", required=True, help="glob of the left images (quote it)")
     s.add_argument("--right", required=True, help="glob of the right images (quote it)")
     _common(s)
-    s.add_argument("--model", default="plumb_bob", choices=("plumb_bob", "rational_polynomial"))
+    s.add_argument("--model", default="plumb_bob", choices=("plumb_bob", "rational_polynomial"),
+                   help="lens distortion model (ROS camera_info's distortion_model)")  # fmt: skip
     s.add_argument("--k3", action="store_true", help="plumb_bob: estimate k3 too (no camchain)")
     s.add_argument("--fix-intrinsics", action="store_true",
                    help="stereo step keeps the per-camera intrinsics")  # fmt: skip
@@ -51,7 +52,7 @@ def add(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--air-calib", metavar="DIR", default=None,
                    help="--housing flat: the lenses' calibration folder, made in air "
                    "(default: estimated from the in-water views, with a warning)")  # fmt: skip
-    s.add_argument("--port-thickness", type=types.positive, default=None, metavar="M",
+    s.add_argument("--port-thickness", type=types.positive, default=None, metavar="THICKNESS",
                    help="--housing flat: glass thickness [m] (0.010)")  # fmt: skip
     s.add_argument("--n-glass", type=types.positive, default=None,
                    help="--housing flat: glass refractive index (1.49, acrylic)")  # fmt: skip
@@ -67,7 +68,8 @@ def add(sub: argparse._SubParsersAction) -> None:
     y.add_argument("--poses-convention", default="T_base_gripper",
                    choices=("T_base_gripper", "T_gripper_base"),
                    help="gripper pose in the base, or its inverse (robot_cali.txt)")  # fmt: skip
-    y.add_argument("--poses-unit", default="m", choices=("m", "cm", "mm"))
+    y.add_argument("--poses-unit", default="m", choices=("m", "cm", "mm"),
+                   help="unit of the translations in --poses")  # fmt: skip
     y.add_argument("--arrangement", default="eye-to-hand", choices=("eye-to-hand", "eye-in-hand"),
                    help="eye-to-hand: camera fixed, board on the wrist (MARIS)")  # fmt: skip
     y.add_argument("--method", default=None,
@@ -76,7 +78,7 @@ def add(sub: argparse._SubParsersAction) -> None:
     y.add_argument("--board-transform", help="text file, 4x4 board pose in the link [m]")
     y.add_argument("--calib", help="intrinsics: calibration folder or camchain.yaml "
                    "(default: calibrate them from these images)")  # fmt: skip
-    y.add_argument("--link", default="arm_link_7", help="link holding the board (arm_link_7)")
+    y.add_argument("--link", default="arm_link_7", help="link holding the board")
     y.add_argument("--urdf", default=None, help="robot model (default: the packaged URDF)")
     y.add_argument("--no-refine", action="store_true", help="skip the reprojection refinement")
     y.set_defaults(run=run_system, parser=y)

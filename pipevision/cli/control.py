@@ -44,14 +44,17 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--condition",
         default=None,
-        help="mission condition, as the plant's (default dvl_filtered_compensation)",
+        choices=types.MISSION_CONDITIONS,
+        metavar="NAME",
+        help="mission condition, as the plant's (default dvl_filtered_compensation): "
+        + types.MISSION_NAMES,
     )
     p.add_argument("--seed", type=types.seed, default=0, help="seed of the trial, as the plant's")
     p.add_argument(
         "--scale",
         type=types.positive,
         default=0.5,
-        help="image scale of the poses' camera, as the plant's (0.5)",
+        help="image scale of the poses' camera, as the plant's",
     )
     p.add_argument(
         "--start",
@@ -68,13 +71,13 @@ def add(sub: argparse._SubParsersAction) -> None:
         "--stale-abort",
         type=types.positive,
         default=3.0,
-        help="poses stale this long in a vision phase: abort safely [s] (3)",
+        help="poses stale this long in a vision phase: abort safely [s]",
     )
     p.add_argument(
         "--pose-max-age",
         type=types.positive,
         default=0.5,
-        help="poses older than this are stale: hold the vehicle and arm [s] (0.5)",
+        help="poses older than this are stale: hold the vehicle and arm [s]",
     )
     p.set_defaults(run=run, parser=p)
 

@@ -13,7 +13,9 @@ def add(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="one closed-loop grasp trial of the default scenario")
     p.add_argument("--out", type=types.out_dir, default="out/demo", help="recording folder")
     p.add_argument("--seed", type=types.seed, default=0, help="seed of the trial (0)")
-    p.add_argument("--condition", default=None, help="(default dvl_filtered_compensation)")
+    p.add_argument("--condition", default=None, choices=types.MISSION_CONDITIONS, metavar="NAME",
+                   help="mission condition (default dvl_filtered_compensation): "
+                   + types.MISSION_NAMES)  # fmt: skip
     p.add_argument("--scale", type=types.positive, default=0.5, help="of 1292x964: 1, 0.5, 0.25")
     p.add_argument(
         "--perception",

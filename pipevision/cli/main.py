@@ -40,6 +40,28 @@ from pipevision.errors import (
 COMMANDS = (render, detect, demo, sim, control, calibrate, bags, stream, view, config)
 
 
+class DefaultsFormatter(argparse.HelpFormatter):
+    """Every option's help shows its default in one form, "(default: X)", unless it says it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        d = action.default
+        shown = "default" in text or d is None or d is argparse.SUPPRESS or isinstance(d, bool)
+        if shown or not action.option_strings:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+def parsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
+    """`parser` and every subcommand's parser below it, depth first."""
+    out = [parser]
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in dict.fromkeys(action.choices.values()):  # aliases once
+                out += parsers(sub)
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `pipevision` command, with every subcommand."""
     parser = argparse.ArgumentParser(
@@ -54,6 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in COMMANDS:
         module.add(sub)
+    for p in parsers(parser):
+        p.formatter_class = DefaultsFormatter
     return parser
 
 

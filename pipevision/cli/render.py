@@ -11,7 +11,11 @@ def add(sub: argparse._SubParsersAction) -> None:
     """Declare `render`."""
     p = sub.add_parser("render", help="render one synthetic underwater stereo pair with its truth")
     p.add_argument(
-        "--condition", default="clear", help="clear, night, slightly_turbid or very_turbid"
+        "--condition",
+        default="clear",
+        choices=types.WATER_CONDITIONS,
+        metavar="NAME",
+        help="water condition: " + types.WATER_NAMES,
     )
     p.add_argument("--seed", type=types.seed, default=0, help="seed of the scene and the noise")
     p.add_argument("--calib", default=None, help="calibration folder (default: calib/sim)")

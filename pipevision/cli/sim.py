@@ -20,9 +20,11 @@ def add(sub: argparse._SubParsersAction) -> None:
 
     def common(q: argparse.ArgumentParser) -> None:
         q.add_argument("--scale", type=types.positive, default=0.125, help="0.125: 162x120")
-        q.add_argument("--perception", default="truth", choices=("truth", "pipeline"))
+        q.add_argument("--perception", default="truth", choices=("truth", "pipeline"),
+                       help="truth: the renderer's pipe pose with noise; pipeline: the vision "
+                       "pipeline on rendered pairs")  # fmt: skip
         q.add_argument(
-            "--vision-rate", type=types.positive, default=10.0, help="stereo pairs per s (10)"
+            "--vision-rate", type=types.positive, default=10.0, help="stereo pairs per s"
         )
         q.add_argument("--start", choices=("survey", "over_pipe"), default=None,
                        help="survey: transect towards the pipe; over_pipe: placed above it "
@@ -31,8 +33,10 @@ def add(sub: argparse._SubParsersAction) -> None:
                        help="success once the pipe is held (no lift and transport)")  # fmt: skip
 
     t = ssub.add_parser("trial", help="one trial, its result and optionally a recording")
-    t.add_argument("--condition", default="dvl_filtered_compensation")
-    t.add_argument("--seed", type=types.seed, default=0)
+    t.add_argument("--condition", default="dvl_filtered_compensation", metavar="NAME",
+                   choices=types.MISSION_CONDITIONS,
+                   help=f"mission condition (Table I): {types.MISSION_NAMES}")  # fmt: skip
+    t.add_argument("--seed", type=types.seed, default=0, help="seed of the world and noise")
     t.add_argument("--scheme", default="icat",
                    help="control scheme: icat, sequential, no_activations or single_tpik "
                    "(docs/mission.md, control schemes)")  # fmt: skip
@@ -41,11 +45,15 @@ def add(sub: argparse._SubParsersAction) -> None:
     common(t)
     t.set_defaults(run=run_trial, parser=t)
     c = ssub.add_parser("campaign", help="N seeded trials per condition, CSV + table + plot")
-    c.add_argument("--conditions", default="all", help="comma-separated names, or all")
-    c.add_argument("--schemes", default="icat",
-                   help="comma-separated control schemes, or all; each runs the same seeds "
-                   "(icat)")  # fmt: skip
-    c.add_argument("--n", type=types.count, default=20, help="trials per condition (20)")
+    c.add_argument("--conditions", default="all", metavar="NAMES",
+                   help="comma-separated mission conditions, or all: "
+                   + types.MISSION_NAMES)  # fmt: skip
+    c.add_argument(
+        "--schemes",
+        default="icat",
+        help="comma-separated control schemes, or all; each runs the same seeds",
+    )
+    c.add_argument("--n", type=types.count, default=20, help="trials per condition")
     c.add_argument("--seed", type=types.seed, default=0, help="seed of trial 0 (trial i: seed + i)")
     c.add_argument("--workers", type=types.count, default=None,
                    help="local worker processes on this machine (2)")  # fmt: skip
@@ -81,10 +89,12 @@ def add_plant(ssub: argparse._SubParsersAction) -> None:
     q.add_argument("--refs", type=types.connect_endpoint, required=True, metavar="ENDPOINT",
                    help="the controller's references to connect to (`pipevision control "
                    "--bind`)")  # fmt: skip
-    q.add_argument("--condition", default=None, help="(default dvl_filtered_compensation)")
-    q.add_argument("--seed", type=types.seed, default=0, help="seed of the world and noise (0)")
+    q.add_argument("--condition", default=None, choices=types.MISSION_CONDITIONS, metavar="NAME",
+                   help="mission condition (default dvl_filtered_compensation): "
+                   + types.MISSION_NAMES)  # fmt: skip
+    q.add_argument("--seed", type=types.seed, default=0, help="seed of the world and noise")
     q.add_argument("--scale", type=types.positive, default=0.5,
-                   help="rendered image scale of 1292x964: 1, 0.5, 0.25, 0.125 (0.5)")  # fmt: skip
+                   help="rendered image scale of 1292x964: 1, 0.5, 0.25, 0.125")  # fmt: skip
     q.add_argument(
         "--start",
         choices=("survey", "over_pipe"),
@@ -95,10 +105,10 @@ def add_plant(ssub: argparse._SubParsersAction) -> None:
                    help="plant seconds per wall second (1: real time; below 1 when vision and "
                    "control cannot keep up)")  # fmt: skip
     q.add_argument("--duration", type=types.positive, default=600.0,
-                   help="stop after this much plant time [s] (600)")  # fmt: skip
+                   help="stop after this much plant time [s]")  # fmt: skip
     q.add_argument("--refs-max-age", type=types.positive, default=0.2,
                    help="references older than this (wall) are replaced by zero: station "
-                   "keeping [s] (0.2)")  # fmt: skip
+                   "keeping [s]")  # fmt: skip
     q.add_argument("--truth-poses", type=types.endpoint, default=None, metavar="ENDPOINT",
                    help="also publish the renderer's truth (plus noise) as poses here, for "
                    "tests without a vision process")  # fmt: skip

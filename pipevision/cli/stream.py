@@ -27,12 +27,13 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-frames", type=types.count, default=None,
                    help="stop after this many frames (>= 1; default: all)")  # fmt: skip
     p.add_argument("--max-age", type=types.positive, default=0.5,
-                   help="poses older than this are flagged stale [s] (0.5)")  # fmt: skip
+                   help="poses older than this are flagged stale [s]")  # fmt: skip
     p.add_argument("--start-delay", type=types.non_negative, default=0.5,
-                   help="time for subscribers to join before the first pose [s] (0.5)")  # fmt: skip
+                   help="time for subscribers to join before the first pose [s]")  # fmt: skip
     p.add_argument("--n", type=types.count, default=100, help="render: number of frames")
     p.add_argument("--seed", type=types.seed, default=0, help="render: scene seed")
-    p.add_argument("--condition", default="clear", help="render: water condition")
+    p.add_argument("--condition", default="clear", choices=types.WATER_CONDITIONS, metavar="NAME",
+                   help="render: water condition: " + types.WATER_NAMES)  # fmt: skip
     p.add_argument(
         "--scale",
         type=types.positive,
@@ -43,7 +44,7 @@ def add(sub: argparse._SubParsersAction) -> None:
         "--idle-timeout",
         type=types.positive,
         default=10.0,
-        help="sim: stop when the plant sends no frame for this long [s] (10; the first "
+        help="sim: stop when the plant sends no frame for this long [s] (the first "
         "frame is awaited 60 s)",
     )
     p.add_argument(

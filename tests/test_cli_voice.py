@@ -1,0 +1,89 @@
+"""One voice in the command line, checked over the whole argparse tree.
+
+Every option has a help text, and every option with a value shows its default in one form,
+"(default: X)" (`cli.main.DefaultsFormatter`); metavars name what is given (no units such as
+M or PX); a --condition/--conditions flag lists the names it takes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+
+import pytest
+
+from pipevision.cli import args as types
+from pipevision.cli.main import DefaultsFormatter, build_parser, parsers
+from pipevision.mission.conditions import CONDITIONS as MISSION_CONDITIONS
+from pipevision.sim.conditions import CONDITIONS as WATER_CONDITIONS
+
+UNITS = {"M", "MM", "CM", "PX", "S", "MS", "NS", "DEG", "RAD", "HZ"}
+
+
+def _options() -> list[tuple[str, argparse.Action]]:
+    return [
+        (p.prog, a)
+        for p in parsers(build_parser())
+        for a in p._actions
+        if a.option_strings and not isinstance(a, argparse._HelpAction)
+    ]
+
+
+OPTIONS = _options()
+IDS = [f"{prog} {max(a.option_strings, key=len)}" for prog, a in OPTIONS]
+
+
+def _shown_help(prog: str, action: argparse.Action) -> str:
+    text = DefaultsFormatter(prog)._get_help_string(action) or ""
+    return text % {**vars(action), "prog": prog}
+
+
+def test_the_tree_is_walked():
+    progs = {prog for prog, _ in OPTIONS}
+    assert {"pipevision detect", "pipevision sim trial", "pipevision calibrate stereo"} <= progs
+    assert len(OPTIONS) > 120
+
+
+@pytest.mark.parametrize(("prog", "action"), OPTIONS, ids=IDS)
+def test_every_option_has_help_and_shows_its_default(prog, action):
+    assert action.help and action.help.strip(), "no help text"
+    shown = _shown_help(prog, action)
+    d = action.default
+    if d is not None and d is not argparse.SUPPRESS and not isinstance(d, bool):
+        assert "default" in shown, shown
+        if "default:" in shown and "%(default)" not in (action.help or ""):
+            assert shown.endswith(f"(default: {d})"), shown
+
+
+@pytest.mark.parametrize(("prog", "action"), OPTIONS, ids=IDS)
+def test_metavars_name_what_is_given(prog, action):
+    mv = action.metavar
+    if mv is None or isinstance(mv, tuple):
+        return
+    assert mv not in UNITS, f"{mv}: a unit, not a name (put the unit in the help)"
+    assert re.fullmatch(r"[A-Z][A-Z0-9_]*|[A-Za-z0-9_.:/,]+", mv), mv
+
+
+def test_the_cli_knows_the_registries_names():
+    assert types.MISSION_CONDITIONS == tuple(MISSION_CONDITIONS)
+    assert types.WATER_CONDITIONS == tuple(WATER_CONDITIONS)
+
+
+def test_condition_flags_list_their_names():
+    for prog, action in OPTIONS:
+        flag = max(action.option_strings, key=len)
+        if flag not in ("--condition", "--conditions"):
+            continue
+        names = (
+            MISSION_CONDITIONS
+            if prog.startswith(("pipevision sim", "pipevision control", "pipevision demo"))
+            else WATER_CONDITIONS
+        )
+        text = _shown_help(prog, action) + " ".join(action.choices or ())
+        missing = [n for n in names if n not in text]
+        assert not missing, f"{prog} {flag} does not name {missing}"
+
+
+def test_every_help_page_renders():
+    for p in parsers(build_parser()):
+        assert p.format_help().startswith("usage: ")
