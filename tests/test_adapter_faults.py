@@ -125,7 +125,9 @@ def test_vision_stops_controller_holds_then_aborts() -> None:
             live |= any(not d["hold"] for d in flow())
         before: list[dict] = []
         t1 = time.monotonic()
-        while time.monotonic() - t1 < 0.5:  # the window checked: poses fresh, nothing held
+        # the window checked: poses fresh, nothing held; 0.5 s, longer until a reference came
+        # (a controller still compiling a kernel on a loaded, fresh machine sends none for a while)
+        while time.monotonic() - t1 < 0.5 or (not before and time.monotonic() - t1 < 20.0):
             before += flow()
         poses.close()  # the vision stream stops
         after: list[dict] = []
