@@ -3,7 +3,7 @@ import pytest
 
 from pipevision.control.allocation import PriorityAllocator
 from pipevision.errors import ConfigError
-from pipevision.sim.thrusters import ThrusterParams, configuration_matrix
+from pipevision.vehicle_params import ThrusterParams, configuration_matrix
 
 P = ThrusterParams(max_thrust_N=100.0, max_reverse_thrust_N=100.0)
 B = configuration_matrix(P)

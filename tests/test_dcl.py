@@ -5,7 +5,8 @@ import pytest
 
 from pipevision.control.dcl import PIController, VehicleDCL, VehicleDCLConfig
 from pipevision.errors import ConfigError
-from pipevision.sim.vehicle import VehicleModel, VehicleParams
+from pipevision.sim.vehicle import VehicleModel
+from pipevision.vehicle_params import VehicleParams
 
 
 def test_pi_is_proportional_plus_integral_plus_feedforward():

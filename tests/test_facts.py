@@ -18,8 +18,7 @@ from pipevision.sim.navigation import NavigationConfig
 from pipevision.sim.scenario import ScenarioConfig
 from pipevision.sim.scene import Floor, Pipe
 from pipevision.sim.sensors import SensorSuiteConfig
-from pipevision.sim.thrusters import ThrusterParams
-from pipevision.sim.vehicle import VehicleParams
+from pipevision.vehicle_params import ThrusterParams, VehicleParams
 from pipevision.vision.pipeline import PipelineConfig
 from pipevision.vision.pose.pipe_frame import PipeFrameConfig
 

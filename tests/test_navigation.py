@@ -5,7 +5,8 @@ import pytest
 
 from pipevision.sim.navigation import Navigation, NavigationConfig, _inv3, euler_rate_matrix
 from pipevision.sim.sensors import DvlConfig, GyroConfig, SensorSuite, SensorSuiteConfig
-from pipevision.sim.vehicle import VehicleModel, VehicleParams
+from pipevision.sim.vehicle import VehicleModel
+from pipevision.vehicle_params import VehicleParams
 
 DT = 0.02  # navigation rate 50 Hz, vehicle integrated at 100 Hz
 

@@ -9,7 +9,7 @@ from pipevision.sim.arm_plant import ArmLimits, ArmPlant, Gripper, GripperConfig
 from pipevision.sim.clock import MultiRateClock, period_steps
 from pipevision.sim.plant import Plant, PlantConfig
 from pipevision.sim.sensors import DvlConfig, SensorSuiteConfig
-from pipevision.sim.thrusters import ThrusterParams
+from pipevision.vehicle_params import ThrusterParams
 
 N = 7
 LIMITS = ArmLimits(np.full(N, -2.0), np.full(N, 2.0), np.full(N, 0.5))

@@ -27,8 +27,7 @@ import numpy as np
 
 from pipevision.control.allocation import DEFAULT_LEVELS, PriorityAllocator
 from pipevision.errors import ConfigError
-from pipevision.sim.thrusters import ThrusterParams, configuration_matrix
-from pipevision.sim.vehicle import VehicleParams
+from pipevision.vehicle_params import ThrusterParams, VehicleParams, configuration_matrix
 
 Vec6 = tuple[float, float, float, float, float, float]
 

@@ -43,8 +43,8 @@ from pipevision.sim.render import Renderer
 from pipevision.sim.render_cli import DEFAULT_CALIB
 from pipevision.sim.scene import Pipe, Scene
 from pipevision.sim.sensors import DvlConfig, GyroConfig, SensorSuiteConfig
-from pipevision.sim.vehicle import VehicleParams
 from pipevision.transforms import invert_T, make_T
+from pipevision.vehicle_params import VehicleParams
 
 Progress = Callable[[float, str, str], None]  # (t [s], phase, text)
 

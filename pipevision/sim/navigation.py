@@ -31,7 +31,7 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
 from pipevision.sim.sensors import SensorSuiteConfig
-from pipevision.sim.vehicle import VehicleParams
+from pipevision.vehicle_params import VehicleParams
 
 Vec3 = tuple[float, float, float]
 

@@ -33,8 +33,9 @@ from pipevision.sim.arm_plant import ArmLimits, ArmPlant, ArmPlantConfig, Grippe
 from pipevision.sim.clock import MultiRateClock, period_steps
 from pipevision.sim.navigation import NavEstimate, Navigation, NavigationConfig
 from pipevision.sim.sensors import LowPassFilter, Reading, SensorSuite, SensorSuiteConfig
-from pipevision.sim.thrusters import ThrusterParams, Thrusters
-from pipevision.sim.vehicle import VehicleModel, VehicleParams, VehicleState
+from pipevision.sim.thrusters import Thrusters
+from pipevision.sim.vehicle import VehicleModel, VehicleState
+from pipevision.vehicle_params import ThrusterParams, VehicleParams
 
 
 @dataclass(frozen=True)

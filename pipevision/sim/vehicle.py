@@ -26,61 +26,7 @@ import numpy as np
 from pipevision.errors import ConfigError
 from pipevision.sim.clock import get_integrator
 from pipevision.transforms import R_from_quat_wxyz
-
-Vec3 = tuple[float, float, float]
-Vec6 = tuple[float, float, float, float, float, float]
-
-
-@dataclass(frozen=True)
-class VehicleParams:
-    """Rigid-body, hydrodynamic and hydrostatic parameters (DESIGN.md section 4 defaults).
-
-    A 400 kg R2-class ROV scaled from the public RexROV model; diagonal added mass and damping.
-    """
-
-    mass_kg: float = 400.0  # dry mass (R2: 350-500 kg)
-    inertia_kg_m2: Vec3 = (40.0, 61.0, 53.0)  # Ix, Iy, Iz about the centre of gravity
-    added_mass: Vec6 = (167.0, 262.0, 786.0, 41.0, 65.0, 17.0)  # [kg] x3, [kg m^2] x3
-    linear_damping: Vec6 = (27.0, 25.0, 261.0, 35.0, 40.0, 14.0)  # [N s/m] x3, [N m s/rad] x3
-    quadratic_damping: Vec6 = (268.0, 356.0, 653.0, 52.0, 60.0, 40.0)  # [N s^2/m^2], [N m s^2]
-    r_cb_body_m: Vec3 = (0.0, 0.0, -0.08)  # centre of buoyancy from CG (0.08 m above: assumed)
-    buoyancy_ratio: float = 1.005  # B / W: trimmed 0.5% positive, about 20 N (assumed)
-    gravity_m_s2: float = 9.81
-    current_ned_m_s: Vec3 = (0.0, 0.0, 0.0)  # constant sea current (a pool has none)
-
-    def __post_init__(self) -> None:
-        """Check signs and lengths once, at construction."""
-        if self.mass_kg <= 0 or min(self.inertia_kg_m2) <= 0:
-            raise ConfigError(
-                f"mass and inertia must be > 0, got {self.mass_kg}, {self.inertia_kg_m2}"
-            )
-        for name in ("added_mass", "linear_damping", "quadratic_damping"):
-            val = getattr(self, name)
-            if len(val) != 6 or min(val) < 0:
-                raise ConfigError(f"{name} must be 6 values >= 0, got {val}")
-        if self.buoyancy_ratio <= 0:
-            raise ConfigError(f"buoyancy_ratio must be > 0, got {self.buoyancy_ratio}")
-
-    @property
-    def weight_N(self) -> float:
-        """W = m g [N]."""
-        return self.mass_kg * self.gravity_m_s2
-
-    @property
-    def buoyancy_N(self) -> float:
-        """B = buoyancy_ratio * W [N]."""
-        return self.buoyancy_ratio * self.weight_N
-
-    @property
-    def net_weight_N(self) -> float:
-        """W - B [N]: < 0 when the vehicle floats up."""
-        return self.weight_N - self.buoyancy_N
-
-    @property
-    def mass_diag(self) -> np.ndarray:
-        """(6,) diagonal of M = M_RB + M_A [kg, kg m^2]."""
-        m = self.mass_kg
-        return np.array([m, m, m, *self.inertia_kg_m2]) + np.array(self.added_mass)
+from pipevision.vehicle_params import VehicleParams
 
 
 @dataclass(frozen=True, eq=False)
