@@ -17,7 +17,6 @@ import pytest
 import pipevision.vision.edges.band_search as band_search
 from pipevision.sim.approach import ApproachConfig, approach_scenes
 from pipevision.sim.render import Renderer
-from pipevision.sim.true_lines import axis_in_camera, true_limb_lines
 from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import band_terminals as bt
 from pipevision.vision.edges import kernels as kern
@@ -28,6 +27,7 @@ from pipevision.vision.edges.line_geometry import angle_between_lines_deg
 from pipevision.vision.edges.profiles import SearchFrame, profile_edges
 from pipevision.vision.edges.types import EdgeConfig
 from pipevision.vision.image.detect2d import PipeDetector2D
+from pipevision.vision.pose.true_lines import axis_in_camera, true_limb_lines
 
 
 def test_bilinear_samples_are_cv2_remaps():

@@ -11,17 +11,17 @@ from conftest import make_scene
 
 from pipevision.errors import ImageError
 from pipevision.sim.render import Renderer
-from pipevision.sim.true_lines import (
+from pipevision.transforms import invert_T
+from pipevision.vision.edges.line_geometry import terminal_point
+from pipevision.vision.image.detect2d import Detect2DConfig, PipeDetector2D, StereoDetector2D
+from pipevision.vision.image.roi import RoiConfig
+from pipevision.vision.pose.true_lines import (
     axis_in_camera,
     line_errors,
     true_axis_line,
     true_limb_lines,
     true_terminal_line,
 )
-from pipevision.transforms import invert_T
-from pipevision.vision.edges.line_geometry import terminal_point
-from pipevision.vision.image.detect2d import Detect2DConfig, PipeDetector2D, StereoDetector2D
-from pipevision.vision.image.roi import RoiConfig
 
 # seed, condition, scenario overrides: tiles everywhere; the last two have the arm over the pipe
 CASES = [

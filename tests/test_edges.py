@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from pipevision.camera import CameraModel, line_through_points
-from pipevision.sim.true_lines import line_errors
 from pipevision.vision.edges.find import distort_px, fit_line_robust, undistortion_table
 from pipevision.vision.edges.line_geometry import split_upper_lower, terminal_point
 from pipevision.vision.image.detect2d import PipeDetector2D
+from pipevision.vision.pose.true_lines import line_errors
 
 W, H = 640, 480
 PINHOLE = CameraModel(W, H, [[600.0, 0, 320.0], [0, 600.0, 240.0], [0, 0, 1]], np.zeros(5))

@@ -12,7 +12,6 @@ import pytest
 from pipevision.errors import ConfigError, PipevisionError
 from pipevision.sim.approach import ApproachConfig, approach_scenes
 from pipevision.sim.render import Renderer
-from pipevision.sim.true_lines import axis_in_camera, true_limb_lines
 from pipevision.vision.edges.band_search import BandConfig, PredictedLines, band_box
 from pipevision.vision.edges.line_geometry import angle_between_lines_deg
 from pipevision.vision.edges.line_tracking import (
@@ -22,6 +21,7 @@ from pipevision.vision.edges.line_tracking import (
 )
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
+from pipevision.vision.pose.true_lines import axis_in_camera, true_limb_lines
 from pipevision.vision.tracking import TrackingConfig
 
 N_FRAMES = 10

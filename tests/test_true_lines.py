@@ -9,19 +9,19 @@ from conftest import make_scene
 
 from pipevision.camera import back_project_line, line_distance
 from pipevision.sim.render import Renderer
-from pipevision.sim.true_lines import (
+from pipevision.transforms import invert_T
+from pipevision.vision.edges.line_geometry import (
+    angle_between_lines_deg,
+    split_upper_lower,
+    terminal_point,
+)
+from pipevision.vision.pose.true_lines import (
     axis_in_camera,
     limb_planes,
     line_errors,
     true_axis_line,
     true_limb_lines,
     true_terminal_line,
-)
-from pipevision.transforms import invert_T
-from pipevision.vision.edges.line_geometry import (
-    angle_between_lines_deg,
-    split_upper_lower,
-    terminal_point,
 )
 
 K = np.array([[1150.0, 0.0, 648.0], [0.0, 1149.0, 479.0], [0.0, 0.0, 1.0]])

@@ -4,7 +4,7 @@ For each condition: N rendered stereo pairs with a pipe on a tiled pool floor (3
 arm stowed out of view, 1 in 4 with the pipe under the gripper, the arm occluding it) and
 N_EMPTY pairs without a pipe (the same scenes, pipe removed). Per image, the detected limbs
 are compared with the true limbs
-(`pipevision.sim.true_lines.true_limb_lines`) in the undistorted frame:
+(`pipevision.vision.pose.true_lines.true_limb_lines`) in the undistorted frame:
 angle error [deg] and the distance of the detected segment's midpoint from the true line [px].
 A terminal counts as detected when a detected terminal's point on the true axis image is
 within 3 px of the true terminal point, for each end that is in view (inside the image, in
@@ -31,16 +31,16 @@ from pipevision.calib_files import load_stereo  # noqa: E402
 from pipevision.robot import RobotModel  # noqa: E402
 from pipevision.sim.render import Renderer  # noqa: E402
 from pipevision.sim.scenario import ScenarioConfig, random_scene  # noqa: E402
-from pipevision.sim.true_lines import (  # noqa: E402
+from pipevision.transforms import invert_T  # noqa: E402
+from pipevision.vision.edges.line_geometry import terminal_point  # noqa: E402
+from pipevision.vision.image.detect2d import StereoDetector2D  # noqa: E402
+from pipevision.vision.pose.true_lines import (  # noqa: E402
     axis_in_camera,
     line_errors,
     true_axis_line,
     true_limb_lines,
     true_terminal_line,
 )
-from pipevision.transforms import invert_T  # noqa: E402
-from pipevision.vision.edges.line_geometry import terminal_point  # noqa: E402
-from pipevision.vision.image.detect2d import StereoDetector2D  # noqa: E402
 
 CALIB = Path(__file__).resolve().parents[1] / "calib" / "sim"
 TERMINAL_TOL_PX = 3.0

@@ -6,7 +6,7 @@ feed a line tracker each (`pipevision.vision.edges.line_tracking`: alpha-beta or
 
 - from the camera's motion when it is known (`StereoFrame.T_world_cam` in this and the last
   frame, from the vehicle's navigation or odometry): the last 3D axis and end moved into the new
-  camera frames, imaged as their tangent planes (`pipevision.sim.true_lines`);
+  camera frames, imaged as their tangent planes (`pipevision.vision.pose.true_lines`);
 - else by the trackers' constant velocity in the image.
 
 The pipeline (`pipevision.vision.pipeline.Pipeline`) then searches only narrow bands around the
@@ -24,7 +24,6 @@ import numpy as np
 
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError
-from pipevision.sim.true_lines import axis_in_camera, true_limb_lines, true_terminal_line
 from pipevision.stereo import StereoRig
 from pipevision.transforms import invert_T
 from pipevision.vision.edges.band_search import BandConfig, PredictedLines
@@ -32,6 +31,7 @@ from pipevision.vision.edges.line_tracking import LineTrackerConfig, PipeLinesTr
 from pipevision.vision.edges.types import PipeLines
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.image.detect2d import Detection2D, StereoDetection2D, StereoDetector2D
+from pipevision.vision.pose.true_lines import axis_in_camera, true_limb_lines, true_terminal_line
 
 
 def _line_gates() -> LineTrackerConfig:

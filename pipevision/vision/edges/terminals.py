@@ -6,7 +6,7 @@ first their sum (the outermost strong material edge: when the cap faces the came
 between the cap face and the body is a second edge inside it), then per profile, around it, in
 two narrow passes. A robust quadratic through the sub-pixel edges gives the outline's
 outermost point and the tangent there; its plane K^T l is tangent to the end cap rim
-(`pipevision.sim.true_lines`).
+(`pipevision.vision.pose.true_lines`).
 """
 
 from __future__ import annotations

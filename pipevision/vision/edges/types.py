@@ -35,7 +35,7 @@ class PipeLines:
     `pipevision.vision.edges.line_geometry.split_upper_lower`). `terminals` are tangents of the
     end cap outlines at
     their outermost points (none, one or both ends), strongest first; their planes K^T l are
-    tangent to the end cap rims (`pipevision.sim.true_lines`).
+    tangent to the end cap rims (`pipevision.vision.pose.true_lines`).
     """
 
     upper: Line2D
