@@ -12,7 +12,7 @@ import pytest
 from conftest import SHARED_DATA, needs_shared
 
 from pipevision.calib_files import load_stereo
-from pipevision.calibration.synthetic import (
+from pipevision.calibration.board_images import (
     SyntheticSetConfig,
     board_views,
     write_board_stereo_set,

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
+from pipevision.calibration.board_images import BoardImager
 from pipevision.calibration.corners import (
     Board,
     Detection,
@@ -18,7 +19,6 @@ from pipevision.calibration.corners import (
     symmetries,
 )
 from pipevision.calibration.intrinsics import pose_matrix
-from pipevision.calibration.synthetic import BoardImager
 from pipevision.camera import CameraModel
 from pipevision.errors import CalibrationError, ImageError
 from pipevision.transforms import make_T, rot_x, rot_y, rot_z, transform_points

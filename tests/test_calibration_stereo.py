@@ -12,15 +12,15 @@ import pytest
 from conftest import SHARED_DATA, needs_shared
 
 from pipevision.calib_files import load_kalibr, load_stereo
-from pipevision.calibration.corners import Board
-from pipevision.calibration.intrinsics import CalibConfig, outlier_views
-from pipevision.calibration.stereo_calib import calibrate_stereo_files, pair_files
-from pipevision.calibration.synthetic import (
+from pipevision.calibration.board_images import (
     BoardImager,
     SyntheticSetConfig,
     board_views,
     write_board_stereo_set,
 )
+from pipevision.calibration.corners import Board
+from pipevision.calibration.intrinsics import CalibConfig, outlier_views
+from pipevision.calibration.stereo_calib import calibrate_stereo_files, pair_files
 from pipevision.calibration.workflow import run_stereo
 from pipevision.camera import CameraModel
 from pipevision.errors import CalibrationError

@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 
 from pipevision.calib_files import load_system_extrinsics
+from pipevision.calibration.board_images import SyntheticSetConfig
 from pipevision.calibration.corners import Board
-from pipevision.calibration.synthetic import (
-    SyntheticSetConfig,
+from pipevision.calibration.system_calib import SystemConfig
+from pipevision.calibration.workflow import ArmInput, run_stereo, run_system
+from pipevision.sim.calibration_set import (
     board_mount,
     render_calibration_set,
     write_calibration_set,
 )
-from pipevision.calibration.system_calib import SystemConfig
-from pipevision.calibration.workflow import ArmInput, run_stereo, run_system
 from pipevision.transforms import invert_T, rotation_angle
 
 pytestmark = pytest.mark.slow

@@ -14,13 +14,14 @@ from pipevision.calibration.arm_poses import (
     load_pose_file,
     match_joint_states,
 )
+from pipevision.calibration.board_images import BoardImager, SyntheticSetConfig
 from pipevision.calibration.corners import Board
-from pipevision.calibration.synthetic import BoardImager, SyntheticSetConfig, plan_arm_poses
-from pipevision.calibration.synthetic import board_mount as mount
 from pipevision.calibration.system_calib import SystemConfig
 from pipevision.calibration.workflow import ArmInput, run_system
 from pipevision.errors import CalibrationError
 from pipevision.robot import RobotModel
+from pipevision.sim.calibration_set import board_mount as mount
+from pipevision.sim.calibration_set import plan_arm_poses
 from pipevision.stereo import StereoRig
 from pipevision.transforms import invert_T, make_T, rot_z, rotation_angle
 

@@ -127,7 +127,7 @@ def test_process_bag_runs_the_pipeline_over_a_small_bag(tmp_path, capsys):
 
 
 def test_calibrate_stereo_on_a_synthetic_board_set(tmp_path, capsys):
-    from pipevision.calibration.synthetic import (
+    from pipevision.calibration.board_images import (
         SyntheticSetConfig,
         board_views,
         write_board_stereo_set,

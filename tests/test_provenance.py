@@ -252,8 +252,8 @@ def test_the_pose_bag_carries_the_calibration_hash(tmp_path, bag):
 def test_calibrate_stereo_writes_a_manifest(tmp_path, capsys):
     from test_calibration_cli import CFG, _stereo_args
 
+    from pipevision.calibration.board_images import board_views, write_board_stereo_set
     from pipevision.calibration.intrinsics import CalibConfig
-    from pipevision.calibration.synthetic import board_views, write_board_stereo_set
     from pipevision.camera import CameraModel
     from pipevision.cli import main
     from pipevision.stereo import StereoRig

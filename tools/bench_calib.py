@@ -21,16 +21,13 @@ import numpy as np
 
 from pipevision.calib_files import load_system_extrinsics
 from pipevision.calibration.arm_poses import load_pose_file
+from pipevision.calibration.board_images import SyntheticSetConfig
 from pipevision.calibration.corners import Board
 from pipevision.calibration.intrinsics import CalibConfig
 from pipevision.calibration.stereo_calib import calibrate_stereo_files
-from pipevision.calibration.synthetic import (
-    SyntheticSetConfig,
-    render_calibration_set,
-    write_calibration_set,
-)
 from pipevision.calibration.system_calib import SystemConfig, calibrate_system_files
 from pipevision.calibration.workflow import ArmInput, run_stereo, run_system
+from pipevision.sim.calibration_set import render_calibration_set, write_calibration_set
 from pipevision.transforms import rotation_angle
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"

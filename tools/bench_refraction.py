@@ -41,8 +41,8 @@ def calibrate(views: int, seed: int, folder: Path, rendered: bool) -> tuple[Path
     from pipevision.calib_files.housing import load_housing
     from pipevision.calibration.board_images import SyntheticSetConfig, write_board_stereo_set
     from pipevision.calibration.port_views import port_board_views
-    from pipevision.calibration.synthetic import render_calibration_set, write_calibration_set
     from pipevision.cli import main
+    from pipevision.sim.calibration_set import render_calibration_set, write_calibration_set
 
     t0 = time.perf_counter()
     truth = load_housing(PORT)

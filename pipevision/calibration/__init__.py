@@ -4,10 +4,11 @@
 - intrinsics / stereo_calib: per-camera, then stereo calibration, with outlier views.
 - handeye / system_calib: the camera in the arm base from a board on the wrist (or eye-in-hand).
 - arm_poses: joint-state and 4x4 pose files; workflow: file-level runs behind the CLI;
-  report: JSON, plots and summaries; synthetic: rendered and simple synthetic sets.
+  report: JSON, plots and summaries; board_images: simple synthetic board views (the sets
+  rendered in water with the arm are the simulator's: `pipevision.sim.calibration_set`).
 
-The file-level and rendering entry points (run_stereo, run_system, ArmInput,
-render_calibration_set, ...) load matplotlib and the renderer, so they are imported on first use.
+The file-level entry points (run_stereo, run_system, ArmInput) load matplotlib, so they are
+imported on first use.
 """
 
 from __future__ import annotations
@@ -35,10 +36,8 @@ _LAZY = {
     "ArmInput": "pipevision.calibration.workflow",
     "run_stereo": "pipevision.calibration.workflow",
     "run_system": "pipevision.calibration.workflow",
-    "SyntheticSetConfig": "pipevision.calibration.synthetic",
-    "render_calibration_set": "pipevision.calibration.synthetic",
-    "write_calibration_set": "pipevision.calibration.synthetic",
-    "BoardImager": "pipevision.calibration.synthetic",
+    "SyntheticSetConfig": "pipevision.calibration.board_images",
+    "BoardImager": "pipevision.calibration.board_images",
 }
 
 __all__ = [

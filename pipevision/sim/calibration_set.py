@@ -22,13 +22,10 @@ from scipy.optimize import least_squares
 from tqdm import tqdm
 
 from pipevision.calibration.board_images import (
-    BoardImager,
     SyntheticSetConfig,
-    board_views,
     object_points,
     random_board_pose,
     view_ok,
-    write_board_stereo_set,
 )
 from pipevision.errors import CalibrationError, ImageError
 from pipevision.robot_protocol import RobotLike
@@ -36,16 +33,11 @@ from pipevision.stereo import StereoRig
 from pipevision.transforms import invert_T, make_T
 
 __all__ = [
-    "BoardImager",
     "SyntheticSet",
-    "SyntheticSetConfig",
     "arm_hides_board",
     "board_mount",
-    "board_views",
     "plan_arm_poses",
     "render_calibration_set",
-    "view_ok",
-    "write_board_stereo_set",
     "write_calibration_set",
 ]
 
