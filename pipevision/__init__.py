@@ -27,9 +27,7 @@ if TYPE_CHECKING:
     from pipevision.calibration.corners import Board
     from pipevision.calibration.workflow import ArmInput, run_stereo, run_system
     from pipevision.camera import CameraModel
-    from pipevision.io.bag_writer import make_sample_bag
     from pipevision.io.bags import BagSource
-    from pipevision.io.sources import RenderSource
     from pipevision.io.stream import PosePublisher, PoseSubscriber
     from pipevision.mission.campaign import run_campaign
     from pipevision.mission.loop import closed_loop
@@ -38,6 +36,7 @@ if TYPE_CHECKING:
     from pipevision.robot import RobotModel
     from pipevision.robot_protocol import RobotLike
     from pipevision.sim.render import Renderer
+    from pipevision.sim.render_source import RenderSource, make_sample_bag
     from pipevision.sim.scenario import ScenarioConfig, random_scene
     from pipevision.stereo import StereoRig
     from pipevision.vision.config_file import dump_pipeline_config, load_pipeline_config
@@ -72,8 +71,8 @@ _LAZY: dict[str, str] = {
     "RobotLike": "pipevision.robot_protocol",
     # inputs and outputs
     "BagSource": "pipevision.io.bags",
-    "RenderSource": "pipevision.io.sources",
-    "make_sample_bag": "pipevision.io.bag_writer",
+    "RenderSource": "pipevision.sim.render_source",
+    "make_sample_bag": "pipevision.sim.render_source",
     "PosePublisher": "pipevision.io.stream",
     "PoseSubscriber": "pipevision.io.stream",
     # simulation and the closed-loop mission

@@ -14,10 +14,11 @@ from rosbags.highlevel import AnyReader
 
 from pipevision.cli.bags import format_reports
 from pipevision.errors import EXIT_INPUT, BagFormatError
-from pipevision.io.bag_writer import POSE_TOPIC, STATUS_TOPIC, make_sample_bag, truth_path
+from pipevision.io.bag_writer import POSE_TOPIC, STATUS_TOPIC, truth_path
 from pipevision.io.bags import BagSource
 from pipevision.io.process_bag import ProcessBagConfig, process_bag, process_bags
 from pipevision.io.results import read_rows
+from pipevision.sim.render_source import make_sample_bag
 from pipevision.vision.frame import StereoFrame
 
 N = 3

@@ -15,8 +15,8 @@ from rosbags.highlevel import AnyReader
 import pipevision.io.bags as bags_module
 from pipevision.errors import BagFormatError
 from pipevision.io.bag_views import message_views
-from pipevision.io.bag_writer import make_sample_bag
 from pipevision.io.bags import BagSource
+from pipevision.sim.render_source import make_sample_bag
 
 REAL = SHARED_DATA / "real_bags"
 N = 3

@@ -115,7 +115,7 @@ def test_stream_render_publishes_with_the_pipeline(capsys):
 
 
 def test_process_bag_runs_the_pipeline_over_a_small_bag(tmp_path, capsys):
-    from pipevision.io.bag_writer import make_sample_bag
+    from pipevision.sim.render_source import make_sample_bag
 
     bag = make_sample_bag(tmp_path / "s.bag", 2, fmt="ros1", scale=0.25, seed=1)
     code = main(["process-bag", str(bag), "--out", str(tmp_path / "out"), "--no-progress"])

@@ -156,8 +156,9 @@ def test_make_sample_bag_writes_more_pairs_than_the_renderer_keeps_truths_of(tmp
     """`tools/make_sample_bag.py --n 65` raised KeyError: RenderSource keeps 64 truths."""
     import json
 
-    import pipevision.io.sources as sources
-    from pipevision.io.bag_writer import make_sample_bag, truth_path
+    import pipevision.sim.render_source as sources
+    from pipevision.io.bag_writer import truth_path
+    from pipevision.sim.render_source import make_sample_bag
 
     original = sources.RenderSource
     monkeypatch.setattr(sources, "RenderSource", lambda **kw: original(keep_truths=1, **kw))

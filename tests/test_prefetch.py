@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from pipevision.errors import BagFormatError
-from pipevision.io.bag_writer import make_sample_bag
 from pipevision.io.bags import BagSource
 from pipevision.io.prefetch import prefetched
 from pipevision.io.process_bag import ProcessBagConfig, load_factory, output_paths, process_bag
+from pipevision.sim.render_source import make_sample_bag
 
 
 class _Pending:

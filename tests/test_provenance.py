@@ -18,7 +18,7 @@ from rosbags.highlevel import AnyReader
 from test_bag_inputs import stereo_truth_processor
 
 from pipevision.errors import EXIT_USAGE, ProvenanceError
-from pipevision.io.bag_writer import PROVENANCE_TOPIC, STATUS_TOPIC, make_sample_bag, truth_path
+from pipevision.io.bag_writer import PROVENANCE_TOPIC, STATUS_TOPIC, truth_path
 from pipevision.io.bags import BagConfig
 from pipevision.io.process_bag import ProcessBagConfig, process_bag, process_bags
 from pipevision.io.results import ResultsWriter, read_rows
@@ -29,6 +29,7 @@ from pipevision.provenance import (
     record_changes,
     to_jsonable,
 )
+from pipevision.sim.render_source import make_sample_bag
 
 N = 3
 
@@ -58,7 +59,7 @@ def bag(tmp_path_factory):
 def calib_a(tmp_path, bag):
     """A calibration folder equal to the bag's camera_info."""
     from pipevision.calib_files import save_stereo
-    from pipevision.io.sources import RenderSource
+    from pipevision.sim.render_source import RenderSource
 
     save_stereo(RenderSource(n=0).rig, tmp_path / "calib_a")
     return tmp_path / "calib_a"
@@ -314,7 +315,7 @@ def test_a_run_that_failed_before_its_first_row_is_not_resumed(tmp_path):
     assert not report.complete and "no camera_info for both cameras" in report.error
     assert "--calib DIR" in report.error
     from pipevision.calib_files import save_stereo
-    from pipevision.io.sources import RenderSource
+    from pipevision.sim.render_source import RenderSource
 
     save_stereo(RenderSource(n=0).rig, tmp_path / "calib")
     report = process_bag(

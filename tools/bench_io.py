@@ -37,10 +37,10 @@ from pipevision.io.process_bag import (
     process_bag,
     set_bag_motion,
 )
-from pipevision.io.sources import RenderSource
 from pipevision.io.stream import PosePublisher, PoseSubscriber
 from pipevision.io.stream_run import run_stream
 from pipevision.robot import RobotModel
+from pipevision.sim.render_source import RenderSource
 from pipevision.vision.frame import StereoFrame
 
 

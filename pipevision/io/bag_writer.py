@@ -1,11 +1,12 @@
-"""Writing bags: stereo test bags from rendered frames, and the output bag of pipe poses.
+"""Writing bags: stereo test bags of frames, and the output bag of pipe poses.
 
 `write_stereo_bag` writes what a ROS stereo driver records (left/right Image or CompressedImage,
 camera_info, /joint_states, /imu/data) as ROS 1, ROS 2 sqlite3 or ROS 2 mcap; it exists for
-tests and examples (`tools/make_sample_bag.py`). `write_pose_bag` writes one
-geometry_msgs/PoseStamped per pair with a pose, and a diagnostic_msgs/DiagnosticStatus per pair
-(the detection status, with the row's calib_sha256), and the run's provenance record once on
-/pipevision/provenance, in the same ROS version as the input bag.
+tests and examples (`pipevision.sim.render_source.make_sample_bag`, `tools/make_sample_bag.py`).
+`write_pose_bag` writes one geometry_msgs/PoseStamped per pair with a pose, and a
+diagnostic_msgs/DiagnosticStatus per pair (the detection status, with the row's calib_sha256),
+and the run's provenance record once on /pipevision/provenance, in the same ROS version as the
+input bag.
 """
 
 from __future__ import annotations
@@ -319,58 +320,3 @@ def truth_path(bag: str | Path) -> Path:
     """The truth sidecar of a sample bag: `<bag>.truth.jsonl` beside it."""
     bag = Path(bag)
     return bag.with_name(bag.name + ".truth.jsonl")
-
-
-def make_sample_bag(
-    path: str | Path,
-    n: int = 8,
-    *,
-    fmt: str = "mcap",
-    image: str = "raw",
-    encoding: str = "bgr8",
-    seed: int = 0,
-    scale: float = 0.25,
-    condition: str = "clear",
-    **kwargs: Any,
-) -> Path:
-    """Render `n` pairs (`RenderSource`) into a stereo bag, with their truth in a sidecar.
-
-    The sidecar (`truth_path`) has one JSON line per pair: stamp_ns, seq, gravity_cam and the
-    first pipe's T_cam_pipe, axis_point, axis_dir, end_points, radius and length (in `cam`).
-    The IMU is written in the vehicle axes (FRD). Other keyword arguments go to
-    `write_stereo_bag` (right_offset_ns, drop_right, namespace).
-    """
-    from pipevision.io.sources import RenderSource
-
-    src = RenderSource(n=n, seed=seed, scale=scale, condition=condition, arm="reach")
-    frames, truths = [], []
-    for fr in src:  # `src.truths` keeps only the latest 64: take each truth as it is rendered
-        frames.append(fr)
-        truths.append(src.truths[fr.stamp_ns])
-    R_vehicle_cam = src.renderer.robot.T_vehicle_cam[:3, :3]
-    out = write_stereo_bag(
-        path,
-        frames,
-        src.rig,
-        fmt=fmt,
-        image=image,
-        encoding=encoding,
-        R_imu_cam=R_vehicle_cam,
-        **kwargs,
-    )
-    with truth_path(out).open("w") as f:
-        for fr, tr in zip(frames, truths, strict=True):
-            p = tr.pipes[0]
-            doc = {
-                "stamp_ns": fr.stamp_ns,
-                "seq": fr.seq,
-                "gravity_cam": tr.gravity_cam.tolist(),
-                "T_cam_pipe": p.T_cam_pipe.tolist(),
-                "axis_point": p.axis_point.tolist(),
-                "axis_dir": p.axis_dir.tolist(),
-                "end_points": p.end_points.tolist(),
-                "radius": p.radius,
-                "length": p.length,
-            }
-            f.write(json.dumps(doc) + "\n")
-    return out

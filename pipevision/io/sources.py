@@ -1,16 +1,14 @@
-"""Frame sources besides bags: a folder of image pairs, and the synthetic renderer.
+"""Frame sources besides bags: a folder of image pairs.
 
-Both are `FrameSource`s (`pipevision.vision.frame`): iterate them for `StereoFrame`s.
+A `FrameSource` (`pipevision.vision.frame`): iterate it for `StereoFrame`s. The renderer's
+source, `RenderSource`, is the simulator's (`pipevision.sim.render_source`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import re
-from collections import OrderedDict
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -87,92 +85,3 @@ class ImageFolderSource:
                 seq=i,
                 source=str(self.folder),
             )
-
-
-class RenderSource:
-    """Rendered stereo pairs of one seeded scene while the vehicle sways slowly above it.
-
-    Frame i is rendered with the vehicle displaced by a few centimetres and degrees along a
-    smooth path (so poses change over time) and sensor-noise seed `seed + i`. The truths of the
-    last `keep_truths` frames are kept in `truths` (stamp_ns -> `pipevision.sim.truth.Truth`;
-    each holds label and depth images, so an endless stream keeps only recent ones).
-
-    Args:
-        n: number of frames (None: endless).
-        rig: the stereo rig (default: calib/sim scaled by `scale`).
-        condition: water condition name.
-        seed: scene seed; noise seeds follow it.
-        scale: factor applied to the default rig (0.25 gives 323x241 images).
-        period_ns: time between frames [ns]; stamps start at `start_ns`.
-        sway_m, sway_deg: amplitude of the vehicle's motion [m], [deg].
-        keep_truths: how many recent frames' truths `truths` holds.
-        scenario: `ScenarioConfig` overrides (e.g. arm="reach").
-    """
-
-    def __init__(
-        self,
-        n: int | None = 10,
-        rig: Any = None,
-        condition: str = "clear",
-        seed: int = 0,
-        scale: float = 0.25,
-        period_ns: int = 100_000_000,
-        start_ns: int = 1_700_000_000_000_000_000,
-        sway_m: float = 0.03,
-        sway_deg: float = 1.5,
-        keep_truths: int = 64,
-        **scenario: Any,
-    ) -> None:
-        from pipevision.calib_files import load_stereo
-        from pipevision.sim.render import Renderer
-        from pipevision.sim.render_cli import DEFAULT_CALIB
-        from pipevision.sim.scenario import ScenarioConfig, random_scene
-
-        if rig is None:
-            rig = load_stereo(DEFAULT_CALIB)
-            rig = rig.scaled(scale) if scale != 1.0 else rig
-        self.renderer = Renderer(rig, condition)
-        self.rig = self.renderer.out_rig
-        cfg = ScenarioConfig(**scenario)
-        self.scene = random_scene(
-            np.random.default_rng(seed), self.renderer.robot.T_vehicle_cam, cfg=cfg
-        )
-        self.n, self.seed, self.period_ns, self.start_ns = n, seed, period_ns, start_ns
-        self.sway_m, self.sway_rad = sway_m, np.deg2rad(sway_deg)
-        self.truths: OrderedDict[int, Any] = OrderedDict()
-        self.keep_truths = keep_truths
-
-    def __len__(self) -> int:
-        if self.n is None:
-            raise TypeError("an endless RenderSource has no length")
-        return self.n
-
-    def scene_at(self, i: int) -> Any:
-        """The scene of frame i: the vehicle moved along its sway path."""
-        from pipevision.transforms import make_T, rot_z
-
-        s = 2 * np.pi * i / 40.0
-        dx, dy = self.sway_m * np.sin(s), self.sway_m * np.sin(0.7 * s + 1.0)
-        T_move = make_T(rot_z(self.sway_rad * np.sin(0.5 * s)), [dx, dy, 0.0])
-        return dataclasses.replace(self.scene, T_world_vehicle=self.scene.T_world_vehicle @ T_move)
-
-    def __iter__(self) -> Iterator[StereoFrame]:
-        """Render and yield the frames (the truth of each is stored in `truths`)."""
-        i = 0
-        while self.n is None or i < self.n:
-            scene = self.scene_at(i)
-            pair = self.renderer.render(scene, seed=self.seed + i)
-            t = self.start_ns + i * self.period_ns
-            self.truths[t] = pair.truth
-            while len(self.truths) > self.keep_truths:
-                self.truths.popitem(last=False)
-            yield StereoFrame(
-                left=pair.left,
-                right=pair.right,
-                stamp_ns=t,
-                q_arm=scene.q_arm,
-                gravity_cam=pair.truth.gravity_cam,
-                seq=i,
-                source="render",
-            )
-            i += 1

@@ -46,7 +46,8 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
         BagFormatError: the bag cannot be read or holds no stereo pair (it is opened here).
         PipevisionError: `spec` is none of these.
     """
-    from pipevision.io.sources import ImageFolderSource, RenderSource
+    from pipevision.io.sources import ImageFolderSource
+    from pipevision.sim.render_source import RenderSource
 
     if str(spec) == "render":
         return RenderSource(**kwargs)
