@@ -170,9 +170,9 @@ def run_campaign(args: argparse.Namespace) -> int:
 def run_plant(args: argparse.Namespace) -> int:
     """Run the plant until SIGTERM/SIGINT or --duration."""
     from pipevision.mission.conditions import DEFAULT_CONDITION, get_condition, started
+    from pipevision.mission.plant_process import PlantProcessConfig
+    from pipevision.mission.plant_process import run_plant as plant
     from pipevision.mission.trial import TrialConfig
-    from pipevision.sim.plant_process import PlantProcessConfig
-    from pipevision.sim.plant_process import run_plant as plant
 
     condition = started(get_condition(args.condition or DEFAULT_CONDITION).name, args.start)
     config = PlantProcessConfig(

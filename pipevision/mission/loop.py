@@ -83,7 +83,8 @@ def true_pose(plant: Plant) -> np.ndarray:
     return make_T(plant.vehicle.R_ned_body, plant.vehicle.p_ned)
 
 
-def _pipe_at(T_world_pipe: np.ndarray, like: Pipe) -> Pipe:
+def pipe_at(T_world_pipe: np.ndarray, like: Pipe) -> Pipe:
+    """The pipe `like` (its length, radius, colour) with its frame at `T_world_pipe` (x: axis)."""
     h = 0.5 * like.length_m * T_world_pipe[:3, 0]
     e0, e1 = T_world_pipe[:3, 3] - h, T_world_pipe[:3, 3] + h
     return Pipe(tuple(e0), tuple(e1), radius_m=like.radius_m, rgb=like.rgb)
@@ -147,7 +148,7 @@ class Trial:
             self.model.model.joints[names.index(j)].idx_v for j in self.robot.arm_joint_names
         ]
         self._pin_data = self.model.model.createData()
-        self._T_world_pipe = make_T(
+        self.T_world_pipe = make_T(
             np.column_stack(_pipe_axes(w.pipe)), w.pipe.center_world
         )  # the true pipe (moves with the ee once held)
         self._T_ee_pipe_held: np.ndarray | None = None
@@ -166,7 +167,7 @@ class Trial:
     def _vision(self, t: float, T_wv_est: np.ndarray, q: np.ndarray) -> None:
         c, plant = self.config, self.plant
         T_wv = true_pose(plant)
-        pipe = _pipe_at(self._T_world_pipe, self.world.pipe)
+        pipe = pipe_at(self.T_world_pipe, self.world.pipe)
         scene = Scene(
             self.world.floor,
             (pipe,),
@@ -221,9 +222,9 @@ class Trial:
         """Contact geometry while closing, the pipe attached once held; True: finger in floor."""
         g, pipe = self.plant.gripper, self.world.pipe
         if self._T_ee_pipe_held is not None:
-            self._T_world_pipe = T_world_ee @ self._T_ee_pipe_held
+            self.T_world_pipe = T_world_ee @ self._T_ee_pipe_held
         elif self.sup.phase == "closing":
-            T_ee_pipe = invert_T(T_world_ee) @ self._T_world_pipe
+            T_ee_pipe = invert_T(T_world_ee) @ self.T_world_pipe
             cap = self.fingers.capture(T_ee_pipe, pipe.radius_m, pipe.length_m)
             ca = cap.contact_angle_rad
             g.contact_angle_rad = ca if ca is not None and ca >= g.motor_angle_rad - 0.02 else None
@@ -323,7 +324,7 @@ class Trial:
     def _phase_changed(self, before: str, T_wv_est: np.ndarray, T_world_ee: np.ndarray) -> None:
         pipe = self.world.pipe
         if before == "approach" or (self.sup.phase == "abort" and before != "closing"):
-            e, a = ee_axis_error(T_world_ee, self._T_world_pipe, pipe.length_m)
+            e, a = ee_axis_error(T_world_ee, self.T_world_pipe, pipe.length_m)
             self.metrics.at_closure(e, a)
         if self.sup.phase in ("lift", "abort"):
             yaw = float(np.arctan2(T_wv_est[1, 0], T_wv_est[0, 0]))
@@ -343,7 +344,7 @@ class Trial:
             self.sup.t_end = self.k * c.arm_period_s
         c_true = self.model.configuration(self.plant.arm.q, true_pose(self.plant))
         T_world_ee = self.model.kinematics(c_true).T("ee")
-        final = ee_axis_error(T_world_ee, self._T_world_pipe, self.world.pipe.length_m)[0]
+        final = ee_axis_error(T_world_ee, self.T_world_pipe, self.world.pipe.length_m)[0]
         rec = "" if self.recorder is None else str(self.recorder.close())
         return self.metrics.result(
             self.cond.name, c.seed, self.sup, final, time.perf_counter() - wall0, rec, c.scheme

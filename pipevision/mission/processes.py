@@ -198,7 +198,7 @@ def run_demo_processes(
     }
     Path(out).mkdir(parents=True, exist_ok=True)
     if record and plant is not None:
-        from pipevision.sim.plant_process import record_latency
+        from pipevision.mission.plant_process import record_latency
 
         rrd = record_latency(plant.get("chain_ns", []), Path(out) / "processes.rrd")
         doc["recording"] = str(rrd)

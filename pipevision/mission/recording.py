@@ -97,7 +97,7 @@ class TrialRecorder:
                 stamps="duration",
                 flush_tick_s=2.0,  # ~45 series at 10 Hz: fewer, larger chunks
                 eye=scene_eye(
-                    true_pose(trial.plant), trial._T_world_pipe, trial.world.pipe.length_m
+                    true_pose(trial.plant), trial.T_world_pipe, trial.world.pipe.length_m
                 ),
             )
             log.log_pose("world", np.eye(4), static=True, xyz="FRD")  # NED: x N, y E, z down
@@ -181,11 +181,11 @@ class TrialRecorder:
         if phase not in _VISION_PHASES:  # no more pairs: the true pipe (held or not) in world
             if self._phase in _VISION_PHASES:
                 log.clear(f"{CAM_ROOT}/pipe")
-            Tp, pipe = trial._T_world_pipe, trial.world.pipe
+            Tp, pipe = trial.T_world_pipe, trial.world.pipe
             h = 0.5 * pipe.length_m * Tp[:3, 0]
             strip = [[Tp[:3, 3] - h, Tp[:3, 3] + h]]
             log.log_strips3d("world/pipe_true", strip, color=(0, 220, 120), radius=pipe.radius_m)
-        e, a = ee_axis_error(T_world_ee, trial._T_world_pipe, trial.world.pipe.length_m)
+        e, a = ee_axis_error(T_world_ee, trial.T_world_pipe, trial.world.pipe.length_m)
         log.log_scalars("ee_error", {"to_axis_m": e, "angle_rad": a})
         log.log_scalars("activation", trial.actions.task_activations(t))
         nu = plant.vehicle.nu

@@ -39,7 +39,7 @@ from pipevision.io.messages import (
 )
 from pipevision.io.stream import PosePublisher
 from pipevision.mission.conditions import MissionCondition
-from pipevision.mission.loop import Trial, _pipe_at, nav_pose, true_pose
+from pipevision.mission.loop import Trial, nav_pose, pipe_at, true_pose
 from pipevision.mission.metrics import ee_axis_error
 from pipevision.mission.trial import TrialConfig
 from pipevision.sim.scene import Scene
@@ -103,7 +103,7 @@ class PlantProcess:
         T_wv = true_pose(plant)
         scene = Scene(
             s.world.floor,
-            (_pipe_at(s._T_world_pipe, s.world.pipe),),
+            (pipe_at(s.T_world_pipe, s.world.pipe),),
             T_world_vehicle=T_wv,
             q_arm=plant.arm.q.copy(),
             q_fingers=plant.gripper.angle_rad,
@@ -188,7 +188,7 @@ class PlantProcess:
             self._render(k // every, k)
         v, qdot = self._apply()
         if self._gripper_cmd == 1 and self.closure is None:
-            self.closure = ee_axis_error(T_world_ee, s._T_world_pipe, s.world.pipe.length_m)
+            self.closure = ee_axis_error(T_world_ee, s.T_world_pipe, s.world.pipe.length_m)
             self.t_close = plant.t_s
         plant.gripper.set_command(self._gripper_cmd)
         if s.config.arm_coupling and k % 5 == 0:
