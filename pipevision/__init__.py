@@ -29,12 +29,12 @@ if TYPE_CHECKING:
     from pipevision.camera import CameraModel
     from pipevision.io.bags import BagSource
     from pipevision.io.stream import PosePublisher, PoseSubscriber
-    from pipevision.mission.campaign import run_campaign
     from pipevision.mission.loop import closed_loop
     from pipevision.mission.trial import TrialConfig, TrialResult
     from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
     from pipevision.robot import RobotModel
     from pipevision.robot_protocol import RobotLike
+    from pipevision.runs.campaign import run_campaign
     from pipevision.sim.render import Renderer
     from pipevision.sim.render_source import RenderSource, make_sample_bag
     from pipevision.sim.scenario import ScenarioConfig, random_scene
@@ -82,7 +82,7 @@ _LAZY: dict[str, str] = {
     "TrialConfig": "pipevision.mission.trial",
     "TrialResult": "pipevision.mission.trial",
     "closed_loop": "pipevision.mission.loop",
-    "run_campaign": "pipevision.mission.campaign",
+    "run_campaign": "pipevision.runs.campaign",
 }
 
 __all__ = [

@@ -23,8 +23,8 @@ from pipevision.io.messages import (
 from pipevision.io.stream import PosePublisher
 from pipevision.mission.adapter import AdapterConfig, ControlAdapter
 from pipevision.mission.conditions import DEFAULT_CONDITION
-from pipevision.mission.processes import free_endpoint, pipevision_command, stop_pid
 from pipevision.mission.trial import TrialConfig
+from pipevision.runs.processes import free_endpoint, pipevision_command, stop_pid
 
 SCALE = "0.125"
 ROOT = Path(__file__).resolve().parents[1]

@@ -16,8 +16,8 @@ from pipevision.cli.bags import format_reports
 from pipevision.errors import EXIT_INPUT, BagFormatError
 from pipevision.io.bag_writer import POSE_TOPIC, STATUS_TOPIC, truth_path
 from pipevision.io.bags import BagSource
-from pipevision.io.process_bag import ProcessBagConfig, process_bag, process_bags
 from pipevision.io.results import read_rows
+from pipevision.runs.process_bag import ProcessBagConfig, process_bag, process_bags
 from pipevision.sim.render_source import make_sample_bag
 from pipevision.vision.frame import StereoFrame
 
@@ -264,7 +264,7 @@ def test_resume_does_not_stop_at_a_faulty_pair_again(tmp_path, faulty_bag):
 
 
 def test_stream_sources_that_are_not_bags_yet(tmp_path):
-    from pipevision.io.stream_run import open_source
+    from pipevision.runs.stream_run import open_source
 
     with pytest.raises(BagFormatError, match=r"nope\.bag: bag not found"):
         open_source(tmp_path / "nope.bag")
@@ -299,7 +299,7 @@ def test_sample_bags_longer_than_the_truth_cache(tmp_path):
 @pytest.mark.slow
 def test_stereo_only_bag_with_the_real_pipeline(tmp_path):
     """No joints, no IMU: the axis is found (no arm mask), the pose is not (no roll)."""
-    from pipevision.io.process_bag import pipeline_processor
+    from pipevision.runs.process_bag import pipeline_processor
 
     bag = make_sample_bag(
         tmp_path / "so_db", 3, fmt="sqlite3", seed=4, scale=0.5, tamper=_no_signals
@@ -315,7 +315,7 @@ def test_stereo_only_bag_with_the_real_pipeline(tmp_path):
 
 def test_stream_max_frames_must_be_positive():
     from pipevision.errors import UsageError
-    from pipevision.io.stream_run import run_stream
+    from pipevision.runs.stream_run import run_stream
 
     def never(frame):
         raise AssertionError("no frame may be processed")

@@ -15,10 +15,10 @@ from pipevision.errors import BagFormatError
 from pipevision.io.bag_reader import decode_image, open_bag
 from pipevision.io.bag_writer import POSE_TOPIC, STATUS_TOPIC, truth_path, write_stereo_bag
 from pipevision.io.bags import BagConfig, BagSource, imu_rotation
-from pipevision.io.process_bag import ProcessBagConfig, process_bag, process_bags
 from pipevision.io.results import read_rows
 from pipevision.io.stamps import StampMatcher
 from pipevision.io.topics import COMPRESSED, IMAGE, discover_topics
+from pipevision.runs.process_bag import ProcessBagConfig, process_bag, process_bags
 from pipevision.sim.render_source import make_sample_bag
 from pipevision.vision.frame import StereoFrame
 
@@ -421,7 +421,7 @@ def test_cli_process_bag_end_to_end(tmp_path, bags, capsys):
 @pytest.mark.parametrize("fmt,image", [("ros1", "raw"), ("mcap", "compressed")])
 def test_real_pipeline_round_trip_at_646x482(tmp_path, fmt, image):
     """Rendered frames -> bag -> process-bag with the real Pipeline -> rows match the truth."""
-    from pipevision.io.process_bag import pipeline_processor
+    from pipevision.runs.process_bag import pipeline_processor
 
     name = "half.bag" if fmt == "ros1" else "half_mcap"
     bag = make_sample_bag(tmp_path / name, 3, fmt=fmt, image=image, scale=0.5, seed=4)
@@ -449,7 +449,7 @@ def test_real_pipeline_round_trip_at_646x482(tmp_path, fmt, image):
 def test_real_pipeline_round_trip(tmp_path, bags):
     """With the lead's Pipeline: poses from the bag match the renderer's truth (axis, range)."""
     pytest.importorskip("pipevision.vision.pipeline")
-    from pipevision.io.process_bag import pipeline_processor
+    from pipevision.runs.process_bag import pipeline_processor
 
     for key in (("ros1", "raw"), ("mcap", "compressed")):
         cfg = ProcessBagConfig(out_dir=tmp_path / key[0])

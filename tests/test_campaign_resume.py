@@ -10,8 +10,8 @@ import csv
 import pytest
 
 from pipevision.errors import ProvenanceError
-from pipevision.mission import campaign
 from pipevision.mission.trial import TrialConfig, TrialResult
+from pipevision.runs import campaign
 
 COND = "dvl_filtered_compensation"
 

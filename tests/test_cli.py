@@ -152,7 +152,7 @@ def test_calibrate_stereo_on_a_synthetic_board_set(tmp_path, capsys):
 
 
 def test_demo_hands_its_values_to_run_demo_and_exits_by_the_result(monkeypatch, capsys):
-    import pipevision.mission.demo as demo
+    import pipevision.runs.demo as demo
 
     seen = {}
 
@@ -189,7 +189,7 @@ def test_sim_trial_exits_by_the_trial_result(monkeypatch, capsys, success, code)
 
 
 def test_sim_campaign_hands_its_values_to_run_campaign(monkeypatch, tmp_path, capsys):
-    import pipevision.mission.campaign as campaign
+    import pipevision.runs.campaign as campaign
 
     seen = {}
 

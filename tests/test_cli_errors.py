@@ -136,7 +136,7 @@ def test_debug_shows_the_traceback(tmp_path, capsys):
 def test_demo_exits_1_when_the_trial_fails(monkeypatch, capsys):
     from types import SimpleNamespace
 
-    import pipevision.mission.demo as demo
+    import pipevision.runs.demo as demo
     from pipevision.cli import main
 
     calls = {}
@@ -171,9 +171,9 @@ def _library_calls():
     from pipevision.calibration.corners import Board
     from pipevision.calibration.intrinsics import CalibConfig
     from pipevision.io.stream import PosePublisher, check_endpoint
-    from pipevision.io.stream_run import StreamJob
-    from pipevision.mission.campaign import run_campaign
     from pipevision.mission.trial import TrialConfig
+    from pipevision.runs.campaign import run_campaign
+    from pipevision.runs.stream_run import StreamJob
     from pipevision.sim.render_cli import render_seeded
     from pipevision.vision.pipeline import PipelineConfig
     from pipevision.vision.pose.pipe_frame import PipeFrameConfig

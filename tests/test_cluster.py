@@ -20,8 +20,8 @@ from dask_procs import LoopbackCluster
 
 from pipevision.cli import main
 from pipevision.errors import OutputError
-from pipevision.mission.campaign import run_campaign
 from pipevision.mission.trial import TrialConfig
+from pipevision.runs.campaign import run_campaign
 
 N = 4  # trials in a campaign
 CHEAP = TrialConfig(
@@ -235,8 +235,8 @@ def test_no_scheduler_at_the_address_is_a_clear_error_before_anything_is_written
     ],
 )
 def test_scheduler_addresses(address, ok):
-    from pipevision.cluster import check_address
     from pipevision.errors import ConfigError
+    from pipevision.runs.cluster import check_address
 
     if ok:
         assert check_address(address) == address
@@ -248,8 +248,8 @@ def test_scheduler_addresses(address, ok):
 def test_workers_with_another_pipevision_are_refused_by_name():
     from types import SimpleNamespace
 
-    from pipevision.cluster import _check_workers, worker_info
     from pipevision.errors import ConfigError
+    from pipevision.runs.cluster import _check_workers, worker_info
 
     mine = worker_info()
     answers = {

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from pipevision.mission.conditions import DEFAULT_CONDITION
-from pipevision.mission.processes import format_summary, run_demo_processes
+from pipevision.runs.processes import format_summary, run_demo_processes
 
 
 @pytest.mark.slow
@@ -64,7 +64,7 @@ def test_summary_names_the_part_that_gave_none_and_why() -> None:
 def test_demo_processes_hands_its_values_on_and_exits_by_the_result(
     monkeypatch, tmp_path, capsys, success, code
 ) -> None:  # noqa: ANN001
-    import pipevision.mission.processes as processes
+    import pipevision.runs.processes as processes
     from pipevision.cli import main
 
     seen = {}

@@ -12,10 +12,10 @@ from conftest import OVER_PIPE
 
 from pipevision.control.maris import Q_ARM_STOW
 from pipevision.errors import ConfigError
-from pipevision.mission.campaign_table import summary_table
 from pipevision.mission.loop import Trial
 from pipevision.mission.schemes import SCHEMES, station_goal
 from pipevision.mission.trial import TrialConfig
+from pipevision.runs.campaign_table import summary_table
 from pipevision.transforms import make_T, rot_z
 
 

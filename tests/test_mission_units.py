@@ -9,7 +9,6 @@ import pytest
 from conftest import make_scene
 
 from pipevision.errors import ConfigError
-from pipevision.mission.campaign_table import summary_table, wilson, write_csv
 from pipevision.mission.capture import GripperGeometry
 from pipevision.mission.conditions import CONDITIONS, get_condition
 from pipevision.mission.loop import grasp_error
@@ -21,6 +20,7 @@ from pipevision.mission.perception import (
 from pipevision.mission.supervisor import MissionSupervisor, Observation
 from pipevision.mission.target import GraspTarget, grasp_measurement, grasp_pose
 from pipevision.mission.trial import TrialConfig, TrialResult
+from pipevision.runs.campaign_table import summary_table, wilson, write_csv
 from pipevision.transforms import make_T, rot_x, rot_z
 
 

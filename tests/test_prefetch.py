@@ -12,7 +12,7 @@ import pytest
 from pipevision.errors import BagFormatError
 from pipevision.io.bags import BagSource
 from pipevision.io.prefetch import prefetched
-from pipevision.io.process_bag import ProcessBagConfig, load_factory, output_paths, process_bag
+from pipevision.runs.process_bag import ProcessBagConfig, load_factory, output_paths, process_bag
 from pipevision.sim.render_source import make_sample_bag
 
 

@@ -20,7 +20,6 @@ from test_bag_inputs import stereo_truth_processor
 from pipevision.errors import EXIT_USAGE, ProvenanceError
 from pipevision.io.bag_writer import PROVENANCE_TOPIC, STATUS_TOPIC, truth_path
 from pipevision.io.bags import BagConfig
-from pipevision.io.process_bag import ProcessBagConfig, process_bag, process_bags
 from pipevision.io.results import ResultsWriter, read_rows
 from pipevision.provenance import (
     calibration_record,
@@ -29,6 +28,7 @@ from pipevision.provenance import (
     record_changes,
     to_jsonable,
 )
+from pipevision.runs.process_bag import ProcessBagConfig, process_bag, process_bags
 from pipevision.sim.render_source import make_sample_bag
 
 N = 3
@@ -278,8 +278,8 @@ def test_calibrate_stereo_writes_a_manifest(tmp_path, capsys):
 
 
 def test_campaign_writes_a_manifest(tmp_path, monkeypatch):
-    from pipevision.mission import campaign
     from pipevision.mission.trial import TrialConfig, TrialResult
+    from pipevision.runs import campaign
 
     def fake(condition, config):
         values = (1.0, 5.0, 6.0, 9.0, 0.01, 0.02, 0.01, 0.9, 90, 0.05, 0.02, 0.03, 10.0)

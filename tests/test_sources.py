@@ -8,7 +8,7 @@ import pytest
 
 from pipevision.errors import ImageError, PipevisionError
 from pipevision.io.sources import ImageFolderSource
-from pipevision.io.stream_run import open_source
+from pipevision.runs.stream_run import open_source
 from pipevision.sim.render_source import RenderSource
 from pipevision.vision.frame import FrameSource, StereoFrame, as_processor
 

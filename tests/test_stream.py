@@ -10,7 +10,7 @@ import pytest
 
 from pipevision.errors import PipevisionError
 from pipevision.io.stream import PosePublisher, PoseSubscriber, pose_message
-from pipevision.io.stream_run import run_stream
+from pipevision.runs.stream_run import run_stream
 from pipevision.transforms import make_T, rot_z
 from pipevision.vision.frame import StereoFrame
 

@@ -26,8 +26,8 @@ import numpy as np
 from pipevision.mission.conditions import DEFAULT_CONDITION
 from pipevision.mission.loop import Trial
 from pipevision.mission.plant_process import LINKS
-from pipevision.mission.processes import start_parts, stop_parts
 from pipevision.mission.trial import TrialConfig
+from pipevision.runs.processes import start_parts, stop_parts
 
 
 def in_process(scale: float, sim_s: float) -> dict[str, list[float]]:

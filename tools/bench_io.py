@@ -30,16 +30,16 @@ import numpy as np
 
 from pipevision.io.bag_writer import write_stereo_bag
 from pipevision.io.bags import BagSource
-from pipevision.io.process_bag import (
+from pipevision.io.stream import PosePublisher, PoseSubscriber
+from pipevision.robot import RobotModel
+from pipevision.runs.process_bag import (
     ProcessBagConfig,
     output_paths,
     pipeline_processor,
     process_bag,
     set_bag_motion,
 )
-from pipevision.io.stream import PosePublisher, PoseSubscriber
-from pipevision.io.stream_run import run_stream
-from pipevision.robot import RobotModel
+from pipevision.runs.stream_run import run_stream
 from pipevision.sim.render_source import RenderSource
 from pipevision.vision.frame import StereoFrame
 

@@ -1,7 +1,7 @@
 """Benchmark campaigns on Dask: trials per minute with 1 and 2 workers, and the per-task overhead.
 
 In one run: two LocalClusters (worker processes with one thread each, no dashboard), of 1 and
-of 2 workers, alternately (`--rounds`) running the same trials through `pipevision.cluster`
+of 2 workers, alternately (`--rounds`) running the same trials through `pipevision.runs.cluster`
 (one task per trial, the `WarmState` plugin, `as_completed`), the path of `sim campaign
 --scheduler`. Each worker runs `--per-worker` trials: the 1-worker run takes seeds 0..k-1, the
 2-worker run every seed twice, so both do the same work per worker. The clock starts once the
@@ -39,10 +39,10 @@ from contextlib import ExitStack  # noqa: E402
 
 from distributed import LocalCluster  # noqa: E402
 
-from pipevision.cluster import _call, connect, run_tasks  # noqa: E402
-from pipevision.mission.campaign import _run_one, _warm  # noqa: E402
 from pipevision.mission.conditions import started  # noqa: E402
 from pipevision.mission.trial import TrialConfig, TrialResult  # noqa: E402
+from pipevision.runs.campaign import _run_one, _warm  # noqa: E402
+from pipevision.runs.cluster import _call, connect, run_tasks  # noqa: E402
 
 
 def _noop() -> None:

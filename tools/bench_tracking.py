@@ -12,7 +12,7 @@
    frames only), the ratio to per-frame detection in the same run, the fraction of frames whose
    axis is within 1 deg and 2 cm of the truth, the frames until the pipe is found again after
    it left the view for `--loss` frames, false detections on pipe-free frames, and the stream's
-   frame -> publish latency (`pipevision.io.stream_run.run_stream`, tcp://127.0.0.1).
+   frame -> publish latency (`pipevision.runs.stream_run.run_stream`, tcp://127.0.0.1).
 
 With `--repeats R` the approach and the stream runs are made R times, alternating the modes;
 per frame the least time counts (the load of a shared machine only adds time), the stream
@@ -32,9 +32,9 @@ import cv2
 import numpy as np
 
 from pipevision.calib_files import load_stereo, save_stereo
-from pipevision.io.process_bag import pipeline_processor
 from pipevision.io.stream import PosePublisher
-from pipevision.io.stream_run import run_stream
+from pipevision.runs.process_bag import pipeline_processor
+from pipevision.runs.stream_run import run_stream
 from pipevision.sim.approach import ApproachConfig, approach_scenes
 from pipevision.sim.render import Renderer
 from pipevision.sim.render_cli import DEFAULT_CALIB

@@ -1,7 +1,7 @@
 """Merge campaign chunks (separate `sim campaign --seed S --n K --out DIR` runs) into one.
 
 A long campaign run in chunks of seeds survives a stop: every finished chunk has its
-campaign.csv. This reads the chunks' CSVs (`pipevision.mission.campaign.read_csv`), keeps one
+campaign.csv. This reads the chunks' CSVs (`pipevision.runs.campaign.read_csv`), keeps one
 row per (condition, scheme, seed) and, with `--common-seeds`, only the seeds every scheme of a
 condition has, so that schemes are compared on the same trials. It writes OUT/campaign.csv,
 OUT/campaign.md (`summary_table`, plus the success among the trials that detected the pipe)
@@ -19,8 +19,8 @@ import statistics
 import sys
 from pathlib import Path
 
-from pipevision.mission.campaign_table import plot_campaign, read_csv, summary_table, write_csv
 from pipevision.mission.trial import TrialResult
+from pipevision.runs.campaign_table import plot_campaign, read_csv, summary_table, write_csv
 
 
 def merge(chunks: list[Path], common_seeds: bool) -> list[TrialResult]:

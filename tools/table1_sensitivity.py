@@ -22,9 +22,9 @@ import argparse
 import dataclasses
 import sys
 
-from pipevision.mission.campaign import run_campaign
 from pipevision.mission.conditions import get_condition
 from pipevision.mission.trial import ScenarioRanges, TrialConfig, TrialResult
+from pipevision.runs.campaign import run_campaign
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -87,7 +87,7 @@ def endpoint(text: str) -> str:
 
 def scheduler_address(text: str) -> str:
     """Type: a Dask scheduler address, tcp://HOST:PORT (PORT 1-65535)."""
-    from pipevision.cluster import check_address  # imports distributed: only when it is needed
+    from pipevision.runs.cluster import check_address  # imports distributed: only when it is needed
 
     try:
         return check_address(text)

@@ -11,7 +11,7 @@ from pipevision.cli.config import add_config, pipeline_config
 from pipevision.errors import EXIT_FAILED_RUN
 
 if TYPE_CHECKING:
-    from pipevision.io.process_bag import BagReport
+    from pipevision.runs.process_bag import BagReport
 
 TOPIC_FLAGS = ("left", "right", "left_info", "right_info", "joints", "imu", "odom")
 
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from pipevision.io.bags import BagConfig
-    from pipevision.io.process_bag import (
+    from pipevision.runs.process_bag import (
         ProcessBagConfig,
         load_factory,
         process_bags,

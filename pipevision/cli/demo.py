@@ -44,11 +44,11 @@ def run(args: argparse.Namespace) -> int:
     """Run the trial; exit 1 when it did not grasp."""
     from pipevision.errors import UsageError
     from pipevision.mission.conditions import DEFAULT_CONDITION, get_condition
-    from pipevision.mission.demo import run_demo
     from pipevision.mission.trial import TrialConfig
+    from pipevision.runs.demo import run_demo
 
     if args.processes:
-        from pipevision.mission.processes import run_demo_processes
+        from pipevision.runs.processes import run_demo_processes
 
         if args.perception != "pipeline":
             raise UsageError(

@@ -52,7 +52,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Detect, print the result, then log it (a logging failure leaves the result printed)."""
-    from pipevision.io.detect_files import detect_files, log_detection
+    from pipevision.runs.detect_files import detect_files, log_detection
     from pipevision.vision.detection_text import format_detection
 
     cfg = pipeline_config(args)

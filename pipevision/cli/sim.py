@@ -143,9 +143,9 @@ def run_campaign(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from pipevision.errors import UsageError
-    from pipevision.mission.campaign import run_campaign as campaign
     from pipevision.mission.conditions import CONDITIONS, started
     from pipevision.mission.trial import TrialResult
+    from pipevision.runs.campaign import run_campaign as campaign
 
     if args.scheduler is not None and args.workers is not None:
         raise UsageError(

@@ -1,6 +1,8 @@
-"""The closed-loop grasp mission (docs/mission.md): supervisor, perception, loop, campaigns."""
+"""The closed-loop grasp mission (docs/mission.md): supervisor, perception, loop, the processes.
 
-from pipevision.mission.campaign import CampaignOutput, run_campaign
+Campaigns of trials are an application: `pipevision.runs.campaign`.
+"""
+
 from pipevision.mission.capture import Capture, CaptureConfig, GripperGeometry
 from pipevision.mission.conditions import (
     CONDITIONS,
@@ -24,7 +26,6 @@ __all__ = [
     "CONDITIONS",
     "DEFAULT_CONDITION",
     "LIFT",
-    "CampaignOutput",
     "Capture",
     "CaptureConfig",
     "GraspGoal",
@@ -47,5 +48,4 @@ __all__ = [
     "grasp_error",
     "grasp_pose",
     "mission_actions",
-    "run_campaign",
 ]

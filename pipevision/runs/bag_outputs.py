@@ -1,4 +1,4 @@
-"""The output files of one bag in a process-bag folder (`pipevision.io.process_bag`).
+"""The output files of one bag in a process-bag folder (`pipevision.runs.process_bag`).
 
 Their names, the calibration written from the bag's camera_info, the pose bag rebuilt from the
 rows, and the removal of all of them for a fresh start (--no-resume).
@@ -21,7 +21,7 @@ def bag_name(bag: str | Path) -> str:
 
 
 def output_paths(bag: str | Path, cfg: Any) -> dict[str, Path]:
-    """The output files of one bag (see `pipevision.io.process_bag`)."""
+    """The output files of one bag (see `pipevision.runs.process_bag`)."""
     name, out = bag_name(bag), Path(cfg.out_dir)
     ros1 = Path(bag).suffix == ".bag"
     return {

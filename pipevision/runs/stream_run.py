@@ -13,14 +13,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pipevision.errors import BagFormatError, ConfigError, PipevisionError, UsageError
-from pipevision.io.frame_stream import (
-    SIM_PREFIX,
-    checked_sim_frames,
-    mission_processor,
-    open_sim_source,
-    sim_rig,
-)
+from pipevision.io.frame_stream import SIM_PREFIX, open_sim_source
 from pipevision.io.stream import PosePublisher
+from pipevision.runs.sim_frames import checked_sim_frames, mission_processor, sim_rig
 from pipevision.vision.frame import FrameSource, Processor, StereoFrame
 
 if TYPE_CHECKING:
@@ -190,7 +185,7 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
         ConfigError: no calibration for a bag or folder source.
         OutputError: the endpoint cannot be bound.
     """
-    from pipevision.io.process_bag import load_factory
+    from pipevision.runs.process_bag import load_factory
 
     sim = job.source.startswith(SIM_PREFIX)
     if sim and job.processor is None and job.config is None:
@@ -218,7 +213,7 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
                 save_stereo(rig if rig is not None else getattr(source, "rig"), calib)  # noqa: B009
             if is_bag(job.source):
                 from pipevision.io.bags import BagSource
-                from pipevision.io.process_bag import set_bag_motion
+                from pipevision.runs.process_bag import set_bag_motion
 
                 assert isinstance(source, BagSource)
                 set_bag_motion(source, job.imu_frame, calib)  # gravity; odometry when there

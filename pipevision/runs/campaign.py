@@ -17,10 +17,10 @@ from pathlib import Path
 from typing import Any
 
 from pipevision.errors import ConfigError
-from pipevision.mission.campaign_table import plot_campaign, read_csv, summary_table, write_csv
 from pipevision.mission.conditions import CONDITIONS, MissionCondition, get_condition
 from pipevision.mission.schemes import check_scheme
 from pipevision.mission.trial import TrialConfig, TrialResult
+from pipevision.runs.campaign_table import plot_campaign, read_csv, summary_table, write_csv
 
 
 @dataclass(frozen=True)
@@ -173,7 +173,7 @@ def _cluster_results(
     config: TrialConfig,
 ) -> Generator[TrialResult, None, None]:
     """The jobs' results as they finish on the Dask cluster at `scheduler` (one task each)."""
-    from pipevision.cluster import connect, run_tasks
+    from pipevision.runs.cluster import connect, run_tasks
 
     with connect(scheduler, _warm, (list(conds), config)) as client:
         for _, result in run_tasks(client, _run_one, jobs, name="trial"):
@@ -201,7 +201,7 @@ def run_campaign(
     None: the scheme of `config` (icat by default).
 
     `scheduler` (tcp://HOST:PORT): run the trials on that Dask cluster, one task per trial
-    (`pipevision.cluster`), instead of `workers` local processes. Either way each finished
+    (`pipevision.runs.cluster`), instead of `workers` local processes. Either way each finished
     trial's row is appended to campaign.csv as it arrives; a rerun into the same folder with
     the same settings (`resume`) runs only the trials not in it (other settings:
     ProvenanceError; `resume=False` starts afresh). At the end the CSV is rewritten sorted by
@@ -217,7 +217,7 @@ def run_campaign(
             f"got n={n}, workers={workers}, seed={seed}"
         )
     if scheduler is not None:
-        from pipevision.cluster import probe
+        from pipevision.runs.cluster import probe
 
         scheduler = probe(scheduler)  # before anything is written
     by_name = {get_condition(c).name: get_condition(c) for c in conditions}

@@ -7,7 +7,7 @@ For each input bag `<name>` (a ROS 1 .bag file or a ROS 2 folder) the output fol
     <name>.summary.json      counts (pairs, unmatched, detected, faults, ...) and the error
     <name>_calib/            left.yaml / right.yaml from the bag's camera_info (without --calib)
     <name>.rrd               the rerun recording (with rerun=True)
-    manifest.json            how each bag's results were made (`pipevision.io.bag_manifest`)
+    manifest.json            how each bag's results were made (`pipevision.runs.bag_manifest`)
 
 A rerun resumes when the bag's manifest record matches (same calibration, config and bag): rows
 already written are kept and their pairs are not decoded again; a bag whose summary says it
@@ -36,15 +36,19 @@ from pipevision.errors import (
     ProvenanceError,
     UsageError,
 )
-from pipevision.io.bag_checks import check_bags, make_out_dir
-from pipevision.io.bag_manifest import (
+from pipevision.io.bags import BagConfig, BagSource, imu_rotation, odometry_camera
+from pipevision.io.pair_faults import PairFault, fault_result
+from pipevision.io.prefetch import prefetched
+from pipevision.io.results import ResultsWriter
+from pipevision.runs.bag_checks import check_bags, make_out_dir
+from pipevision.runs.bag_manifest import (
     bag_record,
     calibration_of,
     check_resume,
     processor_info,
     save_entry,
 )
-from pipevision.io.bag_outputs import (
+from pipevision.runs.bag_outputs import (
     bag_name,
     has_earlier,
     output_paths,
@@ -52,10 +56,6 @@ from pipevision.io.bag_outputs import (
     write_calibration,
     write_poses,
 )
-from pipevision.io.bags import BagConfig, BagSource, imu_rotation, odometry_camera
-from pipevision.io.pair_faults import PairFault, fault_result
-from pipevision.io.prefetch import prefetched
-from pipevision.io.results import ResultsWriter
 from pipevision.vision.frame import Processor, as_processor
 
 if TYPE_CHECKING:
@@ -309,7 +309,7 @@ def process_bags(
     workers > 1 or with a `scheduler`.
 
     `scheduler` (tcp://HOST:PORT): process the bags on that Dask cluster, one task per bag
-    (`pipevision.cluster`); its workers read the bags and write into `cfg.out_dir` at the same
+    (`pipevision.runs.cluster`); its workers read the bags and write into `cfg.out_dir` at the same
     paths (a shared file system). The bar then moves by a bag's pairs when the bag is done.
     """
     names = [bag_name(b) for b in bags]
@@ -319,7 +319,7 @@ def process_bags(
             "separate --out folders"
         )
     if scheduler is not None:
-        from pipevision.cluster import probe
+        from pipevision.runs.cluster import probe
 
         scheduler = probe(scheduler)  # before anything is written
     make_out_dir(Path(cfg.out_dir))
@@ -365,7 +365,7 @@ def _cluster_bags(
     bar: Any,
 ) -> list[BagReport]:
     """The bags' reports, in their order, from one task per bag on the Dask cluster."""
-    from pipevision.cluster import connect, run_tasks
+    from pipevision.runs.cluster import connect, run_tasks
     from pipevision.vision.edges.profiles import warm_up
 
     items = [(str(Path(b).resolve()), make_processor, _absolute(cfg)) for b in bags]
