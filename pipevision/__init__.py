@@ -27,8 +27,8 @@ if TYPE_CHECKING:
     from pipevision.calibration.corners import Board
     from pipevision.calibration.workflow import ArmInput, run_stereo, run_system
     from pipevision.camera import CameraModel
-    from pipevision.io.bags import BagSource
-    from pipevision.io.stream import PosePublisher, PoseSubscriber
+    from pipevision.io.bags.source import BagSource
+    from pipevision.io.stream.poses import PosePublisher, PoseSubscriber
     from pipevision.mission.loop import closed_loop
     from pipevision.mission.trial import TrialConfig, TrialResult
     from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
@@ -70,11 +70,11 @@ _LAZY: dict[str, str] = {
     "RobotModel": "pipevision.robot",
     "RobotLike": "pipevision.robot_protocol",
     # inputs and outputs
-    "BagSource": "pipevision.io.bags",
+    "BagSource": "pipevision.io.bags.source",
     "RenderSource": "pipevision.sim.render_source",
     "make_sample_bag": "pipevision.sim.render_source",
-    "PosePublisher": "pipevision.io.stream",
-    "PoseSubscriber": "pipevision.io.stream",
+    "PosePublisher": "pipevision.io.stream.poses",
+    "PoseSubscriber": "pipevision.io.stream.poses",
     # simulation and the closed-loop mission
     "Renderer": "pipevision.sim.render",
     "ScenarioConfig": "pipevision.sim.scenario",

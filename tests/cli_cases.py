@@ -553,7 +553,7 @@ def _setup(name: str | None, tmp: Path) -> Iterator[None]:
     if name != "ipc_busy":
         yield
         return
-    from pipevision.io.stream import PosePublisher
+    from pipevision.io.stream.poses import PosePublisher
 
     with PosePublisher(f"ipc://{tmp}/busy.ipc"):
         yield

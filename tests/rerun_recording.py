@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.io.rerun_draw import Undistorter, axis_lines
-from pipevision.io.rerun_log import RerunLogger
+from pipevision.io.rerun.draw import Undistorter, axis_lines
+from pipevision.io.rerun.log import RerunLogger
 
 
 @dataclass(frozen=True)

@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 from pipevision.control.maris import Q_ARM_STOW
-from pipevision.io.messages import (
+from pipevision.io.stream.messages import (
     REFS_TOPIC,
     STATE_TOPIC,
     MessagePublisher,
     MessageSubscriber,
     RobotState,
 )
-from pipevision.io.stream import PosePublisher
+from pipevision.io.stream.poses import PosePublisher
 from pipevision.mission.adapter import AdapterConfig, ControlAdapter
 from pipevision.mission.conditions import DEFAULT_CONDITION
 from pipevision.mission.trial import TrialConfig

@@ -14,8 +14,8 @@ from rosbags.highlevel import AnyReader
 
 from pipevision.cli.bags import format_reports
 from pipevision.errors import EXIT_INPUT, BagFormatError
-from pipevision.io.bag_writer import POSE_TOPIC, STATUS_TOPIC, truth_path
-from pipevision.io.bags import BagSource
+from pipevision.io.bags.source import BagSource
+from pipevision.io.bags.writer import POSE_TOPIC, STATUS_TOPIC, truth_path
 from pipevision.io.results import read_rows
 from pipevision.runs.process_bag import ProcessBagConfig, process_bag, process_bags
 from pipevision.sim.render_source import make_sample_bag
@@ -277,7 +277,7 @@ def test_stream_sources_that_are_not_bags_yet(tmp_path):
 
 def test_wrong_settings_and_outputs_are_named(tmp_path, stereo_only):
     from pipevision.errors import OutputError, UsageError
-    from pipevision.io.bags import BagConfig
+    from pipevision.io.bags.source import BagConfig
 
     for bad in (-0.005, float("nan"), float("inf")):
         with pytest.raises(UsageError, match=r"BagConfig\.tolerance_s \(--tolerance-ms / 1000\)"):

@@ -1,4 +1,4 @@
-"""Messages as views of the bag file (`pipevision.io.bag_views`) against rosbags' own reading."""
+"""Messages as views of the bag file (`pipevision.io.bags.views`) against rosbags' own reading."""
 
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ import pytest
 from conftest import SHARED_DATA, require_shared
 from rosbags.highlevel import AnyReader
 
-import pipevision.io.bags as bags_module
+import pipevision.io.bags.source as bags_module
 from pipevision.errors import BagFormatError
-from pipevision.io.bag_views import message_views
-from pipevision.io.bags import BagSource
+from pipevision.io.bags.source import BagSource
+from pipevision.io.bags.views import message_views
 from pipevision.sim.render_source import make_sample_bag
 
 REAL = SHARED_DATA / "real_bags"

@@ -12,12 +12,12 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from pipevision.errors import BagFormatError
-from pipevision.io.bag_reader import decode_image, open_bag
-from pipevision.io.bag_writer import POSE_TOPIC, STATUS_TOPIC, truth_path, write_stereo_bag
-from pipevision.io.bags import BagConfig, BagSource, imu_rotation
+from pipevision.io.bags.reader import decode_image, open_bag
+from pipevision.io.bags.source import BagConfig, BagSource, imu_rotation
+from pipevision.io.bags.stamps import StampMatcher
+from pipevision.io.bags.topics import COMPRESSED, IMAGE, discover_topics
+from pipevision.io.bags.writer import POSE_TOPIC, STATUS_TOPIC, truth_path, write_stereo_bag
 from pipevision.io.results import read_rows
-from pipevision.io.stamps import StampMatcher
-from pipevision.io.topics import COMPRESSED, IMAGE, discover_topics
 from pipevision.runs.process_bag import ProcessBagConfig, process_bag, process_bags
 from pipevision.sim.render_source import make_sample_bag
 from pipevision.vision.frame import StereoFrame
@@ -471,7 +471,7 @@ def test_one_pass_signals_match_the_whole_bag_with_slow_signals(tmp_path, render
     """Images and signals are read in one pass; a pair waits for the samples after it."""
     import dataclasses
 
-    from pipevision.io.bag_signals import SignalStream
+    from pipevision.io.bags.signals import SignalStream
 
     src, frames = rendered
 
@@ -510,8 +510,8 @@ def test_late_signal_samples_go_in_stamp_order_and_leave_earlier_views_alone():
     """A topic whose stamps go back now and then: the stream keeps its samples sorted as they
     come (as SampledSignal's stable sort of all of them) and every view taken before a late
     sample still holds what it held (a pair's snapshot is immutable)."""
-    from pipevision.io.bag_signals import _Growing
-    from pipevision.io.stamps import SampledSignal
+    from pipevision.io.bags.signals import _Growing
+    from pipevision.io.bags.stamps import SampledSignal
 
     rng = np.random.default_rng(3)
     stamps = np.arange(300, dtype=np.int64) * 10
@@ -535,7 +535,7 @@ def _odometry_bag(tmp_path, rendered):
     """A ROS 1 bag whose /imu/data holds the vehicle's nav_msgs/Odometry; (bag, T_world_cam)."""
     from scipy.spatial.transform import Rotation
 
-    from pipevision.io.bags import odometry_camera
+    from pipevision.io.bags.source import odometry_camera
     from pipevision.robot import RobotModel
     from pipevision.transforms import invert_T
 
@@ -578,7 +578,7 @@ def _odometry_bag(tmp_path, rendered):
 
 def test_odometry_gives_each_frame_its_camera_pose(tmp_path, rendered):
     """A nav_msgs/Odometry topic (base_link in odom) becomes StereoFrame.T_world_cam."""
-    from pipevision.io.bags import odometry_camera
+    from pipevision.io.bags.source import odometry_camera
     from pipevision.robot import RobotModel
 
     bag, truth = _odometry_bag(tmp_path, rendered)

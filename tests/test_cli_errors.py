@@ -157,7 +157,7 @@ def test_make_sample_bag_writes_more_pairs_than_the_renderer_keeps_truths_of(tmp
     import json
 
     import pipevision.sim.render_source as sources
-    from pipevision.io.bag_writer import truth_path
+    from pipevision.io.bags.writer import truth_path
     from pipevision.sim.render_source import make_sample_bag
 
     original = sources.RenderSource
@@ -170,7 +170,7 @@ def test_make_sample_bag_writes_more_pairs_than_the_renderer_keeps_truths_of(tmp
 def _library_calls():
     from pipevision.calibration.corners import Board
     from pipevision.calibration.intrinsics import CalibConfig
-    from pipevision.io.stream import PosePublisher, check_endpoint
+    from pipevision.io.stream.poses import PosePublisher, check_endpoint
     from pipevision.mission.trial import TrialConfig
     from pipevision.runs.campaign import run_campaign
     from pipevision.runs.stream_run import StreamJob
@@ -219,7 +219,7 @@ def test_a_second_publisher_on_a_live_ipc_path_fails_and_a_stale_one_is_reused(t
     import socket
 
     from pipevision.errors import OutputError
-    from pipevision.io.stream import PosePublisher
+    from pipevision.io.stream.poses import PosePublisher
 
     endpoint = f"ipc://{tmp_path}/p.ipc"
     with PosePublisher(endpoint):

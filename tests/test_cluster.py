@@ -134,7 +134,7 @@ def test_a_killed_worker_s_trial_runs_elsewhere_and_every_trial_once(cluster, lo
 
 
 def _truths(bag: Path) -> dict[int, dict]:
-    from pipevision.io.bag_writer import truth_path
+    from pipevision.io.bags.writer import truth_path
 
     lines = truth_path(bag).read_text().splitlines()
     return {d["stamp_ns"]: d for d in map(json.loads, lines)}

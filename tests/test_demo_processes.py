@@ -44,7 +44,7 @@ def test_three_process_demo_grasps_the_demo_seed(tmp_path) -> None:  # noqa: ANN
     assert "render -> pose" in text and "frames" in doc["vision"]
     assert "t =" in progress.getvalue() and "pairs" in progress.getvalue()
     # the recording holds every link's latency per pose, the same numbers as the table
-    from pipevision.io.rerun_view import verify_recording
+    from pipevision.io.rerun.view import verify_recording
 
     rrd = tmp_path / "processes.rrd"
     assert doc["recording"] == str(rrd) and verify_recording(rrd)[0]

@@ -7,8 +7,8 @@ import time
 import numpy as np
 import pytest
 
-from pipevision.io.frame_stream import FRAME_TOPIC, frame_from_message, publish_frame
-from pipevision.io.messages import (
+from pipevision.io.stream.frames import FRAME_TOPIC, frame_from_message, publish_frame
+from pipevision.io.stream.messages import (
     REFS_TOPIC,
     STATE_TOPIC,
     MessageError,

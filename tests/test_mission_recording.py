@@ -8,7 +8,7 @@ import subprocess
 import numpy as np
 from conftest import OVER_PIPE
 
-from pipevision.io.rerun_view import rerun_executable, verify_recording
+from pipevision.io.rerun.view import rerun_executable, verify_recording
 from pipevision.mission.loop import Trial
 from pipevision.mission.perception import PipeMeasurement, measurement_from_json
 from pipevision.mission.recording import CAM_ROOT, TrialRecorder, measurement_json

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from conftest import OVER_PIPE
 
-from pipevision.io.rerun_view import verify_recording
+from pipevision.io.rerun.view import verify_recording
 from pipevision.mission.loop import Trial
 from pipevision.mission.recording import TrialRecorder
 from pipevision.mission.trial import TrialConfig

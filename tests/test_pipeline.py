@@ -187,7 +187,7 @@ def test_missing_calibration_raises_calibration_error(tmp_path):
 
 
 def test_detect_command_logs_a_valid_rerun_recording(tmp_path, capsys, rendered):
-    from pipevision.io.rerun_view import verify_recording
+    from pipevision.io.rerun.view import verify_recording
 
     pair, _ = rendered[0]
     write_pair(pair, tmp_path)
@@ -202,7 +202,7 @@ def test_detect_command_logs_a_valid_rerun_recording(tmp_path, capsys, rendered)
 
 
 def test_pose_covariance_is_consistent_and_reaches_the_stream_message(rendered):
-    from pipevision.io.stream import pose_message
+    from pipevision.io.stream.poses import pose_message
 
     pair, det = next((p, d) for p, d in rendered if d.T_cam_pipe is not None)
     C = np.array(det.to_json()["covariance"])
@@ -219,7 +219,7 @@ def test_pose_covariance_is_consistent_and_reaches_the_stream_message(rendered):
 
 
 def test_rerun_overlays_carry_the_roi_and_arm_masks_and_lines(sim_rig, robot):
-    from pipevision.io.rerun_log import detection_overlays
+    from pipevision.io.rerun.log import detection_overlays
 
     renderer = Renderer(sim_rig.scaled(0.5), "clear", robot=robot)
     scene = make_scene(robot, 0, arm="reach", under_gripper=True)

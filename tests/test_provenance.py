@@ -18,8 +18,8 @@ from rosbags.highlevel import AnyReader
 from test_bag_inputs import stereo_truth_processor
 
 from pipevision.errors import EXIT_USAGE, ProvenanceError
-from pipevision.io.bag_writer import PROVENANCE_TOPIC, STATUS_TOPIC, truth_path
-from pipevision.io.bags import BagConfig
+from pipevision.io.bags.source import BagConfig
+from pipevision.io.bags.writer import PROVENANCE_TOPIC, STATUS_TOPIC, truth_path
 from pipevision.io.results import ResultsWriter, read_rows
 from pipevision.provenance import (
     calibration_record,

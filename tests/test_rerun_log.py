@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from pipevision.errors import PipevisionError
-from pipevision.io.rerun_draw import axis_lines, line_segment, quat_z_to
-from pipevision.io.rerun_log import RerunLogger
-from pipevision.io.rerun_view import rerun_executable, verify_recording
+from pipevision.io.rerun.draw import axis_lines, line_segment, quat_z_to
+from pipevision.io.rerun.log import RerunLogger
+from pipevision.io.rerun.view import rerun_executable, verify_recording
 
 
 @pytest.fixture(scope="module")
@@ -264,7 +264,7 @@ def cv2_circle(img, uv, radius_px: float) -> None:
 
 
 def test_masks_keep_the_background_clear_and_the_blueprint_names_the_eye(tmp_path, render):
-    from pipevision.io.rerun_blueprint import CAM_EYE, MASK_CLASSES, TIMELINE
+    from pipevision.io.rerun.blueprint import CAM_EYE, MASK_CLASSES, TIMELINE
 
     assert MASK_CLASSES[0][0] == 0 and MASK_CLASSES[0][2][3] == 0  # class 0 fully transparent
     assert len({c[2] for c in MASK_CLASSES}) == len(MASK_CLASSES)  # distinct colours
@@ -309,7 +309,7 @@ def test_masks_keep_the_background_clear_and_the_blueprint_names_the_eye(tmp_pat
 
 
 def test_eye_frames_the_points_from_above_and_across_their_line():
-    from pipevision.io.rerun_blueprint import eye_looking_at
+    from pipevision.io.rerun.blueprint import eye_looking_at
 
     rng = np.random.default_rng(7)
     up = np.array([0.0, 0.0, -1.0])  # NED

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from pipevision.errors import OutputError
-from pipevision.io.rerun_view import chunk_stats, verify_recording, view_recording
+from pipevision.io.rerun.view import chunk_stats, verify_recording, view_recording
 from tests.rerun_recording import write_short_recording
 
 
@@ -134,8 +134,8 @@ def test_logger_web_target_serves_on_localhost_until_closed(recording, monkeypat
 
     import numpy as np
 
-    import pipevision.io.rerun_log as rerun_log
-    from pipevision.io.rerun_view import serve_web
+    import pipevision.io.rerun.log as rerun_log
+    from pipevision.io.rerun.view import serve_web
 
     port = free_port_pair()
     monkeypatch.setattr(

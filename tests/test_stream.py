@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pipevision.errors import PipevisionError
-from pipevision.io.stream import PosePublisher, PoseSubscriber, pose_message
+from pipevision.io.stream.poses import PosePublisher, PoseSubscriber, pose_message
 from pipevision.runs.stream_run import run_stream
 from pipevision.transforms import make_T, rot_z
 from pipevision.vision.frame import StereoFrame
@@ -139,7 +139,7 @@ def axis_only_processor(calib_dir):
 
 def test_cli_stream_render_with_rerun(tmp_path, capsys):
     from pipevision.cli import main
-    from pipevision.io.rerun_view import verify_recording
+    from pipevision.io.rerun.view import verify_recording
 
     rrd = tmp_path / "s.rrd"
     code = main(

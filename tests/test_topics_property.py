@@ -6,7 +6,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from pipevision.errors import BagFormatError, PipevisionError
-from pipevision.io.topics import (
+from pipevision.io.bags.topics import (
     CAMERA_INFO,
     COMPRESSED,
     IMAGE,

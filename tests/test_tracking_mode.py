@@ -229,7 +229,7 @@ def test_a_terminal_missed_near_its_prediction_is_searched_as_detected(small_rig
 def test_a_tracked_frames_roi_overlay_lies_on_the_detections(small_rig, robot, approach):
     """A tracked image's ROI covers its band box only: the rerun overlay places it in the
     image, on the ROI a full-frame detection of the same images finds (not stretched)."""
-    from pipevision.io.rerun_draw import detection_overlays
+    from pipevision.io.rerun.draw import detection_overlays
 
     pipe, _ = approach
     frames = frames_of(pipe)[:3]

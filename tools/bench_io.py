@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.io.bag_writer import write_stereo_bag
-from pipevision.io.bags import BagSource
-from pipevision.io.stream import PosePublisher, PoseSubscriber
+from pipevision.io.bags.source import BagSource
+from pipevision.io.bags.writer import write_stereo_bag
+from pipevision.io.stream.poses import PosePublisher, PoseSubscriber
 from pipevision.robot import RobotModel
 from pipevision.runs.process_bag import (
     ProcessBagConfig,

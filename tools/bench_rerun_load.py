@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from pipevision.io.rerun_view import chunk_stats  # noqa: E402
+from pipevision.io.rerun.view import chunk_stats  # noqa: E402
 from tests.cdp_pipe import Chromium  # noqa: E402
 from tests.test_rerun_view import free_port_pair, start_view, wait_listening  # noqa: E402
 

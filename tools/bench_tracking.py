@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 
 from pipevision.calib_files import load_stereo, save_stereo
-from pipevision.io.stream import PosePublisher
+from pipevision.io.stream.poses import PosePublisher
 from pipevision.runs.process_bag import pipeline_processor
 from pipevision.runs.stream_run import run_stream
 from pipevision.sim.approach import ApproachConfig, approach_scenes

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from pipevision.io.bag_writer import BAG_FORMATS, ENCODINGS, truth_path
+from pipevision.io.bags.writer import BAG_FORMATS, ENCODINGS, truth_path
 from pipevision.sim.render_source import make_sample_bag
 
 

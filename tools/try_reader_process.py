@@ -3,7 +3,7 @@
     .venv/bin/python tools/try_reader_process.py --repeat 30 --runs 5
 
 Not used by pipevision: it answers one question of issue 14. process-bag reads a bag in a
-thread beside the pipeline (`pipevision.io.prefetch`); the reader's Python (~0.6-0.8 ms per raw
+thread beside the pipeline (`pipevision.io.bags.prefetch`); the reader's Python (~0.6-0.8 ms per raw
 pair: record headers, 8 messages, pairing, gravity) holds CPython's GIL, and the pipeline waits
 for it. Does a reader *process* (which holds no GIL of the pipeline's) bring process-bag to
 0.95 of the pipeline-alone rate?
@@ -33,11 +33,11 @@ from typing import Any
 import numpy as np
 from bench_io import _alone_rate, null_processor, sample_frames
 
-from pipevision.io import process_bag as pb
-from pipevision.io.bag_writer import write_stereo_bag
-from pipevision.io.bags import BagSource
-from pipevision.io.pair_faults import PairFault
+from pipevision.io.bags.pair_faults import PairFault
+from pipevision.io.bags.source import BagSource
+from pipevision.io.bags.writer import write_stereo_bag
 from pipevision.robot import RobotModel
+from pipevision.runs import process_bag as pb
 
 _SLOT = 8_000_000  # bytes: a raw 1292x964 pair is 7.5 MB
 _SLOTS = 6

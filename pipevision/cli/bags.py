@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     """Process the bags; exit 1 when one was not read to its end."""
     from pathlib import Path
 
-    from pipevision.io.bags import BagConfig
+    from pipevision.io.bags.source import BagConfig
     from pipevision.runs.process_bag import (
         ProcessBagConfig,
         load_factory,

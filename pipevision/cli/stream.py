@@ -59,7 +59,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Stream until the source ends (or --max-frames); print the statistics."""
-    from pipevision.io.bags import BagConfig
+    from pipevision.io.bags.source import BagConfig
     from pipevision.runs.stream_run import StreamJob, format_stream_stats, stream_source
 
     job = StreamJob(

@@ -22,7 +22,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Verify (exit 1 when it fails) or open the recording."""
-    from pipevision.io.rerun_view import verify_recording, view_recording
+    from pipevision.io.rerun.view import verify_recording, view_recording
 
     if args.verify:
         ok, text = verify_recording(args.file)

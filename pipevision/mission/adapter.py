@@ -1,7 +1,7 @@
 """The control adapter as its own process: poses and robot state in, references out.
 
 `ControlAdapter` subscribes to the pose stream (`pipevision stream`, through `PoseSubscriber`)
-and to the robot state (`pipevision.io.messages`), and on every new state runs what the
+and to the robot state (`pipevision.io.stream.messages`), and on every new state runs what the
 in-process loop (`pipevision.mission.loop.Trial.step`) runs on the controller's side: the
 mission supervisor, the grasp target, and the kinematic control layer, whose TPIK 1 (vehicle)
 runs every `vehicle_period_s` (0.1 s, 10 Hz) and TPIK 2 (arm) every state (0.02 s, 50 Hz) of
@@ -29,7 +29,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from pipevision.io.messages import (
+from pipevision.io.stream.messages import (
     REFS_TOPIC,
     STATE_TOPIC,
     MessagePublisher,
@@ -39,7 +39,7 @@ from pipevision.io.messages import (
     SequenceGate,
     run_reporting,
 )
-from pipevision.io.stream import PoseSubscriber
+from pipevision.io.stream.poses import PoseSubscriber
 from pipevision.mission.conditions import MissionCondition
 from pipevision.mission.loop import Trial, grasp_error
 from pipevision.mission.perception import measurement_from_json

@@ -1,9 +1,9 @@
 """`pipevision sim plant`: the simulated vehicle, arm and renderer as a process.
 
 Every arm period (0.02 s of plant time) the process publishes the robot state
-(`pipevision.io.messages.RobotState`, topic `state`), every vision period (0.1 s) the rendered
-stereo pair (topic `frame`, read by `pipevision stream sim:ENDPOINT`), both on `bind`, and
-applies the newest references received from `refs`. References older than `refs_max_age_s`
+(`pipevision.io.stream.messages.RobotState`, topic `state`), every vision period (0.1 s) the
+rendered stereo pair (topic `frame`, read by `pipevision stream sim:ENDPOINT`), both on `bind`,
+and applies the newest references received from `refs`. References older than `refs_max_age_s`
 (0.2 s of wall time: the controller died or stalled) are replaced by zero references: the
 vehicle DCL holds station on its velocity loop and the arm stops; the gripper holds.
 
@@ -27,8 +27,8 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from pipevision.io.frame_stream import publish_frame
-from pipevision.io.messages import (
+from pipevision.io.stream.frames import publish_frame
+from pipevision.io.stream.messages import (
     REFS_TOPIC,
     STATE_TOPIC,
     MessagePublisher,
@@ -37,7 +37,7 @@ from pipevision.io.messages import (
     RobotState,
     run_reporting,
 )
-from pipevision.io.stream import PosePublisher
+from pipevision.io.stream.poses import PosePublisher
 from pipevision.mission.conditions import MissionCondition
 from pipevision.mission.loop import Trial, nav_pose, pipe_at, true_pose
 from pipevision.mission.metrics import ee_axis_error

@@ -1,4 +1,4 @@
-"""A rerun recording of one trial, written to an .rrd file through `pipevision.io.rerun_log`.
+"""A rerun recording of one trial, written to an .rrd file through `pipevision.io.rerun.log`.
 
 `RerunLogger` draws what every detection recording has, with the camera subtree rooted at
 `world/vehicle/cam` (the TRUE vehicle pose, so the frusta, images and arm move with the
@@ -21,9 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.io.rerun_blueprint import Eye, eye_looking_at
-from pipevision.io.rerun_draw import axis_lines
-from pipevision.io.rerun_log import RerunLogger, detection_overlays
+from pipevision.io.rerun.blueprint import Eye, eye_looking_at
+from pipevision.io.rerun.draw import axis_lines
+from pipevision.io.rerun.log import RerunLogger, detection_overlays
 from pipevision.mission.metrics import ee_axis_error
 from pipevision.mission.perception import PipeMeasurement
 from pipevision.sim.render import RenderedPair

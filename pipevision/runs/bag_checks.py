@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from pipevision.errors import BagFormatError, OutputError
-from pipevision.io.bags import BagSource
+from pipevision.io.bags.source import BagSource
 from pipevision.runs.bag_manifest import bag_record, calibration_of, check_resume
 from pipevision.runs.bag_outputs import bag_name, has_earlier, output_paths
 

@@ -10,7 +10,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from pipevision.io.pair_faults import row_fault
+from pipevision.io.bags.pair_faults import row_fault
 from pipevision.io.results import read_rows
 
 
@@ -72,7 +72,7 @@ def write_poses(
     paths: dict[str, Path], ros2: bool, frame_id: str, record: dict[str, Any]
 ) -> dict[str, Any]:
     """Rebuild the pose bag from every row of the results file (this run's and earlier)."""
-    from pipevision.io.bag_writer import write_pose_bag
+    from pipevision.io.bags.writer import write_pose_bag
 
     rows = read_rows(paths["rows"]) if paths["rows"].is_file() else []
     target = paths["poses"]

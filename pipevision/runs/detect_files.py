@@ -62,7 +62,7 @@ def log_detection(target: str, run: DetectRun) -> str:
     Raises:
         OutputError: the recording cannot be written (the detection itself is unaffected).
     """
-    from pipevision.io.rerun_log import RerunLogger, detection_overlays
+    from pipevision.io.rerun.log import RerunLogger, detection_overlays
 
     if target.endswith(".rrd"):
         _check_writable(Path(target))

@@ -11,8 +11,8 @@ For each input bag `<name>` (a ROS 1 .bag file or a ROS 2 folder) the output fol
 
 A rerun resumes when the bag's manifest record matches (same calibration, config and bag): rows
 already written are kept and their pairs are not decoded again; a bag whose summary says it
-completed is skipped. A pair with a fault (`pipevision.io.pair_faults`) gets a row saying why and
-the bag goes on. Several bags run in parallel worker processes.
+completed is skipped. A pair with a fault (`pipevision.io.bags.pair_faults`) gets a row saying
+why and the bag goes on. Several bags run in parallel worker processes.
 """
 
 from __future__ import annotations
@@ -36,9 +36,9 @@ from pipevision.errors import (
     ProvenanceError,
     UsageError,
 )
-from pipevision.io.bags import BagConfig, BagSource, imu_rotation, odometry_camera
-from pipevision.io.pair_faults import PairFault, fault_result
-from pipevision.io.prefetch import prefetched
+from pipevision.io.bags.pair_faults import PairFault, fault_result
+from pipevision.io.bags.prefetch import prefetched
+from pipevision.io.bags.source import BagConfig, BagSource, imu_rotation, odometry_camera
 from pipevision.io.results import ResultsWriter
 from pipevision.runs.bag_checks import check_bags, make_out_dir
 from pipevision.runs.bag_manifest import (
@@ -93,7 +93,7 @@ class BagReport:
     unmatched_left: int = 0  # images without a partner within the tolerance
     unmatched_right: int = 0
     seconds: float = 0.0
-    faults: int = 0  # rows (all runs) of pairs skipped for a fault (pipevision.io.pair_faults)
+    faults: int = 0  # rows (all runs) of pairs skipped for a fault (pipevision.io.bags.pair_faults)
     first_fault: str | None = None  # the reason of the first of them
     calib_sha256: str | None = None  # the calibration's hash (as in every row)
     complete: bool = False  # the whole bag was read
@@ -244,7 +244,7 @@ def process_bag(
         rig = load_stereo(calib)
         source.image_size = rig.left.size
         if cfg.rerun:
-            from pipevision.io.rerun_log import RerunLogger, detection_overlays
+            from pipevision.io.rerun.log import RerunLogger, detection_overlays
 
             logger = RerunLogger(paths["rrd"], rig=rig, app_id=bag_name(bag))
         for frame in prefetched(source):  # read ahead; compressed images decoded by a pool

@@ -2,7 +2,7 @@
 
 The rig of the frames a `pipevision sim plant` renders (`sim_rig`, checked on the first frame by
 `checked_sim_frames`) and the pipeline as the in-process mission runs it (`mission_processor`);
-the frames themselves arrive through `pipevision.io.frame_stream.SimSource`.
+the frames themselves arrive through `pipevision.io.stream.frames.SimSource`.
 """
 
 from __future__ import annotations

@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pipevision.errors import BagFormatError, ConfigError, PipevisionError, UsageError
-from pipevision.io.frame_stream import SIM_PREFIX, open_sim_source
-from pipevision.io.stream import PosePublisher
+from pipevision.io.stream.frames import SIM_PREFIX, open_sim_source
+from pipevision.io.stream.poses import PosePublisher
 from pipevision.runs.sim_frames import checked_sim_frames, mission_processor, sim_rig
 from pipevision.vision.frame import FrameSource, Processor, StereoFrame
 
@@ -49,7 +49,7 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
     if str(spec).startswith(SIM_PREFIX):
         return open_sim_source(str(spec), **kwargs)  # a SimSource
     if is_bag(spec):
-        from pipevision.io.bags import BagSource
+        from pipevision.io.bags.source import BagSource
 
         return BagSource(spec, **kwargs)
     path = Path(spec)
@@ -78,7 +78,7 @@ class StreamStats:
     latency_median_s: float
     latency_p95_s: float
     rate_hz: float  # frames per second over the run
-    faults: int = 0  # pairs of a bag skipped for a fault (`pipevision.io.pair_faults`)
+    faults: int = 0  # pairs of a bag skipped for a fault (`pipevision.io.bags.pair_faults`)
 
 
 def run_stream(
@@ -212,7 +212,7 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
 
                 save_stereo(rig if rig is not None else getattr(source, "rig"), calib)  # noqa: B009
             if is_bag(job.source):
-                from pipevision.io.bags import BagSource
+                from pipevision.io.bags.source import BagSource
                 from pipevision.runs.process_bag import set_bag_motion
 
                 assert isinstance(source, BagSource)
@@ -263,7 +263,7 @@ def _rerun_hook(
     if not target:
         return None, None
     from pipevision.calib_files import load_stereo
-    from pipevision.io.rerun_log import RerunLogger, detection_overlays
+    from pipevision.io.rerun.log import RerunLogger, detection_overlays
 
     logger = RerunLogger(target, rig=load_stereo(calib))
     if logger.url:

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.io.bag_writer import truth_path, write_stereo_bag
+from pipevision.io.bags.writer import truth_path, write_stereo_bag
 from pipevision.vision.frame import StereoFrame
 
 

@@ -1,12 +1,12 @@
 """Stereo frames from ROS 1 and ROS 2 (sqlite3, mcap) bags, read with rosbags' AnyReader.
 
-`BagSource(path)` finds the topics (`pipevision.io.topics`; only the two image topics are
+`BagSource(path)` finds the topics (`pipevision.io.bags.topics`; only the two image topics are
 required), pairs left and right images by header stamp (`StampMatcher`), decodes Image (any
 encoding rosbags-image knows) and CompressedImage to BGR with rosbags-image, and attaches the
 arm's joint angles (interpolated) and gravity (from the IMU's linear acceleration, averaged
-around the stamp) to each pair (`pipevision.io.bag_signals`). A bag that cannot be read is a
+around the stamp) to each pair (`pipevision.io.bags.signals`). A bag that cannot be read is a
 BagFormatError that names the bag, what it lacks and how to fix it, and says how many pairs were
-read before it; a fault of one pair skips only that pair (`pipevision.io.pair_faults`).
+read before it; a fault of one pair skips only that pair (`pipevision.io.bags.pair_faults`).
 """
 
 from __future__ import annotations
@@ -25,23 +25,23 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 
 from pipevision.errors import BagFormatError, UsageError
-from pipevision.io.bag_reader import (
+from pipevision.io.bags.pair_faults import PairFault, has_stamp_near, nearest_reason
+from pipevision.io.bags.reader import (
     camera_info_fields,
     decode_image,
     keep_large_buffers,
     open_reader,
 )
-from pipevision.io.bag_signals import (
+from pipevision.io.bags.signals import (
     BagSignals,
     SignalStream,
     gravity_at,
     header_stamp_ns,
     odom_pose,
 )
-from pipevision.io.bag_views import message_views
-from pipevision.io.pair_faults import PairFault, has_stamp_near, nearest_reason
-from pipevision.io.stamps import StampMatcher
-from pipevision.io.topics import COMPRESSED, BagTopics, describe_topics, discover_topics
+from pipevision.io.bags.stamps import StampMatcher
+from pipevision.io.bags.topics import COMPRESSED, BagTopics, describe_topics, discover_topics
+from pipevision.io.bags.views import message_views
 from pipevision.transforms import make_T
 from pipevision.vision.frame import StereoFrame
 
@@ -110,7 +110,8 @@ class BagSource:
     """A ROS bag as a `FrameSource` of stereo pairs.
 
     Iterating yields the pairs that can be processed; `pairs()` yields, in bag order, each pair
-    either as a `StereoFrame` or as the `PairFault` that skipped it (`pipevision.io.pair_faults`).
+    either as a `StereoFrame` or as the `PairFault` that skipped it
+    (`pipevision.io.bags.pair_faults`).
 
     Args:
         path: a ROS 1 .bag file or a ROS 2 bag folder.
@@ -244,7 +245,7 @@ class BagSource:
 
         Each item is a callable that checks and decodes its pair into a `StereoFrame` or the
         `PairFault` that skips it (counted in `stats["faults"]` and kept in `faults` when it
-        runs); it may run in another thread (`pipevision.io.prefetch` decodes several at once).
+        runs); it may run in another thread (`pipevision.io.bags.prefetch` decodes several at once).
         """
         cfg = self.config
         tol = int(round(cfg.tolerance_s * 1e9))

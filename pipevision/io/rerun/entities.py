@@ -1,6 +1,6 @@
 """Rerun entities other than a detection's: time series, text, poses, 3D strips, the arm.
 
-`EntityLogging` is the part of `pipevision.io.rerun_log.RerunLogger` that logs anything at a
+`EntityLogging` is the part of `pipevision.io.rerun.log.RerunLogger` that logs anything at a
 given `stamp` (ns; shown as a timestamp or a duration, `RerunLogger(stamps=...)`), for callers
 that record more than detections (the mission's NED scene, activations, velocities).
 """

@@ -1,6 +1,6 @@
 """The rerun viewer's layout: panels, the 3D eye, the mask classes and the legend's colours.
 
-What `RerunLogger` draws is described in `pipevision.io.rerun_log`; this module only says how
+What `RerunLogger` draws is described in `pipevision.io.rerun.log`; this module only says how
 the viewer arranges it when a recording opens:
 
 - a column with both camera panels (image, masks, lines, legend),

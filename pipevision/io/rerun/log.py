@@ -19,7 +19,7 @@ Timelines: `stamp` (the left image's time; the one the blueprint shows) and `fra
 The camera subtree's root is `RerunLogger(root=...)` ("world" above): a deeper path such as
 `world/vehicle/cam` puts it into a larger scene (the mission's NED world), posed with
 `log_pose`; `log_scalars`, `log_text`, `log_strips3d`, `log_arm` and `clear` log anything else
-on the same `stamp` timeline. The layout is `pipevision.io.rerun_blueprint`'s. A saved
+on the same `stamp` timeline. The layout is `pipevision.io.rerun.blueprint`'s. A saved
 recording is compacted when it is closed (`rerun rrd optimize`), so that it opens fast.
 """
 
@@ -34,7 +34,7 @@ import numpy as np
 import rerun as rr
 
 from pipevision.errors import UsageError
-from pipevision.io.rerun_blueprint import (
+from pipevision.io.rerun.blueprint import (
     LINE_COLORS,
     LINE_WIDTH_UI,
     MASK_CLASSES,
@@ -43,7 +43,7 @@ from pipevision.io.rerun_blueprint import (
     blueprint,
     legend,
 )
-from pipevision.io.rerun_draw import (
+from pipevision.io.rerun.draw import (
     Undistorter,
     cylinder,
     detection_overlays,
@@ -51,8 +51,8 @@ from pipevision.io.rerun_draw import (
     mask_png,
     segmentation,
 )
-from pipevision.io.rerun_entities import EntityLogging
-from pipevision.io.rerun_view import optimize_recording, serve_web, stop_group
+from pipevision.io.rerun.entities import EntityLogging
+from pipevision.io.rerun.view import optimize_recording, serve_web, stop_group
 from pipevision.vision.frame import StereoFrame
 
 __all__ = ["RerunLogger", "detection_overlays"]
@@ -79,7 +79,7 @@ class RerunLogger(EntityLogging):
             bags record them) or "duration" (ns since the start, as simulations count).
         flush_tick_s: how long the SDK gathers rows into one chunk [s] (None: rerun's 0.2 s);
             a live viewer lags by it. Saved files are compacted on `close` anyway.
-        eye: the 3D view's starting eye (see `rerun_blueprint.blueprint`).
+        eye: the 3D view's starting eye (see `pipevision.io.rerun.blueprint.blueprint`).
         optimize: compact a saved recording's chunks on `close` (`rerun rrd optimize`).
     """
 

@@ -1,7 +1,7 @@
 """Robot state and references between the control adapter and the vehicle (DESIGN.md section 7).
 
 Wire format: single-frame ZeroMQ messages `TOPIC + JSON`, on PUB/SUB like the pose stream
-(`pipevision.io.stream`). Every message carries
+(`pipevision.io.stream.poses`). Every message carries
 
     stamp_ns    the time it refers to [ns] (the plant's clock: sensor or control time)
     seq         the publisher's counter, from 0
@@ -37,7 +37,7 @@ import numpy as np
 import zmq
 
 from pipevision.errors import PipevisionError
-from pipevision.io.stream import bind_publisher
+from pipevision.io.stream.poses import bind_publisher
 
 STATE_TOPIC = b"state "
 REFS_TOPIC = b"refs "

@@ -4,7 +4,7 @@
 them is required) in the images' pass (`BagSource.pending`: a pair waits until the signals cover
 its stamp) and keeps every sample by stamp. A sample that cannot be used (a NaN, a wrong number
 of values) is kept as NaN, so a pair interpolated from it is recognised, and its reason is kept
-by stamp for the pair's fault row (`pipevision.io.pair_faults`).
+by stamp for the pair's fault row (`pipevision.io.bags.pair_faults`).
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.io.pair_faults import joint_sample_problem
-from pipevision.io.stamps import SampledSignal
-from pipevision.io.topics import BagTopics
+from pipevision.io.bags.pair_faults import joint_sample_problem
+from pipevision.io.bags.stamps import SampledSignal
+from pipevision.io.bags.topics import BagTopics
 from pipevision.transforms import R_from_quat_wxyz, make_T
 
 
@@ -124,8 +124,8 @@ def _spread(a: np.ndarray, n: int, i: int, size: int) -> np.ndarray:
 class SignalStream:
     """A bag's signal topics, fed message by message in the same pass as the images.
 
-    The images' pass (`pipevision.io.bags.BagSource.pending`) reads these topics too and holds
-    each matched pair until `covers` its stamp: every signal topic has either sent all its
+    The images' pass (`pipevision.io.bags.source.BagSource.pending`) reads these topics too and
+    holds each matched pair until `covers` its stamp: every signal topic has either sent all its
     messages (the bag's index counts) or reached a sample stamped at or after the pair (joints;
     the IMU's window; camera_info's matching distance). The pair's `snapshot()` then gives what
     the stream fed the whole bag gives at that stamp, for topics whose stamps increase in

@@ -1,7 +1,7 @@
 r"""Stereo frames over ZeroMQ: the simulated plant publishes them, `pipevision stream sim:EP` reads.
 
 A frame message is `b"frame " + JSON + b"\\n" + left bytes + right bytes` (raw BGR, row-major)
-with the contract's stamp_ns, seq, frame_id, session (`pipevision.io.messages`) and
+with the contract's stamp_ns, seq, frame_id, session (`pipevision.io.stream.messages`) and
 `shape` [H, W, 3], `q_arm` (7,) [rad], `gravity_cam` (3,), `T_world_cam` (4, 4) rows (the
 left camera's pose from the navigation, for the line tracker's prediction), `render_ns`
 (time.time_ns() when the pair was rendered, for the latency chain).
@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from pipevision.errors import ConfigError, PipevisionError
-from pipevision.io.messages import MessagePublisher, MessageSubscriber
+from pipevision.io.stream.messages import MessagePublisher, MessageSubscriber
 from pipevision.vision.frame import StereoFrame
 
 FRAME_TOPIC = b"frame "
@@ -119,7 +119,7 @@ def open_sim_source(spec: str, idle_timeout_s: float = 10.0, n: int | None = Non
     Raises:
         ConfigError: the endpoint is not one to connect to (`tcp://HOST:PORT`, `ipc://PATH`).
     """
-    from pipevision.io.stream import check_endpoint
+    from pipevision.io.stream.poses import check_endpoint
 
     endpoint = spec[len(SIM_PREFIX) :]
     try:

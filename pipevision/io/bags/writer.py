@@ -25,7 +25,7 @@ from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_typestore
 
 from pipevision.errors import BagFormatError
-from pipevision.io.bags import ARM_JOINT_NAMES
+from pipevision.io.bags.source import ARM_JOINT_NAMES
 from pipevision.stereo import StereoRig
 from pipevision.transforms import quat_xyzw
 from pipevision.vision.frame import StereoFrame
