@@ -35,9 +35,9 @@ if TYPE_CHECKING:
     from pipevision.robot import RobotModel
     from pipevision.robot_protocol import RobotLike
     from pipevision.runs.campaign import run_campaign
-    from pipevision.sim.render import Renderer
-    from pipevision.sim.render_source import RenderSource, make_sample_bag
-    from pipevision.sim.scenario import ScenarioConfig, random_scene
+    from pipevision.sim.render.render_source import RenderSource, make_sample_bag
+    from pipevision.sim.render.renderer import Renderer
+    from pipevision.sim.render.scenario import ScenarioConfig, random_scene
     from pipevision.stereo import StereoRig
     from pipevision.vision.config_file import dump_pipeline_config, load_pipeline_config
     from pipevision.vision.detection import Detection
@@ -71,14 +71,14 @@ _LAZY: dict[str, str] = {
     "RobotLike": "pipevision.robot_protocol",
     # inputs and outputs
     "BagSource": "pipevision.io.bags.source",
-    "RenderSource": "pipevision.sim.render_source",
-    "make_sample_bag": "pipevision.sim.render_source",
+    "RenderSource": "pipevision.sim.render.render_source",
+    "make_sample_bag": "pipevision.sim.render.render_source",
     "PosePublisher": "pipevision.io.stream.poses",
     "PoseSubscriber": "pipevision.io.stream.poses",
     # simulation and the closed-loop mission
-    "Renderer": "pipevision.sim.render",
-    "ScenarioConfig": "pipevision.sim.scenario",
-    "random_scene": "pipevision.sim.scenario",
+    "Renderer": "pipevision.sim.render.renderer",
+    "ScenarioConfig": "pipevision.sim.render.scenario",
+    "random_scene": "pipevision.sim.render.scenario",
     "TrialConfig": "pipevision.mission.trial",
     "TrialResult": "pipevision.mission.trial",
     "closed_loop": "pipevision.mission.loop",

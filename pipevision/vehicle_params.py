@@ -2,9 +2,9 @@
 
 `VehicleParams` (mass, inertia, added mass, damping, buoyancy, current) and `ThrusterParams`
 (the eight thrusters' geometry and limits) with the configuration matrix `B` (tau = B f). The
-simulated plant (`pipevision.sim.vehicle`, `pipevision.sim.thrusters`) integrates them, and the
-controller's DCL and thrust allocation (`pipevision.control`) derive their defaults from them;
-both import this core module, neither the other.
+simulated plant (`pipevision.sim.plant.vehicle`, `pipevision.sim.plant.thrusters`) integrates
+them, and the controller's DCL and thrust allocation (`pipevision.control`) derive their
+defaults from them; both import this core module, neither the other.
 """
 
 from __future__ import annotations

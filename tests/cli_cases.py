@@ -499,13 +499,13 @@ def make_fixtures(root: Path, render: bool = True) -> dict[str, str]:
     import numpy as np
 
     from pipevision.calib_files import load_stereo, save_stereo
-    from pipevision.sim.render_cli import DEFAULT_CALIB
+    from pipevision.sim.render.files import DEFAULT_CALIB
 
     pair = root / "pair"
     pair.mkdir(parents=True)
     rig = load_stereo(DEFAULT_CALIB).scaled(0.25)
     if render:
-        from pipevision.sim.render_cli import render_to_folder
+        from pipevision.sim.render.files import render_to_folder
 
         save_stereo(rig, root / "small_calib")
         render_to_folder(pair, seed=0, calib=root / "small_calib")

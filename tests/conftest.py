@@ -54,14 +54,14 @@ def robot():
 
 def make_scene(robot, seed: int = 0, **cfg):
     """Seed `seed` of the built-in scenario, with ScenarioConfig overrides."""
-    from pipevision.sim.scenario import ScenarioConfig, random_scene
+    from pipevision.sim.render.scenario import ScenarioConfig, random_scene
 
     return random_scene(np.random.default_rng(seed), robot.T_vehicle_cam, cfg=ScenarioConfig(**cfg))
 
 
 def scene_truth(sim_rig, robot, seed: int = 0, **cfg):
     """(scene, Truth) of a seeded scenario scene, its geometry only: nothing is rendered."""
-    from pipevision.sim.truth import CameraTruth, make_truth
+    from pipevision.sim.render.truth import CameraTruth, make_truth
     from pipevision.transforms import invert_T
 
     scene = make_scene(robot, seed, **cfg)

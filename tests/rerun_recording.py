@@ -24,7 +24,7 @@ class ShortRecording:
 
 def write_short_recording(path: Path, n: int = 5, seed: int = 5) -> ShortRecording:
     """Render `n` pairs (RenderSource, 323x241) and log them with their truth as the result."""
-    from pipevision.sim.render_source import RenderSource
+    from pipevision.sim.render.render_source import RenderSource
     from pipevision.vision.pose.true_lines import true_limb_lines
 
     src = RenderSource(n=n, seed=seed, arm="reach")

@@ -9,8 +9,8 @@ from conftest import make_scene
 
 from pipevision.errors import ConfigError
 from pipevision.projection import clip_near, clip_polygon_to_box
-from pipevision.sim.render import Renderer
-from pipevision.sim.scenario import ARM_POSTURES
+from pipevision.sim.render.renderer import Renderer
+from pipevision.sim.render.scenario import ARM_POSTURES
 from pipevision.vision.image.armmask import ArmMaskConfig, ArmMasker, shape_vertices
 
 

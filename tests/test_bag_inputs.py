@@ -18,7 +18,7 @@ from pipevision.io.bags.source import BagSource
 from pipevision.io.bags.writer import POSE_TOPIC, STATUS_TOPIC, truth_path
 from pipevision.io.results import read_rows
 from pipevision.runs.process_bag import ProcessBagConfig, process_bag, process_bags
-from pipevision.sim.render_source import make_sample_bag
+from pipevision.sim.render.render_source import make_sample_bag
 from pipevision.vision.frame import StereoFrame
 
 N = 3

@@ -16,7 +16,7 @@ import pipevision.io.bags.source as bags_module
 from pipevision.errors import BagFormatError
 from pipevision.io.bags.source import BagSource
 from pipevision.io.bags.views import message_views
-from pipevision.sim.render_source import make_sample_bag
+from pipevision.sim.render.render_source import make_sample_bag
 
 REAL = SHARED_DATA / "real_bags"
 N = 3

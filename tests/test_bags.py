@@ -19,7 +19,7 @@ from pipevision.io.bags.topics import COMPRESSED, IMAGE, discover_topics
 from pipevision.io.bags.writer import POSE_TOPIC, STATUS_TOPIC, truth_path, write_stereo_bag
 from pipevision.io.results import read_rows
 from pipevision.runs.process_bag import ProcessBagConfig, process_bag, process_bags
-from pipevision.sim.render_source import make_sample_bag
+from pipevision.sim.render.render_source import make_sample_bag
 from pipevision.vision.frame import StereoFrame
 
 N = 4
@@ -87,7 +87,7 @@ def interrupting(at: int):
 
 @pytest.fixture(scope="module")
 def rendered():
-    from pipevision.sim.render_source import RenderSource
+    from pipevision.sim.render.render_source import RenderSource
 
     src = RenderSource(n=N, seed=3, arm="reach")
     return src, list(src)
@@ -313,7 +313,7 @@ def test_process_bag_plumbing_carries_every_pose_through(tmp_path, bags, key, fm
     assert all(s.level == 0 and s.message == "pose" for s in status)
     # calibration from camera_info equals the rendered rig
     from pipevision.calib_files import load_stereo
-    from pipevision.sim.render_source import RenderSource
+    from pipevision.sim.render.render_source import RenderSource
 
     rig = load_stereo(tmp_path / f"{Path(bags[key]).stem}_calib")
     ref = RenderSource(n=0).rig

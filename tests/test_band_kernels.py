@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import pipevision.vision.edges.band_search as band_search
-from pipevision.sim.approach import ApproachConfig, approach_scenes
-from pipevision.sim.render import Renderer
+from pipevision.sim.render.approach import ApproachConfig, approach_scenes
+from pipevision.sim.render.renderer import Renderer
 from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import band_terminals as bt
 from pipevision.vision.edges import kernels as kern

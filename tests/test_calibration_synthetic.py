@@ -12,7 +12,7 @@ from pipevision.calibration.board_images import SyntheticSetConfig
 from pipevision.calibration.corners import Board
 from pipevision.calibration.system_calib import SystemConfig
 from pipevision.calibration.workflow import ArmInput, run_stereo, run_system
-from pipevision.sim.calibration_set import (
+from pipevision.sim.render.calibration_set import (
     board_mount,
     render_calibration_set,
     write_calibration_set,

@@ -20,8 +20,8 @@ from pipevision.calibration.system_calib import SystemConfig
 from pipevision.calibration.workflow import ArmInput, run_system
 from pipevision.errors import CalibrationError
 from pipevision.robot import RobotModel
-from pipevision.sim.calibration_set import board_mount as mount
-from pipevision.sim.calibration_set import plan_arm_poses
+from pipevision.sim.render.calibration_set import board_mount as mount
+from pipevision.sim.render.calibration_set import plan_arm_poses
 from pipevision.stereo import StereoRig
 from pipevision.transforms import invert_T, make_T, rot_z, rotation_angle
 
@@ -83,7 +83,7 @@ def eye_to_hand_set(tmp_path_factory):
     """Left-camera images of the wrist board at planned arm poses (exact images, no arm)."""
     robot = RobotModel.load()
     from pipevision.calib_files import load_stereo
-    from pipevision.sim.render_cli import DEFAULT_CALIB
+    from pipevision.sim.render.files import DEFAULT_CALIB
 
     rig: StereoRig = load_stereo(DEFAULT_CALIB).scaled(0.5)
     qs = plan_arm_poses(robot, rig, CFG, CFG.n_views, np.random.default_rng(3))

@@ -17,7 +17,7 @@ import pytest
 
 from pipevision.calib_files import load_stereo, save_stereo
 from pipevision.cli import build_parser, main
-from pipevision.sim.render_cli import DEFAULT_CALIB
+from pipevision.sim.render.files import DEFAULT_CALIB
 
 SUBCOMMANDS = (
     ["render"], ["detect"], ["demo"], ["sim"], ["sim", "trial"], ["sim", "campaign"],
@@ -115,7 +115,7 @@ def test_stream_render_publishes_with_the_pipeline(capsys):
 
 
 def test_process_bag_runs_the_pipeline_over_a_small_bag(tmp_path, capsys):
-    from pipevision.sim.render_source import make_sample_bag
+    from pipevision.sim.render.render_source import make_sample_bag
 
     bag = make_sample_bag(tmp_path / "s.bag", 2, fmt="ros1", scale=0.25, seed=1)
     code = main(["process-bag", str(bag), "--out", str(tmp_path / "out"), "--no-progress"])

@@ -156,9 +156,9 @@ def test_make_sample_bag_writes_more_pairs_than_the_renderer_keeps_truths_of(tmp
     """`tools/make_sample_bag.py --n 65` raised KeyError: RenderSource keeps 64 truths."""
     import json
 
-    import pipevision.sim.render_source as sources
+    import pipevision.sim.render.render_source as sources
     from pipevision.io.bags.writer import truth_path
-    from pipevision.sim.render_source import make_sample_bag
+    from pipevision.sim.render.render_source import make_sample_bag
 
     original = sources.RenderSource
     monkeypatch.setattr(sources, "RenderSource", lambda **kw: original(keep_truths=1, **kw))
@@ -174,7 +174,7 @@ def _library_calls():
     from pipevision.mission.trial import TrialConfig
     from pipevision.runs.campaign import run_campaign
     from pipevision.runs.stream_run import StreamJob
-    from pipevision.sim.render_cli import render_seeded
+    from pipevision.sim.render.files import render_seeded
     from pipevision.vision.pipeline import PipelineConfig
     from pipevision.vision.pose.pipe_frame import PipeFrameConfig
 

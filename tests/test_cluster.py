@@ -142,7 +142,7 @@ def _truths(bag: Path) -> dict[int, dict]:
 
 @pytest.mark.slow
 def test_process_bag_of_two_bags_through_the_scheduler(cluster, tmp_path, capsys):
-    from pipevision.sim.render_source import make_sample_bag
+    from pipevision.sim.render.render_source import make_sample_bag
 
     bags = [
         make_sample_bag(tmp_path / f"b{i}.bag", 4, fmt="ros1", scale=0.125, seed=i) for i in (1, 2)

@@ -264,7 +264,7 @@ def test_process_bag_runs_with_the_settings_file_and_resumes_only_with_the_same(
     import json
 
     from pipevision.cli import main
-    from pipevision.sim.render_source import make_sample_bag
+    from pipevision.sim.render.render_source import make_sample_bag
 
     bag = make_sample_bag(tmp_path / "s.bag", 2, fmt="ros1", scale=0.125, seed=3)
     settings = tmp_path / "s.yaml"

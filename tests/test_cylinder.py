@@ -7,7 +7,7 @@ import pytest
 from conftest import make_scene
 from scipy.spatial.transform import Rotation
 
-from pipevision.sim.render import Renderer
+from pipevision.sim.render.renderer import Renderer
 from pipevision.transforms import invert_T, make_T
 from pipevision.vision.image.detect2d import StereoDetector2D
 from pipevision.vision.pose.cylinder import (

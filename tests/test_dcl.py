@@ -5,7 +5,7 @@ import pytest
 
 from pipevision.control.dcl import PIController, VehicleDCL, VehicleDCLConfig
 from pipevision.errors import ConfigError
-from pipevision.sim.vehicle import VehicleModel
+from pipevision.sim.plant.vehicle import VehicleModel
 from pipevision.vehicle_params import VehicleParams
 
 

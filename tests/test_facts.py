@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 import pipevision.control.dcl as dcl_module
-import pipevision.sim.navigation as nav_module
+import pipevision.sim.plant.navigation as nav_module
 from pipevision.control.dcl import VehicleDCLConfig, thrust_limits
 from pipevision.mission.trial import ScenarioRanges
 from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
-from pipevision.sim.navigation import NavigationConfig
-from pipevision.sim.scenario import ScenarioConfig
-from pipevision.sim.scene import Floor, Pipe
-from pipevision.sim.sensors import SensorSuiteConfig
+from pipevision.sim.plant.navigation import NavigationConfig
+from pipevision.sim.plant.sensors import SensorSuiteConfig
+from pipevision.sim.render.scenario import ScenarioConfig
+from pipevision.sim.render.scene import Floor, Pipe
 from pipevision.vehicle_params import ThrusterParams, VehicleParams
 from pipevision.vision.pipeline import PipelineConfig
 from pipevision.vision.pose.pipe_frame import PipeFrameConfig

@@ -202,7 +202,7 @@ def test_nominal_covariance_grows_with_range():
 @pytest.fixture(scope="module")
 def tiny_renders(robot, small_rig):
     """The same pipe scene rendered at 162x120 in clear and very turbid water."""
-    from pipevision.sim.render import Renderer
+    from pipevision.sim.render.renderer import Renderer
 
     scene = make_scene(robot, 1, arm=None, range_m=(0.8, 1.0), ends_in_view=False)
     rig = small_rig.scaled(0.5)
@@ -277,7 +277,7 @@ def test_conditions_and_config_errors():
 
 def test_gyro_noise_of_a_trial_reaches_the_plant_and_its_navigation():
     from pipevision.mission.loop import Trial
-    from pipevision.sim.sensors import GyroConfig
+    from pipevision.sim.plant.sensors import GyroConfig
 
     assert TrialConfig().gyro_noise_std_rad_s == GyroConfig().noise_std_rad_s
     with pytest.raises(ConfigError, match="gyro_noise_std_rad_s must be >= 0"):

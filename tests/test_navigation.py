@@ -3,9 +3,9 @@ import math
 import numpy as np
 import pytest
 
-from pipevision.sim.navigation import Navigation, NavigationConfig, _inv3, euler_rate_matrix
-from pipevision.sim.sensors import DvlConfig, GyroConfig, SensorSuite, SensorSuiteConfig
-from pipevision.sim.vehicle import VehicleModel
+from pipevision.sim.plant.navigation import Navigation, NavigationConfig, _inv3, euler_rate_matrix
+from pipevision.sim.plant.sensors import DvlConfig, GyroConfig, SensorSuite, SensorSuiteConfig
+from pipevision.sim.plant.vehicle import VehicleModel
 from pipevision.vehicle_params import VehicleParams
 
 DT = 0.02  # navigation rate 50 Hz, vehicle integrated at 100 Hz

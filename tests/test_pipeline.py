@@ -12,9 +12,9 @@ from conftest import expected_T_cam_pipe, make_scene
 
 from pipevision.cli import main
 from pipevision.errors import CalibrationError, ImageError
-from pipevision.sim.conditions import get_condition
-from pipevision.sim.render import Renderer
-from pipevision.sim.render_cli import write_pair
+from pipevision.sim.render.conditions import get_condition
+from pipevision.sim.render.files import write_pair
+from pipevision.sim.render.renderer import Renderer
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
 

@@ -11,7 +11,7 @@ from conftest import REPO, make_scene
 from pipevision.calib_files import load_stereo
 from pipevision.calib_files.housing import load_housing
 from pipevision.errors import CalibrationError
-from pipevision.sim.render import Renderer
+from pipevision.sim.render.renderer import Renderer
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.pipeline import Pipeline
 

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from pipevision.errors import ConfigError, ModelError
-from pipevision.sim.arm_plant import ArmLimits, ArmPlant, Gripper, GripperConfig
-from pipevision.sim.clock import MultiRateClock, period_steps
-from pipevision.sim.plant import Plant, PlantConfig
-from pipevision.sim.sensors import DvlConfig, SensorSuiteConfig
+from pipevision.sim.plant.arm_plant import ArmLimits, ArmPlant, Gripper, GripperConfig
+from pipevision.sim.plant.clock import MultiRateClock, period_steps
+from pipevision.sim.plant.plant import Plant, PlantConfig
+from pipevision.sim.plant.sensors import DvlConfig, SensorSuiteConfig
 from pipevision.vehicle_params import ThrusterParams
 
 N = 7

@@ -13,7 +13,7 @@ from pipevision.errors import BagFormatError
 from pipevision.io.bags.prefetch import prefetched
 from pipevision.io.bags.source import BagSource
 from pipevision.runs.process_bag import ProcessBagConfig, load_factory, output_paths, process_bag
-from pipevision.sim.render_source import make_sample_bag
+from pipevision.sim.render.render_source import make_sample_bag
 
 
 class _Pending:

@@ -29,7 +29,7 @@ from pipevision.provenance import (
     to_jsonable,
 )
 from pipevision.runs.process_bag import ProcessBagConfig, process_bag, process_bags
-from pipevision.sim.render_source import make_sample_bag
+from pipevision.sim.render.render_source import make_sample_bag
 
 N = 3
 
@@ -59,7 +59,7 @@ def bag(tmp_path_factory):
 def calib_a(tmp_path, bag):
     """A calibration folder equal to the bag's camera_info."""
     from pipevision.calib_files import save_stereo
-    from pipevision.sim.render_source import RenderSource
+    from pipevision.sim.render.render_source import RenderSource
 
     save_stereo(RenderSource(n=0).rig, tmp_path / "calib_a")
     return tmp_path / "calib_a"
@@ -315,7 +315,7 @@ def test_a_run_that_failed_before_its_first_row_is_not_resumed(tmp_path):
     assert not report.complete and "no camera_info for both cameras" in report.error
     assert "--calib DIR" in report.error
     from pipevision.calib_files import save_stereo
-    from pipevision.sim.render_source import RenderSource
+    from pipevision.sim.render.render_source import RenderSource
 
     save_stereo(RenderSource(n=0).rig, tmp_path / "calib")
     report = process_bag(

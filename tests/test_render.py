@@ -10,11 +10,11 @@ import pytest
 from conftest import make_scene, ray_cylinder_mask
 
 from pipevision.errors import ConfigError
-from pipevision.sim.conditions import CONDITIONS, get_condition
-from pipevision.sim.imaging import _read_out
-from pipevision.sim.render import Renderer
-from pipevision.sim.scene import Board, Floor, Pipe, Scene
-from pipevision.sim.truth import LABEL_FLOOR, LABEL_PIPE
+from pipevision.sim.render.conditions import CONDITIONS, get_condition
+from pipevision.sim.render.imaging import _read_out
+from pipevision.sim.render.renderer import Renderer
+from pipevision.sim.render.scene import Board, Floor, Pipe, Scene
+from pipevision.sim.render.truth import LABEL_FLOOR, LABEL_PIPE
 from pipevision.transforms import invert_T, make_T, rot_x
 
 

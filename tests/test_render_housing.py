@@ -10,8 +10,8 @@ import pytest
 from conftest import REPO, make_scene, ray_cylinder_mask
 
 from pipevision.calib_files.housing import load_housing
-from pipevision.sim.render import Renderer
-from pipevision.sim.scene import Board, Scene
+from pipevision.sim.render.renderer import Renderer
+from pipevision.sim.render.scene import Board, Scene
 from pipevision.transforms import make_T, rot_x
 
 

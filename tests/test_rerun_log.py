@@ -15,7 +15,7 @@ from pipevision.io.rerun.view import rerun_executable, verify_recording
 
 @pytest.fixture(scope="module")
 def render():
-    from pipevision.sim.render_source import RenderSource
+    from pipevision.sim.render.render_source import RenderSource
 
     src = RenderSource(n=3, seed=5, arm="reach")
     return src, list(src)

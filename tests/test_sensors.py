@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pipevision.errors import ConfigError
-from pipevision.sim.sensors import (
+from pipevision.sim.plant.sensors import (
     AhrsConfig,
     DepthConfig,
     Dvl,

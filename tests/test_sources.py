@@ -9,7 +9,7 @@ import pytest
 from pipevision.errors import ImageError, PipevisionError
 from pipevision.io.sources import ImageFolderSource
 from pipevision.runs.stream_run import open_source
-from pipevision.sim.render_source import RenderSource
+from pipevision.sim.render.render_source import RenderSource
 from pipevision.vision.frame import FrameSource, StereoFrame, as_processor
 
 
@@ -114,7 +114,7 @@ def test_open_source_dispatch(tmp_path):
 
 
 def test_render_source_keeps_only_recent_truths():
-    from pipevision.sim.render_source import RenderSource
+    from pipevision.sim.render.render_source import RenderSource
 
     src = RenderSource(n=5, scale=0.125, keep_truths=2)
     stamps = [f.stamp_ns for f in src]

@@ -9,7 +9,7 @@ from pipevision.errors import ConfigError
 from pipevision.mission.loop import _renderer
 from pipevision.runs.sim_frames import check_sim_frame, sim_rig
 from pipevision.runs.stream_run import open_source
-from pipevision.sim.render_cli import DEFAULT_CALIB
+from pipevision.sim.render.files import DEFAULT_CALIB
 from pipevision.vision.frame import StereoFrame
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pipevision.errors import ConfigError
-from pipevision.sim.thrusters import Thrusters, shape_command
+from pipevision.sim.plant.thrusters import Thrusters, shape_command
 from pipevision.vehicle_params import ThrusterParams, configuration_matrix
 
 C45 = math.sqrt(0.5)

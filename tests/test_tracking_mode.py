@@ -1,6 +1,6 @@
 """The tracking mode of sequences: lines searched near their prediction, with fallbacks.
 
-Rendered at 323x241 (calib/sim scaled by 0.25): an approach (`pipevision.sim.approach`), the
+Rendered at 323x241 (calib/sim scaled by 0.25): an approach (`pipevision.sim.render.approach`), the
 same camera path without the pipe, and the pipeline in both modes on the same frames.
 """
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from pipevision.errors import ConfigError, PipevisionError
-from pipevision.sim.approach import ApproachConfig, approach_scenes
-from pipevision.sim.render import Renderer
+from pipevision.sim.render.approach import ApproachConfig, approach_scenes
+from pipevision.sim.render.renderer import Renderer
 from pipevision.vision.edges.band_search import BandConfig, PredictedLines, band_box
 from pipevision.vision.edges.line_geometry import angle_between_lines_deg
 from pipevision.vision.edges.line_tracking import (

@@ -8,7 +8,7 @@ import pytest
 from conftest import make_scene
 
 from pipevision.camera import back_project_line, line_distance
-from pipevision.sim.render import Renderer
+from pipevision.sim.render.renderer import Renderer
 from pipevision.transforms import invert_T
 from pipevision.vision.edges.line_geometry import (
     angle_between_lines_deg,

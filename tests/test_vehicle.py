@@ -5,8 +5,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from pipevision.errors import ConfigError
-from pipevision.sim.clock import euler_step, get_integrator, heun_step, rk4_step
-from pipevision.sim.vehicle import VehicleModel, quat_wxyz_from_rpy, rpy_from_quat_wxyz
+from pipevision.sim.plant.clock import euler_step, get_integrator, heun_step, rk4_step
+from pipevision.sim.plant.vehicle import VehicleModel, quat_wxyz_from_rpy, rpy_from_quat_wxyz
 from pipevision.transforms import R_from_quat_wxyz
 from pipevision.vehicle_params import VehicleParams
 

@@ -27,7 +27,7 @@ from pipevision.calibration.intrinsics import CalibConfig
 from pipevision.calibration.stereo_calib import calibrate_stereo_files
 from pipevision.calibration.system_calib import SystemConfig, calibrate_system_files
 from pipevision.calibration.workflow import ArmInput, run_stereo, run_system
-from pipevision.sim.calibration_set import render_calibration_set, write_calibration_set
+from pipevision.sim.render.calibration_set import render_calibration_set, write_calibration_set
 from pipevision.transforms import rotation_angle
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"

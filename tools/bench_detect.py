@@ -29,8 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipevision.calib_files import load_stereo  # noqa: E402
 from pipevision.robot import RobotModel  # noqa: E402
-from pipevision.sim.render import Renderer  # noqa: E402
-from pipevision.sim.scenario import ScenarioConfig, random_scene  # noqa: E402
+from pipevision.sim.render.renderer import Renderer  # noqa: E402
+from pipevision.sim.render.scenario import ScenarioConfig, random_scene  # noqa: E402
 from pipevision.transforms import invert_T  # noqa: E402
 from pipevision.vision.edges.line_geometry import terminal_point  # noqa: E402
 from pipevision.vision.image.detect2d import StereoDetector2D  # noqa: E402

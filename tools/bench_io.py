@@ -40,7 +40,7 @@ from pipevision.runs.process_bag import (
     set_bag_motion,
 )
 from pipevision.runs.stream_run import run_stream
-from pipevision.sim.render_source import RenderSource
+from pipevision.sim.render.render_source import RenderSource
 from pipevision.vision.frame import StereoFrame
 
 

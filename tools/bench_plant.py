@@ -22,9 +22,9 @@ from dataclasses import replace  # noqa: E402
 import numpy as np  # noqa: E402
 
 from pipevision.errors import ModelError  # noqa: E402
-from pipevision.sim.arm_plant import ArmLimits  # noqa: E402
-from pipevision.sim.plant import Plant, PlantConfig  # noqa: E402
-from pipevision.sim.sensors import SensorSuiteConfig  # noqa: E402
+from pipevision.sim.plant.arm_plant import ArmLimits  # noqa: E402
+from pipevision.sim.plant.plant import Plant, PlantConfig  # noqa: E402
+from pipevision.sim.plant.sensors import SensorSuiteConfig  # noqa: E402
 
 N_JOINTS = 7
 

@@ -33,7 +33,7 @@ def _init() -> None:
     import cv2
 
     from pipevision.calib_files import load_stereo
-    from pipevision.sim.render_cli import DEFAULT_CALIB
+    from pipevision.sim.render.files import DEFAULT_CALIB
     from pipevision.vision.pipeline import Pipeline
 
     cv2.setNumThreads(1)
@@ -44,8 +44,8 @@ def _init() -> None:
 
 
 def _trial(args: tuple[str, int]) -> dict[str, Any]:
-    from pipevision.sim.render import Renderer
-    from pipevision.sim.scenario import ScenarioConfig, random_scene
+    from pipevision.sim.render.renderer import Renderer
+    from pipevision.sim.render.scenario import ScenarioConfig, random_scene
     from pipevision.vision.frame import StereoFrame
 
     row, seed = args

@@ -42,7 +42,7 @@ def calibrate(views: int, seed: int, folder: Path, rendered: bool) -> tuple[Path
     from pipevision.calibration.board_images import SyntheticSetConfig, write_board_stereo_set
     from pipevision.calibration.port_views import port_board_views
     from pipevision.cli import main
-    from pipevision.sim.calibration_set import render_calibration_set, write_calibration_set
+    from pipevision.sim.render.calibration_set import render_calibration_set, write_calibration_set
 
     t0 = time.perf_counter()
     truth = load_housing(PORT)
@@ -89,8 +89,8 @@ def evaluate(calib: Path, n: int, seed: int) -> list[str]:
     from pipevision.calib_files import load_stereo
     from pipevision.calib_files.housing import load_housing
     from pipevision.robot import RobotModel
-    from pipevision.sim.render import Renderer
-    from pipevision.sim.scenario import ScenarioConfig, random_scene
+    from pipevision.sim.render.renderer import Renderer
+    from pipevision.sim.render.scenario import ScenarioConfig, random_scene
     from pipevision.vision.frame import StereoFrame
     from pipevision.vision.pipeline import Pipeline, PipelineConfig
 

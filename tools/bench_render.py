@@ -18,9 +18,9 @@ import cv2
 import numpy as np
 
 from pipevision.calib_files import load_stereo
-from pipevision.sim.render import Renderer
-from pipevision.sim.render_cli import DEFAULT_CALIB
-from pipevision.sim.scenario import ScenarioConfig, random_scene
+from pipevision.sim.render.files import DEFAULT_CALIB
+from pipevision.sim.render.renderer import Renderer
+from pipevision.sim.render.scenario import ScenarioConfig, random_scene
 
 
 def main() -> None:

@@ -2,8 +2,8 @@
 
     .venv/bin/python tools/bench_tracking.py [--n 40] [--scale 1.0] [--cache FILE]
 
-1. Renders an approach (`pipevision.sim.approach`: the camera moves ~1 cm and 0.2 deg per frame,
-   1292x964, the arm stowed in the first half and reaching into view in the second), and the
+1. Renders an approach (`pipevision.sim.render.approach`: the camera moves ~1 cm and 0.2 deg per
+   frame, 1292x964, the arm stowed in the first half and reaching into view in the second), and the
    same camera path without the pipe for the frames the loss and false-track runs need.
 2. Runs every sequence through two (three with odometry) pipelines in the same process, frame by
    frame in alternating order, OpenCV at one thread: "detect" (per-frame detection), "track"
@@ -35,9 +35,9 @@ from pipevision.calib_files import load_stereo, save_stereo
 from pipevision.io.stream.poses import PosePublisher
 from pipevision.runs.process_bag import pipeline_processor
 from pipevision.runs.stream_run import run_stream
-from pipevision.sim.approach import ApproachConfig, approach_scenes
-from pipevision.sim.render import Renderer
-from pipevision.sim.render_cli import DEFAULT_CALIB
+from pipevision.sim.render.approach import ApproachConfig, approach_scenes
+from pipevision.sim.render.files import DEFAULT_CALIB
+from pipevision.sim.render.renderer import Renderer
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
 from pipevision.vision.tracking import TrackingConfig

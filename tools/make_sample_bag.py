@@ -14,7 +14,7 @@ import argparse
 import sys
 
 from pipevision.io.bags.writer import BAG_FORMATS, ENCODINGS, truth_path
-from pipevision.sim.render_source import make_sample_bag
+from pipevision.sim.render.render_source import make_sample_bag
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,7 +5,7 @@
 - handeye / system_calib: the camera in the arm base from a board on the wrist (or eye-in-hand).
 - arm_poses: joint-state and 4x4 pose files; workflow: file-level runs behind the CLI;
   report: JSON, plots and summaries; board_images: simple synthetic board views (the sets
-  rendered in water with the arm are the simulator's: `pipevision.sim.calibration_set`).
+  rendered in water with the arm are the simulator's: `pipevision.sim.render.calibration_set`).
 
 The file-level entry points (run_stereo, run_system, ArmInput) load matplotlib, so they are
 imported on first use.

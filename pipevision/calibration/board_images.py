@@ -2,7 +2,7 @@
 
 `BoardImager` draws a lone board (no water, no arm) through a camera model's exact distortion,
 fast enough for unit tests; `board_views` draws board poses that both cameras of a rig see
-well. The rendered in-water sets of `pipevision.sim.calibration_set` share the configuration
+well. The rendered in-water sets of `pipevision.sim.render.calibration_set` share the configuration
 and the view test.
 """
 

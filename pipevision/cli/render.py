@@ -22,7 +22,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Render and write the pair; print the folder."""
-    from pipevision.sim.render_cli import render_to_folder
+    from pipevision.sim.render.files import render_to_folder
 
     out = render_to_folder(
         args.out, condition=args.condition, seed=args.seed, calib=args.calib, binning=args.binning

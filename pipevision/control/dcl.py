@@ -2,7 +2,7 @@
 
 The vehicle DCL is one PI regulator per degree of freedom, independent of the others, each with
 a feedforward input; the arm DCL is the joints' own PI velocity loops (see
-`pipevision.sim.arm_plant`, which uses the same `PIController`). Anti-windup is by
+`pipevision.sim.plant.arm_plant`, which uses the same `PIController`). Anti-windup is by
 back-calculation: while the output is saturated the integrator is bled by
 `kaw * (u_sat - u_raw)`, so it stops growing and recovers quickly when the error changes sign.
 

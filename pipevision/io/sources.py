@@ -1,7 +1,7 @@
 """Frame sources besides bags: a folder of image pairs.
 
 A `FrameSource` (`pipevision.vision.frame`): iterate it for `StereoFrame`s. The renderer's
-source, `RenderSource`, is the simulator's (`pipevision.sim.render_source`).
+source, `RenderSource`, is the simulator's (`pipevision.sim.render.render_source`).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Whether the closing gripper catches the pipe, and at which finger angle: from geometry.
 
-The simulated gripper (`pipevision.sim.arm_plant.Gripper`) needs the finger angle at which the
+The simulated gripper (`pipevision.sim.plant.arm_plant.Gripper`) needs the finger angle at which the
 fingers meet the pipe (`contact_angle_rad`); None lets them close on nothing. This module
 computes it from the TRUE pipe pose relative to the TRUE end-effector frame `ee` (z = approach,
 the fingers close across x, the pipe should lie along y):

@@ -38,11 +38,11 @@ from pipevision.mission.target import GraspGoal, GraspTarget
 from pipevision.mission.trial import TrialConfig, TrialResult
 from pipevision.mission.world import draw_world
 from pipevision.robot import Q_ARM_GRASP, RobotModel
-from pipevision.sim.plant import Plant, PlantConfig
-from pipevision.sim.render import Renderer
-from pipevision.sim.render_cli import DEFAULT_CALIB
-from pipevision.sim.scene import Pipe, Scene
-from pipevision.sim.sensors import DvlConfig, GyroConfig, SensorSuiteConfig
+from pipevision.sim.plant.plant import Plant, PlantConfig
+from pipevision.sim.plant.sensors import DvlConfig, GyroConfig, SensorSuiteConfig
+from pipevision.sim.render.files import DEFAULT_CALIB
+from pipevision.sim.render.renderer import Renderer
+from pipevision.sim.render.scene import Pipe, Scene
 from pipevision.transforms import invert_T, make_T
 from pipevision.vehicle_params import VehicleParams
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from pipevision.errors import ConfigError
 from pipevision.pipe_spec import PIPE_RADIUS_M
-from pipevision.sim.render import RenderedPair
+from pipevision.sim.render.renderer import RenderedPair
 from pipevision.stereo import StereoRig
 from pipevision.transforms import frame_from_axis_and_gravity, make_T
 

@@ -42,7 +42,7 @@ from pipevision.mission.conditions import MissionCondition
 from pipevision.mission.loop import Trial, nav_pose, pipe_at, true_pose
 from pipevision.mission.metrics import ee_axis_error
 from pipevision.mission.trial import TrialConfig
-from pipevision.sim.scene import Scene
+from pipevision.sim.render.scene import Scene
 from pipevision.vision.frame import StereoFrame
 
 

@@ -26,7 +26,7 @@ from pipevision.io.rerun.draw import axis_lines
 from pipevision.io.rerun.log import RerunLogger, detection_overlays
 from pipevision.mission.metrics import ee_axis_error
 from pipevision.mission.perception import PipeMeasurement
-from pipevision.sim.render import RenderedPair
+from pipevision.sim.render.renderer import RenderedPair
 from pipevision.vision.frame import StereoFrame
 
 #: Entity path of the LEFT camera frame: the cameras ride on the true vehicle pose.

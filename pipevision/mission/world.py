@@ -15,7 +15,7 @@ import numpy as np
 from pipevision.mission.conditions import MissionCondition
 from pipevision.mission.trial import ScenarioRanges
 from pipevision.robot import Q_ARM_GRASP, RobotModel
-from pipevision.sim.scene import Floor, Pipe, vehicle_pose
+from pipevision.sim.render.scene import Floor, Pipe, vehicle_pose
 
 
 @dataclass(frozen=True)

@@ -54,7 +54,7 @@ def _manifest_record(
 ) -> dict[str, Any]:
     """The campaign's record: the trials' config, conditions and seeds, the rig's hash."""
     from pipevision.provenance import calibration_record, make_record
-    from pipevision.sim.render_cli import DEFAULT_CALIB
+    from pipevision.sim.render.files import DEFAULT_CALIB
 
     settings = {
         "trial": config,

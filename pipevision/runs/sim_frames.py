@@ -25,7 +25,7 @@ def sim_rig(scale: float, calib: str | Path | None = None) -> Any:
     """
     from pipevision.calib_files import load_stereo
     from pipevision.mission.trial import TrialConfig
-    from pipevision.sim.render_cli import DEFAULT_CALIB
+    from pipevision.sim.render.files import DEFAULT_CALIB
 
     TrialConfig(image_scale=scale)  # ConfigError for a scale the plant cannot render
     rig = load_stereo(calib if calib is not None else DEFAULT_CALIB)

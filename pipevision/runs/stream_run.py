@@ -42,7 +42,7 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
         PipevisionError: `spec` is none of these.
     """
     from pipevision.io.sources import ImageFolderSource
-    from pipevision.sim.render_source import RenderSource
+    from pipevision.sim.render.render_source import RenderSource
 
     if str(spec) == "render":
         return RenderSource(**kwargs)

@@ -2,7 +2,8 @@
 
 `write_stereo_bag` writes what a ROS stereo driver records (left/right Image or CompressedImage,
 camera_info, /joint_states, /imu/data) as ROS 1, ROS 2 sqlite3 or ROS 2 mcap; it exists for
-tests and examples (`pipevision.sim.render_source.make_sample_bag`, `tools/make_sample_bag.py`).
+tests and examples (`pipevision.sim.render.render_source.make_sample_bag`,
+`tools/make_sample_bag.py`).
 `write_pose_bag` writes one geometry_msgs/PoseStamped per pair with a pose, and a
 diagnostic_msgs/DiagnosticStatus per pair (the detection status, with the row's calib_sha256),
 and the run's provenance record once on /pipevision/provenance, in the same ROS version as the

@@ -176,7 +176,7 @@ class RerunLogger(EntityLogging):
             frame: the pair (raw images, stamp, joints); with a rig they are logged undistorted.
             result: the `detect --json` object (None: images only). Its
                 `diagnostics["lines"]`, if present, is used when `lines` is not given.
-            truth: `pipevision.sim.truth.Truth` of a rendered pair (true pipe, series).
+            truth: `pipevision.sim.render.truth.Truth` of a rendered pair (true pipe, series).
             masks: (H, W) bool masks of the raw images by "left/roi", "left/arm",
                 "right/roi", "right/arm".
             lines: (N, 3) homogeneous undistorted-pixel lines by "left/fitted",

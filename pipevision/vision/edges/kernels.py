@@ -2,8 +2,8 @@
 
 The edge stage samples a few hundred short profiles per image in three passes; as numpy the
 time went into dozens of small temporaries per pass, so each step is one fused numba loop over
-the profiles here (`pipevision.sim.shading` is the same style). The arithmetic follows the numpy
-formulation it replaces step for step
+the profiles here (`pipevision.sim.render.shading` is the same style). The arithmetic follows the
+numpy formulation it replaces step for step
 (`pipevision.vision.edges.profiles` documents what each computes):
 gradients in float32 as before, box means in float64.
 

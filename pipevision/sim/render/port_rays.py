@@ -11,8 +11,8 @@ import numpy as np
 
 from pipevision.housing import RefractiveCamera, RefractiveRig
 from pipevision.projection import clip_near
-from pipevision.sim.scene import Scene
-from pipevision.sim.truth import LABEL_FLOOR, LABEL_WATER
+from pipevision.sim.render.scene import Scene
+from pipevision.sim.render.truth import LABEL_FLOOR, LABEL_WATER
 from pipevision.stereo import StereoRig
 
 _F32 = np.float32

@@ -9,7 +9,7 @@ import numpy as np
 
 from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
 from pipevision.robot import Q_ARM_GRASP
-from pipevision.sim.scene import Floor, Pipe, Scene, vehicle_pose
+from pipevision.sim.render.scene import Floor, Pipe, Scene, vehicle_pose
 
 # Arm postures [rad] (arm_joint_1..7). "stowed" keeps the arm folded out of the cameras' view;
 # "reach" is the robot model's grasp posture: the gripper in front of the cameras, over the floor.

@@ -1,6 +1,6 @@
 """Albedo of textured surfaces, box-filtered over each pixel's footprint (analytic anti-aliasing).
 
-Scalar numba functions, called per ray by the shading kernel (`pipevision.sim.shading`).
+Scalar numba functions, called per ray by the shading kernel (`pipevision.sim.render.shading`).
 A pixel's footprint is taken as a box of side w = range / fx on the surface (foreshortening is
 left to the lens PSF); the albedo is the mean over that box.
 """
@@ -12,7 +12,7 @@ import math
 import numba
 import numpy as np
 
-from pipevision.sim.scene import Board, Floor
+from pipevision.sim.render.scene import Board, Floor
 
 
 def floor_params(floor: Floor) -> np.ndarray:

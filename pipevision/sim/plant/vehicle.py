@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipevision.errors import ConfigError
-from pipevision.sim.clock import get_integrator
+from pipevision.sim.plant.clock import get_integrator
 from pipevision.transforms import R_from_quat_wxyz
 from pipevision.vehicle_params import VehicleParams
 

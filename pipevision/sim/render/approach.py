@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pipevision.sim.scenario import ARM_POSTURES, ScenarioConfig, random_scene
-from pipevision.sim.scene import Scene
+from pipevision.sim.render.scenario import ARM_POSTURES, ScenarioConfig, random_scene
+from pipevision.sim.render.scene import Scene
 from pipevision.transforms import invert_T, make_T
 
 

@@ -16,9 +16,9 @@ import math
 import numba
 import numpy as np
 
-from pipevision.sim.scene import Scene
-from pipevision.sim.textures import board_albedo, floor_albedo
-from pipevision.sim.truth import LABEL_BOARD, LABEL_FLOOR, LABEL_PIPE, LABEL_WATER
+from pipevision.sim.render.scene import Scene
+from pipevision.sim.render.textures import board_albedo, floor_albedo
+from pipevision.sim.render.truth import LABEL_BOARD, LABEL_FLOOR, LABEL_PIPE, LABEL_WATER
 
 # Layout of the `light` array: [ambient, sun, sun_x, sun_y, sun_z] (sun direction of travel, unit).
 # Layout of each `lamps` row: [x, y, z, axis_x, axis_y, axis_z, intensity, half_angle_rad].

@@ -23,15 +23,15 @@ from pipevision.camera import CameraModel
 from pipevision.housing import RefractiveCamera, RefractiveRig
 from pipevision.projection import convex_outline, fill_outlines, fov_box
 from pipevision.robot_protocol import RobotLike
-from pipevision.sim.conditions import WaterCondition, get_condition
-from pipevision.sim.imaging import expose, scatter_blur
-from pipevision.sim.lighting import light_arrays, shadow_mask
-from pipevision.sim.meshes import board_mesh, cast_rays, mesh_vertices, pipe_mesh, shape_mesh
-from pipevision.sim.port_rays import air_points, check_lenses, floor_hits_from, from_centre
-from pipevision.sim.scene import Scene
-from pipevision.sim.shading import floor_hits, shade, smooth_pipe_normals
-from pipevision.sim.textures import board_params, floor_params
-from pipevision.sim.truth import (
+from pipevision.sim.render.conditions import WaterCondition, get_condition
+from pipevision.sim.render.imaging import expose, scatter_blur
+from pipevision.sim.render.lighting import light_arrays, shadow_mask
+from pipevision.sim.render.meshes import board_mesh, cast_rays, mesh_vertices, pipe_mesh, shape_mesh
+from pipevision.sim.render.port_rays import air_points, check_lenses, floor_hits_from, from_centre
+from pipevision.sim.render.scene import Scene
+from pipevision.sim.render.shading import floor_hits, shade, smooth_pipe_normals
+from pipevision.sim.render.textures import board_params, floor_params
+from pipevision.sim.render.truth import (
     LABEL_ARM,
     LABEL_BOARD,
     LABEL_GRIPPER,

@@ -8,7 +8,7 @@ import numpy as np
 import open3d as o3d
 
 from pipevision.errors import ConfigError
-from pipevision.sim.scene import Board, Pipe
+from pipevision.sim.render.scene import Board, Pipe
 from pipevision.transforms import make_T
 
 

@@ -185,7 +185,7 @@ def _unoccluded(
     `geometry` projects the corners (a RefractiveRig behind ports); None: the pair's rig.
     """
     P_cam = object_points(cfg) @ T_cam_board[:3, :3].T + T_cam_board[:3, 3]
-    from pipevision.sim.truth import LABEL_BOARD
+    from pipevision.sim.render.truth import LABEL_BOARD
 
     geo = pair.rig if geometry is None else geometry
     for cam, T, truth in (
@@ -225,9 +225,9 @@ def render_calibration_set(
     """
     from pipevision.calib_files import load_stereo
     from pipevision.robot import RobotModel
-    from pipevision.sim.render import Renderer
-    from pipevision.sim.render_cli import DEFAULT_CALIB
-    from pipevision.sim.scene import Board, Scene, vehicle_pose
+    from pipevision.sim.render.files import DEFAULT_CALIB
+    from pipevision.sim.render.renderer import Renderer
+    from pipevision.sim.render.scene import Board, Scene, vehicle_pose
 
     cfg = cfg or SyntheticSetConfig()
     robot = robot or RobotModel.load()

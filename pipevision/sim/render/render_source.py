@@ -23,7 +23,7 @@ class RenderSource:
 
     Frame i is rendered with the vehicle displaced by a few centimetres and degrees along a
     smooth path (so poses change over time) and sensor-noise seed `seed + i`. The truths of the
-    last `keep_truths` frames are kept in `truths` (stamp_ns -> `pipevision.sim.truth.Truth`;
+    last `keep_truths` frames are kept in `truths` (stamp_ns -> `pipevision.sim.render.truth.Truth`;
     each holds label and depth images, so an endless stream keeps only recent ones).
 
     Args:
@@ -53,9 +53,9 @@ class RenderSource:
         **scenario: Any,
     ) -> None:
         from pipevision.calib_files import load_stereo
-        from pipevision.sim.render import Renderer
-        from pipevision.sim.render_cli import DEFAULT_CALIB
-        from pipevision.sim.scenario import ScenarioConfig, random_scene
+        from pipevision.sim.render.files import DEFAULT_CALIB
+        from pipevision.sim.render.renderer import Renderer
+        from pipevision.sim.render.scenario import ScenarioConfig, random_scene
 
         if rig is None:
             rig = load_stereo(DEFAULT_CALIB)

@@ -30,7 +30,7 @@ import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
-from pipevision.sim.sensors import SensorSuiteConfig
+from pipevision.sim.plant.sensors import SensorSuiteConfig
 from pipevision.vehicle_params import VehicleParams
 
 Vec3 = tuple[float, float, float]

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from pipevision.sim.scene import Scene
+from pipevision.sim.render.scene import Scene
 from pipevision.transforms import frame_from_axis_and_gravity, invert_T, make_T
 
 # Per-pixel labels of `CameraTruth.labels`.

@@ -29,12 +29,18 @@ import numpy as np
 from pipevision.control.allocation import DEFAULT_LEVELS, PriorityAllocator
 from pipevision.control.dcl import VehicleDCL, VehicleDCLConfig, thrust_limits
 from pipevision.errors import ConfigError
-from pipevision.sim.arm_plant import ArmLimits, ArmPlant, ArmPlantConfig, Gripper, GripperConfig
-from pipevision.sim.clock import MultiRateClock, period_steps
-from pipevision.sim.navigation import NavEstimate, Navigation, NavigationConfig
-from pipevision.sim.sensors import LowPassFilter, Reading, SensorSuite, SensorSuiteConfig
-from pipevision.sim.thrusters import Thrusters
-from pipevision.sim.vehicle import VehicleModel, VehicleState
+from pipevision.sim.plant.arm_plant import (
+    ArmLimits,
+    ArmPlant,
+    ArmPlantConfig,
+    Gripper,
+    GripperConfig,
+)
+from pipevision.sim.plant.clock import MultiRateClock, period_steps
+from pipevision.sim.plant.navigation import NavEstimate, Navigation, NavigationConfig
+from pipevision.sim.plant.sensors import LowPassFilter, Reading, SensorSuite, SensorSuiteConfig
+from pipevision.sim.plant.thrusters import Thrusters
+from pipevision.sim.plant.vehicle import VehicleModel, VehicleState
 from pipevision.vehicle_params import ThrusterParams, VehicleParams
 
 

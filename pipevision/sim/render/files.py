@@ -12,10 +12,10 @@ import numpy as np
 
 from pipevision.calib_files import load_stereo, save_stereo
 from pipevision.errors import ConfigError, OutputError
-from pipevision.sim.render import RenderedPair, Renderer
-from pipevision.sim.scenario import ScenarioConfig, random_scene
+from pipevision.sim.render.renderer import RenderedPair, Renderer
+from pipevision.sim.render.scenario import ScenarioConfig, random_scene
 
-DEFAULT_CALIB = Path(__file__).resolve().parents[2] / "calib" / "sim"
+DEFAULT_CALIB = Path(__file__).resolve().parents[3] / "calib" / "sim"
 
 
 def render_seeded(
