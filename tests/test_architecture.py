@@ -191,6 +191,29 @@ def test_no_two_packages_import_each_other():
     assert not cycles, f"packages importing each other: {cycles}"
 
 
+def _subpackage(module: str) -> str | None:
+    """`pipevision.PKG.SUB` when the module is in a sub-package of a package, else None."""
+    parts = module.split(".")
+    if len(parts) >= 3 and (REPO.joinpath(*parts[:3])).is_dir():
+        return ".".join(parts[:3])
+    return None
+
+
+def test_no_two_subpackages_of_a_package_import_each_other():
+    """E.g. sim/render and sim/plant, io/bags, io/stream and io/rerun, vision/image/edges/pose."""
+    graph: dict[str, set[str]] = defaultdict(set)
+    for module, targets in module_graph().items():
+        a = _subpackage(module)
+        for t in targets:
+            b = _subpackage(t)
+            if a and b and a != b and a.split(".")[1] == b.split(".")[1]:
+                graph[a].add(b)
+    cycles = sorted(
+        {tuple(sorted((a, b))) for a, bs in graph.items() for b in bs if a in graph.get(b, ())}
+    )
+    assert not cycles, f"sub-packages importing each other: {cycles}"
+
+
 def _mermaid_edges(text: str) -> set[tuple[str, str]]:
     """The arrows of the first ```mermaid block: `A --> B`, `A & B --> C & D`, chains."""
     block = re.search(r"```mermaid\n(.*?)```", text, re.S)
