@@ -28,18 +28,17 @@ if TYPE_CHECKING:
     from pipevision.calibration.corners import Board
     from pipevision.calibration.workflow import ArmInput, run_stereo, run_system
     from pipevision.camera import CameraModel
-    from pipevision.io.bag_writer import make_sample_bag
-    from pipevision.io.bags import BagSource
-    from pipevision.io.sources import RenderSource
-    from pipevision.io.stream import PosePublisher, PoseSubscriber
-    from pipevision.mission.campaign import run_campaign
+    from pipevision.io.bags.source import BagSource
+    from pipevision.io.stream.poses import PosePublisher, PoseSubscriber
     from pipevision.mission.loop import closed_loop
     from pipevision.mission.trial import TrialConfig, TrialResult
     from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
     from pipevision.robot import RobotModel
     from pipevision.robot_protocol import RobotLike
-    from pipevision.sim.render import Renderer
-    from pipevision.sim.scenario import ScenarioConfig, random_scene
+    from pipevision.runs.campaign import run_campaign
+    from pipevision.sim.render.render_source import RenderSource, make_sample_bag
+    from pipevision.sim.render.renderer import Renderer
+    from pipevision.sim.render.scenario import ScenarioConfig, random_scene
     from pipevision.stereo import StereoRig
     from pipevision.vision.config_file import dump_pipeline_config, load_pipeline_config
     from pipevision.vision.detection import Detection
@@ -72,19 +71,19 @@ _LAZY: dict[str, str] = {
     "RobotModel": "pipevision.robot",
     "RobotLike": "pipevision.robot_protocol",
     # inputs and outputs
-    "BagSource": "pipevision.io.bags",
-    "RenderSource": "pipevision.io.sources",
-    "make_sample_bag": "pipevision.io.bag_writer",
-    "PosePublisher": "pipevision.io.stream",
-    "PoseSubscriber": "pipevision.io.stream",
+    "BagSource": "pipevision.io.bags.source",
+    "RenderSource": "pipevision.sim.render.render_source",
+    "make_sample_bag": "pipevision.sim.render.render_source",
+    "PosePublisher": "pipevision.io.stream.poses",
+    "PoseSubscriber": "pipevision.io.stream.poses",
     # simulation and the closed-loop mission
-    "Renderer": "pipevision.sim.render",
-    "ScenarioConfig": "pipevision.sim.scenario",
-    "random_scene": "pipevision.sim.scenario",
+    "Renderer": "pipevision.sim.render.renderer",
+    "ScenarioConfig": "pipevision.sim.render.scenario",
+    "random_scene": "pipevision.sim.render.scenario",
     "TrialConfig": "pipevision.mission.trial",
     "TrialResult": "pipevision.mission.trial",
     "closed_loop": "pipevision.mission.loop",
-    "run_campaign": "pipevision.mission.campaign",
+    "run_campaign": "pipevision.runs.campaign",
 }
 
 __all__ = [

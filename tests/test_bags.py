@@ -12,19 +12,14 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from pipevision.errors import BagFormatError
-from pipevision.io.bag_reader import decode_image, open_bag
-from pipevision.io.bag_writer import (
-    POSE_TOPIC,
-    STATUS_TOPIC,
-    make_sample_bag,
-    truth_path,
-    write_stereo_bag,
-)
-from pipevision.io.bags import BagConfig, BagSource, imu_rotation
-from pipevision.io.process_bag import ProcessBagConfig, process_bag, process_bags
+from pipevision.io.bags.reader import decode_image, open_bag
+from pipevision.io.bags.source import BagConfig, BagSource, imu_rotation
+from pipevision.io.bags.stamps import StampMatcher
+from pipevision.io.bags.topics import COMPRESSED, IMAGE, discover_topics
+from pipevision.io.bags.writer import POSE_TOPIC, STATUS_TOPIC, truth_path, write_stereo_bag
 from pipevision.io.results import read_rows
-from pipevision.io.stamps import StampMatcher
-from pipevision.io.topics import COMPRESSED, IMAGE, discover_topics
+from pipevision.runs.process_bag import ProcessBagConfig, process_bag, process_bags
+from pipevision.sim.render.render_source import make_sample_bag
 from pipevision.vision.frame import StereoFrame
 
 N = 4
@@ -92,7 +87,7 @@ def interrupting(at: int):
 
 @pytest.fixture(scope="module")
 def rendered():
-    from pipevision.io.sources import RenderSource
+    from pipevision.sim.render.render_source import RenderSource
 
     src = RenderSource(n=N, seed=3, arm="reach")
     return src, list(src)
@@ -318,7 +313,7 @@ def test_process_bag_plumbing_carries_every_pose_through(tmp_path, bags, key, fm
     assert all(s.level == 0 and s.message == "pose" for s in status)
     # calibration from camera_info equals the rendered rig
     from pipevision.calib_files import load_stereo
-    from pipevision.io.sources import RenderSource
+    from pipevision.sim.render.render_source import RenderSource
 
     rig = load_stereo(tmp_path / f"{Path(bags[key]).stem}_calib")
     ref = RenderSource(n=0).rig
@@ -426,7 +421,7 @@ def test_cli_process_bag_end_to_end(tmp_path, bags, capsys):
 @pytest.mark.parametrize("fmt,image", [("ros1", "raw"), ("mcap", "compressed")])
 def test_real_pipeline_round_trip_at_646x482(tmp_path, fmt, image):
     """Rendered frames -> bag -> process-bag with the real Pipeline -> rows match the truth."""
-    from pipevision.io.process_bag import pipeline_processor
+    from pipevision.runs.process_bag import pipeline_processor
 
     name = "half.bag" if fmt == "ros1" else "half_mcap"
     bag = make_sample_bag(tmp_path / name, 3, fmt=fmt, image=image, scale=0.5, seed=4)
@@ -454,7 +449,7 @@ def test_real_pipeline_round_trip_at_646x482(tmp_path, fmt, image):
 def test_real_pipeline_round_trip(tmp_path, bags):
     """With the lead's Pipeline: poses from the bag match the renderer's truth (axis, range)."""
     pytest.importorskip("pipevision.vision.pipeline")
-    from pipevision.io.process_bag import pipeline_processor
+    from pipevision.runs.process_bag import pipeline_processor
 
     for key in (("ros1", "raw"), ("mcap", "compressed")):
         cfg = ProcessBagConfig(out_dir=tmp_path / key[0])
@@ -476,7 +471,7 @@ def test_one_pass_signals_match_the_whole_bag_with_slow_signals(tmp_path, render
     """Images and signals are read in one pass; a pair waits for the samples after it."""
     import dataclasses
 
-    from pipevision.io.bag_signals import SignalStream
+    from pipevision.io.bags.signals import SignalStream
 
     src, frames = rendered
 
@@ -515,8 +510,8 @@ def test_late_signal_samples_go_in_stamp_order_and_leave_earlier_views_alone():
     """A topic whose stamps go back now and then: the stream keeps its samples sorted as they
     come (as SampledSignal's stable sort of all of them) and every view taken before a late
     sample still holds what it held (a pair's snapshot is immutable)."""
-    from pipevision.io.bag_signals import _Growing
-    from pipevision.io.stamps import SampledSignal
+    from pipevision.io.bags.signals import _Growing
+    from pipevision.io.bags.stamps import SampledSignal
 
     rng = np.random.default_rng(3)
     stamps = np.arange(300, dtype=np.int64) * 10
@@ -540,7 +535,7 @@ def _odometry_bag(tmp_path, rendered):
     """A ROS 1 bag whose /imu/data holds the vehicle's nav_msgs/Odometry; (bag, T_world_cam)."""
     from scipy.spatial.transform import Rotation
 
-    from pipevision.io.bags import odometry_camera
+    from pipevision.io.bags.source import odometry_camera
     from pipevision.robot import RobotModel
     from pipevision.transforms import invert_T
 
@@ -583,7 +578,7 @@ def _odometry_bag(tmp_path, rendered):
 
 def test_odometry_gives_each_frame_its_camera_pose(tmp_path, rendered):
     """A nav_msgs/Odometry topic (base_link in odom) becomes StereoFrame.T_world_cam."""
-    from pipevision.io.bags import odometry_camera
+    from pipevision.io.bags.source import odometry_camera
     from pipevision.robot import RobotModel
 
     bag, truth = _odometry_bag(tmp_path, rendered)

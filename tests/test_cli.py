@@ -17,7 +17,7 @@ import pytest
 
 from pipevision.calib_files import load_stereo, save_stereo
 from pipevision.cli import build_parser, main
-from pipevision.sim.render_cli import DEFAULT_CALIB
+from pipevision.sim.render.files import DEFAULT_CALIB
 
 SUBCOMMANDS = (
     ["render"], ["detect"], ["demo"], ["sim"], ["sim", "trial"], ["sim", "campaign"],
@@ -115,7 +115,7 @@ def test_stream_render_publishes_with_the_pipeline(capsys):
 
 
 def test_process_bag_runs_the_pipeline_over_a_small_bag(tmp_path, capsys):
-    from pipevision.io.bag_writer import make_sample_bag
+    from pipevision.sim.render.render_source import make_sample_bag
 
     bag = make_sample_bag(tmp_path / "s.bag", 2, fmt="ros1", scale=0.25, seed=1)
     code = main(["process-bag", str(bag), "--out", str(tmp_path / "out"), "--no-progress"])
@@ -127,7 +127,7 @@ def test_process_bag_runs_the_pipeline_over_a_small_bag(tmp_path, capsys):
 
 
 def test_calibrate_stereo_on_a_synthetic_board_set(tmp_path, capsys):
-    from pipevision.calibration.synthetic import (
+    from pipevision.calibration.board_images import (
         SyntheticSetConfig,
         board_views,
         write_board_stereo_set,
@@ -152,7 +152,7 @@ def test_calibrate_stereo_on_a_synthetic_board_set(tmp_path, capsys):
 
 
 def test_demo_hands_its_values_to_run_demo_and_exits_by_the_result(monkeypatch, capsys):
-    import pipevision.mission.demo as demo
+    import pipevision.runs.demo as demo
 
     seen = {}
 
@@ -189,7 +189,7 @@ def test_sim_trial_exits_by_the_trial_result(monkeypatch, capsys, success, code)
 
 
 def test_sim_campaign_hands_its_values_to_run_campaign(monkeypatch, tmp_path, capsys):
-    import pipevision.mission.campaign as campaign
+    import pipevision.runs.campaign as campaign
 
     seen = {}
 

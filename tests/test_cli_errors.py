@@ -137,7 +137,7 @@ def test_debug_shows_the_traceback(tmp_path, capsys):
 def test_demo_exits_1_when_the_trial_fails(monkeypatch, capsys):
     from types import SimpleNamespace
 
-    import pipevision.mission.demo as demo
+    import pipevision.runs.demo as demo
     from pipevision.cli import main
 
     calls = {}
@@ -157,8 +157,9 @@ def test_make_sample_bag_writes_more_pairs_than_the_renderer_keeps_truths_of(tmp
     """`tools/make_sample_bag.py --n 65` raised KeyError: RenderSource keeps 64 truths."""
     import json
 
-    import pipevision.io.sources as sources
-    from pipevision.io.bag_writer import make_sample_bag, truth_path
+    import pipevision.sim.render.render_source as sources
+    from pipevision.io.bags.writer import truth_path
+    from pipevision.sim.render.render_source import make_sample_bag
 
     original = sources.RenderSource
     monkeypatch.setattr(sources, "RenderSource", lambda **kw: original(keep_truths=1, **kw))
@@ -170,11 +171,11 @@ def test_make_sample_bag_writes_more_pairs_than_the_renderer_keeps_truths_of(tmp
 def _library_calls():
     from pipevision.calibration.corners import Board
     from pipevision.calibration.intrinsics import CalibConfig
-    from pipevision.io.stream import PosePublisher, check_endpoint
-    from pipevision.io.stream_run import StreamJob
-    from pipevision.mission.campaign import run_campaign
+    from pipevision.io.stream.poses import PosePublisher, check_endpoint
     from pipevision.mission.trial import TrialConfig
-    from pipevision.sim.render_cli import render_seeded
+    from pipevision.runs.campaign import run_campaign
+    from pipevision.runs.stream_run import StreamJob
+    from pipevision.sim.render.files import render_seeded
     from pipevision.vision.pipeline import PipelineConfig
     from pipevision.vision.pose.pipe_frame import PipeFrameConfig
 
@@ -219,7 +220,7 @@ def test_a_second_publisher_on_a_live_ipc_path_fails_and_a_stale_one_is_reused(t
     import socket
 
     from pipevision.errors import OutputError
-    from pipevision.io.stream import PosePublisher
+    from pipevision.io.stream.poses import PosePublisher
 
     endpoint = f"ipc://{tmp_path}/p.ipc"
     with PosePublisher(endpoint):

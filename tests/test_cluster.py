@@ -20,8 +20,8 @@ from dask_procs import LoopbackCluster
 
 from pipevision.cli import main
 from pipevision.errors import OutputError
-from pipevision.mission.campaign import run_campaign
 from pipevision.mission.trial import TrialConfig
+from pipevision.runs.campaign import run_campaign
 
 N = 4  # trials in a campaign
 CHEAP = TrialConfig(
@@ -134,7 +134,7 @@ def test_a_killed_worker_s_trial_runs_elsewhere_and_every_trial_once(cluster, lo
 
 
 def _truths(bag: Path) -> dict[int, dict]:
-    from pipevision.io.bag_writer import truth_path
+    from pipevision.io.bags.writer import truth_path
 
     lines = truth_path(bag).read_text().splitlines()
     return {d["stamp_ns"]: d for d in map(json.loads, lines)}
@@ -142,7 +142,7 @@ def _truths(bag: Path) -> dict[int, dict]:
 
 @pytest.mark.slow
 def test_process_bag_of_two_bags_through_the_scheduler(cluster, tmp_path, capsys):
-    from pipevision.io.bag_writer import make_sample_bag
+    from pipevision.sim.render.render_source import make_sample_bag
 
     bags = [
         make_sample_bag(tmp_path / f"b{i}.bag", 4, fmt="ros1", scale=0.125, seed=i) for i in (1, 2)
@@ -235,8 +235,8 @@ def test_no_scheduler_at_the_address_is_a_clear_error_before_anything_is_written
     ],
 )
 def test_scheduler_addresses(address, ok):
-    from pipevision.cluster import check_address
     from pipevision.errors import ConfigError
+    from pipevision.runs.cluster import check_address
 
     if ok:
         assert check_address(address) == address
@@ -248,8 +248,8 @@ def test_scheduler_addresses(address, ok):
 def test_workers_with_another_pipevision_are_refused_by_name():
     from types import SimpleNamespace
 
-    from pipevision.cluster import _check_workers, worker_info
     from pipevision.errors import ConfigError
+    from pipevision.runs.cluster import _check_workers, worker_info
 
     mine = worker_info()
     answers = {

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from pipevision.mission.conditions import DEFAULT_CONDITION
-from pipevision.mission.processes import format_summary, run_demo_processes
+from pipevision.runs.processes import format_summary, run_demo_processes
 
 
 @pytest.mark.slow
@@ -44,7 +44,7 @@ def test_three_process_demo_grasps_the_demo_seed(tmp_path) -> None:  # noqa: ANN
     assert "render -> pose" in text and "frames" in doc["vision"]
     assert "t =" in progress.getvalue() and "pairs" in progress.getvalue()
     # the recording holds every link's latency per pose, the same numbers as the table
-    from pipevision.io.rerun_view import verify_recording
+    from pipevision.io.rerun.view import verify_recording
 
     rrd = tmp_path / "processes.rrd"
     assert doc["recording"] == str(rrd) and verify_recording(rrd)[0]
@@ -64,7 +64,7 @@ def test_summary_names_the_part_that_gave_none_and_why() -> None:
 def test_demo_processes_hands_its_values_on_and_exits_by_the_result(
     monkeypatch, tmp_path, capsys, success, code
 ) -> None:  # noqa: ANN001
-    import pipevision.mission.processes as processes
+    import pipevision.runs.processes as processes
     from pipevision.cli import main
 
     seen = {}

@@ -18,9 +18,8 @@ from rosbags.highlevel import AnyReader
 from test_bag_inputs import stereo_truth_processor
 
 from pipevision.errors import EXIT_USAGE, ProvenanceError
-from pipevision.io.bag_writer import PROVENANCE_TOPIC, STATUS_TOPIC, make_sample_bag, truth_path
-from pipevision.io.bags import BagConfig
-from pipevision.io.process_bag import ProcessBagConfig, process_bag, process_bags
+from pipevision.io.bags.source import BagConfig
+from pipevision.io.bags.writer import PROVENANCE_TOPIC, STATUS_TOPIC, truth_path
 from pipevision.io.results import ResultsWriter, read_rows
 from pipevision.provenance import (
     _input_changes,
@@ -32,6 +31,8 @@ from pipevision.provenance import (
     sampled_sha256,
     to_jsonable,
 )
+from pipevision.runs.process_bag import ProcessBagConfig, process_bag, process_bags
+from pipevision.sim.render.render_source import make_sample_bag
 
 N = 3
 
@@ -61,7 +62,7 @@ def bag(tmp_path_factory):
 def calib_a(tmp_path, bag):
     """A calibration folder equal to the bag's camera_info."""
     from pipevision.calib_files import save_stereo
-    from pipevision.io.sources import RenderSource
+    from pipevision.sim.render.render_source import RenderSource
 
     save_stereo(RenderSource(n=0).rig, tmp_path / "calib_a")
     return tmp_path / "calib_a"
@@ -256,8 +257,8 @@ def test_the_pose_bag_carries_the_calibration_hash(tmp_path, bag):
 def test_calibrate_stereo_writes_a_manifest(tmp_path, capsys):
     from test_calibration_cli import CFG, _stereo_args
 
+    from pipevision.calibration.board_images import board_views, write_board_stereo_set
     from pipevision.calibration.intrinsics import CalibConfig
-    from pipevision.calibration.synthetic import board_views, write_board_stereo_set
     from pipevision.camera import CameraModel
     from pipevision.cli import main
     from pipevision.stereo import StereoRig
@@ -281,8 +282,8 @@ def test_calibrate_stereo_writes_a_manifest(tmp_path, capsys):
 
 
 def test_campaign_writes_a_manifest(tmp_path, monkeypatch):
-    from pipevision.mission import campaign
     from pipevision.mission.trial import TrialConfig, TrialResult
+    from pipevision.runs import campaign
 
     def fake(condition, config):
         values = (1.0, 5.0, 6.0, 9.0, 0.01, 0.02, 0.01, 0.9, 90, 0.05, 0.02, 0.03, 10.0)
@@ -318,7 +319,7 @@ def test_a_run_that_failed_before_its_first_row_is_not_resumed(tmp_path):
     assert not report.complete and "no camera_info for both cameras" in report.error
     assert "--calib DIR" in report.error
     from pipevision.calib_files import save_stereo
-    from pipevision.io.sources import RenderSource
+    from pipevision.sim.render.render_source import RenderSource
 
     save_stereo(RenderSource(n=0).rig, tmp_path / "calib")
     report = process_bag(

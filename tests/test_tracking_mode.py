@@ -1,6 +1,6 @@
 """The tracking mode of sequences: lines searched near their prediction, with fallbacks.
 
-Rendered at 323x241 (calib/sim scaled by 0.25): an approach (`pipevision.sim.approach`), the
+Rendered at 323x241 (calib/sim scaled by 0.25): an approach (`pipevision.sim.render.approach`), the
 same camera path without the pipe, and the pipeline in both modes on the same frames.
 """
 
@@ -10,9 +10,8 @@ import numpy as np
 import pytest
 
 from pipevision.errors import ConfigError, PipevisionError
-from pipevision.sim.approach import ApproachConfig, approach_scenes
-from pipevision.sim.render import Renderer
-from pipevision.sim.true_lines import axis_in_camera, true_limb_lines
+from pipevision.sim.render.approach import ApproachConfig, approach_scenes
+from pipevision.sim.render.renderer import Renderer
 from pipevision.vision.edges.band_search import BandConfig, PredictedLines, band_box
 from pipevision.vision.edges.line_geometry import angle_between_lines_deg
 from pipevision.vision.edges.line_tracking import (
@@ -22,6 +21,7 @@ from pipevision.vision.edges.line_tracking import (
 )
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
+from pipevision.vision.pose.true_lines import axis_in_camera, true_limb_lines
 from pipevision.vision.tracking import TrackingConfig
 
 N_FRAMES = 10
@@ -229,7 +229,7 @@ def test_a_terminal_missed_near_its_prediction_is_searched_as_detected(small_rig
 def test_a_tracked_frames_roi_overlay_lies_on_the_detections(small_rig, robot, approach):
     """A tracked image's ROI covers its band box only: the rerun overlay places it in the
     image, on the ROI a full-frame detection of the same images finds (not stretched)."""
-    from pipevision.io.rerun_draw import detection_overlays
+    from pipevision.io.rerun.draw import detection_overlays
 
     pipe, _ = approach
     frames = frames_of(pipe)[:3]

@@ -91,7 +91,7 @@ def bit_depth(text: str) -> int:
 
 def endpoint(text: str) -> str:
     """Type: a ZeroMQ endpoint to bind (tcp://HOST:PORT with PORT 1-65535 or *, ipc://PATH)."""
-    from pipevision.io.stream import check_endpoint  # imports zmq: only when it is needed
+    from pipevision.io.stream.poses import check_endpoint  # imports zmq: only when it is needed
 
     try:
         return check_endpoint(text)
@@ -101,7 +101,7 @@ def endpoint(text: str) -> str:
 
 def scheduler_address(text: str) -> str:
     """Type: a Dask scheduler address, tcp://HOST:PORT (PORT 1-65535)."""
-    from pipevision.cluster import check_address  # imports distributed: only when it is needed
+    from pipevision.runs.cluster import check_address  # imports distributed: only when it is needed
 
     try:
         return check_address(text)

@@ -1,0 +1,383 @@
+"""`pipevision process-bag`: bags in, one result row per stereo pair and a pose bag out.
+
+For each input bag `<name>` (a ROS 1 .bag file or a ROS 2 folder) the output folder gets
+
+    <name>.jsonl (or .csv)   one row per pair (with calib_sha256), written and flushed as it comes
+    <name>_poses.bag or _poses/   PoseStamped + DiagnosticStatus (ROS 1, or ROS 2 mcap)
+    <name>.summary.json      counts (pairs, unmatched, detected, faults, ...) and the error
+    <name>_calib/            left.yaml / right.yaml from the bag's camera_info (without --calib)
+    <name>.rrd               the rerun recording (with rerun=True)
+    manifest.json            how each bag's results were made (`pipevision.runs.bag_manifest`)
+
+A rerun resumes when the bag's manifest record matches (same calibration, config and bag): rows
+already written are kept and their pairs are not decoded again; a bag whose summary says it
+completed is skipped. A pair with a fault (`pipevision.io.bags.pair_faults`) gets a row saying
+why and the bag goes on. Several bags run in parallel worker processes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import multiprocessing as mp
+import queue
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from pipevision.errors import (
+    PipevisionError,
+    ProvenanceError,
+    UsageError,
+)
+from pipevision.io.bags.pair_faults import PairFault, fault_result
+from pipevision.io.bags.prefetch import prefetched
+from pipevision.io.bags.source import BagConfig, BagSource, imu_rotation, odometry_camera
+from pipevision.io.results import ResultsWriter
+from pipevision.runs.bag_checks import check_bags, make_out_dir
+from pipevision.runs.bag_manifest import (
+    bag_record,
+    calibration_of,
+    check_resume,
+    processor_info,
+    save_entry,
+)
+from pipevision.runs.bag_outputs import (
+    bag_name,
+    has_earlier,
+    output_paths,
+    remove_outputs,
+    write_calibration,
+    write_poses,
+)
+from pipevision.vision.frame import Processor, as_processor
+
+if TYPE_CHECKING:
+    from pipevision.vision.pipeline import PipelineConfig
+
+ProcessorFactory = Callable[[Path], Processor]  # calibration folder -> processor
+
+
+@dataclass(frozen=True)
+class ProcessBagConfig:
+    """What process-bag does besides running the pipeline."""
+
+    out_dir: Path  # output folder (created)
+    calib: Path | None = None  # calibration folder; None: from the bag's camera_info
+    results_format: str = "jsonl"  # "jsonl" or "csv"
+    resume: bool = True  # keep earlier rows and skip their pairs (False: start afresh)
+    bag: BagConfig = field(default_factory=BagConfig)  # stamp tolerance, signal windows
+    imu_frame: str = "vehicle"  # axes of the IMU: "cam", "vehicle" (FRD), "vehicle_flu"
+    topics: tuple[tuple[str, str], ...] = ()  # explicit topics: (("left", "/cam/l/img"), ...)
+    rerun: bool = False  # also write <name>.rrd
+
+
+@dataclass(frozen=True)
+class BagReport:
+    """What happened to one bag."""
+
+    bag: str
+    rows: str  # the results file
+    poses_bag: str | None  # the output bag (None if nothing could be read)
+    pairs: int = 0  # stereo pairs matched in the bag
+    processed: int = 0  # pairs run through the pipeline in this run
+    skipped: int = 0  # pairs done in an earlier run
+    detected: int = 0  # rows (all runs) with the pipe detected
+    poses: int = 0  # rows with a full pose
+    unmatched_left: int = 0  # images without a partner within the tolerance
+    unmatched_right: int = 0
+    seconds: float = 0.0
+    faults: int = 0  # rows (all runs) of pairs skipped for a fault (pipevision.io.bags.pair_faults)
+    first_fault: str | None = None  # the reason of the first of them
+    calib_sha256: str | None = None  # the calibration's hash (as in every row)
+    complete: bool = False  # the whole bag was read
+    error: str | None = None
+
+
+def pipeline_processor(
+    calib_dir: Path, tracking: bool = True, config: PipelineConfig | None = None
+) -> Processor:
+    """The pipeline's processor for a calibration folder, tracking the end pose over frames.
+
+    `config` (default `PipelineConfig()`) is the pipeline's settings (`--config FILE.yaml`);
+    it runs with `track=True` and the edge lines tracked between frames
+    (`pipevision.vision.tracking`, whatever `tracking.enabled` the config says) unless
+    `tracking` is False (`--no-tracking`): full detection on every frame.
+    Its `config` goes into the manifest: a factory of its own may set one too, so that resuming
+    with other settings is refused.
+    """
+    from pipevision.vision.pipeline import Pipeline, PipelineConfig
+
+    base = PipelineConfig() if config is None else config
+    tracking_cfg = dataclasses.replace(base.tracking, enabled=tracking)
+    config = dataclasses.replace(base, track=True, tracking=tracking_cfg)
+    process = as_processor(Pipeline.from_calib(calib_dir, config))
+    setattr(process, "config", config)  # noqa: B010  (recorded in the manifest)
+    return process
+
+
+def load_factory(
+    spec: str | None, tracking: bool = True, config: PipelineConfig | None = None
+) -> ProcessorFactory:
+    """The processor factory named by "module:function" (None: `pipeline_processor`).
+
+    The function takes the calibration folder and returns a processor; a module-level function
+    can be sent to worker processes. `tracking` and `config` go to `pipeline_processor` (the
+    `--no-tracking` and `--config` flags of process-bag and stream); a factory of one's own
+    takes neither.
+    """
+    if spec is None:
+        if tracking and config is None:
+            return pipeline_processor
+        return functools.partial(pipeline_processor, tracking=tracking, config=config)
+    if not tracking or config is not None:
+        raise UsageError(
+            f"--processor {spec!r} builds its own processor: --no-tracking and --config are "
+            "for the pipeline's (leave them out, or set them in your factory)"
+        )
+    module, _, name = spec.partition(":")
+    if not module or not name:
+        raise PipevisionError(f"--processor {spec!r}: expected MODULE:FUNCTION")
+    import importlib
+
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as err:
+        raise PipevisionError(f"--processor {spec!r}: cannot import it ({err})") from err
+
+
+def set_bag_motion(source: BagSource, imu_frame: str, calib: Path) -> None:
+    """Give a bag's frames their gravity (IMU) and, with an Odometry topic, their camera pose.
+
+    `source.R_cam_imu`: None without an IMU topic, else the rotation of `imu_frame` into `cam`;
+    `source.T_child_cam`: the camera in the odometry's child frame. The camera's motion between
+    frames (`StereoFrame.T_world_cam`) is what the line tracking predicts with; process-bag and
+    stream read both the same way. The vehicle frames need T_vehicle_cam (`_vehicle_cam`).
+    """
+    imu, odom = source.topics.imu is not None, source.topics.odom is not None
+    vehicle = _vehicle_cam(calib) if odom or (imu and imu_frame != "cam") else None
+    source.R_cam_imu = imu_rotation(imu_frame, vehicle) if imu else None
+    source.T_child_cam = odometry_camera(vehicle) if vehicle is not None and odom else None
+
+
+def _vehicle_cam(calib: Path) -> np.ndarray:
+    """T_vehicle_cam: `calib/system_extrinsics.yaml` when there, else the robot model's."""
+    from pipevision.calib_files import find_system_extrinsics
+
+    system = find_system_extrinsics(calib)
+    if system is not None:
+        return np.asarray(system.T_vehicle_cam, float)
+    from pipevision.robot import RobotModel
+
+    return np.asarray(RobotModel.load().T_vehicle_cam, float)
+
+
+def _prepare(
+    bag: str | Path, source: BagSource, make_processor: ProcessorFactory, cfg: ProcessBagConfig
+) -> tuple[Path, Processor, dict[str, Any]]:
+    """Check the provenance of earlier results, write the calibration, build the processor.
+
+    Returns:
+        (calibration folder, processor, this run's provenance record, saved in the manifest).
+
+    Raises:
+        ProvenanceError: earlier results of this bag were made with other inputs (resume).
+    """
+    paths, name = output_paths(bag, cfg), bag_name(bag)
+    calibration = calibration_of(source, cfg)
+    earlier = has_earlier(paths)
+    resume = cfg.resume and earlier
+    if resume:  # before anything is written: calibration, config, inputs
+        check_resume(cfg.out_dir, name, bag_record(bag, cfg, calibration), with_processor=False)
+    elif earlier:
+        remove_outputs(paths)
+    calib = write_calibration(source, cfg, paths)
+    process = make_processor(calib)  # fresh per bag: the pipeline's trackers keep state
+    record = bag_record(bag, cfg, calibration, processor_info(make_processor, process))
+    if resume:
+        check_resume(cfg.out_dir, name, record, with_processor=True)
+    save_entry(cfg.out_dir, name, record)
+    return calib, process, record
+
+
+def process_bag(
+    bag: str | Path,
+    make_processor: ProcessorFactory,
+    cfg: ProcessBagConfig,
+    progress: Callable[[int], None] | None = None,
+) -> BagReport:
+    """Process one bag into its outputs.
+
+    Errors of the bag are reported (BagReport.error, the summary), not raised; earlier results
+    of the bag made with another calibration, configuration or bag raise ProvenanceError.
+    """
+    t0 = time.perf_counter()
+    paths = output_paths(bag, cfg)
+    Path(cfg.out_dir).mkdir(parents=True, exist_ok=True)
+    report: dict[str, Any] = {"bag": str(bag), "rows": str(paths["rows"]), "poses_bag": None}
+    try:
+        source = BagSource(bag, cfg.bag, topics=dict(cfg.topics))
+        calib, process, record = _prepare(bag, source, make_processor, cfg)
+    except ProvenanceError:
+        raise
+    except PipevisionError as err:
+        return _report(paths, {**report, "error": str(err)}, t0)
+    sha = record["calibration"]["sha256"]
+    if cfg.resume and paths["summary"].is_file() and paths["rows"].is_file():
+        done = json.loads(paths["summary"].read_text())
+        if done.get("complete"):
+            return BagReport(**{**done, "processed": 0, "seconds": 0.0})
+    writer = ResultsWriter(paths["rows"], resume=cfg.resume, fields={"calib_sha256": sha})
+    frame_id = "cam"
+    logger = None
+    try:
+        source.skip_stamps = frozenset(writer.done)
+        set_bag_motion(source, cfg.imu_frame, calib)
+        from pipevision.calib_files import load_stereo
+
+        rig = load_stereo(calib)
+        source.image_size = rig.left.size
+        if cfg.rerun:
+            from pipevision.io.rerun.log import RerunLogger, detection_overlays
+
+            logger = RerunLogger(paths["rrd"], rig=rig, app_id=bag_name(bag))
+        for frame in prefetched(source):  # read ahead; compressed images decoded by a pool
+            if isinstance(frame, PairFault):  # skipped; the reason goes into its row
+                writer.write(fault_result(frame), frame.stamp_ns, frame.seq)
+                if progress is not None:
+                    progress(1)
+                continue
+            frame_id = frame.frame_id
+            result = process(frame)
+            writer.write(result, frame.stamp_ns, frame.seq)
+            if logger is not None:
+                raw = getattr(process, "last", None)
+                masks, lines = detection_overlays(raw, frame.left.shape[:2])
+                logger.log_frame(frame, result, masks=masks, lines=lines or None)
+            if progress is not None:
+                progress(1)
+        report["complete"] = True
+    except PipevisionError as err:
+        report["error"] = str(err)
+    finally:
+        writer.close()
+        if logger is not None:
+            logger.close()
+    stats = {k: v for k, v in source.stats.items() if k != "faults"}
+    report.update(stats, processed=writer.n_written, calib_sha256=sha)
+    report.update(write_poses(paths, source.is_ros2, frame_id, record))
+    return _report(paths, report, t0)
+
+
+def _report(paths: dict[str, Path], report: dict[str, Any], t0: float) -> BagReport:
+    """The BagReport of a run, also written to the summary file."""
+    out = BagReport(**{**report, "seconds": time.perf_counter() - t0})
+    paths["summary"].write_text(json.dumps(asdict(out), indent=1))
+    return out
+
+
+_QUEUE: Any = None  # progress queue of a worker process
+
+
+def _init_worker(q: Any) -> None:
+    global _QUEUE
+    _QUEUE = q
+
+
+def _worker(bag: str, make_processor: ProcessorFactory, cfg: ProcessBagConfig) -> BagReport:
+    return process_bag(bag, make_processor, cfg, progress=lambda n: _QUEUE.put(n))
+
+
+def process_bags(
+    bags: Sequence[str | Path],
+    make_processor: ProcessorFactory,
+    cfg: ProcessBagConfig,
+    workers: int = 1,
+    show_progress: bool = True,
+    scheduler: str | None = None,
+) -> list[BagReport]:
+    """Process several bags, `workers` at a time in worker processes (1: in this process).
+
+    Every bag is checked first (`check_bags`): a bag that cannot be processed raises before
+    any is started. `make_processor` must be picklable (a module-level function) when
+    workers > 1 or with a `scheduler`.
+
+    `scheduler` (tcp://HOST:PORT): process the bags on that Dask cluster, one task per bag
+    (`pipevision.runs.cluster`); its workers read the bags and write into `cfg.out_dir` at the same
+    paths (a shared file system). The bar then moves by a bag's pairs when the bag is done.
+    """
+    names = [bag_name(b) for b in bags]
+    if len(set(names)) != len(names):
+        raise UsageError(
+            f"bags with the same name would share outputs: {names}; process them into "
+            "separate --out folders"
+        )
+    if scheduler is not None:
+        from pipevision.runs.cluster import probe
+
+        scheduler = probe(scheduler)  # before anything is written
+    make_out_dir(Path(cfg.out_dir))
+    from tqdm import tqdm
+
+    total = check_bags(bags, cfg)
+    bar = tqdm(total=total, unit="pair", disable=not show_progress)
+    try:
+        if scheduler is not None:
+            return _cluster_bags(bags, make_processor, cfg, scheduler, bar)
+        if workers <= 1 or len(bags) == 1:
+
+            def update(n: int) -> None:
+                bar.update(n)
+
+            return [process_bag(b, make_processor, cfg, progress=update) for b in bags]
+        ctx = mp.get_context("spawn")
+        q = ctx.Queue()
+        with ProcessPoolExecutor(
+            max_workers=min(workers, len(bags)),
+            mp_context=ctx,
+            initializer=_init_worker,
+            initargs=(q,),
+        ) as pool:
+            futures = [pool.submit(_worker, str(b), make_processor, cfg) for b in bags]
+            while not all(f.done() for f in futures):
+                try:
+                    bar.update(q.get(timeout=0.1))
+                except queue.Empty:
+                    pass
+            while not q.empty():
+                bar.update(q.get_nowait())
+            return [f.result() for f in futures]
+    finally:
+        bar.close()
+
+
+def _cluster_bags(
+    bags: Sequence[str | Path],
+    make_processor: ProcessorFactory,
+    cfg: ProcessBagConfig,
+    scheduler: str,
+    bar: Any,
+) -> list[BagReport]:
+    """The bags' reports, in their order, from one task per bag on the Dask cluster."""
+    from pipevision.runs.cluster import connect, run_tasks
+    from pipevision.vision.edges.profiles import warm_up
+
+    items = [(str(Path(b).resolve()), make_processor, _absolute(cfg)) for b in bags]
+    reports: dict[int, BagReport] = {}
+    with connect(scheduler, warm_up) as client:
+        for i, report in run_tasks(client, process_bag, items, name="bag"):
+            reports[i] = report
+            bar.update(report.processed + report.skipped)
+    return [reports[i] for i in range(len(bags))]
+
+
+def _absolute(cfg: ProcessBagConfig) -> ProcessBagConfig:
+    """`cfg` with absolute output and calibration paths (a worker's working folder differs)."""
+    calib = None if cfg.calib is None else Path(cfg.calib).resolve()
+    return dataclasses.replace(cfg, out_dir=Path(cfg.out_dir).resolve(), calib=calib)
