@@ -45,6 +45,17 @@ def _describe(holder: dict[str, Any] | None) -> str:
     )
 
 
+def discard_if_empty(folder: str | Path) -> None:
+    """Remove `folder` when it holds nothing but a released lock file (a refused run's)."""
+    folder = Path(folder)
+    try:
+        if {p.name for p in folder.iterdir()} <= {LOCK_NAME} and lock_holder(folder) is None:
+            (folder / LOCK_NAME).unlink(missing_ok=True)
+            folder.rmdir()
+    except OSError:
+        pass  # not empty after all, or not ours to remove: leave it
+
+
 @contextmanager
 def output_lock(folder: str | Path, command: str) -> Iterator[Path]:
     """Hold `folder` for `command` (e.g. "process-bag") while the body runs; yields the folder.

@@ -60,6 +60,7 @@ PACKAGE_OF: dict[str, str] = {
             "errors",
             "housing",
             "lens",
+            "output_lock",
             "pipe_spec",
             "projection",
             "provenance",

@@ -15,7 +15,7 @@ import pytest
 from pipevision.cli import args as types
 from pipevision.cli.main import DefaultsFormatter, build_parser, parsers
 from pipevision.mission.conditions import CONDITIONS as MISSION_CONDITIONS
-from pipevision.sim.conditions import CONDITIONS as WATER_CONDITIONS
+from pipevision.sim.render.conditions import CONDITIONS as WATER_CONDITIONS
 
 UNITS = {"M", "MM", "CM", "PX", "S", "MS", "NS", "DEG", "RAD", "HZ"}
 

@@ -76,3 +76,34 @@ def test_an_unwritable_place_is_an_output_error(tmp_path):
     with pytest.raises(OutputError, match="cannot create the output lock"):
         with output_lock(blocker / "out", "process-bag"):
             pass
+
+
+@pytest.fixture(scope="module")
+def small_bag(tmp_path_factory):
+    from pipevision.sim.render.render_source import make_sample_bag
+
+    return make_sample_bag(tmp_path_factory.mktemp("bag") / "run.bag", 2, fmt="ros1", scale=0.1)
+
+
+def test_process_bag_into_a_folder_another_run_writes_is_refused(small_bag, tmp_path, capsys):
+    from pipevision.cli import main
+    from pipevision.errors import EXIT_IO
+
+    out = tmp_path / "out"
+    with output_lock(out, "sim campaign"):
+        code = main(["process-bag", str(small_bag), "--out", str(out), "--no-progress"])
+    assert code == EXIT_IO
+    err = capsys.readouterr().err
+    assert "being written by `pipevision sim campaign`" in err
+    assert not (out / "run.jsonl").exists()
+    assert main(["process-bag", str(small_bag), "--out", str(out), "--no-progress"]) == 0
+
+
+def test_a_refused_batch_leaves_no_empty_folder(small_bag, tmp_path, capsys):
+    from pipevision.cli import main
+
+    out = tmp_path / "new"
+    missing = tmp_path / "missing.bag"
+    assert main(["process-bag", str(small_bag), str(missing), "--out", str(out)]) != 0
+    assert "missing.bag" in capsys.readouterr().err
+    assert not out.exists()

@@ -15,8 +15,8 @@ from pipevision.errors import ConfigError
 
 # The names a --condition flag takes: a mission condition (Table I: sensors, water, start; the
 # keys of mission.conditions.CONDITIONS) or a water condition (the renderer's, of
-# sim.conditions.CONDITIONS). Written here so that building the parser imports neither package
-# (tests/test_cli_voice.py holds them equal to the registries).
+# sim.render.conditions.CONDITIONS). Written here so that building the parser imports neither
+# package (tests/test_cli_voice.py holds them equal to the registries).
 MISSION_CONDITIONS = (
     "bad_visibility_manual",
     "no_dvl_no_compensation",

@@ -20,6 +20,7 @@ from pipevision.errors import ConfigError
 from pipevision.mission.conditions import CONDITIONS, MissionCondition, get_condition
 from pipevision.mission.schemes import check_scheme
 from pipevision.mission.trial import TrialConfig, TrialResult
+from pipevision.output_lock import output_lock
 from pipevision.runs.campaign_table import plot_campaign, read_csv, summary_table, write_csv
 
 
@@ -226,56 +227,56 @@ def run_campaign(
         raise ConfigError("a campaign needs at least one condition")
     base = config if config is not None else TrialConfig()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    schs = [check_scheme(s) for s in (schemes if schemes is not None else (base.scheme,))]
-    jobs = [
-        (by_name[c], TrialConfig(**{**base.__dict__, "seed": seed + i, "scheme": s}))
-        for i in range(n)
-        for c in conds
-        for s in schs
-    ]
-    run_workers = None if scheduler else workers
+    with output_lock(out, "sim campaign"):  # one writer per folder (docs/io.md)
+        schs = [check_scheme(s) for s in (schemes if schemes is not None else (base.scheme,))]
+        jobs = [
+            (by_name[c], TrialConfig(**{**base.__dict__, "seed": seed + i, "scheme": s}))
+            for i in range(n)
+            for c in conds
+            for s in schs
+        ]
+        run_workers = None if scheduler else workers
 
-    def record(wall: float | None) -> dict[str, Any]:
-        return _manifest_record(base, conds, schs, n, seed, run_workers, scheduler, wall)
+        def record(wall: float | None) -> dict[str, Any]:
+            return _manifest_record(base, conds, schs, n, seed, run_workers, scheduler, wall)
 
-    done = _finished_rows(out, record(None), resume)
-    from pipevision.provenance import write_manifest
+        done = _finished_rows(out, record(None), resume)
+        from pipevision.provenance import write_manifest
 
-    write_manifest(out, record(None))  # before the first row: an interrupted run can resume
-    todo = [(c, cfg) for c, cfg in jobs if (c.name, cfg.scheme, cfg.seed) not in done]
-    csv_path, table_path, plot_path = (out / f"campaign.{e}" for e in ("csv", "md", "png"))
-    results = list(done.values())
-    t0 = time.perf_counter()
-    from tqdm import tqdm
+        write_manifest(out, record(None))  # before the first row: an interrupted run can resume
+        todo = [(c, cfg) for c, cfg in jobs if (c.name, cfg.scheme, cfg.seed) not in done]
+        csv_path, table_path, plot_path = (out / f"campaign.{e}" for e in ("csv", "md", "png"))
+        results = list(done.values())
+        t0 = time.perf_counter()
+        from tqdm import tqdm
 
-    bar = tqdm(
-        total=len(jobs), initial=len(results), unit="trial", disable=not show_progress,
-        desc="campaign", postfix={"successes": sum(r.success for r in results)},
-    )  # fmt: skip
-    gen = (
-        _cluster_results(todo, scheduler, list(by_name.values()), base)
-        if scheduler and todo
-        else _local_results(todo, workers)
-    )
-    try:
-        for result in gen:
-            _append(csv_path, result)
-            results.append(result)
-            bar.set_postfix(successes=sum(r.success for r in results), refresh=False)
-            bar.update(1)
-            if progress:
-                progress(len(results), len(jobs), result)
-    finally:
-        gen.close()
-        bar.close()
-    wall = time.perf_counter() - t0
-    results.sort(key=lambda r: (conds.index(r.condition), schs.index(r.scheme), r.seed))
-    tmp = csv_path.with_name(".campaign.csv.tmp")
-    write_csv(results, tmp)
-    tmp.replace(csv_path)
-    table = summary_table(results, conds, schs)
-    table_path.write_text(table)
-    plot_campaign(results, conds, plot_path, schemes=schs)
-    write_manifest(out, record(wall))
-    return CampaignOutput(tuple(results), csv_path, table_path, plot_path, table, wall)
+        bar = tqdm(
+            total=len(jobs), initial=len(results), unit="trial", disable=not show_progress,
+            desc="campaign", postfix={"successes": sum(r.success for r in results)},
+        )  # fmt: skip
+        gen = (
+            _cluster_results(todo, scheduler, list(by_name.values()), base)
+            if scheduler and todo
+            else _local_results(todo, workers)
+        )
+        try:
+            for result in gen:
+                _append(csv_path, result)
+                results.append(result)
+                bar.set_postfix(successes=sum(r.success for r in results), refresh=False)
+                bar.update(1)
+                if progress:
+                    progress(len(results), len(jobs), result)
+        finally:
+            gen.close()
+            bar.close()
+        wall = time.perf_counter() - t0
+        results.sort(key=lambda r: (conds.index(r.condition), schs.index(r.scheme), r.seed))
+        tmp = csv_path.with_name(".campaign.csv.tmp")
+        write_csv(results, tmp)
+        tmp.replace(csv_path)
+        table = summary_table(results, conds, schs)
+        table_path.write_text(table)
+        plot_campaign(results, conds, plot_path, schemes=schs)
+        write_manifest(out, record(wall))
+        return CampaignOutput(tuple(results), csv_path, table_path, plot_path, table, wall)

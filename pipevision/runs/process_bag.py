@@ -40,6 +40,7 @@ from pipevision.io.bags.pair_faults import PairFault, fault_result
 from pipevision.io.bags.prefetch import prefetched
 from pipevision.io.bags.source import BagConfig, BagSource, imu_rotation, odometry_camera
 from pipevision.io.results import ResultsWriter
+from pipevision.output_lock import discard_if_empty, output_lock
 from pipevision.runs.bag_checks import check_bags, make_out_dir
 from pipevision.runs.bag_manifest import (
     bag_record,
@@ -322,7 +323,27 @@ def process_bags(
         from pipevision.runs.cluster import probe
 
         scheduler = probe(scheduler)  # before anything is written
-    make_out_dir(Path(cfg.out_dir))
+    out = Path(cfg.out_dir)
+    created = not out.exists()
+    make_out_dir(out)
+    try:
+        with output_lock(out, "process-bag"):  # one writer per folder (docs/io.md)
+            return _checked_bags(bags, make_processor, cfg, workers, show_progress, scheduler)
+    except PipevisionError:
+        if created:  # a refused batch leaves no empty --out behind
+            discard_if_empty(out)
+        raise
+
+
+def _checked_bags(
+    bags: Sequence[str | Path],
+    make_processor: ProcessorFactory,
+    cfg: ProcessBagConfig,
+    workers: int,
+    show_progress: bool,
+    scheduler: str | None,
+) -> list[BagReport]:
+    """`process_bags` once the folder is held: check every bag, then process them."""
     from tqdm import tqdm
 
     total = check_bags(bags, cfg)
