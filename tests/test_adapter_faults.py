@@ -120,14 +120,15 @@ def test_vision_stops_controller_holds_then_aborts() -> None:
             return sub.poll(0.1)
 
         # poses flowing for 2 s, and until the controller has taken one (a reference that does
-        # not hold: on a loaded machine its subscription can join late; 20 s at most)
-        while (time.monotonic() - t0 < 2.0 or not live) and time.monotonic() - t0 < 20.0:
+        # not hold: on a loaded machine its subscription can join late, and in a fresh clone it
+        # first compiles its kernels, 40-80 s at load 6; 150 s at most)
+        while (time.monotonic() - t0 < 2.0 or not live) and time.monotonic() - t0 < 150.0:
             live |= any(not d["hold"] for d in flow())
         before: list[dict] = []
         t1 = time.monotonic()
         # the window checked: poses fresh, nothing held; 0.5 s, longer until a reference came
         # (a controller still compiling a kernel on a loaded, fresh machine sends none for a while)
-        while time.monotonic() - t1 < 0.5 or (not before and time.monotonic() - t1 < 20.0):
+        while time.monotonic() - t1 < 0.5 or (not before and time.monotonic() - t1 < 60.0):
             before += flow()
         poses.close()  # the vision stream stops
         after: list[dict] = []
