@@ -326,3 +326,25 @@ def test_eye_frames_the_points_from_above_and_across_their_line():
         span -= (span @ up) * up
         # looking across the first-to-last line: both ends side by side on screen
         assert abs(view @ span) < 1e-9 * np.linalg.norm(view) * np.linalg.norm(span) + 1e-9
+
+
+def test_a_subtree_is_cleared_entity_by_entity(tmp_path):
+    """Rerun 0.47 deprecates recursive clears: clear() logs a flat one on each logged entity."""
+    import warnings
+
+    import rerun as rr
+
+    log = RerunLogger(tmp_path / "c.rrd")
+    for path in ("a/b", "a/b/c", "a/bx", "z"):
+        log.log_strips3d(path, np.zeros((2, 3)), 0)
+    assert log.rec.under("/a/b/") == ["a/b", "a/b/c"]  # not a/bx
+    calls = []
+    log.rec.log = lambda p, e, *x, **k: calls.append((p, e))  # type: ignore[method-assign]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        log.clear("a/b", 10)
+        log.clear("z", 10, recursive=False)
+    assert [p for p, _ in calls] == ["a/b", "a/b/c", "z"]
+    assert all(isinstance(e, rr.Clear) for _, e in calls)
+    assert all(bool(np.asarray(e.is_recursive.as_arrow_array()).any()) is False for _, e in calls)
+    log.close()

@@ -14,6 +14,29 @@ import numpy as np
 import rerun as rr
 
 
+class TrackedStream(rr.RecordingStream):
+    """A recording stream that remembers the entity paths logged into it.
+
+    Rerun deprecates recursive clears (0.47: "log a flat clear on each entity instead"), so a
+    subtree is cleared entity by entity, which needs the entities it holds.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.logged: set[str] = set()
+
+    def log(self, entity_path: Any, entity: Any, *extra: Any, **kwargs: Any) -> None:
+        """`rr.RecordingStream.log`, the path remembered."""
+        path = entity_path if isinstance(entity_path, str) else "/".join(map(str, entity_path))
+        self.logged.add(path.strip("/"))
+        super().log(entity_path, entity, *extra, **kwargs)
+
+    def under(self, path: str) -> list[str]:
+        """The logged entity paths at `path` or below it, sorted."""
+        root = path.strip("/")
+        return sorted(p for p in self.logged if p == root or p.startswith(root + "/"))
+
+
 class EntityLogging:
     """Logging of general entities into `self.rec` (set up by `RerunLogger`).
 
@@ -22,7 +45,7 @@ class EntityLogging:
     no arm).
     """
 
-    rec: rr.RecordingStream
+    rec: TrackedStream
     root: str
     stamps: str
     robot: Any
@@ -119,6 +142,7 @@ class EntityLogging:
         self._arm(np.asarray(q_arm, float))
 
     def clear(self, path: str, stamp_ns: int | None = None, recursive: bool = True) -> None:
-        """Clear `path` (and its children) from `stamp_ns` on."""
+        """Clear `path` (and, `recursive`, every entity logged below it) from `stamp_ns` on."""
         self._at(stamp_ns)
-        self.rec.log(path, rr.Clear(recursive=recursive))
+        for entity in self.rec.under(path) if recursive else [path]:
+            self.rec.log(entity, rr.Clear(recursive=False))

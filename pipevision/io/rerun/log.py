@@ -51,7 +51,7 @@ from pipevision.io.rerun.draw import (
     mask_png,
     segmentation,
 )
-from pipevision.io.rerun.entities import EntityLogging
+from pipevision.io.rerun.entities import EntityLogging, TrackedStream
 from pipevision.io.rerun.view import optimize_recording, serve_web, stop_group
 from pipevision.vision.frame import StereoFrame
 
@@ -108,7 +108,7 @@ class RerunLogger(EntityLogging):
             if flush_tick_s is None
             else rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=flush_tick_s))
         )
-        self.rec = rr.RecordingStream(app_id, batcher_config=batcher)
+        self.rec = TrackedStream(app_id, batcher_config=batcher)
         self.url: str | None = None
         target = str(target)
         size = None if rig is None else (int(rig.left.width), int(rig.left.height))
