@@ -628,3 +628,33 @@ def test_odometry_reaches_process_bag_and_stream(tmp_path, rendered, capsys):
     code = main([*runs["process-bag"], "--no-resume", "--odom", "/nav/odom"])
     err = capsys.readouterr().err
     assert code == 3 and "/nav/odom" in err and "Traceback" not in err, err
+
+
+def test_bag_names_as_a_user_writes_them(tmp_path):
+    """`out/sample.mcap` is the ROS 2 folder out/sample (not sample.mcap/sample.mcap.mcap); a
+    ROS 1 bag gets .bag; a missing parent folder is made; a mismatched suffix is refused."""
+    from pipevision.errors import BagFormatError
+    from pipevision.io.bags.writer import bag_target
+
+    assert bag_target(tmp_path / "new" / "sample.mcap", "mcap") == tmp_path / "new" / "sample"
+    assert (tmp_path / "new").is_dir()
+    assert bag_target(tmp_path / "s.db3", "sqlite3") == tmp_path / "s"
+    assert bag_target(tmp_path / "s2", "mcap") == tmp_path / "s2"
+    assert bag_target(tmp_path / "r", "ros1") == tmp_path / "r.bag"
+    assert bag_target(tmp_path / "r.bag", "ros1") == tmp_path / "r.bag"
+    with pytest.raises(BagFormatError, match=r"a \.mcap name for a ros1 bag.*--fmt mcap"):
+        bag_target(tmp_path / "x.mcap", "ros1")
+    with pytest.raises(BagFormatError, match=r"a \.bag name for a mcap bag.*--fmt ros1"):
+        bag_target(tmp_path / "x.bag", "mcap")
+    (tmp_path / "taken.bag").write_text("")
+    with pytest.raises(BagFormatError, match="exists"):
+        bag_target(tmp_path / "taken.bag", "ros1")
+
+
+def test_sample_bag_written_where_asked(tmp_path):
+    from pipevision.runs.bag_outputs import bag_name
+    from pipevision.sim.render.render_source import make_sample_bag
+
+    bag = make_sample_bag(tmp_path / "out" / "sample.mcap", 1, scale=0.1)
+    assert bag == tmp_path / "out" / "sample" and (bag / "sample.mcap").is_file()
+    assert bag_name(bag) == "sample"

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from pipevision.errors import PipevisionError
 from pipevision.io.bags.writer import BAG_FORMATS, ENCODINGS, truth_path
 from pipevision.sim.render.render_source import make_sample_bag
 
@@ -31,16 +32,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--condition", default="clear")
     args = p.parse_args(argv)
-    bag = make_sample_bag(
-        args.out,
-        args.n,
-        fmt=args.fmt,
-        image=args.image,
-        encoding=args.encoding,
-        seed=args.seed,
-        scale=args.scale,
-        condition=args.condition,
-    )
+    try:
+        bag = make_sample_bag(
+            args.out,
+            args.n,
+            fmt=args.fmt,
+            image=args.image,
+            encoding=args.encoding,
+            seed=args.seed,
+            scale=args.scale,
+            condition=args.condition,
+        )
+    except PipevisionError as err:
+        print(f"make_sample_bag: error: {err}", file=sys.stderr)
+        return err.exit_code
     print(f"{bag}  (truth: {truth_path(bag)})")
     return 0
 

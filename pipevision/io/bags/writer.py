@@ -49,17 +49,50 @@ def _typestore(store: Stores) -> Any:
     return get_typestore(store)
 
 
+_STORAGE_SUFFIX = {"mcap": ".mcap", "sqlite3": ".db3"}
+
+
+def bag_target(path: str | Path, fmt: str) -> Path:
+    """Where a bag of `fmt` asked for at `path` goes: a `.bag` file, or a ROS 2 bag folder.
+
+    ROS 2 bags are folders (`NAME/NAME.mcap` + metadata.yaml): a path that names the storage
+    file (`out/sample.mcap`, `.db3`) means the folder `out/sample`, not `out/sample.mcap/
+    sample.mcap.mcap`. A ROS 1 bag gets `.bag` when it has no suffix. The parent folder is
+    created.
+
+    Raises:
+        BagFormatError: the suffix is another format's (`x.mcap` with fmt "ros1"), or the bag
+            exists already.
+    """
+    p = Path(path)
+    if fmt not in BAG_FORMATS:
+        raise BagFormatError(f"bag format {fmt!r}: expected one of {BAG_FORMATS}")
+    other = {".bag": "ros1", **{s: f for f, s in _STORAGE_SUFFIX.items()}}
+    if p.suffix in other and other[p.suffix] != fmt:
+        raise BagFormatError(
+            f"{p}: a {p.suffix} name for a {fmt} bag; give the format that matches the name "
+            f"(--fmt {other[p.suffix]}) or another name"
+        )
+    if fmt == "ros1":
+        p = p if p.suffix == ".bag" else p.with_name(p.name + ".bag")
+    elif p.suffix == _STORAGE_SUFFIX[fmt]:
+        p = p.with_suffix("")
+    if p.exists():
+        raise BagFormatError(f"{p} exists; remove it or choose another name")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise BagFormatError(f"{p}: cannot create its folder {p.parent} ({err})") from err
+    return p
+
+
 class _BagOut:
     """One output bag of any BAG_FORMATS, with message builders from the matching typestore."""
 
     def __init__(
         self, path: str | Path, fmt: str, tamper: Callable[[str, Any, int], Any] | None = None
     ) -> None:
-        if fmt not in BAG_FORMATS:
-            raise BagFormatError(f"bag format {fmt!r}: expected one of {BAG_FORMATS}")
-        self.path, self.ros1 = Path(path), fmt == "ros1"
-        if self.path.exists():
-            raise BagFormatError(f"{self.path} exists; remove it or choose another name")
+        self.path, self.ros1 = bag_target(path, fmt), fmt == "ros1"
         self.ts = _typestore(Stores.ROS1_NOETIC if self.ros1 else Stores.ROS2_HUMBLE)
         self.T = self.ts.types
         if self.ros1:
@@ -234,7 +267,7 @@ def write_stereo_bag(
                 bag.write("/joint_states", js, t)
             if frame.gravity_cam is not None:
                 bag.write("/imu/data", _imu(bag, bag.header(t, "imu"), R @ frame.gravity_cam), t)
-    return Path(path)
+    return bag.path
 
 
 def result_to_pose_stamped(
@@ -314,7 +347,7 @@ def write_pose_bag(
                 bag.write(POSE_TOPIC, msg, t)
                 n += 1
             bag.write(STATUS_TOPIC, _status(bag, row), t)
-    return Path(path), n
+    return bag.path, n
 
 
 def truth_path(bag: str | Path) -> Path:
