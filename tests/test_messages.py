@@ -55,10 +55,23 @@ def test_gate_drops_old_and_duplicate_seq_accepts_new_session() -> None:
     seqs = [0, 1, 1, 3, 2, 4, 0]
     got = [g.accept("a", s, now_ns=0) for s in seqs]
     assert got == [True, True, False, True, False, True, False]
-    assert g.accept("b", 0, now_ns=0)  # the publisher restarted: a new session, seq 0
-    assert not g.accept("b", 0, now_ns=0)
-    assert g.accept("b", 1, now_ns=0)
-    assert (g.n_accepted, g.n_dropped, g.n_sessions) == (6, 4, 2)
+    assert not g.accept("b", 0, now_ns=100_000_000)  # "a" is live: no switch (replays)
+    assert g.n_refused_sessions == 1
+    t = 300_000_000  # "a" silent for 0.3 s > max_age_s: the publisher restarted
+    assert g.accept("b", 0, now_ns=t)  # a new session, seq 0
+    assert not g.accept("b", 0, now_ns=t)
+    assert not g.accept("a", 5, now_ns=t)  # the old session cannot come back while b is live
+    assert g.accept("b", 1, now_ns=t)
+    assert (g.n_accepted, g.n_dropped, g.n_sessions) == (6, 6, 2)
+
+
+def test_alternating_sessions_cannot_replay_old_messages() -> None:
+    """A sender that draws a new session id per message while the real one is live gets nothing
+    through (this steered the arm into the floor in the closed loop)."""
+    g = SequenceGate(max_age_s=0.2)
+    real = [g.accept("real", k, now_ns=k * 10_000_000) for k in range(100)]
+    fake = [g.accept(f"x{k}", 0, now_ns=k * 10_000_000 + 5_000_000) for k in range(100)]
+    assert all(real) and not any(fake) and g.session == "real"
 
 
 def test_gate_stale_after_max_age() -> None:

@@ -88,7 +88,9 @@ class ControlAdapter:
         self.rig = self.mission.renderer.out_rig
         self.poses = PoseSubscriber(poses, max_age_s=c.pose_max_age_s)
         self.pose_gate = SequenceGate(c.pose_max_age_s)
-        self.state = MessageSubscriber(state, STATE_TOPIC, c.state_max_age_s)
+        self.state = MessageSubscriber(
+            state, STATE_TOPIC, c.state_max_age_s, check=RobotState.from_json
+        )
         self.pub = MessagePublisher(bind, REFS_TOPIC)
         self._nav: deque[tuple[int, np.ndarray]] = deque(maxlen=100)  # (stamp_ns, T_wv)
         self._t_stale: float | None = None  # wall time the poses went stale

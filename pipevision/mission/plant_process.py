@@ -81,7 +81,9 @@ class PlantProcess:
         tc = dataclasses.replace(trial if trial is not None else TrialConfig(), perception="truth")
         self.sim = Trial(condition, tc)
         self.pub = MessagePublisher(bind, STATE_TOPIC)
-        self.refs = MessageSubscriber(refs, REFS_TOPIC, self.config.refs_max_age_s)
+        self.refs = MessageSubscriber(
+            refs, REFS_TOPIC, self.config.refs_max_age_s, check=References.from_json
+        )
         self.poses = None if truth_poses is None else PosePublisher(truth_poses)
         self.ref = References(0)
         self.n_stale_steps = 0

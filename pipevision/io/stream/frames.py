@@ -13,12 +13,14 @@ the plant's frames and the pipeline that `stream` runs on them are the applicati
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import numpy as np
 
-from pipevision.errors import ConfigError, PipevisionError
+from pipevision.errors import ConfigError
+from pipevision.io.stream import contract as c
+from pipevision.io.stream.contract import MessageError
 from pipevision.io.stream.messages import MessagePublisher, MessageSubscriber
 from pipevision.vision.frame import StereoFrame
 
@@ -42,26 +44,55 @@ def publish_frame(pub: MessagePublisher, frame: StereoFrame, render_ns: int) -> 
     return pub.publish(body, payload=payload, topic=FRAME_TOPIC)
 
 
-def frame_from_message(doc: dict[str, Any], source: str = "sim") -> StereoFrame:
-    """The StereoFrame of one received frame message."""
-    shape = tuple(int(v) for v in doc["shape"])
-    n = int(np.prod(shape))
-    raw = np.frombuffer(doc.get("_payload", b""), np.uint8)
-    if raw.size != 2 * n:
-        raise PipevisionError(
-            f"frame message seq {doc.get('seq')}: expected {2 * n} image bytes for two "
-            f"{shape} images, got {raw.size}; is the publisher `pipevision sim plant`?"
+MAX_SIDE_PX = 8192  # an image side beyond this is no camera's
+
+
+def check_frame(doc: Mapping[str, Any]) -> dict[str, Any]:
+    """The checked fields of a frame message (MessageError when it breaks the contract).
+
+    The shape is (H, W, 3) with sides in [1, 8192] and the payload holds exactly two such
+    images; the joints, gravity and camera pose are finite, gravity of unit order, the pose
+    rigid.
+    """
+    t = "frame"
+    shape = c.vec(doc, "shape", (3,), t)
+    if shape[2] != 3 or np.any(shape < 1) or np.any(shape[:2] > MAX_SIDE_PX):
+        raise MessageError(f"frame message: shape {shape.tolist()} is not (H, W, 3) of a camera")
+    dims = (int(shape[0]), int(shape[1]), 3)
+    payload = doc.get("_payload", b"")
+    if not isinstance(payload, bytes) or len(payload) != 2 * int(np.prod(dims)):
+        raise MessageError(
+            f"frame message seq {doc.get('seq')}: expected {2 * int(np.prod(dims))} image bytes "
+            f"for two {dims} images, got {len(payload) if isinstance(payload, bytes) else 0}; is "
+            "the publisher `pipevision sim plant`?"
         )
+    out: dict[str, Any] = {"shape": dims, "stamp_ns": c.integer(doc, "stamp_ns", 0, t)}
+    out["seq"] = c.integer(doc, "seq", 0, t)
+    out["frame_id"] = c.text(doc, "frame_id", "cam", t)
+    out["q_arm"] = None if doc.get("q_arm") is None else c.vec(doc, "q_arm", (7,), t, 2 * np.pi)
+    g = None if doc.get("gravity_cam") is None else c.vec(doc, "gravity_cam", (3,), t, 100.0)
+    if g is not None and np.linalg.norm(g) < 1e-3:
+        raise MessageError("frame message: gravity_cam has no direction (zero length)")
+    out["gravity_cam"] = g
+    out["T_world_cam"] = None if doc.get("T_world_cam") is None else c.rigid(doc, "T_world_cam", t)
+    return out
+
+
+def frame_from_message(doc: dict[str, Any], source: str = "sim") -> StereoFrame:
+    """The StereoFrame of one received frame message (checked by `check_frame`)."""
+    f = check_frame(doc)
+    n = int(np.prod(f["shape"]))
+    raw = np.frombuffer(doc["_payload"], np.uint8)
     return StereoFrame(
-        left=raw[:n].reshape(shape).copy(),
-        right=raw[n:].reshape(shape).copy(),
-        stamp_ns=int(doc["stamp_ns"]),
-        q_arm=None if doc.get("q_arm") is None else np.asarray(doc["q_arm"], float),
-        gravity_cam=None if doc.get("gravity_cam") is None else np.asarray(doc["gravity_cam"]),
-        seq=int(doc["seq"]),
+        left=raw[:n].reshape(f["shape"]).copy(),
+        right=raw[n:].reshape(f["shape"]).copy(),
+        stamp_ns=f["stamp_ns"],
+        q_arm=f["q_arm"],
+        gravity_cam=f["gravity_cam"],
+        seq=f["seq"],
         source=source,
-        frame_id=str(doc.get("frame_id", "cam")),
-        T_world_cam=None if doc.get("T_world_cam") is None else np.asarray(doc["T_world_cam"]),
+        frame_id=f["frame_id"],
+        T_world_cam=f["T_world_cam"],
     )
 
 
@@ -88,7 +119,9 @@ class SimSource:
     ) -> None:
         self.endpoint, self.idle_timeout_s, self.n = endpoint, idle_timeout_s, n
         self.first_timeout_s = first_timeout_s
-        self._sub = MessageSubscriber(endpoint, FRAME_TOPIC, max_age_s=idle_timeout_s)
+        self._sub = MessageSubscriber(
+            endpoint, FRAME_TOPIC, max_age_s=idle_timeout_s, check=check_frame
+        )
         self.render_ns: dict[int, int] = {}  # stamp_ns -> render_ns of recent frames
 
     def __iter__(self) -> Iterator[StereoFrame]:
@@ -99,7 +132,7 @@ class SimSource:
             if not docs:
                 return
             doc = docs[-1]  # behind: the newest pair only, the way a live camera drops frames
-            self.render_ns[int(doc["stamp_ns"])] = int(doc.get("render_ns", 0))
+            self.render_ns[int(doc["stamp_ns"])] = c.integer(doc, "render_ns", 0, "frame")
             while len(self.render_ns) > 64:
                 self.render_ns.pop(next(iter(self.render_ns)))
             yield frame_from_message(doc, f"sim:{self.endpoint}")

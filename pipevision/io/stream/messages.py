@@ -18,16 +18,21 @@ Wire format: single-frame ZeroMQ messages `TOPIC + JSON`, on PUB/SUB like the po
     (-1 open, 0 hold, +1 close), hold (the sender is holding: references are zero),
     pose_stamp_ns and pose_publish_ns of the newest pose used (the latency chain).
 
-Receiving rules (`SequenceGate`, `MessageSubscriber`): a message whose seq is not newer than the
-last accepted one of the same session is dropped (duplicates, reordering); a message of another
-session is accepted and starts that session (the publisher restarted, seq back at 0); a stream
-whose last accepted message was received more than `max_age_s` ago is stale.
+Receiving rules (`SequenceGate`, `MessageSubscriber`): a message that breaks the contract (not
+JSON, a field missing, of the wrong type or shape, NaN, beyond its physical bound:
+`pipevision.io.stream.contract`) is dropped and counted, with a line on stderr at most every
+5 s; a message whose seq is not newer than the last accepted one of the same session is
+dropped (duplicates, reordering); a message of another session starts that session only when
+the current one is stale (the publisher restarted), never while it is live (so a sender cannot
+replay old messages under fresh session ids), and the switch is logged; a stream whose last
+accepted message was received more than `max_age_s` ago is stale.
 """
 
 from __future__ import annotations
 
 import json
 import secrets
+import sys
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -36,15 +41,12 @@ from typing import Any, TextIO
 import numpy as np
 import zmq
 
-from pipevision.errors import PipevisionError
+from pipevision.io.stream import contract as c
+from pipevision.io.stream.contract import Drops, MessageError
 from pipevision.io.stream.poses import bind_publisher
 
 STATE_TOPIC = b"state "
 REFS_TOPIC = b"refs "
-
-
-class MessageError(PipevisionError):
-    """A message that does not follow the contract (missing field, wrong shape)."""
 
 
 def new_session() -> str:
@@ -52,17 +54,7 @@ def new_session() -> str:
     return secrets.token_hex(4)
 
 
-def _vec(doc: Mapping[str, Any], key: str, shape: tuple[int, ...], topic: str) -> np.ndarray:
-    try:
-        v = np.asarray(doc[key], dtype=float)
-    except (KeyError, TypeError, ValueError) as err:
-        raise MessageError(f"{topic} message: field {key!r} missing or not numeric") from err
-    if v.shape != shape:
-        raise MessageError(
-            f"{topic} message: {key} must have shape {shape}, got {v.shape}; "
-            "check the publisher's version of the contract (docs/io.md)"
-        )
-    return v
+_VEHICLE_SPEEDS = np.array([c.MAX_LINEAR_SPEED] * 3 + [c.MAX_ANGULAR_SPEED] * 3)
 
 
 @dataclass(frozen=True)
@@ -98,17 +90,18 @@ class RobotState:
     @classmethod
     def from_json(cls, doc: Mapping[str, Any]) -> RobotState:
         """Parse a state message body; MessageError names a missing or misshapen field."""
+        t = "state"
         return cls(
-            stamp_ns=int(doc.get("stamp_ns", 0)),
-            q_arm=_vec(doc, "q_arm", (7,), "state"),
-            T_world_vehicle=_vec(doc, "T_world_vehicle", (4, 4), "state"),
-            nu_vehicle=_vec(doc, "nu_vehicle", (6,), "state"),
-            q_gripper=float(doc.get("q_gripper", 0.0)),
-            gripper_current_A=float(doc.get("gripper_current_A", 0.0)),
-            nav_valid=bool(doc.get("nav_valid", True)),
-            arm_valid=bool(doc.get("arm_valid", True)),
-            floor_contact=bool(doc.get("floor_contact", False)),
-            frame_id=str(doc.get("frame_id", "world")),
+            stamp_ns=c.integer(doc, "stamp_ns", 0, t),
+            q_arm=c.vec(doc, "q_arm", (7,), t, c.MAX_JOINT_RAD),
+            T_world_vehicle=c.rigid(doc, "T_world_vehicle", t),
+            nu_vehicle=c.vec(doc, "nu_vehicle", (6,), t, _VEHICLE_SPEEDS),
+            q_gripper=c.number(doc, "q_gripper", 0.0, t, c.MAX_JOINT_RAD),
+            gripper_current_A=c.number(doc, "gripper_current_A", 0.0, t, c.MAX_CURRENT_A),
+            nav_valid=c.flag(doc, "nav_valid", True, t),
+            arm_valid=c.flag(doc, "arm_valid", True, t),
+            floor_contact=c.flag(doc, "floor_contact", False, t),
+            frame_id=c.text(doc, "frame_id", "world", t),
         )
 
 
@@ -141,15 +134,16 @@ class References:
     @classmethod
     def from_json(cls, doc: Mapping[str, Any]) -> References:
         """Parse a references message body; MessageError names a missing or misshapen field."""
+        t = "refs"
         return cls(
-            stamp_ns=int(doc.get("stamp_ns", 0)),
-            qdot_arm_ref=_vec(doc, "qdot_arm_ref", (7,), "refs"),
-            nu_vehicle_ref=_vec(doc, "nu_vehicle_ref", (6,), "refs"),
-            gripper_cmd=int(doc.get("gripper_cmd", 0)),
-            hold=bool(doc.get("hold", False)),
-            frame_id=str(doc.get("frame_id", "vehicle")),
-            pose_stamp_ns=int(doc.get("pose_stamp_ns", 0)),
-            pose_publish_ns=int(doc.get("pose_publish_ns", 0)),
+            stamp_ns=c.integer(doc, "stamp_ns", 0, t),
+            qdot_arm_ref=c.vec(doc, "qdot_arm_ref", (7,), t, c.MAX_JOINT_SPEED),
+            nu_vehicle_ref=c.vec(doc, "nu_vehicle_ref", (6,), t, _VEHICLE_SPEEDS),
+            gripper_cmd=c.integer(doc, "gripper_cmd", 0, t, -1, 1),
+            hold=c.flag(doc, "hold", False, t),
+            frame_id=c.text(doc, "frame_id", "vehicle", t),
+            pose_stamp_ns=c.integer(doc, "pose_stamp_ns", 0, t),
+            pose_publish_ns=c.integer(doc, "pose_publish_ns", 0, t),
         )
 
 
@@ -165,18 +159,30 @@ class SequenceGate:
         self.session: str | None = None
         self.last_seq = -1
         self.last_ns: int | None = None  # time.monotonic_ns() of the last accepted message
-        self.n_accepted = self.n_dropped = self.n_sessions = 0
+        self.n_accepted = self.n_dropped = self.n_sessions = self.n_refused_sessions = 0
 
     def accept(self, session: str, seq: int, now_ns: int | None = None) -> bool:
-        """True (and remembered) if the message is new: another session, or a newer seq."""
+        """True (and remembered) if the message is new.
+
+        New: a newer seq of the current session, or the first of another session once the
+        current one is stale (a restarted publisher).
+        """
+        now = time.monotonic_ns() if now_ns is None else now_ns
         if session == self.session and seq <= self.last_seq:
             self.n_dropped += 1
             return False
         if session != self.session:
+            if self.session is not None and not self.stale(now):
+                self.n_dropped += 1
+                self.n_refused_sessions += 1
+                return False
+            if self.session is not None:
+                print(f"session {self.session} -> {session}: the publisher restarted (the old "
+                      f"session was silent {self.age_s(now):.2f} s)", file=sys.stderr)  # fmt: skip
             self.session = session
             self.n_sessions += 1
         self.last_seq = seq
-        self.last_ns = time.monotonic_ns() if now_ns is None else now_ns
+        self.last_ns = now
         self.n_accepted += 1
         return True
 
@@ -259,6 +265,8 @@ class MessageSubscriber:
         topic: the topic to receive.
         max_age_s: staleness threshold of the stream [s].
         context: a zmq.Context (needed for inproc://).
+        check: parses a message body, raising MessageError when it breaks the contract (e.g.
+            `RobotState.from_json`); such a message is dropped (`drops`), never returned.
     """
 
     def __init__(
@@ -267,6 +275,7 @@ class MessageSubscriber:
         topic: bytes,
         max_age_s: float = 0.2,
         context: zmq.Context | None = None,
+        check: Callable[[Mapping[str, Any]], object] | None = None,
     ) -> None:
         self._sock = (context or zmq.Context.instance()).socket(zmq.SUB)
         self._sock.setsockopt(zmq.LINGER, 0)
@@ -274,6 +283,8 @@ class MessageSubscriber:
         self._sock.connect(endpoint)
         self.topic, self.endpoint = topic, endpoint
         self.gate = SequenceGate(max_age_s)
+        self.check = check
+        self.drops = Drops(f"{topic.decode().strip()} from {endpoint}")
         self.last: dict[str, Any] | None = None  # the newest accepted message
         self.last_received_ns = 0  # time.time_ns() when it arrived
 
@@ -287,15 +298,19 @@ class MessageSubscriber:
             try:
                 head, _, payload = data[len(self.topic) :].partition(b"\n")
                 doc = json.loads(head)
-                session, seq = str(doc["session"]), int(doc["seq"])
-            except (ValueError, KeyError, TypeError) as err:
-                raise MessageError(
-                    f"{self.endpoint}: a {self.topic.decode().strip()} message without valid "
-                    f"JSON, seq and session ({err}); is the publisher a pipevision one?"
-                ) from err
-            if self.gate.accept(session, seq):
+                if not isinstance(doc, dict):
+                    raise MessageError("not a JSON object")
+                session = c.text(doc, "session", "", "")
+                seq = c.integer(doc, "seq", -1, "", 0)
+                doc.pop("_payload", None)  # only the binary part is the payload, never JSON's
                 if payload:
                     doc["_payload"] = payload
+                if self.check is not None:
+                    self.check(doc)
+            except (ValueError, MessageError, RecursionError) as err:
+                self.drops.drop(str(err) or type(err).__name__)
+                continue
+            if self.gate.accept(session, seq):
                 out.append(doc)
                 self.last, self.last_received_ns = doc, time.time_ns()
         return out

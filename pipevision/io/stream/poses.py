@@ -38,6 +38,7 @@ import zmq
 
 from pipevision.errors import ConfigError, OutputError
 from pipevision.io.results import plain_json
+from pipevision.io.stream import contract
 from pipevision.transforms import quat_xyzw
 
 DEFAULT_ENDPOINT = "tcp://127.0.0.1:5556"
@@ -100,6 +101,8 @@ def pose_message(
 ) -> dict[str, Any]:
     """The JSON object published for one pair's result (see the module docstring)."""
     T = result.get("T_cam_pipe")
+    if T is not None and not contract.is_rigid(T):
+        T = None  # a NaN or non-rigid pose is never published as valid
     cov = result.get("covariance")
     msg: dict[str, Any] = {
         "stamp_ns": int(stamp_ns),
@@ -255,15 +258,19 @@ class PoseMessage:
 
 
 def _parse(data: bytes, received_ns: int) -> PoseMessage:
-    doc = json.loads(data[len(POSE_TOPIC) :])
+    try:
+        doc = contract.check_pose(json.loads(data[len(POSE_TOPIC) :]))
+    except (ValueError, RecursionError) as err:  # not JSON
+        raise contract.MessageError(f"pose message: not JSON ({err})") from err
     T, cov = doc.get("T_cam_pipe"), doc.get("covariance")
+    valid = bool(doc.get("valid"))
     return PoseMessage(
         stamp_ns=int(doc["stamp_ns"]),
         seq=int(doc["seq"]),
         frame_id=str(doc.get("frame_id", "cam")),
-        valid=bool(doc.get("valid")),
+        valid=valid,
         detected=bool(doc.get("detected")),
-        T_cam_pipe=None if T is None else np.asarray(T, float),
+        T_cam_pipe=np.asarray(T, float) if valid else None,
         covariance=None if cov is None else np.asarray(cov, float),
         received_ns=received_ns,
         age_s=float(doc.get("age_s", 0.0)),
@@ -306,6 +313,7 @@ class PoseSubscriber:
         self.max_age_s = max_age_s
         self.ready = False
         self._backlog: deque[PoseMessage] = deque()
+        self.drops = contract.Drops(f"poses from {endpoint}")
         self._last: PoseMessage | None = None
 
     def _read(self, timeout_s: float | None) -> bool:
@@ -316,7 +324,10 @@ class PoseSubscriber:
         data = self._sock.recv()
         self.ready = True
         if data.startswith(POSE_TOPIC):
-            self._backlog.append(_parse(data, time.monotonic_ns()))
+            try:
+                self._backlog.append(_parse(data, time.monotonic_ns()))
+            except contract.MessageError as err:
+                self.drops.drop(str(err))
         return True
 
     def wait_ready(self, timeout_s: float = 5.0) -> bool:
