@@ -9,7 +9,6 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.spatial.transform import Rotation
 
 
 def make_T(R: ArrayLike, t: ArrayLike) -> np.ndarray:
@@ -48,19 +47,27 @@ def check_T(T: ArrayLike, name: str = "T", tol: float = 1e-6) -> np.ndarray:
     return T
 
 
+def _rotvec_matrix(rotvec: list[float]) -> np.ndarray:
+    # scipy.spatial.transform is imported on first use: `pipevision detect` needs none of it,
+    # and it costs about as much start-up time as the detection itself
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(rotvec).as_matrix()
+
+
 def rot_x(angle: float) -> np.ndarray:
     """(3, 3) rotation about x by `angle` [rad]."""
-    return Rotation.from_rotvec([angle, 0.0, 0.0]).as_matrix()
+    return _rotvec_matrix([angle, 0.0, 0.0])
 
 
 def rot_y(angle: float) -> np.ndarray:
     """(3, 3) rotation about y by `angle` [rad]."""
-    return Rotation.from_rotvec([0.0, angle, 0.0]).as_matrix()
+    return _rotvec_matrix([0.0, angle, 0.0])
 
 
 def rot_z(angle: float) -> np.ndarray:
     """(3, 3) rotation about z by `angle` [rad]."""
-    return Rotation.from_rotvec([0.0, 0.0, angle]).as_matrix()
+    return _rotvec_matrix([0.0, 0.0, angle])
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:

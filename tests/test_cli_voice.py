@@ -87,3 +87,17 @@ def test_condition_flags_list_their_names():
 def test_every_help_page_renders():
     for p in parsers(build_parser()):
         assert p.format_help().startswith("usage: ")
+
+
+def test_the_parser_is_built_without_numpy():
+    """`pipevision --help` stays quick: building the parser imports no numpy (nor anything big)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from pipevision.cli.main import build_parser as b; b(); "
+        "print(sorted(sys.modules))"
+    )
+    mods = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded = set(eval(mods.stdout))  # noqa: S307 (our own printed list)
+    assert not loaded & {"numpy", "scipy", "cv2", "numba", "open3d", "rerun", "pinocchio", "zmq"}

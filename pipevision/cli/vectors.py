@@ -11,8 +11,10 @@ from __future__ import annotations
 import argparse
 import re
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 VECTOR_OPTIONS: set[str] = set()  # option strings declared with `add_vector`
 _NUMBERS = re.compile(r"^\s*-?(\d|\.\d)[\d.eE+-]*(\s*,\s*-?[\d.eE+-]*(\d|nan|inf))*\s*$")
@@ -43,6 +45,8 @@ def vector(n: int, nonzero: bool = False) -> Callable[[str], np.ndarray]:
     """Type: `n` comma-separated finite numbers (and not all zero when `nonzero`)."""
 
     def parse(text: str) -> np.ndarray:
+        import numpy as np  # here, not at the top: `pipevision --help` needs no numpy
+
         try:
             v = np.array([float(x) for x in text.replace(" ", "").split(",")])
         except ValueError:
