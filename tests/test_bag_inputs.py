@@ -363,3 +363,22 @@ def test_joint_states_with_too_few_positions_or_other_joints(tmp_path):
     assert [f.seq for f in frames] == [1, 2, 3]
     q1, q2, q3 = (f.q_arm for f in frames)
     np.testing.assert_allclose(q2, (q1 + q3) / 2, atol=1e-12)  # between the samples around it
+
+
+def test_a_bag_that_gave_nothing_useful_is_not_ok():
+    """A calibration for other images skips every pair: [FAILED ...] and exit 1, not [ok]."""
+    from pipevision.cli.bags import nothing_useful
+    from pipevision.runs.process_bag import BagReport
+
+    why = "161x120, the calibration is for 323x241"
+    every = BagReport("b.bag", "b.jsonl", None, pairs=3, processed=3, faults=3, first_fault=why,
+                      complete=True)  # fmt: skip
+    some = BagReport("b.bag", "b.jsonl", None, pairs=3, processed=3, faults=2, detected=1,
+                     complete=True)  # fmt: skip
+    empty = BagReport("b.bag", "b.jsonl", None, complete=True)
+    assert "all 3 pairs skipped for a fault" in (nothing_useful(every) or "")
+    assert nothing_useful(some) is None
+    assert nothing_useful(empty) == "no stereo pair in the bag"
+    text = format_reports([every, some])
+    assert f"[FAILED: all 3 pairs skipped for a fault, the first: {why}" in text
+    assert text.splitlines()[2].endswith("[ok]")  # after the first bag and its fault line

@@ -39,3 +39,17 @@ def test_a_frame_of_another_scale_is_refused_with_the_fix() -> None:
 def test_a_sim_source_needs_an_endpoint_to_connect_to(spec: str) -> None:
     with pytest.raises(ConfigError, match="sim:"):
         open_source(spec)
+
+
+def test_a_stream_that_got_no_frame_fails_and_says_why(monkeypatch, capsys):
+    import pipevision.runs.stream_run as stream_run
+    from pipevision.cli import main
+    from pipevision.errors import EXIT_FAILED_RUN
+
+    none = stream_run.StreamStats(0, 0, 0, float("nan"), float("nan"), 0.0)
+    monkeypatch.setattr(stream_run, "stream_source", lambda job, say: none)
+    assert main(["stream", "sim:tcp://127.0.0.1:6999", "--endpoint", "tcp://127.0.0.1:*"]) == (
+        EXIT_FAILED_RUN
+    )
+    out = capsys.readouterr().out
+    assert "0 frames: the source gave none" in out and "nan" not in out

@@ -111,14 +111,29 @@ def run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
     )  # fmt: skip
     print(format_reports(reports))
-    return 0 if all(r.complete for r in reports) else EXIT_FAILED_RUN
+    return 0 if all(r.complete and not nothing_useful(r) for r in reports) else EXIT_FAILED_RUN
+
+
+def nothing_useful(r: BagReport) -> str | None:
+    """Why a bag that was read to its end gave nothing to use (None when it gave something)."""
+    if r.pairs == 0:
+        return "no stereo pair in the bag"
+    if r.faults >= r.pairs:
+        return (
+            f"all {r.pairs} pairs skipped for a fault, the first: {r.first_fault} (is --calib "
+            "the calibration of these cameras?)"
+        )
+    return None
 
 
 def format_reports(reports: Sequence[BagReport]) -> str:
     """A short human summary: one line per bag, and one more for a bag with skipped pairs."""
     lines = []
     for r in reports:
-        status = "ok" if r.complete else f"ERROR: {r.error}"
+        useless = nothing_useful(r) if r.complete else None
+        status = (
+            f"ERROR: {r.error}" if not r.complete else f"FAILED: {useless}" if useless else "ok"
+        )
         lines.append(
             f"{r.bag}: {r.pairs} pairs ({r.processed} new, {r.skipped} resumed), "
             f"{r.detected} detected, {r.poses} poses, {r.faults} faults, unmatched "

@@ -7,6 +7,7 @@ import argparse
 from pipevision.cli import args as types
 from pipevision.cli.bags import add_topic_arguments, topic_overrides
 from pipevision.cli.config import pipeline_config
+from pipevision.errors import EXIT_FAILED_RUN
 
 
 def add(sub: argparse._SubParsersAction) -> None:
@@ -85,4 +86,4 @@ def run(args: argparse.Namespace) -> int:
     )
     stats = stream_source(job, say=lambda line: print(line, flush=True))
     print(format_stream_stats(stats))
-    return 0
+    return 0 if stats.frames else EXIT_FAILED_RUN  # nothing streamed: the job did not happen

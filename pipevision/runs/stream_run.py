@@ -279,7 +279,12 @@ def _rerun_hook(
 
 
 def format_stream_stats(stats: StreamStats) -> str:
-    """One line: frames, poses, stale, rate and latency."""
+    """One line: frames, poses, stale, rate and latency (or why there was nothing to stream)."""
+    if stats.frames == 0:
+        return (
+            "0 frames: the source gave none (sim:ENDPOINT: is `pipevision sim plant` running "
+            "and bound there? a bag: does it hold stereo pairs?)"
+        )
     return (
         f"{stats.frames} frames, {stats.valid} poses, {stats.stale} stale, "
         f"{stats.rate_hz:.1f} Hz, latency median {stats.latency_median_s * 1e3:.1f} ms "
