@@ -22,7 +22,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from pipevision.errors import OutputError
+from pipevision.errors import OutputError, PipevisionError
 
 LOCK_NAME = ".pipevision.lock"
 
@@ -57,11 +57,15 @@ def discard_if_empty(folder: str | Path) -> None:
 
 
 @contextmanager
-def output_lock(folder: str | Path, command: str) -> Iterator[Path]:
+def output_lock(
+    folder: str | Path, command: str, discard_if_refused: bool = False
+) -> Iterator[Path]:
     """Hold `folder` for `command` (e.g. "process-bag") while the body runs; yields the folder.
 
     The folder is created when missing (the caller has checked that it may be). A lock file
     left by a process that no longer runs is taken over, with a line on stderr.
+    `discard_if_refused`: when the body raises a PipevisionError (the run was refused: a bad
+    input) and the folder holds nothing else, it is removed (the caller made it for this run).
 
     Raises:
         OutputError: another live process holds the folder, or the lock file cannot be made.
@@ -98,5 +102,12 @@ def output_lock(folder: str | Path, command: str) -> Iterator[Path]:
         finally:
             os.ftruncate(fd, 0)  # released: an empty lock file names no holder
             fcntl.flock(fd, fcntl.LOCK_UN)
-    finally:
+    except PipevisionError:
         os.close(fd)
+        fd = -1
+        if discard_if_refused:
+            discard_if_empty(folder)
+        raise
+    finally:
+        if fd >= 0:
+            os.close(fd)

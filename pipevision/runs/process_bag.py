@@ -40,7 +40,7 @@ from pipevision.io.bags.pair_faults import PairFault, fault_result
 from pipevision.io.bags.prefetch import prefetched
 from pipevision.io.bags.source import BagConfig, BagSource, imu_rotation, odometry_camera
 from pipevision.io.results import ResultsWriter
-from pipevision.output_lock import discard_if_empty, output_lock
+from pipevision.output_lock import output_lock
 from pipevision.runs.bag_checks import check_bags, make_out_dir
 from pipevision.runs.bag_manifest import (
     bag_record,
@@ -323,16 +323,10 @@ def process_bags(
         from pipevision.runs.cluster import probe
 
         scheduler = probe(scheduler)  # before anything is written
-    out = Path(cfg.out_dir)
-    created = not out.exists()
+    out, created = Path(cfg.out_dir), not Path(cfg.out_dir).exists()
     make_out_dir(out)
-    try:
-        with output_lock(out, "process-bag"):  # one writer per folder (docs/io.md)
-            return _checked_bags(bags, make_processor, cfg, workers, show_progress, scheduler)
-    except PipevisionError:
-        if created:  # a refused batch leaves no empty --out behind
-            discard_if_empty(out)
-        raise
+    with output_lock(out, "process-bag", discard_if_refused=created):  # docs/io.md
+        return _checked_bags(bags, make_processor, cfg, workers, show_progress, scheduler)
 
 
 def _checked_bags(
