@@ -2,15 +2,26 @@
 
 As calibmar does, the lenses come from an in-air calibration (`--air-calib`); the in-water board
 views then fix, by least squares on the refracted reprojection error, each port's distance d0
-and normal (glass thickness and indices given), the right lens' pose in the left one's frame
-and every board pose. The start is the in-water pinhole calibration of the same corners (its
-board poses), the in-air T_right_left and ports 2 cm out, facing along the optical axes.
-Without the in-air lenses, their intrinsics and distortion are estimated too; the focal length
-and the port distance are then strongly correlated, which the result says.
+and normal (glass thickness and index given), the right lens' pose in the left one's frame,
+every board pose and, with `PortConfig(n_water=None)`, the water's refractive index (one for
+both ports; else it is held at `PortConfig.n_water`, 1.335). The start is the in-water pinhole
+calibration of the same corners (its board poses), the in-air T_right_left and ports 2 cm out,
+facing along the optical axes. Without the in-air lenses, their intrinsics and distortion are
+estimated too; the focal length and the port distance are then strongly correlated, which the
+result says, and the water index is held (it would only rescale the focal lengths).
+
+The water index matters, the glass hardly: with the lenses known from air, the water index sets
+the port's angular magnification, which no d0 or normal absorbs. Exact ray-level checks
+(tests/test_port_reference.py, 15 views, 0.05 px corner noise, pipes at 1-3 m): a true index
+0.005 below the assumed one moves the fitted d0 by ~2-6 mm and biases the pipe axis by ~0.7 cm,
+0.01 above by ~1 cm, while the corners' RMS grows by only ~0.005 px; estimating it removes the
+bias. A 1 mm thickness error or glass of 1.50-1.52 instead of 1.49 moves d0 by 0.1-0.2 mm and
+the axis by < 0.01 cm: thickness and glass index stay given.
 
 Parameters x: [d0, nx, ny] per camera (normal (nx, ny, 1) normalised), T_right_left
-(rotation vector, translation [m]), per view the board pose in `cam` (rotation vector,
-translation [m]), and, when the lenses are estimated, [fx, fy, cx, cy, k1, k2, p1, p2] per camera.
+(rotation vector, translation [m]), the water index (when estimated), per view the board pose
+in `cam` (rotation vector, translation [m]), and, when the lenses are estimated,
+[fx, fy, cx, cy, k1, k2, p1, p2] per camera.
 """
 
 from __future__ import annotations
@@ -29,6 +40,7 @@ from pipevision.housing import FlatPort, RefractiveCamera, RefractiveRig
 from pipevision.stereo import StereoRig
 from pipevision.transforms import make_T
 
+N_WATER_START = 1.335  # the water index the fit starts from (fresh water 1.333, sea ~1.34)
 _MISS_PX = 100.0  # residual of a corner the model cannot project (outside the port's view)
 LENS_WARNING = (
     "no in-air lens calibration given (--air-calib): the lenses are estimated from the "
@@ -44,18 +56,27 @@ class PortConfig:
 
     thickness_m: float = 0.010  # glass thickness [m]
     n_glass: float = 1.49  # refractive index of the glass (acrylic)
-    n_water: float = 1.335  # refractive index of the water
+    # refractive index of the water, held fixed; None estimates it (from N_WATER_START, both
+    # ports in the same water) when the lenses come from air: recommended (module docstring)
+    n_water: float | None = N_WATER_START
     d0_start_m: float = 0.02  # the port distance the solver starts from [m]
     max_evaluations: int = 100  # solver iterations (residual evaluations) at most
 
     def __post_init__(self) -> None:
         """Refractive indices are >= 1, the glass is not thinner than nothing."""
         for name in ("n_glass", "n_water"):
+            if getattr(self, name) is None:
+                continue
             v = float(getattr(self, name))
             if not (np.isfinite(v) and v >= 1.0):
                 raise ConfigError(f"PortConfig.{name} must be a refractive index >= 1, got {v}")
         if not (np.isfinite(self.thickness_m) and self.thickness_m >= 0):
             raise ConfigError(f"PortConfig.thickness_m must be >= 0 [m], got {self.thickness_m}")
+
+    @property
+    def n_water_start(self) -> float:
+        """The water index the fit starts from (or holds, when given)."""
+        return N_WATER_START if self.n_water is None else float(self.n_water)
 
 
 @dataclass(frozen=True)
@@ -71,6 +92,7 @@ class FlatPortCalibration:
     lens_estimated: bool  # True when no in-air lens calibration was given
     warnings: tuple[str, ...]
     n_evaluations: int  # residual evaluations the solver used
+    n_water_sigma: float | None = None  # standard deviation of the fitted water index (None: held)
 
 
 def _lens(cam: CameraModel, v: np.ndarray) -> CameraModel:
@@ -92,21 +114,24 @@ class _Problem:
         self.lenses, self.P, self.uv, self.cfg = list(lenses), P_board, uv, cfg
         self.n_views = uv.shape[1]
         self.estimate_lens = estimate_lens
-        self.n_global = 12 + (16 if estimate_lens else 0)
+        self.fit_water = cfg.n_water is None and not estimate_lens
+        self.pose0 = 12 + int(self.fit_water)  # where the board poses start in x
+        self.n_global = self.pose0 + (16 if estimate_lens else 0)
 
     def unpack(self, x: np.ndarray) -> tuple[RefractiveRig, np.ndarray]:
         lenses = self.lenses
         if self.estimate_lens:
-            lv = x[12 + 6 * self.n_views :]
+            lv = x[self.pose0 + 6 * self.n_views :]
             lenses = [_lens(lenses[0], lv[:8]), _lens(lenses[1], lv[8:16])]
+        n_water = float(x[12]) if self.fit_water else self.cfg.n_water_start
         cams = []
         for c in range(2):
             d0, nx, ny = x[3 * c : 3 * c + 3]
             port = FlatPort(d0, np.array([nx, ny, 1.0]), self.cfg.thickness_m, self.cfg.n_glass,
-                            self.cfg.n_water)  # fmt: skip
+                            n_water)  # fmt: skip
             cams.append(RefractiveCamera(lenses[c], port))
         T_rl = make_T(Rotation.from_rotvec(x[6:9]).as_matrix(), x[9:12])
-        poses = x[12 : 12 + 6 * self.n_views].reshape(-1, 6)
+        poses = x[self.pose0 : self.pose0 + 6 * self.n_views].reshape(-1, 6)
         Ts = np.array([make_T(Rotation.from_rotvec(p[:3]).as_matrix(), p[3:]) for p in poses])
         return RefractiveRig(cams[0], cams[1], T_rl), Ts
 
@@ -117,6 +142,8 @@ class _Problem:
             x += [cam.port.d0_m, n[0] / n[2], n[1] / n[2]]
         T = rig.T_right_left
         x += [*Rotation.from_matrix(T[:3, :3]).as_rotvec(), *T[:3, 3]]
+        if self.fit_water:
+            x.append(rig.left.port.n_water)
         for T in Ts:
             x += [*Rotation.from_matrix(T[:3, :3]).as_rotvec(), *T[:3, 3]]
         if self.estimate_lens:
@@ -153,7 +180,7 @@ class _Problem:
         f0 = self.residuals_safe(x)
         J = np.zeros((len(f0), len(x)))
         h = 1e-6 * np.maximum(np.abs(x), 0.1)
-        pose0 = 12
+        pose0 = self.pose0
         globals_ = [j for j in range(len(x)) if not pose0 <= j < pose0 + 6 * self.n_views]
         for j in globals_:
             xj = x.copy()
@@ -221,8 +248,8 @@ def calibrate_flat_ports(
         base = []
         for cam in (pinhole.left, pinhole.right):
             K = cam.K.copy()
-            K[0, 0] /= cfg.n_water
-            K[1, 1] /= cfg.n_water
+            K[0, 0] /= cfg.n_water_start
+            K[1, 1] /= cfg.n_water_start
             base.append(CameraModel(cam.width, cam.height, K, np.zeros(5), "plumb_bob", cam.name))
     else:
         if lenses.left.size != pinhole.left.size:
@@ -233,11 +260,9 @@ def calibrate_flat_ports(
             )
         base = [lenses.left, lenses.right]
     prob = _Problem(base, board.object_points(), uv, cfg, estimate)
-    ports = [
-        FlatPort(
-            cfg.d0_start_m, np.array([0.0, 0.0, 1.0]), cfg.thickness_m, cfg.n_glass, cfg.n_water
-        )
-    ] * 2
+    nw0 = cfg.n_water_start
+    ports = [FlatPort(cfg.d0_start_m, np.array([0.0, 0.0, 1.0]), cfg.thickness_m, cfg.n_glass, nw0)]
+    ports *= 2
     rig0 = RefractiveRig(RefractiveCamera(base[0], ports[0]), RefractiveCamera(base[1], ports[1]),
                          start_T_right_left)  # fmt: skip
     x0 = prob.pack(rig0, np.asarray(start_Ts_cam_board, float))
@@ -270,4 +295,5 @@ def calibrate_flat_ports(
         lens_estimated=estimate,
         warnings=tuple(warnings),
         n_evaluations=int(sol.nfev),
+        n_water_sigma=float(sd[12]) if prob.fit_water else None,
     )
