@@ -17,8 +17,8 @@ import pytest
 
 from pipevision.camera import CameraModel
 from pipevision.housing import FlatPort, RefractiveCamera, RefractiveRig
-from pipevision.sim.port_rays import floor_hits_from, from_centre
-from pipevision.sim.scene import Floor, Scene
+from pipevision.sim.render.port_rays import floor_hits_from, from_centre
+from pipevision.sim.render.scene import Floor, Scene
 
 N_AIR = 1.0
 
@@ -133,7 +133,7 @@ def test_forward_projection_matches_the_reference(seed):
 
 
 def test_renderer_rays_match_the_reference():
-    """The renderer's per-pixel water rays and floor hits (`sim.port_rays`) are the exact ones."""
+    """The renderer's per-pixel water rays and floor hits (`sim.render.port_rays`) are the exact ones."""
     rng = np.random.default_rng(7)
     port, lens = random_port(rng), random_lens(rng).scaled(0.25)
     cam = RefractiveCamera(lens, port)

@@ -25,7 +25,7 @@ from pipevision.calibration.port_views import (
     port_corners,
 )
 from pipevision.housing import RefractiveCamera, RefractiveRig
-from pipevision.sim.render import Renderer
+from pipevision.sim.render.renderer import Renderer
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.pipeline import Pipeline
 
