@@ -134,3 +134,11 @@ def test_report_json_holds_null_where_a_figure_is_nan():
     doc = {"std_t_m": [math.nan, 1.0], "a": {"b": math.inf}, "n": 3, "s": "x"}
     assert _finite_or_null(doc) == {"std_t_m": [None, 1.0], "a": {"b": None}, "n": 3, "s": "x"}
     json.dumps(_finite_or_null(doc), allow_nan=False)
+
+
+def test_n_water_fit_needs_lenses_from_air(stereo_set, tmp_path, capsys):
+    args = _stereo(stereo_set, tmp_path / "w", "0.03", "--housing", "flat", "--n-water", "fit")
+    assert main(args) == 2
+    assert "--n-water fit: needs the lenses from air (--air-calib DIR)" in capsys.readouterr().err
+    assert main([*args[:-1], "fat"]) == 2
+    assert "--n-water" in capsys.readouterr().err

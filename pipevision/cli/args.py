@@ -54,6 +54,11 @@ def positive(text: str) -> float:
     return x
 
 
+def positive_or_fit(text: str) -> float | str:
+    """Type: a finite number > 0, or the word 'fit' (estimate it)."""
+    return "fit" if text.strip().lower() == "fit" else positive(text)
+
+
 def non_negative(text: str) -> float:
     """Type: a finite number >= 0."""
     x = _number(text)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from pipevision.cli import args as types
 from pipevision.errors import EXIT_USAGE, UsageError
@@ -56,8 +57,10 @@ def add(sub: argparse._SubParsersAction) -> None:
                    help="--housing flat: glass thickness [m] (0.010)")  # fmt: skip
     s.add_argument("--n-glass", type=types.positive, default=None,
                    help="--housing flat: glass refractive index (1.49, acrylic)")  # fmt: skip
-    s.add_argument("--n-water", type=types.positive, default=None,
-                   help="--housing flat: refractive index of the water (1.335)")  # fmt: skip
+    s.add_argument("--n-water", type=types.positive_or_fit, default=None, metavar="INDEX",
+                   help="--housing flat: refractive index of the water, or 'fit' to estimate "
+                   "it with the ports (needs --air-calib; 0.01 off biases the pose ~1 cm; "
+                   "default: 1.335 held)")  # fmt: skip
     s.set_defaults(run=run_stereo, parser=s)
 
     y = csub.add_parser("system", help="camera pose in the arm base from a board on the wrist")
@@ -111,7 +114,10 @@ def run_stereo(args: argparse.Namespace) -> int:
     if args.housing != "flat" and (given or args.air_calib):
         flags = ["--air-calib"] * bool(args.air_calib) + list(given)
         raise UsageError(f"{', '.join(flags)}: only with --housing flat")
-    port = PortConfig(**dict(given.values())) if given else None
+    if args.n_water == "fit" and not args.air_calib:
+        raise UsageError("--n-water fit: needs the lenses from air (--air-calib DIR)")
+    fields: dict[str, Any] = {k: (None if v == "fit" else v) for k, v in given.values()}
+    port = PortConfig(**fields) if given else None
     _, summary = calibrate(
         args.left, args.right, board, args.out, config, progress=not args.no_progress,
         housing="flat" if args.housing == "flat" else None, air_calib=args.air_calib, port=port,
