@@ -1,31 +1,29 @@
-"""The tracking mode's compiled kernels against independent references.
+"""The compiled edge kernels against independent references.
 
-The bilinear sampler against `cv2.remap`, the normal-equation quadratic against numpy's least
-squares, the helpers against numpy; on renders at 323x241 (calib/sim scaled by 0.25) the
-compiled band pass against `profiles.profile_edges`, a whole tracked image against the numpy
-code it replaces (the same lines), and the tracked lines against the renderer's true lines.
+The bilinear sampler against `cv2.remap`, the lens model against `pipevision.lens`, the
+normal-equation quadratic against numpy's least squares, the helpers against numpy; on renders
+at 323x241 (calib/sim scaled by 0.25) a tracked image against the detection of the same image,
+and the tracked lines against the renderer's true lines.
 """
 
 from __future__ import annotations
-
-import dataclasses
 
 import cv2
 import numpy as np
 import pytest
 
-import pipevision.vision.edges.band_search as band_search
+from pipevision.camera import CameraModel
 from pipevision.sim.approach import ApproachConfig, approach_scenes
 from pipevision.sim.render import Renderer
 from pipevision.sim.true_lines import axis_in_camera, true_limb_lines
+from pipevision.vision.edges import band_fits as bf
 from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import band_terminals as bt
 from pipevision.vision.edges import kernels as kern
-from pipevision.vision.edges.band_passes import lens_of
 from pipevision.vision.edges.band_search import PredictedLines
 from pipevision.vision.edges.limbs import roi_points
 from pipevision.vision.edges.line_geometry import angle_between_lines_deg
-from pipevision.vision.edges.profiles import SearchFrame, profile_edges
+from pipevision.vision.edges.profiles import SearchFrame, distort_px, settings_of
 from pipevision.vision.edges.types import EdgeConfig
 from pipevision.vision.image.detect2d import PipeDetector2D
 
@@ -33,15 +31,41 @@ from pipevision.vision.image.detect2d import PipeDetector2D
 def test_bilinear_samples_are_cv2_remaps():
     rng = np.random.default_rng(0)
     img = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
-    uv = np.stack([rng.uniform(0, 79, (400, 25)), rng.uniform(0, 59, (400, 25))], -1)
+    uv = np.stack([rng.uniform(0, 79, (400, 250)), rng.uniform(0, 59, (400, 250))], -1)
     uv[0, :4] = [[0, 0], [79, 59], [79, 10.5], [3.25, 59]]  # corners and the last row/column
     uv = uv.astype(np.float32)
     ref = cv2.remap(img, uv, None, cv2.INTER_LINEAR).astype(int)
-    got = bk.sample_bilinear(img, uv).astype(int)
+    got = kern.sample_bilinear(img, uv).astype(int)
     assert np.abs(got - ref).max() <= 1  # a tie rounded the other way
     assert (got == ref).mean() > 0.9999
     outside = np.array([[[-0.5, 3.0], [80.0, 3.0]]], np.float32)
-    assert not bk.sample_bilinear(img, outside).any()
+    assert not kern.sample_bilinear(img, outside).any()
+
+
+@pytest.mark.parametrize(
+    "model, D",
+    [("plumb_bob", [-0.085, 0.062, 4e-4, -3e-4, 0.01]),
+     ("rational_polynomial", [-0.085, 0.062, 4e-4, -3e-4, 0.01, 0.02, -0.01, 0.003]),
+     ("equidistant", [-0.05, 0.02, -0.01, 0.002])],
+)  # fmt: skip
+def test_the_kernels_lens_is_the_cameras(model, D):
+    cam = CameraModel(640, 480, [[600.0, 0, 322.0], [0, 601.0, 238.0], [0, 0, 1]], D, model)
+    xu = np.random.default_rng(3).uniform([-50, -50], [690, 530], (200, 2))
+    xy = (xu - cam.K[:2, 2]) / [cam.fx, cam.fy]
+    ref = cam.distort(xy) * [cam.fx, cam.fy] + cam.K[:2, 2]
+    np.testing.assert_allclose(distort_px(cam, xu), ref, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(distort_px(cam, xu[None, :, :])[0], distort_px(cam, xu))
+
+
+def _lstsq_tukey(x, y, tukey):
+    """numpy's weighted least squares in the Tukey loop of `band_fits.tukey_quadratic`."""
+    A, w = np.column_stack([x**2, x, np.ones(len(x))]), np.ones(len(x))
+    for _ in range(6):
+        coef = np.linalg.lstsq(A * np.sqrt(w)[:, None], y * np.sqrt(w))[0]
+        w = np.maximum(1.0 - ((y - A @ coef) / tukey) ** 2, 0.0) ** 2
+        if w.sum() < 3:
+            break
+    return coef, np.abs(y - A @ coef) < tukey
 
 
 def test_normal_equation_quadratic_is_numpys_least_squares():
@@ -50,22 +74,30 @@ def test_normal_equation_quadratic_is_numpys_least_squares():
         x = rng.uniform(-40.0, 40.0, 13)
         y = 3e-3 * x**2 - 0.2 * x + 5.0 + rng.normal(0.0, 0.3, 13)
         w = rng.uniform(0.0, 1.0, 13)
-        coef, ok = bk.solve_quadratic(x, y, w)
+        coef, ok = bf.solve_quadratic(x, y, w)
         sw = np.sqrt(w)
         ref = np.linalg.lstsq(np.column_stack([x**2, x, np.ones(13)]) * sw[:, None], y * sw)[0]
         assert ok and np.allclose(coef, ref, rtol=1e-9, atol=1e-10)
-        y[[2, 7]] += 10.0  # outliers: the Tukey fit keeps the detection's result
-        c_ne, inl_ne = bk.tukey_quadratic_ne(x, y, 1.5)
-        c_ls, inl_ls = kern.tukey_quadratic(x, y, 1.5)
+        y[[2, 7]] += 10.0  # outliers
+        c_ne, inl_ne = bf.tukey_quadratic(x, y, 1.5)
+        c_ls, inl_ls = _lstsq_tukey(x, y, 1.5)
         assert np.allclose(c_ne, c_ls, rtol=1e-8, atol=1e-9) and np.array_equal(inl_ne, inl_ls)
         assert not inl_ne[2] and not inl_ne[7]
-    _, ok = bk.solve_quadratic(np.array([1.0, 1.0, 2.0]), np.zeros(3), np.ones(3))
+    _, ok = bf.solve_quadratic(np.array([1.0, 1.0, 2.0]), np.zeros(3), np.ones(3))
     assert not ok  # two distinct abscissae: no parabola
+
+
+def _lookup(mask, uv, scale):
+    """The ROI-resolution pixels of `mask` nearest to full-resolution pixels uv (numpy)."""
+    h, w = mask.shape
+    u = np.clip(np.rint((uv[..., 0] + 0.5) * scale - 0.5), 0, w - 1).astype(int)
+    v = np.clip(np.rint((uv[..., 1] + 0.5) * scale - 0.5), 0, h - 1).astype(int)
+    return mask[v, u]
 
 
 def test_compiled_helpers_match_numpy():
     for start, stop, step in ((-37.3, 52.1, 2.0), (-46.0, 6.0 + 1e-9, 2.0), (-7.0, 7.01, 0.5)):
-        assert np.array_equal(bt._arange(start, stop, step), np.arange(start, stop, step))
+        assert np.array_equal(bk.arange(start, stop, step), np.arange(start, stop, step))
     rng = np.random.default_rng(2)
     mask = rng.uniform(size=(90, 120)) < 0.7
     lut = rng.uniform(0.0, 500.0, (90, 120, 2)).astype(np.float32)
@@ -74,19 +106,19 @@ def test_compiled_helpers_match_numpy():
     assert np.array_equal(roi_points(mask, lut), lut[vs, us][:: max(step, 1)].astype(float))
     assert np.array_equal(roi_points(mask.view(np.uint8) * 255, lut), roi_points(mask, lut))
     step = len(us) // 1000
-    assert step > 1 and np.array_equal(kern.mask_points(mask, lut, 1000), lut[vs, us][::step])
-    # mask_at: a box of a mask looks up as the whole mask does
-    frame = SearchFrame(np.zeros((180, 240, 3), np.uint8), np.ones(3), None, 0.5, mask, None)
+    assert step > 1 and np.array_equal(bk.mask_points(mask, lut, 1000), lut[vs, us][::step])
+    # mask_at and in_roi: a box of a mask looks up as the whole mask does
     uv = rng.uniform(-5.0, 245.0, (500, 2))
     at = np.array([30, 20, 120, 90], np.int64)
     box = np.ascontiguousarray(mask[20:70, 30:100])
     whole = np.zeros_like(mask)
     whole[20:70, 30:100] = box
     got = [bk.mask_at(box, at, u, v, 0.5) for u, v in uv]
-    assert np.array_equal(got, frame.lookup(whole, uv))
-    placed = dataclasses.replace(frame, roi=box, roi_at=(30, 20, 120, 90))  # SearchFrame's own
-    assert np.array_equal(placed.roi_lookup(uv), frame.lookup(whole, uv))
-    assert np.array_equal(frame.roi_lookup(uv), frame.lookup(mask, uv))
+    assert np.array_equal(got, _lookup(whole, uv, 0.5))
+    cam = CameraModel(240, 180, [[200.0, 0, 120], [0, 200.0, 90], [0, 0, 1]], np.zeros(5))
+    bgr = np.zeros((180, 240, 3), np.uint8)
+    placed = SearchFrame(bgr, np.ones(3), cam, 0.5, box, None, None, (30, 20, 120, 90))
+    assert np.array_equal(bk.in_roi(placed.image, uv), _lookup(whole, uv, 0.5))
 
 
 def test_nan_pixels_look_up_nothing():
@@ -104,13 +136,17 @@ def test_nan_pixels_look_up_nothing():
     at = np.array([0, 0, 64, 48], np.int64)
     assert not bk.mask_at(np.ones((48, 64), bool), at, np.nan, 10.0, 0.5)
     assert bk.mask_at(np.ones((48, 64), bool), at, 10.0, 10.0, 0.5)
-    # the end region of a terminal: inside (0), by the arm (3), NaN (2, as outside the image)
-    lens, D, par = np.array([100.0, 100.0, 64.0, 48.0]), np.zeros(5), np.array([0, 8, 1, 3, 2.0])
-    for arm_on, a_end, code in ((False, 0.0, 0), (True, 0.0, 3), (True, np.nan, 2)):
-        arm = np.full((48, 64), arm_on)
-        frame_oa = np.array([40.0, 48.0, 1.0, 0.0, 0.0, 1.0, a_end])
-        got_code = bt._end_checks((96, 128), lens, D, arm, True, 0.5, frame_oa, (0.0, 6.0), par)
-        assert got_code == code, (arm_on, a_end)
+    # the end region of a terminal: inside, by the arm, NaN (as outside the image)
+    cam = CameraModel(128, 96, [[100.0, 0, 64], [0, 100.0, 48], [0, 0, 1]], np.zeros(5))
+    s = settings_of(EdgeConfig(terminal_search_px=8.0, terminal_search_width=1.0,
+                               border_px=3.0, arm_px=2.0))  # fmt: skip
+    bgr = np.zeros((96, 128, 3), np.uint8)
+    cases = ((False, 0.0, bk.Outcome.FOUND), (True, 0.0, bk.Outcome.NEAR_ARM),
+             (True, np.nan, bk.Outcome.AT_BORDER))  # fmt: skip
+    for arm_on, a_end, code in cases:
+        im = SearchFrame(bgr, np.ones(3), cam, 0.5, mask, np.full((48, 64), arm_on)).image
+        oa = np.array([40.0, 48.0, 1.0, 0.0, 0.0, 1.0, a_end])
+        assert bt._end_checks(im, oa, 0.0, 6.0, s) == code, (arm_on, a_end)
 
 
 @pytest.fixture(scope="module")
@@ -130,35 +166,13 @@ def _prediction(det, band_px: float = 5.0, terminals: bool = True) -> PredictedL
     return PredictedLines((lines.upper.line, lines.lower.line), terms, extent, band_px)
 
 
-def test_band_pass_is_the_detections_profile_pass(small_rig, two_frames):
-    cam = small_rig.left
-    d = PipeDetector2D(cam).detect(two_frames[0].left)
-    assert d.found
-    up = d.lines.upper
-    roi = d.roi.mask
-    frame = SearchFrame(two_frames[1].left, d.diagnostics.gains, cam, 0.5, roi, None)
-    cfg = EdgeConfig()
-    foot = up.points - (up.points @ up.line[:2] + up.line[2])[:, None] * up.line[:2]
-    normals = np.repeat(up.line[None, :2], len(foot), axis=0)
-    ref = profile_edges(frame, foot, normals, (-5.0, 5.0), cfg, None, True)
-    k = np.arange(-5.0 - 1.0, 5.0 + 1.0 + 1e-9, 0.5)
-    lens, D = lens_of(cam)
-    got = bk.band_pass(
-        frame.bgr, frame.gains.astype(np.float32), lens, D, foot, normals, np.zeros(len(foot)),
-        k, np.zeros((1, 1), bool), False, 0.5, cfg.min_chroma, True,
-    )  # fmt: skip
-    assert ref[2].sum() > 20 and np.array_equal(got[2], ref[2])
-    assert np.abs(got[0] - ref[0])[ref[2]].max() < 1e-3
-    assert np.allclose(got[1][ref[2]], ref[1][ref[2]], rtol=1e-4)
-
-
 @pytest.mark.parametrize("band_px, terminals", [(5.0, True), (14.0, False)])
-def test_a_tracked_image_is_the_numpy_search(
-    small_rig, two_frames, monkeypatch, band_px, terminals
-):
-    """The compiled searches give the lines of the code they replace (the equidistant path):
-    a narrow band with predicted terminals, and a wide band (the first tracked frame's) whose
-    terminals are searched as the detection does."""
+def test_a_tracked_image_is_its_detection(small_rig, two_frames, band_px, terminals):
+    """The tracked search makes the detection's passes: near its prediction it finds the
+    lines the detection finds in the same image, to the stations' and passes' differences
+    (a narrow band with predicted terminals, and
+    a wide band, the first tracked frame's, whose terminals are searched as the detection
+    does; with an arm block over the pipe's middle, the stations' and ends' arm tests)."""
     f0, f1 = two_frames
     cases = [(small_rig.left, f0.left, f1.left, False),
              (small_rig.right, f0.right, f1.right, False),
@@ -169,23 +183,22 @@ def test_a_tracked_image_is_the_numpy_search(
         d0 = det.detect(img0)
         pred, gains = _prediction(d0, band_px, terminals), d0.diagnostics.gains
         arm = None
-        if with_arm:  # a block over the pipe's middle: the arm tests of the stations and ends
+        if with_arm:
             arm = np.zeros(d0.roi.mask.shape, bool)
             u, v = (pred.extent.mean(axis=0) * 0.5).astype(int)
             arm[v - 6 : v + 6, u - 6 : u + 6] = True
         fast = det.track(img1, arm, pred, gains=gains)
-        with monkeypatch.context() as mp:
-            mp.setattr(band_search, "compiled", lambda camera: False)
-            slow = det.track(img1, arm, pred, gains=gains)
-        assert fast.found and slow.found and fast.roi.origin != (0, 0)
-        assert slow.roi.origin == fast.roi.origin
-        a, b = fast.lines, slow.lines
+        full = det.detect(img1, arm)
+        assert fast.found and full.found and fast.roi.origin != (0, 0)
+        a, b = fast.lines, full.lines
         for la, lb in ((a.upper, b.upper), (a.lower, b.lower)):
-            assert np.allclose(la.line, lb.line, atol=1e-9) and la.n_points == lb.n_points
+            mid = la.endpoints.mean(axis=0)
+            assert angle_between_lines_deg(la.line, lb.line) < 1.0
+            assert abs(lb.line @ np.append(mid, 1.0)) < 0.5  # px
         assert len(a.terminals) == len(b.terminals) >= 1
-        for ta, tb in zip(a.terminals, b.terminals, strict=True):
-            assert np.allclose(ta.line, tb.line, atol=1e-6)
-        np.testing.assert_array_equal(fast.roi.mask, slow.roi.mask)
+        for ta in a.terminals:
+            mid = ta.endpoints.mean(axis=0)
+            assert min(abs(tb.line @ np.append(mid, 1.0)) for tb in b.terminals) < 1.0
         whole = fast.roi.whole_mask(d0.roi.mask.shape)
         assert whole.shape == d0.roi.mask.shape and whole.sum() == fast.roi.mask.sum()
         points.append(a.upper.n_points + a.lower.n_points)

@@ -1,10 +1,11 @@
-"""Compiled tracked search of both limbs from their predictions (`track_limbs`).
+"""Compiled fits: robust lines and quadratics, and the limb fit of detection and tracking.
 
-`track_limbs` does `band_search._track_limbs` and `_fit_tracked` in one call: the stations
-along each predicted limb, the ROI test on their inner side, one band pass for both limbs
-(`band_kernels.band_pass`), per limb the detection's thresholds, the median offset, the two
-Tukey fits (`kernels.tukey_line`) and the limb's extent and statistics
-(`limbs.limb_from_points`). The terminals' searches are in `band_terminals`.
+`tukey_line` and `tukey_quadratic` are the robust fits of limbs and end-cap outlines. The limb
+fit is one for both modes: `strong_edges` (the edges a pass keeps), `limb_stats` (the limb's
+extent and statistics), `refine_limb` (per-profile passes around a line, each followed by a
+Tukey fit: the detection's two narrow passes, the tracked search's extra one after a wide
+band) and `track_limbs` (both limbs of a tracked image from one band pass). Outcomes are
+`kernels.Outcome` values.
 """
 
 from __future__ import annotations
@@ -14,140 +15,256 @@ import math
 import numba
 import numpy as np
 
-from pipevision.vision.edges import kernels as kern
-from pipevision.vision.edges.band_kernels import band_pass, mask_at
+from pipevision.vision.edges.band_kernels import Image, Outcome, Settings, arange, in_roi
+from pipevision.vision.edges.kernels import edge_pass
+
+
+@numba.njit(cache=True, nogil=True)
+def tukey_line(
+    pts: np.ndarray, tukey_px: float, init: np.ndarray, has_init: bool, iterations: int
+) -> tuple[np.ndarray, bool]:
+    """Tukey-weighted total least-squares line (3,) through (N, 2) points; (line, fitted).
+
+    Each iteration weights the points by the biweight of their distance from the previous
+    line (all ones without one), then takes the weighted centroid and the direction of the
+    largest weighted scatter. Stops early when every weight is zero.
+    """
+    n = pts.shape[0]
+    line = init.copy()
+    have = has_init
+    w = np.empty(n)
+    for _ in range(iterations):
+        if have:
+            tot = 0.0
+            for i in range(n):
+                r = (pts[i, 0] * line[0] + pts[i, 1] * line[1] + line[2]) / tukey_px
+                w[i] = max(1.0 - r * r, 0.0) ** 2
+                tot += w[i]
+            if tot < 1e-6:
+                break
+        else:
+            w[:] = 1.0
+        sw, cx, cy = 0.0, 0.0, 0.0
+        for i in range(n):
+            sw += w[i]
+            cx += w[i] * pts[i, 0]
+            cy += w[i] * pts[i, 1]
+        cx, cy = cx / sw, cy / sw
+        sxx, syy, sxy = 0.0, 0.0, 0.0
+        for i in range(n):
+            dx, dy = pts[i, 0] - cx, pts[i, 1] - cy
+            sxx += w[i] * dx * dx
+            syy += w[i] * dy * dy
+            sxy += w[i] * dx * dy
+        phi = 0.5 * math.atan2(2.0 * sxy, sxx - syy)  # direction of the largest scatter
+        a, b = -math.sin(phi), math.cos(phi)
+        line[0], line[1], line[2] = a, b, -(a * cx + b * cy)
+        have = True
+    return line, have
+
+
+@numba.njit(cache=True, nogil=True)
+def solve_quadratic(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Weighted least squares y = c2 x^2 + c1 x + c0 over (N,) x, y, w; (coef (3,), solved).
+
+    The normal equations in x / s (s the largest |x|, so every entry is O(1)), solved by
+    Cholesky; False when they are singular (fewer than three distinct weighted abscissae).
+    """
+    n = x.shape[0]
+    sc = 0.0
+    for i in range(n):
+        sc = max(sc, abs(x[i]))
+    sc = sc if sc > 0 else 1.0
+    S = np.zeros(5)  # sums of w u^p, p = 0..4
+    b = np.zeros(3)  # sums of w u^p y, p = 0..2
+    for i in range(n):
+        u, up = x[i] / sc, w[i]
+        for p in range(5):
+            S[p] += up
+            if p < 3:
+                b[p] += up * y[i]
+            up *= u
+    # the matrix [[S4, S3, S2], [S3, S2, S1], [S2, S1, S0]] for (c2 s^2, c1 s, c0)
+    A = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            A[r, c] = S[4 - r - c]
+    rhs = np.array([b[2], b[1], b[0]])
+    L = np.zeros((3, 3))
+    tol = 1e-12 * max(S[0], 1e-300)
+    for r in range(3):
+        for c in range(r + 1):
+            acc = A[r, c]
+            for q in range(c):
+                acc -= L[r, q] * L[c, q]
+            if r == c:
+                if acc <= tol:
+                    return np.zeros(3), False
+                L[r, r] = math.sqrt(acc)
+            else:
+                L[r, c] = acc / L[c, c]
+    z = np.empty(3)
+    for r in range(3):
+        acc = rhs[r]
+        for q in range(r):
+            acc -= L[r, q] * z[q]
+        z[r] = acc / L[r, r]
+    sol = np.empty(3)
+    for r in range(2, -1, -1):
+        acc = z[r]
+        for q in range(r + 1, 3):
+            acc -= L[q, r] * sol[q]
+        sol[r] = acc / L[r, r]
+    return np.array([sol[0] / (sc * sc), sol[1] / sc, sol[2]]), True
+
+
+@numba.njit(cache=True, nogil=True)
+def tukey_quadratic(x: np.ndarray, y: np.ndarray, tukey: float) -> tuple[np.ndarray, np.ndarray]:
+    """Tukey-weighted least squares y = c2 x^2 + c1 x + c0 over (N,) x, y; (coef (3,), inliers).
+
+    Six reweighted solves (`solve_quadratic`; a singular one keeps the last coefficients,
+    zeros at first), stopping early when the weights sum to less than 3; inliers are
+    |residual| < tukey.
+    """
+    n = x.shape[0]
+    w = np.ones(n)
+    coef = np.zeros(3)
+    r = np.empty(n)
+    for _ in range(6):
+        c, solved = solve_quadratic(x, y, w)
+        if solved:
+            coef = c
+        tot = 0.0
+        for i in range(n):
+            r[i] = (y[i] - (x[i] ** 2 * coef[0] + x[i] * coef[1] + coef[2])) / tukey
+            w[i] = max(1.0 - r[i] * r[i], 0.0) ** 2
+            tot += w[i]
+        if tot < 3:
+            break
+    inl = np.empty(n, np.bool_)
+    for i in range(n):
+        inl[i] = abs(y[i] - (x[i] ** 2 * coef[0] + x[i] * coef[1] + coef[2])) < tukey
+    return coef, inl
+
+
+@numba.njit(cache=True, nogil=True)
+def strong_edges(st: np.ndarray, ok: np.ndarray, s: Settings) -> np.ndarray:
+    """(N,) bool: the pass's edges at least min_gradient and rel_gradient x their median."""
+    if not ok.any():
+        return ok.copy()
+    thr = s.rel_gradient * np.median(st[ok])
+    return ok & (st >= s.min_gradient) & (st >= thr)
+
+
+@numba.njit(cache=True, nogil=True)
+def limb_stats(
+    pts: np.ndarray, strength: np.ndarray, line: np.ndarray, s: Settings
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """A fitted limb's (outcome, inlier points (M, 2), ends (2, 2), (M, rms, median strength)).
+
+    Inliers are within tukey_px of the line; the ends are the extreme feet of them on it.
+    """
+    r = pts[:, 0] * line[0] + pts[:, 1] * line[1] + line[2]
+    inl = np.abs(r) < s.tukey_px
+    M = inl.sum()
+    info = np.array([M, 0.0, 0.0])
+    ends = np.zeros((2, 2))
+    if M < s.min_points:
+        return Outcome.FEW_ON_LINE, np.zeros((0, 2)), ends, info
+    lo, hi = np.inf, -np.inf
+    for i in np.flatnonzero(inl):
+        fx, fy = pts[i, 0] - r[i] * line[0], pts[i, 1] - r[i] * line[1]  # the foot
+        along = fx * line[1] - fy * line[0]
+        if along < lo:
+            lo, ends[0, 0], ends[0, 1] = along, fx, fy
+        if along > hi:
+            hi, ends[1, 0], ends[1, 1] = along, fx, fy
+    info[1], info[2] = math.sqrt(np.sum(r[inl] ** 2) / M), np.median(strength[inl])
+    return Outcome.FOUND, pts[inl], ends, info
+
+
+@numba.njit(cache=True, nogil=True)
+def refine_limb(
+    im: Image, centres: np.ndarray, n_in: np.ndarray, line: np.ndarray, halves: np.ndarray,
+    n_try: int, need: int, s: Settings,
+) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """Per-profile passes around a limb line, each followed by a Tukey line fit.
+
+    Each pass (+- halves[i] px) centres the profiles through `centres` (N, 2) along `n_in`
+    (2,, into the pipe) on the current `line` (3,, the pipe on its positive side); it needs
+    max(need, min_coverage x n_try) strong edges. Returns (outcome, the edges kept, the line,
+    then `limb_stats`' points, ends and info).
+    """
+    n = centres.shape[0]
+    normals = np.empty((n, 2))
+    normals[:, 0], normals[:, 1] = n_in[0], n_in[1]
+    step = s.sample_step_px
+    pts, strength, n_keep = np.zeros((0, 2)), np.zeros(0), 0
+    for half in halves:
+        offsets = -(centres[:, 0] * line[0] + centres[:, 1] * line[1] + line[2])
+        k = arange(-half - 2 * step, half + 2 * step + 1e-9, step)
+        p, st, ok = edge_pass(im, centres, normals, offsets, k, s.min_chroma, True)
+        keep = strong_edges(st, ok, s)
+        n_keep = keep.sum()
+        if n_keep < max(need, s.min_coverage * n_try):
+            return Outcome.FEW_EDGES, n_keep, line, np.zeros((0, 2)), np.zeros((2, 2)), np.zeros(3)
+        pts, strength = p[keep], st[keep]
+        line, _ = tukey_line(pts, s.tukey_px, line, True, 4)
+        if line[0] * n_in[0] + line[1] * n_in[1] < 0:
+            line = -line
+    code, inl, ends, info = limb_stats(pts, strength, line, s)
+    return code, n_keep, line, inl, ends, info
 
 
 @numba.njit(cache=True, nogil=True)
 def _limb_fit(
-    p: np.ndarray, st: np.ndarray, ok: np.ndarray, line: np.ndarray, n_in: np.ndarray,
-    par: np.ndarray, n_need: int,
+    im: Image, p: np.ndarray, st: np.ndarray, ok: np.ndarray, centres: np.ndarray,
+    line: np.ndarray, need: int, refine: bool, s: Settings,
 ) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-    """One limb from its pass's edges (`band_search._fit_tracked`, `limbs.limb_from_points`).
+    """One tracked limb from its band pass's edges: median offset, Tukey fits (wide, narrow).
 
-    Returns status (0, 2: too few edge samples, 3: too few points on the line), the edges
-    kept, the line (3,), its inlier points (M, 2), ends (2, 2), (M, rms, median strength).
+    With `refine` (a wide first band) one more narrow pass follows (`refine_limb`).
     """
-    min_gradient, rel_gradient, min_coverage, tukey, min_points = (
-        par[1], par[2], par[3], par[4], int(par[5]),
-    )  # fmt: skip
-    n = p.shape[0]
-    fitted = line.copy()
-    ends = np.zeros((2, 2))
-    info = np.zeros(3)
-    keep = ok.copy()
-    n_ok = 0
-    for i in range(n):
-        n_ok += ok[i]
-    if n_ok > 0:
-        s_ok = np.empty(n_ok)
-        q = 0
-        for i in range(n):
-            if ok[i]:
-                s_ok[q] = st[i]
-                q += 1
-        thr = rel_gradient * np.median(s_ok)
-        for i in range(n):
-            keep[i] = ok[i] and st[i] >= min_gradient and st[i] >= thr
-    n_keep = 0
-    for i in range(n):
-        n_keep += keep[i]
-    if n_keep < max(n_need, min_coverage * n):
-        return 2, n_keep, fitted, np.zeros((0, 2)), ends, info
-    pts = np.empty((n_keep, 2))
-    strength = np.empty(n_keep)
-    r = np.empty(n_keep)
-    q = 0
-    for i in range(n):
-        if keep[i]:
-            pts[q, 0], pts[q, 1], strength[q] = p[i, 0], p[i, 1], st[i]
-            r[q] = pts[q, 0] * line[0] + pts[q, 1] * line[1] + line[2]
-            q += 1
+    n_in = line[:2].copy()
+    keep = strong_edges(st, ok, s)
+    n_keep = keep.sum()
+    if n_keep < max(need, s.min_coverage * p.shape[0]):
+        return Outcome.FEW_EDGES, n_keep, line, np.zeros((0, 2)), np.zeros((2, 2)), np.zeros(3)
+    pts, strength = p[keep], st[keep]
     start = line.copy()
-    start[2] = line[2] - np.median(r)
-    fitted, _ = kern.tukey_line(pts, 2.0 * tukey, start, True, 4)
-    fitted, _ = kern.tukey_line(pts, tukey, fitted, True, 4)
+    start[2] = line[2] - np.median(pts[:, 0] * line[0] + pts[:, 1] * line[1] + line[2])
+    fitted, _ = tukey_line(pts, 2.0 * s.tukey_px, start, True, 4)
+    fitted, _ = tukey_line(pts, s.tukey_px, fitted, True, 4)
     if fitted[0] * n_in[0] + fitted[1] * n_in[1] < 0:
         fitted = -fitted
-    # the limb's extent and statistics (`limbs.limb_from_points`)
-    n_in_line = 0
-    for i in range(n_keep):
-        r[i] = pts[i, 0] * fitted[0] + pts[i, 1] * fitted[1] + fitted[2]
-        n_in_line += abs(r[i]) < tukey
-    if n_in_line < min_points:
-        info[0] = n_in_line
-        return 3, n_keep, fitted, np.zeros((0, 2)), ends, info
-    inl = np.empty((n_in_line, 2))
-    s_in = np.empty(n_in_line)
-    lo, hi = np.inf, -np.inf
-    res2 = 0.0
-    q = 0
-    for i in range(n_keep):
-        if abs(r[i]) < tukey:
-            inl[q, 0], inl[q, 1], s_in[q] = pts[i, 0], pts[i, 1], strength[i]
-            fx, fy = pts[i, 0] - r[i] * fitted[0], pts[i, 1] - r[i] * fitted[1]  # the foot
-            along = fx * fitted[1] - fy * fitted[0]
-            if along < lo:
-                lo, ends[0, 0], ends[0, 1] = along, fx, fy
-            if along > hi:
-                hi, ends[1, 0], ends[1, 1] = along, fx, fy
-            res2 += r[i] * r[i]
-            q += 1
-    info[0], info[1], info[2] = n_in_line, math.sqrt(res2 / n_in_line), np.median(s_in)
-    return 0, n_keep, fitted, inl, ends, info
+    if refine:
+        halves = np.array([s.final_px])
+        return refine_limb(im, centres, n_in, fitted, halves, p.shape[0], s.min_points, s)
+    code, inl, ends, info = limb_stats(pts, strength, fitted, s)
+    return code, n_keep, fitted, inl, ends, info
 
 
 @numba.njit(cache=True, nogil=True)
 def track_limbs(
-    bgr: np.ndarray,
-    gains: np.ndarray,
-    lens: np.ndarray,
-    D: np.ndarray,
-    roi: np.ndarray,
-    roi_at: np.ndarray,
-    arm: np.ndarray,
-    has_arm: bool,
-    scale: float,
-    limbs: np.ndarray,
-    axis: np.ndarray,
-    a: np.ndarray,
-    k: np.ndarray,
-    par: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    im: Image, limbs: np.ndarray, oa: np.ndarray, probe: float, a: np.ndarray, k: np.ndarray,
+    need: int, refine: bool, s: Settings,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Both limbs near their predicted lines, one band pass for both (`band_search`).
 
-    Args:
-        bgr: (H, W, 3) uint8 raw image, C-contiguous.
-        gains: (3,) float32 grey-world gains.
-        lens: (4,) fx, fy, cx, cy.
-        D: the radial-tangential distortion coefficients.
-        roi: (h, w) bool ROI mask at ROI resolution, of the whole image or a part of it.
-        roi_at: (4,) int where `roi` is: its first pixel (x, y), the image's width and height.
-        arm: (h, w) bool arm mask at ROI resolution.
-        has_arm: False: no arm.
-        scale: ROI resolution / full resolution.
-        limbs: (2, 3) the predicted limb lines (the pipe on their positive side).
-        axis: (7,) the predicted axis frame o (2,), t (2,), m (2,) and the probe distance
-            on the inner side [px].
-        a: (A,) station positions along t [px].
-        k: (K,) the band pass's sample offsets.
-        par: (7,) min_chroma, min_gradient, rel_gradient, min_coverage, tukey_px,
-            min_points, the fewest edge samples per limb.
+    `limbs` (2, 3) are the predicted lines (the pipe on their positive side), `oa` (6,) the
+    predicted axis frame, `a` (A,) the stations along it, `probe` how far inside a limb a
+    station's ROI test looks [px], `k` the band pass's sample offsets, `need` the fewest
+    edge samples per limb, `refine` (a wide band) one more narrow pass per limb.
 
-    Returns:
-        Per limb: status (2,) (0 found, 1 too few stations inside the ROI, 2 too few edge
-        samples, 3 too few points on the line), counts (2, 2) (stations, edges kept), lines
-        (2, 3), ends (2, 2, 2), info (2, 3) (inliers M, rms, median strength); the inliers of
-        both (M0 + M1, 2) and the stations of both (n0 + n1, 2).
+    Returns per limb the outcome (2,), counts (2, 2) (stations, edges kept), lines (2, 3),
+    ends (2, 2, 2), info (2, 3) (inliers M, rms, median strength); the inliers of both
+    (M0 + M1, 2).
     """
-    o, t, m, probe = axis[0:2], axis[2:4], axis[4:6], axis[6]
-    n_need = int(par[6])
+    o, t, m = oa[0:2], oa[2:4], oa[4:6]
     A = a.shape[0]
     status = np.zeros(2, np.int64)
     counts = np.zeros((2, 2), np.int64)
-    lines = np.zeros((2, 3))
-    ends = np.zeros((2, 2, 2))
-    info = np.zeros((2, 3))
+    lines, ends, info = np.zeros((2, 3)), np.zeros((2, 2, 2)), np.zeros((2, 3))
     rows = np.empty((2, A, 2))
     inner = np.empty((2 * A, 2))
     for j in range(2):
@@ -156,51 +273,30 @@ def track_limbs(
         lo_ = ln[0] * o[0] + ln[1] * o[1] + ln[2]
         lt = ln[0] * t[0] + ln[1] * t[1]
         for i in range(A):
-            s = -(lo_ + a[i] * lt) / den
+            s_i = -(lo_ + a[i] * lt) / den
             for c in range(2):
-                rows[j, i, c] = o[c] + a[i] * t[c] + s * m[c]
+                rows[j, i, c] = o[c] + a[i] * t[c] + s_i * m[c]
                 inner[j * A + i, c] = rows[j, i, c] + probe * ln[c]
-    uv = kern.distort_radtan(inner, lens[0], lens[1], lens[2], lens[3], D)
-    keep = np.empty(2 * A, np.bool_)
-    for i in range(2 * A):
-        keep[i] = mask_at(roi, roi_at, uv[i, 0], uv[i, 1], scale)
-    for j in range(2):
-        for i in range(A):
-            counts[j, 0] += keep[j * A + i]
-    n0, n1 = counts[0, 0], counts[1, 0]
-    stations = np.empty((n0 + n1, 2))
-    q = 0
-    for j in range(2):
-        for i in range(A):
-            if keep[j * A + i]:
-                stations[q, 0], stations[q, 1] = rows[j, i, 0], rows[j, i, 1]
-                q += 1
-    for j in range(2):
-        if counts[j, 0] < n_need:
-            status[j] = 1
-    if status[0] or status[1]:
-        return status, counts, lines, ends, info, np.zeros((0, 2)), stations
+    keep = in_roi(im, inner)
+    stations = [rows[0][keep[:A]], rows[1][keep[A:]]]
+    n0, n1 = stations[0].shape[0], stations[1].shape[0]
+    counts[0, 0], counts[1, 0] = n0, n1
+    if n0 < need or n1 < need:
+        status[0] = Outcome.FEW_STATIONS if n0 < need else Outcome.FOUND
+        status[1] = Outcome.FEW_STATIONS if n1 < need else Outcome.FOUND
+        return status, counts, lines, ends, info, np.zeros((0, 2))
     # one pass for both limbs; a row outside the image keeps the station smoothing apart
-    C = np.empty((n0 + n1 + 1, 2))
+    C = np.full((n0 + n1 + 1, 2), -1e4)
     N = np.empty((n0 + n1 + 1, 2))
-    for i in range(n0 + n1 + 1):
-        j = 0 if i <= n0 else 1
-        src = i if i < n0 else i - 1
-        for c in range(2):
-            C[i, c] = stations[src, c] if i != n0 else -1e4
-            N[i, c] = limbs[j, c]
-    p, st, ok = band_pass(
-        bgr, gains, lens, D, C, N, np.zeros(n0 + n1 + 1), k, arm, has_arm, scale, par[0], True
-    )
+    C[:n0], C[n0 + 1 :] = stations[0], stations[1]
+    N[: n0 + 1], N[n0 + 1 :] = limbs[0, :2], limbs[1, :2]
+    p, st, ok = edge_pass(im, C, N, np.zeros(n0 + n1 + 1), k, s.min_chroma, True)
     pts_all = np.empty((0, 2))
-    for j in range(2):
-        sl0 = 0 if j == 0 else n0 + 1
-        sl1 = n0 if j == 0 else n0 + 1 + n1
+    for j, (i0, i1) in enumerate(((0, n0), (n0 + 1, n0 + 1 + n1))):
         code, n_keep, fitted, inl, e, inf = _limb_fit(
-            p[sl0:sl1], st[sl0:sl1], ok[sl0:sl1], limbs[j].copy(), limbs[j, :2].copy(),
-            par, n_need,
-        )  # fmt: skip
+            im, p[i0:i1], st[i0:i1], ok[i0:i1], stations[j], limbs[j].copy(), need, refine, s
+        )
         status[j], counts[j, 1] = code, n_keep
         lines[j], ends[j], info[j] = fitted, e, inf
         pts_all = np.concatenate((pts_all, inl))
-    return status, counts, lines, ends, info, pts_all, stations
+    return status, counts, lines, ends, info, pts_all

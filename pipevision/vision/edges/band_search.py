@@ -19,11 +19,10 @@ wide first pass of summed profiles):
 Too few edge samples, a failed ROI test or a failed pair test returns the reason: the caller
 falls back to the full-frame detection.
 
-For a radial-tangential lens the steps run in compiled kernels (`band_passes`: the band box,
-the ROI points and test, both limbs in one call, the pair test, the terminals in one call); the
-numpy code here is the path of an equidistant lens, and the reference the kernels are tested
-against. Both look the band box's ROI up where it is (`SearchFrame.roi_at`: `roi_lookup`, and
-`band_kernels.mask_at` in the kernels).
+The steps run in the detection's compiled kernels (`band_kernels.box_extent` and `roi_fill`,
+both limbs in one call of `band_fits.track_limbs`, the terminals in one call of
+`band_terminals.find_terminals`), which look the band box's ROI up where it is
+(`SearchFrame.roi_at`, `band_kernels.mask_at`).
 """
 
 from __future__ import annotations
@@ -36,23 +35,12 @@ import numpy as np
 
 from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError
-from pipevision.vision.edges.band_kernels import box_extent, roi_fill
-from pipevision.vision.edges.band_passes import (
-    band_find_terminals,
-    band_limbs,
-    compiled,
-    lens_of,
-)
+from pipevision.vision.edges import band_fits as bf
+from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges.find import pair_limbs
-from pipevision.vision.edges.limbs import (
-    fit_line_robust,
-    limb_from_points,
-    refine_limb,
-    roi_points,
-)
+from pipevision.vision.edges.limbs import limb_of, roi_points
 from pipevision.vision.edges.line_geometry import canonical_sign
-from pipevision.vision.edges.profiles import SearchFrame, distort_px, median, profile_edges
-from pipevision.vision.edges.terminals import find_terminals
+from pipevision.vision.edges.profiles import SearchFrame, lens_of, offsets_of, settings_of
 from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D
 
 
@@ -163,19 +151,8 @@ def band_box(
     s = np.array([s_lo - pred.band_px - 4.0, s_hi + pred.band_px + 4.0])
     w, h = roi_size
     scale = w / camera.width
-    if compiled(camera):
-        lens, D = lens_of(camera)
-        ext = box_extent(ax.oa, a, s, 0.5 * sum(ax.s_limbs), lens, D)
-        lo_uv, hi_uv, mid = ext[0:2] * scale, ext[2:4] * scale, ext[4:6] * scale
-    else:
-        grid = ax.o + a[:, None, None] * ax.t + s[None, :, None] * ax.m
-        # the box's edges between its corners: the lens bends them
-        f = np.linspace(0.0, 1.0, 5)
-        c = grid.reshape(4, 2)[[0, 1, 3, 2]]
-        pts = np.concatenate([c[i] + f[:, None] * (c[(i + 1) % 4] - c[i]) for i in range(4)])
-        uv = distort_px(camera, pts) * scale
-        lo_uv, hi_uv = uv.min(axis=0), uv.max(axis=0)
-        mid = distort_px(camera, ax.o + 0.5 * sum(ax.s_limbs) * ax.m) * scale
+    ext = bk.box_extent(ax.oa, a, s, 0.5 * sum(ax.s_limbs), lens_of(camera))
+    lo_uv, hi_uv, mid = ext[0:2] * scale, ext[2:4] * scale, ext[4:6] * scale
     if not (np.all(np.isfinite(lo_uv)) and np.all(np.isfinite(hi_uv))):
         return None  # a prediction the lens cannot image (a bad track): as leaving the image
     x0, y0 = math.floor(lo_uv[0]) - 2, math.floor(lo_uv[1]) - 2
@@ -239,9 +216,8 @@ def search_bands(
     limbs, why = _track_limbs(frame, pred, ax, a, width, edge_cfg, cfg)
     if limbs is None:
         return EdgeResult(None, why, -1)
-    terminals_of = band_find_terminals if compiled(frame.camera) else find_terminals
     lines, why = pair_limbs(frame, limbs[0], limbs[1], R, edge_cfg, tuple(pred.terminals),
-                            pred.band_px, terminals_of)  # fmt: skip
+                            pred.band_px)  # fmt: skip
     if lines is None:
         return EdgeResult(None, why, -1)
     return EdgeResult(lines, None, 0)
@@ -254,23 +230,7 @@ def _roi_test(
     frame: SearchFrame, ax: _Axis, R: np.ndarray, s_lim: tuple[float, float], step: float
 ) -> tuple[int, float, float, float]:
     """ROI points near the predicted axis, their extent along it, the fill of the pipe."""
-    if compiled(frame.camera):
-        lens, D = lens_of(frame.camera)
-        return roi_fill(R, ax.oa, np.array(s_lim), _FILL_ACROSS, step, frame.roi,
-                        frame.roi_placement(), lens, D, frame.scale)  # fmt: skip
-    s_lo, s_hi = s_lim
-    width = s_hi - s_lo
-    D = R - ax.o
-    a_r, s_r = D @ ax.t, D @ ax.m
-    a_near = a_r[(s_r > s_lo - 0.5 * width) & (s_r < s_hi + 0.5 * width)]
-    if len(a_near) < 10:
-        return len(a_near), 0.0, 0.0, 0.0
-    lo, hi = float(a_near.min()), float(a_near.max())
-    a_s = np.arange(lo, hi + 1e-9, step)
-    s_s = s_lo + _FILL_ACROSS * width
-    grid = ax.o + a_s[:, None, None] * ax.t + s_s[None, :, None] * ax.m
-    fill = float(frame.roi_lookup(distort_px(frame.camera, grid)).mean())
-    return len(a_near), lo, hi, fill
+    return bk.roi_fill(frame.image, R, ax.oa, np.array(s_lim), _FILL_ACROSS, step)
 
 
 def _track_limbs(
@@ -288,102 +248,19 @@ def _track_limbs(
     """
     band = pred.band_px
     probe = min(max(0.3 * width, 2.0), 8.0)
-    if compiled(frame.camera):
-        return _track_limbs_compiled(frame, pred, ax, a, probe, edge_cfg, cfg)
-    rows, normals = [], []
-    for line in pred.limbs:
-        n_in = np.asarray(line[:2], float)
-        s = -(line[:2] @ ax.o + line[2] + a * float(line[:2] @ ax.t)) / float(n_in @ ax.m)
-        rows.append(ax.o + a[:, None] * ax.t + s[:, None] * ax.m)
-        normals.append(n_in)
-    inner = np.concatenate([rows[0] + probe * normals[0], rows[1] + probe * normals[1]])
-    keep = frame.roi_lookup(distort_px(frame.camera, inner))
-    k0 = keep[: len(a)]
-    centres = [rows[0][k0], rows[1][keep[len(a) :]]]
     need = max(edge_cfg.min_points, cfg.min_samples)
-    for k, c in enumerate(centres):
-        if len(c) < need:
-            return None, f"limb {k}: too few edge samples: {len(c)} profiles inside the ROI"
-    # one pass for both limbs; a row outside the image keeps the station smoothing apart
-    gap = np.array([[-1e4, -1e4]])
-    n0, n1 = len(centres[0]), len(centres[1])
-    C = np.concatenate([centres[0], gap, centres[1]])
-    N = np.concatenate([np.repeat(normals[0][None], n0 + 1, 0), np.repeat(normals[1][None], n1, 0)])
-    p, st, ok = profile_edges(frame, C, N, (-band, band), edge_cfg, None, True)
+    status, counts, lines, ends, info, inl = bf.track_limbs(
+        frame.image, np.array(pred.limbs, float), ax.oa, probe,
+        np.ascontiguousarray(a, dtype=float), offsets_of((-band, band), edge_cfg.sample_step_px),
+        need, band > cfg.band_px, settings_of(edge_cfg),
+    )  # fmt: skip
     out = []
-    for k, sl in enumerate((slice(0, n0), slice(n0 + 1, n0 + 1 + n1))):
-        limb, why = _fit_tracked(frame, centres[k], normals[k], np.asarray(pred.limbs[k], float),
-                                 (p[sl], st[sl], ok[sl]), band, edge_cfg, cfg)  # fmt: skip
+    m0 = int(info[0, 0]) if status[0] == bk.Outcome.FOUND else 0
+    for k in range(2):
+        pts = inl[:m0] if k == 0 else inl[m0:]
+        n_try, n_keep = (int(c) for c in counts[k])
+        limb, why = limb_of(status[k], n_keep, lines[k], pts, ends[k], info[k], n_try)
         if limb is None:
             return None, f"limb {k}: {why}"
         out.append(limb)
     return out, ""
-
-
-def _track_limbs_compiled(
-    frame: SearchFrame,
-    pred: PredictedLines,
-    ax: _Axis,
-    a: np.ndarray,
-    probe: float,
-    edge_cfg: EdgeConfig,
-    cfg: BandConfig,
-) -> tuple[list[Line2D] | None, str]:
-    """`_track_limbs` in one compiled call (`band_passes.band_limbs`), the same outcomes."""
-    band = pred.band_px
-    found = band_limbs(frame, pred.limbs, ax.oa, probe, a, band,
-                       edge_cfg, cfg.min_samples)  # fmt: skip
-    for k in range(2):
-        if found.status[k] == 1:
-            n = int(found.counts[k, 0])
-            return None, f"limb {k}: too few edge samples: {n} profiles inside the ROI"
-    out = []
-    for k in range(2):
-        n_try, n_keep = (int(c) for c in found.counts[k])
-        if found.status[k] == 2:
-            why = f"too few edge samples: {n_keep} of {n_try} profiles found an edge"
-            return None, f"limb {k}: {why}"
-        if band > cfg.band_px:  # a wide first band: one more narrow pass around the fit
-            n_in = np.asarray(pred.limbs[k][:2], float)
-            limb, why = refine_limb(frame, found.stations[k], n_in, found.lines[k],
-                                    (edge_cfg.final_px,), n_try, edge_cfg)  # fmt: skip
-        else:
-            limb = found.limbs[k]
-            why = f"only {int(found.inliers[k])} edge points agree on a line"
-        if limb is None:
-            return None, f"limb {k}: {why}"
-        out.append(limb)
-    return out, ""
-
-
-def _fit_tracked(
-    frame: SearchFrame,
-    centres: np.ndarray,
-    n_in: np.ndarray,
-    line: np.ndarray,
-    found: tuple[np.ndarray, np.ndarray, np.ndarray],
-    band_px: float,
-    edge_cfg: EdgeConfig,
-    cfg: BandConfig,
-) -> tuple[Line2D | None, str]:
-    """One limb from its band pass's edges: median offset, Tukey fits (wide, then narrow)."""
-    p, st, ok = found
-    n_try = len(centres)
-    need = max(edge_cfg.min_points, cfg.min_samples)
-    if ok.any():
-        ok = (
-            ok
-            & (st >= edge_cfg.min_gradient)
-            & (st >= edge_cfg.rel_gradient * float(median(st[ok])))
-        )
-    if ok.sum() < max(need, edge_cfg.min_coverage * n_try):
-        return None, f"too few edge samples: {int(ok.sum())} of {n_try} profiles found an edge"
-    pts, st = p[ok], st[ok]
-    start = line - np.array([0.0, 0.0, float(median(pts @ line[:2] + line[2]))])
-    fitted, _ = fit_line_robust(pts, 2.0 * edge_cfg.tukey_px, start)
-    fitted, _ = fit_line_robust(pts, edge_cfg.tukey_px, fitted)
-    if fitted[:2] @ n_in < 0:
-        fitted = -fitted
-    if band_px > cfg.band_px:  # a wide first band: one more narrow pass around the fit
-        return refine_limb(frame, centres, n_in, fitted, (edge_cfg.final_px,), n_try, edge_cfg)
-    return limb_from_points(pts, st, fitted, edge_cfg)

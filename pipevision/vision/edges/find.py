@@ -18,8 +18,6 @@ This module is the public home of the edge stage: `find_pipe_lines` and the name
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import cv2
 import numpy as np
 
@@ -36,12 +34,7 @@ from pipevision.vision.edges.line_geometry import (
     canonical_axis_direction,
     split_upper_lower,
 )
-from pipevision.vision.edges.profiles import (
-    SearchFrame,
-    distort_px,
-    material_edges,
-    undistortion_table,
-)
+from pipevision.vision.edges.profiles import SearchFrame, distort_px, undistortion_table
 from pipevision.vision.edges.terminals import find_terminals
 from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D, PipeLines
 
@@ -53,9 +46,7 @@ __all__ = [
     "distort_px",
     "find_pipe_lines",
     "fit_line_robust",
-    "material_edges",
     "pair_limbs",
-    "search_frame",
     "undistortion_table",
 ]
 
@@ -180,11 +171,10 @@ def pair_limbs(
     cfg: EdgeConfig,
     predicted_terminals: tuple[np.ndarray, ...] = (),
     band_px: float = 6.0,
-    terminals_of: Callable[..., list[Line2D]] = find_terminals,
 ) -> tuple[PipeLines | None, str]:
-    """Check two limbs against each other; find the terminals (`terminals_of`).
+    """Check two limbs against each other; find the terminals (`terminals.find_terminals`).
 
-    The tracked search passes the compiled `band_passes.band_find_terminals`.
+    The tracked search passes its `predicted_terminals` and band half-width.
     """
     ang = angle_between_lines_deg(l1.line, l2.line)
     if ang > cfg.max_pair_angle_deg:
@@ -197,6 +187,6 @@ def pair_limbs(
     width = 0.5 * (d_ul + d_lu)
     if not (d_ul > 0 and d_lu > 0) or width < cfg.min_width_px:
         return None, f"limbs do not enclose a pipe (width {width:.1f} px)"
-    terminals = terminals_of(frame, upper, lower, R, cfg, predicted_terminals, band_px)
+    terminals = find_terminals(frame, upper, lower, R, cfg, predicted_terminals, band_px)
     terminals.sort(key=lambda ln: -ln.contrast)
     return PipeLines(upper, lower, tuple(terminals), width), ""

@@ -1,11 +1,10 @@
-"""Compiled inner loops of the edge profiles: sample maps, colour gradients, material test, peaks.
+"""The compiled edge pass: profile rows through the lens, samples, colour gradients, peaks.
 
-The edge stage samples a few hundred short profiles per image in three passes; as numpy the
-time went into dozens of small temporaries per pass, so each step is one fused numba loop over
-the profiles here (`pipevision.sim.shading` is the same style). The arithmetic follows the numpy
-formulation it replaces step for step
-(`pipevision.vision.edges.profiles` documents what each computes):
-gradients in float32 as before, box means in float64.
+Detection and tracking make every profile pass here (`edge_pass`, or `profiles` when the
+caller sums the rows first): as numpy the time went into dozens of small temporaries per pass,
+so each step is one fused numba loop (`pipevision.sim.shading` is the same style);
+`pipevision.vision.edges.profiles` documents what each computes. Gradients are in float32,
+box means in float64.
 
 Array conventions: N profiles of K samples each, G = K - 4 gradient samples (two lost at each
 end to the [1, 2, 1] smoothing and the central difference), colours (N, K, 3) BGR.
@@ -18,10 +17,13 @@ import math
 import numba
 import numpy as np
 
+from pipevision.vision.edges.band_kernels import Image, distort
+
 _F32 = np.float32
+_U = np.uint64
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def profile_map(
     ends_px: np.ndarray, n_samples: int, width: int, height: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -58,7 +60,7 @@ def profile_map(
     return uv, ok
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def rows_touching(mask: np.ndarray, uv: np.ndarray, scale: float) -> np.ndarray:
     """(N,) bool: profile i has a sample whose nearest pixel of the scaled `mask` is set.
 
@@ -83,7 +85,43 @@ def rows_touching(mask: np.ndarray, uv: np.ndarray, scale: float) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
+def sample_bilinear(bgr: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """(N, K, 3) uint8 bilinear samples of a C-contiguous (H, W, 3) uint8 image at (N, K, 2) px.
+
+    Interpolated in float32 (along u, then v) and rounded half to even, as `cv2.remap`
+    (INTER_LINEAR, float maps) in OpenCV 5, except for ~1.5 ties in a million samples (one grey
+    level: OpenCV rounds each step once, a fused multiply-add). A neighbour beyond the last
+    row or column counts as 0 (its weight is 0 for samples inside the image); samples outside
+    the image are 0.
+    """
+    H, W = bgr.shape[0], bgr.shape[1]
+    n, K = uv.shape[0], uv.shape[1]
+    out = np.zeros((n, K, 3), np.uint8)
+    img = bgr.reshape(-1)  # C-contiguous (the callers make sure)
+    # unsigned indices: numba skips the negative-index wraparound test on each load
+    row, three = _U(3 * W), _U(3)
+    for i in range(n):
+        for k in range(K):
+            u, v = uv[i, k, 0], uv[i, k, 1]
+            if not (u >= 0 and v >= 0 and u <= W - 1 and v <= H - 1):
+                continue
+            x0, y0 = int(u), int(v)  # u, v >= 0: truncation is the floor
+            fx, fy = u - _F32(x0), v - _F32(y0)
+            b00 = _U(y0) * row + three * _U(x0)
+            dx = three if x0 < W - 1 else _U(0)
+            dy = row if y0 < H - 1 else _U(0)
+            for c in range(3):
+                b = b00 + _U(c)
+                p00, p01 = _F32(img[b]), _F32(img[b + dx])
+                p10, p11 = _F32(img[b + dy]), _F32(img[b + dy + dx])
+                top = p00 + fx * (p01 - p00)
+                bot = p10 + fx * (p11 - p10)
+                out[i, k, c] = np.uint8(np.rint(top + fy * (bot - top)))
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
 def colour_gradients(raw: np.ndarray, gains: np.ndarray, step: float) -> tuple[np.ndarray, ...]:
     """Gained colours (N, K, 3) float32 and gradient magnitudes (N, G) float32 [grey / px].
 
@@ -114,7 +152,7 @@ def colour_gradients(raw: np.ndarray, gains: np.ndarray, step: float) -> tuple[n
     return vals, g
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _unit_mean(S: np.ndarray, lo: int, hi: int, out: np.ndarray) -> None:
     """The unit-length mean colour of samples lo..hi - 1 from running sums S (K + 1, 3)."""
     n = max(hi - lo, 1)
@@ -125,17 +163,15 @@ def _unit_mean(S: np.ndarray, lo: int, hi: int, out: np.ndarray) -> None:
         out[c] = out[c] / nrm
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def material_mask(vals: np.ndarray, step: float, min_chroma: float) -> np.ndarray:
     """(N, G) bool: the chromaticity either side of each gradient sample differs.
 
     The mean colours over 1.5-3.5 px before and after gradient sample j (profile index j + 2),
-    each normalised to unit length, differ by at least `min_chroma` (Euclidean).
-
-    The window sums are differences of each row's running sums in float64: exact (the float32
-    samples of one channel are multiples of one power of two, far fewer than 2^29 of them), so
-    the same as summing each window in turn. A window inside the row is the inner one of one
-    sample and the outer one of another: its unit mean is computed once.
+    each normalised to unit length, differ by at least `min_chroma` (Euclidean). The window
+    sums are differences of running sums in float64: exact (the float32 samples of one channel
+    are multiples of one power of two, far fewer than 2^29 of them); a window's unit mean is
+    computed once (the inner window of one sample is the outer one of another).
     """
     a = int(round(1.5 / step))
     b = int(round(3.5 / step))
@@ -149,8 +185,7 @@ def material_mask(vals: np.ndarray, step: float, min_chroma: float) -> np.ndarra
     u_out = np.empty(3)
     u_in = np.empty(3)
     for i in range(n):
-        for c in range(3):
-            S[0, c] = 0.0
+        S[0, :] = 0.0
         for m in range(K):
             for c in range(3):
                 S[m + 1, c] = S[m, c] + vals[i, m, c]
@@ -161,24 +196,21 @@ def material_mask(vals: np.ndarray, step: float, min_chroma: float) -> np.ndarra
             lo_o, hi_o = min(max(idx - b, 0), K), min(max(idx - a + 1, 0), K)
             lo_i, hi_i = min(max(idx + a, 0), K), min(max(idx + b + 1, 0), K)
             if idx - b >= 0 and idx - a + 1 <= K and L > 0:
-                for c in range(3):
-                    u_out[c] = U[lo_o, c]
+                u_out[:] = U[lo_o]
             else:
                 _unit_mean(S, lo_o, hi_o, u_out)
             if idx + a >= 0 and idx + b + 1 <= K and L > 0:
-                for c in range(3):
-                    u_in[c] = U[lo_i, c]
+                u_in[:] = U[lo_i]
             else:
                 _unit_mean(S, lo_i, hi_i, u_in)
             d2 = 0.0
             for c in range(3):
-                d = u_in[c] - u_out[c]
-                d2 += d * d
+                d2 += (u_in[c] - u_out[c]) ** 2
             out[i, j] = math.sqrt(d2) >= min_chroma
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def smooth_across(g: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """Each profile's gradient averaged [1, 2, 1] with its valid neighbours' (N, G)."""
     n, G = g.shape
@@ -201,21 +233,18 @@ def smooth_across(g: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def pick_peaks(
-    k: np.ndarray,
-    g: np.ndarray,
-    mode: int,
-    strong: float,
-    nms: int,
-    noise: float,
-    allowed: np.ndarray,
-    use_allowed: bool,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    k: np.ndarray, g: np.ndarray, mode: int, strong: float, nms: int, noise: float,
+    allowed: np.ndarray, use_allowed: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Sub-pixel edge position (N,) [px], strength (N,) and validity (N,) on each row of g.
 
-    mode 0 "max": the largest peak; 1 "inner": among the strong peaks the one of largest k;
-    2 "outer": the one of smallest k (`pipevision.vision.edges.profiles.pick_peaks`).
+    A peak is a local maximum of g, the largest within `nms` samples either side. Mode 0 takes
+    the largest peak; among the peaks at least `strong` times the row's largest and `noise`
+    times its median (and `allowed` (N, G), with `use_allowed`), mode 1 takes the one of
+    largest k ("inner"), mode 2 the one of smallest k ("outer"). The position is the vertex
+    of the parabola through the peak and its neighbours.
     """
     n, G = g.shape
     pos = np.empty(n)
@@ -244,8 +273,7 @@ def pick_peaks(
                 if peak[j] and row[j] > top:
                     top, best = row[j], j
         else:
-            floor = noise * np.median(row)
-            thr = max(strong * gmax, floor)
+            thr = max(strong * gmax, noise * np.median(row))
             rng = range(G - 1, -1, -1) if mode == 1 else range(G)
             for j in rng:
                 if peak[j] and row[j] >= thr and (not use_allowed or allowed[i, j]):
@@ -261,146 +289,56 @@ def pick_peaks(
     return pos, strength, ok
 
 
-@numba.njit(cache=True)
-def distort_radtan(
-    xu: np.ndarray, fx: float, fy: float, cx: float, cy: float, D: np.ndarray
-) -> np.ndarray:
-    """(M, 2) distorted pixels of (M, 2) undistorted ones, plumb_bob / rational_polynomial.
+@numba.njit(cache=True, nogil=True)
+def profiles(
+    im: Image, centres: np.ndarray, normals: np.ndarray, offsets: np.ndarray, k: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Gained colours (N, K, 3), gradients (N, K - 4) and valid (N,) of one pass's profiles.
 
-    The model of `pipevision.lens` (`radial_tangential`), term for term; `D` holds 5 or 8
-    coefficients (k1, k2, p1, p2, k3[, k4, k5, k6]).
+    Profile i samples centres[i] + (offsets[i] + k) normals[i] (undistorted px; k (K,) evenly
+    spaced, two extra samples each end) of the image: its first, middle and last samples
+    through the lens, the others by the quadratic through them (`profile_map`). Valid: inside
+    the image and clear of its arm mask.
     """
-    k1, k2, p1, p2, k3 = D[0], D[1], D[2], D[3], D[4]
-    k4, k5, k6 = (D[5], D[6], D[7]) if D.size == 8 else (0.0, 0.0, 0.0)
-    out = np.empty((xu.shape[0], 2))
-    for i in range(xu.shape[0]):
-        x = (xu[i, 0] - cx) / fx
-        y = (xu[i, 1] - cy) / fy
-        r2 = x * x + y * y
-        num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
-        g = num / den
-        xd = x * g + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-        yd = y * g + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-        out[i, 0] = fx * xd + cx
-        out[i, 1] = fy * yd + cy
-    return out
-
-
-@numba.njit(cache=True)
-def tukey_line(
-    pts: np.ndarray, tukey_px: float, init: np.ndarray, has_init: bool, iterations: int
-) -> tuple[np.ndarray, bool]:
-    """Tukey-weighted total least-squares line (3,) through (N, 2) points; (line, fitted).
-
-    Each iteration weights the points by the biweight of their distance from the previous
-    line (all ones without one), then takes the weighted centroid and the direction of the
-    largest weighted scatter. Stops early when every weight is zero.
-    """
-    n = pts.shape[0]
-    line = init.copy()
-    have = has_init
-    w = np.empty(n)
-    for _ in range(iterations):
-        if have:
-            tot = 0.0
-            for i in range(n):
-                r = (pts[i, 0] * line[0] + pts[i, 1] * line[1] + line[2]) / tukey_px
-                w[i] = max(1.0 - r * r, 0.0) ** 2
-                tot += w[i]
-            if tot < 1e-6:
-                break
-        else:
-            w[:] = 1.0
-        sw, cx, cy = 0.0, 0.0, 0.0
-        for i in range(n):
-            sw += w[i]
-            cx += w[i] * pts[i, 0]
-            cy += w[i] * pts[i, 1]
-        cx, cy = cx / sw, cy / sw
-        sxx, syy, sxy = 0.0, 0.0, 0.0
-        for i in range(n):
-            dx, dy = pts[i, 0] - cx, pts[i, 1] - cy
-            sxx += w[i] * dx * dx
-            syy += w[i] * dy * dy
-            sxy += w[i] * dx * dy
-        phi = 0.5 * math.atan2(2.0 * sxy, sxx - syy)  # direction of the largest scatter
-        a, b = -math.sin(phi), math.cos(phi)
-        line[0], line[1], line[2] = a, b, -(a * cx + b * cy)
-        have = True
-    return line, have
-
-
-@numba.njit(cache=True)
-def tukey_quadratic(x: np.ndarray, y: np.ndarray, tukey: float) -> tuple[np.ndarray, np.ndarray]:
-    """Tukey-weighted least squares y = c0 x^2 + c1 x + c2 over (N,) x, y; (coef (3,), inliers).
-
-    Six reweighted least-squares solves (SVD, numpy's cut-off), stopping early when the
-    weights sum to less than 3; inliers are |residual| < tukey.
-    """
-    n = x.shape[0]
-    A = np.empty((n, 3))
+    n, K = centres.shape[0], k.shape[0]
+    ends = np.empty((3 * n, 2))
+    a0, b0, b1, a2 = k[0], k[(K - 1) // 2], k[K // 2], k[K - 1]
     for i in range(n):
-        A[i, 0], A[i, 1], A[i, 2] = x[i] ** 2, x[i], 1.0
-    w = np.ones(n)
-    coef = np.zeros(3)
-    Aw = np.empty((n, 3))
-    yw = np.empty(n)
-    rcond = np.finfo(np.float64).eps * max(n, 3)
-    for _ in range(6):
-        for i in range(n):
-            sw = math.sqrt(w[i])
-            Aw[i, 0], Aw[i, 1], Aw[i, 2] = A[i, 0] * sw, A[i, 1] * sw, A[i, 2] * sw
-            yw[i] = y[i] * sw
-        coef[:] = np.linalg.lstsq(Aw, yw, rcond)[0]
-        if tukey_reweight(x, y, coef, tukey, w) < 3:
-            break
-    return coef, quadratic_inliers(x, y, coef, tukey)
-
-
-@numba.njit(cache=True)
-def tukey_reweight(
-    x: np.ndarray, y: np.ndarray, coef: np.ndarray, tukey: float, w: np.ndarray
-) -> float:
-    """Tukey's biweights (into `w`) of the residuals of y = c0 x^2 + c1 x + c2; their sum."""
-    tot = 0.0
-    for i in range(x.shape[0]):
-        r = (y[i] - (x[i] ** 2 * coef[0] + x[i] * coef[1] + coef[2])) / tukey
-        w[i] = max(1.0 - r * r, 0.0) ** 2
-        tot += w[i]
-    return tot
-
-
-@numba.njit(cache=True)
-def quadratic_inliers(x: np.ndarray, y: np.ndarray, coef: np.ndarray, tukey: float) -> np.ndarray:
-    """(N,) bool: |y - (c0 x^2 + c1 x + c2)| < tukey."""
-    inl = np.empty(x.shape[0], np.bool_)
-    for i in range(x.shape[0]):
-        inl[i] = abs(y[i] - (x[i] ** 2 * coef[0] + x[i] * coef[1] + coef[2])) < tukey
-    return inl
+        for c in range(2):
+            p, d, s = centres[i, c], normals[i, c], offsets[i]
+            ends[3 * i, c] = p + (s + a0) * d
+            ends[3 * i + 1, c] = 0.5 * ((p + (s + b0) * d) + (p + (s + b1) * d))
+            ends[3 * i + 2, c] = p + (s + a2) * d
+    H, W = im.bgr.shape[0], im.bgr.shape[1]
+    uv, valid = profile_map(distort(im.lens, ends).reshape((n, 3, 2)), K, W, H)
+    if im.has_arm and n > 0:
+        valid &= ~rows_touching(im.arm, uv, im.scale)
+    vals, g = colour_gradients(sample_bilinear(im.bgr, uv), im.gains, k[1] - k[0])
+    return vals, g, valid
 
 
 @numba.njit(cache=True, nogil=True)
-def mask_points(mask: np.ndarray, lut: np.ndarray, most: int) -> np.ndarray:
-    """(M, 2) float64 table entries `lut` (h, w, 2) of every step-th set pixel of `mask` (h, w).
+def edge_pass(
+    im: Image, centres: np.ndarray, normals: np.ndarray, offsets: np.ndarray, k: np.ndarray,
+    min_chroma: float, smooth: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """The strongest material edge of each profile: points (N, 2), strengths (N,), valid (N,).
 
-    Row by row as np.nonzero orders them; step = max(1, count // most) (`limbs.roi_points`,
-    the detection's and the tracked search's ROI pixels).
+    The arguments are those of `profiles`; the gradient counts only where `material_mask`
+    passes, and with `smooth` each profile's is averaged with its valid neighbours'
+    (`smooth_across`: stations along a line) before the largest peak is taken.
     """
-    h, w = mask.shape
-    count = 0
-    for v in range(h):
-        for u in range(w):
-            count += mask[v, u]
-    step = max(1, count // most)
-    out = np.empty(((count + step - 1) // step, 2))
-    idx = 0
-    q = 0
-    for v in range(h):
-        for u in range(w):
-            if mask[v, u]:
-                if idx % step == 0:
-                    out[q, 0], out[q, 1] = lut[v, u, 0], lut[v, u, 1]
-                    q += 1
-                idx += 1
-    return out
+    n, K = centres.shape[0], k.shape[0]
+    vals, g, valid = profiles(im, centres, normals, offsets, k)
+    allowed = material_mask(vals, k[1] - k[0], min_chroma)
+    gm = np.where(allowed, g, _F32(0.0))
+    if smooth and n >= 3:  # (float64 after the smoothing, float32 without)
+        t, strength, ok = pick_peaks(k[2 : K - 2], smooth_across(gm, valid), 0, 1.0, 2, 0.0,
+                                     allowed, False)  # fmt: skip
+    else:
+        t, strength, ok = pick_peaks(k[2 : K - 2], gm, 0, 1.0, 2, 0.0, allowed, False)
+    pts = np.empty((n, 2))
+    for i in range(n):
+        for c in range(2):
+            pts[i, c] = centres[i, c] + (t[i] + offsets[i]) * normals[i, c]
+    return pts, strength, valid & ok

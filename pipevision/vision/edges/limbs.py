@@ -15,16 +15,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from pipevision.vision.edges import band_fits as bf
+from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import kernels as kern
-from pipevision.vision.edges.profiles import (
-    SearchFrame,
-    distort_px,
-    gradient_profiles,
-    material_edges,
-    median,
-    pick_peaks,
-    profile_edges,
-)
+from pipevision.vision.edges.profiles import SearchFrame, gradient_profiles, median, settings_of
 from pipevision.vision.edges.types import EdgeConfig, Line2D
 
 
@@ -38,7 +32,7 @@ def fit_line_robust(
     """
     pts = np.ascontiguousarray(pts, dtype=float)
     start = np.zeros(3) if init is None else np.asarray(init, float)
-    line, fitted = kern.tukey_line(pts, float(tukey_px), start, init is not None, iterations)
+    line, fitted = bf.tukey_line(pts, float(tukey_px), start, init is not None, iterations)
     if not fitted:
         raise ValueError("fit_line_robust needs at least 2 points")
     return line, np.abs(pts @ line[:2] + line[2]) < tukey_px
@@ -65,10 +59,10 @@ def aggregate_offsets(
     groups = np.array_split(idx, n_seg)
     G = np.array([g[grp].mean(axis=0) for grp in groups])
     V = np.array([vals[grp].mean(axis=0) for grp in groups])
-    allowed = material_edges(V, cfg.sample_step_px, cfg.min_chroma)
-    t, strength, ok = pick_peaks(
-        k, G, "inner", strong=cfg.strong_fraction, nms=4, noise=cfg.noise_factor, allowed=allowed
-    )
+    allowed = kern.material_mask(V, cfg.sample_step_px, cfg.min_chroma)
+    t, strength, ok = kern.pick_peaks(
+        k, G, 1, cfg.strong_fraction, 4, cfg.noise_factor, allowed, True
+    )  # mode 1: the innermost strong peak
     if not ok.any():
         return None
     mids = np.array([centres[grp].mean(axis=0) for grp in groups])
@@ -88,7 +82,7 @@ def fit_limb(
     """Fine fit of one limb near the coarse line x0 + a t, the pipe towards n_in."""
     a = np.arange(a_range[0], a_range[1] + 1e-9, cfg.station_step_px)
     centres = x0 + a[:, None] * t
-    keep = frame.roi_lookup(distort_px(frame.camera, centres + probe_px * n_in))
+    keep = bk.in_roi(frame.image, centres + probe_px * n_in)
     centres = centres[keep]
     n_try = len(centres)
     if n_try < cfg.min_points:
@@ -132,36 +126,24 @@ def refine_limb(
         cfg: edge settings.
 
     Returns:
-        The fitted `Line2D`, or None and why not.
+        The fitted `Line2D`, or None and why not (`band_fits.refine_limb`).
     """
-    pts, strength = np.zeros((0, 2)), np.zeros(0)
-    for half in halves_px:
-        offsets = -(centres @ line[:2] + line[2])  # centre each profile on the current line
-        p, s, ok = profile_edges(frame, centres, n_in, (-half, half), cfg, offsets, True)
-        if ok.any():
-            ok &= (s >= cfg.min_gradient) & (s >= cfg.rel_gradient * float(median(s[ok])))
-        if ok.sum() < max(cfg.min_points, cfg.min_coverage * n_try):
-            return None, f"{int(ok.sum())} of {n_try} profiles found an edge"
-        pts, strength = p[ok], s[ok]
-        line, _ = fit_line_robust(pts, cfg.tukey_px, line)
-        if line[:2] @ n_in < 0:
-            line = -line
-    return limb_from_points(pts, strength, line, cfg)
+    found = bf.refine_limb(
+        frame.image, np.ascontiguousarray(centres, dtype=float), np.asarray(n_in, float),
+        np.asarray(line, float), np.array(halves_px, float), n_try, cfg.min_points,
+        settings_of(cfg),
+    )  # fmt: skip
+    return limb_of(*found, n_try)
 
 
-def limb_from_points(
-    pts: np.ndarray, strength: np.ndarray, line: np.ndarray, cfg: EdgeConfig
-) -> tuple[Line2D | None, str]:
-    """The `Line2D` of a fitted limb line (3,) and its edge points (N, 2) and strengths (N,)."""
-    r = pts @ line[:2] + line[2]
-    inl = np.abs(r) < cfg.tukey_px
-    if inl.sum() < cfg.min_points:
-        return None, f"only {int(inl.sum())} edge points agree on a line"
-    q = pts[inl] - r[inl, None] * line[:2]  # feet on the line
-    along = q @ np.array([line[1], -line[0]])
-    ends = np.array([q[np.argmin(along)], q[np.argmax(along)]])
-    rms = float(np.sqrt(np.mean(r[inl] ** 2)))
-    return Line2D(line, ends, int(inl.sum()), rms, float(median(strength[inl])), pts[inl]), ""
+def limb_of(
+    code: int, n_keep: int, line: np.ndarray, pts: np.ndarray, ends: np.ndarray,
+    info: np.ndarray, n_try: int,
+) -> tuple[Line2D | None, str]:  # fmt: skip
+    """The `Line2D` of a compiled limb fit's outputs, or None and the reason in words."""
+    if code != bk.Outcome.FOUND:
+        return None, bk.REASONS[bk.Outcome(code)].format(n_try, n_keep, int(info[0]))
+    return Line2D(line, ends, int(info[0]), float(info[1]), float(info[2]), pts), ""
 
 
 def blob_points(blob_hull: np.ndarray, shape: tuple[int, int], lut: np.ndarray) -> np.ndarray:
@@ -199,7 +181,7 @@ def hull_points(blob_hull: np.ndarray, lut: np.ndarray, arm_near: np.ndarray | N
 
 def roi_points(roi: np.ndarray, lut: np.ndarray) -> np.ndarray:
     """(N, 2) undistorted full-resolution pixels of (at most ~6000 of) the ROI's pixels."""
-    return kern.mask_points(roi if roi.dtype == bool else roi != 0, lut, 6000)
+    return bk.mask_points(roi if roi.dtype == bool else roi != 0, lut, 6000)
 
 
 def _nonzero_uv(mask_u8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

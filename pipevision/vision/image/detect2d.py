@@ -25,7 +25,6 @@ from pipevision.camera import CameraModel
 from pipevision.errors import ConfigError, ImageError
 from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
-from pipevision.vision.edges.band_passes import warm_up as _warm_up_band_kernels
 from pipevision.vision.edges.band_search import BandConfig, PredictedLines, band_box, search_bands
 from pipevision.vision.edges.find import (
     EdgeConfig,
@@ -103,7 +102,6 @@ def _warm_up_kernels() -> None:
     """Load the edge stage's compiled kernels once per process, before the first image."""
     if not _WARM:
         _warm_up_edge_kernels()
-        _warm_up_band_kernels()
         _WARM.append(True)
 
 
