@@ -5,7 +5,7 @@ fit is one for both modes: `strong_edges` (the edges a pass keeps), `limb_stats`
 extent and statistics), `refine_limb` (per-profile passes around a line, each followed by a
 Tukey fit: the detection's two narrow passes, the tracked search's extra one after a wide
 band) and `track_limbs` (both limbs of a tracked image from one band pass). Outcomes are
-`kernels.Outcome` values.
+`band_kernels.Outcome` values.
 """
 
 from __future__ import annotations
@@ -84,37 +84,29 @@ def solve_quadratic(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[np.nda
             if p < 3:
                 b[p] += up * y[i]
             up *= u
-    # the matrix [[S4, S3, S2], [S3, S2, S1], [S2, S1, S0]] for (c2 s^2, c1 s, c0)
-    A = np.empty((3, 3))
-    for r in range(3):
-        for c in range(3):
-            A[r, c] = S[4 - r - c]
-    rhs = np.array([b[2], b[1], b[0]])
-    L = np.zeros((3, 3))
+    # Cholesky of [[S4, S3, S2], [S3, S2, S1], [S2, S1, S0]] for (c2 s^2, c1 s, c0)
     tol = 1e-12 * max(S[0], 1e-300)
-    for r in range(3):
-        for c in range(r + 1):
-            acc = A[r, c]
-            for q in range(c):
-                acc -= L[r, q] * L[c, q]
-            if r == c:
-                if acc <= tol:
-                    return np.zeros(3), False
-                L[r, r] = math.sqrt(acc)
-            else:
-                L[r, c] = acc / L[c, c]
-    z = np.empty(3)
-    for r in range(3):
-        acc = rhs[r]
-        for q in range(r):
-            acc -= L[r, q] * z[q]
-        z[r] = acc / L[r, r]
-    sol = np.empty(3)
-    for r in range(2, -1, -1):
-        acc = z[r]
-        for q in range(r + 1, 3):
-            acc -= L[q, r] * sol[q]
-        sol[r] = acc / L[r, r]
+    d0 = S[4]
+    if d0 <= tol:
+        return np.zeros(3), False
+    L00 = math.sqrt(d0)
+    L10, L20 = S[3] / L00, S[2] / L00
+    d1 = S[2] - L10 * L10
+    if d1 <= tol:
+        return np.zeros(3), False
+    L11 = math.sqrt(d1)
+    L21 = (S[1] - L20 * L10) / L11
+    d2 = S[0] - L20 * L20 - L21 * L21
+    if d2 <= tol:
+        return np.zeros(3), False
+    L22 = math.sqrt(d2)
+    z0 = b[2] / L00
+    z1 = (b[1] - L10 * z0) / L11
+    z2 = (b[0] - L20 * z0 - L21 * z1) / L22
+    x2 = z2 / L22
+    x1 = (z1 - L21 * x2) / L11
+    x0 = (z0 - L10 * x1 - L20 * x2) / L00
+    sol = (x0, x1, x2)
     return np.array([sol[0] / (sc * sc), sol[1] / sc, sol[2]]), True
 
 
@@ -184,6 +176,32 @@ def limb_stats(
 
 
 @numba.njit(cache=True, nogil=True)
+def _fit_pass(
+    p: np.ndarray, st: np.ndarray, ok: np.ndarray, line: np.ndarray, n_in: np.ndarray,
+    n_try: int, need: int, cutoffs: tuple[float, ...], recentre: bool, s: Settings,
+) -> tuple[bool, int, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """A limb line from one pass's edges: (enough edges, kept, line, their points, strengths).
+
+    It needs max(need, min_coverage x n_try) strong edges (`strong_edges`); `recentre` moves
+    the line to their median offset first; then a Tukey fit per cut-off (x tukey_px), the line
+    signed with `n_in` (2,) on its positive side.
+    """
+    keep = strong_edges(st, ok, s)
+    n_keep = keep.sum()
+    pts, strength = p[keep], st[keep]
+    if n_keep < max(need, s.min_coverage * n_try):
+        return False, n_keep, line, pts, strength
+    if recentre:
+        line = line.copy()
+        line[2] -= np.median(pts[:, 0] * line[0] + pts[:, 1] * line[1] + line[2])
+    for cut in cutoffs:
+        line, _ = tukey_line(pts, cut * s.tukey_px, line, True, 4)
+    if line[0] * n_in[0] + line[1] * n_in[1] < 0:
+        line = -line
+    return True, n_keep, line, pts, strength
+
+
+@numba.njit(cache=True, nogil=True)
 def refine_limb(
     im: Image, centres: np.ndarray, n_in: np.ndarray, line: np.ndarray, halves: np.ndarray,
     n_try: int, need: int, s: Settings,
@@ -191,12 +209,11 @@ def refine_limb(
     """Per-profile passes around a limb line, each followed by a Tukey line fit.
 
     Each pass (+- halves[i] px) centres the profiles through `centres` (N, 2) along `n_in`
-    (2,, into the pipe) on the current `line` (3,, the pipe on its positive side); it needs
-    max(need, min_coverage x n_try) strong edges. Returns (outcome, the edges kept, the line,
-    then `limb_stats`' points, ends and info).
+    (2,, into the pipe) on the current `line` (3,, the pipe on its positive side; `_fit_pass`
+    with `need` and `n_try`). Returns (outcome, the edges kept, the line, then `limb_stats`'
+    points, ends and info).
     """
-    n = centres.shape[0]
-    normals = np.empty((n, 2))
+    normals = np.empty((centres.shape[0], 2))
     normals[:, 0], normals[:, 1] = n_in[0], n_in[1]
     step = s.sample_step_px
     pts, strength, n_keep = np.zeros((0, 2)), np.zeros(0), 0
@@ -204,44 +221,12 @@ def refine_limb(
         offsets = -(centres[:, 0] * line[0] + centres[:, 1] * line[1] + line[2])
         k = arange(-half - 2 * step, half + 2 * step + 1e-9, step)
         p, st, ok = edge_pass(im, centres, normals, offsets, k, s.min_chroma, True)
-        keep = strong_edges(st, ok, s)
-        n_keep = keep.sum()
-        if n_keep < max(need, s.min_coverage * n_try):
+        found, n_keep, line, pts, strength = _fit_pass(p, st, ok, line, n_in, n_try, need,
+                                                       (1.0,), False, s)  # fmt: skip
+        if not found:
             return Outcome.FEW_EDGES, n_keep, line, np.zeros((0, 2)), np.zeros((2, 2)), np.zeros(3)
-        pts, strength = p[keep], st[keep]
-        line, _ = tukey_line(pts, s.tukey_px, line, True, 4)
-        if line[0] * n_in[0] + line[1] * n_in[1] < 0:
-            line = -line
     code, inl, ends, info = limb_stats(pts, strength, line, s)
     return code, n_keep, line, inl, ends, info
-
-
-@numba.njit(cache=True, nogil=True)
-def _limb_fit(
-    im: Image, p: np.ndarray, st: np.ndarray, ok: np.ndarray, centres: np.ndarray,
-    line: np.ndarray, need: int, refine: bool, s: Settings,
-) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-    """One tracked limb from its band pass's edges: median offset, Tukey fits (wide, narrow).
-
-    With `refine` (a wide first band) one more narrow pass follows (`refine_limb`).
-    """
-    n_in = line[:2].copy()
-    keep = strong_edges(st, ok, s)
-    n_keep = keep.sum()
-    if n_keep < max(need, s.min_coverage * p.shape[0]):
-        return Outcome.FEW_EDGES, n_keep, line, np.zeros((0, 2)), np.zeros((2, 2)), np.zeros(3)
-    pts, strength = p[keep], st[keep]
-    start = line.copy()
-    start[2] = line[2] - np.median(pts[:, 0] * line[0] + pts[:, 1] * line[1] + line[2])
-    fitted, _ = tukey_line(pts, 2.0 * s.tukey_px, start, True, 4)
-    fitted, _ = tukey_line(pts, s.tukey_px, fitted, True, 4)
-    if fitted[0] * n_in[0] + fitted[1] * n_in[1] < 0:
-        fitted = -fitted
-    if refine:
-        halves = np.array([s.final_px])
-        return refine_limb(im, centres, n_in, fitted, halves, p.shape[0], s.min_points, s)
-    code, inl, ends, info = limb_stats(pts, strength, fitted, s)
-    return code, n_keep, fitted, inl, ends, info
 
 
 @numba.njit(cache=True, nogil=True)
@@ -293,9 +278,18 @@ def track_limbs(
     p, st, ok = edge_pass(im, C, N, np.zeros(n0 + n1 + 1), k, s.min_chroma, True)
     pts_all = np.empty((0, 2))
     for j, (i0, i1) in enumerate(((0, n0), (n0 + 1, n0 + 1 + n1))):
-        code, n_keep, fitted, inl, e, inf = _limb_fit(
-            im, p[i0:i1], st[i0:i1], ok[i0:i1], stations[j], limbs[j].copy(), need, refine, s
-        )
+        n_in, n_try = limbs[j, :2].copy(), i1 - i0
+        # the median offset, then a wide and a narrow Tukey fit
+        found, n_keep, fitted, pts, strength = _fit_pass(p[i0:i1], st[i0:i1], ok[i0:i1],
+            limbs[j].copy(), n_in, n_try, need, (2.0, 1.0), True, s)  # fmt: skip
+        code, inl, e, inf = Outcome.FEW_EDGES.value, np.zeros((0, 2)), np.zeros((2, 2)), np.zeros(3)
+        if found and refine:  # a wide first band: one more narrow pass around the fit
+            halves = np.array([s.final_px])
+            code, n_keep, fitted, inl, e, inf = refine_limb(
+                im, stations[j], n_in, fitted, halves, n_try, s.min_points, s
+            )
+        elif found:
+            code, inl, e, inf = limb_stats(pts, strength, fitted, s)
         status[j], counts[j, 1] = code, n_keep
         lines[j], ends[j], info[j] = fitted, e, inf
         pts_all = np.concatenate((pts_all, inl))

@@ -188,6 +188,51 @@ def in_roi(im: Image, xu: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
+def axis_frame(limbs: np.ndarray, pts: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray]:
+    """The pipe's frame between two limb lines (2, 3), the pipe on their positive sides.
+
+    Returns (valid, oa (6,), (4,) the limbs' offsets along m at o and the extent of `pts` (N, 2)
+    along t about o): t along the bisector (t_u > 0, or t_u == 0 and t_v > 0), m = (-t_v, t_u),
+    o the foot of the points' centroid on the bisector. Not valid: the limbs are (nearly)
+    opposite lines, or one of them is far (> 72 deg) from parallel to the bisector.
+    """
+    oa, ext = np.zeros(6), np.zeros(4)
+    mid = limbs[0] - limbs[1]  # both normals point into the pipe: across it
+    n = math.hypot(mid[0], mid[1])
+    if n < 1e-9:
+        return False, oa, ext
+    mid = mid / n
+    t = np.array([mid[1], -mid[0]])
+    t /= math.sqrt(t[0] * t[0] + t[1] * t[1])
+    if t[0] < 0 or (t[0] == 0 and t[1] < 0):
+        t = -t
+    c = np.zeros(2)
+    for i in range(pts.shape[0]):
+        c += pts[i]
+    c /= pts.shape[0]
+    off = mid[0] * c[0] + mid[1] * c[1] + mid[2]
+    oa[0], oa[1], oa[2], oa[3], oa[4], oa[5] = (
+        c[0] - off * mid[0],
+        c[1] - off * mid[1],
+        t[0],
+        t[1],
+        -t[1],
+        t[0],
+    )
+    for j in range(2):
+        ln = limbs[j]
+        den = ln[0] * oa[4] + ln[1] * oa[5]
+        if abs(den) < 0.3:
+            return False, oa, ext
+        ext[j] = -(ln[0] * oa[0] + ln[1] * oa[1] + ln[2]) / den
+    ext[2], ext[3] = np.inf, -np.inf
+    for i in range(pts.shape[0]):
+        a = (pts[i, 0] - oa[0]) * t[0] + (pts[i, 1] - oa[1]) * t[1]
+        ext[2], ext[3] = min(ext[2], a), max(ext[3], a)
+    return True, oa, ext
+
+
+@numba.njit(cache=True, nogil=True)
 def box_extent(
     oa: np.ndarray, a_lim: np.ndarray, s_lim: np.ndarray, s_mid: float, lens: Lens
 ) -> np.ndarray:
@@ -217,6 +262,20 @@ def box_extent(
 
 
 @numba.njit(cache=True, nogil=True)
+def extent_across(
+    R: np.ndarray, oa: np.ndarray, lo_s: float, hi_s: float
+) -> tuple[int, float, float]:
+    """How many of the points R (N, 2) lie between lo_s and hi_s along m, their extent along t."""
+    n, lo, hi = 0, np.inf, -np.inf
+    for i in range(R.shape[0]):
+        dx, dy = R[i, 0] - oa[0], R[i, 1] - oa[1]
+        if lo_s < dx * oa[4] + dy * oa[5] < hi_s:
+            a = dx * oa[2] + dy * oa[3]
+            n, lo, hi = n + 1, min(lo, a), max(hi, a)
+    return n, lo, hi
+
+
+@numba.njit(cache=True, nogil=True)
 def roi_fill(
     im: Image, R: np.ndarray, oa: np.ndarray, s_lim: np.ndarray, s_frac: np.ndarray, step: float
 ) -> tuple[int, float, float, float]:
@@ -230,15 +289,7 @@ def roi_fill(
     o, t, m = oa[0:2], oa[2:4], oa[4:6]
     width = s_lim[1] - s_lim[0]
     lo_s, hi_s = s_lim[0] - 0.5 * width, s_lim[1] + 0.5 * width
-    n_near = 0
-    lo, hi = np.inf, -np.inf
-    for i in range(R.shape[0]):
-        dx, dy = R[i, 0] - o[0], R[i, 1] - o[1]
-        s = dx * m[0] + dy * m[1]
-        if lo_s < s < hi_s:
-            a = dx * t[0] + dy * t[1]
-            n_near += 1
-            lo, hi = min(lo, a), max(hi, a)
+    n_near, lo, hi = extent_across(R, oa, lo_s, hi_s)
     if n_near < 10:
         return n_near, lo, hi, 0.0
     n_a = max(int(math.ceil((hi + 1e-9 - lo) / step)), 0)

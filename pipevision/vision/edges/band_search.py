@@ -14,7 +14,7 @@ wide first pass of summed profiles):
    a wide cut-off absorb the prediction error), then the detection's final narrow pass
    (`pipevision.vision.edges.limbs.refine_limb`); the limb pair test and the terminals
    (narrow passes around a predicted terminal, the detection's search at an end without one:
-   `pipevision.vision.edges.terminals.find_terminals`).
+   `pipevision.vision.edges.find.find_terminals`).
 
 Too few edge samples, a failed ROI test or a failed pair test returns the reason: the caller
 falls back to the full-frame detection.
@@ -39,7 +39,6 @@ from pipevision.vision.edges import band_fits as bf
 from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges.find import pair_limbs
 from pipevision.vision.edges.limbs import limb_of, roi_points
-from pipevision.vision.edges.line_geometry import canonical_sign
 from pipevision.vision.edges.profiles import SearchFrame, lens_of, offsets_of, settings_of
 from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D
 
@@ -75,51 +74,13 @@ class PredictedLines:
     band_px: float  # half-width of the limb bands [px]
 
     @functools.cached_property
-    def axis(self) -> _Axis | None:
-        """The predicted pipe's frame (None: degenerate), once for band_box and search_bands."""
-        return _axis_of(self)
+    def axis(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(oa (6,), the limbs' offsets along m at o and the extent along t (4,)), or None.
 
-
-@dataclass(frozen=True)
-class _Axis:
-    """The predicted pipe's frame: origin o on the bisector, t along it, m across [px]."""
-
-    o: np.ndarray
-    t: np.ndarray
-    m: np.ndarray
-    s_limbs: tuple[float, float]  # the limbs' offsets along m at o [px]
-    a_range: tuple[float, float]  # the last extent along t about o [px]
-
-    @functools.cached_property
-    def oa(self) -> np.ndarray:
-        """(6,) o, t, m in one array, as the compiled kernels take the frame."""
-        return np.concatenate([self.o, self.t, self.m])
-
-
-def _axis_of(pred: PredictedLines) -> _Axis | None:
-    # scalar arithmetic: a handful of 2-vectors, where numpy's per-call cost would dominate
-    (ua, ub, uc), (la, lb, lc) = (map(float, ln) for ln in pred.limbs)
-    ma, mb, mc = ua - la, ub - lb, uc - lc  # both normals point into the pipe: across it
-    n = math.hypot(ma, mb)
-    if n < 1e-9:
-        return None
-    ma, mb, mc = ma / n, mb / n, mc / n
-    nt = math.hypot(mb, ma)
-    tx, ty = canonical_sign(mb / nt, -ma / nt)  # along the bisector
-    mx, my = -ty, tx
-    ext = [(float(u), float(v)) for u, v in pred.extent]
-    cx, cy = sum(p[0] for p in ext) / len(ext), sum(p[1] for p in ext) / len(ext)
-    off = ma * cx + mb * cy + mc
-    ox, oy = cx - off * ma, cy - off * mb
-    s_l = []
-    for a, b, c in ((ua, ub, uc), (la, lb, lc)):
-        den = a * mx + b * my
-        if abs(den) < 0.3:  # limbs far from parallel to the bisector
-            return None
-        s_l.append(-(a * ox + b * oy + c) / den)
-    along = [(u - ox) * tx + (v - oy) * ty for u, v in ext]
-    o, t, m = np.array([ox, oy]), np.array([tx, ty]), np.array([mx, my])
-    return _Axis(o, t, m, (s_l[0], s_l[1]), (min(along), max(along)))
+        The predicted pipe's frame (`band_kernels.axis_frame`); None: degenerate.
+        """
+        ok, oa, ext = bk.axis_frame(np.array(self.limbs, float), np.asarray(self.extent, float))
+        return (oa, ext) if ok else None
 
 
 def band_box(
@@ -142,16 +103,15 @@ def band_box(
         The box (clipped to the image; x1, y1 exclusive), or None when the prediction is
         degenerate or leaves the image.
     """
-    ax = pred.axis
-    if ax is None:
+    if pred.axis is None:
         return None
+    oa, (s_0, s_1, a_lo, a_hi) = pred.axis
     along = cfg.extend_px + reach_px
-    a = np.array([ax.a_range[0] - along, ax.a_range[1] + along])
-    s_lo, s_hi = min(ax.s_limbs), max(ax.s_limbs)
-    s = np.array([s_lo - pred.band_px - 4.0, s_hi + pred.band_px + 4.0])
+    a = np.array([a_lo - along, a_hi + along])
+    s = np.array([min(s_0, s_1) - pred.band_px - 4.0, max(s_0, s_1) + pred.band_px + 4.0])
     w, h = roi_size
     scale = w / camera.width
-    ext = bk.box_extent(ax.oa, a, s, 0.5 * sum(ax.s_limbs), lens_of(camera))
+    ext = bk.box_extent(oa, a, s, 0.5 * (s_0 + s_1), lens_of(camera))
     lo_uv, hi_uv, mid = ext[0:2] * scale, ext[2:4] * scale, ext[4:6] * scale
     if not (np.all(np.isfinite(lo_uv)) and np.all(np.isfinite(hi_uv))):
         return None  # a prediction the lens cannot image (a bad track): as leaving the image
@@ -187,10 +147,10 @@ def search_bands(
     Returns:
         An `EdgeResult` (blob index 0 when found).
     """
-    ax = pred.axis
-    if ax is None:
+    if pred.axis is None:
         return EdgeResult(None, "prediction: the limbs are not near parallel", -1)
-    s_lo, s_hi = min(ax.s_limbs), max(ax.s_limbs)
+    oa, (s_0, s_1, _, _) = pred.axis
+    s_lo, s_hi = min(s_0, s_1), max(s_0, s_1)
     width = s_hi - s_lo
     x0, y0, x1, y1 = box
     # (contiguous either way: the one compiled signature `warm_up` builds)
@@ -202,7 +162,8 @@ def search_bands(
     R = roi_points(roi, lut[y0:y1, x0:x1])
     if len(R) < 10:
         return EdgeResult(None, f"ROI test: {len(R)} ROI pixels in the band box", -1)
-    n_near, lo, hi, fill = _roi_test(frame, ax, R, (s_lo, s_hi), 2.0 * cfg.station_step_px)
+    s_lim, step = np.array([s_lo, s_hi]), 2.0 * cfg.station_step_px
+    n_near, lo, hi, fill = bk.roi_fill(frame.image, R, oa, s_lim, _FILL_ACROSS, step)
     if n_near < 10:
         return EdgeResult(None, "ROI test: no ROI pixels between the predicted limbs", -1)
     if fill < cfg.min_fill:
@@ -213,7 +174,7 @@ def search_bands(
         )
     trim = max(edge_cfg.end_trim * width, 2.0)
     a = np.arange(lo + trim, hi - trim + 1e-9, cfg.station_step_px)
-    limbs, why = _track_limbs(frame, pred, ax, a, width, edge_cfg, cfg)
+    limbs, why = _track_limbs(frame, pred, oa, a, width, edge_cfg, cfg)
     if limbs is None:
         return EdgeResult(None, why, -1)
     lines, why = pair_limbs(frame, limbs[0], limbs[1], R, edge_cfg, tuple(pred.terminals),
@@ -226,17 +187,10 @@ def search_bands(
 _FILL_ACROSS = np.linspace(0.15, 0.85, 5)  # where across the predicted pipe the fill is tested
 
 
-def _roi_test(
-    frame: SearchFrame, ax: _Axis, R: np.ndarray, s_lim: tuple[float, float], step: float
-) -> tuple[int, float, float, float]:
-    """ROI points near the predicted axis, their extent along it, the fill of the pipe."""
-    return bk.roi_fill(frame.image, R, ax.oa, np.array(s_lim), _FILL_ACROSS, step)
-
-
 def _track_limbs(
     frame: SearchFrame,
     pred: PredictedLines,
-    ax: _Axis,
+    oa: np.ndarray,
     a: np.ndarray,
     width: float,
     edge_cfg: EdgeConfig,
@@ -250,7 +204,7 @@ def _track_limbs(
     probe = min(max(0.3 * width, 2.0), 8.0)
     need = max(edge_cfg.min_points, cfg.min_samples)
     status, counts, lines, ends, info, inl = bf.track_limbs(
-        frame.image, np.array(pred.limbs, float), ax.oa, probe,
+        frame.image, np.array(pred.limbs, float), oa, probe,
         np.ascontiguousarray(a, dtype=float), offsets_of((-band, band), edge_cfg.sample_step_px),
         need, band > cfg.band_px, settings_of(edge_cfg),
     )  # fmt: skip

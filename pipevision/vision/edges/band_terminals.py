@@ -1,15 +1,14 @@
 """Compiled terminal searches, of the detection and the tracking (`find_terminals`).
 
 At each end of the pipe that is neither at the image border nor next to the arm, profiles
-along the axis at `terminal_stations` stations across the width find the end cap's outline.
-`terminal_pass`: at a predicted terminal (tracking), one +- band pass along the axis around
-it. `terminal_search`: at an end without a prediction (or where that pass found nothing), the
-summed wide profiles' outermost strong material edge (when the cap faces the camera, the rim
-between the cap face and the body is a second, often stronger, edge inside it), then the
-refine and final passes around it. Both first check the end region (inside the image, clear
-of the arm), then fit a robust quadratic through each pass's edges (`band_fits.tukey_quadratic`)
-and take the tangent at its apex: a line whose plane K^T l is tangent to the end cap rim
-(`pipevision.sim.true_lines`). Outcomes are `kernels.Outcome` values.
+along the axis at `terminal_stations` stations across the width find the end cap's outline:
+at a predicted terminal (tracking), one +- band pass around it; at an end without one (or
+where that pass found nothing), the summed wide profiles' outermost strong material edge
+(when the cap faces the camera, the rim between the cap face and the body is a second, often
+stronger, edge inside it), then the refine and final passes around it. A robust quadratic
+through each pass's edges (`band_fits.tukey_quadratic`), and the tangent at its apex: a line
+whose plane K^T l is tangent to the end cap rim (`pipevision.sim.true_lines`). Outcomes are
+`band_kernels.Outcome` values.
 """
 
 from __future__ import annotations
@@ -20,8 +19,17 @@ import numba
 import numpy as np
 
 from pipevision.vision.edges.band_fits import tukey_quadratic
-from pipevision.vision.edges.band_kernels import Image, Outcome, Settings, arange, distort, mask_at
-from pipevision.vision.edges.kernels import edge_pass, material_mask, pick_peaks, profiles
+from pipevision.vision.edges.band_kernels import (
+    Image,
+    Outcome,
+    Settings,
+    arange,
+    axis_frame,
+    distort,
+    extent_across,
+    mask_at,
+)
+from pipevision.vision.edges.kernels import OUTER, edge_pass, material_mask, pick_peaks, profiles
 
 
 @numba.njit(cache=True, nogil=True)
@@ -32,23 +40,27 @@ def _across(line: np.ndarray, o: np.ndarray, t: np.ndarray, m: np.ndarray, a: fl
 
 
 @numba.njit(cache=True, nogil=True)
+def _grid(oa: np.ndarray, along: np.ndarray, across: np.ndarray) -> np.ndarray:
+    """(A x C, 2) points o + (a_end + along[i]) t_out + across[j] m, row by row."""
+    out = np.empty((along.shape[0] * across.shape[0], 2))
+    for i in range(along.shape[0]):
+        for j in range(across.shape[0]):
+            p = oa[0:2] + (oa[6] + along[i]) * oa[2:4] + across[j] * oa[4:6]
+            out[i * across.shape[0] + j] = p
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
 def _end_checks(im: Image, oa: np.ndarray, s_mid: float, half: float, s: Settings) -> int:
     """FOUND, AT_BORDER when the end region leaves the image, NEAR_ARM when the arm is near.
 
     `oa` (7,) is o, t_out (out of the pipe), m and a_end, the end's position along t_out.
     """
-    o, t, m, a_end = oa[0:2], oa[2:4], oa[4:6], oa[6]
     H, W = im.bgr.shape[0], im.bgr.shape[1]
     border = s.border_px
     reach = max(s.terminal_search_px, s.terminal_search_width * 2.0 * half)
     along = np.array([-2.0 * half, 0.0, reach + border])
-    grid = np.empty((9, 2))
-    for i in range(3):
-        for j in range(3):
-            sj = s_mid + (j - 1.0) * (half + border)
-            for c in range(2):
-                grid[3 * i + j, c] = o[c] + (a_end + along[i]) * t[c] + sj * m[c]
-    uv = distort(im.lens, grid)
+    uv = distort(im.lens, _grid(oa, along, s_mid + np.array([-1.0, 0.0, 1.0]) * (half + border)))
     for i in range(9):
         u, v = uv[i, 0], uv[i, 1]
         if not (border <= u <= W - 1 - border and border <= v <= H - 1 - border):
@@ -56,13 +68,8 @@ def _end_checks(im: Image, oa: np.ndarray, s_mid: float, half: float, s: Setting
     if im.has_arm:
         h, w = im.arm.shape
         al = arange(-2.0 * half, reach + s.arm_px, 2.0)
-        ac = arange(-half - s.arm_px, half + s.arm_px + 1e-9, 2.0)
-        g2 = np.empty((len(al) * len(ac), 2))
-        for i in range(len(al)):
-            for j in range(len(ac)):
-                for c in range(2):
-                    g2[i * len(ac) + j, c] = o[c] + (a_end + al[i]) * t[c] + (s_mid + ac[j]) * m[c]
-        uv2 = distort(im.lens, g2)
+        ac = s_mid + arange(-half - s.arm_px, half + s.arm_px + 1e-9, 2.0)
+        uv2 = distort(im.lens, _grid(oa, al, ac))
         whole = np.array([0, 0, w, h], np.int64)  # the arm mask covers the image
         for i in range(uv2.shape[0]):
             if np.isnan(uv2[i, 0]) or np.isnan(uv2[i, 1]):
@@ -87,11 +94,9 @@ def _outline(
     o, t, m, a_end = oa[0:2], oa[2:4], oa[4:6], oa[6]
     line, ends, info = np.zeros(3), np.zeros((2, 2)), np.zeros(3)
     S = st_s.shape[0]
-    centres = np.empty((S, 2))
-    normals = np.empty((S, 2))
-    for i in range(S):
-        centres[i] = o + a_end * t + st_s[i] * m
-        normals[i] = -t
+    centres, normals = np.empty((S, 2)), np.empty((S, 2))
+    for i in range(S):  # the stations at the end, their profiles along -t_out
+        centres[i], normals[i] = o + a_end * t + st_s[i] * m, -t
     fit = a_fit.copy()
     step = s.sample_step_px
     coef = np.zeros(3)
@@ -135,58 +140,35 @@ def _outline(
 
 
 @numba.njit(cache=True, nogil=True)
-def _end_setup(
-    im: Image, limbs: np.ndarray, oa: np.ndarray, lin: np.ndarray, s: Settings
-) -> tuple[int, np.ndarray, float, float]:
-    """(outcome, stations (S,), middle, half width) at an end: NARROW, or `_end_checks`'."""
+def _end(
+    im: Image, limbs: np.ndarray, oa: np.ndarray, lin: np.ndarray, band_px: float,
+    weakest: float, s: Settings,
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """The terminal at one end: outcome, line (3,), ends (2, 2), info (as `_outline`).
+
+    `limbs` (2, 3) are the upper and lower lines, `oa` (7,) o, t_out, m and a_end, `lin` (S,)
+    np.linspace(-1, 1, S) places the stations across the width. With `band_px` > 0, a_end is a
+    predicted outline apex (tracking): one +- band_px pass around it. Else a_end is the ROI's
+    end: the summed wide profiles' outermost strong material edge, then the refine and final
+    passes around it. Either first checks the end region (`_end_checks`).
+    """
     o, t, m, a_end = oa[0:2], oa[2:4], oa[4:6], oa[6]
     s_u = _across(limbs[0], o, t, m, a_end)
     s_l = _across(limbs[1], o, t, m, a_end)
     s_mid, half = 0.5 * (s_u + s_l), 0.5 * abs(s_u - s_l)
     st_s = s_mid + lin * s.terminal_span * half
-    if half < 1.0:
-        return Outcome.NARROW, st_s, s_mid, half
-    return _end_checks(im, oa, s_mid, half, s), st_s, s_mid, half
-
-
-@numba.njit(cache=True, nogil=True)
-def terminal_pass(
-    im: Image, limbs: np.ndarray, oa: np.ndarray, lin: np.ndarray, band_px: float,
-    weakest: float, s: Settings,
-) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-    """A predicted terminal (tracking): outcome, line, ends, info (as `_outline`).
-
-    `limbs` (2, 3) are the upper and lower lines, `oa` (7,) o, t_out, m and a_end (the
-    predicted apex along t_out), `lin` (S,) np.linspace(-1, 1, S).
-    """
-    code, st_s, s_mid, half = _end_setup(im, limbs, oa, lin, s)
+    code = Outcome.NARROW if half < 1.0 else _end_checks(im, oa, s_mid, half, s)
     if code != Outcome.FOUND:
         return code, np.zeros(3), np.zeros((2, 2)), np.zeros(3)
-    a0 = np.full(st_s.shape[0], oa[6])
-    return _outline(im, oa, st_s, s_mid, half, a0, 0.0, np.array([band_px]), weakest, s)
-
-
-@numba.njit(cache=True, nogil=True)
-def terminal_search(
-    im: Image, limbs: np.ndarray, oa: np.ndarray, lin: np.ndarray, weakest: float, s: Settings
-) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
-    """The search at an end from the ROI's extent: outcome, line, ends, info.
-
-    As `terminal_pass`; a_end is the ROI's end. The summed wide profiles' outermost strong
-    material edge, then the refine and final passes around it.
-    """
-    code, st_s, s_mid, half = _end_setup(im, limbs, oa, lin, s)
-    if code != Outcome.FOUND:
-        return code, np.zeros(3), np.zeros((2, 2)), np.zeros(3)
-    o, t, m, a_end = oa[0:2], oa[2:4], oa[4:6], oa[6]
+    S = st_s.shape[0]
+    if band_px > 0:
+        halves = np.array([band_px])
+        return _outline(im, oa, st_s, s_mid, half, np.full(S, a_end), 0.0, halves, weakest, s)
     step = s.sample_step_px
     reach = max(s.terminal_search_px, s.terminal_search_width * 2.0 * half)
-    S = st_s.shape[0]
-    centres = np.empty((S, 2))
-    normals = np.empty((S, 2))
-    for i in range(S):
-        centres[i] = o + a_end * t + st_s[i] * m
-        normals[i] = -t
+    centres, normals = np.empty((S, 2)), np.empty((S, 2))
+    for i in range(S):  # the stations at the end, their profiles along -t_out
+        centres[i], normals[i] = o + a_end * t + st_s[i] * m, -t
     k = arange(-reach - 2 * step, s.inner_px + 2 * step + 1e-9, step)
     vals, g, valid = profiles(im, centres, normals, np.zeros(S), k)
     n_valid = valid.sum()
@@ -202,7 +184,7 @@ def terminal_search(
     V /= nv
     allowed = material_mask(V, step, s.min_chroma)
     strong, noise = s.terminal_strong_fraction, s.noise_factor
-    t0, _, ok0 = pick_peaks(k[2 : k.shape[0] - 2], G, 2, strong, 4, noise, allowed, True)
+    t0, _, ok0 = pick_peaks(k[2 : k.shape[0] - 2], G, OUTER, strong, 4, noise, allowed, True)
     if not ok0[0]:
         return Outcome.NO_OUTER_EDGE, np.zeros(3), np.zeros((2, 2)), np.zeros(3)
     mean_abs = np.median(G[0].astype(np.float64))  # the background the end must stand above
@@ -226,20 +208,9 @@ def find_terminals(
     strength of an end.
     """
     lines, ends, info = np.zeros((2, 3)), np.zeros((2, 2, 2)), np.zeros((2, 3))
-    mid = limbs[0] - limbs[1]  # the bisector between the limbs
-    mid = mid / math.hypot(mid[0], mid[1])
-    t = np.array([mid[1], -mid[0]])
-    t /= math.sqrt(t[0] * t[0] + t[1] * t[1])
-    if t[0] < 0 or (t[0] == 0 and t[1] < 0):
-        t = -t
-    m = np.array([-t[1], t[0]])
-    c = np.zeros(2)
-    for i in range(4):
-        c += limb_ends[i]
-    c /= 4.0
-    off = mid[0] * c[0] + mid[1] * c[1] + mid[2]
-    o = np.array([c[0] - off * mid[0], c[1] - off * mid[1]])  # on the bisector
-    half_w = 0.5 * abs(_across(limbs[0], o, t, m, 0.0) - _across(limbs[1], o, t, m, 0.0))
+    _, frame, ext = axis_frame(limbs, limb_ends)
+    o, t, m = frame[0:2], frame[2:4], frame[4:6]
+    half_w = 0.5 * abs(ext[0] - ext[1])
     # the ROI's extent between the limbs, when an end has no prediction or none was found
     n_in, a_lo, a_hi = -1, np.inf, -np.inf
     count = 0
@@ -252,21 +223,15 @@ def find_terminals(
             along = ln[0] * oa[2] + ln[1] * oa[3]
             if along < -0.5:
                 oa[6] = -(ln[0] * o[0] + ln[1] * o[1] + ln[2]) / along
-                status, line, e, inf = terminal_pass(im, limbs, oa, lin, band_px, weakest, s)
+                status, line, e, inf = _end(im, limbs, oa, lin, band_px, weakest, s)
                 break
         if status != Outcome.FOUND:  # no prediction, or not found near it: the search
             if n_in < 0:
-                n_in = 0
-                for i in range(R.shape[0]):
-                    dx, dy = R[i, 0] - o[0], R[i, 1] - o[1]
-                    if abs(dx * m[0] + dy * m[1]) < 0.8 * half_w:
-                        a = dx * t[0] + dy * t[1]
-                        n_in += 1
-                        a_lo, a_hi = min(a_lo, a), max(a_hi, a)
+                n_in, a_lo, a_hi = extent_across(R, frame, -0.8 * half_w, 0.8 * half_w)
             if n_in < 3:
                 continue
             oa[6] = a_lo * sign if k == 0 else a_hi * sign
-            status, line, e, inf = terminal_search(im, limbs, oa, lin, weakest, s)
+            status, line, e, inf = _end(im, limbs, oa, lin, 0.0, weakest, s)
         if status == Outcome.FOUND:
             lines[count], ends[count], info[count] = line, e, inf
             count += 1

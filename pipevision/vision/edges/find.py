@@ -9,8 +9,12 @@ signed with the pipe on their positive side. Per candidate ROI blob, best first:
    edge of the summed profiles, then two narrow per-profile passes and a Tukey line fit.
 3. The two limbs checked against each other (near parallel, enclosing a pipe), split into
    upper and lower (`pipevision.vision.edges.line_geometry.split_upper_lower`).
-4. Terminals at the ends that are neither at the border nor next to the arm
-   (`pipevision.vision.edges.terminals`).
+4. Terminals at the ends that are neither at the border nor next to the arm: the end cap's
+   outline by profiles along the axis at `terminal_stations` stations across the width (the
+   outermost strong material edge of their sum, then two narrow per-profile passes), a robust
+   quadratic through the edges and its apex tangent, whose plane K^T l is tangent to the end
+   cap rim (`pipevision.sim.true_lines`; compiled: `band_terminals`, which the tracked search
+   calls too, first near each predicted terminal).
 
 This module is the public home of the edge stage: `find_pipe_lines` and the names it returns
 (`Line2D`, `PipeLines`, `EdgeConfig`, `EdgeResult`), and the helpers tests and tools use.
@@ -18,10 +22,13 @@ This module is the public home of the edge stage: `find_pipe_lines` and the name
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import cv2
 import numpy as np
 
 from pipevision.camera import CameraModel
+from pipevision.vision.edges import band_terminals as bt
 from pipevision.vision.edges.limbs import (
     blob_points,
     fit_limb,
@@ -34,8 +41,12 @@ from pipevision.vision.edges.line_geometry import (
     canonical_axis_direction,
     split_upper_lower,
 )
-from pipevision.vision.edges.profiles import SearchFrame, distort_px, undistortion_table
-from pipevision.vision.edges.terminals import find_terminals
+from pipevision.vision.edges.profiles import (
+    SearchFrame,
+    distort_px,
+    settings_of,
+    undistortion_table,
+)
 from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D, PipeLines
 
 __all__ = [
@@ -77,7 +88,10 @@ def find_pipe_lines(
     """
     cfg = cfg or EdgeConfig()
     scale = roi_mask.shape[1] / camera.width
-    frame = search_frame(bgr, gains, camera, scale, roi_mask, arm_mask)
+    arm_near = None  # the arm's 2-px neighbourhood: the blob outlines' points there are cut
+    if arm_mask is not None and arm_mask.any():
+        arm_near = cv2.dilate(arm_mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    frame = SearchFrame(bgr, np.asarray(gains, float), camera, scale, roi_mask, arm_mask, arm_near)
     lut = undistortion_table(camera, round(scale, 6))
     reasons = []
     for i, hull in enumerate(blob_hulls):
@@ -88,23 +102,6 @@ def find_pipe_lines(
     if not reasons:
         return EdgeResult(None, "no ROI blob to search", -1)
     return EdgeResult(None, "no edge pair: " + "; ".join(reasons), -1)
-
-
-def search_frame(
-    bgr: np.ndarray,
-    gains: np.ndarray,
-    camera: CameraModel,
-    scale: float,
-    roi_mask: np.ndarray,
-    arm_mask: np.ndarray | None,
-) -> SearchFrame:
-    """The `SearchFrame` of one image: its ROI, the arm mask and the arm's 2-px neighbourhood."""
-    arm_near = None
-    if arm_mask is not None and arm_mask.any():
-        arm_near = cv2.dilate(arm_mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    if arm_mask is not None:
-        arm_mask = np.ascontiguousarray(arm_mask, dtype=bool)
-    return SearchFrame(bgr, np.asarray(gains, float), camera, scale, roi_mask, arm_mask, arm_near)
 
 
 def _lines_of_blob(
@@ -172,7 +169,7 @@ def pair_limbs(
     predicted_terminals: tuple[np.ndarray, ...] = (),
     band_px: float = 6.0,
 ) -> tuple[PipeLines | None, str]:
-    """Check two limbs against each other; find the terminals (`terminals.find_terminals`).
+    """Check two limbs against each other; find the terminals (`find_terminals`).
 
     The tracked search passes its `predicted_terminals` and band half-width.
     """
@@ -190,3 +187,39 @@ def pair_limbs(
     terminals = find_terminals(frame, upper, lower, R, cfg, predicted_terminals, band_px)
     terminals.sort(key=lambda ln: -ln.contrast)
     return PipeLines(upper, lower, tuple(terminals), width), ""
+
+
+@lru_cache(maxsize=4)
+def _fractions(n: int) -> np.ndarray:
+    """np.linspace(-1, 1, n): where the stations lie across the width."""
+    lin = np.linspace(-1.0, 1.0, n)
+    lin.setflags(write=False)
+    return lin
+
+
+def find_terminals(
+    frame: SearchFrame,
+    upper: Line2D,
+    lower: Line2D,
+    R: np.ndarray,
+    cfg: EdgeConfig,
+    predicted: tuple[np.ndarray, ...] = (),
+    band_px: float = 6.0,
+) -> list[Line2D]:
+    """Terminal lines at the ends of the pipe that are neither cut by the border nor the arm.
+
+    `R` (N, 2) are undistorted full-resolution pixels of the ROI: the ends searched are the
+    extreme ones of those between the limbs. At an end with a `predicted` terminal line (3,)
+    (tracking), narrow passes around the prediction are made first (+- `band_px`); the
+    detection's search runs at that end when they find nothing.
+    Returns 0, 1 or 2 lines, in no particular order.
+    """
+    weakest = cfg.terminal_rel_gradient * min(upper.contrast, lower.contrast)
+    count, lines, ends, info = bt.find_terminals(
+        frame.image, np.array([upper.line, lower.line], float),
+        np.concatenate([upper.endpoints, lower.endpoints]).astype(float),
+        np.ascontiguousarray(R, dtype=float), np.array(predicted, float).reshape(-1, 3),
+        _fractions(cfg.terminal_stations), float(band_px), weakest, settings_of(cfg),
+    )  # fmt: skip
+    return [Line2D(lines[i], ends[i], int(info[i, 0]), float(info[i, 1]), float(info[i, 2]))
+            for i in range(count)]  # fmt: skip

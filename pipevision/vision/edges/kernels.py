@@ -21,6 +21,7 @@ from pipevision.vision.edges.band_kernels import Image, distort
 
 _F32 = np.float32
 _U = np.uint64
+MAX, INNER, OUTER = 0, 1, 2  # the peak `pick_peaks` takes: the largest, innermost, outermost
 
 
 @numba.njit(cache=True, nogil=True)
@@ -240,10 +241,10 @@ def pick_peaks(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Sub-pixel edge position (N,) [px], strength (N,) and validity (N,) on each row of g.
 
-    A peak is a local maximum of g, the largest within `nms` samples either side. Mode 0 takes
-    the largest peak; among the peaks at least `strong` times the row's largest and `noise`
-    times its median (and `allowed` (N, G), with `use_allowed`), mode 1 takes the one of
-    largest k ("inner"), mode 2 the one of smallest k ("outer"). The position is the vertex
+    A peak is a local maximum of g, the largest within `nms` samples either side. Mode MAX
+    takes the largest peak; among the peaks at least `strong` times the row's largest and
+    `noise` times its median (and `allowed` (N, G), with `use_allowed`), INNER takes the one of
+    largest k, OUTER the one of smallest k. The position is the vertex
     of the parabola through the peak and its neighbours.
     """
     n, G = g.shape
@@ -267,14 +268,14 @@ def pick_peaks(
             if is_peak and row[j] > gmax:
                 gmax = row[j]
         best = -1
-        if mode == 0:
+        if mode == MAX:
             top = -1.0
             for j in range(G):
                 if peak[j] and row[j] > top:
                     top, best = row[j], j
         else:
             thr = max(strong * gmax, noise * np.median(row))
-            rng = range(G - 1, -1, -1) if mode == 1 else range(G)
+            rng = range(G - 1, -1, -1) if mode == INNER else range(G)
             for j in rng:
                 if peak[j] and row[j] >= thr and (not use_allowed or allowed[i, j]):
                     best = j
@@ -333,10 +334,10 @@ def edge_pass(
     allowed = material_mask(vals, k[1] - k[0], min_chroma)
     gm = np.where(allowed, g, _F32(0.0))
     if smooth and n >= 3:  # (float64 after the smoothing, float32 without)
-        t, strength, ok = pick_peaks(k[2 : K - 2], smooth_across(gm, valid), 0, 1.0, 2, 0.0,
+        t, strength, ok = pick_peaks(k[2 : K - 2], smooth_across(gm, valid), MAX, 1.0, 2, 0.0,
                                      allowed, False)  # fmt: skip
     else:
-        t, strength, ok = pick_peaks(k[2 : K - 2], gm, 0, 1.0, 2, 0.0, allowed, False)
+        t, strength, ok = pick_peaks(k[2 : K - 2], gm, MAX, 1.0, 2, 0.0, allowed, False)
     pts = np.empty((n, 2))
     for i in range(n):
         for c in range(2):

@@ -18,7 +18,7 @@ import numpy as np
 from pipevision.vision.edges import band_fits as bf
 from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import kernels as kern
-from pipevision.vision.edges.profiles import SearchFrame, gradient_profiles, median, settings_of
+from pipevision.vision.edges.profiles import SearchFrame, median, offsets_of, settings_of
 from pipevision.vision.edges.types import EdgeConfig, Line2D
 
 
@@ -47,11 +47,15 @@ def aggregate_offsets(
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Edge offsets from the coarse line, from profiles summed over a few segments.
 
-    Summing the aligned profiles of a segment (MARIS' histogram) averages noise and smears
-    grout lines that cross at an angle; the limb is the innermost strong peak of the sum.
-    Returns (points (S, 2) on the edge at each segment's middle, their strengths) or None.
+    Profile i covers centres[i] + k * normal for k in `window` = (k_out, k_in) [px]. Summing
+    the aligned profiles of a segment (MARIS' histogram) averages noise and smears grout lines
+    that cross at an angle; the limb is the innermost strong peak of the sum. Returns (points
+    (S, 2) on the edge at each segment's middle, their strengths) or None.
     """
-    k, g, valid, vals = gradient_profiles(frame, centres, normal, window, cfg.sample_step_px)
+    k, n = offsets_of(window, cfg.sample_step_px), len(centres)
+    normals = np.ascontiguousarray(np.broadcast_to(normal, (n, 2)), dtype=float)
+    vals, g, valid = kern.profiles(frame.image, centres, normals, np.zeros(n), k)
+    k = k[2:-2]
     idx = np.flatnonzero(valid)
     if len(idx) < cfg.min_points:
         return None
@@ -61,8 +65,8 @@ def aggregate_offsets(
     V = np.array([vals[grp].mean(axis=0) for grp in groups])
     allowed = kern.material_mask(V, cfg.sample_step_px, cfg.min_chroma)
     t, strength, ok = kern.pick_peaks(
-        k, G, 1, cfg.strong_fraction, 4, cfg.noise_factor, allowed, True
-    )  # mode 1: the innermost strong peak
+        k, G, kern.INNER, cfg.strong_fraction, 4, cfg.noise_factor, allowed, True
+    )
     if not ok.any():
         return None
     mids = np.array([centres[grp].mean(axis=0) for grp in groups])
@@ -147,15 +151,12 @@ def limb_of(
 
 
 def blob_points(blob_hull: np.ndarray, shape: tuple[int, int], lut: np.ndarray) -> np.ndarray:
-    """(N, 2) undistorted full-resolution pixels of the filled hull's ROI pixels."""
-    h, w = shape
+    """(N, 2) undistorted full-resolution pixels of (at most ~4000 of) the filled hull's."""
     x0, y0 = blob_hull.min(axis=0)
     x1, y1 = blob_hull.max(axis=0) + 1
     sub = np.zeros((y1 - y0, x1 - x0), np.uint8)
     cv2.fillConvexPoly(sub, blob_hull - [x0, y0], 1)
-    us, vs = _nonzero_uv(sub)
-    step = max(1, len(us) // 4000)
-    return lut[vs[::step] + y0, us[::step] + x0].astype(float)
+    return bk.mask_points(sub.view(bool), lut[y0:y1, x0:x1], 4000)
 
 
 def hull_points(blob_hull: np.ndarray, lut: np.ndarray, arm_near: np.ndarray | None) -> np.ndarray:
@@ -182,12 +183,3 @@ def hull_points(blob_hull: np.ndarray, lut: np.ndarray, arm_near: np.ndarray | N
 def roi_points(roi: np.ndarray, lut: np.ndarray) -> np.ndarray:
     """(N, 2) undistorted full-resolution pixels of (at most ~6000 of) the ROI's pixels."""
     return bk.mask_points(roi if roi.dtype == bool else roi != 0, lut, 6000)
-
-
-def _nonzero_uv(mask_u8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Columns and rows (u, v) of a uint8 mask's set pixels, row by row (as np.nonzero)."""
-    uv = cv2.findNonZero(np.ascontiguousarray(mask_u8))
-    if uv is None:
-        return np.zeros(0, np.intp), np.zeros(0, np.intp)
-    uv = uv.reshape(-1, 2)
-    return uv[:, 0], uv[:, 1]

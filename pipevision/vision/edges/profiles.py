@@ -116,25 +116,6 @@ def offsets_of(window: tuple[float, float], step: float) -> np.ndarray:
     return np.arange(window[0] - 2 * step, window[1] + 2 * step + 1e-9, step)
 
 
-def gradient_profiles(
-    frame: SearchFrame, centres: np.ndarray, normal: np.ndarray, window: tuple[float, float],
-    step: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-    """Colour-gradient magnitude on profiles through `centres` (N, 2) along `normal` (2,).
-
-    Profile i covers centres[i] + k * normal for k in `window` = (k_out, k_in) [px], two extra
-    samples each end. Returns k (G,), g (N, G) float32 [grey / px], a (N,) flag (the profile
-    is inside the image and clear of the arm mask) and the gained colours (N, G + 4, 3)
-    float32 (`kernels.profiles`).
-    """
-    k = offsets_of(window, step)
-    n = len(centres)
-    normals = np.ascontiguousarray(np.broadcast_to(normal, (n, 2)), dtype=float)
-    C = np.ascontiguousarray(centres, dtype=float)
-    vals, g, valid = kern.profiles(frame.image, C, normals, np.zeros(n), k)
-    return k[2:-2], g, valid, vals
-
-
 def warm_up() -> None:
     """Load (or compile) every kernel for the argument types the edge stage passes.
 
@@ -146,7 +127,7 @@ def warm_up() -> None:
     """
     from pipevision.vision.edges import band_fits as bf
     from pipevision.vision.edges import band_terminals as bt
-    from pipevision.vision.edges.terminals import _fractions
+    from pipevision.vision.edges.find import _fractions
 
     cam = CameraModel(8, 8, np.array([[8.0, 0, 4], [0, 8.0, 4], [0, 0, 1]]), np.zeros(5))
     roi = np.zeros((4, 4), bool)
@@ -165,7 +146,7 @@ def warm_up() -> None:
         im = SearchFrame(np.full((8, 8, 3), 128, np.uint8), np.ones(3), cam, 0.5, roi, arm).image
         vals, g, _ = kern.profiles(im, pts, normals, np.zeros(4), k)
         allowed = kern.material_mask(vals, 0.5, s.min_chroma)
-        kern.pick_peaks(k[2:-2], g, 1, 0.5, 4, 1.5, allowed, True)
+        kern.pick_peaks(k[2:-2], g, kern.INNER, 0.5, 4, 1.5, allowed, True)
         bf.tukey_line(pts, 1.5, limbs[0], True, 1)
         bf.refine_limb(im, pts, limbs[0, :2], limbs[0], np.array([2.0, 1.0]), 4, 1, s)
         bf.track_limbs(im, limbs, oa, 1.0, np.array([-1.0, 0.0, 1.0]), k, 1, True, s)
