@@ -121,6 +121,13 @@ def test_compiled_helpers_match_numpy():
     assert np.array_equal(bk.in_roi(placed.image, uv), _lookup(whole, uv, 0.5))
 
 
+def test_settings_and_outcomes_are_named():
+    cfg = EdgeConfig(min_points=9, tukey_px=1.25, terminal_span=0.4)
+    s = settings_of(cfg)
+    assert all(getattr(s, name) == getattr(cfg, name) for name in s._fields)
+    assert set(bk.REASONS) == set(bk.Outcome) - {bk.Outcome.FOUND}
+
+
 def test_nan_pixels_look_up_nothing():
     """A NaN pixel (from degenerate lines) indexes no memory: int(NaN) is undefined in numba
     (it gives -2**63, an index far outside the mask)."""

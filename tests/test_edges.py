@@ -7,8 +7,9 @@ import pytest
 
 from pipevision.camera import CameraModel, line_through_points
 from pipevision.sim.true_lines import line_errors
-from pipevision.vision.edges.find import distort_px, fit_line_robust, undistortion_table
+from pipevision.vision.edges.find import fit_line_robust, undistortion_table
 from pipevision.vision.edges.line_geometry import split_upper_lower, terminal_point
+from pipevision.vision.edges.profiles import distort_px
 from pipevision.vision.image.detect2d import PipeDetector2D
 
 W, H = 640, 480

@@ -133,10 +133,7 @@ def tukey_quadratic(x: np.ndarray, y: np.ndarray, tukey: float) -> tuple[np.ndar
             tot += w[i]
         if tot < 3:
             break
-    inl = np.empty(n, np.bool_)
-    for i in range(n):
-        inl[i] = abs(y[i] - (x[i] ** 2 * coef[0] + x[i] * coef[1] + coef[2])) < tukey
-    return coef, inl
+    return coef, np.abs(y - (x**2 * coef[0] + x * coef[1] + coef[2])) < tukey
 
 
 @numba.njit(cache=True, nogil=True)

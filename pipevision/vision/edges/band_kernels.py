@@ -2,10 +2,10 @@
 
 The settings the compiled stages share travel as `Settings` (the `EdgeConfig` fields by
 name), an image as `Image` (with its `Lens`), their outcomes as `Outcome` (the reasons in
-words: `REASONS`). `distort` is the one lens model of the compiled code.
-`mask_points` gives the ROI pixels of the detection and of the tracked search, `mask_at` looks
-one pixel up in a mask or a box of one (as `profiles.SearchFrame.roi_lookup`), `arange` is
-numpy's; `box_extent` and `roi_fill` are the tracked search's band box and ROI test
+words: `REASONS`). `distort` is the one lens model of the compiled code. `mask_points` gives
+the ROI pixels of the detection and of the tracked search, `mask_at` looks one pixel up in a
+mask or a box of one, `arange` is numpy's; `axis_frame` is the pipe's frame between two limbs,
+`box_extent` and `roi_fill` are the tracked search's band box and ROI test
 (`pipevision.vision.edges.band_search`). An axis frame `oa` is (6,) o, t, m: an origin, the
 direction along the pipe and the one across it [undistorted px].
 """
@@ -24,23 +24,31 @@ class Outcome(IntEnum):
     """Why a compiled stage found no line (FOUND: it did); `REASONS` words each."""
 
     FOUND = 0
-    FEW_STATIONS = 1  # a limb: too few stations with the ROI on their inner side
-    FEW_EDGES = 2  # a limb: too few profiles found a strong enough edge
-    FEW_ON_LINE = 3  # a limb: too few edge points agree on the fitted line
-    NARROW = 4  # an end: the pipe is narrower than 2 px there
-    AT_BORDER = 5  # an end: its region leaves the image
-    NEAR_ARM = 6  # an end: the arm mask is near it
-    FEW_PASS_EDGES = 7  # an end: fewer than 5 edges on a pass
-    FEW_INLIERS = 8  # an end: fewer than 5 edges on the outline's quadratic
-    WEAK = 9  # an end: its edge is too weak against the background or the limbs
-    FEW_PROFILES = 10  # an end: fewer than 5 of its wide profiles in view
-    NO_OUTER_EDGE = 11  # an end: no outer edge on the summed profile
+    FEW_STATIONS = 1
+    FEW_EDGES = 2
+    FEW_ON_LINE = 3
+    NARROW = 4
+    AT_BORDER = 5
+    NEAR_ARM = 6
+    FEW_PASS_EDGES = 7
+    FEW_INLIERS = 8
+    WEAK = 9
+    FEW_PROFILES = 10
+    NO_OUTER_EDGE = 11
 
 
-REASONS = {
+REASONS = {  # of a limb: {0} the profiles tried, {1} the edges kept, {2} the points on the line
     Outcome.FEW_STATIONS: "too few edge samples: {0} profiles inside the ROI",
     Outcome.FEW_EDGES: "too few edge samples: {1} of {0} profiles found an edge",
     Outcome.FEW_ON_LINE: "only {2} edge points agree on a line",
+    Outcome.NARROW: "the pipe is narrower than 2 px at the end",
+    Outcome.AT_BORDER: "the end's region leaves the image",
+    Outcome.NEAR_ARM: "the arm mask is near the end",
+    Outcome.FEW_PASS_EDGES: "fewer than 5 edges on a pass across the end",
+    Outcome.FEW_INLIERS: "fewer than 5 edges near the end's outline",
+    Outcome.WEAK: "the end's edge is weak against the background or the limbs",
+    Outcome.FEW_PROFILES: "fewer than 5 of the end's wide profiles in view",
+    Outcome.NO_OUTER_EDGE: "no outer edge on the end's summed profile",
 }
 
 
@@ -100,6 +108,9 @@ def distort(lens: Lens, xu: np.ndarray) -> np.ndarray:
     k5, k6]) and equidistant (k1..k4 on theta = atan(r)).
     """
     D = lens.D
+    k1, k2, p1, p2 = D[0], D[1], D[2], D[3]  # (equidistant: its k1..k4)
+    k3 = D[4] if D.size > 4 else 0.0
+    k4, k5, k6 = (D[5], D[6], D[7]) if D.size == 8 else (0.0, 0.0, 0.0)
     out = np.empty((xu.shape[0], 2))
     for i in range(xu.shape[0]):
         x = (xu[i, 0] - lens.cx) / lens.fx
@@ -108,12 +119,10 @@ def distort(lens: Lens, xu: np.ndarray) -> np.ndarray:
             r = math.hypot(x, y)
             th = math.atan(r)
             t2 = th * th
-            theta_d = th * (1.0 + t2 * (D[0] + t2 * (D[1] + t2 * (D[2] + t2 * D[3]))))
+            theta_d = th * (1.0 + t2 * (k1 + t2 * (k2 + t2 * (p1 + t2 * p2))))
             g = theta_d / r if r > 1e-15 else 1.0
             xd, yd = x * g, y * g
         else:
-            k1, k2, p1, p2, k3 = D[0], D[1], D[2], D[3], D[4]
-            k4, k5, k6 = (D[5], D[6], D[7]) if D.size == 8 else (0.0, 0.0, 0.0)
             r2 = x * x + y * y
             num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
             den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
@@ -165,10 +174,11 @@ def mask_points(mask: np.ndarray, lut: np.ndarray, most: int) -> np.ndarray:
 
 @numba.njit(cache=True, nogil=True)
 def mask_at(mask: np.ndarray, at: np.ndarray, u: float, v: float, scale: float) -> bool:
-    """`SearchFrame.lookup` of one full-resolution distorted pixel in a part of a mask.
+    """The mask at the ROI-resolution pixel nearest to a full-resolution distorted one (u, v).
 
     `mask` (h, w) bool covers the ROI-resolution pixels from at[0], at[1] (x, y) of an image
-    at[2] x at[3] (width, height) pixels; the image is False outside it.
+    at[2] x at[3] (width, height) pixels (`scale` times the full resolution); the image is
+    False outside it.
     """
     if np.isnan(u) or np.isnan(v):
         return False  # no pixel (int() of NaN is undefined)
@@ -181,9 +191,10 @@ def mask_at(mask: np.ndarray, at: np.ndarray, u: float, v: float, scale: float) 
 def in_roi(im: Image, xu: np.ndarray) -> np.ndarray:
     """(M,) bool: the image's ROI at the lens's images of (M, 2) undistorted pixels."""
     uv = distort(im.lens, xu)
+    roi, at, scale = im.roi, im.roi_at, im.scale  # (out of the loop: no reference counting)
     out = np.empty(xu.shape[0], np.bool_)
     for i in range(xu.shape[0]):
-        out[i] = mask_at(im.roi, im.roi_at, uv[i, 0], uv[i, 1], im.scale)
+        out[i] = mask_at(roi, at, uv[i, 0], uv[i, 1], scale)
     return out
 
 

@@ -11,17 +11,13 @@ wide first pass of summed profiles):
 2. `search_bands`: the ROI test (the ROI must fill at least `min_fill` of the predicted pipe),
    the stations along the ROI's extent near the predicted axis (every `station_step_px`), per
    limb one pass of +- `band_px` around the prediction (the median offset and a Tukey fit with
-   a wide cut-off absorb the prediction error), then the detection's final narrow pass
-   (`pipevision.vision.edges.limbs.refine_limb`); the limb pair test and the terminals
-   (narrow passes around a predicted terminal, the detection's search at an end without one:
-   `pipevision.vision.edges.find.find_terminals`).
+   a wide cut-off absorb the prediction error; after a wide band, the detection's final
+   narrow pass), all in one call of `band_fits.track_limbs`; the limb pair test and the
+   terminals (`pipevision.vision.edges.find.pair_limbs`: narrow passes around a predicted
+   terminal, the detection's search at an end without one).
 
 Too few edge samples, a failed ROI test or a failed pair test returns the reason: the caller
-falls back to the full-frame detection.
-
-The steps run in the detection's compiled kernels (`band_kernels.box_extent` and `roi_fill`,
-both limbs in one call of `band_fits.track_limbs`, the terminals in one call of
-`band_terminals.find_terminals`), which look the band box's ROI up where it is
+falls back to the full-frame detection. The kernels look the band box's ROI up where it is
 (`SearchFrame.roi_at`, `band_kernels.mask_at`).
 """
 

@@ -45,8 +45,10 @@ def _grid(oa: np.ndarray, along: np.ndarray, across: np.ndarray) -> np.ndarray:
     out = np.empty((along.shape[0] * across.shape[0], 2))
     for i in range(along.shape[0]):
         for j in range(across.shape[0]):
-            p = oa[0:2] + (oa[6] + along[i]) * oa[2:4] + across[j] * oa[4:6]
-            out[i * across.shape[0] + j] = p
+            for c in range(2):  # (scalars: no temporary arrays in the loop)
+                out[i * across.shape[0] + j, c] = (
+                    oa[c] + (oa[6] + along[i]) * oa[2 + c] + across[j] * oa[4 + c]
+                )
     return out
 
 
@@ -66,7 +68,8 @@ def _end_checks(im: Image, oa: np.ndarray, s_mid: float, half: float, s: Setting
         if not (border <= u <= W - 1 - border and border <= v <= H - 1 - border):
             return Outcome.AT_BORDER  # (a NaN point, from degenerate lines, is outside too)
     if im.has_arm:
-        h, w = im.arm.shape
+        arm, scale = im.arm, im.scale  # (out of the loop: no reference counting)
+        h, w = arm.shape
         al = arange(-2.0 * half, reach + s.arm_px, 2.0)
         ac = s_mid + arange(-half - s.arm_px, half + s.arm_px + 1e-9, 2.0)
         uv2 = distort(im.lens, _grid(oa, al, ac))
@@ -74,7 +77,7 @@ def _end_checks(im: Image, oa: np.ndarray, s_mid: float, half: float, s: Setting
         for i in range(uv2.shape[0]):
             if np.isnan(uv2[i, 0]) or np.isnan(uv2[i, 1]):
                 return Outcome.NEAR_ARM  # no pixel to test: as if the arm were there
-            if mask_at(im.arm, whole, uv2[i, 0], uv2[i, 1], im.scale):
+            if mask_at(arm, whole, uv2[i, 0], uv2[i, 1], scale):
                 return Outcome.NEAR_ARM
     return Outcome.FOUND
 
@@ -96,7 +99,8 @@ def _outline(
     S = st_s.shape[0]
     centres, normals = np.empty((S, 2)), np.empty((S, 2))
     for i in range(S):  # the stations at the end, their profiles along -t_out
-        centres[i], normals[i] = o + a_end * t + st_s[i] * m, -t
+        for c in range(2):
+            centres[i, c], normals[i, c] = o[c] + a_end * t[c] + st_s[i] * m[c], -t[c]
     fit = a_fit.copy()
     step = s.sample_step_px
     coef = np.zeros(3)
@@ -168,7 +172,8 @@ def _end(
     reach = max(s.terminal_search_px, s.terminal_search_width * 2.0 * half)
     centres, normals = np.empty((S, 2)), np.empty((S, 2))
     for i in range(S):  # the stations at the end, their profiles along -t_out
-        centres[i], normals[i] = o + a_end * t + st_s[i] * m, -t
+        for c in range(2):
+            centres[i, c], normals[i, c] = o[c] + a_end * t[c] + st_s[i] * m[c], -t[c]
     k = arange(-reach - 2 * step, s.inner_px + 2 * step + 1e-9, step)
     vals, g, valid = profiles(im, centres, normals, np.zeros(S), k)
     n_valid = valid.sum()

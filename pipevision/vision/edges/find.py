@@ -9,12 +9,8 @@ signed with the pipe on their positive side. Per candidate ROI blob, best first:
    edge of the summed profiles, then two narrow per-profile passes and a Tukey line fit.
 3. The two limbs checked against each other (near parallel, enclosing a pipe), split into
    upper and lower (`pipevision.vision.edges.line_geometry.split_upper_lower`).
-4. Terminals at the ends that are neither at the border nor next to the arm: the end cap's
-   outline by profiles along the axis at `terminal_stations` stations across the width (the
-   outermost strong material edge of their sum, then two narrow per-profile passes), a robust
-   quadratic through the edges and its apex tangent, whose plane K^T l is tangent to the end
-   cap rim (`pipevision.sim.true_lines`; compiled: `band_terminals`, which the tracked search
-   calls too, first near each predicted terminal).
+4. Terminals at the ends that are neither at the border nor next to the arm: the apex tangent
+   of the end cap's outline (`pair_limbs`, compiled in `band_terminals`).
 
 This module is the public home of the edge stage: `find_pipe_lines` and the names it returns
 (`Line2D`, `PipeLines`, `EdgeConfig`, `EdgeResult`), and the helpers tests and tools use.
@@ -41,12 +37,7 @@ from pipevision.vision.edges.line_geometry import (
     canonical_axis_direction,
     split_upper_lower,
 )
-from pipevision.vision.edges.profiles import (
-    SearchFrame,
-    distort_px,
-    settings_of,
-    undistortion_table,
-)
+from pipevision.vision.edges.profiles import SearchFrame, settings_of, undistortion_table
 from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D, PipeLines
 
 __all__ = [
@@ -54,7 +45,6 @@ __all__ = [
     "EdgeResult",
     "Line2D",
     "PipeLines",
-    "distort_px",
     "find_pipe_lines",
     "fit_line_robust",
     "pair_limbs",
@@ -169,9 +159,13 @@ def pair_limbs(
     predicted_terminals: tuple[np.ndarray, ...] = (),
     band_px: float = 6.0,
 ) -> tuple[PipeLines | None, str]:
-    """Check two limbs against each other; find the terminals (`find_terminals`).
+    """Check two limbs against each other; find the terminals.
 
-    The tracked search passes its `predicted_terminals` and band half-width.
+    `R` (N, 2) are undistorted full-resolution pixels of the ROI: the ends searched are the
+    extreme ones of those between the limbs, that are neither cut by the border nor next to
+    the arm (`band_terminals.find_terminals`). At an end with one of `predicted_terminals`
+    (3,) (tracking), narrow passes around it are made first (+- `band_px`); the detection's
+    search runs at that end when they find nothing. The terminals come strongest first.
     """
     ang = angle_between_lines_deg(l1.line, l2.line)
     if ang > cfg.max_pair_angle_deg:
@@ -184,7 +178,15 @@ def pair_limbs(
     width = 0.5 * (d_ul + d_lu)
     if not (d_ul > 0 and d_lu > 0) or width < cfg.min_width_px:
         return None, f"limbs do not enclose a pipe (width {width:.1f} px)"
-    terminals = find_terminals(frame, upper, lower, R, cfg, predicted_terminals, band_px)
+    weakest = cfg.terminal_rel_gradient * min(upper.contrast, lower.contrast)
+    count, lines, ends, info = bt.find_terminals(
+        frame.image, np.array([upper.line, lower.line], float),
+        np.concatenate([upper.endpoints, lower.endpoints]).astype(float),
+        np.ascontiguousarray(R, dtype=float), np.array(predicted_terminals, float).reshape(-1, 3),
+        _fractions(cfg.terminal_stations), float(band_px), weakest, settings_of(cfg),
+    )  # fmt: skip
+    terminals = [Line2D(lines[i], ends[i], int(info[i, 0]), float(info[i, 1]), float(info[i, 2]))
+                 for i in range(count)]  # fmt: skip
     terminals.sort(key=lambda ln: -ln.contrast)
     return PipeLines(upper, lower, tuple(terminals), width), ""
 
@@ -195,31 +197,3 @@ def _fractions(n: int) -> np.ndarray:
     lin = np.linspace(-1.0, 1.0, n)
     lin.setflags(write=False)
     return lin
-
-
-def find_terminals(
-    frame: SearchFrame,
-    upper: Line2D,
-    lower: Line2D,
-    R: np.ndarray,
-    cfg: EdgeConfig,
-    predicted: tuple[np.ndarray, ...] = (),
-    band_px: float = 6.0,
-) -> list[Line2D]:
-    """Terminal lines at the ends of the pipe that are neither cut by the border nor the arm.
-
-    `R` (N, 2) are undistorted full-resolution pixels of the ROI: the ends searched are the
-    extreme ones of those between the limbs. At an end with a `predicted` terminal line (3,)
-    (tracking), narrow passes around the prediction are made first (+- `band_px`); the
-    detection's search runs at that end when they find nothing.
-    Returns 0, 1 or 2 lines, in no particular order.
-    """
-    weakest = cfg.terminal_rel_gradient * min(upper.contrast, lower.contrast)
-    count, lines, ends, info = bt.find_terminals(
-        frame.image, np.array([upper.line, lower.line], float),
-        np.concatenate([upper.endpoints, lower.endpoints]).astype(float),
-        np.ascontiguousarray(R, dtype=float), np.array(predicted, float).reshape(-1, 3),
-        _fractions(cfg.terminal_stations), float(band_px), weakest, settings_of(cfg),
-    )  # fmt: skip
-    return [Line2D(lines[i], ends[i], int(info[i, 0]), float(info[i, 1]), float(info[i, 2]))
-            for i in range(count)]  # fmt: skip

@@ -186,7 +186,8 @@ def material_mask(vals: np.ndarray, step: float, min_chroma: float) -> np.ndarra
     u_out = np.empty(3)
     u_in = np.empty(3)
     for i in range(n):
-        S[0, :] = 0.0
+        for c in range(3):
+            S[0, c] = 0.0
         for m in range(K):
             for c in range(3):
                 S[m + 1, c] = S[m, c] + vals[i, m, c]
@@ -197,16 +198,19 @@ def material_mask(vals: np.ndarray, step: float, min_chroma: float) -> np.ndarra
             lo_o, hi_o = min(max(idx - b, 0), K), min(max(idx - a + 1, 0), K)
             lo_i, hi_i = min(max(idx + a, 0), K), min(max(idx + b + 1, 0), K)
             if idx - b >= 0 and idx - a + 1 <= K and L > 0:
-                u_out[:] = U[lo_o]
+                for c in range(3):  # (scalar copies: a slice assignment costs more here)
+                    u_out[c] = U[lo_o, c]
             else:
                 _unit_mean(S, lo_o, hi_o, u_out)
             if idx + a >= 0 and idx + b + 1 <= K and L > 0:
-                u_in[:] = U[lo_i]
+                for c in range(3):
+                    u_in[c] = U[lo_i, c]
             else:
                 _unit_mean(S, lo_i, hi_i, u_in)
             d2 = 0.0
             for c in range(3):
-                d2 += (u_in[c] - u_out[c]) ** 2
+                d = u_in[c] - u_out[c]
+                d2 += d * d
             out[i, j] = math.sqrt(d2) >= min_chroma
     return out
 
@@ -332,7 +336,10 @@ def edge_pass(
     n, K = centres.shape[0], k.shape[0]
     vals, g, valid = profiles(im, centres, normals, offsets, k)
     allowed = material_mask(vals, k[1] - k[0], min_chroma)
-    gm = np.where(allowed, g, _F32(0.0))
+    gm = np.empty(g.shape, np.float32)  # (a loop: np.where with a scalar is slower here)
+    for i in range(n):
+        for j in range(g.shape[1]):
+            gm[i, j] = g[i, j] if allowed[i, j] else _F32(0.0)
     if smooth and n >= 3:  # (float64 after the smoothing, float32 without)
         t, strength, ok = pick_peaks(k[2 : K - 2], smooth_across(gm, valid), MAX, 1.0, 2, 0.0,
                                      allowed, False)  # fmt: skip

@@ -1,13 +1,9 @@
 """Limb finding: coarse lines from the ROI blob, then fine sub-pixel fits of the two limbs.
 
-Coarse: the blob's pixels (ROI resolution, looked up in a cached undistortion table) give the
-pipe's direction (principal axis); the blob hull's points on each side, away from the ends,
-give a coarse line per limb (Huber-like robust fit). Fine, at full resolution: profiles across
-each coarse line every `station_step_px`, kept where the ROI is on their inner side and the arm
-mask does not touch them (`pipevision.vision.edges.profiles`). Profiles summed per segment find the
-limb (MARIS' histogram: the innermost strong material edge of the sum), then two narrow
-per-profile passes (`refine_px`, `final_px`) with sub-pixel peaks and a Tukey-weighted total
-least-squares line give it.
+Coarse: the blob's pixels (looked up in a cached undistortion table) give the pipe's direction
+(principal axis); the hull's points on each side, away from the ends, a line per limb. Fine
+(`pipevision.vision.edges.find` describes the passes): profiles summed per segment, then
+`band_fits.refine_limb`'s narrow per-profile passes and Tukey line fits.
 """
 
 from __future__ import annotations
@@ -18,7 +14,7 @@ import numpy as np
 from pipevision.vision.edges import band_fits as bf
 from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import kernels as kern
-from pipevision.vision.edges.profiles import SearchFrame, median, offsets_of, settings_of
+from pipevision.vision.edges.profiles import SearchFrame, offsets_of, settings_of
 from pipevision.vision.edges.types import EdgeConfig, Line2D
 
 
@@ -99,11 +95,12 @@ def fit_limb(
     # segments agreeing with the median offset from the coarse line fix its offset and,
     # when two or more agree, its direction; a segment on clutter is left out
     offs = (seg_pts - x0) @ n_in
-    agree = np.abs(offs - median(offs)) <= cfg.segment_agree_px
+    mid = float(np.median(offs))
+    agree = np.abs(offs - mid) <= cfg.segment_agree_px
     if agree.sum() >= 2:
         line, _ = fit_line_robust(seg_pts[agree], 1e9)
     else:
-        line = np.array([n_in[0], n_in[1], -n_in @ (x0 + float(median(offs)) * n_in)])
+        line = np.array([n_in[0], n_in[1], -n_in @ (x0 + mid * n_in)])
     if line[:2] @ n_in < 0:
         line = -line
     return refine_limb(frame, centres, n_in, line, (cfg.refine_px, cfg.final_px), n_try, cfg)

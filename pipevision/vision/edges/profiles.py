@@ -11,10 +11,8 @@ scaled by the grey-world gains; the gradient magnitude along the profile is that
 A *material edge* is one across which the chromaticity c / |c| changes by at least
 `EdgeConfig.min_chroma`: a shadow's edge or a grout line only scales the floor's colour.
 Edges are sub-pixel maxima (parabola through the peak and its neighbours) of the gradient.
-Detection and tracking make every pass in the same compiled kernels
-(`pipevision.vision.edges.kernels`, with the lens of `band_kernels.distort`); this module
-holds what they take: the `SearchFrame` as a `band_kernels.Image`, the `Settings` of an
-`EdgeConfig`.
+Detection and tracking make every pass in the same kernels (`pipevision.vision.edges.kernels`);
+this module holds what those take: a `SearchFrame`'s `Image`, an `EdgeConfig`'s `Settings`.
 """
 
 from __future__ import annotations
@@ -63,19 +61,6 @@ def settings_of(cfg: EdgeConfig) -> bk.Settings:
     return bk.Settings._make(int(v) if isinstance(v, int) else float(v) for v in values)
 
 
-def median(x: np.ndarray) -> float:
-    """The median of an array's values (as np.median, without its overhead; no NaN check)."""
-    v = np.asarray(x, dtype=float).ravel()
-    n = len(v)
-    if n == 0:
-        return float("nan")
-    k = n // 2
-    if n % 2:
-        return float(np.partition(v, k)[k])
-    p = np.partition(v, (k - 1, k))
-    return 0.5 * float(p[k - 1] + p[k])
-
-
 def distort_px(camera: CameraModel, xu: np.ndarray) -> np.ndarray:
     """(..., 2) distorted pixels of (..., 2) undistorted pixels (K frame)."""
     flat = np.ascontiguousarray(xu, dtype=float).reshape(-1, 2)
@@ -95,7 +80,7 @@ class SearchFrame:
     arm_near: np.ndarray | None = None  # (h, w) bool the arm mask dilated by 2 ROI px
     # where `roi` is, when it covers only a box of the image (a tracked image's band box): (x,
     # y) of its first pixel and the image's (width, height) at ROI resolution; None: the whole
-    # image (`roi_lookup` and the kernels' `mask_at` place it)
+    # image (the kernels' `mask_at` places it)
     roi_at: tuple[int, int, int, int] | None = None
 
     @functools.cached_property
