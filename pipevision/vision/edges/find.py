@@ -9,8 +9,8 @@ signed with the pipe on their positive side. Per candidate ROI blob, best first:
    edge of the summed profiles, then two narrow per-profile passes and a Tukey line fit.
 3. The two limbs checked against each other (near parallel, enclosing a pipe), split into
    upper and lower (`pipevision.vision.edges.line_geometry.split_upper_lower`).
-4. Terminals at the ends that are neither at the border nor next to the arm
-   (`pipevision.vision.edges.terminals`).
+4. Terminals at the ends that are neither at the border nor next to the arm: the apex tangent
+   of the end cap's outline (`pair_limbs`, compiled in `band_terminals`).
 
 This module is the public home of the edge stage: `find_pipe_lines` and the names it returns
 (`Line2D`, `PipeLines`, `EdgeConfig`, `EdgeResult`), and the helpers tests and tools use.
@@ -18,12 +18,13 @@ This module is the public home of the edge stage: `find_pipe_lines` and the name
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
 from pipevision.camera import CameraModel
+from pipevision.vision.edges import band_terminals as bt
 from pipevision.vision.edges.limbs import (
     blob_points,
     fit_limb,
@@ -36,13 +37,7 @@ from pipevision.vision.edges.line_geometry import (
     canonical_axis_direction,
     split_upper_lower,
 )
-from pipevision.vision.edges.profiles import (
-    SearchFrame,
-    distort_px,
-    material_edges,
-    undistortion_table,
-)
-from pipevision.vision.edges.terminals import find_terminals
+from pipevision.vision.edges.profiles import SearchFrame, settings_of, undistortion_table
 from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D, PipeLines
 
 __all__ = [
@@ -50,12 +45,9 @@ __all__ = [
     "EdgeResult",
     "Line2D",
     "PipeLines",
-    "distort_px",
     "find_pipe_lines",
     "fit_line_robust",
-    "material_edges",
     "pair_limbs",
-    "search_frame",
     "undistortion_table",
 ]
 
@@ -86,7 +78,10 @@ def find_pipe_lines(
     """
     cfg = cfg or EdgeConfig()
     scale = roi_mask.shape[1] / camera.width
-    frame = search_frame(bgr, gains, camera, scale, roi_mask, arm_mask)
+    arm_near = None  # the arm's 2-px neighbourhood: the blob outlines' points there are cut
+    if arm_mask is not None and arm_mask.any():
+        arm_near = cv2.dilate(arm_mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    frame = SearchFrame(bgr, np.asarray(gains, float), camera, scale, roi_mask, arm_mask, arm_near)
     lut = undistortion_table(camera, round(scale, 6))
     reasons = []
     for i, hull in enumerate(blob_hulls):
@@ -97,23 +92,6 @@ def find_pipe_lines(
     if not reasons:
         return EdgeResult(None, "no ROI blob to search", -1)
     return EdgeResult(None, "no edge pair: " + "; ".join(reasons), -1)
-
-
-def search_frame(
-    bgr: np.ndarray,
-    gains: np.ndarray,
-    camera: CameraModel,
-    scale: float,
-    roi_mask: np.ndarray,
-    arm_mask: np.ndarray | None,
-) -> SearchFrame:
-    """The `SearchFrame` of one image: its ROI, the arm mask and the arm's 2-px neighbourhood."""
-    arm_near = None
-    if arm_mask is not None and arm_mask.any():
-        arm_near = cv2.dilate(arm_mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    if arm_mask is not None:
-        arm_mask = np.ascontiguousarray(arm_mask, dtype=bool)
-    return SearchFrame(bgr, np.asarray(gains, float), camera, scale, roi_mask, arm_mask, arm_near)
 
 
 def _lines_of_blob(
@@ -180,11 +158,14 @@ def pair_limbs(
     cfg: EdgeConfig,
     predicted_terminals: tuple[np.ndarray, ...] = (),
     band_px: float = 6.0,
-    terminals_of: Callable[..., list[Line2D]] = find_terminals,
 ) -> tuple[PipeLines | None, str]:
-    """Check two limbs against each other; find the terminals (`terminals_of`).
+    """Check two limbs against each other; find the terminals.
 
-    The tracked search passes the compiled `band_passes.band_find_terminals`.
+    `R` (N, 2) are undistorted full-resolution pixels of the ROI: the ends searched are the
+    extreme ones of those between the limbs, that are neither cut by the border nor next to
+    the arm (`band_terminals.find_terminals`). At an end with one of `predicted_terminals`
+    (3,) (tracking), narrow passes around it are made first (+- `band_px`); the detection's
+    search runs at that end when they find nothing. The terminals come strongest first.
     """
     ang = angle_between_lines_deg(l1.line, l2.line)
     if ang > cfg.max_pair_angle_deg:
@@ -197,6 +178,22 @@ def pair_limbs(
     width = 0.5 * (d_ul + d_lu)
     if not (d_ul > 0 and d_lu > 0) or width < cfg.min_width_px:
         return None, f"limbs do not enclose a pipe (width {width:.1f} px)"
-    terminals = terminals_of(frame, upper, lower, R, cfg, predicted_terminals, band_px)
+    weakest = cfg.terminal_rel_gradient * min(upper.contrast, lower.contrast)
+    count, lines, ends, info = bt.find_terminals(
+        frame.image, np.array([upper.line, lower.line], float),
+        np.concatenate([upper.endpoints, lower.endpoints]).astype(float),
+        np.ascontiguousarray(R, dtype=float), np.array(predicted_terminals, float).reshape(-1, 3),
+        _fractions(cfg.terminal_stations), float(band_px), weakest, settings_of(cfg),
+    )  # fmt: skip
+    terminals = [Line2D(lines[i], ends[i], int(info[i, 0]), float(info[i, 1]), float(info[i, 2]))
+                 for i in range(count)]  # fmt: skip
     terminals.sort(key=lambda ln: -ln.contrast)
     return PipeLines(upper, lower, tuple(terminals), width), ""
+
+
+@lru_cache(maxsize=4)
+def _fractions(n: int) -> np.ndarray:
+    """np.linspace(-1, 1, n): where the stations lie across the width."""
+    lin = np.linspace(-1.0, 1.0, n)
+    lin.setflags(write=False)
+    return lin

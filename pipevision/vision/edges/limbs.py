@@ -1,13 +1,9 @@
 """Limb finding: coarse lines from the ROI blob, then fine sub-pixel fits of the two limbs.
 
-Coarse: the blob's pixels (ROI resolution, looked up in a cached undistortion table) give the
-pipe's direction (principal axis); the blob hull's points on each side, away from the ends,
-give a coarse line per limb (Huber-like robust fit). Fine, at full resolution: profiles across
-each coarse line every `station_step_px`, kept where the ROI is on their inner side and the arm
-mask does not touch them (`pipevision.vision.edges.profiles`). Profiles summed per segment find the
-limb (MARIS' histogram: the innermost strong material edge of the sum), then two narrow
-per-profile passes (`refine_px`, `final_px`) with sub-pixel peaks and a Tukey-weighted total
-least-squares line give it.
+Coarse: the blob's pixels (looked up in a cached undistortion table) give the pipe's direction
+(principal axis); the hull's points on each side, away from the ends, a line per limb. Fine
+(`pipevision.vision.edges.find` describes the passes): profiles summed per segment, then
+`band_fits.refine_limb`'s narrow per-profile passes and Tukey line fits.
 """
 
 from __future__ import annotations
@@ -15,16 +11,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from pipevision.vision.edges import band_fits as bf
+from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import kernels as kern
-from pipevision.vision.edges.profiles import (
-    SearchFrame,
-    distort_px,
-    gradient_profiles,
-    material_edges,
-    median,
-    pick_peaks,
-    profile_edges,
-)
+from pipevision.vision.edges.profiles import SearchFrame, offsets_of, settings_of
 from pipevision.vision.edges.types import EdgeConfig, Line2D
 
 
@@ -38,7 +28,7 @@ def fit_line_robust(
     """
     pts = np.ascontiguousarray(pts, dtype=float)
     start = np.zeros(3) if init is None else np.asarray(init, float)
-    line, fitted = kern.tukey_line(pts, float(tukey_px), start, init is not None, iterations)
+    line, fitted = bf.tukey_line(pts, float(tukey_px), start, init is not None, iterations)
     if not fitted:
         raise ValueError("fit_line_robust needs at least 2 points")
     return line, np.abs(pts @ line[:2] + line[2]) < tukey_px
@@ -53,11 +43,15 @@ def aggregate_offsets(
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Edge offsets from the coarse line, from profiles summed over a few segments.
 
-    Summing the aligned profiles of a segment (MARIS' histogram) averages noise and smears
-    grout lines that cross at an angle; the limb is the innermost strong peak of the sum.
-    Returns (points (S, 2) on the edge at each segment's middle, their strengths) or None.
+    Profile i covers centres[i] + k * normal for k in `window` = (k_out, k_in) [px]. Summing
+    the aligned profiles of a segment (MARIS' histogram) averages noise and smears grout lines
+    that cross at an angle; the limb is the innermost strong peak of the sum. Returns (points
+    (S, 2) on the edge at each segment's middle, their strengths) or None.
     """
-    k, g, valid, vals = gradient_profiles(frame, centres, normal, window, cfg.sample_step_px)
+    k, n = offsets_of(window, cfg.sample_step_px), len(centres)
+    normals = np.ascontiguousarray(np.broadcast_to(normal, (n, 2)), dtype=float)
+    vals, g, valid = kern.profiles(frame.image, centres, normals, np.zeros(n), k)
+    k = k[2:-2]
     idx = np.flatnonzero(valid)
     if len(idx) < cfg.min_points:
         return None
@@ -65,9 +59,9 @@ def aggregate_offsets(
     groups = np.array_split(idx, n_seg)
     G = np.array([g[grp].mean(axis=0) for grp in groups])
     V = np.array([vals[grp].mean(axis=0) for grp in groups])
-    allowed = material_edges(V, cfg.sample_step_px, cfg.min_chroma)
-    t, strength, ok = pick_peaks(
-        k, G, "inner", strong=cfg.strong_fraction, nms=4, noise=cfg.noise_factor, allowed=allowed
+    allowed = kern.material_mask(V, cfg.sample_step_px, cfg.min_chroma)
+    t, strength, ok = kern.pick_peaks(
+        k, G, kern.INNER, cfg.strong_fraction, 4, cfg.noise_factor, allowed, True
     )
     if not ok.any():
         return None
@@ -88,7 +82,7 @@ def fit_limb(
     """Fine fit of one limb near the coarse line x0 + a t, the pipe towards n_in."""
     a = np.arange(a_range[0], a_range[1] + 1e-9, cfg.station_step_px)
     centres = x0 + a[:, None] * t
-    keep = frame.roi_lookup(distort_px(frame.camera, centres + probe_px * n_in))
+    keep = bk.in_roi(frame.image, centres + probe_px * n_in)
     centres = centres[keep]
     n_try = len(centres)
     if n_try < cfg.min_points:
@@ -101,11 +95,12 @@ def fit_limb(
     # segments agreeing with the median offset from the coarse line fix its offset and,
     # when two or more agree, its direction; a segment on clutter is left out
     offs = (seg_pts - x0) @ n_in
-    agree = np.abs(offs - median(offs)) <= cfg.segment_agree_px
+    mid = float(np.median(offs))
+    agree = np.abs(offs - mid) <= cfg.segment_agree_px
     if agree.sum() >= 2:
         line, _ = fit_line_robust(seg_pts[agree], 1e9)
     else:
-        line = np.array([n_in[0], n_in[1], -n_in @ (x0 + float(median(offs)) * n_in)])
+        line = np.array([n_in[0], n_in[1], -n_in @ (x0 + mid * n_in)])
     if line[:2] @ n_in < 0:
         line = -line
     return refine_limb(frame, centres, n_in, line, (cfg.refine_px, cfg.final_px), n_try, cfg)
@@ -132,48 +127,33 @@ def refine_limb(
         cfg: edge settings.
 
     Returns:
-        The fitted `Line2D`, or None and why not.
+        The fitted `Line2D`, or None and why not (`band_fits.refine_limb`).
     """
-    pts, strength = np.zeros((0, 2)), np.zeros(0)
-    for half in halves_px:
-        offsets = -(centres @ line[:2] + line[2])  # centre each profile on the current line
-        p, s, ok = profile_edges(frame, centres, n_in, (-half, half), cfg, offsets, True)
-        if ok.any():
-            ok &= (s >= cfg.min_gradient) & (s >= cfg.rel_gradient * float(median(s[ok])))
-        if ok.sum() < max(cfg.min_points, cfg.min_coverage * n_try):
-            return None, f"{int(ok.sum())} of {n_try} profiles found an edge"
-        pts, strength = p[ok], s[ok]
-        line, _ = fit_line_robust(pts, cfg.tukey_px, line)
-        if line[:2] @ n_in < 0:
-            line = -line
-    return limb_from_points(pts, strength, line, cfg)
+    found = bf.refine_limb(
+        frame.image, np.ascontiguousarray(centres, dtype=float), np.asarray(n_in, float),
+        np.asarray(line, float), np.array(halves_px, float), n_try, cfg.min_points,
+        settings_of(cfg),
+    )  # fmt: skip
+    return limb_of(*found, n_try)
 
 
-def limb_from_points(
-    pts: np.ndarray, strength: np.ndarray, line: np.ndarray, cfg: EdgeConfig
-) -> tuple[Line2D | None, str]:
-    """The `Line2D` of a fitted limb line (3,) and its edge points (N, 2) and strengths (N,)."""
-    r = pts @ line[:2] + line[2]
-    inl = np.abs(r) < cfg.tukey_px
-    if inl.sum() < cfg.min_points:
-        return None, f"only {int(inl.sum())} edge points agree on a line"
-    q = pts[inl] - r[inl, None] * line[:2]  # feet on the line
-    along = q @ np.array([line[1], -line[0]])
-    ends = np.array([q[np.argmin(along)], q[np.argmax(along)]])
-    rms = float(np.sqrt(np.mean(r[inl] ** 2)))
-    return Line2D(line, ends, int(inl.sum()), rms, float(median(strength[inl])), pts[inl]), ""
+def limb_of(
+    code: int, n_keep: int, line: np.ndarray, pts: np.ndarray, ends: np.ndarray,
+    info: np.ndarray, n_try: int,
+) -> tuple[Line2D | None, str]:  # fmt: skip
+    """The `Line2D` of a compiled limb fit's outputs, or None and the reason in words."""
+    if code != bk.Outcome.FOUND:
+        return None, bk.REASONS[bk.Outcome(code)].format(n_try, n_keep, int(info[0]))
+    return Line2D(line, ends, int(info[0]), float(info[1]), float(info[2]), pts), ""
 
 
 def blob_points(blob_hull: np.ndarray, shape: tuple[int, int], lut: np.ndarray) -> np.ndarray:
-    """(N, 2) undistorted full-resolution pixels of the filled hull's ROI pixels."""
-    h, w = shape
+    """(N, 2) undistorted full-resolution pixels of (at most ~4000 of) the filled hull's."""
     x0, y0 = blob_hull.min(axis=0)
     x1, y1 = blob_hull.max(axis=0) + 1
     sub = np.zeros((y1 - y0, x1 - x0), np.uint8)
     cv2.fillConvexPoly(sub, blob_hull - [x0, y0], 1)
-    us, vs = _nonzero_uv(sub)
-    step = max(1, len(us) // 4000)
-    return lut[vs[::step] + y0, us[::step] + x0].astype(float)
+    return bk.mask_points(sub.view(bool), lut[y0:y1, x0:x1], 4000)
 
 
 def hull_points(blob_hull: np.ndarray, lut: np.ndarray, arm_near: np.ndarray | None) -> np.ndarray:
@@ -199,13 +179,4 @@ def hull_points(blob_hull: np.ndarray, lut: np.ndarray, arm_near: np.ndarray | N
 
 def roi_points(roi: np.ndarray, lut: np.ndarray) -> np.ndarray:
     """(N, 2) undistorted full-resolution pixels of (at most ~6000 of) the ROI's pixels."""
-    return kern.mask_points(roi if roi.dtype == bool else roi != 0, lut, 6000)
-
-
-def _nonzero_uv(mask_u8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Columns and rows (u, v) of a uint8 mask's set pixels, row by row (as np.nonzero)."""
-    uv = cv2.findNonZero(np.ascontiguousarray(mask_u8))
-    if uv is None:
-        return np.zeros(0, np.intp), np.zeros(0, np.intp)
-    uv = uv.reshape(-1, 2)
-    return uv[:, 0], uv[:, 1]
+    return bk.mask_points(roi if roi.dtype == bool else roi != 0, lut, 6000)
