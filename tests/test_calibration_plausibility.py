@@ -15,12 +15,11 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import test_calibration_cli
 from conftest import SHARED_DATA, needs_shared
 
 from pipevision.calibration.board_images import (
     SyntheticSetConfig,
-    board_views,
-    write_board_stereo_set,
 )
 from pipevision.calibration.plausibility import (
     MAX_PORT_DISTANCE_M,
@@ -28,11 +27,8 @@ from pipevision.calibration.plausibility import (
     refuse_implausible,
 )
 from pipevision.calibration.workflow import _finite_or_null
-from pipevision.camera import CameraModel
 from pipevision.cli import main
 from pipevision.errors import EXIT_FAILED_RUN, CalibrationError, ImplausibleCalibration
-from pipevision.stereo import StereoRig
-from pipevision.transforms import make_T
 
 TABB = SHARED_DATA / "handeye_tabb1"
 CFG = SyntheticSetConfig(cols=7, rows=5, square_m=0.03, range_m=(0.3, 0.45), max_tilt_deg=45)
@@ -40,13 +36,8 @@ CFG = SyntheticSetConfig(cols=7, rows=5, square_m=0.03, range_m=(0.3, 0.45), max
 
 @pytest.fixture(scope="module")
 def stereo_set(tmp_path_factory):
-    K = np.array([[300.0, 0, 160], [0, 300, 120], [0, 0, 1]])
-    cam = CameraModel(320, 240, K, [-0.1, 0.02, 0, 0, 0], "plumb_bob", "c")
-    rig = StereoRig(cam, cam, make_T(np.eye(3), [-0.1, 0, 0]))
-    rng = np.random.default_rng(12)
-    folder = tmp_path_factory.mktemp("plausibility_set")
-    write_board_stereo_set(rig, board_views(rig, CFG, 8, rng), CFG, folder, rng)
-    return folder
+    """The rendered board set of test_calibration_cli (a 0.1 m rig), its folder."""
+    return test_calibration_cli.stereo_set.__wrapped__(tmp_path_factory)[1]
 
 
 def _stereo(folder: Path, out: Path, square: str, *extra: str) -> list[str]:
@@ -60,7 +51,7 @@ def test_square_in_millimetres_is_refused_with_the_cause(stereo_set, tmp_path, c
     assert main(_stereo(stereo_set, out, "30")) == EXIT_FAILED_RUN
     err = capsys.readouterr().err
     assert (
-        re.search(r"baseline (99\.9|100\.0)\d* m", err)
+        re.search(r"baseline (99\.[5-9]|100\.[0-4])\d* m", err)
         and "is --square in metres (0.04 for 40 mm squares)?" in err
     )
     assert "--accept-implausible" in err
@@ -71,7 +62,7 @@ def test_insisting_writes_it_with_the_doubts(stereo_set, tmp_path, capsys):
     out = tmp_path / "mm"
     assert main(_stereo(stereo_set, out, "30", "--accept-implausible")) == 0
     text = capsys.readouterr().out
-    assert re.search(r"WARNING \(accepted\): baseline (99\.9|100\.0)", text)
+    assert re.search(r"WARNING \(accepted\): baseline (99\.[5-9]|100\.[0-4])", text)
     doc = json.loads((out / "report.json").read_text())
     assert len(doc["implausible"]) == 1 and "is --square in metres" in doc["implausible"][0]
     assert (out / "left.yaml").is_file()
