@@ -252,6 +252,21 @@ def read_manifest(folder: str | Path) -> dict[str, Any] | None:
     return doc
 
 
+def check_owner(folder: str | Path, kind: str, command: str) -> None:
+    """Refuse `folder` when its manifest is another command's: a folder belongs to one.
+
+    Raises:
+        ProvenanceError: `folder/manifest.json` exists and its `kind` is not `kind`.
+    """
+    doc = read_manifest(folder)
+    if doc is not None and doc.get("kind") != kind:
+        raise ProvenanceError(
+            f"{folder} holds the outputs of another command ({doc.get('kind')!r}, see its "
+            f"{MANIFEST_NAME}); `pipevision {command}` writes only into a folder of its own: "
+            "choose another output folder"
+        )
+
+
 @contextmanager
 def locked_manifest(folder: str | Path) -> Iterator[dict[str, Any] | None]:
     """Hold an exclusive lock on `folder`'s manifest while reading (and then writing) it."""

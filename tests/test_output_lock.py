@@ -107,3 +107,26 @@ def test_a_refused_batch_leaves_no_empty_folder(small_bag, tmp_path, capsys):
     assert main(["process-bag", str(small_bag), str(missing), "--out", str(out)]) != 0
     assert "missing.bag" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_folder_belongs_to_one_command(small_bag, tmp_path, capsys):
+    """process-bag into a campaign's folder, and a campaign into process-bag's, are refused
+    before anything is written (the other's manifest.json was overwritten before)."""
+    from pipevision.cli import main
+    from pipevision.errors import EXIT_USAGE, ProvenanceError
+    from pipevision.provenance import MANIFEST_NAME, read_manifest, write_manifest
+    from pipevision.runs.campaign import run_campaign
+
+    camp = tmp_path / "campaign"
+    camp.mkdir()
+    write_manifest(camp, {"kind": "sim-campaign"})
+    assert main(["process-bag", str(small_bag), "--out", str(camp), "--no-progress"]) == EXIT_USAGE
+    assert "holds the outputs of another command ('sim-campaign'" in capsys.readouterr().err
+    assert read_manifest(camp) == {"manifest_version": 1, "kind": "sim-campaign"}
+    bags = tmp_path / "bags"
+    assert main(["process-bag", str(small_bag), "--out", str(bags), "--no-progress"]) == 0
+    before = (bags / MANIFEST_NAME).read_text()
+    with pytest.raises(ProvenanceError, match="`pipevision sim campaign` writes only into"):
+        run_campaign(bags, n=1, workers=1)
+    assert (bags / MANIFEST_NAME).read_text() == before
+    assert not (bags / "campaign.csv").exists()

@@ -21,6 +21,7 @@ from pipevision.mission.conditions import CONDITIONS, MissionCondition, get_cond
 from pipevision.mission.schemes import check_scheme
 from pipevision.mission.trial import TrialConfig, TrialResult
 from pipevision.output_lock import output_lock
+from pipevision.provenance import check_owner
 from pipevision.runs.campaign_table import plot_campaign, read_csv, summary_table, write_csv
 
 
@@ -240,6 +241,7 @@ def run_campaign(
         def record(wall: float | None) -> dict[str, Any]:
             return _manifest_record(base, conds, schs, n, seed, run_workers, scheduler, wall)
 
+        check_owner(out, "sim-campaign", "sim campaign")
         done = _finished_rows(out, record(None), resume)
         from pipevision.provenance import write_manifest
 

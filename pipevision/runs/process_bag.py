@@ -41,6 +41,7 @@ from pipevision.io.bags.prefetch import prefetched
 from pipevision.io.bags.source import BagConfig, BagSource, imu_rotation, odometry_camera
 from pipevision.io.results import ResultsWriter
 from pipevision.output_lock import output_lock
+from pipevision.provenance import check_owner
 from pipevision.runs.bag_checks import check_bags, make_out_dir
 from pipevision.runs.bag_manifest import (
     bag_record,
@@ -340,6 +341,7 @@ def _checked_bags(
     """`process_bags` once the folder is held: check every bag, then process them."""
     from tqdm import tqdm
 
+    check_owner(cfg.out_dir, "process-bag", "process-bag")
     total = check_bags(bags, cfg)
     bar = tqdm(total=total, unit="pair", disable=not show_progress)
     try:
