@@ -59,6 +59,7 @@ PACKAGE_OF: dict[str, str] = {
             "dataclass_yaml",
             "errors",
             "housing",
+            "json_types",
             "lens",
             "output_lock",
             "pipe_spec",

@@ -26,9 +26,9 @@ from pipevision.calibration.plausibility import (
     flat_port_doubts,
     refuse_implausible,
 )
-from pipevision.calibration.workflow import _finite_or_null
 from pipevision.cli import main
 from pipevision.errors import EXIT_FAILED_RUN, CalibrationError, ImplausibleCalibration
+from pipevision.json_types import plain_json
 
 TABB = SHARED_DATA / "handeye_tabb1"
 CFG = SyntheticSetConfig(cols=7, rows=5, square_m=0.03, range_m=(0.3, 0.45), max_tilt_deg=45)
@@ -123,8 +123,8 @@ def test_nan_is_refused_even_when_the_user_insists():
 
 def test_report_json_holds_null_where_a_figure_is_nan():
     doc = {"std_t_m": [math.nan, 1.0], "a": {"b": math.inf}, "n": 3, "s": "x"}
-    assert _finite_or_null(doc) == {"std_t_m": [None, 1.0], "a": {"b": None}, "n": 3, "s": "x"}
-    json.dumps(_finite_or_null(doc), allow_nan=False)
+    assert plain_json(doc) == {"std_t_m": [None, 1.0], "a": {"b": None}, "n": 3, "s": "x"}
+    json.dumps(plain_json(doc), allow_nan=False)
 
 
 def test_n_water_fit_needs_lenses_from_air(stereo_set, tmp_path, capsys):

@@ -58,6 +58,7 @@ from pipevision.calibration.system_calib import (
 )
 from pipevision.camera import CameraModel
 from pipevision.errors import CalibrationError, PipevisionError
+from pipevision.json_types import plain_json
 from pipevision.provenance import calibration_record
 from pipevision.robot_protocol import RobotLike
 from pipevision.transforms import check_T
@@ -83,19 +84,8 @@ def expand_glob(pattern: str, what: str) -> list[str]:
     return files
 
 
-def _finite_or_null(value: object) -> object:
-    """`value` with every NaN or inf float replaced by None (JSON has no NaN)."""
-    if isinstance(value, float):
-        return value if np.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite_or_null(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite_or_null(v) for v in value]
-    return value
-
-
 def _write_json(path: Path, doc: dict) -> None:
-    path.write_text(json.dumps(_finite_or_null(doc), indent=1, allow_nan=False))
+    path.write_text(json.dumps(plain_json(doc), indent=1, allow_nan=False))  # NaN as null
 
 
 def run_stereo(
@@ -122,10 +112,10 @@ def run_stereo(
     writes housing.yaml, per_view_error_flat_port.png and report.json's `flat_port` section;
     left.yaml/right.yaml are then the best in-water pinhole approximation.
 
-    A result without physical sense (`calibration.plausibility`: a baseline beyond metres or
-    under a millimetre, a flat-port fit worse than the in-water pinhole or a port beyond 100 mm,
-    NaN) raises `ImplausibleCalibration` and writes nothing, unless `accept_implausible`
-    (then written, its doubts in the summary and in report.json's `implausible`).
+    A result without physical sense (`calibration.plausibility`: a baseline beyond metres, a
+    flat-port fit worse than the in-water pinhole or a port beyond 100 mm, NaN) raises
+    `ImplausibleCalibration` and writes nothing, unless `accept_implausible` (then written,
+    its doubts in the summary and in report.json's `implausible`).
 
     Returns:
         (the calibration, the one-screen summary).

@@ -14,7 +14,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TextIO
@@ -22,6 +21,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from pipevision.errors import PipevisionError, ProvenanceError
+from pipevision.json_types import plain_json
 
 FORMATS = ("jsonl", "csv")
 _VEC = ("axis_point", "axis_dir", "end_point")  # (3,) vectors of the detect --json object
@@ -37,21 +37,6 @@ CSV_COLUMNS: tuple[str, ...] = (
     "diagnostics",
     "extra",
 )
-
-
-def plain_json(value: Any) -> Any:
-    """`value` as JSON types: arrays to lists, numpy scalars to Python, nan to None."""
-    if isinstance(value, np.ndarray):
-        return plain_json(value.tolist())
-    if isinstance(value, Mapping):
-        return {str(k): plain_json(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [plain_json(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def json_row(result: Mapping[str, Any], stamp_ns: int, seq: int) -> dict[str, Any]:

@@ -37,8 +37,8 @@ import numpy as np
 import zmq
 
 from pipevision.errors import ConfigError, OutputError
-from pipevision.io.results import plain_json
 from pipevision.io.stream import contract
+from pipevision.json_types import plain_json
 from pipevision.transforms import quat_xyzw
 
 DEFAULT_ENDPOINT = "tcp://127.0.0.1:5556"
