@@ -103,11 +103,8 @@ def output_lock(
             os.ftruncate(fd, 0)  # released: an empty lock file names no holder
             fcntl.flock(fd, fcntl.LOCK_UN)
     except PipevisionError:
-        os.close(fd)
-        fd = -1
-        if discard_if_refused:
+        if discard_if_refused:  # an open descriptor does not keep a file or folder from removal
             discard_if_empty(folder)
         raise
     finally:
-        if fd >= 0:
-            os.close(fd)
+        os.close(fd)

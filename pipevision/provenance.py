@@ -157,10 +157,11 @@ def sampled_sha256(path: str | Path) -> str:
     with open(path, "rb") as f:
         size = os.fstat(f.fileno()).st_size
         h.update(size.to_bytes(8, "little"))
+        tail = max(0, size - TAIL_BYTES)
         stops = {min(size, (size * i) // SAMPLES) for i in range(SAMPLES)}
-        for start in sorted(stops | {max(0, size - TAIL_BYTES)}):
+        for start in sorted(stops | {tail}):
             f.seek(start)
-            h.update(f.read(TAIL_BYTES if start == max(0, size - TAIL_BYTES) else SAMPLE_BYTES))
+            h.update(f.read(TAIL_BYTES if start == tail else SAMPLE_BYTES))
     return h.hexdigest()
 
 
@@ -339,7 +340,7 @@ def _input_changes(old: list[Mapping[str, Any]], new: list[Mapping[str, Any]]) -
             a, b = o[name], n[name]
             if a.get("size") != b.get("size"):
                 out.append(f"input {name} modified (size {a.get('size')} -> {b.get('size')} bytes)")
-            elif _content(a) != _content(b):
+            elif None not in (_content(a), _content(b)) and _content(a) != _content(b):
                 out.append(
                     f"input {name} has other contents (sampled sha256 {_short(_content(a))} -> "
                     f"{_short(_content(b))}) under the same name and size: another recording?"
@@ -349,11 +350,17 @@ def _input_changes(old: list[Mapping[str, Any]], new: list[Mapping[str, Any]]) -
     return out
 
 
-def _content(item: Mapping[str, Any]) -> Any:
-    """The content hash of an input record: its own, or its files' (None in older records)."""
-    if "files" in item:
-        return [f.get("sampled_sha256") for f in item["files"].values()]
-    return item.get("sampled_sha256")
+def _content(item: Mapping[str, Any]) -> str | None:
+    """The content hash of an input record: its own, or one over its files' (a folder's).
+
+    None in records made before content hashes (they are compared by size and mtime only).
+    """
+    if "files" not in item:
+        return item.get("sampled_sha256")
+    hashes = [f.get("sampled_sha256") for f in item["files"].values()]
+    if None in hashes:
+        return None
+    return hashlib.sha256("".join(hashes).encode()).hexdigest()
 
 
 def _when(item: Mapping[str, Any]) -> str:

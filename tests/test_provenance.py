@@ -355,3 +355,11 @@ def test_another_recording_with_the_same_name_size_and_mtime_is_told_apart(tmp_p
     os.utime(b, ns=(a.stat().st_atime_ns, a.stat().st_mtime_ns))
     (line,) = _input_changes([input_record(folder_a)], [input_record(folder_b)])
     assert "has other contents" in line
+
+
+def test_a_record_from_before_content_hashes_is_compared_by_size_and_mtime(tmp_path):
+    bag = tmp_path / "run.bag"
+    bag.write_bytes(b"x" * 1000)
+    new = input_record(bag)
+    old = {k: v for k, v in new.items() if k != "sampled_sha256"}
+    assert _input_changes([old], [new]) == []
