@@ -132,4 +132,4 @@ def test_n_water_fit_needs_lenses_from_air(stereo_set, tmp_path, capsys):
     assert main(args) == 2
     assert "--n-water fit: needs the lenses from air (--air-calib DIR)" in capsys.readouterr().err
     assert main([*args[:-1], "fat"]) == 2
-    assert "--n-water" in capsys.readouterr().err
+    assert "--n-water: expected a finite number > 0 or 'fit', got 'fat'" in capsys.readouterr().err

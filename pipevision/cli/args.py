@@ -56,7 +56,14 @@ def positive(text: str) -> float:
 
 def positive_or_fit(text: str) -> float | str:
     """Type: a finite number > 0, or the word 'fit' (estimate it)."""
-    return "fit" if text.strip().lower() == "fit" else positive(text)
+    if text.strip().lower() == "fit":
+        return "fit"
+    try:
+        return positive(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"expected a finite number > 0 or 'fit', got {text!r}"
+        ) from None
 
 
 def non_negative(text: str) -> float:
