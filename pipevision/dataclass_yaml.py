@@ -29,6 +29,7 @@ import numpy as np
 import yaml
 
 from pipevision.errors import ConfigError, PipevisionError
+from pipevision.user_files import read_yaml_file
 
 T = TypeVar("T")
 #: Numbers in exponent form without a dot (1e-3), which YAML 1.1 leaves as strings.
@@ -43,16 +44,7 @@ def load_config(path: str | Path, cls: type[T]) -> T:
         ConfigError: the file is unreadable or not YAML, or a key is unknown or of a wrong type.
     """
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as err:
-        raise ConfigError(
-            f"cannot read config file {p}: {err}; pass an existing YAML file"
-        ) from err
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f"config file {p} is not valid YAML: {err}") from err
+    doc = read_yaml_file(p, ConfigError, "config file")
     try:
         return config_from_dict(cls, {} if doc is None else doc)
     except ConfigError as err:

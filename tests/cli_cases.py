@@ -16,21 +16,10 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from cli_case import Case
+from cli_cases_files import FILE_CASES, make_wrong_files
+
 from pipevision.cli import main
-
-
-@dataclass(frozen=True)
-class Case:
-    """One command line, the exit code it must give and words its error line must hold."""
-
-    what: str  # the mistake, in a few words (the doc table's first column)
-    argv: str  # the command line after `pipevision`, with {pair} {file} {tmp} placeholders
-    code: int  # expected exit code
-    words: tuple[str, ...] = ()  # words the error line (or, for code 0, stdout) must hold
-    stdout: tuple[str, ...] = ()  # words stdout must hold (a result kept despite an error)
-    setup: str | None = None  # "ipc_busy": another publisher holds {tmp}/busy.ipc
-    render: bool = False  # needs a rendered pair (a pipe in view); the others take blank images
-
 
 C = Case
 PAIR = "--calib {pair}/calib {pair}/left.png {pair}/right.png"
@@ -84,9 +73,7 @@ CASES: tuple[Case, ...] = (
         "rerun to an unwritable path",
         f"detect {PAIR} --rerun {{file}}/x.rrd",
         4,
-        ("--rerun", "cannot write"),
-        stdout=("pipe axis",),
-        render=True,
+        ("--rerun", "cannot write", "is a file"),
     ),  # fmt: skip
     C("missing calibration folder", "detect --calib {tmp}/nope a.png b.png", 3, ("nope",)),
     C(
@@ -135,7 +122,7 @@ CASES: tuple[Case, ...] = (
         ("vision period", "multiple of the arm period"),
     ),  # fmt: skip
     C("trial: negative seed", "sim trial --seed -1", 2, ("--seed", ">= 0")),
-    C("trial: zero scale", "sim trial --scale 0", 2, ("--scale", "> 0")),
+    C("trial: zero scale", "sim trial --scale 0", 2, ("--scale", "0.05-2")),
     C("trial: unsupported scale", "sim trial --scale 0.3", 2, ("image_scale",)),
     C("campaign: negative n", "sim campaign --n -3 --out {tmp}/c", 2, ("--n", ">= 1", "-3")),
     C("campaign: zero n", "sim campaign --n 0 --out {tmp}/c", 2, ("--n", ">= 1")),
@@ -308,7 +295,7 @@ CASES: tuple[Case, ...] = (
         "bag: not a bag",
         "process-bag {file} --out {tmp}/out --no-progress",
         3,
-        ("truth.json", "cannot open the bag"),
+        ("truth.json", "text file, not a bag"),
     ),  # fmt: skip
     # stream
     C(
@@ -434,8 +421,8 @@ CASES: tuple[Case, ...] = (
     # view
     C("missing recording", "view {tmp}/none.rrd --verify", 3, ("none.rrd", "not found")),
     C("not a recording", "view {file} --verify", 3, ("truth.json", "not a rerun recording")),
-    C("view port 0", "view x.rrd --web --port 0", 2, ("--port", "1-65535")),
-    C("view port 70000", "view x.rrd --web --port 70000", 2, ("--port", "1-65535")),
+    C("view port 0", "view x.rrd --web --port 0", 2, ("--port", "1-65534")),
+    C("view port 70000", "view x.rrd --web --port 70000", 2, ("--port", "1-65534")),
     # config (settings files)
     C("config without what", "config", 2, ("--defaults",)),
     C(
@@ -453,6 +440,7 @@ CASES: tuple[Case, ...] = (
     C("settings file missing", f"detect {PAIR} --config {{tmp}}/none.yaml", 2, ("none.yaml",)),
     C("settings file not a mapping", "config --check {pair}/list.yaml", 2, ("list.yaml",)),
     C("settings file checked", "config --check {pair}/bad_type.yaml", 2, ("radius_m", "big")),
+    *FILE_CASES,
 )
 
 
@@ -525,7 +513,8 @@ def make_fixtures(root: Path, render: bool = True) -> dict[str, str]:
         shutil.copy(pair / f"{side}.png", pair / "run[1]" / f"{side}.png")
         for i in range(3):
             shutil.copy(pair / f"{side}.png", pair / "views" / f"{side}{i}.png")
-    return {"pair": str(pair), "file": str(pair / "truth.json")}
+    wrong = make_wrong_files(root, pair)
+    return {"pair": str(pair), "file": str(pair / "truth.json"), "wrong": str(wrong)}
 
 
 @dataclass(frozen=True)

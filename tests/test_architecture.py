@@ -69,6 +69,7 @@ PACKAGE_OF: dict[str, str] = {
             "robot_protocol",
             "stereo",
             "transforms",
+            "user_files",
             "vehicle_params",
         )
     },

@@ -131,7 +131,7 @@ def test_a_partial_file_overrides_only_its_keys(tmp_path):
         ("tracker: 3\n", "tracker: expected a mapping of keys, got 3"),
         ("- 1\n- 2\n", "top level: expected a mapping of keys"),
         ("detect2d: {roi: {hue_scale: bogus}}\n", "detect2d.roi: hue_scale 'bogus' unknown"),
-        ("radius_m: [0.05\n", "is not valid YAML"),
+        ("radius_m: [0.05\n", "not valid YAML"),
     ],
 )
 def test_errors_name_the_file_and_the_key(tmp_path, text, words):
@@ -144,7 +144,7 @@ def test_errors_name_the_file_and_the_key(tmp_path, text, words):
 
 
 def test_a_missing_file_is_a_config_error(tmp_path):
-    with pytest.raises(ConfigError, match="cannot read config file .*nope.yaml"):
+    with pytest.raises(ConfigError, match="config file .*nope.yaml: file not found"):
         load_pipeline_config(tmp_path / "nope.yaml")
 
 

@@ -16,28 +16,19 @@ import yaml
 from pipevision.camera import CameraModel
 from pipevision.errors import CalibrationError
 from pipevision.transforms import check_T
+from pipevision.user_files import read_yaml_file
 
 # |R^T R - I| allowed in a file's rotation: ROS tools often write only 5-6 significant digits.
 # Rotations within it are snapped to the nearest rotation matrix.
 ROT_TOL = 1e-4
-_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's when PyYAML has it
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """The YAML mapping in a file (CalibrationError when missing, unreadable or not a map)."""
     path = Path(path)
-    if not path.is_file():
-        raise CalibrationError(f"{path}: file not found; pass the folder or file of a calibration")
-    try:
-        data = path.read_bytes()
-    except OSError as err:
-        raise CalibrationError(f"{path}: cannot be read ({err.strerror or err})") from err
-    try:
-        doc = yaml.load(data, Loader=_SAFE_LOADER)
-    # PyYAML raises ValueError for impossible dates (2001-13-45) and RecursionError for deep
-    # nesting, besides its own YAMLError (bad UTF-8 included)
-    except (yaml.YAMLError, ValueError, OverflowError, RecursionError) as err:
-        raise CalibrationError(f"{path}: not valid YAML: {err}") from err
+    doc = read_yaml_file(
+        path, CalibrationError, "calibration file", "pass the folder or file of a calibration"
+    )
     if not isinstance(doc, dict):
         raise CalibrationError(
             f"{path}: expected a YAML mapping of fields, got {type(doc).__name__}"

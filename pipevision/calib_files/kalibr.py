@@ -70,6 +70,13 @@ def load_kalibr(path: str | Path) -> StereoRig:
     """Read cam0 (left) and cam1 (right) of a Kalibr camchain.yaml (pinhole, radtan/equidistant)."""
     path = Path(path)
     doc = read_yaml(path)
+    extra = sorted(k for k in doc if str(k).startswith("cam") and k not in ("cam0", "cam1"))
+    if extra:
+        raise CalibrationError(
+            f"{path}: a camchain of {len(extra) + 2} cameras (cam0, cam1, {', '.join(extra)}); "
+            "pipevision uses one stereo pair: write a camchain with only the pair's cam0 (left) "
+            "and cam1 (right)"
+        )
     cams = []
     for i, name in enumerate(("left", "right")):
         what = "a camera mapping (Kalibr camchain with 2 cameras)"

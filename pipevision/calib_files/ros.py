@@ -29,6 +29,7 @@ from pipevision.camera import CameraModel
 from pipevision.errors import CalibrationError
 from pipevision.stereo import Rectification, StereoRig
 from pipevision.transforms import make_T
+from pipevision.user_files import path_problem
 
 _ROS_N_COEFFS = {"plumb_bob": (4, 5), "rational_polynomial": (8,), "equidistant": (4,)}
 
@@ -157,11 +158,18 @@ def load_stereo(folder: str | Path) -> StereoRig:
     X_right = R2^T R1 X_left + R2^T (Tx / fx', Ty / fy', 0).
     """
     folder = Path(folder)
+    if folder.is_file() and folder.suffix.lower() in (".yaml", ".yml"):
+        return load_kalibr(folder)  # a camchain.yaml named directly
     if not folder.is_dir():
-        raise CalibrationError(f"{folder}: calibration folder not found")
+        problem = path_problem(folder) or "is a file, not a calibration folder"
+        raise CalibrationError(
+            f"{folder}: {problem.replace('file not found', 'calibration folder not found')}; "
+            "pass the folder holding left.yaml and right.yaml, or a Kalibr camchain.yaml"
+        )
     names = [n for n in ("left.yaml", "right.yaml") if (folder / n).is_file()]
-    if not names and (folder / "camchain.yaml").is_file():
-        return load_kalibr(folder / "camchain.yaml")
+    kalibr = folder / "camchain.yaml"
+    if not names and kalibr.is_file():
+        return load_kalibr(kalibr)
     if len(names) < 2:
         missing = sorted({"left.yaml", "right.yaml"} - set(names))
         raise CalibrationError(
@@ -172,9 +180,46 @@ def load_stereo(folder: str | Path) -> StereoRig:
     t = np.array([P2[0, 3] / P2[0, 0], P2[1, 3] / P2[1, 1], 0.0])
     T_right_left = make_T(R2.T @ R1, R2.T @ t)
     try:
-        return StereoRig(left, right, T_right_left)
+        rig = StereoRig(left, right, T_right_left)
     except CalibrationError as err:
         raise CalibrationError(f"{folder}: {err}") from err
+    if kalibr.is_file():
+        disagreement = rig_difference(rig, load_kalibr(kalibr))
+        if disagreement:
+            raise CalibrationError(
+                f"{folder}: left.yaml/right.yaml and camchain.yaml describe different rigs "
+                f"({disagreement}); one is stale: remove it, or pass the camchain.yaml itself "
+                "as --calib"
+            )
+    return rig
+
+
+def rig_difference(a: StereoRig, b: StereoRig) -> str:
+    """How two rigs differ beyond what a file's rounding explains, "" when they agree.
+
+    Tolerances: 0.1 % in a focal length or 0.5 px in a principal point, 1e-3 in a distortion
+    coefficient, 1 mm in the baseline, 1 mrad in the rotation between the cameras.
+    """
+    for side, ca, cb in (("left", a.left, b.left), ("right", a.right, b.right)):
+        if (ca.width, ca.height) != (cb.width, cb.height):
+            return f"{side} image {ca.width}x{ca.height} vs {cb.width}x{cb.height}"
+        fa, fb = np.diag(ca.K)[:2], np.diag(cb.K)[:2]
+        if np.any(np.abs(fa - fb) > 1e-3 * np.abs(fb)):
+            return f"{side} focal length {fa.round(1).tolist()} vs {fb.round(1).tolist()} px"
+        if np.any(np.abs(ca.K[:2, 2] - cb.K[:2, 2]) > 0.5):
+            return f"{side} principal point {ca.K[:2, 2].round(1)} vs {cb.K[:2, 2].round(1)} px"
+        n = max(len(ca.D), len(cb.D))
+        da, db = np.pad(ca.D, (0, n - len(ca.D))), np.pad(cb.D, (0, n - len(cb.D)))
+        if ca.distortion_model != cb.distortion_model or np.any(np.abs(da - db) > 1e-3):
+            return f"{side} distortion {ca.distortion_model} {da.round(4)} vs {db.round(4)}"
+    ta, tb = a.T_right_left[:3, 3], b.T_right_left[:3, 3]
+    if np.linalg.norm(ta - tb) > 1e-3:
+        return f"baseline {ta.round(4).tolist()} vs {tb.round(4).tolist()} m"
+    dR = a.T_right_left[:3, :3].T @ b.T_right_left[:3, :3]
+    angle = float(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1.0, 1.0)))
+    if angle > 1e-3:
+        return f"rotation between the cameras {np.degrees(angle):.2f} deg apart"
+    return ""
 
 
 def load_stereo_rectification(folder: str | Path) -> Rectification:

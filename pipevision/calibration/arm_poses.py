@@ -19,10 +19,10 @@ import os
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from pipevision.errors import CalibrationError
 from pipevision.transforms import check_T, invert_T
+from pipevision.user_files import read_text_file, read_yaml_file
 
 POSE_CONVENTIONS = ("T_base_gripper", "T_gripper_base")
 UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
@@ -31,20 +31,14 @@ UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
 def load_joint_states(path: str | Path, n_joints: int = 7) -> dict[str, np.ndarray]:
     """Read per-image joint states (CSV or YAML) as {image file name: (n_joints,) [rad]}."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise CalibrationError(f"cannot read joint states {path}: {err}") from err
     rows: dict[str, list] = {}
     if path.suffix.lower() in (".yaml", ".yml"):
-        try:
-            doc = yaml.safe_load(text)
-        except yaml.YAMLError as err:
-            raise CalibrationError(f"{path} is not valid YAML: {err}") from err
+        doc = read_yaml_file(path, CalibrationError, "joint states file")
         if not isinstance(doc, dict):
             raise CalibrationError(f"{path}: expected a mapping 'image: [q1, ...]', got {doc!r}")
         rows = {str(k): v for k, v in doc.items()}
     else:
+        text = read_text_file(path, CalibrationError, "joint states file")
         reader = csv.reader(line for line in text.splitlines() if line.strip())
         header = next(reader, None)
         if not header or header[0].strip().lower() != "image":

@@ -94,6 +94,22 @@ def port(text: str) -> int:
     return x
 
 
+def image_scale(text: str) -> float:
+    """Type: an image scale of the 1292x964 cameras, 0.05-2 (1: full size; 0.05: 65x48)."""
+    x = _number(text)
+    _require(
+        0.05 <= x <= 2.0, "an image scale in 0.05-2 of 1292x964 (1: full size, 0.5: 646x482)", text
+    )
+    return x
+
+
+def web_port(text: str) -> int:
+    """Type: a web viewer's TCP port, 1-65534 (its gRPC server takes the next one)."""
+    x = _integer(text)
+    _require(1 <= x <= 65534, "a port in 1-65534 (the gRPC server takes the next port)", text)
+    return x
+
+
 def bit_depth(text: str) -> int:
     """Type: the bits per sample actually used in 16-bit images (8-16, e.g. 12)."""
     x = _integer(text)

@@ -52,7 +52,7 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=types.seed, default=0, help="seed of the trial, as the plant's")
     p.add_argument(
         "--scale",
-        type=types.positive,
+        type=types.image_scale,
         default=0.5,
         help="image scale of the poses' camera, as the plant's",
     )

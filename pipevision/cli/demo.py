@@ -16,7 +16,7 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--condition", default=None, choices=types.MISSION_CONDITIONS, metavar="NAME",
                    help="mission condition (default dvl_filtered_compensation): "
                    + types.MISSION_NAMES)  # fmt: skip
-    p.add_argument("--scale", type=types.positive, default=0.5, help="of 1292x964: 1, 0.5, 0.25")
+    p.add_argument("--scale", type=types.image_scale, default=0.5, help="of 1292x964: 1, 0.5, 0.25")
     p.add_argument(
         "--perception",
         default="pipeline",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from pipevision.cli import args as types
 from pipevision.cli.config import add_config, pipeline_config
@@ -52,10 +53,12 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Detect, print the result, then log it (a logging failure leaves the result printed)."""
-    from pipevision.runs.detect_files import detect_files, log_detection
+    from pipevision.runs.detect_files import check_rerun_file, detect_files, log_detection
     from pipevision.vision.detection_text import format_detection
 
     cfg = pipeline_config(args)
+    if args.rerun and args.rerun.endswith(".rrd"):
+        check_rerun_file(Path(args.rerun))
     result = detect_files(
         args.calib,
         args.left,

@@ -19,7 +19,7 @@ def add(sub: argparse._SubParsersAction) -> None:
     ssub = p.add_subparsers(dest="sim_command", metavar="WHAT")
 
     def common(q: argparse.ArgumentParser) -> None:
-        q.add_argument("--scale", type=types.positive, default=0.125, help="0.125: 162x120")
+        q.add_argument("--scale", type=types.image_scale, default=0.125, help="0.125: 162x120")
         q.add_argument("--perception", default="truth", choices=("truth", "pipeline"),
                        help="truth: the renderer's pipe pose with noise; pipeline: the vision "
                        "pipeline on rendered pairs")  # fmt: skip
@@ -93,7 +93,7 @@ def add_plant(ssub: argparse._SubParsersAction) -> None:
                    help="mission condition (default dvl_filtered_compensation): "
                    + types.MISSION_NAMES)  # fmt: skip
     q.add_argument("--seed", type=types.seed, default=0, help="seed of the world and noise")
-    q.add_argument("--scale", type=types.positive, default=0.5,
+    q.add_argument("--scale", type=types.image_scale, default=0.5,
                    help="rendered image scale of 1292x964: 1, 0.5, 0.25, 0.125")  # fmt: skip
     q.add_argument(
         "--start",

@@ -37,7 +37,7 @@ def add(sub: argparse._SubParsersAction) -> None:
                    help="render: water condition: " + types.WATER_NAMES)  # fmt: skip
     p.add_argument(
         "--scale",
-        type=types.positive,
+        type=types.image_scale,
         default=0.5,
         help="render, sim: image scale of calib/sim (sim: the plant's --scale)",
     )

@@ -12,7 +12,8 @@ def add(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("view", help="open a saved rerun recording (.rrd)")
     p.add_argument("file", help="the .rrd file")
     p.add_argument("--web", action="store_true", help="serve a web viewer instead of a window")
-    p.add_argument("--port", type=types.port, default=None, help="web viewer port (1-65535)")
+    p.add_argument("--port", type=types.web_port, default=None,
+                   help="web viewer port (1-65534; gRPC takes the next one)")  # fmt: skip
     p.add_argument("--host", default="127.0.0.1",
                    help="address the web viewer binds (default 127.0.0.1: this machine only; "
                    "0.0.0.0 lets anyone on the network read the recording)")  # fmt: skip

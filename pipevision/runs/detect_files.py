@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from pipevision.calib_files import load_stereo
 from pipevision.errors import OutputError
 from pipevision.io.images import read_bgr
 from pipevision.vision.detection import Detection
@@ -44,7 +46,9 @@ def detect_files(
         q_arm: (7,) arm joint angles [rad] (masks the arm), or None.
         bit_depth: bits actually used by 16-bit images (None: guessed by `read_bgr`).
     """
-    pipeline = Pipeline.from_calib(calib, config)
+    # every input is read before the pipeline is built: a wrong file is reported at once, not
+    # after a first run's kernel compilation
+    load_stereo(calib)
     frame = StereoFrame(
         read_bgr(left, bit_depth=bit_depth),
         read_bgr(right, bit_depth=bit_depth),
@@ -53,6 +57,7 @@ def detect_files(
         gravity_cam=gravity_cam,
         source=str(left),
     )
+    pipeline = Pipeline.from_calib(calib, config)
     return DetectRun(pipeline.process(frame), frame, pipeline)
 
 
@@ -65,7 +70,8 @@ def log_detection(target: str, run: DetectRun) -> str:
     from pipevision.io.rerun.log import RerunLogger, detection_overlays
 
     if target.endswith(".rrd"):
-        _check_writable(Path(target))
+        check_rerun_file(Path(target))
+        Path(target).parent.mkdir(parents=True, exist_ok=True)
     try:
         logger = RerunLogger(target, rig=run.pipeline.rig)
         masks, lines = detection_overlays(run.detection, run.frame.left.shape[:2])
@@ -76,14 +82,32 @@ def log_detection(target: str, run: DetectRun) -> str:
     return logger.url or target
 
 
-def _check_writable(path: Path) -> None:
-    """OutputError unless `path` can be created (its folder made, a file opened in it)."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open("ab"):
-            pass
-    except OSError as err:
+def check_rerun_file(path: Path) -> None:
+    """OutputError unless a recording can be written at `path`; creates nothing.
+
+    Called before the work, so that `--rerun /proc/x.rrd` fails at once rather than after it.
+    """
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    why = None
+    if path.is_dir():
+        why = "it is a folder"
+    elif not folder.is_dir():
+        why = f"{folder} is a file, not a folder"
+    elif not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        why = f"{folder} is not writable"
+    elif _special_filesystem(folder):
+        why = f"{folder} is a kernel file system, not a place for files"
+    if why is not None:
         raise OutputError(
-            f"--rerun {path}: cannot write there ({err.strerror or err}); "
-            "pass a .rrd path in a writable folder"
-        ) from err
+            f"--rerun {path}: cannot write there ({why}); pass a .rrd path in a writable folder"
+        )
+
+
+def _special_filesystem(folder: Path) -> bool:
+    """True under /proc, /sys and /dev, where a root user passes os.access but cannot create."""
+    resolved = folder.resolve()
+    return any(
+        resolved == Path(p) or Path(p) in resolved.parents for p in ("/proc", "/sys", "/dev")
+    )

@@ -19,6 +19,7 @@ from rosbags.image import ImageError as RosImageError
 from rosbags.image import message_to_cvimage
 
 from pipevision.errors import BagFormatError
+from pipevision.io.bags.sniff import repair_hint, why_not_a_bag
 
 
 def decode_image(msg: Any, where: str) -> np.ndarray:
@@ -102,22 +103,21 @@ def open_bag(path: str | Path) -> Iterator[AnyReader]:
 def open_reader(path: str | Path) -> AnyReader:
     """An opened AnyReader (the caller closes it); errors as BagFormatError (`open_bag`)."""
     path = Path(path)
-    if not path.exists():
-        raise BagFormatError(f"{path}: bag not found; check the path")
     if path.is_file() and path.stat().st_size == 0:
         raise BagFormatError(
             f"{path}: the bag is an empty file (0 bytes): nothing was recorded into it (the "
             "recorder was stopped before it wrote the bag header); record again, or leave it out"
         )
+    why = why_not_a_bag(path)
+    if why is not None:
+        raise BagFormatError(why)
     try:
         reader = AnyReader([path])
         reader.open()
     except Exception as err:  # rosbags raises several types (reader, storage, sqlite, mcap)
         raise BagFormatError(
-            f"{path}: cannot open the bag ({type(err).__name__}: {err}); expected a ROS 1 .bag "
-            "or a ROS 2 bag folder (metadata.yaml + .db3/.mcap). A truncated bag (recording cut "
-            "short) must be repaired first: `rosbag reindex` (ROS 1), `mcap recover` (mcap), "
-            "`ros2 bag reindex` (ROS 2)"
+            f"{path}: cannot open the bag ({type(err).__name__}: {err}); if the recording was "
+            f"cut short, {repair_hint(path)}"
         ) from err
     return reader
 

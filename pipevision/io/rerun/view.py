@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import quote
 
-from pipevision.errors import OutputError, PipevisionError
+from pipevision.errors import OutputError, PipevisionError, UsageError
 
 #: Where a local viewer listens unless asked otherwise (`view_recording(host=...)`).
 LOCALHOST = "127.0.0.1"
@@ -167,6 +167,7 @@ def view_recording(
 
     Raises:
         OutputError: a port is already in use.
+        UsageError: the gRPC port (`port` + 1) is beyond 65535.
     """
     cmd = [rerun_executable(), str(_existing(path))]
     if web:
@@ -174,6 +175,11 @@ def view_recording(
         grpc_port = (
             (GRPC_PORT if port == WEB_PORT else port + 1) if grpc_port is None else grpc_port
         )
+        if not 1 <= grpc_port <= 65535:
+            raise UsageError(
+                f"--port {port}: the gRPC server takes the next port, {grpc_port}, which is "
+                "beyond 65535; pass a web viewer port of at most 65534"
+            )
         _check_port_free(host, port, "web viewer")
         _check_port_free(host, grpc_port, "gRPC server", " (the web viewer's port + 1)")
         cmd += ["--web-viewer", "--bind", host, "--web-viewer-port", str(port)]
