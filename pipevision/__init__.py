@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from pipevision.io.stream.poses import PosePublisher, PoseSubscriber
     from pipevision.mission.loop import closed_loop
     from pipevision.mission.trial import TrialConfig, TrialResult
+    from pipevision.package_data import SIM_CALIB
     from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
     from pipevision.robot import RobotModel
     from pipevision.robot_protocol import RobotLike
@@ -57,6 +58,7 @@ _LAZY: dict[str, str] = {
     "dump_pipeline_config": "pipevision.vision.config_file",
     "PIPE_RADIUS_M": "pipevision.pipe_spec",
     "PIPE_LENGTH_M": "pipevision.pipe_spec",
+    "SIM_CALIB": "pipevision.package_data",
     # cameras and calibration files
     "CameraModel": "pipevision.camera",
     "StereoRig": "pipevision.stereo",
@@ -108,6 +110,7 @@ __all__ = [
     "dump_pipeline_config",
     "PIPE_RADIUS_M",
     "PIPE_LENGTH_M",
+    "SIM_CALIB",
     "CameraModel",
     "StereoRig",
     "load_stereo",

@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from pipevision.errors import ModelError
+from pipevision.package_data import UVMS_URDF
 from pipevision.transforms import invert_T, make_T
 
 ARM_JOINT_NAMES = tuple(f"arm_joint_{i}" for i in range(1, 8))
@@ -133,12 +134,8 @@ def _child(joint: ET.Element) -> str | None:
 
 
 def default_urdf_path() -> Path:
-    """Path of the packaged MARIS-like UVMS URDF (data/maris_uvms.urdf)."""
-    here = Path(__file__).resolve().parent
-    for candidate in (here / "data" / "maris_uvms.urdf", here.parent / "data" / "maris_uvms.urdf"):
-        if candidate.is_file():
-            return candidate
-    return here.parent / "data" / "maris_uvms.urdf"
+    """Path of the packaged MARIS-like UVMS URDF (`pipevision/data/maris_uvms.urdf`)."""
+    return UVMS_URDF
 
 
 class RobotModel:

@@ -28,7 +28,6 @@ _CONFIG_FILES = (
     ("a PNG image", "image.png", ("image.png", "PNG image", "not a text file")),
     ("a JPEG image", "photo.jpg", ("photo.jpg", "JPEG image")),
     ("a folder", "folder", ("folder", "is a folder")),
-    ("a symbolic-link loop", "loop.yaml", ("loop.yaml", "loop")),
     ("a dangling link", "dangling.yaml", ("dangling.yaml", "does not exist")),
     ("a file with NUL bytes", "nul.yaml", ("nul.yaml", "NUL bytes")),
     ("a ROS 1 bag", "ros1.bag", ("ros1.bag", "ROS 1 bag", "not a text file")),

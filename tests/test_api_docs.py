@@ -1,9 +1,11 @@
-"""The top-level API: cheap to import, every name resolves, and docs/api.md's examples run."""
+"""The top-level API: cheap to import, and every name resolves and is documented in docs/api.md.
+
+The examples of docs/api.md (and every other doc) run as scripts in tests/test_doc_examples.py.
+"""
 
 from __future__ import annotations
 
 import os
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -14,7 +16,6 @@ import pipevision
 
 REPO = Path(__file__).resolve().parents[1]
 API_MD = REPO / "docs" / "api.md"
-BLOCKS = re.findall(r"```python\n(.*?)```", API_MD.read_text(), flags=re.S)
 
 
 def test_import_pipevision_loads_no_heavy_dependency():
@@ -35,18 +36,3 @@ def test_every_public_name_resolves_and_is_documented():
     assert set(dir(pipevision)) >= set(pipevision.__all__)
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         _ = pipevision.nope  # type: ignore[attr-defined]
-
-
-def _marks(block: str) -> list[pytest.MarkDecorator]:
-    return [pytest.mark.slow] if block.startswith("# slow") else []
-
-
-@pytest.mark.parametrize(
-    "block",
-    [pytest.param(b, marks=_marks(b), id=f"block{i}") for i, b in enumerate(BLOCKS)],
-)
-def test_api_doc_example_runs(block, tmp_path, monkeypatch):
-    (tmp_path / "calib").symlink_to(REPO / "calib")
-    (tmp_path / "out").mkdir()
-    monkeypatch.chdir(tmp_path)
-    exec(compile(block, f"docs/api.md block {BLOCKS.index(block)}", "exec"), {})

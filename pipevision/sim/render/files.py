@@ -12,10 +12,11 @@ import numpy as np
 
 from pipevision.calib_files import load_stereo, save_stereo
 from pipevision.errors import ConfigError, OutputError
+from pipevision.package_data import SIM_CALIB
 from pipevision.sim.render.renderer import RenderedPair, Renderer
 from pipevision.sim.render.scenario import ScenarioConfig, random_scene
 
-DEFAULT_CALIB = Path(__file__).resolve().parents[3] / "calib" / "sim"
+DEFAULT_CALIB = SIM_CALIB  # the packaged simulated rig
 
 
 def render_seeded(

@@ -24,6 +24,7 @@ from functools import lru_cache
 import numpy as np
 
 from pipevision.camera import CameraModel
+from pipevision.jit_cache import note_compiling
 from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import kernels as kern
 from pipevision.vision.edges.types import EdgeConfig
@@ -113,6 +114,9 @@ def warm_up() -> None:
     from pipevision.vision.edges import band_fits as bf
     from pipevision.vision.edges import band_terminals as bt
     from pipevision.vision.edges.find import _fractions
+
+    kernel_files = [m.__file__ for m in (bf, bt, bk, kern) if m.__file__]
+    note_compiling([*kernel_files, __file__], "edge kernels")
 
     cam = CameraModel(8, 8, np.array([[8.0, 0, 4], [0, 8.0, 4], [0, 0, 1]]), np.zeros(5))
     roi = np.zeros((4, 4), bool)

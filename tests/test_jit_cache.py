@@ -1,0 +1,44 @@
+"""The first-run notice of numba compilation (jit_cache.py): said when a cache is missing/stale."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pipevision.jit_cache as jit
+
+
+def test_missing_then_current_then_stale_cache(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setattr(jit, "_SAID", set())
+    source = tmp_path / "kern.py"
+    source.write_text("x = 1\n")
+    assert not jit.is_cached(source)
+    assert jit.note_compiling([source], "test kernels")
+    assert "compiling the test kernels" in capsys.readouterr().err
+    assert not jit.note_compiling([source], "test kernels")  # once per process
+    index = tmp_path / "__pycache__" / "kern.f-1.py311.nbi"
+    index.parent.mkdir()
+    index.write_bytes(b"")
+    assert jit.is_cached(source)
+    old = source.stat().st_mtime - 100
+    os.utime(index, (old, old))
+    assert not jit.is_cached(source)  # the module changed after its kernels were cached
+
+
+def test_numba_cache_dir_is_searched(tmp_path, monkeypatch):
+    source = tmp_path / "pkg" / "kern.py"
+    source.parent.mkdir()
+    source.write_text("x = 1\n")
+    cache = tmp_path / "cache"
+    (cache / "deep" / "pkg").mkdir(parents=True)
+    (cache / "deep" / "pkg" / "kern.g-3.py312.nbi").write_bytes(b"")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
+    assert jit.is_cached(source)
+
+
+def test_the_edge_kernels_are_cached_after_a_warm_up():
+    from pipevision.vision.edges import band_kernels, profiles
+
+    profiles.warm_up()
+    assert jit.is_cached(Path(band_kernels.__file__))
