@@ -69,7 +69,7 @@ def save_housing(rig: RefractiveRig, path: str | Path) -> None:
     write_yaml(path, doc, _HEADER)
 
 
-def _camera_of(doc: Any, side: str, path: Path) -> RefractiveCamera:
+def _camera_of(doc: object, side: str, path: Path) -> RefractiveCamera:
     if not isinstance(doc, dict):
         raise CalibrationError(f"{path}: {side} must be a mapping with lens and port")
     lens = require(doc, "lens", path, "the in-air lens (camera_matrix, distortion...)", f"{side}.")

@@ -10,14 +10,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
 
+from pipevision.camera import CameraModel
 from pipevision.errors import CalibrationError, ImageError
+from pipevision.housing import RefractiveCamera, RefractiveRig
 from pipevision.stereo import StereoRig
 from pipevision.transforms import make_T, rot_z
+
+BoardRig = StereoRig | RefractiveRig  # pinhole cameras, or cameras behind flat ports
+BoardCamera = CameraModel | RefractiveCamera
 
 
 @dataclass(frozen=True)
@@ -46,7 +50,7 @@ def object_points(cfg: SyntheticSetConfig) -> np.ndarray:
     return P
 
 
-def view_ok(T_cam_board: np.ndarray, rig: Any, cfg: SyntheticSetConfig) -> bool:
+def view_ok(T_cam_board: np.ndarray, rig: BoardRig, cfg: SyntheticSetConfig) -> bool:
     """The whole board is inside both images (with the margin) and not too oblique.
 
     `rig` is a StereoRig, or anything with left/right cameras that `project` (width, height)
@@ -67,7 +71,9 @@ def view_ok(T_cam_board: np.ndarray, rig: Any, cfg: SyntheticSetConfig) -> bool:
     return cos_tilt > np.cos(np.radians(cfg.max_tilt_deg))
 
 
-def random_board_pose(rng: np.random.Generator, rig: Any, cfg: SyntheticSetConfig) -> np.ndarray:
+def random_board_pose(
+    rng: np.random.Generator, rig: BoardRig, cfg: SyntheticSetConfig
+) -> np.ndarray:
     """A random board pose in the left camera: range, place in the image, tilt and turn.
 
     `rig`: a StereoRig, or a RefractiveRig (its water rays' directions are used).
@@ -100,7 +106,7 @@ class BoardImager:
     flat port (`pipevision.housing.RefractiveCamera`) casts its exact water rays.
     """
 
-    def __init__(self, camera: Any, supersample: int = 3) -> None:
+    def __init__(self, camera: BoardCamera, supersample: int = 3) -> None:
         self.camera = camera
         n = supersample
         offs = (np.arange(n) + 0.5) / n - 0.5
@@ -108,7 +114,8 @@ class BoardImager:
         du, dv = np.meshgrid(offs, offs)
         uv = np.stack([u[..., None] + du.ravel(), v[..., None] + dv.ravel()], axis=-1)
         self._origins: np.ndarray | None = None
-        if hasattr(camera, "water_rays"):
+        self._rays: np.ndarray
+        if isinstance(camera, RefractiveCamera):
             self._origins, self._rays = camera.water_rays(uv.reshape(-1, 2))
         else:
             self._rays = camera.unproject(uv.reshape(-1, 2))  # (H * W * n * n, 3)
@@ -163,7 +170,7 @@ def board_views(
 
 
 def write_board_stereo_set(
-    rig: Any,
+    rig: BoardRig,
     Ts_cam_board: np.ndarray,
     cfg: SyntheticSetConfig,
     folder: str | Path,

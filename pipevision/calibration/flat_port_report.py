@@ -12,9 +12,10 @@ from matplotlib.figure import Figure
 from pipevision.calibration.flat_port import FlatPortCalibration
 from pipevision.calibration.report import FAIR_RMS_PX, GOOD_RMS_PX, grade
 from pipevision.calibration.stereo_calib import StereoCalibration
+from pipevision.housing import RefractiveCamera
 
 
-def _port_doc(cam: Any, d0_sigma: float, normal_sigma_deg: float) -> dict[str, Any]:
+def _port_doc(cam: RefractiveCamera, d0_sigma: float, normal_sigma_deg: float) -> dict[str, Any]:
     n = cam.port.normal
     return {
         "d0_m": cam.port.d0_m,

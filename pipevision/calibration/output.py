@@ -28,7 +28,7 @@ ManifestMaker = Callable[[Path], Mapping[str, Any]]  # staging folder -> provena
 def calibration_manifest(
     kind: str,
     out: str | Path,
-    config: Any,
+    config: object,
     inputs: Iterable[str | Path],
     **extra: Any,
 ) -> ManifestMaker:

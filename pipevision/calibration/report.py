@@ -16,6 +16,7 @@ from pipevision.calibration.corners import Board
 from pipevision.calibration.intrinsics import CalibConfig, MonoCalibration
 from pipevision.calibration.stereo_calib import StereoCalibration
 from pipevision.calibration.system_calib import SystemCalibration
+from pipevision.camera import CameraModel
 from pipevision.transforms import rotation_angle
 
 GOOD_RMS_PX, FAIR_RMS_PX = 0.5, 1.0  # reprojection RMS grades
@@ -23,7 +24,7 @@ GOOD_COVERAGE, FAIR_COVERAGE = 0.6, 0.35  # fraction of the image the board has 
 GOOD_BOARD_MM, FAIR_BOARD_MM = 5.0, 10.0  # system calibration: median board position error
 
 
-def _arr(a: np.ndarray) -> Any:
+def _arr(a: np.ndarray) -> list[Any]:
     return np.asarray(a, float).tolist()
 
 
@@ -47,7 +48,7 @@ def _grade_coverage(c: float) -> str:
     return "good" if c >= GOOD_COVERAGE else ("fair" if c >= FAIR_COVERAGE else "poor")
 
 
-def _camera_doc(mono: MonoCalibration, cam: Any, corners: Sequence[np.ndarray]) -> dict:
+def _camera_doc(mono: MonoCalibration, cam: CameraModel, corners: Sequence[np.ndarray]) -> dict:
     return {
         "image_size": list(cam.size),
         "K": _arr(cam.K),

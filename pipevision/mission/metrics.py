@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pipevision.mission.trial import TrialResult
+
+if TYPE_CHECKING:
+    from pipevision.mission.supervisor import MissionSupervisor
 
 _GRASP_PHASES = ("station", "approach", "closing")
 
@@ -108,7 +111,7 @@ class TrialMetrics:
         self,
         condition: str,
         seed: int,
-        sup: Any,
+        sup: MissionSupervisor,
         final_m: float,
         wall_s: float,
         recording: str,

@@ -17,6 +17,7 @@ from typing import Any, Literal
 import numpy as np
 
 from pipevision.errors import ImageError, check_positive
+from pipevision.housing import RefractiveRig
 from pipevision.pipe_spec import PIPE_RADIUS_M
 from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
@@ -93,7 +94,7 @@ class Pipeline:
         cfg: PipelineConfig | None = None,
         robot: RobotLike | Literal[False] | None = None,
         T_base_cam: np.ndarray | None = None,
-        housing: Any = None,
+        housing: RefractiveRig | None = None,
     ) -> None:
         self.rig = rig
         self.ports = None if housing is None else PortGeometry(rig, housing)

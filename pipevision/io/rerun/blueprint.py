@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -52,7 +53,7 @@ class Eye:
 
 
 def eye_looking_at(
-    P_origin: Any,
+    P_origin: npt.ArrayLike,
     up: Sequence[float],
     *,
     side: Sequence[float] | None = None,

@@ -20,6 +20,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from types import FrameType
 from typing import Any
 from urllib.parse import quote
 
@@ -199,7 +200,7 @@ def run_until_stopped(
     The group is always stopped on return (SIGTERM, then SIGKILL after 5 s).
     """
 
-    def stop(signum: int, _frame: Any) -> None:
+    def stop(signum: int, _frame: FrameType | None) -> None:
         raise _Stopped(signum)
 
     handled = (signal.SIGINT, signal.SIGTERM)

@@ -114,7 +114,7 @@ def rigid(doc: Mapping[str, Any], key: str, topic: str) -> np.ndarray:
     return T
 
 
-def is_rigid(T: Any) -> bool:
+def is_rigid(T: object) -> bool:
     """T is a finite (4, 4) rigid transform."""
     try:
         rigid({"T": T}, "T", "pose")
@@ -123,7 +123,7 @@ def is_rigid(T: Any) -> bool:
     return True
 
 
-def check_pose(doc: Any) -> dict[str, Any]:
+def check_pose(doc: object) -> dict[str, Any]:
     """A pose message body checked against the contract (MessageError when it breaks it).
 
     `valid` needs a finite rigid `T_cam_pipe`; the covariance, axis and end are finite where

@@ -14,23 +14,29 @@ import csv
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import OptimizeResult, least_squares
 from tqdm import tqdm
 
 from pipevision.calibration.board_images import (
+    BoardCamera,
+    BoardRig,
     SyntheticSetConfig,
     object_points,
     random_board_pose,
     view_ok,
 )
 from pipevision.errors import CalibrationError, ImageError
+from pipevision.housing import RefractiveRig
 from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
 from pipevision.transforms import invert_T, make_T
+
+if TYPE_CHECKING:
+    from pipevision.sim.render.renderer import RenderedPair
 
 __all__ = [
     "SyntheticSet",
@@ -88,7 +94,7 @@ def arm_hides_board(
     robot: RobotLike,
     q: np.ndarray,
     T_cam_board: np.ndarray,
-    rig: Any,
+    rig: BoardRig,
     cfg: SyntheticSetConfig,
 ) -> bool:
     """Whether a robot or vehicle part in front of the board overlaps it in either image.
@@ -113,7 +119,7 @@ def arm_hides_board(
     f = 0.25
     for cam, T in ((rig.left, np.eye(4)), (rig.right, rig.T_right_left)):
 
-        def poly(P: np.ndarray, cam: Any = cam, T: np.ndarray = T) -> np.ndarray | None:
+        def poly(P: np.ndarray, cam: BoardCamera = cam, T: np.ndarray = T) -> np.ndarray | None:
             X = P @ T[:3, :3].T + T[:3, 3]
             X = X[X[:, 2] > 0.02]
             if len(X) == 0:
@@ -139,7 +145,7 @@ def arm_hides_board(
 
 def _ik(
     robot: RobotLike, T_cam_target: np.ndarray, T_link_board: np.ndarray, q0: np.ndarray
-) -> Any:
+) -> OptimizeResult:
     T_cam_base = invert_T(robot.T_base_cam)
 
     def res(q: np.ndarray) -> np.ndarray:
@@ -152,7 +158,7 @@ def _ik(
 
 
 def plan_arm_poses(
-    robot: RobotLike, rig: Any, cfg: SyntheticSetConfig, n: int, rng: np.random.Generator
+    robot: RobotLike, rig: BoardRig, cfg: SyntheticSetConfig, n: int, rng: np.random.Generator
 ) -> list[np.ndarray]:
     """Up to `n` arm joint states putting the board in good view of both cameras.
 
@@ -178,7 +184,10 @@ def plan_arm_poses(
 
 
 def _unoccluded(
-    pair: Any, T_cam_board: np.ndarray, cfg: SyntheticSetConfig, geometry: Any = None
+    pair: RenderedPair,
+    T_cam_board: np.ndarray,
+    cfg: SyntheticSetConfig,
+    geometry: BoardRig | None = None,
 ) -> bool:
     """Every corner (and its 5x5 neighbourhood) shows the board in both label images.
 
@@ -207,7 +216,7 @@ def render_calibration_set(
     rig: StereoRig | None = None,
     robot: RobotLike | None = None,
     progress: bool = False,
-    housing: Any = None,
+    housing: RefractiveRig | None = None,
 ) -> SyntheticSet:
     """Plan arm poses, render each view and keep cfg.n_views unoccluded ones.
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
@@ -57,7 +56,7 @@ def write_pair(pair: RenderedPair, out: str | Path) -> Path:
     return out
 
 
-def dumps_compact(doc: Any) -> str:
+def dumps_compact(doc: object) -> str:
     """JSON with one line per innermost list (matrix rows stay on a line)."""
     text = json.dumps(doc, indent=1)
     return re.sub(

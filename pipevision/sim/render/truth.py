@@ -73,7 +73,7 @@ class Truth:
     def to_json(self) -> dict[str, Any]:
         """The geometric truth as plain JSON types (images and masks left out)."""
 
-        def arr(a: np.ndarray) -> Any:
+        def arr(a: np.ndarray) -> list[Any]:
             return np.asarray(a, float).tolist()
 
         return {
