@@ -42,8 +42,10 @@ if TYPE_CHECKING:
     from pipevision.stereo import StereoRig
     from pipevision.vision.config_file import dump_pipeline_config, load_pipeline_config
     from pipevision.vision.detection import Detection
-    from pipevision.vision.frame import FrameSource, StereoFrame
+    from pipevision.vision.frame import StereoFrame
+    from pipevision.vision.frame_source import FrameSource
     from pipevision.vision.pipeline import Pipeline, PipelineConfig
+    from pipevision.vision.processor import Processor
 
 # public name -> the module that defines it (imported on first use)
 _LAZY: dict[str, str] = {
@@ -52,7 +54,8 @@ _LAZY: dict[str, str] = {
     "PipelineConfig": "pipevision.vision.pipeline",
     "Detection": "pipevision.vision.detection",
     "StereoFrame": "pipevision.vision.frame",
-    "FrameSource": "pipevision.vision.frame",
+    "FrameSource": "pipevision.vision.frame_source",
+    "Processor": "pipevision.vision.processor",
     "load_pipeline_config": "pipevision.vision.config_file",
     "dump_pipeline_config": "pipevision.vision.config_file",
     "PIPE_RADIUS_M": "pipevision.pipe_spec",
@@ -104,6 +107,7 @@ __all__ = [
     "Detection",
     "StereoFrame",
     "FrameSource",
+    "Processor",
     "load_pipeline_config",
     "dump_pipeline_config",
     "PIPE_RADIUS_M",

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from conftest import REPO, SHARED_DATA, needs_shared, require_shared
 from rosbags.highlevel import AnyReader
+from stand_ins import StandIn
 
 from pipevision.cli.bags import format_reports
 from pipevision.errors import EXIT_INPUT, BagFormatError
@@ -50,7 +51,7 @@ def stereo_truth_processor(calib_dir: Path):
             },
         }
 
-    return process
+    return StandIn(process)
 
 
 def _no_signals(topic: str, msg, seq: int):
@@ -315,6 +316,7 @@ def test_stereo_only_bag_with_the_real_pipeline(tmp_path):
 
 def test_stream_max_frames_must_be_positive():
     from pipevision.errors import UsageError
+    from pipevision.io.sources import ListSource
     from pipevision.runs.stream_run import run_stream
 
     def never(frame):
@@ -322,7 +324,7 @@ def test_stream_max_frames_must_be_positive():
 
     for bad in (0, -1):
         with pytest.raises(UsageError, match=r"--max-frames: expected an integer >= 1"):
-            run_stream(iter([]), never, None, max_frames=bad)  # type: ignore[arg-type]
+            run_stream(ListSource([]), StandIn(never), None, max_frames=bad)  # type: ignore[arg-type]
 
 
 def test_camera_info_stamped_late_or_latched_is_not_missing(tmp_path):

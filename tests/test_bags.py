@@ -10,10 +10,12 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
+from stand_ins import StandIn
 
 from pipevision.errors import BagFormatError
+from pipevision.io.bags.motion import BagMotion, imu_rotation
 from pipevision.io.bags.reader import decode_image, open_bag
-from pipevision.io.bags.source import BagConfig, BagSource, imu_rotation
+from pipevision.io.bags.source import BagConfig, BagSource
 from pipevision.io.bags.stamps import StampMatcher
 from pipevision.io.bags.topics import COMPRESSED, IMAGE, discover_topics
 from pipevision.io.bags.writer import POSE_TOPIC, STATUS_TOPIC, truth_path, write_stereo_bag
@@ -61,7 +63,7 @@ def truth_processor(calib_dir: Path):
             },
         }
 
-    return process
+    return StandIn(process)
 
 
 INTERRUPT_AT = [0]  # > 0: truth_processor stops the run (Ctrl-C) at this call
@@ -123,7 +125,7 @@ def _R_cam_imu():
 )
 def test_bag_round_trip_frames(bags, rendered, key):
     src, frames = rendered
-    bag = BagSource(bags[key], R_cam_imu=_R_cam_imu())
+    bag = BagSource(bags[key], motion=BagMotion(_R_cam_imu(), None))
     assert bag.types[bag.topics.left] == (COMPRESSED if key[1] == "compressed" else IMAGE)
     assert bag.topics.left_info == "/stereo/left/camera_info"
     assert (bag.topics.joints, bag.topics.imu) == ("/joint_states", "/imu/data")
@@ -483,7 +485,7 @@ def test_one_pass_signals_match_the_whole_bag_with_slow_signals(tmp_path, render
         return msg
 
     bag = write_stereo_bag(tmp_path / "slow.bag", frames, src.rig, fmt="ros1", tamper=slow)
-    source = BagSource(bag, R_cam_imu=np.eye(3))
+    source = BagSource(bag, motion=BagMotion(np.eye(3), None))
     cfg = source.config
     stream = SignalStream(
         source.topics, cfg.joint_names, True, source.counts, int(round(cfg.tolerance_s * 1e9)),
@@ -535,7 +537,7 @@ def _odometry_bag(tmp_path, rendered):
     """A ROS 1 bag whose /imu/data holds the vehicle's nav_msgs/Odometry; (bag, T_world_cam)."""
     from scipy.spatial.transform import Rotation
 
-    from pipevision.io.bags.source import odometry_camera
+    from pipevision.io.bags.motion import odometry_camera
     from pipevision.robot import RobotModel
     from pipevision.transforms import invert_T
 
@@ -578,7 +580,7 @@ def _odometry_bag(tmp_path, rendered):
 
 def test_odometry_gives_each_frame_its_camera_pose(tmp_path, rendered):
     """A nav_msgs/Odometry topic (base_link in odom) becomes StereoFrame.T_world_cam."""
-    from pipevision.io.bags.source import odometry_camera
+    from pipevision.io.bags.motion import odometry_camera
     from pipevision.robot import RobotModel
 
     bag, truth = _odometry_bag(tmp_path, rendered)
@@ -586,7 +588,7 @@ def test_odometry_gives_each_frame_its_camera_pose(tmp_path, rendered):
     source = BagSource(bag)
     assert source.topics.odom == "/imu/data" and source.topics.imu is None
     assert all(f.T_world_cam is None for f in source)  # not asked for
-    source.T_child_cam = T_child_cam
+    source = BagSource(bag, motion=BagMotion(None, T_child_cam), opened=source)
     got = list(source)
     assert len(got) == N
     for f, T_true in zip(got, truth, strict=True):
@@ -603,7 +605,7 @@ def motion_recorder(calib_dir):
         MOTION.append((frame.stamp_ns, frame.T_world_cam))
         return {"detected": False, "T_cam_pipe": None, "diagnostics": {"failed_stage": "none"}}
 
-    return process
+    return StandIn(process)
 
 
 def test_odometry_reaches_process_bag_and_stream(tmp_path, rendered, capsys):

@@ -10,14 +10,17 @@ import numpy as np
 import pytest
 
 from pipevision.errors import BagFormatError
-from pipevision.io.bags.prefetch import prefetched
+from pipevision.io.bags.prefetch import prefetched, prefetched_pairs
 from pipevision.io.bags.source import BagSource
-from pipevision.runs.process_bag import ProcessBagConfig, load_factory, output_paths, process_bag
+from pipevision.runs.bag_outputs import bag_outputs
+from pipevision.runs.process_bag import ProcessBagConfig, load_factory, process_bag
 from pipevision.sim.render.render_source import make_sample_bag
 
 
 class _Pending:
     """A source of callables, as BagSource.pending(); records how many decode at once."""
+
+    compressed = True  # decoded in the pool
 
     def __init__(self, n: int, fail_at: int | None = None, fail_decode: int | None = None):
         self.n, self.fail_at, self.fail_decode = n, fail_at, fail_decode
@@ -50,26 +53,26 @@ class _Pending:
 
 def test_pending_sources_decode_in_parallel_and_keep_their_order():
     src = _Pending(40)
-    assert list(prefetched(src, depth=6, workers=3)) == list(range(40))
+    assert list(prefetched_pairs(src, depth=6, workers=3)) == list(range(40))
     assert src.most >= 2  # decoding overlapped
 
 
 def test_errors_arrive_after_the_frames_read_before_them():
     got = []
     with pytest.raises(BagFormatError, match="truncated after 5"):
-        for x in prefetched(_Pending(10, fail_at=5), depth=3):
+        for x in prefetched_pairs(_Pending(10, fail_at=5), depth=3):
             got.append(x)
     assert got == [0, 1, 2, 3, 4]
     got = []
     with pytest.raises(BagFormatError, match="pair 3 does not decode"):
-        for x in prefetched(_Pending(10, fail_decode=3), depth=3):
+        for x in prefetched_pairs(_Pending(10, fail_decode=3), depth=3):
             got.append(x)
     assert got == [0, 1, 2]
 
 
 def test_plain_iterables_and_closing_early():
     assert list(prefetched(range(20), depth=2)) == list(range(20))
-    it = prefetched(_Pending(10**6))  # closing stops the reader and the pool
+    it = prefetched_pairs(_Pending(10**6))  # closing stops the reader and the pool
     assert next(it) == 0
     it.close()
 
@@ -78,7 +81,7 @@ def test_a_bag_read_ahead_gives_the_same_frames_and_stats(tmp_path):
     bag = make_sample_bag(tmp_path / "jpeg", 3, fmt="mcap", image="compressed", seed=5)
     plain = BagSource(bag)
     ahead = BagSource(bag)
-    a, b = list(plain), list(prefetched(ahead, depth=2, workers=2))
+    a, b = list(plain), list(prefetched_pairs(ahead, depth=2, workers=2))
     assert [f.stamp_ns for f in a] == [f.stamp_ns for f in b]
     for fa, fb in zip(a, b, strict=True):
         assert np.array_equal(fa.left, fb.left) and np.array_equal(fa.right, fb.right)
@@ -91,7 +94,7 @@ def test_process_bag_rows_say_which_mode_ran(tmp_path, tracking):
     cfg = ProcessBagConfig(out_dir=tmp_path / "out")
     report = process_bag(bag, load_factory(None, tracking=tracking), cfg)
     assert report.complete and report.processed == 3
-    rows = [json.loads(x) for x in output_paths(bag, cfg)["rows"].read_text().splitlines()]
+    rows = [json.loads(x) for x in bag_outputs(bag, cfg).rows.read_text().splitlines()]
     modes = [r["diagnostics"]["mode"] for r in rows]
     assert modes[0] == "detect" and all(m in ("detect", "track") for m in modes)
     if not tracking:

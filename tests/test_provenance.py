@@ -47,9 +47,9 @@ RADIUS = [0.05]
 
 
 def configured_processor(calib_dir: Path):
-    """The truth processor with a `config` of its own (recorded in the manifest)."""
+    """The truth processor with a `cfg` of its own (recorded in the manifest)."""
     process = stereo_truth_processor(calib_dir)
-    process.config = FakeConfig(RADIUS[0])  # type: ignore[attr-defined]
+    process.cfg = FakeConfig(RADIUS[0])
     return process
 
 

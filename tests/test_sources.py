@@ -10,7 +10,8 @@ from pipevision.errors import ImageError, PipevisionError
 from pipevision.io.sources import ImageFolderSource
 from pipevision.runs.stream_run import open_source
 from pipevision.sim.render.render_source import RenderSource
-from pipevision.vision.frame import FrameSource, StereoFrame, as_processor
+from pipevision.vision.frame import StereoFrame
+from pipevision.vision.frame_source import FrameSource
 
 
 def _pairs(rng, n=3):
@@ -83,23 +84,6 @@ def test_stereo_frame_validates_its_images():
     with pytest.raises(ImageError, match="q_arm"):
         StereoFrame(img, img, 0, q_arm=np.zeros(6))
     assert StereoFrame(img, img, np.int64(5)).stamp_ns == 5
-
-
-def test_as_processor_converts_detections():
-    class Det:
-        def to_json(self):
-            return {"detected": False}
-
-    class Pipe:
-        def process(self, frame):
-            return Det()
-
-    p = as_processor(Pipe())
-    img = np.zeros((2, 2, 3), np.uint8)
-    assert p(StereoFrame(img, img, 0)) == {"detected": False}
-    assert isinstance(p.last, Det)  # type: ignore[attr-defined]
-    with pytest.raises(TypeError, match="expected a callable"):
-        as_processor(3)
 
 
 def test_open_source_dispatch(tmp_path):

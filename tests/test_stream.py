@@ -7,8 +7,10 @@ import time
 
 import numpy as np
 import pytest
+from stand_ins import StandIn
 
 from pipevision.errors import PipevisionError
+from pipevision.io.sources import ListSource
 from pipevision.io.stream.poses import PosePublisher, PoseSubscriber, pose_message
 from pipevision.runs.stream_run import run_stream
 from pipevision.transforms import make_T, rot_z
@@ -112,7 +114,7 @@ def test_run_stream_publishes_each_frame(pub):
 
     with PoseSubscriber(pub.endpoint) as sub:
         assert sub.wait_ready(5.0)
-        stats = run_stream(frames, process, pub, max_frames=15)
+        stats = run_stream(ListSource(frames), StandIn(process), pub, max_frames=15)
         got = [sub.recv(5.0) for _ in range(15)]
     assert stats.frames == 15 and stats.valid == 8 and stats.latency_median_s < 0.05
     assert [m.seq for m in got] == list(range(15))
@@ -134,7 +136,7 @@ def axis_only_processor(calib_dir):
             "axis_dir": [1, 0, 0],
         }
 
-    return process
+    return StandIn(process)
 
 
 def test_cli_stream_render_with_rerun(tmp_path, capsys):

@@ -28,29 +28,39 @@ from typing import Any
 
 import numpy as np
 
+from pipevision.io.bags.motion import bag_motion
 from pipevision.io.bags.source import BagSource
 from pipevision.io.bags.writer import write_stereo_bag
+from pipevision.io.sources import ListSource
 from pipevision.io.stream.poses import PosePublisher, PoseSubscriber
 from pipevision.robot import RobotModel
-from pipevision.runs.process_bag import (
-    ProcessBagConfig,
-    output_paths,
-    pipeline_processor,
-    process_bag,
-    set_bag_motion,
-)
+from pipevision.runs.bag_outputs import bag_outputs
+from pipevision.runs.process_bag import ProcessBagConfig, pipeline_processor, process_bag
 from pipevision.runs.stream_run import run_stream
 from pipevision.sim.render.render_source import RenderSource
+from pipevision.vision.detection import Detection
 from pipevision.vision.frame import StereoFrame
 
 
-def null_processor(calib_dir: Path) -> Any:
-    """A processor that does nothing: what remains is the I/O."""
+@dataclasses.dataclass(frozen=True)
+class _NullDetection(Detection):
+    """Nothing found, nothing run: its JSON is a fixed miss."""
 
-    def process(frame: StereoFrame) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {"detected": False, "T_cam_pipe": None, "diagnostics": {"failed_stage": "none"}}
 
-    return process
+
+class _NullProcessor:
+    cfg = None
+
+    def process(self, frame: StereoFrame) -> Detection:
+        none: Any = None  # the stages' results: none ran
+        return _NullDetection(frame.stamp_ns, frame.seq, none, *(None,) * 7, {}, 0.0)
+
+
+def null_processor(calib_dir: Path) -> _NullProcessor:
+    """A processor that does nothing: what remains is the I/O."""
+    return _NullProcessor()
 
 
 def _pipeline_or_none(calib: Path) -> Any:
@@ -83,7 +93,7 @@ def _alone_rate(
     process = pipeline_processor(calib, tracking=tracking)
     t, c = time.perf_counter(), time.thread_time()
     for f in frames:
-        process(f)
+        process.process(f)
     return len(frames) / (time.perf_counter() - t), len(frames) / (time.thread_time() - c)
 
 
@@ -123,15 +133,15 @@ def bench_bags(
             f"  {name:12s} {w}x{h}: read+decode {read:7.1f} pairs/s, "
             f"process-bag (null processor) {r.pairs / r.seconds:7.1f} pairs/s"
         )
-        calib = output_paths(bag, cfg)["calib"]
+        calib = bag_outputs(bag, cfg).calib
         if _pipeline_or_none(calib) is None:
             continue
-        src = BagSource(bag)  # the frames as process-bag makes them (gravity from the IMU)
-        set_bag_motion(src, cfg.imu_frame, calib)
+        probe = BagSource(bag)  # the frames as process-bag makes them (gravity from the IMU)
+        src = BagSource(bag, motion=bag_motion(probe.topics, cfg.imu_frame, calib), opened=probe)
         frames = list(src)
         if name == kinds[0][2]:
             with PosePublisher("tcp://127.0.0.1:*") as pub:
-                s = run_stream(frames, pipeline_processor(calib), pub)
+                s = run_stream(ListSource(frames), pipeline_processor(calib), pub)
             print(
                 f"  {'':12s} stream with pipeline: frame -> publish latency median "
                 f"{s.latency_median_s * 1e3:.1f} ms, p95 {s.latency_p95_s * 1e3:.1f} ms"

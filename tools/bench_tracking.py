@@ -32,6 +32,7 @@ import cv2
 import numpy as np
 
 from pipevision.calib_files import load_stereo, save_stereo
+from pipevision.io.sources import ListSource
 from pipevision.io.stream.poses import PosePublisher
 from pipevision.runs.process_bag import pipeline_processor
 from pipevision.runs.stream_run import run_stream
@@ -136,7 +137,7 @@ def stream_latency(rig: Any, frames: list[StereoFrame], tracking: bool) -> tuple
         save_stereo(rig, tmp)
         process = pipeline_processor(Path(tmp), tracking=tracking)
         with PosePublisher("tcp://127.0.0.1:*") as pub:
-            s = run_stream(frames, process, pub)
+            s = run_stream(ListSource(frames), process, pub)
     return s.latency_median_s * 1e3, s.latency_p95_s * 1e3
 
 

@@ -12,7 +12,7 @@ The reader process here runs `BagSource.pending()` as process-bag's thread does,
 pair's images into one of a few slots of shared memory and sends the frame's other fields
 through a pipe; the main process makes the images views of the slot, runs the pipeline, and
 hands the slot back when the pipeline is done with the frame. (A prototype: it forks, it copies
-the images once more than the thread does, and it replaces `process_bag.prefetched` for the
+the images once more than the thread does, and it replaces `process_bag.prefetched_pairs` for the
 run.) Runs alternate thread, process, and the pipeline alone before each; the table gives every
 ratio to the pipeline alone of the same run, whole command and first to last row (steady).
 """
@@ -33,11 +33,13 @@ from typing import Any
 import numpy as np
 from bench_io import _alone_rate, null_processor, sample_frames
 
+from pipevision.io.bags.motion import bag_motion
 from pipevision.io.bags.pair_faults import PairFault
 from pipevision.io.bags.source import BagSource
 from pipevision.io.bags.writer import write_stereo_bag
 from pipevision.robot import RobotModel
 from pipevision.runs import process_bag as pb
+from pipevision.runs.bag_outputs import bag_outputs
 
 _SLOT = 8_000_000  # bytes: a raw 1292x964 pair is 7.5 MB
 _SLOTS = 6
@@ -47,8 +49,8 @@ def _reader(bag: Path, calib: Path, conn: Any, free: Any, shm_name: str) -> None
     """The reader process: the pairs of `bag`, their images copied into free slots."""
     shm = shared_memory.SharedMemory(name=shm_name)
     try:
-        src = BagSource(bag)
-        pb.set_bag_motion(src, "vehicle", calib)
+        probe = BagSource(bag)
+        src = BagSource(bag, motion=bag_motion(probe.topics, "vehicle", calib), opened=probe)
         for decode in src.pending():
             item = decode()
             if isinstance(item, PairFault):
@@ -113,17 +115,17 @@ def main(argv: list[str] | None = None) -> int:
         del rendered
         cfg = pb.ProcessBagConfig(out_dir=root / "out", resume=False)
         pb.process_bag(bag, null_processor, cfg)  # the calibration folder from camera_info
-        calib = pb.output_paths(bag, cfg)["calib"]
-        src = BagSource(bag)
-        pb.set_bag_motion(src, cfg.imu_frame, calib)
+        calib = bag_outputs(bag, cfg).calib
+        probe = BagSource(bag)
+        src = BagSource(bag, motion=bag_motion(probe.topics, cfg.imu_frame, calib), opened=probe)
         frames = list(src)
-        thread = pb.prefetched
+        thread = pb.prefetched_pairs
         readers = {"thread": thread, "process": lambda _: reader_process_frames(bag, calib)}
         ratios: dict[str, list[tuple[float, float]]] = {k: [] for k in readers}
         try:
             for _ in range(args.runs):
                 for name, prefetch in readers.items():
-                    pb.prefetched = prefetch
+                    pb.prefetched_pairs = prefetch
                     alone, _cpu = _alone_rate(calib, frames)
                     stamps: list[float] = []
                     t0 = time.perf_counter()
@@ -135,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
                     steady = (len(stamps) - 1) / (stamps[-1] - stamps[0])
                     ratios[name].append((whole / alone, steady / alone))
         finally:
-            pb.prefetched = thread
+            pb.prefetched_pairs = thread
     print(f"process-bag of a raw ROS 1 bag, {len(frames)} pairs, tracking; ratio to alone:")
     print("| reader | whole: median (runs) | steady: median (runs) |")
     print("|---|---|---|")

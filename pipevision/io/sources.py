@@ -1,20 +1,23 @@
-"""Frame sources besides bags: a folder of image pairs.
+"""Frame sources besides bags: a folder of image pairs, frames in memory.
 
-A `FrameSource` (`pipevision.vision.frame`): iterate it for `StereoFrame`s. The renderer's
+A `FrameSource` (`pipevision.vision.frame_source`): iterate it for `StereoFrame`s. The renderer's
 source, `RenderSource`, is the simulator's (`pipevision.sim.render.render_source`).
 """
 
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
+from typing import Self
 
 import numpy as np
 
 from pipevision.errors import ImageError
 from pipevision.io.images import read_bgr
+from pipevision.stereo import StereoRig
 from pipevision.vision.frame import StereoFrame
+from pipevision.vision.frame_source import FrameTruth, SkippedPair
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm")
 _DIGITS = re.compile(r"(\d+)")
@@ -69,6 +72,18 @@ class ImageFolderSource:
         else:
             self.stamps_ns = [i * int(period_ns) for i in range(len(self.pairs))]
         self.gravity_cam, self.q_arm, self.bit_depth = gravity_cam, q_arm, bit_depth
+        self.rig: StereoRig | None = None  # the caller's calibration is the folder's
+        self.faults: tuple[SkippedPair, ...] = ()  # a pair that does not read raises
+        self.truths: Mapping[int, FrameTruth] | None = None
+
+    def close(self) -> None:
+        """Nothing is held open between pairs."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def __len__(self) -> int:
         return len(self.pairs)
@@ -85,3 +100,34 @@ class ImageFolderSource:
                 seq=i,
                 source=str(self.folder),
             )
+
+
+class ListSource:
+    """Frames already in memory as a `FrameSource` (benchmarks, tests, a replay).
+
+    Args:
+        frames: the frames, in time order.
+        rig: the rig they were taken with, when known.
+    """
+
+    def __init__(self, frames: Iterable[StereoFrame], rig: StereoRig | None = None) -> None:
+        self.frames = list(frames)
+        self.rig = rig
+        self.faults: tuple[SkippedPair, ...] = ()
+        self.truths: Mapping[int, FrameTruth] | None = None
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __iter__(self) -> Iterator[StereoFrame]:
+        """Yield the frames."""
+        return iter(self.frames)
+
+    def close(self) -> None:
+        """Nothing is held open."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -45,6 +45,9 @@ from pipevision.sim.render.renderer import Renderer
 from pipevision.sim.render.scene import Pipe, Scene
 from pipevision.transforms import invert_T, make_T
 from pipevision.vehicle_params import VehicleParams
+
+if TYPE_CHECKING:
+    from pipevision.mission.recording import TrialRecorder
 
 Progress = Callable[[float, str, str], None]  # (t [s], phase, text)
 
@@ -99,7 +102,7 @@ class Trial:
         config: TrialConfig | None = None,
         *,
         calib: str | Path | None = None,
-        recorder: Any = None,
+        recorder: TrialRecorder | None = None,
         progress: Progress | None = None,
     ) -> None:
         self.cond = cond = get_condition(condition)
@@ -184,8 +187,8 @@ class Trial:
         st = self.target.update(m, T_wv_est)
         self.metrics.pair(m.valid)
         if self.recorder is not None:
-            raw = getattr(self.perception, "last_detection", None)
-            self.recorder.pair(t, self, pair, m, st, T_wv_est, detection=raw)
+            detection = self.perception.last_detection
+            self.recorder.pair(t, self, pair, m, st, T_wv_est, detection=detection)
 
     def _context(self, T_wv_est: np.ndarray, fb: np.ndarray, t: float) -> TaskContext:
         cond, w = self.cond, self.world

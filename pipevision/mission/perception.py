@@ -22,7 +22,7 @@ and degrades it the way the images do:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import cv2
 import numpy as np
@@ -32,6 +32,10 @@ from pipevision.pipe_spec import PIPE_RADIUS_M
 from pipevision.sim.render.renderer import RenderedPair
 from pipevision.stereo import StereoRig
 from pipevision.transforms import frame_from_axis_and_gravity, make_T
+from pipevision.vision.detection import Detection
+
+if TYPE_CHECKING:
+    from pipevision.vision.pipeline import PipelineConfig
 
 
 @dataclass(frozen=True)
@@ -51,6 +55,11 @@ class PipeMeasurement:
 
 class Perception(Protocol):
     """Anything that measures the pipe in a rendered stereo pair."""
+
+    @property
+    def last_detection(self) -> Detection | None:
+        """The pipeline's `Detection` of the last pair (for the recording), None without one."""
+        ...
 
     def measure(
         self,
@@ -148,6 +157,7 @@ class TruthPerception:
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 77]))
         self._bias_p = self._rng.normal(0.0, c.bias_m, 3)
         self._bias_R = _small_rotation(self._rng, c.bias_rad)
+        self.last_detection: Detection | None = None  # no pipeline runs
 
     def measure(
         self,
@@ -201,7 +211,9 @@ class PipelinePerception:
     with the camera's motion from the mission's navigation (`T_world_cam` of `measure`).
     """
 
-    def __init__(self, rig: StereoRig, config: Any = None, radius_m: float = PIPE_RADIUS_M) -> None:
+    def __init__(
+        self, rig: StereoRig, config: PipelineConfig | None = None, radius_m: float = PIPE_RADIUS_M
+    ) -> None:
         try:
             from pipevision.vision.pipeline import Pipeline
         except ImportError as err:
@@ -209,21 +221,15 @@ class PipelinePerception:
                 "perception 'pipeline' needs pipevision.vision.pipeline.Pipeline, which is not "
                 "available in this checkout; use perception 'truth' (--perception truth)"
             ) from err
-        from pipevision.vision.frame import as_processor
-
         if config is None:
             from pipevision.vision.pipeline import PipelineConfig
             from pipevision.vision.tracking import TrackingConfig
 
             config = PipelineConfig(radius_m=radius_m, tracking=TrackingConfig(enabled=True))
         self.rig = rig
-        self._process = as_processor(Pipeline.from_calib(rig, config))
+        self._pipeline = Pipeline.from_calib(rig, config)
         self._seq = 0
-
-    @property
-    def last_detection(self) -> Any:
-        """The pipeline's raw `Detection` of the last pair (masks, lines), or None."""
-        return getattr(self._process, "last", None)
+        self.last_detection: Detection | None = None  # of the last pair (masks, lines)
 
     def measure(
         self,
@@ -233,7 +239,7 @@ class PipelinePerception:
         gravity_cam: np.ndarray,
         T_world_cam: np.ndarray | None = None,
     ) -> PipeMeasurement:
-        """Run the pipeline on the pair; its `detect --json` object becomes the measurement.
+        """Run the pipeline on the pair; its `Detection` becomes the measurement.
 
         `T_world_cam` (4, 4): the left camera's pose from the navigation (the tracking mode
         predicts the lines from its motion).
@@ -251,7 +257,22 @@ class PipelinePerception:
             T_world_cam=T_world_cam,
         )
         self._seq += 1
-        return measurement_from_json(self._process(frame), t_s, self.rig)
+        self.last_detection = det = self._pipeline.process(frame)
+        return measurement_from_detection(det, t_s, self.rig)
+
+
+def measurement_from_detection(det: Detection, t_s: float, rig: StereoRig) -> PipeMeasurement:
+    """A `PipeMeasurement` from the pipeline's `Detection` (frame `cam`), as it is in one process.
+
+    The same measurement as `measurement_from_json(det.to_json(), ...)` (a pose message's);
+    only the reason of a miss is worded from the fields.
+    """
+    if det.axis is None or det.axis_point is None:
+        why = f"not detected: {det.failed_stage} stage, {det.reason}"
+        return PipeMeasurement(t_s, False, reason=why[:200])
+    direction = det.axis.direction if det.end is None else det.end.direction
+    end = None if det.end is None else det.end.point
+    return _measurement(t_s, det.axis_point, direction, None, end, det.T_cam_pipe, rig)
 
 
 def measurement_from_json(doc: dict[str, Any], t_s: float, rig: StereoRig) -> PipeMeasurement:
@@ -262,19 +283,38 @@ def measurement_from_json(doc: dict[str, Any], t_s: float, rig: StereoRig) -> Pi
     if not doc.get("detected") or doc.get("axis_point") is None:
         diag = doc.get("diagnostics")
         return PipeMeasurement(t_s, False, reason=f"not detected: {diag}"[:200])
-    p = np.asarray(doc["axis_point"], float)
-    d = np.asarray(doc["axis_dir"], float)
+    end, T = doc.get("end_point"), doc.get("T_cam_pipe")
+    return _measurement(
+        t_s,
+        np.asarray(doc["axis_point"], float),
+        np.asarray(doc["axis_dir"], float),
+        doc.get("cov_axis"),
+        None if end is None else np.asarray(end, float),
+        None if T is None else np.asarray(T, float),
+        rig,
+    )
+
+
+def _measurement(
+    t_s: float,
+    p: np.ndarray,
+    d: np.ndarray,
+    cov: object,
+    end: np.ndarray | None,
+    T: np.ndarray | None,
+    rig: StereoRig,
+) -> PipeMeasurement:
+    """The valid measurement of axis point `p` (3,), direction `d` (3,), end (3,), T (4, 4)."""
+    p, d = np.array(p, float), np.asarray(d, float)  # copies: the detection's stay its own
     d = d / np.linalg.norm(d)
-    cov = doc.get("cov_axis")
     baseline = float(np.linalg.norm(rig.T_right_left[:3, 3]))
     cov_axis = (
         np.asarray(cov, float).reshape(6, 6)
         if cov is not None
         else nominal_cov(p, float(rig.left.fx), baseline, 0.5, 0.01)
     )
-    end = None if doc.get("end_point") is None else np.asarray(doc["end_point"], float)
-    T = None if doc.get("T_cam_pipe") is None else np.asarray(doc["T_cam_pipe"], float)
     if T is None:
         end = None  # without the pipe frame the end's side of the axis is not known
+    end, T = (None if a is None else np.array(a, float) for a in (end, T))
     sigma_end = 0.0 if end is None else max(float(end[2]), 0.1) * 2.0 / float(rig.left.fx)
     return PipeMeasurement(t_s, True, p, d, cov_axis, end, sigma_end, T)

@@ -17,7 +17,7 @@ velocities, the arm joint references, the gripper current and the supervisor's p
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,7 +27,14 @@ from pipevision.io.rerun.log import RerunLogger, detection_overlays
 from pipevision.mission.metrics import ee_axis_error
 from pipevision.mission.perception import PipeMeasurement
 from pipevision.sim.render.renderer import RenderedPair
+from pipevision.vision.detection import Detection
 from pipevision.vision.frame import StereoFrame
+from pipevision.vision.pose.pose_tracking import TrackState
+
+if TYPE_CHECKING:
+    from pipevision.control.kcl import KclOutput
+    from pipevision.mission.loop import Trial
+    from pipevision.sim.plant.plant import PlantMeasurements
 
 #: Entity path of the LEFT camera frame: the cameras ride on the true vehicle pose.
 CAM_ROOT = "world/vehicle/cam"
@@ -51,7 +58,7 @@ def _ns(t: float) -> int:
 def measurement_json(m: PipeMeasurement, radius_m: float) -> dict[str, Any]:
     """The `detect --json`-like object of a measurement, for `RerunLogger.log_frame`."""
 
-    def arr(x: np.ndarray | None) -> Any:
+    def arr(x: np.ndarray | None) -> list[Any] | None:
         return None if x is None else np.asarray(x, float).tolist()
 
     return {
@@ -79,7 +86,7 @@ class TrialRecorder:
         self._phase = ""
         self._seq = 0
 
-    def _open(self, trial: Any) -> RerunLogger:
+    def _open(self, trial: Trial) -> RerunLogger:
         """The logger, created with the trial's rig, robot and pipe (static entities)."""
         if self.log is None:
             from pipevision.mission.loop import true_pose
@@ -107,12 +114,12 @@ class TrialRecorder:
     def pair(
         self,
         t: float,
-        trial: Any,
+        trial: Trial,
         pair: RenderedPair,
         m: PipeMeasurement,
-        track: Any,
+        track: TrackState | None,
         T_world_vehicle_est: np.ndarray,
-        detection: Any = None,
+        detection: Detection | None = None,
     ) -> None:
         """Log one processed stereo pair, its measurement and the tracked pipe.
 
@@ -158,11 +165,11 @@ class TrialRecorder:
     def state(
         self,
         t: float,
-        trial: Any,
+        trial: Trial,
         T_wv_est: np.ndarray,
         T_world_ee: np.ndarray,
-        out: Any,
-        meas: Any,
+        out: KclOutput,
+        meas: PlantMeasurements,
     ) -> None:
         """Log the NED scene, activations, velocities, errors and the phase at a control step."""
         from pipevision.mission.loop import true_pose

@@ -8,12 +8,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 from pipevision.errors import BagFormatError, OutputError
 from pipevision.io.bags.source import BagSource
+from pipevision.runs.bag_config import ProcessBagConfig
 from pipevision.runs.bag_manifest import bag_record, calibration_of, check_resume
-from pipevision.runs.bag_outputs import bag_name, has_earlier, output_paths
+from pipevision.runs.bag_outputs import bag_outputs
 
 
 def make_out_dir(out: Path) -> None:
@@ -28,7 +28,7 @@ def make_out_dir(out: Path) -> None:
         raise OutputError(f"--out {out}: cannot write there ({err}); choose another --out") from err
 
 
-def check_bags(bags: Sequence[str | Path], cfg: Any) -> int:
+def check_bags(bags: Sequence[str | Path], cfg: ProcessBagConfig) -> int:
     """Open every bag and check what it needs before any is processed; returns the pair count.
 
     Raises:
@@ -40,16 +40,17 @@ def check_bags(bags: Sequence[str | Path], cfg: Any) -> int:
     errors: list[BagFormatError] = []
     total = 0
     for bag in bags:
+        out = bag_outputs(bag, cfg)
         try:
-            source = BagSource(bag, cfg.bag, topics=dict(cfg.topics))
-            calibration = calibration_of(source, cfg)
+            with BagSource(bag, cfg.bag, topics=dict(cfg.topics)) as source:
+                calibration = calibration_of(source, cfg)
+                total += len(source)
         except BagFormatError as err:
             errors.append(err)
             continue
-        total += len(source)
-        if cfg.resume and has_earlier(output_paths(bag, cfg)):
-            record = bag_record(bag, cfg, calibration)
-            check_resume(cfg.out_dir, bag_name(bag), record, with_processor=False)
+        if cfg.resume and out.earlier:
+            record = bag_record(out, cfg, calibration)
+            check_resume(cfg.out_dir, out.name, record, with_processor=False)
     if len(errors) == 1:
         raise errors[0]
     if errors:

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from pipevision.errors import BagFormatError, ProvenanceError
+from pipevision.io.bags.source import BagSource
 from pipevision.provenance import (
     MANIFEST_NAME,
     MANIFEST_VERSION,
@@ -28,6 +29,9 @@ from pipevision.provenance import (
     to_jsonable,
     write_json_atomic,
 )
+from pipevision.runs.bag_config import ProcessBagConfig
+from pipevision.runs.bag_outputs import BagOutputs
+from pipevision.vision.processor import Processor
 
 KIND = "process-bag"
 # ProcessBagConfig fields that do not change what a row holds (the calibration's content is
@@ -35,18 +39,19 @@ KIND = "process-bag"
 NOT_COMPARED = ("out_dir", "resume", "rerun", "results_format", "calib")
 
 
-def processor_info(factory: Callable[..., Any], process: Any = None) -> dict[str, Any]:
-    """The processor part of a record: "module:function" of the factory, and its config.
+def processor_info(factory: Callable[[Path], Processor], process: Processor) -> dict[str, Any]:
+    """The processor part of a record: "module:function" of the factory, and its `cfg`.
 
     A `functools.partial` is named by its function (its settings show in the config).
     """
     while isinstance(factory, functools.partial):
         factory = factory.func
+    # reflection over a callable: a class or a callable object may lack __qualname__
     name = f"{getattr(factory, '__module__', '?')}:{getattr(factory, '__qualname__', factory)}"
-    return {"factory": name, "config": to_jsonable(getattr(process, "config", None))}
+    return {"factory": name, "config": to_jsonable(process.cfg)}
 
 
-def calibration_of(source: Any, cfg: Any) -> dict[str, Any]:
+def calibration_of(source: BagSource, cfg: ProcessBagConfig) -> dict[str, Any]:
     """The calibration record of a bag's run: the --calib files, else the bag's camera_info.
 
     Raises:
@@ -70,11 +75,14 @@ def calibration_of(source: Any, cfg: Any) -> dict[str, Any]:
 
 
 def bag_record(
-    bag: str | Path, cfg: Any, calibration: Mapping[str, Any], processor: Any = None
+    out: BagOutputs,
+    cfg: ProcessBagConfig,
+    calibration: Mapping[str, Any],
+    processor: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The provenance record of one bag's run."""
+    """The provenance record of one bag's run (`processor`: `processor_info`, once it is built)."""
     config = {**to_jsonable(cfg), "processor": processor}
-    return make_record(KIND, config, calibration, [bag])
+    return make_record(KIND, config, calibration, [out.bag])
 
 
 def bag_entry(out_dir: str | Path, name: str) -> dict[str, Any] | None:

@@ -21,28 +21,29 @@ import dataclasses
 import functools
 import json
 import multiprocessing as mp
+import multiprocessing.queues as mpq
 import queue
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
-
-import numpy as np
 
 from pipevision.errors import (
     PipevisionError,
     ProvenanceError,
     UsageError,
 )
+from pipevision.io.bags.motion import bag_motion
 from pipevision.io.bags.pair_faults import PairFault, fault_result
-from pipevision.io.bags.prefetch import prefetched
-from pipevision.io.bags.source import BagConfig, BagSource, imu_rotation, odometry_camera
+from pipevision.io.bags.prefetch import prefetched_pairs
+from pipevision.io.bags.source import BagSource
 from pipevision.io.results import ResultsWriter
 from pipevision.output_lock import output_lock
 from pipevision.provenance import check_owner
 from pipevision.runs.bag_checks import check_bags, make_out_dir
+from pipevision.runs.bag_config import ProcessBagConfig
 from pipevision.runs.bag_manifest import (
     bag_record,
     calibration_of,
@@ -51,33 +52,19 @@ from pipevision.runs.bag_manifest import (
     save_entry,
 )
 from pipevision.runs.bag_outputs import (
+    BagOutputs,
     bag_name,
-    has_earlier,
-    output_paths,
+    bag_outputs,
     remove_outputs,
     write_calibration,
     write_poses,
 )
-from pipevision.vision.frame import Processor, as_processor
+from pipevision.vision.processor import Processor
 
 if TYPE_CHECKING:
     from pipevision.vision.pipeline import PipelineConfig
 
 ProcessorFactory = Callable[[Path], Processor]  # calibration folder -> processor
-
-
-@dataclass(frozen=True)
-class ProcessBagConfig:
-    """What process-bag does besides running the pipeline."""
-
-    out_dir: Path  # output folder (created)
-    calib: Path | None = None  # calibration folder; None: from the bag's camera_info
-    results_format: str = "jsonl"  # "jsonl" or "csv"
-    resume: bool = True  # keep earlier rows and skip their pairs (False: start afresh)
-    bag: BagConfig = field(default_factory=BagConfig)  # stamp tolerance, signal windows
-    imu_frame: str = "vehicle"  # axes of the IMU: "cam", "vehicle" (FRD), "vehicle_flu"
-    topics: tuple[tuple[str, str], ...] = ()  # explicit topics: (("left", "/cam/l/img"), ...)
-    rerun: bool = False  # also write <name>.rrd
 
 
 @dataclass(frozen=True)
@@ -111,17 +98,15 @@ def pipeline_processor(
     it runs with `track=True` and the edge lines tracked between frames
     (`pipevision.vision.tracking`, whatever `tracking.enabled` the config says) unless
     `tracking` is False (`--no-tracking`): full detection on every frame.
-    Its `config` goes into the manifest: a factory of its own may set one too, so that resuming
-    with other settings is refused.
+    Its `cfg` goes into the manifest (a factory of one's own sets its own, or None), so that
+    resuming with other settings is refused.
     """
     from pipevision.vision.pipeline import Pipeline, PipelineConfig
 
     base = PipelineConfig() if config is None else config
     tracking_cfg = dataclasses.replace(base.tracking, enabled=tracking)
     config = dataclasses.replace(base, track=True, tracking=tracking_cfg)
-    process = as_processor(Pipeline.from_calib(calib_dir, config))
-    setattr(process, "config", config)  # noqa: B010  (recorded in the manifest)
-    return process
+    return Pipeline.from_calib(calib_dir, config)
 
 
 def load_factory(
@@ -129,10 +114,10 @@ def load_factory(
 ) -> ProcessorFactory:
     """The processor factory named by "module:function" (None: `pipeline_processor`).
 
-    The function takes the calibration folder and returns a processor; a module-level function
-    can be sent to worker processes. `tracking` and `config` go to `pipeline_processor` (the
-    `--no-tracking` and `--config` flags of process-bag and stream); a factory of one's own
-    takes neither.
+    The function takes the calibration folder and returns a `Processor` (checked by
+    `make_processor`); a module-level function can be sent to worker processes. `tracking` and
+    `config` go to `pipeline_processor` (the `--no-tracking` and `--config` flags of process-bag
+    and stream); a factory of one's own takes neither.
     """
     if spec is None:
         if tracking and config is None:
@@ -154,34 +139,20 @@ def load_factory(
         raise PipevisionError(f"--processor {spec!r}: cannot import it ({err})") from err
 
 
-def set_bag_motion(source: BagSource, imu_frame: str, calib: Path) -> None:
-    """Give a bag's frames their gravity (IMU) and, with an Odometry topic, their camera pose.
-
-    `source.R_cam_imu`: None without an IMU topic, else the rotation of `imu_frame` into `cam`;
-    `source.T_child_cam`: the camera in the odometry's child frame. The camera's motion between
-    frames (`StereoFrame.T_world_cam`) is what the line tracking predicts with; process-bag and
-    stream read both the same way. The vehicle frames need T_vehicle_cam (`_vehicle_cam`).
-    """
-    imu, odom = source.topics.imu is not None, source.topics.odom is not None
-    vehicle = _vehicle_cam(calib) if odom or (imu and imu_frame != "cam") else None
-    source.R_cam_imu = imu_rotation(imu_frame, vehicle) if imu else None
-    source.T_child_cam = odometry_camera(vehicle) if vehicle is not None and odom else None
-
-
-def _vehicle_cam(calib: Path) -> np.ndarray:
-    """T_vehicle_cam: `calib/system_extrinsics.yaml` when there, else the robot model's."""
-    from pipevision.calib_files import find_system_extrinsics
-
-    system = find_system_extrinsics(calib)
-    if system is not None:
-        return np.asarray(system.T_vehicle_cam, float)
-    from pipevision.robot import RobotModel
-
-    return np.asarray(RobotModel.load().T_vehicle_cam, float)
+def make_processor(factory: ProcessorFactory, calib: Path) -> Processor:
+    """The factory's processor for `calib`; UsageError when it is no `Processor`."""
+    process = factory(calib)
+    if not isinstance(process, Processor):
+        raise UsageError(
+            f"the processor factory {factory!r} returned a {type(process).__name__}; expected a "
+            "Processor: an object with process(frame) -> Detection and a cfg attribute "
+            "(pipevision.vision.processor)"
+        )
+    return process
 
 
 def _prepare(
-    bag: str | Path, source: BagSource, make_processor: ProcessorFactory, cfg: ProcessBagConfig
+    out: BagOutputs, probe: BagSource, factory: ProcessorFactory, cfg: ProcessBagConfig
 ) -> tuple[Path, Processor, dict[str, Any]]:
     """Check the provenance of earlier results, write the calibration, build the processor.
 
@@ -191,20 +162,18 @@ def _prepare(
     Raises:
         ProvenanceError: earlier results of this bag were made with other inputs (resume).
     """
-    paths, name = output_paths(bag, cfg), bag_name(bag)
-    calibration = calibration_of(source, cfg)
-    earlier = has_earlier(paths)
-    resume = cfg.resume and earlier
+    calibration = calibration_of(probe, cfg)
+    resume = cfg.resume and out.earlier
     if resume:  # before anything is written: calibration, config, inputs
-        check_resume(cfg.out_dir, name, bag_record(bag, cfg, calibration), with_processor=False)
-    elif earlier:
-        remove_outputs(paths)
-    calib = write_calibration(source, cfg, paths)
-    process = make_processor(calib)  # fresh per bag: the pipeline's trackers keep state
-    record = bag_record(bag, cfg, calibration, processor_info(make_processor, process))
+        check_resume(out.out_dir, out.name, bag_record(out, cfg, calibration), False)
+    elif out.earlier:
+        remove_outputs(out)
+    calib = write_calibration(probe, cfg, out)
+    process = make_processor(factory, calib)  # fresh per bag: the trackers keep state
+    record = bag_record(out, cfg, calibration, processor_info(factory, process))
     if resume:
-        check_resume(cfg.out_dir, name, record, with_processor=True)
-    save_entry(cfg.out_dir, name, record)
+        check_resume(out.out_dir, out.name, record, with_processor=True)
+    save_entry(out.out_dir, out.name, record)
     return calib, process, record
 
 
@@ -220,47 +189,52 @@ def process_bag(
     of the bag made with another calibration, configuration or bag raise ProvenanceError.
     """
     t0 = time.perf_counter()
-    paths = output_paths(bag, cfg)
-    Path(cfg.out_dir).mkdir(parents=True, exist_ok=True)
-    report: dict[str, Any] = {"bag": str(bag), "rows": str(paths["rows"]), "poses_bag": None}
+    out = bag_outputs(bag, cfg)
+    out.out_dir.mkdir(parents=True, exist_ok=True)
+    report: dict[str, Any] = {"bag": str(bag), "rows": str(out.rows), "poses_bag": None}
     try:
-        source = BagSource(bag, cfg.bag, topics=dict(cfg.topics))
-        calib, process, record = _prepare(bag, source, make_processor, cfg)
+        probe = BagSource(bag, cfg.bag, topics=dict(cfg.topics))  # its camera_info, topics
+        calib, process, record = _prepare(out, probe, make_processor, cfg)
     except ProvenanceError:
         raise
     except PipevisionError as err:
-        return _report(paths, {**report, "error": str(err)}, t0)
+        return _report(out, {**report, "error": str(err)}, t0)
     sha = record["calibration"]["sha256"]
-    if cfg.resume and paths["summary"].is_file() and paths["rows"].is_file():
-        done = json.loads(paths["summary"].read_text())
-        if done.get("complete"):
+    if cfg.resume and out.summary.is_file() and out.rows.is_file():
+        done = json.loads(out.summary.read_text())
+        if done.get("complete"):  # (the bag's reader closes with `probe`)
             return BagReport(**{**done, "processed": 0, "seconds": 0.0})
-    writer = ResultsWriter(paths["rows"], resume=cfg.resume, fields={"calib_sha256": sha})
+    writer = ResultsWriter(out.rows, resume=cfg.resume, fields={"calib_sha256": sha})
     frame_id = "cam"
-    logger = None
+    logger, source = None, probe
     try:
-        source.skip_stamps = frozenset(writer.done)
-        set_bag_motion(source, cfg.imu_frame, calib)
         from pipevision.calib_files import load_stereo
 
         rig = load_stereo(calib)
-        source.image_size = rig.left.size
+        source = BagSource(
+            bag,
+            cfg.bag,
+            motion=bag_motion(probe.topics, cfg.imu_frame, calib),
+            skip_stamps=frozenset(writer.done),
+            image_size=rig.left.size,
+            opened=probe,
+        )
         if cfg.rerun:
             from pipevision.io.rerun.log import RerunLogger, detection_overlays
 
-            logger = RerunLogger(paths["rrd"], rig=rig, app_id=bag_name(bag))
-        for frame in prefetched(source):  # read ahead; compressed images decoded by a pool
+            logger = RerunLogger(out.rrd, rig=rig, app_id=out.name)
+        for frame in prefetched_pairs(source):  # read ahead; compressed: decoded by a pool
             if isinstance(frame, PairFault):  # skipped; the reason goes into its row
                 writer.write(fault_result(frame), frame.stamp_ns, frame.seq)
                 if progress is not None:
                     progress(1)
                 continue
             frame_id = frame.frame_id
-            result = process(frame)
+            detection = process.process(frame)
+            result = detection.to_json()
             writer.write(result, frame.stamp_ns, frame.seq)
             if logger is not None:
-                raw = getattr(process, "last", None)
-                masks, lines = detection_overlays(raw, frame.left.shape[:2])
+                masks, lines = detection_overlays(detection, frame.left.shape[:2])
                 logger.log_frame(frame, result, masks=masks, lines=lines or None)
             if progress is not None:
                 progress(1)
@@ -269,25 +243,26 @@ def process_bag(
         report["error"] = str(err)
     finally:
         writer.close()
+        source.close()  # the probe's reader, taken over by `source`
         if logger is not None:
             logger.close()
     stats = {k: v for k, v in source.stats.items() if k != "faults"}
     report.update(stats, processed=writer.n_written, calib_sha256=sha)
-    report.update(write_poses(paths, source.is_ros2, frame_id, record))
-    return _report(paths, report, t0)
+    report.update(write_poses(out, probe.is_ros2, frame_id, record))
+    return _report(out, report, t0)
 
 
-def _report(paths: dict[str, Path], report: dict[str, Any], t0: float) -> BagReport:
+def _report(out: BagOutputs, report: dict[str, Any], t0: float) -> BagReport:
     """The BagReport of a run, also written to the summary file."""
-    out = BagReport(**{**report, "seconds": time.perf_counter() - t0})
-    paths["summary"].write_text(json.dumps(asdict(out), indent=1))
-    return out
+    done = BagReport(**{**report, "seconds": time.perf_counter() - t0})
+    out.summary.write_text(json.dumps(asdict(done), indent=1))
+    return done
 
 
 _QUEUE: Any = None  # progress queue of a worker process
 
 
-def _init_worker(q: Any) -> None:
+def _init_worker(q: mpq.Queue[int]) -> None:
     global _QUEUE
     _QUEUE = q
 
@@ -346,7 +321,7 @@ def _checked_bags(
     bar = tqdm(total=total, unit="pair", disable=not show_progress)
     try:
         if scheduler is not None:
-            return _cluster_bags(bags, make_processor, cfg, scheduler, bar)
+            return _cluster_bags(bags, make_processor, cfg, scheduler, bar.update)
         if workers <= 1 or len(bags) == 1:
 
             def update(n: int) -> None:
@@ -379,7 +354,7 @@ def _cluster_bags(
     make_processor: ProcessorFactory,
     cfg: ProcessBagConfig,
     scheduler: str,
-    bar: Any,
+    advance: Callable[[int], object],
 ) -> list[BagReport]:
     """The bags' reports, in their order, from one task per bag on the Dask cluster."""
     from pipevision.runs.cluster import connect, run_tasks
@@ -390,7 +365,7 @@ def _cluster_bags(
     with connect(scheduler, warm_up) as client:
         for i, report in run_tasks(client, process_bag, items, name="bag"):
             reports[i] = report
-            bar.update(report.processed + report.skipped)
+            advance(report.processed + report.skipped)
     return [reports[i] for i in range(len(bags))]
 
 

@@ -1,21 +1,22 @@
 """What `pipevision stream sim:ENDPOINT` runs on the plant's frames: their rig and the pipeline.
 
-The rig of the frames a `pipevision sim plant` renders (`sim_rig`, checked on the first frame by
-`checked_sim_frames`) and the pipeline as the in-process mission runs it (`mission_processor`);
-the frames themselves arrive through `pipevision.io.stream.frames.SimSource`.
+The rig of the frames a `pipevision sim plant` renders (`sim_rig`, the first frame checked
+against it by `check_sim_frame`) and the pipeline as the in-process mission runs it
+(`mission_processor`); the frames themselves arrive through
+`pipevision.io.stream.frames.SimSource`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 from pipevision.errors import ConfigError
-from pipevision.vision.frame import Processor, StereoFrame
+from pipevision.stereo import StereoRig
+from pipevision.vision.frame import StereoFrame
+from pipevision.vision.processor import Processor
 
 
-def sim_rig(scale: float, calib: str | Path | None = None) -> Any:
+def sim_rig(scale: float, calib: str | Path | None = None) -> StereoRig:
     """The rig of the frames a `pipevision sim plant --scale SCALE` renders.
 
     The plant renders with `calib/sim` (or `calib`) at `scale` of its 1292x964 resolution, as
@@ -32,7 +33,7 @@ def sim_rig(scale: float, calib: str | Path | None = None) -> Any:
     return rig if scale == 1.0 else rig.scaled(2.0 * scale).scaled(0.5)
 
 
-def check_sim_frame(frame: StereoFrame, rig: Any, scale: float) -> None:
+def check_sim_frame(frame: StereoFrame, rig: StereoRig, scale: float) -> None:
     """ConfigError when a plant's frame does not have the size of the rig at `scale`."""
     h, w = frame.left.shape[:2]
     if (w, h) != (rig.left.width, rig.left.height):
@@ -50,21 +51,7 @@ def mission_processor(calib_dir: Path, tracking: bool = True) -> Processor:
     motion from the frames' `T_world_cam`; there is no end-pose tracker (`track` off): the
     controller's grasp target filters the poses, as in `pipevision demo`.
     """
-    from pipevision.vision.frame import as_processor
     from pipevision.vision.pipeline import Pipeline, PipelineConfig
     from pipevision.vision.tracking import TrackingConfig
 
-    config = PipelineConfig(tracking=TrackingConfig(enabled=tracking))
-    process = as_processor(Pipeline.from_calib(calib_dir, config))
-    setattr(process, "config", config)  # noqa: B010  (recorded in a recording's manifest)
-    return process
-
-
-def checked_sim_frames(source: Any, rig: Any, scale: float) -> Iterator[StereoFrame]:
-    """The source's frames, the first checked against the rig (`check_sim_frame`)."""
-    first = True
-    for frame in source:
-        if first:
-            check_sim_frame(frame, rig, scale)
-            first = False
-        yield frame
+    return Pipeline.from_calib(calib_dir, PipelineConfig(tracking=TrackingConfig(enabled=tracking)))

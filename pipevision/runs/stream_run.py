@@ -15,10 +15,15 @@ import numpy as np
 from pipevision.errors import BagFormatError, ConfigError, PipevisionError, UsageError
 from pipevision.io.stream.frames import SIM_PREFIX, open_sim_source
 from pipevision.io.stream.poses import PosePublisher
-from pipevision.runs.sim_frames import checked_sim_frames, mission_processor, sim_rig
-from pipevision.vision.frame import FrameSource, Processor, StereoFrame
+from pipevision.runs.sim_frames import check_sim_frame, mission_processor, sim_rig
+from pipevision.vision.detection import Detection
+from pipevision.vision.frame import StereoFrame
+from pipevision.vision.frame_source import FrameSource
+from pipevision.vision.processor import Processor
 
 if TYPE_CHECKING:
+    from pipevision.io.rerun.log import RerunLogger
+    from pipevision.runs.process_bag import ProcessorFactory
     from pipevision.vision.pipeline import PipelineConfig
 
 
@@ -32,8 +37,8 @@ def open_source(spec: str | Path, **kwargs: Any) -> FrameSource:
     """A FrameSource for "render", "sim:ENDPOINT", a bag, or an image folder.
 
     Keyword arguments go to RenderSource (n, seed, condition, scale, ...), SimSource
-    (idle_timeout_s, n; `open_sim_source`), BagSource (config,
-    R_cam_imu, topic names) or ImageFolderSource (period_ns, gravity_cam, q_arm). A bag's
+    (idle_timeout_s, n, rig; `open_sim_source`), BagSource (config, motion, topic names) or
+    ImageFolderSource (period_ns, gravity_cam, q_arm). A bag's
     pairs with a fault are skipped (counted in `StreamStats.faults`; the bag's `faults` list
     says why).
 
@@ -88,17 +93,20 @@ def run_stream(
     *,
     realtime: bool = False,
     max_frames: int | None = None,
-    on_result: Callable[[StereoFrame, dict[str, Any]], None] | None = None,
+    on_result: Callable[[StereoFrame, Detection], None] | None = None,
+    check_first: Callable[[StereoFrame], None] | None = None,
 ) -> StreamStats:
     """Process frames from `source` and publish each result.
 
     Args:
         source: the frames.
-        process: the pipeline (`detect --json` object per frame).
+        process: the pipeline (a `Detection` per frame, published as its JSON).
         publisher: where to publish.
         realtime: pace the frames by their stamps (a recorded bag played back as if live).
         max_frames: stop after this many frames (>= 1; None: the whole source).
-        on_result: called with each frame and result (e.g. rerun logging).
+        on_result: called with each frame and its detection (e.g. rerun logging).
+        check_first: called with the first frame before it is processed (raises when the
+            source does not fit the calibration).
     """
     if max_frames is not None and not (isinstance(max_frames, int) and max_frames >= 1):
         raise UsageError(f"--max-frames: expected an integer >= 1 (or none), got {max_frames!r}")
@@ -107,19 +115,23 @@ def run_stream(
     t_start = time.monotonic()
     first_stamp: int | None = None
     for frame in source:
+        if check_first is not None and not latencies:
+            check_first(frame)
         if realtime:
             first_stamp = frame.stamp_ns if first_stamp is None else first_stamp
             wait = (frame.stamp_ns - first_stamp) * 1e-9 - (time.monotonic() - t_start)
             if wait > 0:
                 time.sleep(wait)
         received = time.monotonic_ns()
-        result = process(frame)
-        msg = publisher.publish(result, frame.stamp_ns, frame.seq, frame.frame_id, received)
+        detection = process.process(frame)
+        msg = publisher.publish(
+            detection.to_json(), frame.stamp_ns, frame.seq, frame.frame_id, received
+        )
         latencies.append((time.monotonic_ns() - received) * 1e-9)
         n_valid += msg["valid"]
         n_stale += msg["stale"]
         if on_result is not None:
-            on_result(frame, result)
+            on_result(frame, detection)
         if max_frames is not None and len(latencies) >= max_frames:
             break
     elapsed = time.monotonic() - t_start
@@ -131,7 +143,7 @@ def run_stream(
         latency_median_s=float(np.median(lat)),
         latency_p95_s=float(np.percentile(lat, 95)),
         rate_hz=len(latencies) / elapsed if elapsed > 0 else float("nan"),
-        faults=len(getattr(source, "faults", ())),
+        faults=len(source.faults),
     )
 
 
@@ -185,11 +197,12 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
         ConfigError: no calibration for a bag or folder source.
         OutputError: the endpoint cannot be bound.
     """
-    from pipevision.runs.process_bag import load_factory
+    from pipevision.runs.process_bag import load_factory, make_processor
 
     sim = job.source.startswith(SIM_PREFIX)
+    factory: ProcessorFactory
     if sim and job.processor is None and job.config is None:
-        factory: Any = functools.partial(mission_processor, tracking=job.tracking)
+        factory = functools.partial(mission_processor, tracking=job.tracking)
     else:
         factory = load_factory(job.processor, tracking=job.tracking, config=job.config)
     kwargs: dict[str, Any] = {}
@@ -202,46 +215,67 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
     if job.calib is None and not (job.source == "render" or sim):
         raise ConfigError(f"stream {job.source}: a bag or image folder needs --calib DIR")
     scale = float(job.sim.get("scale", 0.5))
-    rig = sim_rig(scale, job.calib) if sim else None  # ConfigError before binding
-    with PosePublisher(job.endpoint, max_age_s=job.max_age_s) as pub:  # bind first: fail fast
-        source = open_source(job.source, **kwargs)
-        with tempfile.TemporaryDirectory() as tmp:
-            calib = Path(job.calib) if job.calib is not None and not sim else Path(tmp)
-            if job.calib is None or sim:
-                from pipevision.calib_files import save_stereo
+    if sim:
+        kwargs["rig"] = sim_rig(scale, job.calib)  # ConfigError before binding
+    with (
+        PosePublisher(job.endpoint, max_age_s=job.max_age_s) as pub,  # bind first: fail fast
+        open_source(job.source, **kwargs) as opened,
+        tempfile.TemporaryDirectory() as tmp,
+    ):
+        calib = Path(job.calib) if job.calib is not None and not sim else Path(tmp)
+        if job.calib is None or sim:
+            from pipevision.calib_files import save_stereo
 
-                save_stereo(rig if rig is not None else getattr(source, "rig"), calib)  # noqa: B009
-            if is_bag(job.source):
-                from pipevision.io.bags.source import BagSource
-                from pipevision.runs.process_bag import set_bag_motion
-
-                assert isinstance(source, BagSource)
-                set_bag_motion(source, job.imu_frame, calib)  # gravity; odometry when there
-            process = factory(calib)
-            on_result, logger = _rerun_hook(job.rerun, calib, source, process, say)
+            if opened.rig is None:
+                raise ConfigError(f"stream {job.source}: the source has no rig; pass --calib DIR")
+            save_stereo(opened.rig, calib)
+        with _moving(opened, job.imu_frame, calib) as source:
+            process = make_processor(factory, calib)
+            on_result, logger = _rerun_hook(job.rerun, calib, source, say)
             if job.rerun is not None and job.rerun.endswith(".rrd"):
-                recording_manifest(job, calib, getattr(process, "config", None))
+                recording_manifest(job, calib, process.cfg)
             say(f"publishing poses on {pub.endpoint}")
             time.sleep(job.start_delay_s)
-            frames: Any = checked_sim_frames(source, rig, scale) if sim else source
+            rig = opened.rig
+            check = None
+            if sim and rig is not None:
+                check = functools.partial(check_sim_frame, rig=rig, scale=scale)
             try:
-                stats = run_stream(
-                    frames,
+                return run_stream(
+                    source,
                     process,
                     pub,
                     realtime=job.realtime,
                     max_frames=job.max_frames,
                     on_result=on_result,
+                    check_first=check,
                 )
             finally:
                 if logger is not None:
                     logger.close()
-                if sim:
-                    getattr(source, "close")()  # noqa: B009  (a SimSource's sockets)
-    return stats
 
 
-def recording_manifest(job: StreamJob, calib: Path, pipeline_config: Any = None) -> Path:
+def _moving(source: FrameSource, imu_frame: str, calib: Path) -> FrameSource:
+    """A bag's source again with its IMU and odometry read (`bag_motion`); other sources as is."""
+    from pipevision.io.bags.motion import bag_motion
+    from pipevision.io.bags.source import BagSource
+
+    if not isinstance(source, BagSource):
+        return source
+    motion = bag_motion(source.topics, imu_frame, calib)  # gravity; odometry when there
+    return BagSource(
+        source.path,
+        source.config,
+        motion=motion,
+        skip_stamps=source.skip_stamps,
+        image_size=source.image_size,
+        opened=source,
+    )
+
+
+def recording_manifest(
+    job: StreamJob, calib: Path, pipeline_config: PipelineConfig | None = None
+) -> Path:
     """FILE.manifest.json beside a stream's FILE.rrd: how the recording was made.
 
     The job, the pipeline's config, the calibration's hash and the source (a bag or folder, with
@@ -257,8 +291,8 @@ def recording_manifest(job: StreamJob, calib: Path, pipeline_config: Any = None)
 
 
 def _rerun_hook(
-    target: str | None, calib: Path, source: Any, process: Any, say: Callable[[str], None]
-) -> tuple[Callable[[StereoFrame, dict[str, Any]], None] | None, Any]:
+    target: str | None, calib: Path, source: FrameSource, say: Callable[[str], None]
+) -> tuple[Callable[[StereoFrame, Detection], None] | None, RerunLogger | None]:
     """The per-frame rerun logging callback and its logger (None, None without a target)."""
     if not target:
         return None, None
@@ -268,12 +302,12 @@ def _rerun_hook(
     logger = RerunLogger(target, rig=load_stereo(calib))
     if logger.url:
         say(f"rerun: {logger.url}")
-    truths = getattr(source, "truths", None)
+    truths = source.truths
 
-    def on_result(frame: StereoFrame, result: dict[str, Any]) -> None:
+    def on_result(frame: StereoFrame, detection: Detection) -> None:
         truth = truths.get(frame.stamp_ns) if truths is not None else None
-        masks, lines = detection_overlays(getattr(process, "last", None), frame.left.shape[:2])
-        logger.log_frame(frame, result, truth=truth, masks=masks, lines=lines or None)
+        masks, lines = detection_overlays(detection, frame.left.shape[:2])
+        logger.log_frame(frame, detection.to_json(), truth=truth, masks=masks, lines=lines or None)
 
     return on_result, logger
 

@@ -1,15 +1,13 @@
-"""One stereo pair with what the pipeline needs beside the images, and the sources that yield it.
+"""One stereo pair with what the pipeline needs beside the images: `StereoFrame`.
 
-`StereoFrame` is the unit every source yields (a bag reader, an image folder, the renderer) and
-`Processor` the callable that turns one into the JSON object of `pipevision detect --json`
-(DESIGN.md section 2). The I/O edges (`pipevision.io`) only rely on these two.
+It is the unit every source yields (a bag reader, an image folder, the renderer, the plant's
+stream: `pipevision.vision.frame_source.FrameSource`) and a `Processor` takes
+(`pipevision.vision.processor`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -67,50 +65,3 @@ class StereoFrame:
     def size(self) -> tuple[int, int]:
         """(width, height) of the images [px]."""
         return int(self.left.shape[1]), int(self.left.shape[0])
-
-
-@runtime_checkable
-class FrameSource(Protocol):
-    """Anything that yields stereo frames in time order (bag, image folder, renderer)."""
-
-    def __iter__(self) -> Iterator[StereoFrame]:
-        """Yield the frames, oldest first."""
-        ...
-
-
-class Processor(Protocol):
-    """The pipeline seen from the I/O edges: one frame in, the `detect --json` object out."""
-
-    def __call__(self, frame: StereoFrame) -> dict[str, Any]:
-        """Process one pair: detected, axis_point, axis_dir, end_point, T_cam_pipe, radius, ..."""
-        ...
-
-
-class _Adapter:
-    """A pipeline seen as a `Processor`; `last` keeps its raw output (e.g. a Detection)."""
-
-    def __init__(self, fn: Any) -> None:
-        self._fn = fn
-        self.last: Any = None
-
-    def __call__(self, frame: StereoFrame) -> dict[str, Any]:
-        out = self.last = self._fn(frame)
-        if not isinstance(out, dict) and hasattr(out, "to_json"):
-            out = out.to_json()
-        if not isinstance(out, dict):
-            raise TypeError(f"the pipeline returned {type(out).__name__}, expected a dict")
-        return out
-
-
-def as_processor(pipeline: Any) -> Processor:
-    """The `Processor` of a pipeline object: itself if callable, else its `process` method.
-
-    A result that is not a dict but has `to_json()` (a detection dataclass) is converted, so
-    the I/O edges always see the `detect --json` object; the raw result stays in `.last`.
-    """
-    fn = pipeline if callable(pipeline) else getattr(pipeline, "process", None)
-    if fn is None:
-        raise TypeError(
-            f"expected a callable or an object with process(frame), got {type(pipeline).__name__}"
-        )
-    return _Adapter(fn)

@@ -1,10 +1,10 @@
 """Frames read ahead of the pipeline: bag deserialisation in a reader thread, decoding in a pool.
 
-`prefetched(source)` iterates a frame source in the background so that reading and decoding
-overlap with the pipeline on the caller's thread. A source with `pending()` (`BagSource`: the
-pairs read and deserialised, each a callable that decodes it) is read by one reader thread and
-its pairs decoded by a small thread pool (cv2.imdecode and the colour conversions release the
-GIL); other sources are iterated in the reader thread. Frames come out in source order; at
+`prefetched(frames)` iterates frames in the background so that reading overlaps with the
+pipeline on the caller's thread. `prefetched_pairs(source)` does so for a source with
+`pending()` (`BagSource`: the pairs read and deserialised, each a callable that decodes it): one
+reader thread reads them and a small thread pool decodes them (cv2.imdecode and the colour
+conversions release the GIL). Frames come out in source order; at
 most `depth` are decoded or queued ahead (memory stays bounded). An error of the source is
 raised in the consumer, after the frames read before it.
 """
@@ -15,26 +15,39 @@ import queue
 import threading
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 T = TypeVar("T")
+T_co = TypeVar("T_co", covariant=True)
 
 
-def prefetched(frames: Iterable[T], depth: int = 4, workers: int = 2) -> Iterator[T]:
-    """Iterate `frames` with reading and decoding ahead (module docstring).
+class PendingSource(Protocol[T_co]):
+    """A source whose items are read first and decoded later (`BagSource`)."""
+
+    def pending(self) -> Iterable[Callable[[], T_co]]:
+        """The items in order, each a callable that decodes it."""
+        ...
+
+    @property
+    def compressed(self) -> bool:
+        """True when decoding is worth a pool (compressed images)."""
+        ...
+
+
+def prefetched(frames: Iterable[T], depth: int = 4) -> Iterator[T]:
+    """Iterate `frames` in a reader thread, at most `depth` (>= 1) ahead; in order."""
+    return _ahead(frames, depth, None)
+
+
+def prefetched_pairs(source: PendingSource[T], depth: int = 4, workers: int = 2) -> Iterator[T]:
+    """The decoded items of `source`, read and decoded ahead (module docstring), in order.
 
     Args:
-        frames: a frame source; one with `pending()` has its decoding spread over the pool.
+        source: its `pending()` items are read in a thread and decoded by `workers` threads.
         depth: items read ahead at most (>= 1).
-        workers: decoding threads (sources with `pending()` only).
-
-    Yields:
-        The source's items, in order.
+        workers: decoding threads (0 for raw images: views of the bag file, no pool needed).
     """
-    pending: Callable[[], Iterable[Callable[[], T]]] | None = getattr(frames, "pending", None)
-    if pending is not None:  # raw images are views of the bag file: no pool needed
-        return decoded(pending(), depth, workers if getattr(frames, "compressed", True) else 0)
-    return _ahead(frames, depth, None)
+    return decoded(source.pending(), depth, workers if source.compressed else 0)
 
 
 def decoded(calls: Iterable[Callable[[], T]], depth: int = 4, workers: int = 2) -> Iterator[T]:

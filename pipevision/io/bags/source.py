@@ -19,12 +19,13 @@ import threading
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, Self, cast
 
 import numpy as np
 from rosbags.highlevel import AnyReader
 
 from pipevision.errors import BagFormatError, UsageError
+from pipevision.io.bags.motion import BagMotion
 from pipevision.io.bags.pair_faults import PairFault, has_stamp_near, nearest_reason
 from pipevision.io.bags.reader import (
     camera_info_fields,
@@ -42,16 +43,12 @@ from pipevision.io.bags.signals import (
 from pipevision.io.bags.stamps import StampMatcher
 from pipevision.io.bags.topics import COMPRESSED, BagTopics, describe_topics, discover_topics
 from pipevision.io.bags.views import message_views
-from pipevision.transforms import make_T
+from pipevision.stereo import StereoRig
 from pipevision.vision.frame import StereoFrame
+from pipevision.vision.frame_source import FrameTruth
 
 # The arm's joints in a JointState (pipevision.robot.ARM_JOINT_NAMES, without importing pin).
 ARM_JOINT_NAMES = tuple(f"arm_joint_{i}" for i in range(1, 8))
-# IMU axes -> `cam` for the IMU frames `imu_rotation` knows (vehicle: SNAME x fwd, y stbd, z down;
-# vehicle_flu: ROS REP 103 base_link x fwd, y left, z up).
-IMU_FRAMES = ("cam", "vehicle", "vehicle_flu")
-# between the vehicle frame and REP 103's base_link (y, z flipped): R_vehicle_flu = R_flu_vehicle
-_R_VEHICLE_FLU = np.diag([1.0, -1.0, -1.0])
 # matched pairs held at most while the signals catch up (a slow IMU, a lagging JointState): a
 # raw 1292x964 pair is 7.5 MB
 _MAX_WAITING = 32
@@ -85,27 +82,6 @@ class BagConfig:
             )
 
 
-def imu_rotation(imu_frame: str, T_vehicle_cam: np.ndarray | None = None) -> np.ndarray:
-    """R_cam_imu (3, 3) for an IMU whose axes are those of `imu_frame` (one of IMU_FRAMES)."""
-    if imu_frame == "cam":
-        return np.eye(3)
-    if imu_frame not in IMU_FRAMES:
-        raise BagFormatError(f"imu frame {imu_frame!r}: expected one of {IMU_FRAMES}")
-    if T_vehicle_cam is None:
-        raise BagFormatError(f"imu frame {imu_frame!r} needs T_vehicle_cam (system extrinsics)")
-    R_cam_vehicle = np.asarray(T_vehicle_cam, float)[:3, :3].T
-    return R_cam_vehicle @ (_R_VEHICLE_FLU if imu_frame == "vehicle_flu" else np.eye(3))
-
-
-def odometry_camera(T_vehicle_cam: np.ndarray) -> np.ndarray:
-    """(4, 4) the camera in a nav_msgs/Odometry child frame, from `cam` in the vehicle frame.
-
-    The child frame is ROS REP 103's base_link (x forward, y left, z up); the vehicle frame is
-    x forward, y starboard, z down (`pipevision.robot`).
-    """
-    return make_T(_R_VEHICLE_FLU, np.zeros(3)) @ np.asarray(T_vehicle_cam, float)  # T_flu_vehicle
-
-
 class BagSource:
     """A ROS bag as a `FrameSource` of stereo pairs.
 
@@ -116,51 +92,66 @@ class BagSource:
     Args:
         path: a ROS 1 .bag file or a ROS 2 bag folder.
         config: stamp tolerance, signal windows, joint names.
-        R_cam_imu: (3, 3) rotation of the IMU axes into `cam` (see `imu_rotation`); None: the
-            IMU is not used for gravity.
+        motion: the IMU's rotation into `cam` (`R_cam_imu`, None: the IMU is not used for
+            gravity) and the camera in the odometry's child frame (`T_child_cam`: each frame's
+            `T_world_cam` is the odometry's pose at its stamp times it; None: the odometry is
+            not read); `pipevision.io.bags.motion.bag_motion` makes it from a calibration
+            (None: neither).
         skip_stamps: left stamps [ns] of pairs to pass over without decoding (resume).
         topics: explicit topic names for `discover_topics` (left, right, left_info, ...).
         image_size: (width, height) [px] the calibration is for; pairs of another size are
             faults (None: not checked).
+        opened: a source of the same bag opened before (to read its camera_info): its topics
+            and open reader are taken over instead of opening the bag again.
 
     Attributes:
         topics: the topics read. stats: pairs, unmatched_left/right, skipped, faults (after
-        iterating). faults: the `PairFault`s of the last iteration. T_child_cam: (4, 4) the
-        camera in the odometry's child frame (`odometry_camera`); when set and the bag has a
-        nav_msgs/Odometry topic, each frame's `T_world_cam` is the odometry's pose at its stamp
-        times it (None: the odometry is not read).
+        iterating). faults: the `PairFault`s of the last iteration. rig, truths: None (the
+        calibration is the caller's; a bag holds no truth).
     """
 
     def __init__(
         self,
         path: str | Path,
         config: BagConfig | None = None,
-        R_cam_imu: np.ndarray | None = None,
+        motion: BagMotion | None = None,
         skip_stamps: frozenset[int] | set[int] = frozenset(),
         topics: Mapping[str, str | None] | None = None,
         image_size: tuple[int, int] | None = None,
+        opened: BagSource | None = None,
     ) -> None:
+        # the reader that found the topics is kept for the first pass over the pairs: opening a
+        # bag parses its metadata and builds the deserialisers of its types (~0.1 s)
+        self._spare: AnyReader | None = None
         self.path = Path(path)
         self.config = config or BagConfig()
-        self.R_cam_imu = None if R_cam_imu is None else np.asarray(R_cam_imu, float)
-        # (4, 4) the camera in the odometry's child frame (`odometry_camera`); None: the
-        # bag's nav_msgs/Odometry is not read (the line tracking predicts without it)
-        self.T_child_cam: np.ndarray | None = None
+        motion = motion or BagMotion(None, None)
+        self.R_cam_imu = None if motion.R_cam_imu is None else np.asarray(motion.R_cam_imu, float)
+        self.T_child_cam = motion.T_child_cam
         self.skip_stamps = frozenset(skip_stamps)
         self.image_size = image_size
         self.stats: dict[str, int] = {}
         self.faults: list[PairFault] = []
+        self.rig: StereoRig | None = None
+        self.truths: Mapping[int, FrameTruth] | None = None
         self._fault_lock = threading.Lock()
-        # the reader that found the topics is kept for the first pass over the pairs: opening a
-        # bag parses its metadata and builds the deserialisers of its types (~0.1 s)
-        self._spare: AnyReader | None = None
+        self.is_ros2: bool
+        self.types: dict[str, str | None]  # topic -> message type
+        self.counts: dict[str, int]  # topic -> message count
+        self.topics: BagTopics
+        self._infos: dict[str, dict[str, Any]]
+        if opened is not None:
+            self.is_ros2, self.types, self.counts = opened.is_ros2, opened.types, opened.counts
+            self.topics, self._infos = opened.topics, opened._infos
+            self._spare, opened._spare = opened._spare, None
+            return
         reader = open_reader(self.path)
         try:
             self.is_ros2 = bool(reader.is2)
             info = reader.topics
             self.types = {t: i.msgtype for t, i in info.items()}
             self.counts = {t: i.msgcount for t, i in info.items()}
-            self.topics: BagTopics = discover_topics(
+            self.topics = discover_topics(
                 self.types, counts=self.counts, where=str(self.path), **dict(topics or {})
             )
             for topic in (self.topics.left, self.topics.right):
@@ -177,9 +168,15 @@ class BagSource:
 
     def close(self) -> None:
         """Close the reader kept from the constructor (if no pass over the pairs took it)."""
-        spare, self._spare = getattr(self, "_spare", None), None
+        spare, self._spare = self._spare, None
         if spare is not None:
             spare.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def __del__(self) -> None:
         self.close()

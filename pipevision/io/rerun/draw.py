@@ -8,13 +8,21 @@ lines, kept in undistorted pixels throughout pipevision (docs/frames.md), are st
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
 import rerun as rr
 
 from pipevision.errors import ImageError
+
+if TYPE_CHECKING:
+    from pipevision.camera import CameraModel
+    from pipevision.stereo import StereoRig
+    from pipevision.vision.detection import Detection
+
+MaskClasses = Sequence[tuple[int, str, tuple[int, int, int, int]]]  # (id, label, RGBA) rows
 
 
 class Undistorter:
@@ -24,7 +32,7 @@ class Undistorter:
         camera: the `pipevision.camera.CameraModel` of the raw images.
     """
 
-    def __init__(self, camera: Any) -> None:
+    def __init__(self, camera: CameraModel) -> None:
         self.camera = camera
         self._maps: tuple[Any, Any] = camera.undistort_maps()
 
@@ -53,7 +61,7 @@ class Undistorter:
 
 
 def segmentation(
-    masks: dict[str, Any], side: str, shape: tuple[int, int], classes: Any
+    masks: dict[str, Any], side: str, shape: tuple[int, int], classes: MaskClasses
 ) -> np.ndarray | None:
     """(H, W) uint8 class image of one side's masks ("<side>/<class name>"), None if none.
 
@@ -70,7 +78,7 @@ def segmentation(
     return seg if found else None
 
 
-def mask_png(seg: np.ndarray, classes: Any) -> bytes:
+def mask_png(seg: np.ndarray, classes: MaskClasses) -> bytes:
     """An RGBA PNG of a (H, W) uint8 class image, coloured by `classes` (id, label, RGBA) rows.
 
     Masks are mostly empty: as PNG they take a few kB, in the file and in the viewer's memory
@@ -85,7 +93,9 @@ def mask_png(seg: np.ndarray, classes: Any) -> bytes:
     return bytes(png.tobytes())
 
 
-def axis_lines(axis_point: Any, axis_dir: Any, rig: Any, kind: str = "axis") -> dict[str, Any]:
+def axis_lines(
+    axis_point: np.ndarray, axis_dir: np.ndarray, rig: StereoRig, kind: str = "axis"
+) -> dict[str, Any]:
     """Image lines of a 3D line in `cam` (a pipe axis), for `RerunLogger.log_frame(lines=...)`.
 
     Args:
@@ -109,7 +119,7 @@ def axis_lines(axis_point: Any, axis_dir: Any, rig: Any, kind: str = "axis") -> 
     return out
 
 
-def line_segment(line: Any, width: int, height: int) -> np.ndarray | None:
+def line_segment(line: np.ndarray, width: int, height: int) -> np.ndarray | None:
     """(2, 2) end points (u, v) [px] of the line (a, b, c) inside a width x height image.
 
     None when the line misses the image (by more than a pixel).
@@ -145,7 +155,9 @@ def quat_z_to(d: np.ndarray) -> list[float]:
     return (q / np.linalg.norm(q)).tolist()
 
 
-def cylinder(center: Any, d: Any, length: float, radius: float, color: tuple) -> rr.Cylinders3D:
+def cylinder(
+    center: np.ndarray, d: np.ndarray, length: float, radius: float, color: tuple
+) -> rr.Cylinders3D:
     """A wireframe cylinder of `length` and `radius` [m] about the direction `d` at `center`."""
     d = np.asarray(d, float) / np.linalg.norm(d)
     return rr.Cylinders3D(
@@ -158,30 +170,31 @@ def cylinder(center: Any, d: Any, length: float, radius: float, color: tuple) ->
     )
 
 
-def detection_overlays(raw: Any, shape: tuple[int, int]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """(masks, lines) of a pipeline Detection for `RerunLogger.log_frame` (empty if unknown).
+def detection_overlays(
+    detection: Detection | None, shape: tuple[int, int]
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """(masks, lines) of a pipeline `Detection` for `RerunLogger.log_frame` (empty for None).
 
-    Reads `raw.stereo2d`: the ROI and arm masks (resized to `shape` (H, W), raw image pixels)
-    and the limb and terminal lines of each image; anything else gives empty dicts.
+    The ROI and arm masks of `detection.stereo2d` (resized to `shape` (H, W), raw image pixels;
+    a tracked image's ROI covers its band box and is placed in the image) and the limb and
+    terminal lines of each image.
     """
-    masks: dict[str, Any] = {}
-    lines: dict[str, Any] = {}
-    s2d = getattr(raw, "stereo2d", None)
-    arm_masks = getattr(s2d, "arm_masks", (None, None))
-    for side, arm in zip(("left", "right"), arm_masks, strict=True):
+    masks: dict[str, np.ndarray] = {}
+    lines: dict[str, np.ndarray] = {}
+    if detection is None:
+        return masks, lines
+    s2d = detection.stereo2d
+
+    def resized(mask: np.ndarray) -> np.ndarray:
+        m = cv2.resize(np.asarray(mask, np.uint8), shape[::-1], interpolation=cv2.INTER_NEAREST)
+        return m.astype(bool)
+
+    for side, d, arm in zip(("left", "right"), (s2d.left, s2d.right), s2d.arm_masks, strict=True):
         if arm is not None:
-            m = cv2.resize(np.asarray(arm, np.uint8), shape[::-1], interpolation=cv2.INTER_NEAREST)
-            masks[f"{side}/arm"] = m.astype(bool)
-        d = getattr(s2d, side, None)
-        found = getattr(d, "roi", None)
-        roi = getattr(found, "mask", None)
-        if roi is not None:  # a tracked image's ROI covers its band box: placed in the image
-            whole = getattr(found, "whole_mask", None)
-            roi = whole() if whole is not None else roi
-            m = cv2.resize(np.asarray(roi, np.uint8), shape[::-1], interpolation=cv2.INTER_NEAREST)
-            masks[f"{side}/roi"] = m.astype(bool)
-        pl = getattr(d, "lines", None)
-        if pl is not None:
+            masks[f"{side}/arm"] = resized(arm)
+        masks[f"{side}/roi"] = resized(d.roi.whole_mask())
+        if d.lines is not None:
+            pl = d.lines
             ls = [pl.upper.line, pl.lower.line, *(t.line for t in pl.terminals)]
             lines[f"{side}/fitted"] = np.asarray(ls, float)
     return masks, lines

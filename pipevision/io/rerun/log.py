@@ -28,7 +28,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from datetime import timedelta
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import rerun as rr
@@ -54,6 +54,11 @@ from pipevision.io.rerun.draw import (
 from pipevision.io.rerun.entities import EntityLogging, TrackedStream
 from pipevision.io.rerun.view import optimize_recording, serve_web, stop_group
 from pipevision.vision.frame import StereoFrame
+from pipevision.vision.frame_source import FrameTruth
+
+if TYPE_CHECKING:
+    from pipevision.robot import RobotModel
+    from pipevision.stereo import StereoRig
 
 __all__ = ["RerunLogger", "detection_overlays"]
 
@@ -86,8 +91,8 @@ class RerunLogger(EntityLogging):
     def __init__(
         self,
         target: str | Path,
-        rig: Any = None,
-        robot: Any = None,
+        rig: StereoRig | None = None,
+        robot: RobotModel | Literal[False] | None = None,
         pipe_length_m: float = 1.0,
         jpeg_quality: int | None = 80,
         app_id: str = "pipevision",
@@ -155,7 +160,7 @@ class RerunLogger(EntityLogging):
             log(path, pinhole, static=True)
             log(f"{path}/legend", legend(cam.width, cam.height), static=True)
 
-    def _image(self, side: str, img: np.ndarray) -> Any:
+    def _image(self, side: str, img: np.ndarray) -> rr.Image | rr.EncodedImage:
         if side in self._undistort:
             img = self._undistort[side].image(img)
         image = rr.Image(img, color_model="BGR" if img.ndim == 3 else "L", draw_order=0.0)
@@ -166,7 +171,7 @@ class RerunLogger(EntityLogging):
         frame: StereoFrame,
         result: Mapping[str, Any] | None = None,
         *,
-        truth: Any = None,
+        truth: FrameTruth | None = None,
         masks: Mapping[str, np.ndarray] | None = None,
         lines: Mapping[str, Any] | None = None,
     ) -> None:
@@ -218,6 +223,8 @@ class RerunLogger(EntityLogging):
             )
 
     def _lines(self, lines: Mapping[str, Any]) -> None:
+        if self.rig is None:  # image lines need the cameras' sizes
+            return
         for key, ls in lines.items():
             side, _, kind = str(key).partition("/")
             if side not in ("left", "right") or ls is None:
@@ -274,7 +281,7 @@ class RerunLogger(EntityLogging):
             )
             rec.log("log/diagnostics", rr.TextLog(text, level="INFO" if detected else "WARN"))
 
-    def _truth(self, truth: Any) -> None:
+    def _truth(self, truth: FrameTruth) -> None:
         for i, pipe in enumerate(truth.pipes):
             self.rec.log(
                 f"{self.root}/pipe/truth/{i}",

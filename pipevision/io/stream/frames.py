@@ -14,7 +14,7 @@ the plant's frames and the pipeline that `stream` runs on them are the applicati
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
@@ -22,7 +22,9 @@ from pipevision.errors import ConfigError
 from pipevision.io.stream import contract as c
 from pipevision.io.stream.contract import MessageError
 from pipevision.io.stream.messages import MessagePublisher, MessageSubscriber
+from pipevision.stereo import StereoRig
 from pipevision.vision.frame import StereoFrame
+from pipevision.vision.frame_source import FrameTruth, SkippedPair
 
 FRAME_TOPIC = b"frame "
 
@@ -108,6 +110,7 @@ class SimSource:
         idle_timeout_s: stop when no frame arrives for this long [s] (the plant stopped).
         first_timeout_s: how long to wait for the first frame [s] (the plant is starting).
         n: stop after this many frames (None: until idle).
+        rig: the rig the plant renders with (`pipevision.runs.sim_frames.sim_rig`), or None.
     """
 
     def __init__(
@@ -116,8 +119,12 @@ class SimSource:
         idle_timeout_s: float = 5.0,
         n: int | None = None,
         first_timeout_s: float = 60.0,
+        rig: StereoRig | None = None,
     ) -> None:
         self.endpoint, self.idle_timeout_s, self.n = endpoint, idle_timeout_s, n
+        self.rig = rig
+        self.faults: tuple[SkippedPair, ...] = ()  # a message that breaks the contract raises
+        self.truths: Mapping[int, FrameTruth] | None = None  # the plant keeps its truth
         self.first_timeout_s = first_timeout_s
         self._sub = MessageSubscriber(
             endpoint, FRAME_TOPIC, max_age_s=idle_timeout_s, check=check_frame
@@ -142,11 +149,19 @@ class SimSource:
         """Close the socket."""
         self._sub.close()
 
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
 
 SIM_PREFIX = "sim:"
 
 
-def open_sim_source(spec: str, idle_timeout_s: float = 10.0, n: int | None = None) -> Any:
+def open_sim_source(
+    spec: str, idle_timeout_s: float = 10.0, n: int | None = None, rig: StereoRig | None = None
+) -> SimSource:
     """The `SimSource` of `sim:ENDPOINT`: the frames of a `pipevision sim plant --bind ENDPOINT`.
 
     Raises:
@@ -166,4 +181,4 @@ def open_sim_source(spec: str, idle_timeout_s: float = 10.0, n: int | None = Non
         raise ConfigError(
             f"source {spec!r}: '*' is for binding; give the host and port the plant printed"
         )
-    return SimSource(endpoint, idle_timeout_s=idle_timeout_s, n=n)
+    return SimSource(endpoint, idle_timeout_s=idle_timeout_s, n=n, rig=rig)

@@ -1,6 +1,6 @@
 """The renderer as a frame source: `RenderSource`, and `make_sample_bag` (its pairs in a bag).
 
-`RenderSource` is a `FrameSource` (`pipevision.vision.frame`): iterate it for `StereoFrame`s.
+`RenderSource` is a `FrameSource` (`pipevision.vision.frame_source`): iterate it for `StereoFrame`s.
 """
 
 from __future__ import annotations
@@ -10,12 +10,18 @@ import json
 from collections import OrderedDict
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Self
 
 import numpy as np
 
 from pipevision.io.bags.writer import truth_path, write_stereo_bag
+from pipevision.stereo import StereoRig
 from pipevision.vision.frame import StereoFrame
+from pipevision.vision.frame_source import SkippedPair
+
+if TYPE_CHECKING:
+    from pipevision.sim.render.scene import Scene
+    from pipevision.sim.render.truth import Truth
 
 
 class RenderSource:
@@ -41,7 +47,7 @@ class RenderSource:
     def __init__(
         self,
         n: int | None = 10,
-        rig: Any = None,
+        rig: StereoRig | None = None,
         condition: str = "clear",
         seed: int = 0,
         scale: float = 0.25,
@@ -68,15 +74,25 @@ class RenderSource:
         )
         self.n, self.seed, self.period_ns, self.start_ns = n, seed, period_ns, start_ns
         self.sway_m, self.sway_rad = sway_m, np.deg2rad(sway_deg)
-        self.truths: OrderedDict[int, Any] = OrderedDict()
+        self.truths: OrderedDict[int, Truth] = OrderedDict()
         self.keep_truths = keep_truths
+        self.faults: tuple[SkippedPair, ...] = ()  # every frame renders
+
+    def close(self) -> None:
+        """Nothing is held open between frames."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def __len__(self) -> int:
         if self.n is None:
             raise TypeError("an endless RenderSource has no length")
         return self.n
 
-    def scene_at(self, i: int) -> Any:
+    def scene_at(self, i: int) -> Scene:
         """The scene of frame i: the vehicle moved along its sway path."""
         from pipevision.transforms import make_T, rot_z
 
