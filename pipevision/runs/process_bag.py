@@ -115,7 +115,7 @@ def load_factory(
     """The processor factory named by "module:function" (None: `pipeline_processor`).
 
     The function takes the calibration folder and returns a `Processor` (checked by
-    `make_processor`); a module-level function can be sent to worker processes. `tracking` and
+    `build_processor`); a module-level function can be sent to worker processes. `tracking` and
     `config` go to `pipeline_processor` (the `--no-tracking` and `--config` flags of process-bag
     and stream); a factory of one's own takes neither.
     """
@@ -139,7 +139,7 @@ def load_factory(
         raise PipevisionError(f"--processor {spec!r}: cannot import it ({err})") from err
 
 
-def make_processor(factory: ProcessorFactory, calib: Path) -> Processor:
+def build_processor(factory: ProcessorFactory, calib: Path) -> Processor:
     """The factory's processor for `calib`; UsageError when it is no `Processor`."""
     process = factory(calib)
     if not isinstance(process, Processor):
@@ -165,15 +165,15 @@ def _prepare(
     calibration = calibration_of(probe, cfg)
     resume = cfg.resume and out.earlier
     if resume:  # before anything is written: calibration, config, inputs
-        check_resume(out.out_dir, out.name, bag_record(out, cfg, calibration), False)
+        check_resume(cfg.out_dir, out.name, bag_record(out, cfg, calibration), False)
     elif out.earlier:
         remove_outputs(out)
     calib = write_calibration(probe, cfg, out)
-    process = make_processor(factory, calib)  # fresh per bag: the trackers keep state
+    process = build_processor(factory, calib)  # fresh per bag: the trackers keep state
     record = bag_record(out, cfg, calibration, processor_info(factory, process))
     if resume:
-        check_resume(out.out_dir, out.name, record, with_processor=True)
-    save_entry(out.out_dir, out.name, record)
+        check_resume(cfg.out_dir, out.name, record, with_processor=True)
+    save_entry(cfg.out_dir, out.name, record)
     return calib, process, record
 
 
@@ -202,7 +202,8 @@ def process_bag(
     sha = record["calibration"]["sha256"]
     if cfg.resume and out.summary.is_file() and out.rows.is_file():
         done = json.loads(out.summary.read_text())
-        if done.get("complete"):  # (the bag's reader closes with `probe`)
+        if done.get("complete"):
+            probe.close()
             return BagReport(**{**done, "processed": 0, "seconds": 0.0})
     writer = ResultsWriter(out.rows, resume=cfg.resume, fields={"calib_sha256": sha})
     frame_id = "cam"

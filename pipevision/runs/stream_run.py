@@ -197,7 +197,7 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
         ConfigError: no calibration for a bag or folder source.
         OutputError: the endpoint cannot be bound.
     """
-    from pipevision.runs.process_bag import load_factory, make_processor
+    from pipevision.runs.process_bag import build_processor, load_factory
 
     sim = job.source.startswith(SIM_PREFIX)
     factory: ProcessorFactory
@@ -230,7 +230,7 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
                 raise ConfigError(f"stream {job.source}: the source has no rig; pass --calib DIR")
             save_stereo(opened.rig, calib)
         with _moving(opened, job.imu_frame, calib) as source:
-            process = make_processor(factory, calib)
+            process = build_processor(factory, calib)
             on_result, logger = _rerun_hook(job.rerun, calib, source, say)
             if job.rerun is not None and job.rerun.endswith(".rrd"):
                 recording_manifest(job, calib, process.cfg)
