@@ -83,3 +83,34 @@ def test_measurement_json_round_trip(small_rig):
     miss = measurement_json(PipeMeasurement(2.0, False, reason="colour ROI 3 px"), 0.05)
     assert miss["detected"] is False and miss["diagnostics"] == {"reason": "colour ROI 3 px"}
     assert not measurement_from_json(miss, 2.0, small_rig).valid
+
+
+def test_the_detection_becomes_the_measurement_its_json_would(small_rig, robot):
+    """In one process the pipeline's Detection is measured as it is; a pose message of the same
+    detection (its JSON, another process) gives the same measurement, to the last bit."""
+    from conftest import make_scene
+
+    from pipevision.mission.perception import PipelinePerception
+    from pipevision.sim.render.renderer import Renderer
+
+    renderer = Renderer(small_rig, "clear", robot=robot)
+    perception = PipelinePerception(renderer.out_rig)
+    measured = 0
+    for seed in range(4):
+        scene = make_scene(robot, seed, arm="reach")
+        pair = renderer.render(scene, seed=seed)
+        m = perception.measure(pair, 0.1 * seed, np.asarray(scene.q_arm), pair.truth.gravity_cam)
+        det = perception.last_detection
+        assert det is not None and det.stamp_ns == round(0.1 * seed * 1e9)
+        back = measurement_from_json(det.to_json(), 0.1 * seed, renderer.out_rig)
+        assert m.valid == back.valid == det.detected
+        if not m.valid:
+            assert det.failed_stage is not None and det.failed_stage in m.reason
+            continue
+        measured += 1
+        for a, b in ((m.axis_point, back.axis_point), (m.axis_dir, back.axis_dir),
+                     (m.cov_axis, back.cov_axis), (m.end_point, back.end_point),
+                     (m.T_cam_pipe, back.T_cam_pipe)):  # fmt: skip
+            assert (a is None) == (b is None) and (a is None or np.array_equal(a, b))
+        assert m.sigma_end_m == back.sigma_end_m
+    assert measured >= 2
