@@ -260,7 +260,7 @@ def _report(out: BagOutputs, report: dict[str, Any], t0: float) -> BagReport:
     return done
 
 
-_QUEUE: Any = None  # progress queue of a worker process
+_QUEUE: mpq.Queue[int] | None = None  # progress queue of a worker process
 
 
 def _init_worker(q: mpq.Queue[int]) -> None:
@@ -269,7 +269,9 @@ def _init_worker(q: mpq.Queue[int]) -> None:
 
 
 def _worker(bag: str, make_processor: ProcessorFactory, cfg: ProcessBagConfig) -> BagReport:
-    return process_bag(bag, make_processor, cfg, progress=lambda n: _QUEUE.put(n))
+    queue_ = _QUEUE
+    assert queue_ is not None, "_init_worker sets the queue"
+    return process_bag(bag, make_processor, cfg, progress=queue_.put)
 
 
 def process_bags(

@@ -141,6 +141,8 @@ class BagSource:
         self.topics: BagTopics
         self._infos: dict[str, dict[str, Any]]
         if opened is not None:
+            if opened.path != self.path:
+                raise UsageError(f"BagSource({self.path}): opened= is another bag, {opened.path}")
             self.is_ros2, self.types, self.counts = opened.is_ros2, opened.types, opened.counts
             self.topics, self._infos = opened.topics, opened._infos
             self._spare, opened._spare = opened._spare, None
