@@ -33,6 +33,7 @@ PACKAGE = REPO / "pipevision"
 FOREIGN: dict[str, str] = {
     "pipevision/dataclass_yaml.py": "reflection over any dataclass and any YAML value",
     "pipevision/calib_files/_fields.py": "values of a YAML document, checked here",
+    "pipevision/user_files.py": "a YAML document the caller checks (any YAML value)",
     "pipevision/provenance.py": "any value made JSON (to_jsonable) and JSON documents",
     "pipevision/json_types.py": "any JSON value (NaN -> null)",
     "pipevision/io/bags/reader.py": "rosbags messages (deserialised, untyped) and readers",
