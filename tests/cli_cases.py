@@ -329,6 +329,30 @@ CASES: tuple[Case, ...] = (
         70,
         ("internal error", "--debug"),
     ),  # fmt: skip
+    C(
+        "processor not a function",
+        "stream {pair} --calib {pair}/calib --processor os:sep",
+        2,
+        ("--processor", "is a str, not a function"),
+    ),  # fmt: skip
+    C(
+        "processor of no argument",
+        "stream {pair} --calib {pair}/calib --processor cli_cases:no_argument_factory",
+        2,
+        ("--processor", "takes ()", "factory(calib_dir)"),
+    ),  # fmt: skip
+    C(
+        "processor of two arguments",
+        "stream {pair} --calib {pair}/calib --processor cli_cases:two_argument_factory",
+        2,
+        ("--processor", "(calib_dir, scale)", "missing"),
+    ),  # fmt: skip
+    C(
+        "processor factory returning a function",
+        "stream {pair} --calib {pair}/calib --processor cli_cases:function_factory",
+        2,
+        ("returned a function", "expected a Processor"),
+    ),  # fmt: skip
     C("sim: source without an endpoint", "stream sim:", 2, ("sim:", "tcp://127.0.0.1:6000")),
     C("sim: source with an http endpoint", "stream sim:http://x:80", 2, ("sim:", "tcp://")),
     C("sim: source on port *", "stream sim:tcp://127.0.0.1:*", 2, ("sim:", "binding")),
@@ -442,6 +466,21 @@ CASES: tuple[Case, ...] = (
     C("settings file checked", "config --check {pair}/bad_type.yaml", 2, ("radius_m", "big")),
     *FILE_CASES,
 )
+
+
+def no_argument_factory() -> object:
+    """A factory that takes no calibration folder (a wrong signature)."""
+    raise AssertionError("never called")
+
+
+def two_argument_factory(calib_dir: Path, scale: float) -> object:
+    """A factory that needs more than the calibration folder (a wrong signature)."""
+    raise AssertionError("never called")
+
+
+def function_factory(calib_dir: Path) -> object:
+    """A factory returning a plain function instead of a Processor."""
+    return lambda frame: {}
 
 
 def broken_factory(calib_dir: Path) -> object:

@@ -300,7 +300,7 @@ def test_sample_bags_longer_than_the_truth_cache(tmp_path):
 @pytest.mark.slow
 def test_stereo_only_bag_with_the_real_pipeline(tmp_path):
     """No joints, no IMU: the axis is found (no arm mask), the pose is not (no roll)."""
-    from pipevision.runs.process_bag import pipeline_processor
+    from pipevision.runs.processor_factory import pipeline_processor
 
     bag = make_sample_bag(
         tmp_path / "so_db", 3, fmt="sqlite3", seed=4, scale=0.5, tamper=_no_signals

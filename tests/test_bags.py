@@ -423,7 +423,7 @@ def test_cli_process_bag_end_to_end(tmp_path, bags, capsys):
 @pytest.mark.parametrize("fmt,image", [("ros1", "raw"), ("mcap", "compressed")])
 def test_real_pipeline_round_trip_at_646x482(tmp_path, fmt, image):
     """Rendered frames -> bag -> process-bag with the real Pipeline -> rows match the truth."""
-    from pipevision.runs.process_bag import pipeline_processor
+    from pipevision.runs.processor_factory import pipeline_processor
 
     name = "half.bag" if fmt == "ros1" else "half_mcap"
     bag = make_sample_bag(tmp_path / name, 3, fmt=fmt, image=image, scale=0.5, seed=4)
@@ -451,7 +451,7 @@ def test_real_pipeline_round_trip_at_646x482(tmp_path, fmt, image):
 def test_real_pipeline_round_trip(tmp_path, bags):
     """With the lead's Pipeline: poses from the bag match the renderer's truth (axis, range)."""
     pytest.importorskip("pipevision.vision.pipeline")
-    from pipevision.runs.process_bag import pipeline_processor
+    from pipevision.runs.processor_factory import pipeline_processor
 
     for key in (("ros1", "raw"), ("mcap", "compressed")):
         cfg = ProcessBagConfig(out_dir=tmp_path / key[0])

@@ -13,7 +13,8 @@ from pipevision.errors import BagFormatError
 from pipevision.io.bags.prefetch import prefetched, prefetched_pairs
 from pipevision.io.bags.source import BagSource
 from pipevision.runs.bag_outputs import bag_outputs
-from pipevision.runs.process_bag import ProcessBagConfig, load_factory, process_bag
+from pipevision.runs.process_bag import ProcessBagConfig, process_bag
+from pipevision.runs.processor_factory import load_factory
 from pipevision.sim.render.render_source import make_sample_bag
 
 

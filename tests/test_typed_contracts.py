@@ -200,7 +200,7 @@ def test_every_source_is_a_frame_source_complete_when_built(tmp_path):
 
 def test_the_pipeline_is_a_processor_and_a_stand_in_is_refused_unless_it_is_one(tmp_path):
     from pipevision.errors import UsageError
-    from pipevision.runs.process_bag import build_processor, pipeline_processor
+    from pipevision.runs.processor_factory import build_processor, pipeline_processor
     from pipevision.sim.render.files import DEFAULT_CALIB
     from pipevision.vision.processor import Processor
 

@@ -35,7 +35,8 @@ from pipevision.io.sources import ListSource
 from pipevision.io.stream.poses import PosePublisher, PoseSubscriber
 from pipevision.robot import RobotModel
 from pipevision.runs.bag_outputs import bag_outputs
-from pipevision.runs.process_bag import ProcessBagConfig, pipeline_processor, process_bag
+from pipevision.runs.process_bag import ProcessBagConfig, process_bag
+from pipevision.runs.processor_factory import pipeline_processor
 from pipevision.runs.stream_run import run_stream
 from pipevision.sim.render.render_source import RenderSource
 from pipevision.vision.detection import Detection

@@ -34,7 +34,7 @@ import numpy as np
 from pipevision.calib_files import load_stereo, save_stereo
 from pipevision.io.sources import ListSource
 from pipevision.io.stream.poses import PosePublisher
-from pipevision.runs.process_bag import pipeline_processor
+from pipevision.runs.processor_factory import pipeline_processor
 from pipevision.runs.stream_run import run_stream
 from pipevision.sim.render.approach import ApproachConfig, approach_scenes
 from pipevision.sim.render.files import DEFAULT_CALIB

@@ -84,9 +84,9 @@ def run(args: argparse.Namespace) -> int:
     from pipevision.io.bags.source import BagConfig
     from pipevision.runs.process_bag import (
         ProcessBagConfig,
-        load_factory,
         process_bags,
     )
+    from pipevision.runs.processor_factory import load_factory
 
     if args.scheduler is not None and args.workers is not None:
         from pipevision.errors import UsageError

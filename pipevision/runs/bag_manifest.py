@@ -10,7 +10,6 @@ with a ProvenanceError that lists the changes and says how to start afresh.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -31,6 +30,7 @@ from pipevision.provenance import (
 )
 from pipevision.runs.bag_config import ProcessBagConfig
 from pipevision.runs.bag_outputs import BagOutputs
+from pipevision.runs.processor_factory import factory_name
 from pipevision.vision.processor import Processor
 
 KIND = "process-bag"
@@ -44,11 +44,7 @@ def processor_info(factory: Callable[[Path], Processor], process: Processor) -> 
 
     A `functools.partial` is named by its function (its settings show in the config).
     """
-    while isinstance(factory, functools.partial):
-        factory = factory.func
-    # reflection over a callable: a class or a callable object may lack __qualname__
-    name = f"{getattr(factory, '__module__', '?')}:{getattr(factory, '__qualname__', factory)}"
-    return {"factory": name, "config": to_jsonable(process.cfg)}
+    return {"factory": factory_name(factory), "config": to_jsonable(process.cfg)}
 
 
 def calibration_of(source: BagSource, cfg: ProcessBagConfig) -> dict[str, Any]:

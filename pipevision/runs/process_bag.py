@@ -18,7 +18,6 @@ why and the bag goes on. Several bags run in parallel worker processes.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import json
 import multiprocessing as mp
 import multiprocessing.queues as mpq
@@ -59,12 +58,14 @@ from pipevision.runs.bag_outputs import (
     write_calibration,
     write_poses,
 )
+from pipevision.runs.processor_factory import (
+    ProcessorFactory,
+    build_processor,
+)
 from pipevision.vision.processor import Processor
 
 if TYPE_CHECKING:
-    from pipevision.vision.pipeline import PipelineConfig
-
-ProcessorFactory = Callable[[Path], Processor]  # calibration folder -> processor
+    pass
 
 
 @dataclass(frozen=True)
@@ -87,68 +88,6 @@ class BagReport:
     calib_sha256: str | None = None  # the calibration's hash (as in every row)
     complete: bool = False  # the whole bag was read
     error: str | None = None
-
-
-def pipeline_processor(
-    calib_dir: Path, tracking: bool = True, config: PipelineConfig | None = None
-) -> Processor:
-    """The pipeline's processor for a calibration folder, tracking the end pose over frames.
-
-    `config` (default `PipelineConfig()`) is the pipeline's settings (`--config FILE.yaml`);
-    it runs with `track=True` and the edge lines tracked between frames
-    (`pipevision.vision.tracking`, whatever `tracking.enabled` the config says) unless
-    `tracking` is False (`--no-tracking`): full detection on every frame.
-    Its `cfg` goes into the manifest (a factory of one's own sets its own, or None), so that
-    resuming with other settings is refused.
-    """
-    from pipevision.vision.pipeline import Pipeline, PipelineConfig
-
-    base = PipelineConfig() if config is None else config
-    tracking_cfg = dataclasses.replace(base.tracking, enabled=tracking)
-    config = dataclasses.replace(base, track=True, tracking=tracking_cfg)
-    return Pipeline.from_calib(calib_dir, config)
-
-
-def load_factory(
-    spec: str | None, tracking: bool = True, config: PipelineConfig | None = None
-) -> ProcessorFactory:
-    """The processor factory named by "module:function" (None: `pipeline_processor`).
-
-    The function takes the calibration folder and returns a `Processor` (checked by
-    `build_processor`); a module-level function can be sent to worker processes. `tracking` and
-    `config` go to `pipeline_processor` (the `--no-tracking` and `--config` flags of process-bag
-    and stream); a factory of one's own takes neither.
-    """
-    if spec is None:
-        if tracking and config is None:
-            return pipeline_processor
-        return functools.partial(pipeline_processor, tracking=tracking, config=config)
-    if not tracking or config is not None:
-        raise UsageError(
-            f"--processor {spec!r} builds its own processor: --no-tracking and --config are "
-            "for the pipeline's (leave them out, or set them in your factory)"
-        )
-    module, _, name = spec.partition(":")
-    if not module or not name:
-        raise PipevisionError(f"--processor {spec!r}: expected MODULE:FUNCTION")
-    import importlib
-
-    try:
-        return getattr(importlib.import_module(module), name)
-    except (ImportError, AttributeError) as err:
-        raise PipevisionError(f"--processor {spec!r}: cannot import it ({err})") from err
-
-
-def build_processor(factory: ProcessorFactory, calib: Path) -> Processor:
-    """The factory's processor for `calib`; UsageError when it is no `Processor`."""
-    process = factory(calib)
-    if not isinstance(process, Processor):
-        raise UsageError(
-            f"the processor factory {factory!r} returned a {type(process).__name__}; expected a "
-            "Processor: an object with process(frame) -> Detection and a cfg attribute "
-            "(pipevision.vision.processor)"
-        )
-    return process
 
 
 def _prepare(

@@ -23,7 +23,7 @@ from pipevision.vision.processor import Processor
 
 if TYPE_CHECKING:
     from pipevision.io.rerun.log import RerunLogger
-    from pipevision.runs.process_bag import ProcessorFactory
+    from pipevision.runs.processor_factory import ProcessorFactory
     from pipevision.vision.pipeline import PipelineConfig
 
 
@@ -197,7 +197,7 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
         ConfigError: no calibration for a bag or folder source.
         OutputError: the endpoint cannot be bound.
     """
-    from pipevision.runs.process_bag import build_processor, load_factory
+    from pipevision.runs.processor_factory import build_processor, load_factory
 
     sim = job.source.startswith(SIM_PREFIX)
     factory: ProcessorFactory
