@@ -71,6 +71,7 @@ def render_to_folder(
     seed: int = 0,
     calib: str | Path | None = None,
     binning: int = 1,
+    cfg: ScenarioConfig | None = None,
 ) -> Path:
     """Render one seeded pair and write it (see `write_pair`); returns the folder."""
-    return write_pair(render_seeded(condition, seed, calib, binning), out)
+    return write_pair(render_seeded(condition, seed, calib, binning, cfg), out)

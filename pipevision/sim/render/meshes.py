@@ -8,8 +8,8 @@ import numpy as np
 import open3d as o3d
 
 from pipevision.errors import ConfigError
-from pipevision.sim.render.scene import Board, Pipe
-from pipevision.transforms import make_T
+from pipevision.sim.render.scene import Board, Cable, Clutter, Part, Pipe, Rock
+from pipevision.transforms import make_T, rot_z
 
 
 def _to_tensor(mesh: o3d.geometry.TriangleMesh, T_world_mesh: np.ndarray) -> Any:
@@ -89,3 +89,53 @@ def cast_rays(rc: Any, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
         o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, np.float32)), nthreads=1
     )
     return hit["t_hit"].numpy(), hit["geometry_ids"].numpy(), hit["primitive_normals"].numpy()
+
+
+def rock_mesh(rock: Rock, resolution: int = 10) -> Any:
+    """A lumpy ellipsoid: a sphere's vertices moved radially by a few random lobes, in `world`."""
+    mesh = o3d.geometry.TriangleMesh.create_sphere(radius=1.0, resolution=resolution)
+    V = np.asarray(mesh.vertices)
+    rng = np.random.default_rng(rock.seed)
+    lobes = rng.normal(size=(5, 3))
+    lobes /= np.linalg.norm(lobes, axis=1, keepdims=True)
+    bump = (np.maximum(V @ lobes.T, 0.0) ** 3 * rng.uniform(0.5, 1.0, 5)).sum(axis=1)
+    V = V * (1.0 + rock.roughness * (bump - bump.mean()))[:, None] * np.asarray(rock.size_m)
+    mesh.vertices = o3d.utility.Vector3dVector(V)
+    return _to_tensor(mesh, make_T(rot_z(rock.yaw_rad), rock.center_world))
+
+
+def cable_mesh(cable: Cable, sides: int = 12, step_m: float = 0.05) -> Any:
+    """A tube of the cable's radius along its polyline (resampled every step_m), open-ended."""
+    P = np.asarray(cable.points_world, float)
+    seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    q = np.linspace(0.0, s[-1], max(2, int(np.ceil(s[-1] / step_m)) + 1))
+    C = np.column_stack([np.interp(q, s, P[:, k]) for k in range(3)])
+    tangent = np.gradient(C, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    ring = np.linspace(0.0, 2 * np.pi, sides, endpoint=False)
+    verts = []
+    for c, t in zip(C, tangent, strict=True):
+        R = _frame_with_z(t)
+        circle = np.column_stack([np.cos(ring), np.sin(ring), np.zeros(sides)]) * cable.radius_m
+        verts.append(c + circle @ R.T)
+    V = np.concatenate(verts)
+    tris = []
+    for i in range(len(C) - 1):
+        for j in range(sides):
+            a, b = i * sides + j, i * sides + (j + 1) % sides
+            tris += [[a, b + sides, b], [a, a + sides, b + sides]]
+    mesh = o3d.geometry.TriangleMesh(
+        o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(np.asarray(tris, np.int32))
+    )
+    return _to_tensor(mesh, np.eye(4))
+
+
+def clutter_mesh(item: Clutter) -> Any:
+    """The mesh of one pipe-free object (rock, cable or rope, vehicle part), in `world`."""
+    if isinstance(item, Rock):
+        return rock_mesh(item)
+    if isinstance(item, Cable):
+        return cable_mesh(item)
+    assert isinstance(item, Part)
+    return shape_mesh("box", item.size_m, item.T_world_part)

@@ -26,14 +26,22 @@ from pipevision.robot_protocol import RobotLike
 from pipevision.sim.render.conditions import WaterCondition, get_condition
 from pipevision.sim.render.imaging import expose, scatter_blur
 from pipevision.sim.render.lighting import light_arrays, shadow_mask
-from pipevision.sim.render.meshes import board_mesh, cast_rays, mesh_vertices, pipe_mesh, shape_mesh
+from pipevision.sim.render.meshes import (
+    board_mesh,
+    cast_rays,
+    clutter_mesh,
+    mesh_vertices,
+    pipe_mesh,
+    shape_mesh,
+)
 from pipevision.sim.render.port_rays import air_points, check_lenses, floor_hits_from, from_centre
 from pipevision.sim.render.scene import Scene
 from pipevision.sim.render.shading import floor_hits, shade, smooth_pipe_normals
-from pipevision.sim.render.textures import board_params, floor_params
+from pipevision.sim.render.textures import board_params, floor_params, pipe_params
 from pipevision.sim.render.truth import (
     LABEL_ARM,
     LABEL_BOARD,
+    LABEL_CLUTTER,
     LABEL_GRIPPER,
     LABEL_PIPE,
     LABEL_VEHICLE,
@@ -70,8 +78,9 @@ class _Objects:
     vertices: list[np.ndarray]  # (N, 3) world vertices per geometry id
     T_world_boards: list[np.ndarray]
     albedo: np.ndarray = field(default_factory=lambda: np.zeros((256, 3)))  # RGB per label
-    floor: np.ndarray = field(default_factory=lambda: np.zeros(14))  # floor texture parameters
+    floor: np.ndarray = field(default_factory=lambda: np.zeros(16))  # floor texture parameters
     boards: np.ndarray = field(default_factory=lambda: np.zeros((0, 15)))  # board parameters
+    pipes: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))  # pipe materials
 
 
 class _CameraCache:
@@ -178,6 +187,9 @@ class Renderer:
         for i, pipe in enumerate(scene.pipes):
             add(pipe_mesh(pipe, self.pipe_segments), LABEL_PIPE + i)
             obj.albedo[LABEL_PIPE + i] = pipe.rgb
+        for i, item in enumerate(scene.clutter):
+            add(clutter_mesh(item), LABEL_CLUTTER + i)
+            obj.albedo[LABEL_CLUTTER + i] = item.rgb
         q_arm = np.zeros(7) if scene.q_arm is None else np.asarray(scene.q_arm, float)
         if scene.q_arm is not None or scene.draw_vehicle:
             for shape, T_vehicle_shape in self.robot.visual_poses(q_arm, scene.q_fingers):
@@ -203,6 +215,7 @@ class Renderer:
             boards.append(board_params(board, invert_T(T_world_board)))
         obj.labels = np.asarray(labels, np.int16)
         obj.floor = floor_params(scene.floor)
+        obj.pipes = pipe_params(scene.pipes)
         obj.boards = np.asarray(boards, float).reshape(-1, 15)
         return obj
 
@@ -301,7 +314,7 @@ class Renderer:
         out = np.empty((len(d), 3), _F32)
         shade(
             np.asarray(o, float), d, ray_norm, t, label, normal, lit, obj.albedo, obj.floor,
-            obj.boards, light, lamps, self._water, fx, out,
+            obj.boards, light, lamps, self._water, fx, out, obj.pipes,
         )  # fmt: skip
         return out
 

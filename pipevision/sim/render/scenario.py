@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -9,7 +10,9 @@ import numpy as np
 
 from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
 from pipevision.robot import Q_ARM_GRASP
-from pipevision.sim.render.scene import Floor, Pipe, Scene, vehicle_pose
+from pipevision.sim.render.clutter import random_clutter
+from pipevision.sim.render.materials import pipe_colour, pipe_material
+from pipevision.sim.render.scene import Clutter, Floor, Pipe, Scene, vehicle_pose
 
 # Arm postures [rad] (arm_joint_1..7). "stowed" keeps the arm folded out of the cameras' view;
 # "reach" is the robot model's grasp posture: the gripper in front of the cameras, over the floor.
@@ -24,7 +27,7 @@ class ScenarioConfig:
     """Ranges the seeded scenes are drawn from."""
 
     floor_depth_m: float = 4.0  # pool floor depth (NED z) [m]
-    floor_kind: str = "tiles"  # "tiles" or "sand"
+    floor_kind: str = "tiles"  # "tiles", "sand" or "ripples" (scene.FLOOR_KINDS)
     range_m: tuple[float, float] = (1.0, 2.5)  # camera-to-pipe-centre distance [m]
     pipe_length_m: float = PIPE_LENGTH_M  # [m]
     pipe_radius_m: float = PIPE_RADIUS_M  # [m]
@@ -33,6 +36,12 @@ class ScenarioConfig:
     ends_in_view: bool = True  # resample until both ends are inside the image
     arm: str | None = "stowed"  # a key of ARM_POSTURES, or None for no arm
     under_gripper: bool = False  # put the pipe just below the gripper (the arm then occludes it)
+    pipe_colour: str = "yellow"  # a key of materials.PIPE_COLOURS
+    pipe_material: str = "matte"  # a key of materials.PIPE_MATERIALS
+    with_pipe: bool = True  # False: the same scene without its pipe (pipe-free benchmarks)
+    rocks: int = 0  # rocks on the floor in view
+    cables: int = 0  # cables and ropes on the floor in view
+    parts: int = 0  # vehicle parts (boxes) on the floor in view
 
 
 def random_scene(
@@ -51,7 +60,7 @@ def random_scene(
     """
     cfg = cfg or ScenarioConfig()
     if cfg.under_gripper:
-        return _scene_under_gripper(rng, cfg)
+        return _dress(_scene_under_gripper(rng, cfg), rng, T_vehicle_cam, fov_xy, cfg)
     floor = Floor(
         depth_m=cfg.floor_depth_m, kind=cfg.floor_kind, tile_yaw_rad=float(rng.uniform(0, np.pi))
     )
@@ -80,7 +89,8 @@ def random_scene(
         if cfg.ends_in_view and not _ends_in_view(pipe, T_world_vehicle @ T_vehicle_cam, fov_xy):
             continue
         q_arm = None if cfg.arm is None else np.array(ARM_POSTURES[cfg.arm])
-        return Scene(floor=floor, pipes=(pipe,), T_world_vehicle=T_world_vehicle, q_arm=q_arm)
+        scene = Scene(floor=floor, pipes=(pipe,), T_world_vehicle=T_world_vehicle, q_arm=q_arm)
+        return _dress(scene, rng, T_vehicle_cam, fov_xy, cfg)
     raise RuntimeError("could not place a pipe in view in 200 draws: widen ScenarioConfig ranges")
 
 
@@ -108,6 +118,29 @@ def _scene_under_gripper(rng: np.random.Generator, cfg: ScenarioConfig) -> Scene
         clearance_m=cfg.clearance_m,
     )
     return Scene(floor=floor, pipes=(pipe,), T_world_vehicle=T_world_vehicle, q_arm=q_arm)
+
+
+def _dress(
+    scene: Scene,
+    rng: np.random.Generator,
+    T_vehicle_cam: np.ndarray,
+    fov_xy: tuple[float, float],
+    cfg: ScenarioConfig,
+) -> Scene:
+    """The pipe's colour and finish, the clutter, or no pipe, as `cfg` asks.
+
+    Clutter is drawn after the pipe, so a scene without clutter is the same as before it existed.
+    """
+    rgb, material = pipe_colour(cfg.pipe_colour), pipe_material(cfg.pipe_material)
+    pipes = tuple(dataclasses.replace(p, rgb=rgb, material=material) for p in scene.pipes)
+    clutter: tuple[Clutter, ...] = ()
+    if cfg.rocks or cfg.cables or cfg.parts:
+        T_world_cam = scene.T_world_vehicle @ T_vehicle_cam
+        avoid = pipes if cfg.with_pipe else ()
+        clutter = random_clutter(
+            rng, scene.floor, T_world_cam, fov_xy, cfg.rocks, cfg.cables, cfg.parts, avoid
+        )
+    return dataclasses.replace(scene, pipes=pipes if cfg.with_pipe else (), clutter=clutter)
 
 
 @functools.lru_cache(maxsize=8)

@@ -11,15 +11,23 @@ import numpy as np
 
 from pipevision.errors import ConfigError
 from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
+from pipevision.sim.render.materials import PipeMaterial
 from pipevision.transforms import make_T, rot_y, rot_z
 
 RGB = tuple[float, float, float]
-FLOOR_KINDS = ("tiles", "sand")
+P3 = tuple[float, float, float]
+# tiles: a pool; sand: flat sand (a faint albedo ripple); ripples: sand ripples in relief (shaded)
+FLOOR_KINDS = ("tiles", "sand", "ripples")
 
 
 @dataclass(frozen=True)
 class Floor:
-    """A flat pool floor with tile grout lines, or a sandy seabed."""
+    """A flat pool floor with tile grout lines, or a sandy seabed (flat, or rippled).
+
+    Ripples are relief in the shading only (bump mapping: the normal follows the ripple slope,
+    the geometry and the depth truth stay the plane); they run across the direction
+    `tile_yaw_rad`, slightly sinuous, and fade out where a pixel's footprint spans a wavelength.
+    """
 
     depth_m: float = 4.0  # z of the floor plane in `world` (NED) [m]
     kind: str = "tiles"  # "tiles" or "sand"
@@ -28,7 +36,9 @@ class Floor:
     tile_rgb: RGB = (0.62, 0.74, 0.78)  # tile albedo
     grout_rgb: RGB = (0.22, 0.26, 0.28)  # grout albedo
     sand_rgb: RGB = (0.62, 0.57, 0.42)  # sand albedo
-    tile_yaw_rad: float = 0.0  # rotation of the tile grid about world z [rad]
+    tile_yaw_rad: float = 0.0  # rotation of the tile grid (or the ripples) about world z [rad]
+    ripple_m: float = 0.11  # sand ripple wavelength ("ripples") [m]
+    ripple_height_m: float = 0.01  # sand ripple amplitude, crest to mean ("ripples") [m]
 
     def __post_init__(self) -> None:
         if self.kind not in FLOOR_KINDS:
@@ -42,7 +52,8 @@ class Pipe:
     end0_world: tuple[float, float, float]  # one terminal (end cap centre) in `world` [m]
     end1_world: tuple[float, float, float]  # the other terminal in `world` [m]
     radius_m: float = PIPE_RADIUS_M  # outer radius [m]
-    rgb: RGB = (0.85, 0.62, 0.04)  # albedo (yellow)
+    rgb: RGB = (0.85, 0.62, 0.04)  # albedo (yellow; materials.PIPE_COLOURS names others)
+    material: PipeMaterial = PipeMaterial()  # gloss, faded paint, fouling (default: matte)
 
     @property
     def length_m(self) -> float:
@@ -77,6 +88,39 @@ class Pipe:
         c = np.array([center_xy[0], center_xy[1], z])
         e0, e1 = c - d * length_m / 2, c + d * length_m / 2
         return Pipe((e0[0], e0[1], e0[2]), (e1[0], e1[1], e1[2]), radius_m=radius_m)
+
+
+@dataclass(frozen=True)
+class Rock:
+    """A boulder half sunk in the floor: a lumpy ellipsoid (faceted, as rocks are)."""
+
+    center_world: P3  # centre of the ellipsoid in `world` [m] (below the floor: partly buried)
+    size_m: P3  # semi-axes before the yaw: x, y, z (vertical) [m]
+    yaw_rad: float = 0.0  # rotation about world z [rad]
+    roughness: float = 0.25  # relative amplitude of the lumps (0: a smooth ellipsoid)
+    seed: int = 0  # seed of the lumps
+    rgb: RGB = (0.30, 0.28, 0.25)  # albedo
+
+
+@dataclass(frozen=True)
+class Cable:
+    """A cable or rope: a thin tube along a polyline (much thinner than a pipe)."""
+
+    points_world: tuple[P3, ...]  # (K >= 2) polyline of the tube's centre line in `world` [m]
+    radius_m: float = 0.008  # tube radius [m]
+    rgb: RGB = (0.75, 0.55, 0.08)  # albedo (polypropylene rope yellow)
+
+
+@dataclass(frozen=True)
+class Part:
+    """A part of a vehicle lying on the floor (a frame, a float, a housing): a box."""
+
+    size_m: P3  # box edge lengths along its own x, y, z [m]
+    T_world_part: np.ndarray = field(default_factory=lambda: np.eye(4))  # (4, 4) box centre
+    rgb: RGB = (0.55, 0.56, 0.57)  # albedo
+
+
+Clutter = Rock | Cable | Part
 
 
 @dataclass(frozen=True)
@@ -115,6 +159,7 @@ class Scene:
     q_fingers: float = 0.0  # finger closure [rad] (0 open)
     # The hull lies behind the cameras' lens plane (tests/test_robot.py): off, it costs rays only.
     draw_vehicle: bool = False  # put the vehicle hull's solids in the scene
+    clutter: tuple[Clutter, ...] = ()  # pipe-free objects: rocks, cables and ropes, vehicle parts
 
 
 def vehicle_pose(north: float, east: float, depth: float, yaw_rad: float) -> np.ndarray:

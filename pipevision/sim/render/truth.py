@@ -18,6 +18,7 @@ LABEL_ARM = 3  # arm links
 LABEL_GRIPPER = 4  # palm and fingers
 LABEL_PIPE = 10  # pipe i has label 10 + i
 LABEL_BOARD = 50  # board i has label 50 + i
+LABEL_CLUTTER = 100  # clutter item i (rock, cable, vehicle part) has label 100 + i
 
 GRAVITY_WORLD = np.array([0.0, 0.0, 1.0])  # NED: gravity points down, along +z
 
