@@ -52,3 +52,66 @@ def test_quick_benchmark_tables(tmp_path):
     assert {r[0] for r in times} in ({"colour"}, {"colour", "shape", "auto"})
     for r in times:
         assert float(r[1]) > 0 and re.fullmatch(r"\d+/8", r[4]) and re.fullmatch(r"\d+/8", r[5])
+
+
+def _bench():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "bench_any_pipe", REPO / "tools" / "bench_any_pipe.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_tables_of_three_roi_modes_count_per_mode():
+    bench = _bench()
+    modes = ("colour", "shape", "auto")
+
+    def rec(found: dict, detected: dict, ms: dict, **kw):
+        return {
+            "found": found,
+            "detected": detected,
+            "ms": ms,
+            "stage": dict.fromkeys(modes, "ok"),
+            **kw,
+        }
+
+    where = {"water": "clear", "floor": "tiles", "seed": 0}
+    pipe = [
+        rec({"colour": c == "yellow", "shape": True, "auto": True}, dict.fromkeys(modes, True),
+            {"colour": 10.0, "shape": 30.0, "auto": 12.0}, colour=c, **where)
+        for c in ("yellow", "black")
+    ]  # fmt: skip
+    free = [
+        rec(dict.fromkeys(modes, False), {"colour": False, "shape": True, "auto": i == 0},
+            {"colour": 10.0, "shape": 30.0, "auto": 30.0}, kind="tiles", water="clear",
+            seed=5000 + i)
+        for i in range(2)
+    ]  # fmt: skip
+    records = {"pipe": pipe, "free": free, "modes": modes, "default": "auto", "material": "matte"}
+    text = bench.tables({**records, "wall_s": 1.0, "render_s": 0.5, "size": "646x482"})
+    found = _rows(text, "| pipe |")
+    assert found == [["yellow", "1/1", "1/1", "-"], ["black", "1/1", "1/1", "-"]]
+    assert _rows(text, "| scene |")[-1] == ["all", "", "2", "1"]  # the default mode's (auto)
+    assert "seeds 5000 " in text
+    times = {r[0]: r for r in _rows(text, "| roi.mode |")}
+    assert float(times["shape"][3]) == pytest.approx(3.0) and times["colour"][4] == "1/2"
+    assert times["shape"][5] == "2/2" and float(times["auto"][3]) == pytest.approx(2.1)
+
+
+def test_the_modes_come_from_roi_config(monkeypatch):
+    import dataclasses
+
+    bench = _bench()
+    if "mode" not in {f.name for f in dataclasses.fields(bench.RoiConfig)}:
+        assert bench.roi_modes() == (("colour",), "colour")
+
+        @dataclasses.dataclass(frozen=True)
+        class WithMode(bench.RoiConfig):
+            mode: str = "auto"
+
+        monkeypatch.setattr(bench, "RoiConfig", WithMode)
+    modes, default = bench.roi_modes()
+    assert modes == ("colour", "shape", "auto") and default in modes
