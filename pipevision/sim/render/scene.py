@@ -30,7 +30,7 @@ class Floor:
     """
 
     depth_m: float = 4.0  # z of the floor plane in `world` (NED) [m]
-    kind: str = "tiles"  # "tiles" or "sand"
+    kind: str = "tiles"  # "tiles", "sand" or "ripples" (FLOOR_KINDS)
     tile_m: float = 0.25  # tile pitch [m]
     grout_m: float = 0.008  # grout line width [m]
     tile_rgb: RGB = (0.62, 0.74, 0.78)  # tile albedo

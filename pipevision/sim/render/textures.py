@@ -46,12 +46,10 @@ def pipe_params(pipes: tuple[Pipe, ...]) -> np.ndarray:
     for i, pipe in enumerate(pipes):
         a = pipe.direction_world
         e1 = _UP_WORLD - (_UP_WORLD @ a) * a
-        n = np.linalg.norm(e1)
-        e1 = (
-            e1 / n
-            if n > 1e-6
-            else np.cross(a, [1.0, 0.0, 0.0]) / np.linalg.norm(np.cross(a, [1.0, 0.0, 0.0]))
-        )
+        n = float(np.linalg.norm(e1))
+        if n < 1e-6:  # a vertical pipe: any horizontal direction is perpendicular
+            e1, n = np.array([1.0, 0.0, 0.0]), 1.0
+        e1 = e1 / n
         m = pipe.material
         out[i, :3], out[i, 3:6], out[i, 6:9] = pipe.center_world, a, e1
         out[i, 9:15] = pipe.radius_m, m.fade, m.fouling, m.specular, m.shininess, m.pattern_seed
