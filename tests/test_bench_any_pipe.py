@@ -52,6 +52,9 @@ def test_quick_benchmark_tables(tmp_path):
     assert {r[0] for r in times} in ({"colour"}, {"colour", "shape", "auto"})
     for r in times:
         assert float(r[1]) > 0 and re.fullmatch(r"\d+/8", r[4]) and re.fullmatch(r"\d+/8", r[5])
+    tracked = _rows(text, "| roi.mode | pipe |")
+    assert [r[:2] for r in tracked][:1] == [["colour", "yellow"]]
+    assert all(re.fullmatch(r"\d+/4", r[2]) and re.fullmatch(r"\d+/4", r[3]) for r in tracked)
 
 
 def _bench():

@@ -12,10 +12,14 @@ Three tables, printed as Markdown (and written to --out):
    ropes; vehicle parts; clear, very turbid and night water), any axis counts.
 3. Time per pair of each ROI mode (`RoiConfig.mode`: colour, shape, auto) on the same frames, as a
    ratio to the colour ROI. Without a `mode` field in RoiConfig only the colour path is reported.
+4. Tracked mode: short sequences (yellow, black and grey pipes; the vehicle moves 1 cm a frame)
+   through a tracking pipeline per ROI mode: how many frames were tracked, and their time as a
+   ratio to the per-frame detection of the same mode on the same frames.
 
 Resolution: the rig's 2x2-binned camera (646x482 from calib/sim; `--binning 1` for 1292x964), so
 that the full run (480 + 64 pairs) stays under about 15 minutes on one core (renders about
-0.5 s a pair). One process; OpenCV on one thread.
+0.5 s a pair). One process; OpenCV on one thread. Times are wall clock: a busy machine inflates
+them, the ratios less.
 
 Usage:
     .venv/bin/python tools/bench_any_pipe.py [--n 10] [--n-free 64] [--out table.md]
@@ -46,6 +50,7 @@ from pipevision.vision.frame import StereoFrame  # noqa: E402
 from pipevision.vision.image.detect2d import Detect2DConfig  # noqa: E402
 from pipevision.vision.image.roi import RoiConfig  # noqa: E402
 from pipevision.vision.pipeline import Pipeline, PipelineConfig  # noqa: E402
+from pipevision.vision.tracking import TrackingConfig  # noqa: E402
 
 WATERS = ("clear", "slightly_turbid", "night")
 FLOORS = ("tiles", "ripples")
@@ -79,15 +84,52 @@ def roi_modes() -> tuple[tuple[str, ...], str]:
     return ("colour", "shape", "auto"), str(RoiConfig().mode)  # type: ignore[attr-defined]
 
 
-def pipelines(rig, robot, modes: tuple[str, ...]) -> dict[str, Pipeline]:
-    """One pipeline per ROI mode, all other settings the defaults."""
+def pipelines(rig, robot, modes: tuple[str, ...], track: bool = False) -> dict[str, Pipeline]:
+    """One pipeline per ROI mode, all other settings the defaults (track: line tracking on)."""
+    tracking = TrackingConfig(enabled=track)
     if modes == ("colour",):
-        return {"colour": Pipeline(rig, PipelineConfig(), robot=robot)}
+        return {"colour": Pipeline(rig, PipelineConfig(tracking=tracking), robot=robot)}
     out = {}
     for mode in modes:
         roi = dataclasses.replace(RoiConfig(), mode=mode)  # type: ignore[call-arg]
         d2 = dataclasses.replace(Detect2DConfig(), roi=roi)
-        out[mode] = Pipeline(rig, PipelineConfig(detect2d=d2), robot=robot)
+        out[mode] = Pipeline(rig, PipelineConfig(detect2d=d2, tracking=tracking), robot=robot)
+    return out
+
+
+def tracked_sequences(renderer: Renderer, robot, modes, colours, n_frames: int) -> list[dict]:
+    """Per mode and colour: a sequence of n_frames, the vehicle moving 1 cm a frame along its x.
+
+    Each frame is run by a tracking pipeline (a fresh one per sequence) and by the per-frame
+    detection of the same mode; the records hold both times and the tracker's mode per frame.
+    """
+    out = []
+    detect = pipelines(renderer.out_rig, robot, modes)
+    for colour in colours:
+        cfg = ScenarioConfig(pipe_colour=colour)
+        scene = random_scene(np.random.default_rng(7), robot.T_vehicle_cam, cfg=cfg)
+        pairs = []
+        for j in range(n_frames):
+            T = scene.T_world_vehicle.copy()
+            T[:3, 3] += T[:3, 0] * 0.01 * j
+            moved = dataclasses.replace(scene, T_world_vehicle=T)
+            pairs.append((renderer.render(moved, j), T @ robot.T_vehicle_cam))
+        trackers = pipelines(renderer.out_rig, robot, modes, track=True)  # fresh per sequence
+        for mode in modes:
+            tracker = trackers[mode]
+            for j, (pair, T_world_cam) in enumerate(pairs):
+                frame = StereoFrame(
+                    pair.left, pair.right, j * 100_000_000, q_arm=scene.q_arm,
+                    gravity_cam=pair.truth.gravity_cam, seq=j, T_world_cam=T_world_cam,
+                )  # fmt: skip
+                t0 = time.perf_counter()
+                det = tracker.process(frame)
+                t1 = time.perf_counter()
+                detect[mode].process(frame)
+                t2 = time.perf_counter()
+                out.append({"mode": mode, "colour": colour, "frame": j, "how": det.mode,
+                            "found": det.detected, "track_ms": (t1 - t0) * 1e3,
+                            "detect_ms": (t2 - t1) * 1e3})  # fmt: skip
     return out
 
 
@@ -167,6 +209,10 @@ def run(args: argparse.Namespace) -> dict:
         rec = run_pair(pipes, pair, scene, seed)
         rec.update(kind=name, water=water, seed=seed)
         records["free"].append(rec)
+    seq_colours = ("yellow",) if args.quick else ("yellow", "black", "grey")
+    records["tracked"] = tracked_sequences(
+        renderer("clear"), robot, modes, seq_colours, args.seq_frames
+    )
     records["wall_s"] = time.perf_counter() - t_start
     records["render_s"] = t_render
     records["size"] = f"{out_rig.left.width}x{out_rig.left.height}"
@@ -233,12 +279,42 @@ def tables(records: dict) -> str:
         )
     if modes == ("colour",):
         lines += ["", "(RoiConfig has no `mode` field: only the colour path is timed.)"]
+    lines += _tracked_table(records.get("tracked", []))
     lines += [
         "",
         f"{len(allr)} pairs in {records['wall_s']:.0f} s on one core "
         f"({records['render_s']:.0f} s of it rendering).",
     ]
     return "\n".join(lines) + "\n"
+
+
+def _tracked_table(tracked: list[dict]) -> list[str]:
+    """The tracked mode: per ROI mode and colour, tracked frames and their time vs detection."""
+    if not tracked:
+        return []
+    n = max(r["frame"] for r in tracked) + 1
+    lines = [
+        "",
+        f"Tracked sequences ({n} frames, clear water, tiles; the vehicle moves 1 cm a frame):",
+        "",
+    ]
+    lines += [
+        "| roi.mode | pipe | found | tracked frames | tracked [ms] | per-frame detection [ms] "
+        "| ratio |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for key in dict.fromkeys((r["mode"], r["colour"]) for r in tracked):
+        rs = [r for r in tracked if (r["mode"], r["colour"]) == key]
+        tr = [r for r in rs if r["how"] == "track"]
+        found = sum(r["found"] for r in rs)
+        if tr:
+            t_ms = float(np.mean([r["track_ms"] for r in tr]))
+            d_ms = float(np.mean([r["detect_ms"] for r in tr]))
+            cells = f"{t_ms:.1f} | {d_ms:.1f} | {t_ms / d_ms:.2f}"
+        else:
+            cells = "- | - | -"
+        lines.append(f"| {key[0]} | {key[1]} | {found}/{len(rs)} | {len(tr)}/{len(rs)} | {cells} |")
+    return lines
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -249,6 +325,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--colours", nargs="+", default=None, help="pipe colours (default: all)")
     p.add_argument("--waters", nargs="+", default=list(WATERS), help="water conditions")
     p.add_argument("--floors", nargs="+", default=list(FLOORS), help="floors of the pipe scenes")
+    p.add_argument("--seq-frames", type=int, default=12, help="frames per tracked sequence")
     p.add_argument("--material", default="matte", help="the pipes' finish (PIPE_MATERIALS)")
     p.add_argument("--binning", type=int, default=2, choices=(1, 2), help="2: 646x482")
     p.add_argument("--quick", action="store_true", help="1 scene per cell, clear water, tiles")
@@ -256,6 +333,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if args.quick:
         args.n, args.n_free, args.waters, args.floors = 1, len(FREE_KINDS), ["clear"], ["tiles"]
+        args.seq_frames = 4
     return args
 
 
