@@ -1,0 +1,1 @@
+"""ROS bags: reading stereo pairs (source, topics, stamps, signals, views), writing bags."""

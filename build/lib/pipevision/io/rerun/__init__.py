@@ -1,0 +1,1 @@
+"""rerun: logging frames and detections (log, draw, entities, blueprint) and viewing recordings."""

@@ -1,0 +1,1 @@
+"""ZeroMQ: the message contract (messages), pose streaming (poses) and stereo frames (frames)."""

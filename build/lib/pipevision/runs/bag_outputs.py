@@ -1,0 +1,114 @@
+"""The output files of one bag in a process-bag folder (`pipevision.runs.process_bag`).
+
+Their names (`BagOutputs`, made once per bag), the calibration written from the bag's
+camera_info, the pose bag rebuilt from the rows, and the removal of all of them for a fresh
+start (--no-resume).
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pipevision.io.bags.pair_faults import row_fault
+from pipevision.io.bags.source import BagSource
+from pipevision.io.results import read_rows
+from pipevision.runs.bag_config import ProcessBagConfig
+
+
+def bag_name(bag: str | Path) -> str:
+    """The output name of a bag: file stem (ROS 1) or folder name (ROS 2)."""
+    p = Path(bag)
+    return p.stem if p.suffix == ".bag" else p.name
+
+
+@dataclass(frozen=True)
+class BagOutputs:
+    """One bag and its output files in a process-bag folder (see `pipevision.runs.process_bag`)."""
+
+    bag: Path  # the input bag (a ROS 1 .bag file or a ROS 2 folder)
+    name: str  # its output name (`bag_name`)
+    out_dir: Path  # the output folder
+    rows: Path  # <name>.jsonl or .csv
+    poses: Path  # <name>_poses.bag (ROS 1) or <name>_poses/ (ROS 2)
+    summary: Path  # <name>.summary.json
+    calib: Path  # <name>_calib/ (the bag's camera_info, without --calib)
+    rrd: Path  # <name>.rrd
+    earlier: bool  # an earlier run left results: a non-empty rows file (`has_earlier`)
+
+
+def bag_outputs(bag: str | Path, cfg: ProcessBagConfig) -> BagOutputs:
+    """The output files of one bag, named once, and whether an earlier run left results."""
+    name, out = bag_name(bag), Path(cfg.out_dir)
+    ros1 = Path(bag).suffix == ".bag"
+    rows = out / f"{name}.{cfg.results_format}"
+    return BagOutputs(
+        bag=Path(bag),
+        name=name,
+        out_dir=out,
+        rows=rows,
+        poses=out / (f"{name}_poses.bag" if ros1 else f"{name}_poses"),
+        summary=out / f"{name}.summary.json",
+        calib=out / f"{name}_calib",
+        rrd=out / f"{name}.rrd",
+        earlier=has_earlier(rows),
+    )
+
+
+def write_calibration(source: BagSource, cfg: ProcessBagConfig, out: BagOutputs) -> Path:
+    """The calibration folder: --calib, else the bag's camera_info written to OUT/<name>_calib."""
+    if cfg.calib is not None:
+        return Path(cfg.calib)
+    from pipevision.calib_files import save_ros_camera
+    from pipevision.camera import CameraModel
+
+    for side, info in source.camera_infos.items():
+        cam = CameraModel(
+            info["width"], info["height"], info["K"], info["D"], info["distortion_model"], side
+        )
+        save_ros_camera(out.calib / f"{side}.yaml", cam, info["R"], info["P"])
+    return out.calib
+
+
+def has_earlier(rows: Path) -> bool:
+    """True when an earlier run left results of the bag: a non-empty rows file.
+
+    (A rows file is only created after the run's manifest record was saved; a summary alone is
+    what a run that failed before its first row leaves, and holds nothing to resume.)
+    """
+    return rows.is_file() and rows.stat().st_size > 0
+
+
+def remove_outputs(out: BagOutputs) -> None:
+    """Remove a bag's earlier outputs (--no-resume)."""
+    for target in (out.rows, out.summary, out.rrd, out.poses, out.calib):
+        if target.is_dir():
+            shutil.rmtree(target)
+        else:
+            target.unlink(missing_ok=True)
+
+
+def write_poses(
+    out: BagOutputs, ros2: bool, frame_id: str, record: dict[str, Any]
+) -> dict[str, Any]:
+    """Rebuild the pose bag from every row of the results file (this run's and earlier)."""
+    from pipevision.io.bags.writer import write_pose_bag
+
+    rows = read_rows(out.rows) if out.rows.is_file() else []
+    target = out.poses
+    if target.is_dir():
+        shutil.rmtree(target)
+    elif target.exists():
+        target.unlink()
+    fmt = "mcap" if ros2 else "ros1"
+    _, n_poses = write_pose_bag(target, rows, fmt, frame_id, provenance=record)
+    faults = [f for r in rows if (f := row_fault(r)) is not None]
+    return {
+        "poses_bag": str(target),
+        "detected": sum(1 for r in rows if r.get("detected")),
+        "poses": n_poses,
+        "faults": len(faults),
+        "first_fault": next((r["diagnostics"]["reason"] for r in rows if row_fault(r)), None),
+    }

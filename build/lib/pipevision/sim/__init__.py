@@ -1,0 +1,1 @@
+"""Simulation: synthetic stereo renderer and the vehicle-manipulator plant."""

@@ -1,0 +1,1 @@
+"""The simulated vehicle-manipulator plant: vehicle, thrusters, arm, sensors, navigation, clock."""

@@ -1,0 +1,1 @@
+"""The synthetic stereo renderer: scenes, meshes, water, light, imaging, truth; its sources."""

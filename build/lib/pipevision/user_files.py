@@ -1,0 +1,115 @@
+"""Files a user names: what is wrong with a path, and reading a YAML file with one clear error.
+
+Settings files (`--config`), calibration files and joint-state files all come through here, so a
+folder, a symbolic-link loop, a permission problem, a PNG or a binary file passed where YAML is
+expected gets a sentence saying what the path is, in the caller's error class, never a
+UnicodeDecodeError from deep inside PyYAML.
+"""
+
+from __future__ import annotations
+
+import errno
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from pipevision.errors import PipevisionError
+
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's when PyYAML has it
+_BINARY_MAGICS = (
+    (b"\x89PNG\r\n\x1a\n", "a PNG image"),
+    (b"\xff\xd8\xff", "a JPEG image"),
+    (b"#ROSBAG", "a ROS 1 bag"),
+    (b"\x89MCAP", "an mcap file"),
+    (b"SQLite format 3", "an SQLite database"),
+    (b"PK\x03\x04", "a zip archive"),
+    (b"\x1f\x8b", "a gzip file"),
+)
+
+
+def link_loop(path: Path) -> bool:
+    """True when `path` is a symbolic link that leads back to itself."""
+    if not path.is_symlink() or path.exists():
+        return False
+    try:
+        path.resolve(strict=True)
+    except RuntimeError:  # Python < 3.13 reports a loop so
+        return True
+    except OSError as err:
+        return err.errno == errno.ELOOP
+    return False
+
+
+def path_problem(path: Path) -> str | None:
+    """Why `path` is not a readable regular file (a few words), or None when it is one."""
+    if link_loop(path):
+        return "is a symbolic link that leads back to itself (a loop)"
+    if path.is_symlink() and not path.exists():
+        return "is a symbolic link to a file that does not exist"
+    if not path.exists():
+        return "file not found"
+    if path.is_dir():
+        return "is a folder, not a file"
+    if not path.is_file():
+        return "is not a regular file"
+    return None
+
+
+def read_text_file(
+    path: str | Path,
+    error: type[PipevisionError],
+    what: str,
+    hint: str = "pass an existing text file",
+) -> str:
+    """The text of `path` (UTF-8, a byte-order mark dropped).
+
+    Args:
+        path: the file the user named.
+        error: the error class to raise (ConfigError, CalibrationError, ...).
+        what: what the file should be, for the message ("config file", "calibration file").
+        hint: the mend when the path is no file at all.
+
+    Raises:
+        error: the path is missing, a folder, a link loop, unreadable or binary.
+    """
+    p = Path(path)
+    problem = path_problem(p)
+    if problem is not None:
+        raise error(f"{what} {p}: {problem}; {hint}")
+    try:
+        data = p.read_bytes()
+    except OSError as err:
+        raise error(f"{what} {p}: cannot be read ({err.strerror or err})") from err
+    for magic, kind in _BINARY_MAGICS:
+        if data.startswith(magic):
+            raise error(f"{what} {p}: is {kind}, not a text file")
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        raise error(
+            f"{what} {p}: not a text file (byte {err.start} is not UTF-8); pass a text file"
+        ) from err
+    if "\x00" in text:
+        raise error(f"{what} {p}: holds NUL bytes, so it is binary, not a text file")
+    return text
+
+
+def read_yaml_file(
+    path: str | Path,
+    error: type[PipevisionError],
+    what: str,
+    hint: str = "pass an existing YAML file",
+) -> Any:
+    """The YAML document in `path` (None for an empty file); errors as `read_text_file`'s.
+
+    Raises:
+        error: the path is no readable text file (`read_text_file`), or not YAML.
+    """
+    text = read_text_file(path, error, what, hint)
+    try:
+        return yaml.load(text, Loader=_SAFE_LOADER)
+    # PyYAML raises ValueError for impossible dates (2001-13-45) and RecursionError for deep
+    # nesting, besides its own YAMLError
+    except (yaml.YAMLError, ValueError, OverflowError, RecursionError) as err:
+        raise error(f"{what} {path}: not valid YAML: {err}") from err

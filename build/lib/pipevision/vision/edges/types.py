@@ -1,0 +1,93 @@
+"""The lines the edge stage finds: a fitted image line, a pipe's contour lines, the settings.
+
+Lines live in the UNDISTORTED pixel frame of the camera's K: a line l = (a, b, c), with
+a^2 + b^2 = 1, holds the undistorted pixels x = K @ (x_n, y_n, 1) of the normalised points
+(x_n, y_n) on it, l @ x = 0; the plane through the camera centre that projects onto it is K^T l
+(`pipevision.camera.back_project_line(l, K @ [I | 0])`). Every line is signed so that the pipe
+lies on its positive side. `pipevision.vision.edges.find` re-exports these names.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Line2D:
+    """One fitted image line, undistorted pixel frame of the camera's K (module docstring)."""
+
+    line: np.ndarray  # (3,) (a, b, c), a^2 + b^2 = 1, the pipe on the positive side
+    endpoints: np.ndarray  # (2, 2) extent of the supporting edge points on the line [px]
+    n_points: int  # edge points the fit kept
+    rms_px: float  # RMS distance of the kept points from the line [px]
+    contrast: float  # median edge strength (colour-projected gradient) [grey level / px]
+    points: np.ndarray | None = None  # (n, 2) the kept edge points [px] (limbs), or None
+
+
+@dataclass(frozen=True)
+class PipeLines:
+    """The pipe's contour lines in one image (see the module docstring for the frame).
+
+    `upper` and `lower` are the two limbs: with the pipe's image direction taken left to
+    right, `upper` is the limb with the smaller v (for a vertical pipe, the right-hand one;
+    `pipevision.vision.edges.line_geometry.split_upper_lower`). `terminals` are tangents of the
+    end cap outlines at
+    their outermost points (none, one or both ends), strongest first; their planes K^T l are
+    tangent to the end cap rims (`pipevision.vision.pose.true_lines`).
+    """
+
+    upper: Line2D
+    lower: Line2D
+    terminals: tuple[Line2D, ...]
+    width_px: float  # distance between the limbs at the middle of the seen pipe [px]
+
+    @property
+    def terminal(self) -> Line2D | None:
+        """The strongest terminal line, or None when no end is seen."""
+        return self.terminals[0] if self.terminals else None
+
+
+@dataclass(frozen=True)
+class EdgeConfig:
+    """Profile search and fit settings; lengths in full-resolution pixels."""
+
+    station_step_px: float = 4.0  # spacing of the profiles along a line
+    search_px: float = 10.0  # first pass: profile length outside the coarse edge, at least
+    search_width: float = 0.4  # ... or this many pipe widths (a dark underside is not in the ROI)
+    inner_px: float = 6.0  # first pass: profile length inside the coarse edge
+    strong_fraction: float = 0.5  # a limb edge is the innermost peak this strong (of the max)
+    noise_factor: float = 1.5  # ... and this many times the profile's median gradient
+    min_chroma: float = 0.03  # chromaticity change of a material edge (not shadow, not grout)
+    refine_px: float = 3.0  # second pass: half-length around the first fit
+    final_px: float = 2.0  # third pass: half-length around the second fit
+    segment_agree_px: float = 2.0  # first-pass segments within this of their median offset
+    sample_step_px: float = 0.5  # sampling step along a profile
+    end_trim: float = 0.5  # drop limb stations within this many pipe widths of an end
+    min_gradient: float = 2.0  # weakest accepted edge [grey level / px]
+    rel_gradient: float = 0.35  # and at least this fraction of the line's median edge
+    tukey_px: float = 1.5  # Tukey biweight cut-off of the robust fits [px]
+    min_points: int = 12  # fewest edge points a limb needs
+    min_coverage: float = 0.3  # fewest edge points as a fraction of the profiles tried
+    max_pair_angle_deg: float = 12.0  # limbs must be this close to parallel
+    min_width_px: float = 4.0  # narrowest pipe image
+    min_elongation: float = 1.5  # a blob's principal axes ratio, below which it is no pipe
+    terminal_search_px: float = 14.0  # profile length outside the ROI's end, at least
+    terminal_search_width: float = 0.8  # ... or this many pipe widths
+    terminal_strong_fraction: float = 0.3  # the end is the outermost peak this strong
+    terminal_stations: int = 13  # profiles across the width at an end
+    terminal_span: float = 0.45  # fraction of the width they cover (the cap outline curves)
+    terminal_min_ratio: float = 2.5  # end edge / median gradient along its profiles (MARIS)
+    terminal_rel_gradient: float = 0.3  # end edge / limb edge strength
+    border_px: float = 4.0  # an end this close to the image border is cut by it
+    arm_px: float = 6.0  # an end this close to the arm mask may be hidden by it
+
+
+@dataclass(frozen=True)
+class EdgeResult:
+    """The lines of one image, or why there are none."""
+
+    lines: PipeLines | None
+    reason: str | None  # None when found
+    blob_index: int  # which ROI blob gave the lines (-1: none)

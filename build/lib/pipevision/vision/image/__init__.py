@@ -1,0 +1,1 @@
+"""Per-image stages: grey-world colour restoration, HSV ROI, arm mask, the 2D detector."""

@@ -1,0 +1,380 @@
+"""The 2D half of the vision pipeline: pipe contour lines in each image of a stereo pair.
+
+Per image: resize to the ROI resolution (half, as MARIS' binning), grey-world gains there,
+the HSV ROI with the arm removed, then the limbs and terminals at full resolution in thin
+bands around the coarse edges (`pipevision.vision.edges.find`; its numba kernels and undistortion
+table are loaded when a detector is built). Per pair: the arm mask of each camera from the
+joint state (`pipevision.vision.image.armmask`), then both images. Every stage's time is
+measured and
+the stage that found nothing says why (`Diagnostics`).
+
+Output lines are in each camera's UNDISTORTED pixel frame of its own K, signed with the pipe
+on their positive side: the plane through that camera's centre is K^T l, in that camera's
+frame (`pipevision.camera.back_project_line(l, K @ [I | 0])`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from pipevision.camera import CameraModel
+from pipevision.errors import ConfigError, ImageError
+from pipevision.robot_protocol import RobotLike
+from pipevision.stereo import StereoRig
+from pipevision.vision.edges.band_search import BandConfig, PredictedLines, band_box, search_bands
+from pipevision.vision.edges.find import (
+    EdgeConfig,
+    Line2D,
+    PipeLines,
+    find_pipe_lines,
+)
+from pipevision.vision.edges.profiles import SearchFrame, undistortion_table
+from pipevision.vision.edges.profiles import warm_up as _warm_up_edge_kernels
+from pipevision.vision.image.armmask import ArmMaskConfig, ArmMasker
+from pipevision.vision.image.color import GreyWorldConfig, apply_gains, grey_world_gains
+from pipevision.vision.image.roi import RoiConfig, RoiResult, find_roi
+
+
+@dataclass(frozen=True)
+class Detect2DConfig:
+    """Settings of every 2D stage."""
+
+    grey: GreyWorldConfig = field(default_factory=GreyWorldConfig)
+    roi: RoiConfig = field(default_factory=RoiConfig)
+    edges: EdgeConfig = field(default_factory=EdgeConfig)
+    arm: ArmMaskConfig = field(default_factory=ArmMaskConfig)
+    roi_scale: float = 0.5  # resolution of the grey-world, ROI and mask stages (MARIS: 0.5)
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.roi_scale <= 1.0:
+            raise ConfigError(f"roi_scale must be in (0, 1], got {self.roi_scale}")
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    """What each stage did for one image."""
+
+    stage: str  # the last stage that ran: "roi" or "edges" (detection), "track" (tracking)
+    reason: str | None  # why nothing was found (None when found)
+    gains: np.ndarray  # (3,) grey-world gains (B, G, R)
+    n_blobs: int  # ROI candidates
+    blob_index: int  # the candidate that gave the lines (-1: none)
+    times_ms: dict[str, float]  # per stage wall time [ms]: resize, grey, roi, edges
+
+
+@dataclass(frozen=True)
+class Detection2D:
+    """The pipe's lines in one image (or why not), its ROI and diagnostics."""
+
+    lines: PipeLines | None
+    roi: RoiResult
+    diagnostics: Diagnostics
+
+    @property
+    def found(self) -> bool:
+        """True when both limbs were found."""
+        return self.lines is not None
+
+    @property
+    def upper(self) -> Line2D | None:
+        """The upper limb, or None."""
+        return None if self.lines is None else self.lines.upper
+
+    @property
+    def lower(self) -> Line2D | None:
+        """The lower limb, or None."""
+        return None if self.lines is None else self.lines.lower
+
+    @property
+    def terminal(self) -> Line2D | None:
+        """The strongest terminal line, or None."""
+        return None if self.lines is None else self.lines.terminal
+
+
+_WARM: list[bool] = []
+
+
+def _warm_up_kernels() -> None:
+    """Load the edge stage's compiled kernels once per process, before the first image."""
+    if not _WARM:
+        _warm_up_edge_kernels()
+        _WARM.append(True)
+
+
+def roi_box_has(mask: np.ndarray | None) -> bool:
+    """True when a (cropped) bool mask has a set pixel."""
+    return mask is not None and bool(cv2.countNonZero(mask.view(np.uint8)))
+
+
+class PipeDetector2D:
+    """Finds the pipe's lines in the images of one camera.
+
+    Args:
+        camera: the full-resolution model of the camera (images must have its size).
+        cfg: stage settings; defaults to `Detect2DConfig()`.
+    """
+
+    def __init__(self, camera: CameraModel, cfg: Detect2DConfig | None = None) -> None:
+        self.camera = camera
+        self.cfg = cfg or Detect2DConfig()
+        self.roi_camera = camera.scaled(self.cfg.roi_scale)
+        # the edge stage's lookups, built now rather than on the first image
+        _warm_up_kernels()
+        undistortion_table(camera, round(self.roi_camera.width / camera.width, 6))
+        self._grey_sparse = replace(self.cfg.grey, stride_px=1)
+        self._gain_index: tuple[np.ndarray, np.ndarray] | None = None
+
+    def detect(self, bgr: np.ndarray, arm_mask: np.ndarray | None = None) -> Detection2D:
+        """Detect the pipe in one raw (distorted) BGR image.
+
+        Args:
+            bgr: (H, W, 3) uint8 image of this camera at full resolution.
+            arm_mask: optional bool arm mask with its margin, at ROI resolution (preferred,
+                `roi_camera`'s size) or at full resolution.
+
+        Raises:
+            ImageError: the image or mask does not have the camera's size.
+        """
+        cam, rc = self.camera, self.roi_camera
+        bgr = self._check(bgr)
+        arm = self._arm_at_roi(arm_mask)
+        times: dict[str, float] = {}
+        t0 = time.perf_counter()
+        small = bgr
+        if (rc.width, rc.height) != (cam.width, cam.height):
+            small = cv2.resize(bgr, (rc.width, rc.height), interpolation=cv2.INTER_AREA)
+        t1 = time.perf_counter()
+        gains = grey_world_gains(small, self.cfg.grey, None if arm is None else ~arm)
+        restored = apply_gains(small, gains)
+        t2 = time.perf_counter()
+        roi = find_roi(restored, self.cfg.roi, arm)
+        t3 = time.perf_counter()
+        times.update(resize=(t1 - t0) * 1e3, grey=(t2 - t1) * 1e3, roi=(t3 - t2) * 1e3)
+        if not roi.found:
+            diag = Diagnostics("roi", roi.reason, gains, 0, -1, times)
+            return Detection2D(None, roi, diag)
+        hulls = [b.hull for b in roi.blobs]
+        res = find_pipe_lines(bgr, gains, cam, roi.mask, hulls, arm, self.cfg.edges)
+        times["edges"] = (time.perf_counter() - t3) * 1e3
+        diag = Diagnostics("edges", res.reason, gains, len(roi.blobs), res.blob_index, times)
+        return Detection2D(res.lines, roi, diag)
+
+    def track(
+        self,
+        bgr: np.ndarray,
+        arm_mask: np.ndarray | None,
+        pred: PredictedLines,
+        band: BandConfig | None = None,
+        gains: np.ndarray | None = None,
+    ) -> Detection2D:
+        """Search the pipe only near its predicted lines (`pipevision.vision.edges.band_search`).
+
+        Nothing outside the bands' bounding box is read: the colour restoration, the ROI and
+        the arm mask are computed on the box only, and the result's `roi` is the box's (its
+        masks placed by `RoiResult.origin`). `gains` are the grey-world gains to apply (the
+        sequence passes those of the camera's last full-frame detection: a box full of yellow
+        pipe would bias gains of its own); None: from a sparse sample of the whole image
+        (every 8th full-resolution pixel, the arm left out). `diagnostics.stage` is "track";
+        `reason` says why the tracked search failed (the caller then runs `detect`).
+
+        Raises:
+            ImageError: the image or mask does not have the camera's size.
+        """
+        cam, rc, cfg = self.camera, self.roi_camera, self.cfg
+        band = band or BandConfig()
+        bgr = self._check(bgr)
+        arm = self._arm_at_roi(arm_mask)
+        t0 = time.perf_counter()
+        edges = cfg.edges
+        reach = max(edges.terminal_search_px, edges.terminal_search_width * 40.0)
+        scale = rc.width / cam.width
+        box = band_box(pred, cam, (rc.width, rc.height), band, reach)
+        times: dict[str, float] = {}
+        if box is None:
+            empty = np.zeros((rc.height, rc.width), bool)
+            times["resize"] = (time.perf_counter() - t0) * 1e3
+            roi = RoiResult(empty, empty, (), "prediction leaves the image")
+            return Detection2D(
+                None, roi, Diagnostics("track", roi.reason, np.ones(3), 0, -1, times)
+            )
+        x0, y0, x1, y1 = box
+        f = cam.width / rc.width
+        X0, Y0 = int(round(x0 * f)), int(round(y0 * f))
+        X1, Y1 = min(int(round(x1 * f)), cam.width), min(int(round(y1 * f)), cam.height)
+        crop = bgr[Y0:Y1, X0:X1]
+        if (X1 - X0, Y1 - Y0) != (x1 - x0, y1 - y0):
+            crop = cv2.resize(crop, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+        t1 = time.perf_counter()
+        gains = self._sparse_gains(bgr, arm) if gains is None else np.asarray(gains, float)
+        restored = apply_gains(crop, gains)
+        t2 = time.perf_counter()
+        arm_box = None if arm is None else np.ascontiguousarray(arm[y0:y1, x0:x1])
+        if not roi_box_has(arm_box):
+            arm_box = None
+        roi_box = find_roi(restored, cfg.roi, arm_box, shape_stats=False)
+        shift = np.array([x0, y0])
+        blobs = tuple(
+            replace(b, hull=(b.hull + shift).astype(np.int32), centroid=b.centroid + shift)
+            for b in roi_box.blobs
+        )
+        # the ROI of the box only (its masks placed at `origin`): nothing else was computed
+        size = (rc.width, rc.height)
+        roi = RoiResult(roi_box.band, roi_box.mask, blobs, roi_box.reason, (x0, y0), size)
+        t3 = time.perf_counter()
+        times.update(resize=(t1 - t0) * 1e3, grey=(t2 - t1) * 1e3, roi=(t3 - t2) * 1e3)
+        if not roi.found:
+            reason = f"ROI test: {roi.reason} in the band box"
+            return Detection2D(None, roi, Diagnostics("track", reason, gains, 0, -1, times))
+        # the arm matters only where the search looks: no arm in the box, no arm tests (the
+        # arm's neighbourhood `arm_near` is only for the detection's blob outlines)
+        arm_in_box = None if arm is None or arm_box is None else self._box_only(arm, box)
+        roi_at = (*roi.origin, *size)  # the box's ROI where it is
+        frame = SearchFrame(bgr, gains, cam, scale, roi.mask, arm_in_box, None, roi_at)
+        lut = undistortion_table(cam, round(scale, 6))
+        res = search_bands(frame, pred, box, lut, edges, band)
+        times["edges"] = (time.perf_counter() - t3) * 1e3
+        diag = Diagnostics("track", res.reason, gains, len(roi.blobs), res.blob_index, times)
+        return Detection2D(res.lines, roi, diag)
+
+    @staticmethod
+    def _box_only(mask: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+        """A copy of a ROI-resolution mask, cleared outside the box."""
+        x0, y0, x1, y1 = box
+        out = np.zeros(mask.shape, bool)
+        out[y0:y1, x0:x1] = mask[y0:y1, x0:x1]
+        return out
+
+    def _sparse_gains(self, bgr: np.ndarray, arm: np.ndarray | None) -> np.ndarray:
+        """Grey-world gains from every 8th full-resolution pixel, the arm left out."""
+        step = 8
+        sub = bgr[::step, ::step]
+        keep = None
+        if arm is not None:
+            h, w = sub.shape[:2]
+            index = self._gain_index
+            if index is None or index[0].shape != (h, 1) or index[1].shape != (1, w):
+                # The open mesh np.ix_ makes of two index vectors, with its (2,) type kept.
+                rows = np.arange(h) * step * arm.shape[0] // bgr.shape[0]
+                cols = np.arange(w) * step * arm.shape[1] // bgr.shape[1]
+                index = (
+                    np.minimum(rows, arm.shape[0] - 1)[:, None],
+                    np.minimum(cols, arm.shape[1] - 1)[None, :],
+                )
+                self._gain_index = index
+            keep = ~arm[index]
+        return grey_world_gains(sub, self._grey_sparse, keep)
+
+    def _check(self, bgr: np.ndarray) -> np.ndarray:
+        cam = self.camera
+        bgr = np.asarray(bgr)
+        if bgr.shape != (cam.height, cam.width, 3) or bgr.dtype != np.uint8:
+            raise ImageError(
+                f"camera {cam.name!r} takes {cam.width}x{cam.height} uint8 BGR images, got "
+                f"shape {bgr.shape} {bgr.dtype}; pass the matching calibration"
+            )
+        return bgr
+
+    def _arm_at_roi(self, arm_mask: np.ndarray | None) -> np.ndarray | None:
+        if arm_mask is None:
+            return None
+        m = np.asarray(arm_mask, dtype=bool)
+        rc, cam = self.roi_camera, self.camera
+        if m.shape == (rc.height, rc.width):
+            return m
+        if m.shape == (cam.height, cam.width):
+            small = cv2.resize(
+                m.astype(np.uint8), (rc.width, rc.height), interpolation=cv2.INTER_AREA
+            )
+            return small > 0
+        raise ImageError(
+            f"arm mask is {m.shape[1]}x{m.shape[0]}; expected {rc.width}x{rc.height} (ROI) "
+            f"or {cam.width}x{cam.height} (full resolution)"
+        )
+
+
+@dataclass(frozen=True)
+class StereoDetection2D:
+    """Both images' 2D detections; lines are in each camera's own undistorted frame."""
+
+    left: Detection2D
+    right: Detection2D
+    arm_mask_ms: float  # time to reproject the arm into both images [ms]
+    arm_masks: tuple[np.ndarray | None, np.ndarray | None] = (None, None)  # ROI-resolution bool
+
+    @property
+    def found(self) -> bool:
+        """True when both images gave a limb pair."""
+        return self.left.found and self.right.found
+
+
+class StereoDetector2D:
+    """The 2D stages for a stereo pair, with the arm reprojected into both images.
+
+    Args:
+        rig: the full-resolution stereo rig.
+        robot: a `RobotModel` for the arm mask (None: no arm masking).
+        cfg: stage settings.
+        T_base_cam: (4, 4) left camera in the arm base (None: the robot model's).
+    """
+
+    def __init__(
+        self,
+        rig: StereoRig,
+        robot: RobotLike | None = None,
+        cfg: Detect2DConfig | None = None,
+        T_base_cam: np.ndarray | None = None,
+    ) -> None:
+        self.rig = rig
+        self.cfg = cfg or Detect2DConfig()
+        self.detectors = (
+            PipeDetector2D(rig.left, self.cfg),
+            PipeDetector2D(rig.right, self.cfg),
+        )
+        self.masker = None if robot is None else ArmMasker(robot, self.cfg.arm, T_base_cam)
+        self._T_cam_camx = (np.eye(4), rig.T_left_right)
+        self._masks: tuple[tuple[bytes, bytes | None], tuple[np.ndarray, np.ndarray]] | None = None
+
+    def arm_masks(
+        self, q_arm: np.ndarray, q_fingers: np.ndarray | float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(h, w) bool arm masks of the left and right images at ROI resolution.
+
+        The arm is rigid on the vehicle, as are the cameras: the same joint state gives the
+        same masks, so the last ones are kept and reused (read-only arrays).
+        """
+        if self.masker is None:
+            raise ConfigError("no robot model given: pass robot= to mask the arm")
+        q = np.asarray(q_arm, float)
+        key = (q.tobytes(), None if q_fingers is None else np.asarray(q_fingers, float).tobytes())
+        if self._masks is not None and self._masks[0] == key:
+            return self._masks[1]
+        s = self.cfg.roi_scale
+        ml, mr = (
+            self.masker.mask(q, d.roi_camera, T, q_fingers, scale=s)
+            for d, T in zip(self.detectors, self._T_cam_camx, strict=True)
+        )
+        for m in (ml, mr):
+            m.setflags(write=False)
+        self._masks = (key, (ml, mr))
+        return ml, mr
+
+    def detect(
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        q_arm: np.ndarray | None = None,
+        q_fingers: np.ndarray | float | None = None,
+    ) -> StereoDetection2D:
+        """Detect the pipe in both raw images; the arm is masked when q_arm is given."""
+        t0 = time.perf_counter()
+        masks: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
+        if q_arm is not None and self.masker is not None:
+            masks = self.arm_masks(q_arm, q_fingers)
+        arm_ms = (time.perf_counter() - t0) * 1e3
+        dl = self.detectors[0].detect(left, masks[0])
+        dr = self.detectors[1].detect(right, masks[1])
+        return StereoDetection2D(dl, dr, arm_ms, masks)

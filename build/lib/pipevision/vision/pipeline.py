@@ -1,0 +1,334 @@
+"""The vision pipeline: a stereo frame in, the pipe's axis, end and pose in `cam` out.
+
+Stages (each timed, each saying why it found nothing): the arm reprojected into both images,
+the 2D lines per image (`detect2d`), the tangent planes of both cameras' limbs moved into `cam`
+and the axis fitted with the known radius (`cylinder`; one camera's two limbs suffice), the
+terminal planes crossed with the axis (`pipe_frame`), the gravity-aligned frames, and optionally
+the end-pose tracker (`pose_tracking`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from pipevision.errors import ImageError, check_positive
+from pipevision.housing import RefractiveRig
+from pipevision.pipe_spec import PIPE_RADIUS_M
+from pipevision.robot_protocol import RobotLike
+from pipevision.stereo import StereoRig
+from pipevision.transforms import check_T
+from pipevision.vision.detection import Detection
+from pipevision.vision.frame import StereoFrame
+from pipevision.vision.image.detect2d import (
+    Detect2DConfig,
+    Detection2D,
+    StereoDetection2D,
+    StereoDetector2D,
+)
+from pipevision.vision.pose.cylinder import Axis, fit_axis, plane_from_line, transform_plane
+from pipevision.vision.pose.pipe_frame import (
+    EndPoint,
+    PipeFrameConfig,
+    along_axis,
+    end_point,
+    pose_covariance,
+)
+from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
+from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackerConfig, TrackState
+from pipevision.vision.pose.refractive import (
+    PortGeometry,
+    axis_from_rays,
+    terminal_plane_from_rays,
+)
+from pipevision.vision.tracking import SequenceTracker, TrackingConfig
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Settings of the whole pipeline."""
+
+    radius_m: float = PIPE_RADIUS_M  # known pipe radius [m]
+    frames: PipeFrameConfig = field(default_factory=PipeFrameConfig)  # length, grasp offset
+    detect2d: Detect2DConfig = field(default_factory=Detect2DConfig)
+    line_sigma_px: float = 0.3  # standard deviation of a fitted limb line [px]
+    track: bool = False  # run the end-pose tracker (bags and streams; off for one-shot detect)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    max_axis_rms_m: float = 0.01  # reject an axis whose planes miss it by more (RMS) [m]
+    roll_sigma_deg: float = 0.5  # error of gravity's direction (IMU tilt), the pose's roll [deg]
+    end_cluster_m: float = 0.05  # terminal crossings this close belong to the same end [m]
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)  # line tracking (sequences)
+    # flat ports (housing.yaml), both cameras: the radius is estimated about radius_m with this
+    # prior sigma [m] (stereo cancels the edges' common inward bias; None: radius_m fixed)
+    port_radius_sigma_m: float | None = 0.0005
+
+    def __post_init__(self) -> None:
+        """Check the lengths (a zero or negative radius has no cylinder)."""
+        check_positive("PipelineConfig.radius_m", self.radius_m, " (the pipe radius [m])")
+        check_positive("PipelineConfig.line_sigma_px", self.line_sigma_px)
+        check_positive("PipelineConfig.max_axis_rms_m", self.max_axis_rms_m)
+        if self.port_radius_sigma_m is not None:
+            check_positive("PipelineConfig.port_radius_sigma_m", self.port_radius_sigma_m)
+
+
+class Pipeline:
+    """The vision pipeline for one stereo rig.
+
+    Args:
+        rig: the full-resolution stereo calibration.
+        cfg: settings (default `PipelineConfig()`).
+        robot: a `RobotModel` for the arm masks (None: the packaged model; False: no masking).
+        T_base_cam: (4, 4) left camera in the arm base (None: the robot model's).
+        housing: flat ports (`housing.yaml`): `rig` is then their in-water pinhole
+            approximation, which the 2D stages use, and the axis and the end are fitted to the
+            edge points' exact water rays (`pose.refractive`). None: pinhole cameras.
+    """
+
+    def __init__(
+        self,
+        rig: StereoRig,
+        cfg: PipelineConfig | None = None,
+        robot: RobotLike | Literal[False] | None = None,
+        T_base_cam: np.ndarray | None = None,
+        housing: RefractiveRig | None = None,
+    ) -> None:
+        self.rig = rig
+        self.ports = None if housing is None else PortGeometry(rig, housing)
+        self.cfg = cfg or PipelineConfig()
+        if robot is None:
+            from pipevision.robot import RobotModel
+
+            robot = RobotModel.load()
+        self.detector = StereoDetector2D(rig, robot or None, self.cfg.detect2d, T_base_cam)
+        self.T_cam_right = check_T(rig.T_left_right, "rig.T_left_right")
+        self.tracker = EndPoseTracker(self.cfg.tracker) if self.cfg.track else None
+        tc = self.cfg.tracking
+        self.sequence = SequenceTracker(rig, tc, self.cfg.radius_m) if tc.enabled else None
+        self._last_stamp_ns: int | None = None
+
+    @classmethod
+    def from_calib(
+        cls, calib: str | Path | StereoRig, cfg: PipelineConfig | None = None, **kwargs: Any
+    ) -> Pipeline:
+        """A pipeline from a calibration folder (left.yaml/right.yaml or camchain.yaml).
+
+        A `system_extrinsics.yaml` in the folder (`pipevision calibrate system`) gives the
+        camera pose in the arm base; without it the robot model's is used. A `housing.yaml`
+        (flat ports) switches the pose stage to the refractive model.
+        """
+        from pipevision.calib_files import find_system_extrinsics, load_stereo
+        from pipevision.calib_files.housing import check_matches, find_housing
+
+        if isinstance(calib, StereoRig):
+            return cls(calib, cfg, **kwargs)
+        rig = load_stereo(calib)
+        housing = find_housing(calib)
+        if housing is not None and "housing" not in kwargs:
+            check_matches(housing, rig.left.width, rig.left.height, str(calib))
+            kwargs["housing"] = housing
+        system = find_system_extrinsics(calib)
+        if "T_base_cam" not in kwargs and system is not None:
+            kwargs["T_base_cam"] = system.T_base_cam
+        return cls(rig, cfg, **kwargs)
+
+    def process(self, frame: StereoFrame) -> Detection:
+        """Run every stage on one stereo frame.
+
+        Raises:
+            ImageError: the images do not have the calibration's size.
+        """
+        w, h = self.rig.left.width, self.rig.left.height
+        if frame.size != (w, h):
+            raise ImageError(
+                f"calibration is for {w}x{h} images, got {frame.size[0]}x{frame.size[1]}; "
+                "pass the matching calibration folder"
+            )
+        times: dict[str, float] = {}
+        t0 = time.perf_counter()
+        mode, note = "detect", None
+        if self.sequence is None:
+            s2d = self.detector.detect(frame.left, frame.right, frame.q_arm)
+        else:
+            s2d, mode, note = self.sequence.detect2d(self.detector, frame)
+        t1 = time.perf_counter()
+        axis, failed, reason = self._axis(s2d, refit_radius=mode != "track")
+        if mode == "track" and axis is None:  # the tracked lines fail the axis test
+            times["fallback"] = (time.perf_counter() - t0) * 1e3
+            mode, note = "detect", f"axis: {reason}"
+            t_f = time.perf_counter()
+            s2d = self.detector.detect(frame.left, frame.right, frame.q_arm)
+            t1 = time.perf_counter()
+            times["fallback"] += (t1 - t_f) * 1e3
+            axis, failed, reason = self._axis(s2d)
+        times["arm_mask"] = s2d.arm_mask_ms
+        for side, d in (("left", s2d.left), ("right", s2d.right)):
+            for stage, ms in d.diagnostics.times_ms.items():
+                times[f"{side}_{stage}"] = ms
+        if axis is not None and self.ports is not None:
+            axis, failed, reason = self._axis_rays(s2d, axis)
+        t2 = time.perf_counter()
+        times["axis"] = (t2 - t1) * 1e3
+        end = None if axis is None else self._end(axis, s2d)
+        frames = None
+        point = None
+        if axis is not None:
+            frames = make_pipe_frames(
+                axis,
+                end,
+                frame.gravity_cam,
+                self.cfg.frames.length_m,
+                self.cfg.frames.T_pipe_grasp,
+                min_gravity_angle_rad=self.cfg.frames.min_gravity_angle_rad,
+            )
+            point = self._axis_point(axis, end, s2d)
+        cov = None
+        if axis is not None and end is not None and frames is not None:
+            if frames.T_cam_pipe is not None:
+                cov = pose_covariance(
+                    axis, end, 0.5 * self.cfg.frames.length_m, frames.T_cam_pipe[:3, :3],
+                    np.radians(self.cfg.roll_sigma_deg),
+                )  # fmt: skip
+        times["end_frames"] = (time.perf_counter() - t2) * 1e3
+        track = self._track(axis, end, frame.stamp_ns)
+        if self.sequence is not None:
+            seen = None if axis is None else (axis.point, axis.direction)
+            e = None if end is None else (end.point, end.direction)
+            self.sequence.update(frame, s2d, seen, e, mode)
+        times["total"] = (time.perf_counter() - t0) * 1e3
+        return Detection(
+            frame.stamp_ns, frame.seq, s2d, axis, end, frames, point, track, failed, reason, times,
+            self.cfg.radius_m, cov, mode, note, "pinhole" if self.ports is None else "flat_port",
+        )  # fmt: skip
+
+    # -- stages -------------------------------------------------------------------------------
+
+    def _plane(self, line: np.ndarray, right: bool) -> np.ndarray:
+        """The (4,) plane in `cam` of a line of the left or right image (T checked once)."""
+        if not right:
+            return plane_from_line(line, self.rig.left.K)
+        return transform_plane(self.T_cam_right, plane_from_line(line, self.rig.right.K))
+
+    def _planes(self, d: Detection2D, right: bool) -> list[np.ndarray]:
+        assert d.lines is not None
+        return [self._plane(ln.line, right) for ln in (d.lines.upper, d.lines.lower)]
+
+    def _axis(
+        self, s2d: StereoDetection2D, refit_radius: bool = True
+    ) -> tuple[Axis | None, str | None, str | None]:
+        planes, centres = [], []
+        for right, d in ((False, s2d.left), (True, s2d.right)):
+            if d.found:
+                planes += self._planes(d, right)
+                c = self.T_cam_right[:3, 3] if right else np.zeros(3)
+                centres += [c, c]
+        if not planes:
+            why = f"left: {s2d.left.diagnostics.reason}; right: {s2d.right.diagnostics.reason}"
+            return None, "lines", why
+        f = self.rig.left.fx
+        axis = fit_axis(
+            np.array(planes), self.cfg.radius_m, centres=np.array(centres),
+            sigma_rad=self.cfg.line_sigma_px / f, refit_radius=refit_radius,
+        )  # fmt: skip
+        if axis is None:
+            why = "the limb planes do not define an axis (parallel normals, or degenerate)"
+            return None, "axis", why
+        rms = float(np.sqrt(np.mean(axis.residuals**2)))
+        if len(planes) == 4 and rms > self.cfg.max_axis_rms_m:
+            return None, "axis", f"the planes miss the fitted axis by {rms:.3f} m RMS"
+        return axis, None, None
+
+    def _axis_rays(
+        self, s2d: StereoDetection2D, start: Axis
+    ) -> tuple[Axis | None, str | None, str | None]:
+        """The axis refitted to the limbs' water rays (flat ports), from the pinhole fit."""
+        assert self.ports is not None
+        limbs = [
+            (ln, right)
+            for right, d in ((False, s2d.left), (True, s2d.right))
+            if d.found and d.lines is not None
+            for ln in (d.lines.upper, d.lines.lower)
+        ]
+        sigma = self.cfg.line_sigma_px / self.rig.left.fx
+        axis = axis_from_rays(self.ports, limbs, start, sigma, self.cfg.port_radius_sigma_m)
+        if axis is None:
+            return None, "axis", "the limb rays do not define an axis"
+        return axis, None, None
+
+    def _end(self, axis: Axis, s2d: StereoDetection2D) -> EndPoint | None:
+        """The seen terminal: crossings of the axis with every terminal plane, clustered."""
+        cands: list[EndPoint] = []
+        sigma = self.cfg.frames.end_sigma_rad
+        for right, d in ((False, s2d.left), (True, s2d.right)):
+            if d.lines is None:
+                continue
+            centre = self.T_cam_right[:3, 3] if right else np.zeros(3)
+            for ln in d.lines.terminals:
+                plane = self._plane(ln.line, right)
+                if self.ports is not None:
+                    plane, centre = terminal_plane_from_rays(self.ports, ln, right, plane)
+                e = end_point(
+                    axis, plane, centre=centre, sigma_rad=sigma,
+                    max_incidence_rad=self.cfg.frames.max_end_incidence_rad,
+                )  # fmt: skip
+                if e is not None:
+                    cands.append(e)
+        if not cands:
+            return None
+        s = np.array([(e.point - axis.point) @ axis.direction for e in cands])
+        groups = [np.flatnonzero(np.abs(s - si) < self.cfg.end_cluster_m) for si in s]
+        # The end seen in most planes; on a tie, the one nearer the camera.
+        i_best = max(
+            range(len(cands)),
+            key=lambda i: (len(groups[i]), -float(np.linalg.norm(cands[i].point))),
+        )
+        best = groups[i_best]
+        group = [cands[j] for j in best]
+        if len(group) == 1:
+            return group[0]
+        # Fuse along the axis by inverse variance; keep the best-determined one's other terms.
+        W = np.array([1.0 / max(e.sigma_along**2, 1e-12) for e in group])
+        p = (W[:, None] * np.array([e.point for e in group])).sum(axis=0) / W.sum()
+        strongest = group[int(np.argmax(W))]
+        var = 1.0 / float(W.sum())
+        u = strongest.direction
+        cov = strongest.cov - (strongest.sigma_along**2 - var) * np.outer(u, u)
+        return EndPoint(
+            p, cov, float(np.sqrt(var)), u, strongest.crossing, strongest.incidence_rad,
+            strongest.terminal_plane, strongest.var_terminal,
+        )  # fmt: skip
+
+    def _axis_point(self, axis: Axis, end: EndPoint | None, s2d: StereoDetection2D) -> np.ndarray:
+        """Mid-pipe when an end is seen; else the axis point under the seen limbs' middle."""
+        if end is not None:
+            return end.point + 0.5 * self.cfg.frames.length_m * end.direction
+        d = s2d.left if s2d.left.found else s2d.right
+        right = d is s2d.right
+        assert d.lines is not None
+        cam = self.rig.right if right else self.rig.left
+        mid_px = np.vstack([d.lines.upper.endpoints, d.lines.lower.endpoints]).mean(axis=0)
+        ray = np.linalg.solve(cam.K, np.append(mid_px, 1.0))
+        if right:
+            ray = self.T_cam_right[:3, :3] @ ray
+        c = self.T_cam_right[:3, 3] if right else np.zeros(3)
+        # The axis point closest to the ray c + t ray.
+        u, w0 = axis.direction, axis.point - c
+        a, b, e = u @ u, u @ ray, ray @ ray
+        den = a * e - b * b
+        s = (b * (ray @ w0) - e * (u @ w0)) / den if abs(den) > 1e-12 else 0.0
+        return axis.point + s * u
+
+    def _track(self, axis: Axis | None, end: EndPoint | None, stamp_ns: int) -> TrackState | None:
+        """One tracker step, its time step from the stamps (no odometry: a static camera)."""
+        if self.tracker is None:
+            return None
+        dt_s = None
+        if self._last_stamp_ns is not None and stamp_ns > self._last_stamp_ns:
+            dt_s = (stamp_ns - self._last_stamp_ns) * 1e-9
+        self._last_stamp_ns = stamp_ns
+        if axis is not None and end is not None:
+            return self.tracker.step(end=along_axis(axis, end, 0.0), dt_s=dt_s)
+        return self.tracker.step(axis=axis, dt_s=dt_s)

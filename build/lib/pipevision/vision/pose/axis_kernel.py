@@ -1,0 +1,156 @@
+"""The axis fit's Gauss-Newton iterations, compiled (numba).
+
+`fit_axis` (`pipevision.vision.pose.cylinder`) refines the closed-form axis by a robust
+(Huber, IRLS) Gauss-Newton on the whitened offset and tilt residuals of its k planes. With
+k = 2..4 planes each iteration is a few dozen operations on 4x4 and 2x2 matrices, which numpy
+spends ~0.15 ms of call overhead on; `refine_axis` runs the whole loop in one compiled call
+(~0.7 ms -> ~0.02 ms per fit). The arithmetic is that of `cylinder._whitened`,
+`cylinder._jacobian` and `cylinder.perpendicular_basis` (the 2x2 covariance's Cholesky
+factor inverted in closed form); `tests/test_cylinder.py` checks the compiled loop against the
+same loop written with those numpy functions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(b1, b2), orthonormal, orthogonal to a unit u, b1 x b2 = u (as perpendicular_basis)."""
+    x, y, z = u[0], u[1], u[2]
+    ax, ay, az = abs(x), abs(y), abs(z)
+    b1 = np.empty(3)
+    if ax <= ay and ax <= az:  # np.argmin's first minimum
+        b1[0], b1[1], b1[2] = 0.0, z, -y
+    elif ay <= az:
+        b1[0], b1[1], b1[2] = -z, 0.0, x
+    else:
+        b1[0], b1[1], b1[2] = y, -x, 0.0
+    b1 /= np.sqrt(b1[0] * b1[0] + b1[1] * b1[1] + b1[2] * b1[2])
+    b2 = np.empty(3)
+    b2[0] = y * b1[2] - z * b1[1]
+    b2[1] = z * b1[0] - x * b1[2]
+    b2[2] = x * b1[1] - y * b1[0]
+    return b1, b2
+
+
+@njit(cache=True, nogil=True)
+def _whiten(
+    N: np.ndarray, dd: np.ndarray, C: np.ndarray, w: np.ndarray, radius: float, sigma: float,
+    p: np.ndarray, u: np.ndarray, b1: np.ndarray, b2: np.ndarray, e: np.ndarray, J: np.ndarray,
+) -> None:  # fmt: skip
+    """Whitened residuals e (k, 2) and Jacobian J (k, 2, 4) at (p, u), written in place.
+
+    The arithmetic of `cylinder._whitened` and `cylinder._jacobian`.
+    """
+    for i in range(N.shape[0]):
+        ax, ay, az = p[0] - C[i, 0], p[1] - C[i, 1], p[2] - C[i, 2]
+        n0, n1, n2 = N[i, 0], N[i, 1], N[i, 2]
+        na = n0 * ax + n1 * ay + n2 * az
+        nu = n0 * u[0] + n1 * u[1] + n2 * u[2]
+        s_aa = ax * ax + ay * ay + az * az - na * na
+        s_au = ax * u[0] + ay * u[1] + az * u[2] - na * nu
+        s_uu = 1.0 - nu * nu
+        var = sigma * sigma / max(w[i], 1e-300)
+        c00 = s_aa * var * (1.0 + 1e-12)
+        c01, c11 = s_au * var, s_uu * var
+        l00 = np.sqrt(c00) if c00 > 0.0 else 0.0
+        l10 = c01 / l00 if l00 > 0.0 else 0.0
+        d11 = c11 - l10 * l10
+        if not (l00 > 0.0 and d11 > 0.0):  # (NaN too) as np.linalg.cholesky raises
+            raise np.linalg.LinAlgError("a plane's 2x2 covariance is not positive definite")
+        l11 = np.sqrt(d11)
+        L00, L10, L11 = 1.0 / l00, -l10 / (l00 * l11), 1.0 / l11
+        r0 = n0 * p[0] + n1 * p[1] + n2 * p[2] + dd[i] - radius
+        e[i, 0] = L00 * r0
+        e[i, 1] = L10 * r0 + L11 * nu
+        A0 = n0 * b1[0] + n1 * b1[1] + n2 * b1[2]
+        A1 = n0 * b2[0] + n1 * b2[1] + n2 * b2[2]
+        J[i, 0, 0], J[i, 0, 1], J[i, 0, 2], J[i, 0, 3] = L00 * A0, L00 * A1, 0.0, 0.0
+        J[i, 1, 0], J[i, 1, 1] = L10 * A0, L10 * A1
+        J[i, 1, 2], J[i, 1, 3] = L11 * A0, L11 * A1
+
+
+@njit(cache=True, nogil=True)
+def _normal_equations(
+    J: np.ndarray, e: np.ndarray, omega: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(H (4, 4), g (4,)): the weighted sums of J^T J and J^T e over the planes."""
+    H = np.zeros((4, 4))
+    g = np.zeros(4)
+    for i in range(J.shape[0]):
+        for r in range(2):
+            for a in range(4):
+                g[a] += J[i, r, a] * e[i, r] * omega[i]
+                for b in range(4):
+                    H[a, b] += J[i, r, a] * J[i, r, b] * omega[i]
+    return H, g
+
+
+@njit(cache=True, nogil=True)
+def refine_axis(
+    N: np.ndarray,
+    dd: np.ndarray,
+    C: np.ndarray,
+    w: np.ndarray,
+    radius: float,
+    sigma: float,
+    ref: np.ndarray,
+    p0: np.ndarray,
+    u0: np.ndarray,
+    huber: bool,
+    huber_k: float,
+    max_iter: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(point, unit direction, robust weights, e, H) after at most `max_iter` Gauss-Newton steps.
+
+    e (k, 2) are the whitened residuals and H (4, 4) the normal matrix at the returned axis
+    (with the returned weights): what `fit_axis` needs for chi^2 and the covariance.
+
+    Raises np.linalg.LinAlgError as numpy's Cholesky and solve would: a plane whose residual
+    covariance is not positive definite (its pivot on the axis' cylinder), a singular step.
+
+    Args:
+        N: (k, 3) unit normals of the planes.
+        dd: (k,) their offsets.
+        C: (k, 3) their pivots (camera centres).
+        w: (k,) their weights.
+        radius: the pipe radius [m].
+        sigma: a weight-1 normal's standard deviation [rad].
+        ref: (3,) the point the axis point is kept closest to.
+        p0: (3,) the start point.
+        u0: (3,) the start direction (unit).
+        huber: Huber weights (IRLS) or none.
+        huber_k: the Huber threshold on each plane's whitened residual norm.
+        max_iter: the most iterations.
+    """
+    k = N.shape[0]
+    p, u = p0.copy(), u0.copy()
+    omega = np.ones(k)
+    b1, b2 = basis(u)
+    e = np.empty((k, 2))
+    J = np.empty((k, 2, 4))
+    for _ in range(max_iter):
+        _whiten(N, dd, C, w, radius, sigma, p, u, b1, b2, e, J)
+        if huber:
+            for i in range(k):
+                m = np.sqrt(e[i, 0] * e[i, 0] + e[i, 1] * e[i, 1])
+                omega[i] = 1.0 if m <= huber_k else huber_k / max(m, 1e-300)
+        H, g = _normal_equations(J, e, omega)
+        step = -np.linalg.solve(H, g)
+        for j in range(3):
+            u[j] += b1[j] * step[2] + b2[j] * step[3]
+        u /= np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+        for j in range(3):
+            p[j] += b1[j] * step[0] + b2[j] * step[1]
+        t = (ref[0] - p[0]) * u[0] + (ref[1] - p[1]) * u[1] + (ref[2] - p[2]) * u[2]
+        for j in range(3):
+            p[j] += t * u[j]
+        b1, b2 = basis(u)
+        if np.sqrt(step @ step) < 1e-13:
+            break
+    _whiten(N, dd, C, w, radius, sigma, p, u, b1, b2, e, J)
+    H, _g = _normal_equations(J, e, omega)
+    return p, u, omega, e, H

@@ -1,0 +1,259 @@
+"""The pipe's end point and its gravity-aligned frames `end`, `pipe`, `grasp` (docs/frames.md).
+
+The terminal (the pipe's end in the image) back-projects to a plane through the camera centre
+that supports the end cap: it touches the cap's rim, with the pipe on its positive side. The
+axis crosses that plane r tan(phi) beyond the cap centre (phi: angle between the plane normal
+and the axis), so the cap centre is the crossing moved r tan(phi) into the pipe.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial.transform import Rotation
+
+from pipevision.errors import check_positive
+from pipevision.pipe_spec import PIPE_LENGTH_M
+from pipevision.transforms import frame_from_axis_and_gravity, make_T
+from pipevision.vision.pose.cylinder import Axis
+
+
+@dataclass(frozen=True)
+class PipeFrameConfig:
+    """Pipe geometry and the grasp offset."""
+
+    length_m: float = PIPE_LENGTH_M  # pipe length L [m]: `pipe` is L/2 from the seen terminal
+    grasp_xyz_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # grasp origin in `pipe` [m]
+    grasp_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)  # R = Rz(y) Ry(p) Rx(r) [rad]
+    end_sigma_rad: float = 2e-3  # terminal plane normal noise [rad] (short lines: ~2 px / f)
+    max_end_incidence_rad: float = 1.22  # reject a terminal plane this close to the axis (70 deg)
+    min_gravity_angle_rad: float = 0.05  # gravity closer to the axis leaves the roll undefined
+
+    def __post_init__(self) -> None:
+        """Check the pipe length."""
+        check_positive("PipeFrameConfig.length_m", self.length_m, " (the pipe length [m])")
+
+    @property
+    def T_pipe_grasp(self) -> np.ndarray:
+        """(4, 4) grasp pose in `pipe`."""
+        R = Rotation.from_euler("xyz", self.grasp_rpy_rad).as_matrix()
+        return make_T(R, self.grasp_xyz_m)
+
+
+@dataclass(frozen=True)
+class EndPoint:
+    """The seen terminal: the end cap's centre on the axis, in `cam`."""
+
+    point: np.ndarray  # (3,) end-cap centre [m]
+    cov: np.ndarray  # (3, 3) its covariance [m^2] (axis covariance + terminal plane noise)
+    sigma_along: float  # its standard deviation along the axis [m]
+    direction: np.ndarray  # (3,) unit axis direction from the terminal into the pipe
+    crossing: np.ndarray  # (3,) where the axis crosses the terminal plane [m]
+    incidence_rad: float  # angle between the terminal plane normal and the axis [rad]
+    terminal_plane: np.ndarray  # (4,) the plane used, normalised
+    var_terminal: float  # variance along the axis due to the terminal plane's noise [m^2]
+
+
+@dataclass(frozen=True)
+class PipeFrames:
+    """Poses of `end`, `pipe` and `grasp` in `cam`; None where not observable (see `reason`)."""
+
+    T_cam_end: np.ndarray | None  # (4, 4)
+    T_cam_pipe: np.ndarray | None  # (4, 4)
+    T_cam_grasp: np.ndarray | None  # (4, 4)
+    cov_p_end: np.ndarray | None  # (3, 3) covariance of the `end` origin [m^2]
+    cov_p_pipe: np.ndarray | None  # (3, 3) covariance of the `pipe` origin [m^2]
+    cov_p_grasp: np.ndarray | None  # (3, 3) of the `grasp` origin (its offset along x only)
+    reason: str  # "ok", or why the poses are None
+
+
+def terminal_plane(
+    end_centre: npt.ArrayLike, into_dir: npt.ArrayLike, radius: float, camera_centre: npt.ArrayLike
+) -> np.ndarray:
+    """The exact (4,) terminal plane of a pipe end seen from a camera centre (for tests, truth).
+
+    The plane through `camera_centre` that supports the end cap (centre `end_centre`, the pipe
+    along `into_dir` from it) and contains the direction across the pipe (normal in the plane of
+    the axis and the line of sight), with the pipe on its positive side.
+    """
+    E = np.asarray(end_centre, float).reshape(3)
+    x = np.asarray(into_dir, float).reshape(3)
+    x = x / np.linalg.norm(x)
+    c = np.asarray(camera_centre, float).reshape(3)
+    v = E - c
+    h = float(v @ x)
+    w = v - h * x
+    D = float(np.linalg.norm(w))
+    if D <= radius:
+        raise ValueError("the camera looks into the pipe along its axis: no supporting plane")
+    e = w / D
+    # m = cos(psi) x + sin(psi) e with m . (E - c) = r |sin(psi)| and m . x > 0.
+    psi = np.arctan(-h / (D - radius)) if h <= 0 else np.arctan(-h / (D + radius))
+    m = np.cos(psi) * x + np.sin(psi) * e
+    return np.append(m, -m @ c)
+
+
+def end_point(
+    axis: Axis,
+    terminal_plane: npt.ArrayLike,
+    *,
+    centre: npt.ArrayLike | None = None,
+    sigma_rad: float = 2e-3,
+    max_incidence_rad: float = 1.22,
+    rim_correction: bool = True,
+) -> EndPoint | None:
+    """The end-cap centre: the axis crossing the terminal plane, moved onto the cap centre.
+
+    Args:
+        axis: the fitted axis (`cam`).
+        terminal_plane: (4,) [m; delta] in `cam`, pipe on its positive side.
+        centre: (3,) the plane's camera centre in `cam` [m] (its noise pivot); default origin.
+        sigma_rad: standard deviation of the terminal plane's normal [rad].
+        max_incidence_rad: None is returned when the plane normal is farther than this from
+            the axis (the plane near parallel to the axis: the crossing is ill-defined).
+        rim_correction: move the crossing r tan(phi) into the pipe (the plane touches the rim).
+
+    Returns:
+        The EndPoint, or None when the plane is near parallel to the axis.
+    """
+    pl = np.asarray(terminal_plane, float).reshape(4)
+    norm = np.linalg.norm(pl[:3])
+    if not np.isfinite(pl).all() or norm == 0:
+        raise ValueError(f"terminal_plane must be a finite (4,) plane, got {pl}")
+    pl = pl / norm
+    m, delta = pl[:3], pl[3]
+    c0 = np.zeros(3) if centre is None else np.asarray(centre, float).reshape(3)
+    u = axis.direction
+    cu = float(m @ u)
+    incidence = float(np.arccos(min(abs(cu), 1.0)))
+    if incidence > max_incidence_rad:
+        return None
+    s = -(m @ axis.point + delta) / cu
+    X = axis.point + s * u
+    x = u if cu > 0 else -u
+    E = X + axis.radius * np.tan(incidence) * x if rim_correction else X
+    J = _crossing_jacobian(u, m, s)
+    var_plane = sigma_rad**2 * float(np.sum((X - c0) ** 2) - ((X - c0) @ m) ** 2) / cu**2
+    cov = J @ axis.cov @ J.T + var_plane * np.outer(u, u)
+    return EndPoint(
+        point=E,
+        cov=cov,
+        sigma_along=float(np.sqrt(u @ cov @ u)),
+        direction=x,
+        crossing=X,
+        incidence_rad=incidence,
+        terminal_plane=pl,
+        var_terminal=var_plane,
+    )
+
+
+def pipe_frames(
+    axis: Axis,
+    end: EndPoint | None,
+    gravity_cam: npt.ArrayLike | None,
+    length: float,
+    T_pipe_grasp: npt.ArrayLike | None = None,
+    *,
+    min_gravity_angle_rad: float = 0.05,
+) -> PipeFrames:
+    """The gravity-aligned frames `end`, `pipe`, `grasp` in `cam` (docs/frames.md).
+
+    x from the terminal into the pipe; z = gravity made orthogonal to x; y = z cross x. `pipe`
+    is `end` moved L/2 along x; `grasp` is `pipe` @ T_pipe_grasp.
+
+    Args:
+        axis: the fitted axis.
+        end: the seen terminal, or None.
+        gravity_cam: (3,) gravity direction in `cam` (any norm > 0), or None.
+        length: pipe length L [m].
+        T_pipe_grasp: (4, 4) grasp pose in `pipe`; default identity.
+        min_gravity_angle_rad: gravity within this angle of the axis leaves the roll undefined.
+
+    Returns:
+        PipeFrames; its poses are None, with the reason, when there is no end or no gravity.
+    """
+    if end is None:
+        return _none("no terminal seen: the origin (and x's sign) along the axis is not observable")
+    if gravity_cam is None:
+        return _none("no gravity: the roll about the axis is not observable from contours")
+    g = np.asarray(gravity_cam, float).reshape(3)
+    if not np.isfinite(g).all() or np.linalg.norm(g) == 0:
+        raise ValueError(f"gravity_cam must be a finite non-zero (3,) vector, got {g}")
+    g = g / np.linalg.norm(g)
+    if np.linalg.norm(np.cross(g, end.direction)) < np.sin(min_gravity_angle_rad):
+        return _none("gravity is near parallel to the axis: the roll is not observable")
+    T_pg = np.eye(4) if T_pipe_grasp is None else np.asarray(T_pipe_grasp, float)
+    R = frame_from_axis_and_gravity(end.direction, g)
+    T_cam_end = make_T(R, end.point)
+    T_cam_pipe = make_T(R, end.point + 0.5 * length * end.direction)
+    h_grasp = 0.5 * length + float(T_pg[0, 3])
+    return PipeFrames(
+        T_cam_end=T_cam_end,
+        T_cam_pipe=T_cam_pipe,
+        T_cam_grasp=T_cam_pipe @ T_pg,
+        cov_p_end=end.cov,
+        cov_p_pipe=point_cov(axis, end, 0.5 * length),
+        cov_p_grasp=point_cov(axis, end, h_grasp),
+        reason="ok",
+    )
+
+
+def along_axis(axis: Axis, end: EndPoint, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The axis point h [m] from the end centre into the pipe, as a tracker measurement.
+
+    Returns:
+        (p (3,) [m], x (3,) unit direction into the pipe, cov (6, 6) of [p; x]) in `cam`:
+        the axis covariance propagated through the terminal crossing, plus the terminal plane's
+        noise along the axis (the rim correction's own sensitivity, O(r dphi), is neglected).
+    """
+    u, m = axis.direction, end.terminal_plane[:3]
+    sign = float(np.sign(end.direction @ u))
+    J = np.zeros((6, 6))
+    J[:3] = _crossing_jacobian(u, m, float((end.crossing - axis.point) @ u))
+    J[:3, 3:] += h * sign * np.eye(3)
+    J[3:, 3:] = sign * np.eye(3)
+    cov = J @ axis.cov @ J.T
+    cov[:3, :3] += end.var_terminal * np.outer(u, u)
+    return end.point + h * end.direction, end.direction.copy(), 0.5 * (cov + cov.T)
+
+
+def point_cov(axis: Axis, end: EndPoint, h: float) -> np.ndarray:
+    """(3, 3) covariance [m^2] of the axis point h [m] from the end centre into the pipe."""
+    return along_axis(axis, end, h)[2][:3, :3]
+
+
+def _crossing_jacobian(u: np.ndarray, m: np.ndarray, s: float) -> np.ndarray:
+    """(3, 6) Jacobian of the crossing p + s u (s = -(m . p + delta) / m . u) w.r.t. [p; u]."""
+    A = np.eye(3) - np.outer(u, m) / (m @ u)
+    return np.hstack([A, s * A])
+
+
+def _none(reason: str) -> PipeFrames:
+    return PipeFrames(None, None, None, None, None, None, reason)
+
+
+def pose_covariance(
+    axis: Axis, end: EndPoint, h: float, R_cam_frame: np.ndarray, roll_sigma_rad: float
+) -> np.ndarray:
+    """(6, 6) covariance of a pipe-frame pose h [m] from the end, in `cam`: [position; rotation].
+
+    The rotation part is of a small rotation vector in `cam` (ROS PoseWithCovariance order).
+    The direction's uncertainty gives the pitch and yaw (rotations about the frame's z and y,
+    since x' = x + dtheta_z y - dtheta_y z); the roll about x comes from gravity, with
+    `roll_sigma_rad` (the IMU's tilt error), independent of the rest.
+    """
+    _, _, cov6 = along_axis(axis, end, h)  # over [p; x] in `cam`
+    y, z = R_cam_frame[:, 1], R_cam_frame[:, 2]
+    # [p; theta_frame] = J [p; x]: theta_y = -z . dx, theta_z = y . dx.
+    J = np.zeros((6, 6))
+    J[:3, :3] = np.eye(3)
+    J[4, 3:] = -z
+    J[5, 3:] = y
+    C = J @ cov6 @ J.T
+    C[3, 3] = roll_sigma_rad**2
+    B = np.eye(6)
+    B[3:, 3:] = R_cam_frame  # frame-axes rotation vector -> `cam` axes
+    C = B @ C @ B.T
+    return 0.5 * (C + C.T)

@@ -1,0 +1,111 @@
+"""The pose stage behind flat ports: edge pixels to water rays, the axis fitted to rays.
+
+The 2D stages run on the calibration folder's pinhole approximation (left.yaml/right.yaml):
+its undistorted pixels hold the limb lines and their edge points. Each edge point goes back to
+its raw pixel through that approximation's own distortion, then through the exact model
+(`housing.yaml`: the lens calibrated in air, the port) to its water ray, in `cam`. The limbs'
+rays are tangent to the cylinder (`cylinder_rays.fit_axis_to_rays`, started from the pinhole
+approximation's plane fit). A terminal's rays all touch the end cap's rim: the plane that best
+holds them stands for the pinhole model's terminal plane in `pipe_frame.end_point`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipevision.housing import RefractiveRig
+from pipevision.stereo import StereoRig
+from pipevision.vision.edges.types import Line2D
+from pipevision.vision.pose.cylinder import Axis
+from pipevision.vision.pose.cylinder_rays import fit_axis_to_rays
+
+_LINE_STEP_PX = 4.0  # edge points along a line without stored points
+_PLANE_RANGES_M = (0.5, 1.0, 2.0, 4.0)  # points along each terminal ray for its plane
+
+
+@dataclass(frozen=True)
+class PortGeometry:
+    """The two models of a ported rig: the pinhole approximation and the exact one."""
+
+    approx: StereoRig  # what the 2D stages use (undistorted pixels of its K)
+    housing: RefractiveRig  # lenses (in air) and ports; `cam` = the left lens frame
+
+    def rays(self, uv_undist: np.ndarray, right: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Water rays in `cam` of (N, 2) undistorted pixels of the approximation's camera.
+
+        Returns origins (N, 3) [m] on the port's outer surface and unit directions (N, 3).
+        """
+        cam = self.approx.right if right else self.approx.left
+        uv = np.asarray(uv_undist, float).reshape(-1, 2)
+        xy = np.column_stack([(uv[:, 0] - cam.cx) / cam.fx, (uv[:, 1] - cam.cy) / cam.fy])
+        xy_d = cam.distort(xy)
+        raw = np.column_stack([cam.fx * xy_d[:, 0] + cam.cx, cam.fy * xy_d[:, 1] + cam.cy])
+        o, d = (self.housing.right if right else self.housing.left).water_rays(raw)
+        if right:
+            T = self.housing.T_left_right
+            o = o @ T[:3, :3].T + T[:3, 3]
+            d = d @ T[:3, :3].T
+        return o, d
+
+
+def line_points(line: Line2D) -> np.ndarray:
+    """(n, 2) the line's edge points, or points every 4 px between its endpoints."""
+    if line.points is not None and len(line.points) >= 2:
+        return np.asarray(line.points, float)
+    a, b = line.endpoints
+    n = max(int(np.linalg.norm(b - a) / _LINE_STEP_PX) + 1, 2)
+    return a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+
+
+def axis_from_rays(
+    geometry: PortGeometry,
+    limbs: list[tuple[Line2D, bool]],
+    start: Axis,
+    sigma_rad: float,
+    radius_sigma: float | None = None,
+) -> Axis | None:
+    """Refit an axis (started from the pinhole one) to the water rays of limb lines.
+
+    Args:
+        geometry: the rig's models.
+        limbs: (line, right camera?) of every limb found.
+        start: the pinhole approximation's axis.
+        sigma_rad: standard deviation of one edge point's ray [rad] (~ sigma_px / f).
+        radius_sigma: prior sigma of the radius [m] when both cameras see limbs (the radius is
+            then estimated, `fit_axis_to_rays`); None keeps `start.radius` fixed.
+    """
+    Os, Ds, cams = [], [], []
+    for line, right in limbs:
+        o, d = geometry.rays(line_points(line), right)
+        ok = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
+        Os.append(o[ok])
+        Ds.append(d[ok])
+        cams.append(np.full(int(ok.sum()), int(right)))
+    O_all, D_all = np.vstack(Os), np.vstack(Ds)
+    if len(O_all) < 4:
+        return None
+    return fit_axis_to_rays(
+        O_all, D_all, start.radius, start.point, start.direction, cameras=np.concatenate(cams),
+        sigma_rad=sigma_rad, reference=start.reference, radius_sigma=radius_sigma,
+    )  # fmt: skip
+
+
+def terminal_plane_from_rays(
+    geometry: PortGeometry, line: Line2D, right: bool, pinhole_plane: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The (4,) plane best holding a terminal line's water rays, and its pivot (3,) [m].
+
+    The plane is the least-squares plane of points along the rays (at 0.5-4 m), signed like
+    `pinhole_plane` (the pipe on its positive side); the pivot is the rays' mean origin.
+    """
+    o, d = geometry.rays(line_points(line), right)
+    ok = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
+    o, d = o[ok], d[ok]
+    P = np.vstack([o] + [o + s * d for s in _PLANE_RANGES_M])
+    c = P.mean(axis=0)
+    n = np.linalg.svd(P - c)[2][-1]
+    if n @ pinhole_plane[:3] < 0:
+        n = -n
+    return np.append(n, -n @ c), o.mean(axis=0)
