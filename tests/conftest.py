@@ -92,9 +92,9 @@ def _over_pipe():
     """The best mission condition, but started over the pipe (no survey): a short trial."""
     import dataclasses
 
-    from pipevision.mission.conditions import get_condition
+    from pipevision.mission.conditions import mission_condition
 
-    best = get_condition("dvl_filtered_compensation")
+    best = mission_condition("dvl_filtered_compensation")
     return dataclasses.replace(best, name="test_over_pipe", start="over_pipe", paper="-")
 
 

@@ -67,12 +67,14 @@ class Part:
 
 
 def _world_pose() -> np.ndarray:
-    from pipevision.mission.conditions import get_condition
+    from pipevision.mission.conditions import mission_condition
     from pipevision.mission.world import draw_world
     from pipevision.robot import RobotModel
 
     rng = np.random.default_rng(np.random.SeedSequence([0, 1]))
-    w = draw_world(rng, get_condition(DEFAULT_CONDITION), TrialConfig().scenario, RobotModel.load())
+    w = draw_world(
+        rng, mission_condition(DEFAULT_CONDITION), TrialConfig().scenario, RobotModel.load()
+    )
     return w.T_world_vehicle0
 
 

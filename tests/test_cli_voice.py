@@ -14,8 +14,8 @@ import pytest
 
 from pipevision.cli import args as types
 from pipevision.cli.main import DefaultsFormatter, build_parser, parsers
-from pipevision.mission.conditions import CONDITIONS as MISSION_CONDITIONS
-from pipevision.sim.render.conditions import CONDITIONS as WATER_CONDITIONS
+from pipevision.mission.conditions import MISSION_CONDITIONS
+from pipevision.sim.render.water import WATERS
 
 UNITS = {"M", "MM", "CM", "PX", "S", "MS", "NS", "DEG", "RAD", "HZ"}
 
@@ -66,7 +66,7 @@ def test_metavars_name_what_is_given(prog, action):
 
 def test_the_cli_knows_the_registries_names():
     assert types.MISSION_CONDITIONS == tuple(MISSION_CONDITIONS)
-    assert types.WATER_CONDITIONS == tuple(WATER_CONDITIONS)
+    assert types.WATERS == tuple(WATERS)
 
 
 def test_condition_flags_list_their_names():
@@ -77,7 +77,7 @@ def test_condition_flags_list_their_names():
         names = (
             MISSION_CONDITIONS
             if prog.startswith(("pipevision sim", "pipevision control", "pipevision demo"))
-            else WATER_CONDITIONS
+            else WATERS
         )
         text = _shown_help(prog, action) + " ".join(action.choices or ())
         missing = [n for n in names if n not in text]

@@ -10,7 +10,7 @@ from conftest import make_scene
 
 from pipevision.errors import ConfigError
 from pipevision.mission.capture import GripperGeometry
-from pipevision.mission.conditions import CONDITIONS, get_condition
+from pipevision.mission.conditions import MISSION_CONDITIONS, mission_condition
 from pipevision.mission.loop import grasp_error
 from pipevision.mission.perception import (
     TruthPerception,
@@ -265,10 +265,10 @@ def test_campaign_table_and_csv(tmp_path):
 
 
 def test_conditions_and_config_errors():
-    assert set(CONDITIONS) >= {"bad_visibility_manual", "dvl_filtered_compensation"}
-    assert get_condition("no_dvl_no_compensation").dvl is False
+    assert set(MISSION_CONDITIONS) >= {"bad_visibility_manual", "dvl_filtered_compensation"}
+    assert mission_condition("no_dvl_no_compensation").dvl is False
     with pytest.raises(ConfigError, match="unknown mission condition 'x'"):
-        get_condition("x")
+        mission_condition("x")
     with pytest.raises(ConfigError, match="image_scale must be"):
         TrialConfig(image_scale=0.3)
     with pytest.raises(ConfigError, match="multiple of the arm period"):

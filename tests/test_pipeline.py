@@ -12,9 +12,9 @@ from conftest import expected_T_cam_pipe, make_scene
 
 from pipevision.cli import main
 from pipevision.errors import CalibrationError, ImageError
-from pipevision.sim.render.conditions import get_condition
 from pipevision.sim.render.files import write_pair
 from pipevision.sim.render.renderer import Renderer
+from pipevision.sim.render.water import water_condition
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
 
@@ -51,7 +51,7 @@ def test_rendered_pairs_give_the_true_axis(rendered):
 
 
 def test_noise_free_renders_give_the_true_axis_within_a_tight_bound(sim_rig, robot):
-    cond = dataclasses.replace(get_condition("clear"), read_noise=0.0, full_well_e=1e9)
+    cond = dataclasses.replace(water_condition("clear"), read_noise=0.0, full_well_e=1e9)
     renderer = Renderer(sim_rig, cond, robot=robot)
     pipeline = Pipeline(sim_rig, robot=robot)
     for seed in (21, 22):

@@ -10,11 +10,11 @@ import pytest
 from conftest import make_scene, ray_cylinder_mask
 
 from pipevision.errors import ConfigError
-from pipevision.sim.render.conditions import CONDITIONS, get_condition
 from pipevision.sim.render.imaging import _read_out
 from pipevision.sim.render.renderer import Renderer
 from pipevision.sim.render.scene import Board, Floor, Pipe, Scene
 from pipevision.sim.render.truth import LABEL_FLOOR, LABEL_PIPE
+from pipevision.sim.render.water import WATERS, water_condition
 from pipevision.transforms import invert_T, make_T, rot_x
 
 
@@ -89,7 +89,7 @@ def test_noise_statistics_follow_shot_and_read_noise():
 def test_water_attenuation_follows_image_formation_model(small_rig, robot):
     """A bare floor seen at two heights: per channel I = J e^(-beta r) + B (1 - e^(-beta r))."""
     cond = dataclasses.replace(
-        get_condition("clear"), psf_sigma_px=0.0, vignetting=0.0, read_noise=0.0, full_well_e=1e9
+        water_condition("clear"), psf_sigma_px=0.0, vignetting=0.0, read_noise=0.0, full_well_e=1e9
     )
     cond = dataclasses.replace(cond, sun=0.0)
     floor = Floor(tile_m=100.0, grout_m=0.0)  # one uniform tile under the camera
@@ -140,7 +140,7 @@ def test_night_is_lit_by_the_vehicle_lamps(small_rig, robot):
 def test_pipe_casts_a_shadow_on_the_floor(small_rig, robot):
     scene = make_scene(robot, 5, arm=None)
     r = Renderer(
-        small_rig, dataclasses.replace(get_condition("clear"), read_noise=0.0), robot=robot
+        small_rig, dataclasses.replace(water_condition("clear"), read_noise=0.0), robot=robot
     )
     with_pipe = r.render(scene, 0)
     without = r.render(dataclasses.replace(scene, pipes=()), 0)
@@ -204,11 +204,11 @@ def test_checkerboard_corners_are_where_the_camera_model_projects_them(sim_rig, 
 
 def test_every_condition_renders_and_unknown_names_are_refused(small_rig, robot):
     scene = make_scene(robot, 0, arm=None)
-    for name in CONDITIONS:
+    for name in WATERS:
         pair = Renderer(small_rig, name, robot=robot).render(scene, 0)
         assert pair.left.dtype == np.uint8 and pair.left.shape == (241, 323, 3)
         assert (pair.truth.left.labels == LABEL_PIPE).sum() > 100
-    with pytest.raises(ConfigError, match="unknown condition 'murky'; expected one of"):
+    with pytest.raises(ConfigError, match="unknown water condition 'murky'; expected one of"):
         Renderer(small_rig, "murky", robot=robot)
 
 
@@ -219,7 +219,7 @@ def test_binned_render_is_as_sharp_as_the_full_resolution_one_binned(sim_rig, ro
     gives 0.2 here, halving them about 1.7 (the binned render samples one ray per binned pixel,
     slightly sharper than the 2x2 area average of the full-resolution image).
     """
-    cond = dataclasses.replace(get_condition("slightly_turbid"), read_noise=0.0, full_well_e=1e9)
+    cond = dataclasses.replace(water_condition("slightly_turbid"), read_noise=0.0, full_well_e=1e9)
     scene = make_scene(robot, 6, arm=None)
     full = Renderer(sim_rig, cond, robot=robot).render(scene, 0).left
     binned = Renderer(sim_rig, cond, robot=robot, binning=2).render(scene, 0).left

@@ -22,7 +22,7 @@ import argparse
 import dataclasses
 import sys
 
-from pipevision.mission.conditions import get_condition
+from pipevision.mission.conditions import mission_condition
 from pipevision.mission.trial import ScenarioRanges, TrialConfig, TrialResult
 from pipevision.runs.campaign import run_campaign
 
@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
         config = dataclasses.replace(base, gyro_noise_std_rad_s=a.value)
         tag = f"gyro{a.value:g}"
         names = ["dvl_filtered_compensation", "dvl_unfiltered_compensation"]
-    conds = [dataclasses.replace(get_condition(c), name=f"{c}_{tag}") for c in names]
+    conds = [dataclasses.replace(mission_condition(c), name=f"{c}_{tag}") for c in names]
 
     def progress(i: int, n: int, r: TrialResult) -> None:
         print(f"[{i}/{n}] {r.condition} seed {r.seed}: {r.summary()}", flush=True)

@@ -14,8 +14,8 @@ from pathlib import Path
 from pipevision.errors import ConfigError
 
 # The names a --condition flag takes: a mission condition (Table I: sensors, water, start; the
-# keys of mission.conditions.CONDITIONS) or a water condition (the renderer's, of
-# sim.render.conditions.CONDITIONS). Written here so that building the parser imports neither
+# keys of mission.conditions.MISSION_CONDITIONS) or a water condition (the renderer's, of
+# sim.render.water.WATERS). Written here so that building the parser imports neither
 # package (tests/test_cli_voice.py holds them equal to the registries).
 MISSION_CONDITIONS = (
     "bad_visibility_manual",
@@ -23,9 +23,9 @@ MISSION_CONDITIONS = (
     "dvl_filtered_compensation",
     "dvl_unfiltered_compensation",
 )
-WATER_CONDITIONS = ("clear", "night", "slightly_turbid", "very_turbid")
+WATERS = ("clear", "night", "slightly_turbid", "very_turbid")
 MISSION_NAMES = ", ".join(MISSION_CONDITIONS)
-WATER_NAMES = ", ".join(WATER_CONDITIONS)
+WATER_NAMES = ", ".join(WATERS)
 
 
 def _number(text: str) -> float:

@@ -85,10 +85,10 @@ def add(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the adapter until the mission ends; exit 1 when it did not grasp."""
     from pipevision.mission.adapter import AdapterConfig, run_control
-    from pipevision.mission.conditions import DEFAULT_CONDITION, get_condition, started
+    from pipevision.mission.conditions import DEFAULT_CONDITION, mission_condition, started
     from pipevision.mission.trial import TrialConfig
 
-    condition = started(get_condition(args.condition or DEFAULT_CONDITION).name, args.start)
+    condition = started(mission_condition(args.condition or DEFAULT_CONDITION).name, args.start)
     trial = TrialConfig(seed=args.seed, image_scale=args.scale, end_at_grasp=args.end_at_grasp)
     config = AdapterConfig(stale_abort_s=args.stale_abort, pose_max_age_s=args.pose_max_age)
     summary = run_control(args.poses, args.state, args.bind, condition, trial, config)

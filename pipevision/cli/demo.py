@@ -45,7 +45,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the trial; exit 1 when it did not grasp."""
     from pipevision.errors import UsageError
-    from pipevision.mission.conditions import DEFAULT_CONDITION, get_condition
+    from pipevision.mission.conditions import DEFAULT_CONDITION, mission_condition
     from pipevision.mission.trial import TrialConfig
     from pipevision.runs.demo import run_demo
 
@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
                 "--processes runs the vision pipeline in its own process: leave out "
                 f"--perception {args.perception}"
             )
-        condition = get_condition(args.condition or DEFAULT_CONDITION).name
+        condition = mission_condition(args.condition or DEFAULT_CONDITION).name
         TrialConfig(seed=args.seed, image_scale=args.scale)  # ConfigError before starting
         text, success = run_demo_processes(
             args.out, args.seed, args.scale, condition, args.rate, record=not args.no_record

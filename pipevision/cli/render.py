@@ -13,7 +13,7 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--condition",
         default="clear",
-        choices=types.WATER_CONDITIONS,
+        choices=types.WATERS,
         metavar="NAME",
         help="water condition: " + types.WATER_NAMES,
     )

@@ -153,7 +153,7 @@ def run_campaign(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from pipevision.errors import UsageError
-    from pipevision.mission.conditions import CONDITIONS, started
+    from pipevision.mission.conditions import MISSION_CONDITIONS, started
     from pipevision.mission.trial import TrialResult
     from pipevision.runs.campaign import run_campaign as campaign
 
@@ -161,7 +161,7 @@ def run_campaign(args: argparse.Namespace) -> int:
         raise UsageError(
             "--workers N runs local processes, --scheduler the cluster's workers: give one"
         )
-    names = list(CONDITIONS) if args.conditions == "all" else args.conditions.split(",")
+    names = list(MISSION_CONDITIONS) if args.conditions == "all" else args.conditions.split(",")
     conds = [started(name, args.start) for name in names]
 
     def progress(i: int, n: int, r: TrialResult) -> None:
@@ -179,12 +179,12 @@ def run_campaign(args: argparse.Namespace) -> int:
 
 def run_plant(args: argparse.Namespace) -> int:
     """Run the plant until SIGTERM/SIGINT or --duration."""
-    from pipevision.mission.conditions import DEFAULT_CONDITION, get_condition, started
+    from pipevision.mission.conditions import DEFAULT_CONDITION, mission_condition, started
     from pipevision.mission.plant_process import PlantProcessConfig
     from pipevision.mission.plant_process import run_plant as plant
     from pipevision.mission.trial import TrialConfig
 
-    condition = started(get_condition(args.condition or DEFAULT_CONDITION).name, args.start)
+    condition = started(mission_condition(args.condition or DEFAULT_CONDITION).name, args.start)
     config = PlantProcessConfig(
         rate=args.rate, refs_max_age_s=args.refs_max_age, duration_s=args.duration
     )

@@ -33,7 +33,7 @@ def add(sub: argparse._SubParsersAction) -> None:
                    help="time for subscribers to join before the first pose [s]")  # fmt: skip
     p.add_argument("--n", type=types.count, default=100, help="render: number of frames")
     p.add_argument("--seed", type=types.seed, default=0, help="render: scene seed")
-    p.add_argument("--condition", default="clear", choices=types.WATER_CONDITIONS, metavar="NAME",
+    p.add_argument("--condition", default="clear", choices=types.WATERS, metavar="NAME",
                    help="render: water condition: " + types.WATER_NAMES)  # fmt: skip
     p.add_argument(
         "--scale",

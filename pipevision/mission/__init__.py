@@ -5,10 +5,10 @@ Campaigns of trials are an application: `pipevision.runs.campaign`.
 
 from pipevision.mission.capture import Capture, CaptureConfig, GripperGeometry
 from pipevision.mission.conditions import (
-    CONDITIONS,
     DEFAULT_CONDITION,
+    MISSION_CONDITIONS,
     MissionCondition,
-    get_condition,
+    mission_condition,
 )
 from pipevision.mission.loop import Trial, closed_loop, grasp_error
 from pipevision.mission.perception import (
@@ -23,7 +23,7 @@ from pipevision.mission.target import GraspGoal, GraspTarget, grasp_pose
 from pipevision.mission.trial import ScenarioRanges, TrialConfig, TrialResult
 
 __all__ = [
-    "CONDITIONS",
+    "MISSION_CONDITIONS",
     "DEFAULT_CONDITION",
     "LIFT",
     "Capture",
@@ -44,7 +44,7 @@ __all__ = [
     "TruthPerception",
     "TruthPerceptionConfig",
     "closed_loop",
-    "get_condition",
+    "mission_condition",
     "grasp_error",
     "grasp_pose",
     "mission_actions",

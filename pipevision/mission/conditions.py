@@ -36,7 +36,7 @@ class MissionCondition:
             raise ConfigError(f"start must be one of {START_KINDS}, got {self.start!r}")
 
 
-CONDITIONS: dict[str, MissionCondition] = {
+MISSION_CONDITIONS: dict[str, MissionCondition] = {
     c.name: c
     for c in (
         MissionCondition(
@@ -85,15 +85,15 @@ CONDITIONS: dict[str, MissionCondition] = {
 DEFAULT_CONDITION = "dvl_filtered_compensation"
 
 
-def get_condition(name: str | MissionCondition) -> MissionCondition:
+def mission_condition(name: str | MissionCondition) -> MissionCondition:
     """The condition called `name` (a `MissionCondition` is returned as is)."""
     if isinstance(name, MissionCondition):
         return name
     try:
-        return CONDITIONS[name]
+        return MISSION_CONDITIONS[name]
     except KeyError as err:
         raise ConfigError(
-            f"unknown mission condition {name!r}; expected one of {sorted(CONDITIONS)}"
+            f"unknown mission condition {name!r}; expected one of {sorted(MISSION_CONDITIONS)}"
         ) from err
 
 
@@ -103,7 +103,7 @@ def started(name: str, start: str | None) -> str | MissionCondition:
     Returns the name itself when the start is the condition's own, else the changed condition
     renamed NAME_START (so trial rows tell them apart).
     """
-    cond = get_condition(name)
+    cond = mission_condition(name)
     if start is None or start == cond.start:
         return name
     return dataclasses.replace(cond, name=f"{cond.name}_{start}", start=start)

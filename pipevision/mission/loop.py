@@ -29,7 +29,7 @@ from pipevision.control import KclConfig, KinematicControl, TaskContext, UvmsMod
 from pipevision.control.maris import Q_ARM_STOW
 from pipevision.control.tasks_vehicle import wrap_angle
 from pipevision.mission.capture import GripperGeometry
-from pipevision.mission.conditions import MissionCondition, get_condition
+from pipevision.mission.conditions import MissionCondition, mission_condition
 from pipevision.mission.metrics import TrialMetrics, ee_axis_error
 from pipevision.mission.perception import Perception, PipelinePerception, TruthPerception
 from pipevision.mission.schemes import scheme_actions, station_goal
@@ -105,7 +105,7 @@ class Trial:
         recorder: TrialRecorder | None = None,
         progress: Progress | None = None,
     ) -> None:
-        self.cond = cond = get_condition(condition)
+        self.cond = cond = mission_condition(condition)
         self.config = c = config if config is not None else TrialConfig()
         self.robot, self.model, self.fingers = _models()
         self.world = w = draw_world(

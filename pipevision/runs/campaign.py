@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from pipevision.errors import ConfigError
-from pipevision.mission.conditions import CONDITIONS, MissionCondition, get_condition
+from pipevision.mission.conditions import MISSION_CONDITIONS, MissionCondition, mission_condition
 from pipevision.mission.schemes import check_scheme
 from pipevision.mission.trial import TrialConfig, TrialResult
 from pipevision.output_lock import output_lock
@@ -184,7 +184,7 @@ def _cluster_results(
 
 def run_campaign(
     out_dir: str | Path,
-    conditions: Sequence[str | MissionCondition] = tuple(CONDITIONS),
+    conditions: Sequence[str | MissionCondition] = tuple(MISSION_CONDITIONS),
     n: int = 20,
     seed: int = 0,
     workers: int = 2,
@@ -198,9 +198,9 @@ def run_campaign(
 ) -> CampaignOutput:
     """Run `n` trials per condition and scheme on `workers` processes; write campaign.csv/.md/.png.
 
-    `conditions`: names of `CONDITIONS` or `MissionCondition`s (e.g. a variant started over the
-    pipe). `schemes` (names of `pipevision.mission.schemes.SCHEMES`): each runs the same seeds;
-    None: the scheme of `config` (icat by default).
+    `conditions`: names of `MISSION_CONDITIONS` or `MissionCondition`s (e.g. a variant started
+    over the pipe). `schemes` (names of `pipevision.mission.schemes.SCHEMES`): each runs the
+    same seeds; None: the scheme of `config` (icat by default).
 
     `scheduler` (tcp://HOST:PORT): run the trials on that Dask cluster, one task per trial
     (`pipevision.runs.cluster`), instead of `workers` local processes. Either way each finished
@@ -222,7 +222,7 @@ def run_campaign(
         from pipevision.runs.cluster import probe
 
         scheduler = probe(scheduler)  # before anything is written
-    by_name = {get_condition(c).name: get_condition(c) for c in conditions}
+    by_name = {mission_condition(c).name: mission_condition(c) for c in conditions}
     conds = list(by_name)
     if not conds:
         raise ConfigError("a campaign needs at least one condition")

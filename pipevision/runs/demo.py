@@ -35,7 +35,7 @@ def run_demo(
 
     Args:
         out: folder of the recording (`trial.rrd`).
-        condition: a name in `pipevision.mission.conditions.CONDITIONS`.
+        condition: a name in `pipevision.mission.conditions.MISSION_CONDITIONS`.
         seed: the trial's seed.
         image_scale: rendered resolution as a fraction of the 1292x964 calibration (0.5: binned).
         perception: "pipeline" (the vision pipeline on rendered pairs) or "truth" (the

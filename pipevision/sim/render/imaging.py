@@ -13,7 +13,7 @@ import cv2
 import numba
 import numpy as np
 
-from pipevision.sim.render.conditions import WaterCondition
+from pipevision.sim.render.water import WaterCondition
 
 _F32 = np.float32
 _GAMMA_LUT = (255.0 * np.linspace(0.0, 1.0, 4096) ** (1 / 2.2) + 0.5).astype(np.uint8)

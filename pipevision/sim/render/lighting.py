@@ -8,10 +8,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from pipevision.sim.render.conditions import WaterCondition
 from pipevision.sim.render.meshes import cast_rays
 from pipevision.sim.render.shading import floor_points_in_rects
 from pipevision.sim.render.truth import LABEL_FLOOR, LABEL_VEHICLE, LABEL_WATER
+from pipevision.sim.render.water import WaterCondition
 
 _F32 = np.float32
 

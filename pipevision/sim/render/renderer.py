@@ -23,7 +23,6 @@ from pipevision.camera import CameraModel
 from pipevision.housing import RefractiveCamera, RefractiveRig
 from pipevision.projection import convex_outline, fill_outlines, fov_box
 from pipevision.robot_protocol import RobotLike
-from pipevision.sim.render.conditions import WaterCondition, get_condition
 from pipevision.sim.render.imaging import expose, scatter_blur
 from pipevision.sim.render.lighting import light_arrays, shadow_mask
 from pipevision.sim.render.meshes import board_mesh, cast_rays, mesh_vertices, pipe_mesh, shape_mesh
@@ -42,6 +41,7 @@ from pipevision.sim.render.truth import (
     Truth,
     make_truth,
 )
+from pipevision.sim.render.water import WaterCondition, water_condition
 from pipevision.stereo import StereoRig
 from pipevision.transforms import invert_T
 
@@ -96,7 +96,7 @@ class Renderer:
 
     Args:
         rig: the stereo rig (full-resolution camera models and their relative pose).
-        condition: a name in `CONDITIONS` or a `WaterCondition`.
+        condition: a name in `WATERS` or a `WaterCondition`.
         robot: the robot model giving T_vehicle_cam and the arm geometry (default: packaged URDF).
         binning: 1, or 2 for 2x2 binning (the output and `RenderedPair.rig` at half resolution).
         supersample: 2x2 rays on silhouette pixels (anti-aliased object edges).
@@ -123,7 +123,7 @@ class Renderer:
 
             robot = RobotModel.load()
         self.rig = rig
-        self.condition = get_condition(condition)
+        self.condition = water_condition(condition)
         self.robot = robot
         self.binning = binning
         self.supersample = supersample

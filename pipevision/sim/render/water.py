@@ -50,7 +50,7 @@ _NIGHT_LAMPS = (
     Lamp((1.0, 0.45, 0.35), (0.64, 0.0, 0.77), intensity=2.2),
 )
 
-CONDITIONS: dict[str, WaterCondition] = {
+WATERS: dict[str, WaterCondition] = {
     "clear": WaterCondition(
         name="clear",
         beta_D=(0.35, 0.10, 0.08),
@@ -92,13 +92,13 @@ CONDITIONS: dict[str, WaterCondition] = {
 }
 
 
-def get_condition(name: str | WaterCondition) -> WaterCondition:
+def water_condition(name: str | WaterCondition) -> WaterCondition:
     """Look a condition up by name (or pass a WaterCondition through)."""
     if isinstance(name, WaterCondition):
         return name
     try:
-        return CONDITIONS[name]
+        return WATERS[name]
     except KeyError:
         raise ConfigError(
-            f"unknown condition {name!r}; expected one of {', '.join(sorted(CONDITIONS))}"
+            f"unknown water condition {name!r}; expected one of {', '.join(sorted(WATERS))}"
         ) from None
