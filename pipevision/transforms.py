@@ -83,6 +83,15 @@ def skew(v: ArrayLike) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def wrap_pi(angle: float | np.ndarray) -> float | np.ndarray:
+    """Angle(s) [rad] wrapped into (-pi, pi]: pi stays pi, -pi becomes pi.
+
+    One convention for every angle difference (heading errors, image-line angles): the
+    interval is closed at +pi, so a signed line at theta = +-pi has one (theta, rho).
+    """
+    return np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
+
+
 def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
     """Angle [rad] of the relative rotation between two (3, 3) rotations."""
     c = (np.trace(R_a.T @ R_b) - 1.0) / 2.0

@@ -27,11 +27,10 @@ from pipevision.control.tasks_vehicle import (
     VehicleMotionTask,
     VehiclePositionTask,
     heading,
-    wrap_angle,
 )
 from pipevision.control.uvms import N_ARM, N_DOF, UvmsModel
 from pipevision.robot import Q_ARM_GRASP
-from pipevision.transforms import make_T, rot_x, rot_y, rot_z
+from pipevision.transforms import make_T, rot_x, rot_y, rot_z, wrap_pi
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +82,7 @@ def reactive_tasks(model):
 def test_task_jacobian_against_finite_differences(model, index):
     task = reactive_tasks(model)[index]
     rng = np.random.default_rng(index)
-    diff = (lambda a, b: wrap_angle(a - b)) if task.name == "vehicle_heading" else None
+    diff = (lambda a, b: wrap_pi(a - b)) if task.name == "vehicle_heading" else None
 
     def retract(c, d):
         return model.integrate(c, d)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pipevision.errors import ConfigError
+from pipevision.transforms import wrap_pi
 from pipevision.vision.edges.find import Line2D, PipeLines
 from pipevision.vision.edges.line_tracking import (
     AlphaBetaLineTracker,
@@ -14,7 +15,6 @@ from pipevision.vision.edges.line_tracking import (
     PipeLinesTracker,
     line_to_theta_rho,
     theta_rho_to_line,
-    wrap_angle,
 )
 
 REF = np.array([646.0, 482.0])
@@ -28,10 +28,10 @@ def test_theta_rho_round_trip_and_wrap():
         line = theta_rho_to_line(th, rho, REF)
         assert np.hypot(line[0], line[1]) == pytest.approx(1.0)
         th2, rho2 = line_to_theta_rho(line * 3.0, REF)  # scale does not matter
-        assert wrap_angle(th2 - th) == pytest.approx(0.0, abs=1e-12)
+        assert wrap_pi(th2 - th) == pytest.approx(0.0, abs=1e-12)
         assert rho2 == pytest.approx(rho)
-    assert wrap_angle(np.pi + 0.1) == pytest.approx(-np.pi + 0.1)
-    assert wrap_angle(-np.pi) == pytest.approx(np.pi)
+    assert wrap_pi(np.pi + 0.1) == pytest.approx(-np.pi + 0.1)
+    assert wrap_pi(-np.pi) == pytest.approx(np.pi)
 
 
 @pytest.mark.parametrize("cls", TRACKERS)
@@ -46,7 +46,7 @@ def test_tracks_a_line_rotating_through_pi(cls):
         assert out.accepted, i  # never rejected by the gate at the wrap
         if i >= 5:
             th_est, _ = line_to_theta_rho(out.line, REF)
-            errs.append(abs(wrap_angle(th_est - th)))
+            errs.append(abs(wrap_pi(th_est - th)))
     assert max(errs) < np.radians(0.5)
 
 
@@ -131,7 +131,7 @@ def test_pipe_lines_tracker_matches_unordered_terminals():
     assert all(out[k].status == "confirmed" for k in ("upper", "lower", "end_a", "end_b"))
     th_a = line_to_theta_rho(out["end_a"].line, REF)[0]
     th_b = line_to_theta_rho(out["end_b"].line, REF)[0]
-    assert abs(wrap_angle(th_a - th_b)) == pytest.approx(np.pi, abs=1e-6)
+    assert abs(wrap_pi(th_a - th_b)) == pytest.approx(np.pi, abs=1e-6)
     out = tr.update(None, 0.1)
     assert out["upper"].status == "coasting"
     with pytest.raises(ConfigError, match="tracker kind"):

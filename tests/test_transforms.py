@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from pipevision.transforms import quat_xyzw, rot_x, rot_y, rot_z
+from pipevision.transforms import quat_xyzw, rot_x, rot_y, rot_z, wrap_pi
 
 
 def test_quat_xyzw_is_scipys_canonical_quaternion():
@@ -23,3 +23,19 @@ def test_quat_xyzw_is_scipys_canonical_quaternion():
             q = q * np.sign(q @ ref)
         np.testing.assert_allclose(q, ref, atol=1e-12)
         np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), R, atol=1e-12)
+
+
+def test_wrap_pi_is_closed_at_plus_pi_and_open_at_minus_pi():
+    # the boundaries, whole turns away from them, and the float on either side of +-pi
+    assert wrap_pi(np.pi) == np.pi and wrap_pi(-np.pi) == np.pi
+    assert wrap_pi(3.0 * np.pi) == np.pi and wrap_pi(-3.0 * np.pi) == np.pi
+    assert wrap_pi(0.0) == 0.0 and wrap_pi(2.0 * np.pi) == 0.0
+    assert wrap_pi(np.nextafter(-np.pi, 0.0)) > -np.pi
+    assert abs(wrap_pi(np.pi + 0.1) - (-np.pi + 0.1)) < 1e-12
+    assert abs(wrap_pi(-np.pi - 0.1) - (np.pi - 0.1)) < 1e-12
+    # many turns, both signs, arrays: always in (-pi, pi] and a whole number of turns away
+    a = np.random.default_rng(0).uniform(-50.0, 50.0, 1000)
+    w = np.asarray(wrap_pi(a))
+    assert w.shape == a.shape and np.all(w > -np.pi) and np.all(w <= np.pi)
+    turns = (a - w) / (2.0 * np.pi)
+    assert np.allclose(turns, np.round(turns), atol=1e-9)

@@ -20,6 +20,7 @@ from pipevision.control.tasks import (
     vehicle_selector,
 )
 from pipevision.control.uvms import N_ARM, N_DOF, N_VEHICLE, UvmsKinematics
+from pipevision.transforms import wrap_pi
 
 _E3 = np.array([0.0, 0.0, 1.0])
 
@@ -143,11 +144,6 @@ def heading(R_world_vehicle: np.ndarray) -> float:
     return float(np.arctan2(R_world_vehicle[1, 0], R_world_vehicle[0, 0]))
 
 
-def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
-    """Angle wrapped into [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
-
-
 @dataclass(frozen=True)
 class VehicleHeadingTask:
     """Vehicle heading: yaw -> ctx.heading_goal (1 row)."""
@@ -172,6 +168,6 @@ class VehicleHeadingTask:
         J = np.zeros((1, N_DOF))
         J[0, N_ARM + 4] = np.sin(phi) / cos_theta
         J[0, N_ARM + 5] = np.cos(phi) / cos_theta
-        err = float(wrap_angle(ctx.heading_goal - psi))
+        err = float(wrap_pi(ctx.heading_goal - psi))
         xdot = np.clip(self.gain * err, -self.r_max, self.r_max)
         return TaskOutput(self.name, np.array([psi]), J, np.array([xdot]), np.ones(1))

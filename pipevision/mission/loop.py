@@ -27,7 +27,6 @@ import pinocchio as pin
 from pipevision.calib_files import load_stereo
 from pipevision.control import KclConfig, KinematicControl, TaskContext, UvmsModel
 from pipevision.control.maris import Q_ARM_STOW
-from pipevision.control.tasks_vehicle import wrap_angle
 from pipevision.mission.capture import GripperGeometry
 from pipevision.mission.conditions import MissionCondition, mission_condition
 from pipevision.mission.metrics import TrialMetrics, ee_axis_error
@@ -43,7 +42,7 @@ from pipevision.sim.plant.sensors import DvlConfig, GyroConfig, SensorSuiteConfi
 from pipevision.sim.render.files import DEFAULT_CALIB
 from pipevision.sim.render.renderer import Renderer
 from pipevision.sim.render.scene import Pipe, Scene
-from pipevision.transforms import invert_T, make_T
+from pipevision.transforms import invert_T, make_T, wrap_pi
 from pipevision.vehicle_params import VehicleParams
 
 if TYPE_CHECKING:
@@ -266,7 +265,7 @@ class Trial:
             self._hold = (p_st, yaw_st)  # held in the approach that follows
             st_err = float(np.linalg.norm(T_wv_est[:3, 3] - p_st))
             yaw = float(np.arctan2(T_wv_est[1, 0], T_wv_est[0, 0]))
-            st_yaw = abs(float(wrap_angle(yaw - yaw_st)))
+            st_yaw = abs(float(wrap_pi(yaw - yaw_st)))
         risen = float(self._z_lift - T_wv_est[2, 3]) if np.isfinite(self._z_lift) else 0.0
         sup.step(
             Observation(

@@ -26,6 +26,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from pipevision.errors import ConfigError
+from pipevision.transforms import wrap_pi
 
 
 @dataclass(frozen=True)
@@ -53,11 +54,6 @@ class LineTrackerConfig:
             raise ConfigError(
                 f"n_confirm >= 1, max_coast >= 0 needed, got {self.n_confirm}, {self.max_coast}"
             )
-
-
-def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
-    """Angle(s) wrapped into (-pi, pi] [rad]."""
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
 def line_to_theta_rho(line: np.ndarray, ref_uv: np.ndarray) -> tuple[float, float]:
@@ -137,7 +133,7 @@ class _LineTrack:
         if not self.active:
             return None
         th, rho = self._ahead(dt)
-        return theta_rho_to_line(float(wrap_angle(th)), rho, self.ref_uv)
+        return theta_rho_to_line(float(wrap_pi(th)), rho, self.ref_uv)
 
     def _ahead(self, dt: float) -> tuple[float, float]:
         raise NotImplementedError
@@ -149,7 +145,7 @@ class _LineTrack:
 
     def _fixed_gate(self, z: np.ndarray) -> bool:
         th, rho = self.state
-        d_th = abs(float(wrap_angle(z[0] - th)))
+        d_th = abs(float(wrap_pi(z[0] - th)))
         return (
             d_th <= np.radians(self.cfg.gate_theta_deg) and abs(z[1] - rho) <= self.cfg.gate_rho_px
         )
@@ -199,13 +195,13 @@ class AlphaBetaLineTracker(_LineTrack):
 
     def _predict(self, dt: float) -> None:
         self.x = self.x + self.v * dt
-        self.x[0] = wrap_angle(self.x[0])
+        self.x[0] = wrap_pi(self.x[0])
 
     def _correct(self, z: np.ndarray, dt: float) -> None:
         r = z - self.x
-        r[0] = wrap_angle(r[0])
+        r[0] = wrap_pi(r[0])
         self.x = self.x + self.cfg.alpha * r
-        self.x[0] = wrap_angle(self.x[0])
+        self.x[0] = wrap_pi(self.x[0])
         self.v = self.v + self.cfg.beta / dt * r
 
 
@@ -254,12 +250,12 @@ class KalmanLineTracker(_LineTrack):
             ]
         )
         kf.predict()
-        kf.x[0, 0] = wrap_angle(kf.x[0, 0])
+        kf.x[0, 0] = wrap_pi(kf.x[0, 0])
 
     def _unwrapped(self, z: np.ndarray) -> np.ndarray:
         """Z with theta moved by 2 pi to within pi of the prediction (filterpy does not wrap)."""
         th = self.kf.x[0, 0]
-        return np.array([th + wrap_angle(z[0] - th), z[1]])
+        return np.array([th + wrap_pi(z[0] - th), z[1]])
 
     def _gate(self, z: np.ndarray) -> bool:
         if not self._fixed_gate(z):
@@ -271,7 +267,7 @@ class KalmanLineTracker(_LineTrack):
 
     def _correct(self, z: np.ndarray, dt: float) -> None:
         self.kf.update(self._unwrapped(z).reshape(2, 1))
-        self.kf.x[0, 0] = wrap_angle(self.kf.x[0, 0])
+        self.kf.x[0, 0] = wrap_pi(self.kf.x[0, 0])
 
 
 LINE_NAMES = ("upper", "lower", "end_a", "end_b")
@@ -328,4 +324,4 @@ class PipeLinesTracker:
             return 1e6
         z = line_to_theta_rho(line, track.ref_uv)
         th, rho = track.state
-        return abs(float(wrap_angle(z[0] - th))) * 100.0 + abs(z[1] - rho)
+        return abs(float(wrap_pi(z[0] - th))) * 100.0 + abs(z[1] - rho)
