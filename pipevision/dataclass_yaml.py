@@ -4,9 +4,10 @@
 included) with the keys of `doc`; every value is checked against the field's annotation
 (bool, int, float, str, Literal, tuples, `X | None`, nested dataclasses, numpy arrays) and a
 wrong one is a `ConfigError` naming its key path ("detect2d.roi.hue_min: expected a number,
-got 'abc'"). `dump_config(cfg)` writes every field, with the comment of its line in the
-dataclass source, so that `config_from_dict(type(cfg), yaml.safe_load(dump_config(cfg)))`
-equals `cfg`.
+got 'abc'"); an old key the dataclass lists in its `RENAMED_KEYS` ClassVar (old -> new)
+is a `ConfigError` naming the new one ("'tracker' was renamed to 'pose_tracker'").
+`dump_config(cfg)` writes every field, with the comment of its line in the dataclass source,
+so that `config_from_dict(type(cfg), yaml.safe_load(dump_config(cfg)))` equals `cfg`.
 """
 
 from __future__ import annotations
@@ -93,6 +94,12 @@ def _merge(base: Any, doc: Any, path: str) -> Any:
     for key, value in doc.items():
         where = f"{path}.{key}" if path else str(key)
         if key not in names:
+            renamed = getattr(cls, "RENAMED_KEYS", {}).get(key)
+            if renamed is not None:
+                raise ConfigError(
+                    f"{where}: {key!r} was renamed to {renamed!r}; rename the key in your "
+                    f"settings file{_HINT}"
+                )
             close = difflib.get_close_matches(str(key), names, n=1)
             maybe = f" (did you mean {close[0]!r}?)" if close else ""
             raise ConfigError(

@@ -83,15 +83,32 @@ def test_a_changed_config_round_trips():
     cfg = pipeline_config_from_dict(
         {
             "radius_m": 0.0625,
-            "track": True,
+            "track_pose": True,
             "detect2d": {"roi": {"hue_scale": "deg", "hue_min": 0.1 + 0.2, "max_blobs": 1}},
-            "tracker": {"range_m": [0.25, 1e300]},
+            "pose_tracker": {"range_m": [0.25, 1e300]},
             "frames": {"grasp_xyz_m": [0.1, -0.2, 1 / 3]},
         }
     )
-    assert cfg.detect2d.roi.hue_min == 0.1 + 0.2 and cfg.tracker.range_m == (0.25, 1e300)
+    assert cfg.detect2d.roi.hue_min == 0.1 + 0.2 and cfg.pose_tracker.range_m == (0.25, 1e300)
     assert pipeline_config_from_dict({"radius_m": "5e-2"}).radius_m == 0.05
     assert pipeline_config_from_dict(yaml.safe_load(dump_pipeline_config(cfg))) == cfg
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "value"),
+    [
+        ("track", "track_pose", "true"),
+        ("tracker", "pose_tracker", "{max_jump_m: 0.2}"),
+        ("tracking", "line_tracking", "{enabled: true}"),
+    ],
+)
+def test_an_old_key_names_the_key_that_replaced_it(tmp_path, old, new, value):
+    path = tmp_path / "old.yaml"
+    path.write_text(f"radius_m: 0.06\n{old}: {value}\n")
+    with pytest.raises(ConfigError, match=f"{old}: '{old}' was renamed to '{new}'; rename the key"):
+        load_pipeline_config(path)
+    # the new key takes the same value
+    assert getattr(pipeline_config_from_dict(yaml.safe_load(f"{new}: {value}")), new)
 
 
 def test_a_partial_file_overrides_only_its_keys(tmp_path):
@@ -123,12 +140,15 @@ def test_a_partial_file_overrides_only_its_keys(tmp_path):
             "detect2d:\n  roi:\n    hue_minn: 3\n",
             "detect2d.roi.hue_minn: unknown key (did you mean 'hue_min'?)",
         ),
-        ("tracker: {range_m: [1.0]}\n", "tracker.range_m: expected a list of 2 values"),
-        ("tracker: {range_m: [1.0, x]}\n", "tracker.range_m[1]: expected a number, got 'x'"),
-        ("tracker: {min_hits: 2.5}\n", "tracker.min_hits: expected an integer, got 2.5"),
-        ("track: 1\n", "track: expected true or false, got 1"),
+        ("pose_tracker: {range_m: [1.0]}\n", "pose_tracker.range_m: expected a list of 2 values"),
+        (
+            "pose_tracker: {range_m: [1.0, x]}\n",
+            "pose_tracker.range_m[1]: expected a number, got 'x'",
+        ),
+        ("pose_tracker: {min_hits: 2.5}\n", "pose_tracker.min_hits: expected an integer, got 2.5"),
+        ("track_pose: 1\n", "track_pose: expected true or false, got 1"),
         ("radius_m: true\n", "radius_m: expected a number, got True"),
-        ("tracker: 3\n", "tracker: expected a mapping of keys, got 3"),
+        ("pose_tracker: 3\n", "pose_tracker: expected a mapping of keys, got 3"),
         ("- 1\n- 2\n", "top level: expected a mapping of keys"),
         ("detect2d: {roi: {hue_scale: bogus}}\n", "detect2d.roi: hue_scale 'bogus' unknown"),
         ("radius_m: [0.05\n", "not valid YAML"),
@@ -278,7 +298,7 @@ def test_process_bag_runs_with_the_settings_file_and_resumes_only_with_the_same(
         record["config"]["processor"]["factory"] == "pipevision.runs.process_bag:pipeline_processor"
     )
     assert config["radius_m"] == 0.07 and config["detect2d"]["roi"]["min_area_px"] == 50
-    assert config["tracking"]["enabled"] is False
+    assert config["line_tracking"]["enabled"] is False
     assert main([*argv, "--config", str(settings)]) == 0  # resumes: nothing to do
     settings.write_text("radius_m: 0.08\n")
     capsys.readouterr()

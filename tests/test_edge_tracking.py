@@ -8,7 +8,7 @@ import pytest
 from pipevision.errors import ConfigError
 from pipevision.transforms import wrap_pi
 from pipevision.vision.edges.find import Line2D, PipeLines
-from pipevision.vision.edges.line_tracking import (
+from pipevision.vision.edges.line_filters import (
     AlphaBetaLineTracker,
     KalmanLineTracker,
     LineTrackerConfig,

@@ -148,7 +148,7 @@ def test_images_of_the_wrong_size_are_refused(sim_rig, robot):
 
 def test_tracking_pipeline_reports_a_valid_track_after_two_hits(sim_rig, robot, rendered):
     pair, _ = rendered[2]
-    p = Pipeline(sim_rig, PipelineConfig(track=True), robot=robot)
+    p = Pipeline(sim_rig, PipelineConfig(track_pose=True), robot=robot)
     frame = StereoFrame(pair.left, pair.right, 0, gravity_cam=pair.truth.gravity_cam)
     states = [p.process(frame).track for _ in range(3)]
     assert [s.valid for s in states] == [False, True, True]

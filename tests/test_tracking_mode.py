@@ -13,16 +13,16 @@ from pipevision.errors import ConfigError, PipevisionError
 from pipevision.sim.render.approach import ApproachConfig, approach_scenes
 from pipevision.sim.render.renderer import Renderer
 from pipevision.vision.edges.band_search import BandConfig, PredictedLines, band_box
-from pipevision.vision.edges.line_geometry import angle_between_lines_deg
-from pipevision.vision.edges.line_tracking import (
+from pipevision.vision.edges.line_filters import (
     AlphaBetaLineTracker,
     KalmanLineTracker,
     theta_rho_to_line,
 )
+from pipevision.vision.edges.line_geometry import angle_between_lines_deg
 from pipevision.vision.frame import StereoFrame
+from pipevision.vision.line_tracking import LineTrackingConfig
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
 from pipevision.vision.pose.true_lines import axis_in_camera, true_limb_lines
-from pipevision.vision.tracking import TrackingConfig
 
 N_FRAMES = 10
 PERIOD_S = ApproachConfig().period_s
@@ -55,7 +55,7 @@ def frames_of(items, odometry: bool = False):
 
 
 def run(rig, robot, frames, **tracking):
-    p = Pipeline(rig, PipelineConfig(tracking=TrackingConfig(**tracking)), robot=robot)
+    p = Pipeline(rig, PipelineConfig(line_tracking=LineTrackingConfig(**tracking)), robot=robot)
     return [p.process(f) for f in frames]
 
 
@@ -138,11 +138,13 @@ def test_no_track_on_pipe_free_frames(small_rig, robot, approach):
 def test_odometry_predicts_the_first_tracked_frame_in_a_narrow_band(small_rig, robot, approach):
     pipe, _ = approach
     frames = frames_of(pipe[:4], odometry=True)
-    p = Pipeline(small_rig, PipelineConfig(tracking=TrackingConfig(enabled=True)), robot=robot)
+    p = Pipeline(
+        small_rig, PipelineConfig(line_tracking=LineTrackingConfig(enabled=True)), robot=robot
+    )
     p.process(frames[0])
     preds = p.sequence.predictions(frames[1])
     assert not isinstance(preds, str)
-    band = p.cfg.tracking.band
+    band = p.cfg.line_tracking.band
     assert preds[0].band_px == band.band_px  # not the wide first band: the motion is known
     # the prediction is the truth of frame 1 (the last axis moved by the odometry), to < 2 px
     truth = pipe[1][0].truth
@@ -189,9 +191,9 @@ def test_line_trackers_predict_a_constant_rate_across_theta_pi(cls):
 
 def test_tracking_config_errors_name_the_field():
     with pytest.raises(ConfigError, match="filter 'ab' unknown"):
-        TrackingConfig(filter="ab")
+        LineTrackingConfig(filter="ab")
     with pytest.raises(ConfigError, match="redetect_every must be >= 0"):
-        TrackingConfig(redetect_every=-1)
+        LineTrackingConfig(redetect_every=-1)
     with pytest.raises(PipevisionError, match="band_px <= first_band_px"):
         BandConfig(band_px=20.0, first_band_px=10.0)
 
@@ -208,7 +210,9 @@ def test_the_kalman_line_filter_tracks_too(small_rig, robot, approach):
 def test_a_terminal_missed_near_its_prediction_is_searched_as_detected(small_rig, robot, approach):
     pipe, _ = approach
     frames = frames_of(pipe[:2])
-    p = Pipeline(small_rig, PipelineConfig(tracking=TrackingConfig(enabled=True)), robot=robot)
+    p = Pipeline(
+        small_rig, PipelineConfig(line_tracking=LineTrackingConfig(enabled=True)), robot=robot
+    )
     p.process(frames[0])
     preds = p.sequence.predictions(frames[1])
     assert not isinstance(preds, str)

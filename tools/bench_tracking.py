@@ -40,13 +40,13 @@ from pipevision.sim.render.approach import ApproachConfig, approach_scenes
 from pipevision.sim.render.files import DEFAULT_CALIB
 from pipevision.sim.render.renderer import Renderer
 from pipevision.vision.frame import StereoFrame
+from pipevision.vision.line_tracking import LineTrackingConfig
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
-from pipevision.vision.tracking import TrackingConfig
 
 MODES = {
-    "detect": TrackingConfig(enabled=False),
-    "track": TrackingConfig(enabled=True, use_motion=False),
-    "track+odom": TrackingConfig(enabled=True, use_motion=True),
+    "detect": LineTrackingConfig(enabled=False),
+    "track": LineTrackingConfig(enabled=True, use_motion=False),
+    "track+odom": LineTrackingConfig(enabled=True, use_motion=True),
 }
 
 
@@ -106,7 +106,9 @@ def run_modes(
     names = list(MODES)
     runs: list[dict[str, list[dict]]] = []
     for _ in range(max(1, repeats)):
-        pipes = {name: Pipeline(rig, PipelineConfig(tracking=tc)) for name, tc in MODES.items()}
+        pipes = {
+            name: Pipeline(rig, PipelineConfig(line_tracking=tc)) for name, tc in MODES.items()
+        }
         rows: dict[str, list[dict]] = {name: [] for name in MODES}
         for i, (f, truth) in enumerate(zip(frames, truths, strict=True)):
             order = names if i % 2 == 0 else names[::-1]

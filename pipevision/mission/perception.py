@@ -207,7 +207,7 @@ class TruthPerception:
 class PipelinePerception:
     """The vision pipeline (`pipevision.vision.pipeline.Pipeline`) run on the rendered images.
 
-    The default config tracks the edge lines between pairs (`pipevision.vision.tracking`),
+    The default config tracks the edge lines between pairs (`pipevision.vision.line_tracking`),
     with the camera's motion from the mission's navigation (`T_world_cam` of `measure`).
     """
 
@@ -222,10 +222,12 @@ class PipelinePerception:
                 "available in this checkout; use perception 'truth' (--perception truth)"
             ) from err
         if config is None:
+            from pipevision.vision.line_tracking import LineTrackingConfig
             from pipevision.vision.pipeline import PipelineConfig
-            from pipevision.vision.tracking import TrackingConfig
 
-            config = PipelineConfig(radius_m=radius_m, tracking=TrackingConfig(enabled=True))
+            config = PipelineConfig(
+                radius_m=radius_m, line_tracking=LineTrackingConfig(enabled=True)
+            )
         self.rig = rig
         self._pipeline = Pipeline.from_calib(rig, config)
         self._seq = 0

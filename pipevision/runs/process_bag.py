@@ -95,8 +95,8 @@ def pipeline_processor(
     """The pipeline's processor for a calibration folder, tracking the end pose over frames.
 
     `config` (default `PipelineConfig()`) is the pipeline's settings (`--config FILE.yaml`);
-    it runs with `track=True` and the edge lines tracked between frames
-    (`pipevision.vision.tracking`, whatever `tracking.enabled` the config says) unless
+    it runs with `track_pose=True` and the edge lines tracked between frames
+    (`pipevision.vision.line_tracking`, whatever `line_tracking.enabled` the config says) unless
     `tracking` is False (`--no-tracking`): full detection on every frame.
     Its `cfg` goes into the manifest (a factory of one's own sets its own, or None), so that
     resuming with other settings is refused.
@@ -104,8 +104,8 @@ def pipeline_processor(
     from pipevision.vision.pipeline import Pipeline, PipelineConfig
 
     base = PipelineConfig() if config is None else config
-    tracking_cfg = dataclasses.replace(base.tracking, enabled=tracking)
-    config = dataclasses.replace(base, track=True, tracking=tracking_cfg)
+    tracking_cfg = dataclasses.replace(base.line_tracking, enabled=tracking)
+    config = dataclasses.replace(base, track_pose=True, line_tracking=tracking_cfg)
     return Pipeline.from_calib(calib_dir, config)
 
 

@@ -52,6 +52,5 @@ def mission_processor(calib_dir: Path, tracking: bool = True) -> Processor:
     controller's grasp target filters the poses, as in `pipevision demo`.
     """
     from pipevision.vision.pipeline import Pipeline, PipelineConfig
-    from pipevision.vision.tracking import TrackingConfig
 
-    return Pipeline.from_calib(calib_dir, PipelineConfig(tracking=TrackingConfig(enabled=tracking)))
+    return Pipeline.from_calib(calib_dir, PipelineConfig(line_tracking=LineTrackingConfig(enabled=tracking)))

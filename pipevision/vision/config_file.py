@@ -6,7 +6,7 @@ A file holds any `PipelineConfig` field, nested as the dataclasses are (the ROI 
     radius_m: 0.055
     detect2d:
       roi: {hue_scale: full, hue_min: 20.0, hue_max: 40.0}
-    tracker:
+    pose_tracker:
       max_jump_m: 0.2
 
 An unknown key or a wrong type is a `ConfigError` naming the key path

@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -30,6 +30,7 @@ from pipevision.vision.image.detect2d import (
     StereoDetection2D,
     StereoDetector2D,
 )
+from pipevision.vision.line_tracking import LineTrackingConfig, SequenceTracker
 from pipevision.vision.pose.cylinder import Axis, fit_axis, plane_from_line, transform_plane
 from pipevision.vision.pose.pipe_frame import (
     EndPoint,
@@ -45,7 +46,6 @@ from pipevision.vision.pose.refractive import (
     axis_from_rays,
     terminal_plane_from_rays,
 )
-from pipevision.vision.tracking import SequenceTracker, TrackingConfig
 
 
 @dataclass(frozen=True)
@@ -56,15 +56,23 @@ class PipelineConfig:
     frames: PipeFrameConfig = field(default_factory=PipeFrameConfig)  # length, grasp offset
     detect2d: Detect2DConfig = field(default_factory=Detect2DConfig)
     line_sigma_px: float = 0.3  # standard deviation of a fitted limb line [px]
-    track: bool = False  # run the end-pose tracker (bags and streams; off for one-shot detect)
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    track_pose: bool = False  # run the end-pose tracker (bags, streams; off for one-shot detect)
+    pose_tracker: TrackerConfig = field(default_factory=TrackerConfig)  # its gates and noise
     max_axis_rms_m: float = 0.01  # reject an axis whose planes miss it by more (RMS) [m]
     roll_sigma_deg: float = 0.5  # error of gravity's direction (IMU tilt), the pose's roll [deg]
     end_cluster_m: float = 0.05  # terminal crossings this close belong to the same end [m]
-    tracking: TrackingConfig = field(default_factory=TrackingConfig)  # line tracking (sequences)
+    # search each image near the lines predicted from the last frames (sequences)
+    line_tracking: LineTrackingConfig = field(default_factory=LineTrackingConfig)
     # flat ports (housing.yaml), both cameras: the radius is estimated about radius_m with this
     # prior sigma [m] (stereo cancels the edges' common inward bias; None: radius_m fixed)
     port_radius_sigma_m: float | None = 0.0005
+
+    #: Keys of older settings files, and the key that replaced each (a ConfigError names it).
+    RENAMED_KEYS: ClassVar[dict[str, str]] = {
+        "track": "track_pose",
+        "tracker": "pose_tracker",
+        "tracking": "line_tracking",
+    }
 
     def __post_init__(self) -> None:
         """Check the lengths (a zero or negative radius has no cylinder)."""
@@ -105,8 +113,8 @@ class Pipeline:
             robot = RobotModel.load()
         self.detector = StereoDetector2D(rig, robot or None, self.cfg.detect2d, T_base_cam)
         self.T_cam_right = check_T(rig.T_left_right, "rig.T_left_right")
-        self.tracker = EndPoseTracker(self.cfg.tracker) if self.cfg.track else None
-        tc = self.cfg.tracking
+        self.pose_tracker = EndPoseTracker(self.cfg.pose_tracker) if self.cfg.track_pose else None
+        tc = self.cfg.line_tracking
         self.sequence = SequenceTracker(rig, tc, self.cfg.radius_m) if tc.enabled else None
         self._last_stamp_ns: int | None = None
 
@@ -323,12 +331,12 @@ class Pipeline:
 
     def _track(self, axis: Axis | None, end: EndPoint | None, stamp_ns: int) -> TrackState | None:
         """One tracker step, its time step from the stamps (no odometry: a static camera)."""
-        if self.tracker is None:
+        if self.pose_tracker is None:
             return None
         dt_s = None
         if self._last_stamp_ns is not None and stamp_ns > self._last_stamp_ns:
             dt_s = (stamp_ns - self._last_stamp_ns) * 1e-9
         self._last_stamp_ns = stamp_ns
         if axis is not None and end is not None:
-            return self.tracker.step(end=along_axis(axis, end, 0.0), dt_s=dt_s)
-        return self.tracker.step(axis=axis, dt_s=dt_s)
+            return self.pose_tracker.step(end=along_axis(axis, end, 0.0), dt_s=dt_s)
+        return self.pose_tracker.step(axis=axis, dt_s=dt_s)

@@ -1,4 +1,4 @@
-"""Trackers of image lines across frames: per camera and per line (upper, lower, two ends).
+"""Filters of image lines across frames: per camera and per line (upper, lower, two ends).
 
 A signed line (the pipe on its positive side) is held as (theta, rho): its unit normal
 (cos theta, sin theta) and its signed distance rho from a reference pixel x_ref (the image

@@ -1,7 +1,7 @@
 """Tracking mode for sequences: predict each image's pipe lines from the last frames.
 
 After a frame whose axis was found, every camera's four lines (upper, lower, two terminals)
-feed a line tracker each (`pipevision.vision.edges.line_tracking`: alpha-beta or Kalman on
+feed a line tracker each (`pipevision.vision.edges.line_filters`: alpha-beta or Kalman on
 (theta, rho) about the image centre, theta wrapped). The next frame's lines are predicted:
 
 - from the camera's motion when it is known (`StereoFrame.T_world_cam` in this and the last
@@ -27,7 +27,7 @@ from pipevision.errors import ConfigError
 from pipevision.stereo import StereoRig
 from pipevision.transforms import invert_T
 from pipevision.vision.edges.band_search import BandConfig, PredictedLines
-from pipevision.vision.edges.line_tracking import LineTrackerConfig, PipeLinesTracker
+from pipevision.vision.edges.line_filters import LineTrackerConfig, PipeLinesTracker
 from pipevision.vision.edges.types import PipeLines
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.image.detect2d import Detection2D, StereoDetection2D, StereoDetector2D
@@ -40,7 +40,7 @@ def _line_gates() -> LineTrackerConfig:
 
 
 @dataclass(frozen=True)
-class TrackingConfig:
+class LineTrackingConfig:
     """The tracking mode of sequences (off for one-shot detection)."""
 
     enabled: bool = False  # track lines between frames (process-bag, stream, mission: on)
@@ -53,11 +53,13 @@ class TrackingConfig:
     def __post_init__(self) -> None:
         if self.filter not in ("alpha_beta", "kalman"):
             raise ConfigError(
-                f"TrackingConfig.filter {self.filter!r} unknown; expected 'alpha_beta' or 'kalman'"
+                f"LineTrackingConfig.filter {self.filter!r} unknown; "
+                "expected 'alpha_beta' or 'kalman'"
             )
         if self.redetect_every < 0:
             raise ConfigError(
-                f"TrackingConfig.redetect_every must be >= 0 (0: never), got {self.redetect_every}"
+                "LineTrackingConfig.redetect_every must be >= 0 (0: never), "
+                f"got {self.redetect_every}"
             )
 
 
@@ -69,7 +71,7 @@ class ImageLineTrack:
         cfg: the tracking settings.
     """
 
-    def __init__(self, camera: CameraModel, cfg: TrackingConfig) -> None:
+    def __init__(self, camera: CameraModel, cfg: LineTrackingConfig) -> None:
         self.camera = camera
         self.cfg = cfg
         self.reset()
@@ -191,7 +193,7 @@ class SequenceTracker:
         radius_m: the pipe radius [m] (the motion prediction images the cylinder).
     """
 
-    def __init__(self, rig: StereoRig, cfg: TrackingConfig, radius_m: float) -> None:
+    def __init__(self, rig: StereoRig, cfg: LineTrackingConfig, radius_m: float) -> None:
         self.cfg = cfg
         self.radius_m = radius_m
         self.tracks = (ImageLineTrack(rig.left, cfg), ImageLineTrack(rig.right, cfg))
