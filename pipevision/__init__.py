@@ -11,15 +11,18 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from pipevision.errors import (
+    ArgumentError,
     BagFormatError,
     CalibrationError,
     ConfigError,
+    DegenerateGeometry,
     ImageError,
     ImplausibleCalibration,
     ModelError,
     OutputError,
     PipevisionError,
     ProvenanceError,
+    TransformError,
     UsageError,
 )
 
@@ -93,15 +96,18 @@ _LAZY: dict[str, str] = {
 
 __all__ = [
     # errors (eager: pipevision.errors imports nothing)
+    "ArgumentError",
     "BagFormatError",
     "CalibrationError",
     "ConfigError",
+    "DegenerateGeometry",
     "ImageError",
     "ImplausibleCalibration",
     "ModelError",
     "OutputError",
     "PipevisionError",
     "ProvenanceError",
+    "TransformError",
     "UsageError",
     # the lazy names of _LAZY, in its order
     "Pipeline",

@@ -23,7 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pipevision import lens
-from pipevision.errors import CalibrationError
+from pipevision.errors import ArgumentError, CalibrationError, DegenerateGeometry
 from pipevision.lens import DISTORTION_MODELS
 
 __all__ = [
@@ -263,7 +263,7 @@ def normalize_line(line: npt.ArrayLike) -> np.ndarray:
     line = np.asarray(line, dtype=float).reshape(3)
     n = np.hypot(line[0], line[1])
     if n == 0:
-        raise ValueError(f"line {line} has a = b = 0: it is the line at infinity")
+        raise DegenerateGeometry(f"line {line} has a = b = 0: it is the line at infinity")
     return line / n
 
 
@@ -299,9 +299,9 @@ def back_project_line(line: npt.ArrayLike, P: npt.ArrayLike) -> np.ndarray:
     """
     P = np.asarray(P, dtype=float)
     if P.shape != (3, 4):
-        raise ValueError(f"P must be (3, 4), got shape {P.shape}")
+        raise ArgumentError(f"P must be (3, 4), got shape {P.shape}")
     plane = P.T @ np.asarray(line, dtype=float).reshape(3)
     n = np.linalg.norm(plane[:3])
     if n == 0:
-        raise ValueError("P^T l has a zero normal: P is degenerate")
+        raise DegenerateGeometry("P^T l has a zero normal: P is degenerate")
     return plane / n

@@ -31,6 +31,27 @@ class UsageError(PipevisionError):
     exit_code = EXIT_USAGE
 
 
+class ArgumentError(PipevisionError, ValueError):
+    """A function's argument is outside its domain: the wrong shape, out of range, unknown.
+
+    Also a ValueError (what these raised before), so `except ValueError` still catches it.
+    """
+
+    exit_code = EXIT_USAGE
+
+
+class TransformError(ArgumentError):
+    """An array meant as a rigid transform T_a_b is not one: not (4, 4), not a rotation."""
+
+    exit_code = EXIT_INPUT
+
+
+class DegenerateGeometry(ArgumentError):
+    """Valid inputs whose geometry has no answer: parallel lines, the camera inside the pipe."""
+
+    exit_code = EXIT_INPUT
+
+
 class ConfigError(PipevisionError):
     """A configuration value or file is invalid."""
 

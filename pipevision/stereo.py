@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pipevision.camera import CameraModel, _frozen_array
-from pipevision.errors import CalibrationError
+from pipevision.errors import ArgumentError, CalibrationError
 from pipevision.transforms import check_T, invert_T, make_T
 
 
@@ -208,7 +208,7 @@ class Rectification:
 
     def _side(self, side: str) -> CameraModel:
         if side not in ("left", "right"):
-            raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+            raise ArgumentError(f"side must be 'left' or 'right', got {side!r}")
         return self.left if side == "left" else self.right
 
 
@@ -231,7 +231,7 @@ def triangulate(
     uv_l = np.asarray(uv_left_rect, dtype=float).reshape(-1, 2)
     uv_r = np.asarray(uv_right_rect, dtype=float).reshape(-1, 2)
     if uv_l.shape != uv_r.shape:
-        raise ValueError(f"left and right pixels differ in shape: {uv_l.shape} vs {uv_r.shape}")
+        raise ArgumentError(f"left and right pixels differ in shape: {uv_l.shape} vs {uv_r.shape}")
     P1, P2 = rect.P1, rect.P2
     fx, fy, cx1, cy, cx2 = P1[0, 0], P1[1, 1], P1[0, 2], P1[1, 2], P2[0, 2]
     d = uv_l[:, 0] - uv_r[:, 0] - (cx1 - cx2)

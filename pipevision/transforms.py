@@ -10,6 +10,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
+from pipevision.errors import DegenerateGeometry, TransformError
+
 
 def make_T(R: ArrayLike, t: ArrayLike) -> np.ndarray:
     """Build a (4, 4) homogeneous transform from a (3, 3) rotation and a (3,) translation [m]."""
@@ -35,15 +37,15 @@ def transform_points(T_a_b: np.ndarray, P_b: ArrayLike) -> np.ndarray:
 
 
 def check_T(T: ArrayLike, name: str = "T", tol: float = 1e-6) -> np.ndarray:
-    """Return T as a float (4, 4) array, or raise ValueError if it is not a rigid transform."""
+    """T as a float (4, 4) array; TransformError (a ValueError) if it is not a rigid transform."""
     T = np.asarray(T, dtype=float)
     if T.shape != (4, 4):
-        raise ValueError(f"{name} must be a (4, 4) transform, got shape {T.shape}")
+        raise TransformError(f"{name} must be a (4, 4) transform, got shape {T.shape}")
     R = T[:3, :3]
     if not np.allclose(R.T @ R, np.eye(3), atol=tol) or np.linalg.det(R) < 0:
-        raise ValueError(f"{name} rotation part is not orthonormal and right-handed")
+        raise TransformError(f"{name} rotation part is not orthonormal and right-handed")
     if not np.allclose(T[3], [0, 0, 0, 1], atol=tol):
-        raise ValueError(f"{name} last row must be [0, 0, 0, 1], got {T[3]}")
+        raise TransformError(f"{name} last row must be [0, 0, 0, 1], got {T[3]}")
     return T
 
 
@@ -114,7 +116,9 @@ def frame_from_axis_and_gravity(d: ArrayLike, g: ArrayLike) -> np.ndarray:
     z = g - (g @ x) * x
     nz = np.linalg.norm(z)
     if nz < 1e-9:
-        raise ValueError("gravity is parallel to the axis: the roll about the axis is undefined")
+        raise DegenerateGeometry(
+            "gravity is parallel to the axis: the roll about the axis is undefined"
+        )
     z = z / nz
     y = np.cross(z, x)
     return np.column_stack([x, y, z])

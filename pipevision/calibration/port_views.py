@@ -15,6 +15,7 @@ from pipevision.calibration.board_images import SyntheticSetConfig, board_views,
 from pipevision.calibration.corners import Board, Detection
 from pipevision.calibration.intrinsics import CalibConfig
 from pipevision.calibration.stereo_calib import stereo_calibrate
+from pipevision.errors import ArgumentError
 from pipevision.housing import RefractiveRig
 from pipevision.stereo import StereoRig
 
@@ -33,7 +34,7 @@ def port_board_views(
                 out.append(T)
                 if len(out) == n:
                     return np.array(out)
-    raise ValueError(f"found {len(out)} of {n} board poses in view of the ported cameras")
+    raise ArgumentError(f"found {len(out)} of {n} board poses in view of the ported cameras")
 
 
 def port_corners(

@@ -24,6 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from pipevision.control.tpik_kernel import solve_stacked
+from pipevision.errors import ArgumentError
 
 Level = tuple[np.ndarray, np.ndarray, np.ndarray]  # (J (m, n), A (m,) or (m, m), xdot (m,))
 
@@ -64,21 +65,21 @@ def activation_vector(A: np.ndarray, m: int) -> np.ndarray:
     """Return the (m,) activations of A, given as a vector or as an (m, m) diagonal matrix.
 
     Raises:
-        ValueError: if A has the wrong size, is a non-diagonal matrix or holds negative values.
+        ArgumentError: if A has the wrong size, is a non-diagonal matrix or holds negative values.
     """
     A = np.asarray(A, dtype=float)
     if A.ndim == 2:
         if A.shape != (m, m) or np.count_nonzero(A - np.diag(np.diagonal(A))):
-            raise ValueError(
+            raise ArgumentError(
                 f"activation matrix must be a diagonal ({m}, {m}) matrix, got shape {A.shape}"
                 + (" with off-diagonal entries" if A.shape == (m, m) else "")
                 + "; pass the vector of activations instead"
             )
         A = np.diagonal(A)
     elif A.shape != (m,):
-        raise ValueError(f"activation vector must have shape ({m},), got {A.shape}")
+        raise ArgumentError(f"activation vector must have shape ({m},), got {A.shape}")
     if m and A.min() < 0.0:
-        raise ValueError(f"activations must be >= 0 (they lie in [0, 1]), got min {A.min():g}")
+        raise ArgumentError(f"activations must be >= 0 (they lie in [0, 1]), got min {A.min():g}")
     return A
 
 
@@ -106,12 +107,12 @@ def icat_pinv(
     """
     X = np.asarray(X, dtype=float)
     if X.ndim != 2:
-        raise ValueError(f"X must be an (m, n) matrix, got shape {X.shape}")
+        raise ArgumentError(f"X must be an (m, n) matrix, got shape {X.shape}")
     m, n = X.shape
     a = activation_vector(A, m)
     Q = np.asarray(Q, dtype=float)
     if Q.shape != (n, n):
-        raise ValueError(f"Q must be ({n}, {n}) for X of shape {X.shape}, got {Q.shape}")
+        raise ArgumentError(f"Q must be ({n}, {n}) for X of shape {X.shape}, got {Q.shape}")
     C = np.eye(n) - Q
     M = X.T @ (a[:, None] * X) + eta * (C.T @ C)
     return regularized_inverse(M, lam, threshold) @ (X.T * (a * a))
@@ -182,7 +183,7 @@ def tpik_with_free_dofs(
     else:
         lim, sat = _float_array(limits), True
         if lim.shape != (n,):
-            raise ValueError(f"limits must be ({n},) and >= 0 (np.inf for none), got {limits}")
+            raise ArgumentError(f"limits must be ({n},) and >= 0 (np.inf for none), got {limits}")
     J, a, xdot, offsets = stack_levels(levels, n)
     free = np.empty(len(levels), dtype=np.int64)
     rho = solve_stacked(
@@ -190,9 +191,9 @@ def tpik_with_free_dofs(
     )
     if rho.shape[0] != n:  # the kernel found a negative (or NaN) activation or limit
         if sat and not np.all(lim >= 0.0):
-            raise ValueError(f"limits must be ({n},) and >= 0 (np.inf for none), got {limits}")
+            raise ArgumentError(f"limits must be ({n},) and >= 0 (np.inf for none), got {limits}")
         k = int(np.searchsorted(offsets, int(np.argmin(np.nan_to_num(a, nan=-1.0))), "right")) - 1
-        raise ValueError(f"level {k}: activations must be >= 0 (they lie in [0, 1]), got {a}")
+        raise ArgumentError(f"level {k}: activations must be >= 0 (they lie in [0, 1]), got {a}")
     return rho, free
 
 
@@ -213,7 +214,7 @@ def stack_levels(
     """Stack the levels into J (M, n), a (M,), xdot (M,) and row offsets (L + 1,) int64.
 
     Raises:
-        ValueError: if a level's J is not (m, n), its xdot not (m,) or its activations neither
+        ArgumentError: if a level's J is not (m, n), its xdot not (m,) or its activations neither
             (m,) nor an (m, m) diagonal matrix. (Negative activations: `tpik` reports them.)
     """
     Js, vectors, xdots, offsets = [], [], [], [0]
@@ -230,7 +231,7 @@ def stack_levels(
         shape = J.shape
         m = shape[0] if len(shape) == 2 else -1
         if m < 0 or shape[1] != n or xdot.shape != (m,):
-            raise ValueError(
+            raise ArgumentError(
                 f"level {k}: expected J (m, {n}) and xdot (m,), got J {shape}, xdot {xdot.shape}"
             )
         Js.append(J)
@@ -287,7 +288,7 @@ def increasing_bell(
     xmin = np.asarray(xmin, dtype=float)
     span = np.asarray(xmax, dtype=float) - xmin
     if not np.all(span > 0.0):
-        raise ValueError(f"bell needs xmin < xmax, got xmin={xmin}, xmax={xmax}")
+        raise ArgumentError(f"bell needs xmin < xmax, got xmin={xmin}, xmax={xmax}")
     s = np.clip((np.asarray(x, dtype=float) - xmin) / span, 0.0, 1.0)
     return 0.5 * (1.0 - np.cos(np.pi * s))
 

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from pipevision.errors import ArgumentError
+
 
 class StampMatcher:
     """Pairs left and right messages whose header stamps differ by at most `tolerance_ns`.
@@ -23,7 +25,7 @@ class StampMatcher:
 
     def __init__(self, tolerance_ns: int, max_pending: int = 64) -> None:
         if tolerance_ns < 0:
-            raise ValueError(f"tolerance_ns must be >= 0, got {tolerance_ns}")
+            raise ArgumentError(f"tolerance_ns must be >= 0, got {tolerance_ns}")
         self.tolerance_ns = int(tolerance_ns)
         self.max_pending = max_pending
         self._pending: tuple[deque[tuple[int, Any]], deque[tuple[int, Any]]] = (deque(), deque())

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipevision.errors import ArgumentError
 from pipevision.housing import RefractiveCamera, RefractiveRig
 from pipevision.projection import clip_near
 from pipevision.sim.render.scene import Scene
@@ -19,13 +20,15 @@ _F32 = np.float32
 
 
 def check_lenses(rig: StereoRig, housing: RefractiveRig | None) -> None:
-    """Raise ValueError unless the renderer's rig is the housing's lenses (or no housing)."""
+    """Raise ArgumentError unless the renderer's rig is the housing's lenses (or no housing)."""
     if housing is not None and not (
         housing.left.lens == rig.left
         and housing.right.lens == rig.right
         and np.allclose(housing.T_right_left, rig.T_right_left, atol=1e-12)
     ):
-        raise ValueError("Renderer: rig is not the housing's lenses; pass rig=housing.lens_rig()")
+        raise ArgumentError(
+            "Renderer: rig is not the housing's lenses; pass rig=housing.lens_rig()"
+        )
 
 
 def floor_hits_from(

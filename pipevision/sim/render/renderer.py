@@ -20,6 +20,7 @@ import numpy as np
 import open3d as o3d
 
 from pipevision.camera import CameraModel
+from pipevision.errors import ArgumentError
 from pipevision.housing import RefractiveCamera, RefractiveRig
 from pipevision.projection import convex_outline, fill_outlines, fov_box
 from pipevision.robot_protocol import RobotLike
@@ -116,7 +117,7 @@ class Renderer:
         housing: RefractiveRig | None = None,
     ) -> None:
         if binning not in (1, 2):
-            raise ValueError(f"binning must be 1 or 2, got {binning}")
+            raise ArgumentError(f"binning must be 1 or 2, got {binning}")
         check_lenses(rig, housing)
         if robot is None:
             from pipevision.robot import RobotModel

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipevision.errors import ConfigError
 from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
 from pipevision.robot import Q_ARM_GRASP
 from pipevision.sim.render.scene import Floor, Pipe, Scene, vehicle_pose
@@ -81,7 +82,7 @@ def random_scene(
             continue
         q_arm = None if cfg.arm is None else np.array(ARM_POSTURES[cfg.arm])
         return Scene(floor=floor, pipes=(pipe,), T_world_vehicle=T_world_vehicle, q_arm=q_arm)
-    raise RuntimeError("could not place a pipe in view in 200 draws: widen ScenarioConfig ranges")
+    raise ConfigError("could not place a pipe in view in 200 draws: widen ScenarioConfig ranges")
 
 
 def _scene_under_gripper(rng: np.random.Generator, cfg: ScenarioConfig) -> Scene:

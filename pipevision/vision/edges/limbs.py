@@ -11,6 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from pipevision.errors import ArgumentError
 from pipevision.vision.edges import band_fits as bf
 from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import kernels as kern
@@ -30,7 +31,7 @@ def fit_line_robust(
     start = np.zeros(3) if init is None else np.asarray(init, float)
     line, fitted = bf.tukey_line(pts, float(tukey_px), start, init is not None, iterations)
     if not fitted:
-        raise ValueError("fit_line_robust needs at least 2 points")
+        raise ArgumentError("fit_line_robust needs at least 2 points")
     return line, np.abs(pts @ line[:2] + line[2]) < tukey_px
 
 

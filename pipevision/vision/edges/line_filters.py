@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from pipevision.errors import ConfigError
+from pipevision.errors import ArgumentError, ConfigError
 from pipevision.transforms import wrap_pi
 
 
@@ -97,7 +97,7 @@ class _LineTrack:
     def update(self, line: np.ndarray | None, dt: float = 1.0) -> TrackedLine:
         """Advance by dt [s] and fold in this frame's line (None: not seen)."""
         if dt <= 0:
-            raise ValueError(f"dt must be positive, got {dt}")
+            raise ArgumentError(f"dt must be positive, got {dt}")
         cfg = self.cfg
         accepted = False
         if self.active:

@@ -11,12 +11,14 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from pipevision.errors import DegenerateGeometry
+
 
 def terminal_point(terminal: npt.ArrayLike, axis_line: npt.ArrayLike) -> np.ndarray:
     """(2,) pixel where a terminal line crosses the axis line (both homogeneous (3,))."""
     x = np.cross(np.asarray(terminal, float).reshape(3), np.asarray(axis_line, float).reshape(3))
     if abs(x[2]) < 1e-12:
-        raise ValueError("terminal and axis lines are parallel")
+        raise DegenerateGeometry("terminal and axis lines are parallel")
     return x[:2] / x[2]
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from pipevision.errors import ArgumentError, DegenerateGeometry
 from pipevision.transforms import check_T
 from pipevision.vision.pose.axis_kernel import refine_axis
 
@@ -90,7 +91,7 @@ def plane_from_line(
     n = np.asarray(K, float).reshape(3, 3).T @ np.asarray(line, float).reshape(3)
     norm = np.linalg.norm(n)
     if norm == 0:
-        raise ValueError(f"K^T l is zero for line {np.asarray(line)!r}: K is singular")
+        raise DegenerateGeometry(f"K^T l is zero for line {np.asarray(line)!r}: K is singular")
     plane = np.append(n / norm, 0.0)
     if T_cam_camX is None:
         return plane
@@ -105,7 +106,7 @@ def tangent_planes(
     Both planes pass through `camera_centre`, are tangent to the cylinder of `radius` [m] about
     the line {axis_point + s axis_dir}, and have the cylinder on their positive side. Row 0 has
     its normal turned positively about `axis_dir` from the camera-to-axis direction, row 1
-    negatively. Raises ValueError when the centre is inside the cylinder.
+    negatively. Raises DegenerateGeometry when the centre is inside the cylinder.
     """
     p = np.asarray(axis_point, float).reshape(3)
     u = np.asarray(axis_dir, float).reshape(3)
@@ -115,7 +116,9 @@ def tangent_planes(
     w = w - (w @ u) * u
     D = float(np.linalg.norm(w))
     if D <= radius:
-        raise ValueError(f"camera centre is {D:.3g} m from the axis, inside the radius {radius} m")
+        raise DegenerateGeometry(
+            f"camera centre is {D:.3g} m from the axis, inside the radius {radius} m"
+        )
     e1 = w / D
     e2 = np.cross(u, e1)
     cos_phi, sin_phi = -radius / D, np.sqrt(1.0 - (radius / D) ** 2)
@@ -168,20 +171,20 @@ def fit_axis(
     """
     P = np.asarray(planes, float)
     if P.ndim != 2 or P.shape[1] != 4 or P.shape[0] < 2 or not np.all(np.isfinite(P)):
-        raise ValueError(f"planes must be a finite (k, 4) array with k >= 2, got {P.shape}")
+        raise ArgumentError(f"planes must be a finite (k, 4) array with k >= 2, got {P.shape}")
     if not radius > 0:
-        raise ValueError(f"radius must be > 0 [m], got {radius}")
+        raise ArgumentError(f"radius must be > 0 [m], got {radius}")
     if robust not in ("huber", "none"):
-        raise ValueError(f"robust must be 'huber' or 'none', got {robust!r}")
+        raise ArgumentError(f"robust must be 'huber' or 'none', got {robust!r}")
     k = P.shape[0]
     norms = np.linalg.norm(P[:, :3], axis=1)
     if np.any(norms == 0):
-        raise ValueError("a plane has a zero normal")
+        raise ArgumentError("a plane has a zero normal")
     P = P / norms[:, None]
     N, dd = P[:, :3], P[:, 3]
     w = np.ones(k) if weights is None else np.asarray(weights, float).reshape(k)
     if np.any(w < 0) or not np.any(w > 0):
-        raise ValueError("weights must be >= 0 and not all zero")
+        raise ArgumentError("weights must be >= 0 and not all zero")
     C = np.zeros((k, 3)) if centres is None else np.asarray(centres, float).reshape(k, 3)
     ref = np.zeros(3) if reference is None else np.asarray(reference, float).reshape(3)
 

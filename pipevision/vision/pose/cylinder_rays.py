@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from pipevision.errors import ArgumentError
 from pipevision.vision.pose.cylinder import (
     Axis,
     axis_covariance,
@@ -108,11 +109,11 @@ def fit_axis_to_rays(
     D = np.asarray(directions, float).reshape(-1, 3)
     k = len(Org)
     if k < 4 or D.shape != Org.shape or not (np.isfinite(Org).all() and np.isfinite(D).all()):
-        raise ValueError(f"need finite (k, 3) origins and directions, k >= 4; got {Org.shape}")
+        raise ArgumentError(f"need finite (k, 3) origins and directions, k >= 4; got {Org.shape}")
     if robust not in ("huber", "none"):
-        raise ValueError(f"robust must be 'huber' or 'none', got {robust!r}")
+        raise ArgumentError(f"robust must be 'huber' or 'none', got {robust!r}")
     if radius_sigma is not None and not radius_sigma > 0:
-        raise ValueError(f"radius_sigma must be > 0 [m] or None, got {radius_sigma}")
+        raise ArgumentError(f"radius_sigma must be > 0 [m] or None, got {radius_sigma}")
     D = D / np.linalg.norm(D, axis=1, keepdims=True)
     w = np.ones(k) if weights is None else np.asarray(weights, float).reshape(k)
     cam_ids = np.zeros(k, int) if cameras is None else np.asarray(cameras, int).reshape(k)

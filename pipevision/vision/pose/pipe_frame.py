@@ -14,7 +14,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
-from pipevision.errors import check_positive
+from pipevision.errors import ArgumentError, DegenerateGeometry, check_positive
 from pipevision.pipe_spec import PIPE_LENGTH_M
 from pipevision.transforms import frame_from_axis_and_gravity, make_T
 from pipevision.vision.pose.cylinder import Axis
@@ -87,7 +87,9 @@ def terminal_plane(
     w = v - h * x
     D = float(np.linalg.norm(w))
     if D <= radius:
-        raise ValueError("the camera looks into the pipe along its axis: no supporting plane")
+        raise DegenerateGeometry(
+            "the camera looks into the pipe along its axis: no supporting plane"
+        )
     e = w / D
     # m = cos(psi) x + sin(psi) e with m . (E - c) = r |sin(psi)| and m . x > 0.
     psi = np.arctan(-h / (D - radius)) if h <= 0 else np.arctan(-h / (D + radius))
@@ -121,7 +123,7 @@ def end_point(
     pl = np.asarray(terminal_plane, float).reshape(4)
     norm = np.linalg.norm(pl[:3])
     if not np.isfinite(pl).all() or norm == 0:
-        raise ValueError(f"terminal_plane must be a finite (4,) plane, got {pl}")
+        raise ArgumentError(f"terminal_plane must be a finite (4,) plane, got {pl}")
     pl = pl / norm
     m, delta = pl[:3], pl[3]
     c0 = np.zeros(3) if centre is None else np.asarray(centre, float).reshape(3)
@@ -180,7 +182,7 @@ def pipe_frames(
         return _none("no gravity: the roll about the axis is not observable from contours")
     g = np.asarray(gravity_cam, float).reshape(3)
     if not np.isfinite(g).all() or np.linalg.norm(g) == 0:
-        raise ValueError(f"gravity_cam must be a finite non-zero (3,) vector, got {g}")
+        raise ArgumentError(f"gravity_cam must be a finite non-zero (3,) vector, got {g}")
     g = g / np.linalg.norm(g)
     if np.linalg.norm(np.cross(g, end.direction)) < np.sin(min_gravity_angle_rad):
         return _none("gravity is near parallel to the axis: the roll is not observable")

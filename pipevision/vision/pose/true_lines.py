@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pipevision.camera import line_distance, normalize_line
+from pipevision.errors import ArgumentError, DegenerateGeometry
 from pipevision.transforms import cross3
 from pipevision.vision.edges.line_geometry import angle_between_lines_deg, split_upper_lower
 
@@ -34,7 +35,7 @@ from pipevision.vision.edges.line_geometry import angle_between_lines_deg, split
 def _unit(v: np.ndarray, what: str) -> np.ndarray:
     n = float(np.linalg.norm(v))
     if not n > 0:
-        raise ValueError(f"{what} must be a non-zero vector, got {v}")
+        raise ArgumentError(f"{what} must be a non-zero vector, got {v}")
     return v / n
 
 
@@ -51,14 +52,14 @@ def limb_planes(axis_point: npt.ArrayLike, axis_dir: npt.ArrayLike, radius: floa
         positive side of the plane n @ X = 0).
 
     Raises:
-        ValueError: the camera centre is inside the cylinder (no tangent plane exists).
+        DegenerateGeometry: the camera centre is inside the cylinder (no tangent plane exists).
     """
     p = np.asarray(axis_point, dtype=float).reshape(3)
     d = _unit(np.asarray(axis_dir, dtype=float).reshape(3), "axis_dir")
     p_perp = p - (p @ d) * d
     D = float(np.linalg.norm(p_perp))
     if not D > radius:
-        raise ValueError(
+        raise DegenerateGeometry(
             f"camera centre is {D:.4f} m from the axis, inside the cylinder of radius {radius} m"
         )
     e1 = p_perp / D
