@@ -47,7 +47,7 @@ $(STAMP): uv.lock pyproject.toml $(UV) | system-packages
 # numba invalidates a cached kernel only when its own file changes, and the edge kernels
 # call each other across files (vision/edges/band_*.py -> band_kernels.py -> kernels.py):
 # caches older than the newest of those files are dropped (compiled again on first use).
-KERNELS := $(wildcard pipevision/vision/edges/kernels.py pipevision/vision/edges/band_*.py)
+KERNELS := $(wildcard pipevision/lens_kernel.py pipevision/vision/edges/kernels.py pipevision/vision/edges/band_*.py)
 numba-caches:
 	@newest=$$(ls -t $(KERNELS) | head -1); find pipevision -name '*.nb[ic]' ! -newer $$newest -delete
 

@@ -4,7 +4,8 @@
 - ``rational_polynomial`` (OpenCV CALIB_RATIONAL_MODEL): D = (k1, k2, p1, p2, k3, k4, k5, k6).
 - ``equidistant`` (cv2.fisheye, Kalibr "equidistant", ROS "equidistant"): D = (k1, k2, k3, k4).
 
-`distort` applies a model, `undistort` inverts it exactly (OpenCV's fixed-point iterations
+`distort` applies a model (`pipevision.lens_kernel`, compiled: the edge kernels call the same
+function), `undistort` inverts it exactly (OpenCV's fixed-point iterations
 finished and verified by Newton's method; nan where no inverse exists). `CameraModel` in
 `pipevision.camera` wraps these with the intrinsics.
 """
@@ -21,7 +22,11 @@ N_COEFFS = {"plumb_bob": 5, "rational_polynomial": 8, "equidistant": 4}  # len(D
 
 
 def radial_tangential(D: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """plumb_bob / rational_polynomial distortion of (N, 2) xy and its (N, 2, 2) Jacobian."""
+    """plumb_bob / rational_polynomial distortion of (N, 2) xy and its (N, 2, 2) Jacobian.
+
+    The distortion itself is `pipevision.lens_kernel.distort_point`'s, the edge kernels' too.
+    """
+    out = _distort_points(D, False, xy)
     k1, k2, p1, p2, k3 = D[:5]
     k4, k5, k6 = D[5:8] if D.size == 8 else (0.0, 0.0, 0.0)
     x, y = xy[:, 0], xy[:, 1]
@@ -29,9 +34,6 @@ def radial_tangential(D: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.nda
     num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
     den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
     g = num / den
-    xd = x * g + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-    yd = y * g + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-    out = np.column_stack([xd, yd])
     # dg / d(r2), then the chain rule through r2 = x^2 + y^2
     dg = (k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)) / den - num * (
         k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2)
@@ -42,6 +44,14 @@ def radial_tangential(D: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.nda
     J[:, 1, 0] = 2.0 * x * y * dg + 2.0 * p1 * x + 2.0 * p2 * y
     J[:, 1, 1] = g + 2.0 * y * y * dg + 6.0 * p1 * y + 2.0 * p2 * x
     return out, J
+
+
+def _distort_points(D: np.ndarray, fisheye: bool, xy: np.ndarray) -> np.ndarray:
+    # imported on first use: numba loads only where a lens is applied
+    from pipevision.lens_kernel import distort_points
+
+    D = np.ascontiguousarray(D, dtype=np.float64)
+    return distort_points(D, fisheye, np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2))
 
 
 def _theta_d(D: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -55,13 +65,7 @@ def _theta_d(D: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def distort(model: str, D: np.ndarray, xy: np.ndarray) -> np.ndarray:
     """Distorted normalised coordinates of (N, 2) undistorted ones (nan stays nan)."""
-    if model != "equidistant":
-        return radial_tangential(D, xy)[0]
-    r = np.hypot(xy[:, 0], xy[:, 1])
-    theta_d, _ = _theta_d(D, np.arctan(r))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        scale = np.where(r > 1e-15, theta_d / r, 1.0)  # theta_d / r -> 1 at the centre
-    return xy * scale[:, None]
+    return _distort_points(D, model == "equidistant", xy)
 
 
 @lru_cache(maxsize=32)

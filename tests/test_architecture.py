@@ -62,6 +62,7 @@ PACKAGE_OF: dict[str, str] = {
             "jit_cache",
             "json_types",
             "lens",
+            "lens_kernel",
             "output_lock",
             "package_data",
             "pipe_spec",

@@ -2,12 +2,12 @@
 
 The settings the compiled stages share travel as `Settings` (the `EdgeConfig` fields by
 name), an image as `Image` (with its `Lens`), their outcomes as `Outcome` (the reasons in
-words: `REASONS`). `distort` is the one lens model of the compiled code. `mask_points` gives
-the ROI pixels of the detection and of the tracked search, `mask_at` looks one pixel up in a
-mask or a box of one, `arange` is numpy's; `axis_frame` is the pipe's frame between two limbs,
-`box_extent` and `roi_fill` are the tracked search's band box and ROI test
-(`pipevision.vision.edges.band_search`). An axis frame `oa` is (6,) o, t, m: an origin, the
-direction along the pipe and the one across it [undistorted px].
+words: `REASONS`). `distort` applies the one lens model (`pipevision.lens_kernel`) to
+pixels. `mask_points` gives the ROI pixels of the detection and of the tracked search,
+`mask_at` looks one pixel up in a mask or a box of one, `arange` is numpy's; `axis_frame` is
+the pipe's frame between two limbs, `box_extent` and `roi_fill` are the tracked search's band
+box and ROI test (`pipevision.vision.edges.band_search`). An axis frame `oa` is (6,) o, t, m:
+an origin, the direction along the pipe and the one across it [undistorted px].
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
+
+from pipevision.lens_kernel import coefficients, distort_point
 
 
 class Outcome(IntEnum):
@@ -104,31 +106,14 @@ class Settings(NamedTuple):
 def distort(lens: Lens, xu: np.ndarray) -> np.ndarray:
     """(M, 2) distorted pixels of (M, 2) undistorted ones (K frame), the lens's model.
 
-    The models of `pipevision.lens` term for term: radial-tangential (k1, k2, p1, p2, k3[, k4,
-    k5, k6]) and equidistant (k1..k4 on theta = atan(r)).
+    The model is `pipevision.lens_kernel.distort_point`, the one `pipevision.lens` applies.
     """
-    D = lens.D
-    k1, k2, p1, p2 = D[0], D[1], D[2], D[3]  # (equidistant: its k1..k4)
-    k3 = D[4] if D.size > 4 else 0.0
-    k4, k5, k6 = (D[5], D[6], D[7]) if D.size == 8 else (0.0, 0.0, 0.0)
+    c = coefficients(lens.D)
     out = np.empty((xu.shape[0], 2))
     for i in range(xu.shape[0]):
         x = (xu[i, 0] - lens.cx) / lens.fx
         y = (xu[i, 1] - lens.cy) / lens.fy
-        if lens.fisheye:
-            r = math.hypot(x, y)
-            th = math.atan(r)
-            t2 = th * th
-            theta_d = th * (1.0 + t2 * (k1 + t2 * (k2 + t2 * (p1 + t2 * p2))))
-            g = theta_d / r if r > 1e-15 else 1.0
-            xd, yd = x * g, y * g
-        else:
-            r2 = x * x + y * y
-            num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-            den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
-            g = num / den
-            xd = x * g + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-            yd = y * g + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+        xd, yd = distort_point(c, lens.fisheye, x, y)
         out[i, 0] = lens.fx * xd + lens.cx
         out[i, 1] = lens.fy * yd + lens.cy
     return out
