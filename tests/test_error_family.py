@@ -41,10 +41,6 @@ ALLOWED = {
     ("io/bags/reader.py", "_unpadded", "ValueError"),
     # internal invariant: the band search is only given the frame its own box made
     ("vision/edges/band_search.py", "search_bands", "ValueError"),
-    # a processor plugin returning the wrong type: left to the typed contracts of issue 27
-    # (vision/frame.py is reworked there: a Processor returns a Detection)
-    ("vision/frame.py", "__call__", "TypeError"),
-    ("vision/frame.py", "as_processor", "TypeError"),
 }
 
 

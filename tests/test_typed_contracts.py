@@ -204,7 +204,7 @@ def test_the_pipeline_is_a_processor_and_a_stand_in_is_refused_unless_it_is_one(
     from pipevision.vision.processor import Processor
 
     process = pipeline_processor(Path(DEFAULT_CALIB))
-    assert isinstance(process, Processor) and process.cfg is not None and process.cfg.track
+    assert isinstance(process, Processor) and process.cfg is not None and process.cfg.track_pose
 
     def old_style(calib_dir: Path):  # a factory of a callable returning JSON
         return lambda frame: {"detected": False}

@@ -48,9 +48,11 @@ def mission_processor(calib_dir: Path, tracking: bool = True) -> Processor:
     """The pipeline as the in-process mission runs it (`PipelinePerception`), for `sim:` sources.
 
     The edge lines are tracked between frames (unless `tracking` is False) with the camera's
-    motion from the frames' `T_world_cam`; there is no end-pose tracker (`track` off): the
+    motion from the frames' `T_world_cam`; there is no end-pose tracker (`track_pose` off): the
     controller's grasp target filters the poses, as in `pipevision demo`.
     """
+    from pipevision.vision.line_tracking import LineTrackingConfig
     from pipevision.vision.pipeline import Pipeline, PipelineConfig
 
-    return Pipeline.from_calib(calib_dir, PipelineConfig(line_tracking=LineTrackingConfig(enabled=tracking)))
+    config = PipelineConfig(line_tracking=LineTrackingConfig(enabled=tracking))
+    return Pipeline.from_calib(calib_dir, config)
