@@ -12,9 +12,9 @@ from conftest import expected_T_cam_pipe, make_scene
 
 from pipevision.cli import main
 from pipevision.errors import CalibrationError, ImageError
-from pipevision.sim.render.conditions import get_condition
 from pipevision.sim.render.files import write_pair
 from pipevision.sim.render.renderer import Renderer
+from pipevision.sim.render.water import water_condition
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
 
@@ -51,7 +51,7 @@ def test_rendered_pairs_give_the_true_axis(rendered):
 
 
 def test_noise_free_renders_give_the_true_axis_within_a_tight_bound(sim_rig, robot):
-    cond = dataclasses.replace(get_condition("clear"), read_noise=0.0, full_well_e=1e9)
+    cond = dataclasses.replace(water_condition("clear"), read_noise=0.0, full_well_e=1e9)
     renderer = Renderer(sim_rig, cond, robot=robot)
     pipeline = Pipeline(sim_rig, robot=robot)
     for seed in (21, 22):
@@ -148,7 +148,7 @@ def test_images_of_the_wrong_size_are_refused(sim_rig, robot):
 
 def test_tracking_pipeline_reports_a_valid_track_after_two_hits(sim_rig, robot, rendered):
     pair, _ = rendered[2]
-    p = Pipeline(sim_rig, PipelineConfig(track=True), robot=robot)
+    p = Pipeline(sim_rig, PipelineConfig(track_pose=True), robot=robot)
     frame = StereoFrame(pair.left, pair.right, 0, gravity_cam=pair.truth.gravity_cam)
     states = [p.process(frame).track for _ in range(3)]
     assert [s.valid for s in states] == [False, True, True]

@@ -17,7 +17,7 @@ import pytest
 from conftest import make_scene, ray_cylinder_mask
 
 from pipevision.errors import ConfigError
-from pipevision.sim.render.conditions import WaterCondition
+from pipevision.sim.render.water import WaterCondition
 from pipevision.sim.render.materials import (
     F0_PLASTIC_IN_WATER,
     PIPE_COLOURS,

@@ -50,7 +50,7 @@ from pipevision.vision.frame import StereoFrame  # noqa: E402
 from pipevision.vision.image.detect2d import Detect2DConfig  # noqa: E402
 from pipevision.vision.image.roi import RoiConfig  # noqa: E402
 from pipevision.vision.pipeline import Pipeline, PipelineConfig  # noqa: E402
-from pipevision.vision.tracking import TrackingConfig  # noqa: E402
+from pipevision.vision.line_tracking import LineTrackingConfig  # noqa: E402
 
 WATERS = ("clear", "slightly_turbid", "night")
 FLOORS = ("tiles", "ripples")
@@ -86,14 +86,14 @@ def roi_modes() -> tuple[tuple[str, ...], str]:
 
 def pipelines(rig, robot, modes: tuple[str, ...], track: bool = False) -> dict[str, Pipeline]:
     """One pipeline per ROI mode, all other settings the defaults (track: line tracking on)."""
-    tracking = TrackingConfig(enabled=track)
+    tracking = LineTrackingConfig(enabled=track)
     if modes == ("colour",):
-        return {"colour": Pipeline(rig, PipelineConfig(tracking=tracking), robot=robot)}
+        return {"colour": Pipeline(rig, PipelineConfig(line_tracking=tracking), robot=robot)}
     out = {}
     for mode in modes:
         roi = dataclasses.replace(RoiConfig(), mode=mode)  # type: ignore[call-arg]
         d2 = dataclasses.replace(Detect2DConfig(), roi=roi)
-        out[mode] = Pipeline(rig, PipelineConfig(detect2d=d2, tracking=tracking), robot=robot)
+        out[mode] = Pipeline(rig, PipelineConfig(detect2d=d2, line_tracking=tracking), robot=robot)
     return out
 
 

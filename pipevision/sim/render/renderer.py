@@ -20,10 +20,10 @@ import numpy as np
 import open3d as o3d
 
 from pipevision.camera import CameraModel
+from pipevision.errors import ArgumentError
 from pipevision.housing import RefractiveCamera, RefractiveRig
 from pipevision.projection import convex_outline, fill_outlines, fov_box
 from pipevision.robot_protocol import RobotLike
-from pipevision.sim.render.conditions import WaterCondition, get_condition
 from pipevision.sim.render.imaging import expose, scatter_blur
 from pipevision.sim.render.lighting import light_arrays, shadow_mask
 from pipevision.sim.render.meshes import (
@@ -50,6 +50,7 @@ from pipevision.sim.render.truth import (
     Truth,
     make_truth,
 )
+from pipevision.sim.render.water import WaterCondition, water_condition
 from pipevision.stereo import StereoRig
 from pipevision.transforms import invert_T
 
@@ -105,7 +106,7 @@ class Renderer:
 
     Args:
         rig: the stereo rig (full-resolution camera models and their relative pose).
-        condition: a name in `CONDITIONS` or a `WaterCondition`.
+        condition: a name in `WATERS` or a `WaterCondition`.
         robot: the robot model giving T_vehicle_cam and the arm geometry (default: packaged URDF).
         binning: 1, or 2 for 2x2 binning (the output and `RenderedPair.rig` at half resolution).
         supersample: 2x2 rays on silhouette pixels (anti-aliased object edges).
@@ -125,14 +126,14 @@ class Renderer:
         housing: RefractiveRig | None = None,
     ) -> None:
         if binning not in (1, 2):
-            raise ValueError(f"binning must be 1 or 2, got {binning}")
+            raise ArgumentError(f"binning must be 1 or 2, got {binning}")
         check_lenses(rig, housing)
         if robot is None:
             from pipevision.robot import RobotModel
 
             robot = RobotModel.load()
         self.rig = rig
-        self.condition = get_condition(condition)
+        self.condition = water_condition(condition)
         self.robot = robot
         self.binning = binning
         self.supersample = supersample

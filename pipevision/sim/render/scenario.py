@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipevision.errors import ConfigError
 from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
 from pipevision.robot import Q_ARM_GRASP
 from pipevision.sim.render.clutter import random_clutter
@@ -91,7 +92,7 @@ def random_scene(
         q_arm = None if cfg.arm is None else np.array(ARM_POSTURES[cfg.arm])
         scene = Scene(floor=floor, pipes=(pipe,), T_world_vehicle=T_world_vehicle, q_arm=q_arm)
         return _dress(scene, rng, T_vehicle_cam, fov_xy, cfg)
-    raise RuntimeError("could not place a pipe in view in 200 draws: widen ScenarioConfig ranges")
+    raise ConfigError("could not place a pipe in view in 200 draws: widen ScenarioConfig ranges")
 
 
 def _scene_under_gripper(rng: np.random.Generator, cfg: ScenarioConfig) -> Scene:
