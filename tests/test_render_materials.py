@@ -17,7 +17,6 @@ import pytest
 from conftest import make_scene, ray_cylinder_mask
 
 from pipevision.errors import ConfigError
-from pipevision.sim.render.water import WaterCondition
 from pipevision.sim.render.materials import (
     F0_PLASTIC_IN_WATER,
     PIPE_COLOURS,
@@ -28,6 +27,7 @@ from pipevision.sim.render.materials import (
 from pipevision.sim.render.renderer import Renderer
 from pipevision.sim.render.scene import Cable, Floor, Pipe
 from pipevision.sim.render.truth import LABEL_CLUTTER, LABEL_FLOOR, LABEL_PIPE
+from pipevision.sim.render.water import WaterCondition
 
 AMBIENT, SUN = 0.4, 0.6
 SUN_DIR = np.array([0.25, -0.15, 1.0])  # direction the light travels (NED), the default's

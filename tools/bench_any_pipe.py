@@ -49,8 +49,8 @@ from pipevision.sim.render.scenario import ScenarioConfig, random_scene  # noqa:
 from pipevision.vision.frame import StereoFrame  # noqa: E402
 from pipevision.vision.image.detect2d import Detect2DConfig  # noqa: E402
 from pipevision.vision.image.roi import RoiConfig  # noqa: E402
-from pipevision.vision.pipeline import Pipeline, PipelineConfig  # noqa: E402
 from pipevision.vision.line_tracking import LineTrackingConfig  # noqa: E402
+from pipevision.vision.pipeline import Pipeline, PipelineConfig  # noqa: E402
 
 WATERS = ("clear", "slightly_turbid", "night")
 FLOORS = ("tiles", "ripples")
