@@ -117,7 +117,9 @@ def test_no_pipe_no_detection_and_the_reason(sim_rig, robot, renders):
     for d in (det.left, det.right):
         assert not d.found and d.lines is None
         assert d.diagnostics.stage == "roi" and d.diagnostics.reason.startswith("no ROI")
-        assert set(d.diagnostics.times_ms) == {"resize", "grey", "roi"}
+        # roi.mode "auto": the stereo height ROI was tried too, and says why it found nothing
+        assert set(d.diagnostics.times_ms) == {"resize", "grey", "roi", "shape"}
+        assert "; shape: no shape ROI" in d.diagnostics.reason
 
 
 def test_edge_stage_reports_why(renders, sim_rig):

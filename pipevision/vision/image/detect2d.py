@@ -1,12 +1,11 @@
 """The 2D half of the vision pipeline: pipe contour lines in each image of a stereo pair.
 
 Per image: resize to the ROI resolution (half, as MARIS' binning), grey-world gains there,
-the HSV ROI with the arm removed, then the limbs and terminals at full resolution in thin
-bands around the coarse edges (`pipevision.vision.edges.find`; its numba kernels and undistortion
-table are loaded when a detector is built). Per pair: the arm mask of each camera from the
-joint state (`pipevision.vision.image.armmask`), then both images. Every stage's time is
-measured and
-the stage that found nothing says why (`Diagnostics`).
+the ROI with the arm removed (HSV band, or stereo height: `roi_modes`), then the limbs and
+terminals at full resolution in thin bands around the coarse edges (`edges.find`; its numba
+kernels and undistortion table are loaded when a detector is built). Per pair: the arm mask of
+each camera from the joint state (`armmask`), then both images. Every stage's time is measured
+and the stage that found nothing says why (`Diagnostics`).
 
 Output lines are in each camera's UNDISTORTED pixel frame of its own K, signed with the pipe
 on their positive side: the plane through that camera's centre is K^T l, in that camera's
@@ -36,7 +35,9 @@ from pipevision.vision.edges.profiles import SearchFrame, undistortion_table
 from pipevision.vision.edges.profiles import warm_up as _warm_up_edge_kernels
 from pipevision.vision.image.armmask import ArmMaskConfig, ArmMasker
 from pipevision.vision.image.color import GreyWorldConfig, apply_gains, grey_world_gains
-from pipevision.vision.image.roi import RoiConfig, RoiResult, find_roi
+from pipevision.vision.image.roi import RoiConfig, RoiResult, find_roi, roi_from_band
+from pipevision.vision.image.roi_modes import colour_free_pass, roi_box_has, tracked_roi
+from pipevision.vision.image.shape_roi import ShapeRoiConfig, ShapeRoiFinder
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,7 @@ class Detect2DConfig:
     roi: RoiConfig = field(default_factory=RoiConfig)
     edges: EdgeConfig = field(default_factory=EdgeConfig)
     arm: ArmMaskConfig = field(default_factory=ArmMaskConfig)
+    shape: ShapeRoiConfig = field(default_factory=ShapeRoiConfig)  # colour-free ROI (roi.mode)
     roi_scale: float = 0.5  # resolution of the grey-world, ROI and mask stages (MARIS: 0.5)
 
     def __post_init__(self) -> None:
@@ -63,7 +65,8 @@ class Diagnostics:
     gains: np.ndarray  # (3,) grey-world gains (B, G, R)
     n_blobs: int  # ROI candidates
     blob_index: int  # the candidate that gave the lines (-1: none)
-    times_ms: dict[str, float]  # per stage wall time [ms]: resize, grey, roi, edges
+    times_ms: dict[str, float]  # per stage wall time [ms]: resize, grey, roi, (shape,) edges
+    roi_mode: str = "colour"  # the ROI the lines came from: "colour" or "shape" (stereo height)
 
 
 @dataclass(frozen=True)
@@ -105,11 +108,6 @@ def _warm_up_kernels() -> None:
         _WARM.append(True)
 
 
-def roi_box_has(mask: np.ndarray | None) -> bool:
-    """True when a (cropped) bool mask has a set pixel."""
-    return mask is not None and bool(cv2.countNonZero(mask.view(np.uint8)))
-
-
 class PipeDetector2D:
     """Finds the pipe's lines in the images of one camera.
 
@@ -126,15 +124,21 @@ class PipeDetector2D:
         _warm_up_kernels()
         undistortion_table(camera, round(self.roi_camera.width / camera.width, 6))
         self._grey_sparse = replace(self.cfg.grey, stride_px=1)
+        self.shape_edges = replace(self.cfg.edges, min_chroma=self.cfg.shape.edge_min_chroma)
         self._gain_index: tuple[np.ndarray, np.ndarray] | None = None
+        self.tracked_roi = "colour"  # the ROI ("colour", "shape") of the last lines detected
 
-    def detect(self, bgr: np.ndarray, arm_mask: np.ndarray | None = None) -> Detection2D:
+    def detect(
+        self, bgr: np.ndarray, arm_mask: np.ndarray | None = None, band: np.ndarray | None = None
+    ) -> Detection2D:
         """Detect the pipe in one raw (distorted) BGR image.
 
         Args:
             bgr: (H, W, 3) uint8 image of this camera at full resolution.
             arm_mask: optional bool arm mask with its margin, at ROI resolution (preferred,
                 `roi_camera`'s size) or at full resolution.
+            band: (h, w) uint8 ROI-resolution band of a colour-free ROI (`shape_roi`) used
+                instead of the hue band, with the edge stage's `shape.edge_min_chroma`.
 
         Raises:
             ImageError: the image or mask does not have the camera's size.
@@ -151,16 +155,23 @@ class PipeDetector2D:
         gains = grey_world_gains(small, self.cfg.grey, None if arm is None else ~arm)
         restored = apply_gains(small, gains)
         t2 = time.perf_counter()
-        roi = find_roi(restored, self.cfg.roi, arm)
+        edges, kind = self.cfg.edges, "colour"
+        if band is None:
+            roi = find_roi(restored, self.cfg.roi, arm)
+        else:
+            roi = roi_from_band(band.copy(), self.cfg.roi, arm, what="stereo height ROI")
+            edges, kind = self.shape_edges, "shape"
         t3 = time.perf_counter()
         times.update(resize=(t1 - t0) * 1e3, grey=(t2 - t1) * 1e3, roi=(t3 - t2) * 1e3)
         if not roi.found:
-            diag = Diagnostics("roi", roi.reason, gains, 0, -1, times)
+            diag = Diagnostics("roi", roi.reason, gains, 0, -1, times, kind)
             return Detection2D(None, roi, diag)
         hulls = [b.hull for b in roi.blobs]
-        res = find_pipe_lines(bgr, gains, cam, roi.mask, hulls, arm, self.cfg.edges)
+        res = find_pipe_lines(bgr, gains, cam, roi.mask, hulls, arm, edges)
         times["edges"] = (time.perf_counter() - t3) * 1e3
-        diag = Diagnostics("edges", res.reason, gains, len(roi.blobs), res.blob_index, times)
+        diag = Diagnostics("edges", res.reason, gains, len(roi.blobs), res.blob_index, times, kind)
+        if res.lines is not None:  # tracking follows them in the same kind of ROI
+            self.tracked_roi = kind
         return Detection2D(res.lines, roi, diag)
 
     def track(
@@ -173,13 +184,11 @@ class PipeDetector2D:
     ) -> Detection2D:
         """Search the pipe only near its predicted lines (`pipevision.vision.edges.band_search`).
 
-        Nothing outside the bands' bounding box is read: the colour restoration, the ROI and
-        the arm mask are computed on the box only, and the result's `roi` is the box's (its
-        masks placed by `RoiResult.origin`). `gains` are the grey-world gains to apply (the
-        sequence passes those of the camera's last full-frame detection: a box full of yellow
-        pipe would bias gains of its own); None: from a sparse sample of the whole image
-        (every 8th full-resolution pixel, the arm left out). `diagnostics.stage` is "track";
-        `reason` says why the tracked search failed (the caller then runs `detect`).
+        Only the bands' bounding box is read: colour restoration, ROI (of the kind the lines
+        were detected in, `roi_modes.tracked_roi`) and arm mask; the result's `roi` is the
+        box's (placed by `RoiResult.origin`). `gains`: the grey-world gains to apply (those of
+        the last full-frame detection: a box full of pipe would bias its own); None: from
+        every 8th pixel, the arm left out. `reason` says why the search failed.
 
         Raises:
             ImageError: the image or mask does not have the camera's size.
@@ -198,9 +207,8 @@ class PipeDetector2D:
             empty = np.zeros((rc.height, rc.width), bool)
             times["resize"] = (time.perf_counter() - t0) * 1e3
             roi = RoiResult(empty, empty, (), "prediction leaves the image")
-            return Detection2D(
-                None, roi, Diagnostics("track", roi.reason, np.ones(3), 0, -1, times)
-            )
+            diag = Diagnostics("track", roi.reason, np.ones(3), 0, -1, times)
+            return Detection2D(None, roi, diag)
         x0, y0, x1, y1 = box
         f = cam.width / rc.width
         X0, Y0 = int(round(x0 * f)), int(round(y0 * f))
@@ -215,7 +223,10 @@ class PipeDetector2D:
         arm_box = None if arm is None else np.ascontiguousarray(arm[y0:y1, x0:x1])
         if not roi_box_has(arm_box):
             arm_box = None
-        roi_box = find_roi(restored, cfg.roi, arm_box, shape_stats=False)
+        lut_box = undistortion_table(cam, round(scale, 6))[y0:y1, x0:x1]
+        kind = "shape" if cfg.roi.mode == "shape" else self.tracked_roi
+        roi_box = tracked_roi(restored, cfg.roi, arm_box, pred, lut_box, kind)
+        edges = self.shape_edges if kind == "shape" else edges
         shift = np.array([x0, y0])
         blobs = tuple(
             replace(b, hull=(b.hull + shift).astype(np.int32), centroid=b.centroid + shift)
@@ -226,9 +237,9 @@ class PipeDetector2D:
         roi = RoiResult(roi_box.band, roi_box.mask, blobs, roi_box.reason, (x0, y0), size)
         t3 = time.perf_counter()
         times.update(resize=(t1 - t0) * 1e3, grey=(t2 - t1) * 1e3, roi=(t3 - t2) * 1e3)
-        if not roi.found:
+        if not roi.found and (kind == "colour" or roi.reason is not None):
             reason = f"ROI test: {roi.reason} in the band box"
-            return Detection2D(None, roi, Diagnostics("track", reason, gains, 0, -1, times))
+            return Detection2D(None, roi, Diagnostics("track", reason, gains, 0, -1, times, kind))
         # the arm matters only where the search looks: no arm in the box, no arm tests (the
         # arm's neighbourhood `arm_near` is only for the detection's blob outlines)
         arm_in_box = None if arm is None or arm_box is None else self._box_only(arm, box)
@@ -237,14 +248,13 @@ class PipeDetector2D:
         lut = undistortion_table(cam, round(scale, 6))
         res = search_bands(frame, pred, box, lut, edges, band)
         times["edges"] = (time.perf_counter() - t3) * 1e3
-        diag = Diagnostics("track", res.reason, gains, len(roi.blobs), res.blob_index, times)
+        diag = Diagnostics("track", res.reason, gains, len(roi.blobs), res.blob_index, times, kind)
         return Detection2D(res.lines, roi, diag)
 
     @staticmethod
     def _box_only(mask: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
         """A copy of a ROI-resolution mask, cleared outside the box."""
-        x0, y0, x1, y1 = box
-        out = np.zeros(mask.shape, bool)
+        out, (x0, y0, x1, y1) = np.zeros(mask.shape, bool), box
         out[y0:y1, x0:x1] = mask[y0:y1, x0:x1]
         return out
 
@@ -335,6 +345,8 @@ class StereoDetector2D:
             PipeDetector2D(rig.right, self.cfg),
         )
         self.masker = None if robot is None else ArmMasker(robot, self.cfg.arm, T_base_cam)
+        colour = self.cfg.roi.mode == "colour"  # the stereo height ROI not needed
+        self.shape = None if colour else ShapeRoiFinder(rig, self.cfg.roi_scale, self.cfg.shape)
         self._T_cam_camx = (np.eye(4), rig.T_left_right)
         self._masks: tuple[tuple[bytes, bytes | None], tuple[np.ndarray, np.ndarray]] | None = None
 
@@ -369,12 +381,18 @@ class StereoDetector2D:
         q_arm: np.ndarray | None = None,
         q_fingers: np.ndarray | float | None = None,
     ) -> StereoDetection2D:
-        """Detect the pipe in both raw images; the arm is masked when q_arm is given."""
+        """Both raw images' lines (the arm masked when q_arm is given), by `roi_modes`."""
         t0 = time.perf_counter()
         masks: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
         if q_arm is not None and self.masker is not None:
             masks = self.arm_masks(q_arm, q_fingers)
         arm_ms = (time.perf_counter() - t0) * 1e3
-        dl = self.detectors[0].detect(left, masks[0])
-        dr = self.detectors[1].detect(right, masks[1])
-        return StereoDetection2D(dl, dr, arm_ms, masks)
+        dets: list[Detection2D | None] = [None, None]
+        if self.cfg.roi.mode != "shape":
+            pairs = zip(self.detectors, (left, right), masks, strict=True)
+            dets = [d.detect(img, m) for d, img, m in pairs]
+        if self.shape is not None and not all(d is not None and d.found for d in dets):
+            dets = colour_free_pass(self.detectors, self.shape.find(left, right), masks, dets,
+                                    (left, right))  # fmt: skip
+        assert dets[0] is not None and dets[1] is not None
+        return StereoDetection2D(dets[0], dets[1], arm_ms, masks)

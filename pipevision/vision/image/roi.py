@@ -28,6 +28,10 @@ from pipevision.errors import ConfigError, ImageError
 #: Hue units per 360 deg on each scale.
 HUE_SCALES = {"full": 256.0, "half": 180.0, "deg": 360.0}
 
+#: ROI modes: the hue band only, the stereo height only (`shape_roi`), or the band first and
+#: the height in an image where the band's ROI gave no limb pair (docs/detection.md).
+ROI_MODES = ("colour", "shape", "auto")
+
 
 def hue_to_full(hue: float, scale: str) -> float:
     """A hue on `scale` expressed on OpenCV's HSV_FULL scale (0-255 for 0-360 deg)."""
@@ -38,7 +42,10 @@ def hue_to_full(hue: float, scale: str) -> float:
 
 @dataclass(frozen=True)
 class RoiConfig:
-    """The yellow band and the mask clean-up, in pixels of the image the ROI is computed on."""
+    """The yellow band and the mask clean-up, in pixels of the image the ROI is computed on.
+
+    A band with `hue_min > hue_max` wraps through hue 0 (red: 240-10 on "full").
+    """
 
     hue_scale: str = "full"  # scale of hue_min / hue_max: "full" (0-255), "half" (0-179), "deg"
     hue_min: float = 12.0  # lower hue bound (17 deg); MARIS: 22 on "full"
@@ -51,8 +58,12 @@ class RoiConfig:
     min_area_px: float = 120.0  # drop blobs whose hull is smaller than this [px^2]
     min_support: float = 0.4  # drop blobs whose in-band pixels fill less of the hull than this
     max_blobs: int = 3  # keep at most this many candidates, best first
+    # "colour" (the band), "shape" (stereo height, any colour), "auto" (band, then height)
+    mode: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.mode not in ROI_MODES:
+            raise ConfigError(f"roi.mode {self.mode!r} unknown; expected one of {ROI_MODES}")
         if self.hue_scale not in HUE_SCALES:
             raise ConfigError(
                 f"hue_scale {self.hue_scale!r} unknown; expected one of {tuple(HUE_SCALES)}"
@@ -161,7 +172,21 @@ def find_roi(
         The `RoiResult`; `reason` says why no blob was kept.
     """
     cfg = cfg or RoiConfig()
-    band = band_mask(bgr, cfg)
+    return roi_from_band(band_mask(bgr, cfg), cfg, arm_mask, shape_stats)
+
+
+def roi_from_band(
+    band: np.ndarray,
+    cfg: RoiConfig | None = None,
+    arm_mask: np.ndarray | None = None,
+    shape_stats: bool = True,
+    what: str = "HSV band",
+) -> RoiResult:
+    """`find_roi` of a given (h, w) uint8 0/255 band (colour or stereo height); `band` is modified.
+
+    `what` names the band in the reason ("no ROI: 12 px in the HSV band").
+    """
+    cfg = cfg or RoiConfig()
     h, w = band.shape
     if arm_mask is not None:
         arm = np.asarray(arm_mask, dtype=bool)
@@ -171,7 +196,7 @@ def find_roi(
     empty = np.zeros((h, w), bool)
     n_band = int(cv2.countNonZero(band))
     if n_band < cfg.min_area_px * cfg.min_support:
-        return RoiResult(band > 0, empty, (), f"no ROI: {n_band} px in the HSV band")
+        return RoiResult(band > 0, empty, (), f"no ROI: {n_band} px in the {what}")
     # The vote, the closing and the contours only see the band's bounding box plus a margin
     # wider than the blur and closing kernels: outside it the band is empty, so the result is
     # the same as over the whole image (the crop reaches the image border where that is near).
@@ -206,7 +231,7 @@ def find_roi(
         reason = (
             f"no ROI: {len(contours)} regions, {n_small} smaller than {cfg.min_area_px:g} px^2, "
             f"{n_sparse} with in-band support below {cfg.min_support:g}"
-        )
+        ) + ("" if what == "HSV band" else f" ({what})")
         return RoiResult(band > 0, empty, (), reason)
     blobs.sort(key=lambda b: -b.support_px)
     kept = tuple(blobs[: cfg.max_blobs])

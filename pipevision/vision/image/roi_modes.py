@@ -1,0 +1,89 @@
+"""The ROI modes (`RoiConfig.mode`): which region each image's edge search starts from.
+
+- "colour": the hue band (`roi.find_roi`), MARIS' fast path;
+- "shape": the stereo height ROI (`shape_roi.ShapeRoiFinder`), any colour;
+- "auto" (default): the hue band, then, in an image where it gave no limb pair, the stereo
+  height ROI of the pair.
+
+A tracked image (`PipeDetector2D.track`) keeps the kind of ROI its lines were detected in:
+the hue band in the band box after a colour detection (as before: a pipe that leaves the
+view leaves the band empty, and the track ends), the predicted pipe itself
+(`shape_roi.predicted_pipe_mask`) with the colour-free edge test after a stereo height one
+(the pair's axis test then ends a track the edges no longer support).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+
+from pipevision.vision.edges.band_search import PredictedLines
+from pipevision.vision.image.roi import RoiConfig, RoiResult, find_roi
+from pipevision.vision.image.shape_roi import ShapeRoi, predicted_pipe_mask
+
+if TYPE_CHECKING:
+    from pipevision.vision.image.detect2d import Detection2D, PipeDetector2D
+
+
+def roi_box_has(mask: np.ndarray | None) -> bool:
+    """True when a (cropped) bool mask has a set pixel."""
+    return mask is not None and bool(cv2.countNonZero(mask.view(np.uint8)))
+
+
+def colour_free_pass(
+    detectors: tuple[PipeDetector2D, PipeDetector2D],
+    shape: ShapeRoi,
+    masks: tuple[np.ndarray | None, np.ndarray | None],
+    dets: list[Detection2D | None],
+    images: tuple[np.ndarray, np.ndarray],
+) -> list[Detection2D | None]:
+    """The pair's images without lines (None: not tried) searched in the stereo height ROI.
+
+    The ROI's time (`shape.ms`) is split between the two images' `times_ms["shape"]`; the
+    reason of an image still without lines names both ROIs' failures.
+    """
+    out: list[Detection2D | None] = []
+    bands = (shape.left, shape.right)
+    for det, img, m, d, band in zip(detectors, images, masks, dets, bands, strict=True):
+        if d is not None and d.found:
+            out.append(d)
+            continue
+        rc = det.roi_camera
+        empty = np.zeros((rc.height, rc.width), np.uint8)
+        new = det.detect(img, m, empty if band is None else band)
+        why = new.diagnostics.reason if shape.reason is None else shape.reason
+        if d is not None:
+            why = f"{d.diagnostics.reason}; shape: {why}"
+        times = {**new.diagnostics.times_ms, "shape": shape.ms / 2.0}
+        diag = replace(new.diagnostics, reason=None if new.found else why, times_ms=times)
+        out.append(replace(new, diagnostics=diag))
+    return out
+
+
+def tracked_roi(
+    restored: np.ndarray,
+    cfg: RoiConfig,
+    arm_box: np.ndarray | None,
+    pred: PredictedLines,
+    lut_box: np.ndarray,
+    kind: str,
+) -> RoiResult:
+    """The ROI of a tracked band box: the hue band ("colour"), or the predicted pipe ("shape").
+
+    Args:
+        restored: (h, w, 3) uint8 colour-restored box at ROI resolution.
+        cfg: the ROI settings (`mode` decides).
+        arm_box: (h, w) bool arm pixels of the box, or None.
+        pred: the predicted lines.
+        lut_box: (h, w, 2) undistorted full-resolution pixels of the box's pixels.
+        kind: the ROI the tracked lines were detected in.
+    """
+    if kind == "colour":
+        return find_roi(restored, cfg, arm_box, shape_stats=False)
+    m = predicted_pipe_mask(pred, lut_box)
+    if arm_box is not None:
+        m &= ~arm_box
+    return RoiResult(m, m, (), None if m.any() else "no predicted pipe in the box")

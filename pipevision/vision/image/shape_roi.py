@@ -1,0 +1,287 @@
+"""Colour-free region of interest: what stands 2-30 cm above the floor, seen by both cameras.
+
+The pipe's colour is the user's (yellow, grey PVC, black HDPE, faded, grown over); its shape is
+not: a cylinder of the known radius lying on (or just above) a floor. This stage finds it by
+stereo height, not by hue (docs/detection.md, "ROI modes"):
+
+1. both raw images resized to a small rectified pair (`ShapeRoiConfig.width_px` wide, the
+   rig's own rectification, `StereoRig.rectify`), converted to grey;
+2. dense disparity by OpenCV's semi-global matcher (`cv2.StereoSGBM`), over the disparities of
+   `min_range_m`..`max_range_m`;
+3. the floor: the dominant plane of the valid 3D points, by RANSAC and a least-squares refit
+   on its inliers (no floor plane, or too few of the points on it: no ROI);
+4. the pixels `min_height_m`..`max_height_m` above that plane (towards the camera), opened,
+   split into connected regions, kept when they are long and about a pipe across
+   (`min_elongation`, `width_m`: their width in metres at their own depth);
+5. each kept region eroded by `erode_px` (the matcher spreads a near object's disparity onto
+   its background by about half its block) and carried into each camera's raw ROI-resolution
+   image: the left one through the rectification's inverse (a lookup built once), the right
+   one shifted by each pixel's disparity first.
+
+The edge stage then looks for the limbs around these regions as it does around a colour blob
+(`detect2d`); its material test (`EdgeConfig.min_chroma`) is set to `edge_min_chroma` there,
+since an achromatic pipe's edge changes the brightness only.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+
+from pipevision.errors import ConfigError
+from pipevision.stereo import Rectification, StereoRig
+from pipevision.vision.edges.band_search import PredictedLines
+
+
+@dataclass(frozen=True)
+class ShapeRoiConfig:
+    """Settings of the stereo-height ROI (lengths in metres, pixels of the disparity pair)."""
+
+    width_px: int = 256  # width of the rectified pair the disparity is computed on [px]
+    min_range_m: float = 0.7  # nearest point the disparity search covers [m]
+    max_range_m: float = 5.0  # farthest point it covers (the floor beyond is not used) [m]
+    block_px: int = 3  # matcher block size (odd) [px]
+    matcher: str = "sgbm"  # "sgbm" (cv2.StereoSGBM, 3-way) or "bm" (cv2.StereoBM, faster)
+    uniqueness: int = 10  # SGBM uniqueness ratio [%]
+    plane_tol_m: float = 0.015  # a floor point lies this close to the plane [m]
+    ransac_iters: int = 60  # RANSAC draws of the floor plane
+    min_floor_fraction: float = 0.3  # the floor must hold this fraction of the valid points
+    min_height_m: float = 0.03  # a pipe pixel stands at least this far above the floor [m]
+    # ... and this many disparity errors [px] above it (the height's noise grows as Z^2)
+    noise_px: float = 0.6
+    max_height_m: float = 0.30  # ... and at most this far [m]
+    min_elongation: float = 2.5  # length / width of a region (principal axes)
+    width_m: tuple[float, float] = (0.04, 0.30)  # a region's width across its axis [m]
+    min_area_px: int = 40  # smallest region, in pixels of the disparity pair
+    erode_px: int = 2  # erosion of a kept region, in pixels of the disparity pair
+    max_regions: int = 3  # keep at most this many regions, largest first
+    edge_min_chroma: float = 0.0  # the edge stage's `min_chroma` around a shape ROI
+
+    def __post_init__(self) -> None:
+        if self.width_px < 64:
+            raise ConfigError(f"shape.width_px must be >= 64, got {self.width_px}")
+        if not 0.0 < self.min_range_m < self.max_range_m:
+            raise ConfigError(
+                f"shape ranges must satisfy 0 < min_range_m < max_range_m, got "
+                f"{self.min_range_m}, {self.max_range_m}"
+            )
+        if self.matcher not in ("sgbm", "bm"):
+            raise ConfigError(f"shape.matcher must be 'sgbm' or 'bm', got {self.matcher!r}")
+        if self.block_px < 1 or self.block_px % 2 == 0:
+            raise ConfigError(f"shape.block_px must be odd and positive, got {self.block_px}")
+        if not 0.0 <= self.min_height_m < self.max_height_m:
+            raise ConfigError(
+                f"shape heights must satisfy 0 <= min_height_m < max_height_m, got "
+                f"{self.min_height_m}, {self.max_height_m}"
+            )
+
+
+@dataclass(frozen=True)
+class ShapeRoi:
+    """The colour-free ROI of one pair: a band per camera at ROI resolution, or why none."""
+
+    left: np.ndarray | None  # (h, w) uint8 0/255 in the left raw ROI-resolution image
+    right: np.ndarray | None  # (h, w) uint8 0/255 in the right one
+    reason: str | None  # None when a region was kept
+    floor: np.ndarray | None  # (4,) plane (n, c) in `rect`, n . X + c = height [m]
+    n_regions: int  # regions kept
+    ms: float = 0.0  # wall time of the search [ms]
+
+
+class ShapeRoiFinder:
+    """Stereo-height ROI of a rig's pairs (the maps and the matcher are built once).
+
+    Args:
+        rig: the full-resolution rig.
+        roi_scale: resolution of the ROI images the bands are returned at (as `Detect2DConfig`).
+        cfg: settings.
+    """
+
+    def __init__(self, rig: StereoRig, roi_scale: float, cfg: ShapeRoiConfig | None = None):
+        self.cfg = cfg = cfg or ShapeRoiConfig()
+        s = min(1.0, cfg.width_px / rig.left.width)
+        self.scale = s
+        small = rig.scaled(s)
+        self.size = small.left.size
+        rect = small.rectify(alpha=0.0)
+        (self._lx, self._ly), (self._rx, self._ry) = rect.maps()
+        self.f = float(rect.P1[0, 0])
+        self.baseline = rect.baseline
+        self.Q = np.array(rect.Q, np.float32)
+        d_max = self.f * self.baseline / cfg.min_range_m
+        d_min = max(0, int(np.floor(self.f * self.baseline / cfg.max_range_m)))
+        n_disp = int(np.ceil((d_max - d_min) / 16.0)) * 16
+        self.d_min = d_min
+        self.pad = d_min + n_disp  # SGBM leaves this many left columns without a disparity
+        b = cfg.block_px
+        self.sgbm: cv2.StereoMatcher
+        if cfg.matcher == "bm":
+            bm = cv2.StereoBM.create(numDisparities=n_disp, blockSize=max(b, 5))
+            bm.setMinDisparity(d_min)
+            bm.setTextureThreshold(3)
+            bm.setUniquenessRatio(cfg.uniqueness)
+            bm.setSpeckleWindowSize(50)
+            bm.setSpeckleRange(2)
+            self.sgbm = bm
+        else:
+            self.sgbm = cv2.StereoSGBM.create(
+                minDisparity=d_min, numDisparities=n_disp, blockSize=b, P1=8 * b * b,
+                P2=32 * b * b, disp12MaxDiff=1, uniquenessRatio=cfg.uniqueness,
+                speckleWindowSize=50, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+            )  # fmt: skip
+        self._maps_back(rig, rect, roi_scale, s)
+
+    def _maps_back(self, rig: StereoRig, rect: Rectification, roi_scale: float, s: float) -> None:
+        """Where each raw ROI-resolution pixel falls in the rectified pair."""
+        roi = rig.scaled(roi_scale)
+        self.roi_size = roi.left.size
+        w, h = self.roi_size
+        u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+        uv = np.column_stack([u.ravel(), v.ravel()])
+        uv_s = (uv + 0.5) * (s / roi_scale) - 0.5  # pixel-centre convention of `scaled`
+        self._back = []
+        for side in ("left", "right"):
+            p = rect.rectify_points(uv_s, side).astype(np.float32)
+            p = np.nan_to_num(p, nan=-1.0)
+            self._back.append((p[:, 0].reshape(h, w).copy(), p[:, 1].reshape(h, w).copy()))
+        self._rng = np.random.default_rng(0)
+
+    def find(self, left_bgr: np.ndarray, right_bgr: np.ndarray) -> ShapeRoi:
+        """The ROI bands of one raw (distorted) pair at full (or any) resolution."""
+        t0 = time.perf_counter()
+        res = self._find(left_bgr, right_bgr)
+        return replace(res, ms=(time.perf_counter() - t0) * 1e3)
+
+    def _find(self, left_bgr: np.ndarray, right_bgr: np.ndarray) -> ShapeRoi:
+        cfg = self.cfg
+        gl = self._grey_rect(left_bgr, self._lx, self._ly)
+        gr = self._grey_rect(right_bgr, self._rx, self._ry)
+        pad = self.pad
+        gl = cv2.copyMakeBorder(gl, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+        gr = cv2.copyMakeBorder(gr, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+        disp = self.sgbm.compute(gl, gr)[:, pad:].astype(np.float32) / 16.0
+        valid = disp > self.d_min
+        if int(valid.sum()) < 200:
+            why = f"no shape ROI: {int(valid.sum())} px of disparity"
+            return ShapeRoi(None, None, why, None, 0)
+        P = cv2.reprojectImageTo3D(disp, self.Q)
+        pts = P[valid].astype(float)
+        plane, frac = self._floor(pts)
+        if plane is None or frac < cfg.min_floor_fraction:
+            why = f"no shape ROI: no floor plane ({frac:.0%} of the points on the best one)"
+            return ShapeRoi(None, None, why, plane, 0)
+        height: np.ndarray = np.zeros(disp.shape, np.float32)  # no disparity: taken for floor
+        height[valid] = (pts @ plane[:3] + plane[3]).astype(np.float32)
+        # the matcher's sub-pixel steps stripe the floor's height: averaged over a few pixels
+        height = cv2.GaussianBlur(height, (0, 0), 1.0)
+        z = np.where(valid, P[..., 2], 0.0)
+        floor_min = np.maximum(cfg.min_height_m, cfg.noise_px * z * z / (self.f * self.baseline))
+        raised = valid & (height > floor_min) & (height < cfg.max_height_m)
+        kept = self._regions(raised.astype(np.uint8), P[..., 2])
+        if not kept:
+            return ShapeRoi(None, None, "no shape ROI: nothing long stands above the floor",
+                            plane, 0)  # fmt: skip
+        mask: np.ndarray = np.zeros(disp.shape, np.uint8)
+        for lab in kept:
+            mask[lab] = 255
+        if cfg.erode_px > 0:
+            k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * cfg.erode_px + 1,) * 2)
+            mask = cv2.erode(mask, k)
+        right = self._to_right(mask, disp)
+        bl = cv2.remap(mask, *self._back[0], cv2.INTER_NEAREST)
+        br = cv2.remap(right, *self._back[1], cv2.INTER_NEAREST)
+        return ShapeRoi(bl, br, None, plane, len(kept))
+
+    def _grey_rect(self, bgr: np.ndarray, mx: np.ndarray, my: np.ndarray) -> np.ndarray:
+        w, h = self.size
+        grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+        if grey.shape[1] != w or grey.shape[0] != h:
+            grey = cv2.resize(grey, (w, h), interpolation=cv2.INTER_AREA)
+        return cv2.remap(grey, mx, my, cv2.INTER_LINEAR)
+
+    def _floor(self, pts: np.ndarray) -> tuple[np.ndarray | None, float]:
+        """(4,) plane (unit n towards the camera, c) and the fraction of points on it."""
+        cfg = self.cfg
+        n_pts = len(pts)
+        sample = pts[self._rng.integers(0, n_pts, min(n_pts, 800))]
+        tri = sample[self._rng.integers(0, len(sample), (cfg.ransac_iters, 3))]
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        norm = np.linalg.norm(n, axis=1)
+        ok = norm > 1e-9
+        if not ok.any():
+            return None, 0.0
+        n = n[ok] / norm[ok, None]
+        c = -np.einsum("ij,ij->i", n, tri[ok, 0])
+        counts = (np.abs(sample @ n.T + c) < cfg.plane_tol_m).sum(axis=0)
+        best = int(np.argmax(counts))
+        inl = sample[np.abs(sample @ n[best] + c[best]) < cfg.plane_tol_m]
+        if len(inl) < 10:
+            return None, 0.0
+        centre = inl.mean(axis=0)
+        normal = np.linalg.svd(inl - centre, full_matrices=False)[2][2]
+        cc = -float(normal @ centre)
+        if cc < 0:  # the camera (the origin) on the positive side
+            normal, cc = -normal, -cc
+        frac = float(np.mean(np.abs(pts @ normal + cc) < cfg.plane_tol_m))
+        return np.append(normal, cc), frac
+
+    def _regions(self, raised: np.ndarray, depth: np.ndarray) -> list[np.ndarray]:
+        """Bool masks of the long, pipe-wide regions of `raised`, largest first."""
+        cfg = self.cfg
+        raised = cv2.morphologyEx(raised, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(raised, connectivity=8)
+        order = np.argsort(-stats[1:, cv2.CC_STAT_AREA]) + 1
+        kept = []
+        for i in order[: 4 * cfg.max_regions]:
+            if stats[i, cv2.CC_STAT_AREA] < cfg.min_area_px:
+                break
+            sel = labels == i
+            vs, us = np.nonzero(sel)
+            cov = np.cov(np.vstack([us, vs]).astype(float))
+            ev = np.sort(np.linalg.eigvalsh(cov))
+            if ev[0] <= 0 or np.sqrt(ev[1] / ev[0]) < cfg.min_elongation:
+                continue
+            z = float(np.median(depth[sel]))
+            width_m = np.sqrt(12.0 * ev[0]) * z / self.f
+            if not cfg.width_m[0] <= width_m <= cfg.width_m[1]:
+                continue
+            kept.append(sel)
+            if len(kept) == cfg.max_regions:
+                break
+        return kept
+
+    def _to_right(self, mask: np.ndarray, disp: np.ndarray) -> np.ndarray:
+        """The left-rectified `mask` moved into the right rectified image by its disparity."""
+        vs, us = np.nonzero(mask)
+        ur = np.round(us - disp[vs, us]).astype(int)
+        ok = (ur >= 0) & (ur < mask.shape[1])
+        out = np.zeros_like(mask)
+        out[vs[ok], ur[ok]] = 255
+        return cv2.morphologyEx(out, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+
+
+def predicted_pipe_mask(pred: PredictedLines, lut: np.ndarray, inset: float = 0.15) -> np.ndarray:
+    """(h, w) bool: the pixels of a box whose undistorted points lie inside the predicted pipe.
+
+    The tracked ROI of a pipe found without its colour: between the predicted limbs, `inset`
+    of the predicted width in from each, and inside the predicted terminals.
+
+    Args:
+        pred: the predicted lines (undistorted full-resolution pixels, the pipe on their
+            positive side).
+        lut: (h, w, 2) undistorted full-resolution pixels of the box's pixels
+            (`edges.profiles.undistortion_table`, cropped to the box).
+        inset: fraction of the predicted width kept free along each limb.
+    """
+    uv1 = np.concatenate([lut, np.ones(lut.shape[:2] + (1,), lut.dtype)], axis=2)
+    l0, l1 = (np.asarray(ln, float) for ln in pred.limbs)
+    d0, d1 = uv1 @ l0.astype(np.float32), uv1 @ l1.astype(np.float32)
+    width = np.percentile(d0 + d1, 50) if d0.size else 0.0  # the sum is the width inside
+    margin = inset * max(float(width), 0.0)
+    inside = (d0 > margin) & (d1 > margin)
+    for t in pred.terminals:
+        inside &= uv1 @ np.asarray(t, np.float32) > 0
+    return inside
