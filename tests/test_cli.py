@@ -22,7 +22,7 @@ from pipevision.sim.render.files import DEFAULT_CALIB
 SUBCOMMANDS = (
     ["render"], ["detect"], ["demo"], ["sim"], ["sim", "trial"], ["sim", "campaign"],
     ["calibrate"], ["calibrate", "stereo"], ["calibrate", "system"], ["process-bag"],
-    ["stream"], ["view"], ["config"],
+    ["stream"], ["view"], ["config"], ["tune"],
 )  # fmt: skip
 
 
@@ -30,7 +30,7 @@ def test_parser_knows_every_subcommand():
     sub = next(a for a in build_parser()._actions if a.dest == "command")
     assert set(sub.choices) == {
         "render", "detect", "demo", "sim", "control", "calibrate", "process-bag", "stream", "view",
-        "config",
+        "config", "tune",
     }  # fmt: skip
 
 

@@ -25,6 +25,7 @@ from pipevision.cli import (
     render,
     sim,
     stream,
+    tune,
     view,
 )
 from pipevision.cli.hints import unrecognized_hint
@@ -37,7 +38,7 @@ from pipevision.errors import (
     PipevisionError,
 )
 
-COMMANDS = (render, detect, demo, sim, control, calibrate, bags, stream, view, config)
+COMMANDS = (render, detect, demo, sim, control, calibrate, bags, stream, view, config, tune)
 
 
 class DefaultsFormatter(argparse.HelpFormatter):

@@ -33,10 +33,10 @@ from pipevision.vision.edges.find import (
 )
 from pipevision.vision.edges.profiles import SearchFrame, undistortion_table
 from pipevision.vision.edges.profiles import warm_up as _warm_up_edge_kernels
+from pipevision.vision.image import roi_modes as modes
 from pipevision.vision.image.armmask import ArmMaskConfig, ArmMasker
 from pipevision.vision.image.color import GreyWorldConfig, apply_gains, grey_world_gains
 from pipevision.vision.image.roi import RoiConfig, RoiResult, find_roi, roi_from_band
-from pipevision.vision.image.roi_modes import colour_free_pass, roi_box_has, tracked_roi
 from pipevision.vision.image.shape_roi import ShapeRoiConfig, ShapeRoiFinder
 
 
@@ -158,9 +158,11 @@ class PipeDetector2D:
         edges, kind = self.cfg.edges, "colour"
         if band is None:
             roi = find_roi(restored, self.cfg.roi, arm)
-        else:
-            roi = roi_from_band(band.copy(), self.cfg.roi, arm, what="stereo height ROI")
-            edges, kind = self.shape_edges, "shape"
+        else:  # the pipe's own hue where it has one (`learned_band`), else the height's ROI
+            own = modes.learned_band(restored, band, self.cfg.shape)
+            roi = roi_from_band(band.copy() if own is None else own, self.cfg.roi, arm,
+                                what="stereo height ROI")  # fmt: skip
+            edges, kind = self.shape_edges if own is None else self.cfg.edges, "shape"
         t3 = time.perf_counter()
         times.update(resize=(t1 - t0) * 1e3, grey=(t2 - t1) * 1e3, roi=(t3 - t2) * 1e3)
         if not roi.found:
@@ -221,11 +223,11 @@ class PipeDetector2D:
         restored = apply_gains(crop, gains)
         t2 = time.perf_counter()
         arm_box = None if arm is None else np.ascontiguousarray(arm[y0:y1, x0:x1])
-        if not roi_box_has(arm_box):
+        if not modes.roi_box_has(arm_box):
             arm_box = None
         lut_box = undistortion_table(cam, round(scale, 6))[y0:y1, x0:x1]
         kind = "shape" if cfg.roi.mode == "shape" else self.tracked_roi
-        roi_box = tracked_roi(restored, cfg.roi, arm_box, pred, lut_box, kind)
+        roi_box = modes.tracked_roi(restored, cfg.roi, arm_box, pred, lut_box, kind)
         edges = self.shape_edges if kind == "shape" else edges
         shift = np.array([x0, y0])
         blobs = tuple(
@@ -392,7 +394,7 @@ class StereoDetector2D:
             pairs = zip(self.detectors, (left, right), masks, strict=True)
             dets = [d.detect(img, m) for d, img, m in pairs]
         if self.shape is not None and not all(d is not None and d.found for d in dets):
-            dets = colour_free_pass(self.detectors, self.shape.find(left, right), masks, dets,
+            dets = modes.colour_free_pass(self.detectors, self.shape.find(left, right), masks, dets,
                                     (left, right))  # fmt: skip
         assert dets[0] is not None and dets[1] is not None
         return StereoDetection2D(dets[0], dets[1], arm_ms, masks)

@@ -21,8 +21,8 @@ import cv2
 import numpy as np
 
 from pipevision.vision.edges.band_search import PredictedLines
-from pipevision.vision.image.roi import RoiConfig, RoiResult, find_roi
-from pipevision.vision.image.shape_roi import ShapeRoi, predicted_pipe_mask
+from pipevision.vision.image.roi import RoiConfig, RoiResult, band_mask, find_roi
+from pipevision.vision.image.shape_roi import ShapeRoi, ShapeRoiConfig, predicted_pipe_mask
 
 if TYPE_CHECKING:
     from pipevision.vision.image.detect2d import Detection2D, PipeDetector2D
@@ -31,6 +31,47 @@ if TYPE_CHECKING:
 def roi_box_has(mask: np.ndarray | None) -> bool:
     """True when a (cropped) bool mask has a set pixel."""
     return mask is not None and bool(cv2.countNonZero(mask.view(np.uint8)))
+
+
+def hue_arc(hue_full: np.ndarray, keep: float) -> tuple[float, float]:
+    """(lo, hi) on HSV_FULL of the shortest circular arc holding `keep` of the hues (0-255).
+
+    `lo > hi` when the arc wraps through 0 (red), as `RoiConfig` takes it.
+    """
+    hist = np.bincount(np.clip(hue_full.astype(int), 0, 255), minlength=256).astype(float)
+    csum = np.concatenate([[0.0], np.cumsum(np.concatenate([hist, hist]))])
+    ends = np.searchsorted(csum, csum[:256] + keep * hist.sum())
+    start = int(np.argmin(ends - np.arange(256)))
+    return float(start), float(min(ends[start], start + 255) % 256)
+
+
+def learned_band(restored: np.ndarray, band: np.ndarray, cfg: ShapeRoiConfig) -> np.ndarray | None:
+    """The pixels near a stereo height ROI in its own pixels' hue band, or None (achromatic).
+
+    Args:
+        restored: (h, w, 3) uint8 colour-restored ROI-resolution image.
+        band: (h, w) uint8 0/255 stereo height ROI of that image.
+        cfg: `learn_min_sat`, `learn_keep`, `learn_reach_px`.
+
+    Returns:
+        (h, w) uint8 0/255, or None when the ROI's pixels are not saturated enough to have a
+        hue (a grey, white or black pipe), or the band holds too few of them.
+    """
+    inside = band > 0
+    if cfg.learn_min_sat <= 0 or int(inside.sum()) < 20:
+        return None
+    hsv = cv2.cvtColor(restored, cv2.COLOR_BGR2HSV_FULL)
+    px = hsv[inside]
+    sat = float(np.median(px[:, 1]))
+    if sat < cfg.learn_min_sat:
+        return None
+    lo, hi = hue_arc(px[px[:, 1] >= 0.5 * sat, 0], cfg.learn_keep)
+    own = RoiConfig(hue_min=max(lo - 2.0, 0.0) if lo <= hi else lo, hue_max=min(hi + 2.0, 255.0),
+                    sat_min=int(0.5 * sat), val_min=10)  # fmt: skip
+    k = 2 * cfg.learn_reach_px + 1
+    near = cv2.dilate(band, np.ones((k, k), np.uint8))
+    out = cv2.bitwise_and(band_mask(restored, own), near)
+    return out if cv2.countNonZero(out) >= 0.5 * inside.sum() else None
 
 
 def colour_free_pass(

@@ -13,10 +13,11 @@ stereo height, not by hue (docs/detection.md, "ROI modes"):
 4. the pixels `min_height_m`..`max_height_m` above that plane (towards the camera), opened,
    split into connected regions, kept when they are long and about a pipe across
    (`min_elongation`, `width_m`: their width in metres at their own depth);
-5. each kept region eroded by `erode_px` (the matcher spreads a near object's disparity onto
-   its background by about half its block) and carried into each camera's raw ROI-resolution
-   image: the left one through the rectification's inverse (a lookup built once), the right
-   one shifted by each pixel's disparity first.
+5. each kept region made the rectangle along its principal axis, `inset` of its width across
+   (the matcher spreads a near object's disparity onto its background by about half its
+   block, raggedly), carried into each camera's raw ROI-resolution image: the left one
+   through the rectification's inverse (a lookup built once), the right one moved by the
+   disparity fitted along the axis first.
 
 The edge stage then looks for the limbs around these regions as it does around a colour blob
 (`detect2d`); its material test (`EdgeConfig.min_chroma`) is set to `edge_min_chroma` there,
@@ -56,9 +57,14 @@ class ShapeRoiConfig:
     min_elongation: float = 2.5  # length / width of a region (principal axes)
     width_m: tuple[float, float] = (0.04, 0.30)  # a region's width across its axis [m]
     min_area_px: int = 40  # smallest region, in pixels of the disparity pair
-    erode_px: int = 2  # erosion of a kept region, in pixels of the disparity pair
+    inset: float = 0.8  # a region's ROI: this fraction of its width, along its axis
     max_regions: int = 3  # keep at most this many regions, largest first
     edge_min_chroma: float = 0.0  # the edge stage's `min_chroma` around a shape ROI
+    # a pipe whose ROI pixels are this saturated (median, 0-255) gets a hue band of its own,
+    # the arc of `learn_keep` of their hues, within `learn_reach_px` of the ROI (0: never)
+    learn_min_sat: int = 60
+    learn_keep: float = 0.9
+    learn_reach_px: int = 6
 
     def __post_init__(self) -> None:
         if self.width_px < 64:
@@ -180,20 +186,18 @@ class ShapeRoiFinder:
         z = np.where(valid, P[..., 2], 0.0)
         floor_min = np.maximum(cfg.min_height_m, cfg.noise_px * z * z / (self.f * self.baseline))
         raised = valid & (height > floor_min) & (height < cfg.max_height_m)
-        kept = self._regions(raised.astype(np.uint8), P[..., 2])
-        if not kept:
-            return ShapeRoi(None, None, "no shape ROI: nothing long stands above the floor",
-                            plane, 0)  # fmt: skip
-        mask: np.ndarray = np.zeros(disp.shape, np.uint8)
-        for lab in kept:
-            mask[lab] = 255
-        if cfg.erode_px > 0:
-            k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * cfg.erode_px + 1,) * 2)
-            mask = cv2.erode(mask, k)
-        right = self._to_right(mask, disp)
-        bl = cv2.remap(mask, *self._back[0], cv2.INTER_NEAREST)
+        boxes = self._regions(raised.astype(np.uint8), P[..., 2], disp)
+        if not boxes:
+            why = "no shape ROI: nothing long stands above the floor"
+            return ShapeRoi(None, None, why, plane, 0)
+        left: np.ndarray = np.zeros(disp.shape, np.uint8)
+        right: np.ndarray = np.zeros(disp.shape, np.uint8)
+        for box_l, box_r in boxes:
+            cv2.fillConvexPoly(left, np.round(box_l).astype(np.int32), 255)
+            cv2.fillConvexPoly(right, np.round(box_r).astype(np.int32), 255)
+        bl = cv2.remap(left, *self._back[0], cv2.INTER_NEAREST)
         br = cv2.remap(right, *self._back[1], cv2.INTER_NEAREST)
-        return ShapeRoi(bl, br, None, plane, len(kept))
+        return ShapeRoi(bl, br, None, plane, len(boxes))
 
     def _grey_rect(self, bgr: np.ndarray, mx: np.ndarray, my: np.ndarray) -> np.ndarray:
         w, h = self.size
@@ -228,8 +232,15 @@ class ShapeRoiFinder:
         frac = float(np.mean(np.abs(pts @ normal + cc) < cfg.plane_tol_m))
         return np.append(normal, cc), frac
 
-    def _regions(self, raised: np.ndarray, depth: np.ndarray) -> list[np.ndarray]:
-        """Bool masks of the long, pipe-wide regions of `raised`, largest first."""
+    def _regions(
+        self, raised: np.ndarray, depth: np.ndarray, disp: np.ndarray
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The long, pipe-wide regions of `raised` as ((4, 2) left, (4, 2) right) rectangles.
+
+        Each region becomes the rectangle along its principal axis (2-98% of its extent),
+        `inset` of its width across (the matcher's ragged, widened outline left out); the right
+        image's corners are moved by the disparity fitted along the axis.
+        """
         cfg = self.cfg
         raised = cv2.morphologyEx(raised, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         n, labels, stats, _ = cv2.connectedComponentsWithStats(raised, connectivity=8)
@@ -238,29 +249,31 @@ class ShapeRoiFinder:
         for i in order[: 4 * cfg.max_regions]:
             if stats[i, cv2.CC_STAT_AREA] < cfg.min_area_px:
                 break
-            sel = labels == i
-            vs, us = np.nonzero(sel)
-            cov = np.cov(np.vstack([us, vs]).astype(float))
-            ev = np.sort(np.linalg.eigvalsh(cov))
+            x, y, w, h = stats[i, :4]
+            sub = labels[y : y + h, x : x + w] == i
+            vs, us = np.nonzero(sub)
+            uv = np.column_stack([us + x, vs + y]).astype(float)
+            centre = uv.mean(axis=0)
+            ev, vecs = np.linalg.eigh(np.cov((uv - centre).T))
             if ev[0] <= 0 or np.sqrt(ev[1] / ev[0]) < cfg.min_elongation:
                 continue
-            z = float(np.median(depth[sel]))
-            width_m = np.sqrt(12.0 * ev[0]) * z / self.f
-            if not cfg.width_m[0] <= width_m <= cfg.width_m[1]:
+            z = float(np.median(depth[y : y + h, x : x + w][sub]))
+            width_px = np.sqrt(12.0 * ev[0])
+            if not cfg.width_m[0] <= width_px * z / self.f <= cfg.width_m[1]:
                 continue
-            kept.append(sel)
+            along, across = vecs[:, 1], vecs[:, 0]
+            s = (uv - centre) @ along
+            s0, s1 = np.percentile(s, [2.0, 98.0])
+            d = disp[y : y + h, x : x + w][sub]
+            a, b = np.polyfit(s, d, 1) if s1 > s0 else (0.0, float(np.median(d)))
+            half = 0.5 * cfg.inset * width_px
+            corners = [(s0, -half), (s1, -half), (s1, half), (s0, half)]
+            box_l = np.array([centre + si * along + ti * across for si, ti in corners])
+            shift = np.array([[a * si + b, 0.0] for si, _ in corners])
+            kept.append((box_l, box_l - shift))
             if len(kept) == cfg.max_regions:
                 break
         return kept
-
-    def _to_right(self, mask: np.ndarray, disp: np.ndarray) -> np.ndarray:
-        """The left-rectified `mask` moved into the right rectified image by its disparity."""
-        vs, us = np.nonzero(mask)
-        ur = np.round(us - disp[vs, us]).astype(int)
-        ok = (ur >= 0) & (ur < mask.shape[1])
-        out = np.zeros_like(mask)
-        out[vs[ok], ur[ok]] = 255
-        return cv2.morphologyEx(out, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
 
 
 def predicted_pipe_mask(pred: PredictedLines, lut: np.ndarray, inset: float = 0.15) -> np.ndarray:
