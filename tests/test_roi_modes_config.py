@@ -74,3 +74,15 @@ def test_shape_settings_are_checked():
         ShapeRoiConfig(min_height_m=0.5, max_height_m=0.3)
     with pytest.raises(ConfigError):
         dataclasses.replace(ShapeRoiConfig(), matcher="census")
+
+
+def test_the_learned_hue_arc_wraps_through_red():
+    from pipevision.vision.image.roi_modes import hue_arc
+
+    rng = np.random.default_rng(0)
+    red = np.concatenate([rng.integers(245, 256, 500), rng.integers(0, 8, 500)])
+    lo, hi = hue_arc(red, 0.95)
+    assert lo > hi and lo >= 240 and hi <= 10
+    green = rng.integers(80, 100, 1000)
+    lo, hi = hue_arc(green, 0.95)
+    assert 80 <= lo < hi <= 100
