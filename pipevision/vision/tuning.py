@@ -181,7 +181,8 @@ def _learn(
             )
     else:
         notes.append(f"the pipe is achromatic (median saturation {s_pipe:.0f}): roi.mode shape")
-    roi = replace(roi, mode=mode)
+    # a band that does not separate the pipe is not written (the starting one stays)
+    roi = replace(roi if mode == "auto" else cfg.detect2d.roi, mode=mode)
     # the material test: a third of the chromaticity change from the pipe to its background
     chroma = float(np.linalg.norm(_chroma(pipe) - _chroma(back)))
     edges = replace(cfg.detect2d.edges, min_chroma=float(min(cfg.detect2d.edges.min_chroma,
