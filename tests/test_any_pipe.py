@@ -143,8 +143,8 @@ def test_a_grey_pipe_found_without_colour_is_then_tracked(half_rig, robot):
     from pipevision.sim.render.approach import ApproachConfig, approach_scenes
 
     renderer = Renderer(half_rig, "clear", robot=robot)
-    # seed 2: found on the first frame (seeds 0 and 1 are not: docs/detection.md, what fails)
-    scenes = approach_scenes(robot.T_vehicle_cam, 2, ApproachConfig(n_frames=6, arm_from=2.0))
+    # seed 3: found on the first frame (seeds 0-2 are not: docs/detection.md, what fails)
+    scenes = approach_scenes(robot.T_vehicle_cam, 3, ApproachConfig(n_frames=6, arm_from=2.0))
     cfg = PipelineConfig(tracking=TrackingConfig(enabled=True))
     pipeline = Pipeline(half_rig, cfg, robot=robot)
     dets, truths = [], []

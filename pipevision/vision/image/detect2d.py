@@ -120,11 +120,12 @@ class PipeDetector2D:
         self.camera = camera
         self.cfg = cfg or Detect2DConfig()
         self.roi_camera = camera.scaled(self.cfg.roi_scale)
-        # the edge stage's lookups, built now rather than on the first image
-        _warm_up_kernels()
+        _warm_up_kernels()  # the edge stage's lookups, built now rather than on the first image
         undistortion_table(camera, round(self.roi_camera.width / camera.width, 6))
         self._grey_sparse = replace(self.cfg.grey, stride_px=1)
-        self.shape_edges = replace(self.cfg.edges, min_chroma=self.cfg.shape.edge_min_chroma)
+        sh = self.cfg.shape  # the edge test around an achromatic pipe's height ROI
+        self.shape_edges = replace(self.cfg.edges, min_chroma=sh.edge_min_chroma)
+        self.shape_edges = replace(self.shape_edges, inner_px=sh.edge_inner_px)
         self._gain_index: tuple[np.ndarray, np.ndarray] | None = None
         self.tracked_roi = "colour"  # the ROI ("colour", "shape") of the last lines detected
 
@@ -190,10 +191,8 @@ class PipeDetector2D:
         were detected in, `roi_modes.tracked_roi`) and arm mask; the result's `roi` is the
         box's (placed by `RoiResult.origin`). `gains`: the grey-world gains to apply (those of
         the last full-frame detection: a box full of pipe would bias its own); None: from
-        every 8th pixel, the arm left out. `reason` says why the search failed.
-
-        Raises:
-            ImageError: the image or mask does not have the camera's size.
+        every 8th pixel, the arm left out. `reason` says why the search failed. Raises
+        ImageError when the image or mask does not have the camera's size.
         """
         cam, rc, cfg = self.camera, self.roi_camera, self.cfg
         band = band or BandConfig()

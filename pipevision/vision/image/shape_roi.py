@@ -60,6 +60,7 @@ class ShapeRoiConfig:
     inset: float = 0.8  # a region's ROI: this fraction of its width, along its axis
     max_regions: int = 3  # keep at most this many regions, largest first
     edge_min_chroma: float = 0.0  # the edge stage's `min_chroma` around a shape ROI
+    edge_inner_px: float = 10.0  # ... and its `inner_px` (the rectangle's edge may lie outside)
     # a pipe whose ROI pixels are this saturated (median, 0-255) gets a hue band of its own,
     # the arc of `learn_keep` of their hues, within `learn_reach_px` of the ROI (0: never)
     learn_min_sat: int = 60
