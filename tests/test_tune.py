@@ -106,3 +106,20 @@ def test_the_cli_writes_a_file_detect_loads_and_refuses_with_exit_1(
     err = capsys.readouterr().err
     assert code == 1 and "no pipe found" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x.yaml").exists()
+
+
+def test_tune_reads_a_bag(tmp_path, half_rig, robot):
+    from pipevision.io.bags.writer import write_stereo_bag
+    from pipevision.runs.tune_files import tune_files
+
+    calib = tmp_path / "calib"
+    calib.mkdir()
+    save_stereo(half_rig, calib)
+    frames = [
+        dataclasses.replace(f, stamp_ns=(i + 1) * 100_000_000, seq=i)
+        for i, (f, _) in enumerate(_frames(half_rig, robot, COLOURS["green"], TUNE_SEEDS[:3]))
+    ]
+    bag = write_stereo_bag(tmp_path / "green.bag", frames, half_rig, fmt="ros1")
+    job = tune_files(calib, bag, tmp_path / "green.yaml")
+    assert job.n_frames == 3 and job.result.n_learned >= 2
+    assert load_pipeline_config(job.out).detect2d.roi.mode == "auto"
