@@ -15,8 +15,8 @@ from conftest import make_scene
 
 from pipevision.sim.render.renderer import Renderer
 from pipevision.vision.frame import StereoFrame
+from pipevision.vision.line_tracking import LineTrackingConfig
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
-from pipevision.vision.tracking import TrackingConfig
 
 #: albedos of the pipes a user meets (the renderer's `Pipe.rgb`)
 COLOURS = {
@@ -145,7 +145,7 @@ def test_a_grey_pipe_found_without_colour_is_then_tracked(half_rig, robot):
     renderer = Renderer(half_rig, "clear", robot=robot)
     # seed 3: found on the first frame (seeds 0-2 are not: docs/detection.md, what fails)
     scenes = approach_scenes(robot.T_vehicle_cam, 3, ApproachConfig(n_frames=6, arm_from=2.0))
-    cfg = PipelineConfig(tracking=TrackingConfig(enabled=True))
+    cfg = PipelineConfig(line_tracking=LineTrackingConfig(enabled=True))
     pipeline = Pipeline(half_rig, cfg, robot=robot)
     dets, truths = [], []
     for i, scene in enumerate(scenes):

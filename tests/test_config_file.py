@@ -295,7 +295,8 @@ def test_process_bag_runs_with_the_settings_file_and_resumes_only_with_the_same(
     record = json.loads((out / "manifest.json").read_text())["bags"]["s"]
     config = record["config"]["processor"]["config"]
     assert (
-        record["config"]["processor"]["factory"] == "pipevision.runs.process_bag:pipeline_processor"
+        record["config"]["processor"]["factory"]
+        == "pipevision.runs.processor_factory:pipeline_processor"
     )
     assert config["radius_m"] == 0.07 and config["detect2d"]["roi"]["min_area_px"] == 50
     assert config["line_tracking"]["enabled"] is False

@@ -48,7 +48,9 @@ def installed(tmp_path_factory) -> tuple[Path, Path]:
         pytest.skip(f"{UV} is missing: run `make setup`")
     root = tmp_path_factory.mktemp("wheel")
     dist = root / "dist"
-    _run([str(UV), "build", "--wheel", "--sdist", "--out-dir", str(dist)], REPO)
+    # no --wheel/--sdist: the wheel is built from the sdist, in a temporary folder, so no build/
+    # is left in the checkout
+    _run([str(UV), "build", "--out-dir", str(dist)], REPO)
     reqs = root / "requirements.txt"
     export = [str(UV), "export", "--project", str(REPO), "--frozen", "--no-hashes"]
     reqs.write_text(_run([*export, "--no-emit-project", "--no-dev"], REPO).stdout)

@@ -31,6 +31,7 @@ from pipevision.vision.edges.line_filters import LineTrackerConfig, PipeLinesTra
 from pipevision.vision.edges.types import PipeLines
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.image.detect2d import Detection2D, StereoDetection2D, StereoDetector2D
+from pipevision.vision.image.roi_modes import colour_free_pass
 from pipevision.vision.pose.true_lines import axis_in_camera, true_limb_lines, true_terminal_line
 
 
@@ -258,6 +259,10 @@ class SequenceTracker:
                 why.append(f"{side}: {d.diagnostics.reason}")
                 d = det.detect(img, mask)
             out.append(d)
+        if detector.shape is not None and not all(d.found for d in out):  # roi.mode auto
+            sh = detector.shape.find(frame.left, frame.right)
+            pair = (frame.left, frame.right)
+            out = [d for d in colour_free_pass(detector.detectors, sh, masks, list(out), pair) if d]
         s2d = StereoDetection2D(out[0], out[1], arm_ms, masks)
         return s2d, ("detect" if why else "track"), ("; ".join(why) or None)
 

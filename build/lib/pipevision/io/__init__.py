@@ -1,1 +1,0 @@
-"""The I/O edges: bags, result files, pose streaming, rerun logging and frame sources."""

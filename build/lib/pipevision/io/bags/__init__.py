@@ -1,1 +1,0 @@
-"""ROS bags: reading stereo pairs (source, topics, stamps, signals, views), writing bags."""

@@ -1,1 +1,0 @@
-"""rerun: logging frames and detections (log, draw, entities, blueprint) and viewing recordings."""

@@ -1,1 +1,0 @@
-"""ZeroMQ: the message contract (messages), pose streaming (poses) and stereo frames (frames)."""

@@ -1,1 +1,0 @@
-"""Simulation: synthetic stereo renderer and the vehicle-manipulator plant."""

@@ -1,1 +1,0 @@
-"""The simulated vehicle-manipulator plant: vehicle, thrusters, arm, sensors, navigation, clock."""

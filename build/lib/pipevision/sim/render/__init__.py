@@ -1,1 +1,0 @@
-"""The synthetic stereo renderer: scenes, meshes, water, light, imaging, truth; its sources."""
