@@ -98,9 +98,19 @@ class OutputError(PipevisionError):
 
 def check_positive(name: str, value: float, hint: str = "") -> None:
     """ConfigError unless `value` is a finite number > 0; `name` says whose value it is."""
+    if isinstance(value, (str, bytes, bool)):  # float("0.05") works, and fails deep inside later
+        raise ConfigError(
+            f"{name} must be a number, got the {type(value).__name__} {value!r}{hint}"
+        )
     try:
         x = float(value)
     except (TypeError, ValueError):
         x = math.nan
     if not (math.isfinite(x) and x > 0):
         raise ConfigError(f"{name} must be a finite number > 0, got {value!r}{hint}")
+
+
+def check_count(name: str, value: int) -> None:
+    """ConfigError unless `value` is a whole number >= 0 (not a bool, not a float)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ConfigError(f"{name} must be a whole number >= 0, got {value!r}")

@@ -176,6 +176,7 @@ def _library_calls():
     from pipevision.runs.campaign import run_campaign
     from pipevision.runs.stream_run import StreamJob
     from pipevision.sim.render.files import render_seeded
+    from pipevision.sim.render.scenario import ScenarioConfig
     from pipevision.vision.pipeline import PipelineConfig
     from pipevision.vision.pose.pipe_frame import PipeFrameConfig
 
@@ -194,12 +195,19 @@ def _library_calls():
         ("port 99999", lambda: check_endpoint("tcp://127.0.0.1:99999"), "1-65535"),
         ("publisher port 99999", lambda: PosePublisher("tcp://127.0.0.1:99999"), "1-65535"),
         ("square inf", lambda: Board(9, 6, float("inf")), "finite"),
+        ("radius a string", lambda: PipelineConfig(radius_m="0.05"), "must be a number"),  # type: ignore[arg-type]
+        ("scenario radius -1", lambda: ScenarioConfig(pipe_radius_m=-1), "pipe_radius_m"),
+        ("scenario 1.5 rocks", lambda: ScenarioConfig(rocks=1.5), "whole number"),  # type: ignore[arg-type]
+        ("scenario range far-near", lambda: ScenarioConfig(range_m=(3.0, 1.0)), "(near, far)"),
+        ("scenario arm unknown", lambda: ScenarioConfig(arm="wave"), "'wave' unknown"),
     ]
 
 
 LIBRARY_CASES = ["radius 0", "radius nan", "radius -0.05", "length -1", "length 0",
                  "vision rate 0", "subpix -3", "campaign n -3", "seed -1", "max frames 0",
-                 "start delay -1", "port 99999", "publisher port 99999", "square inf"]  # fmt: skip
+                 "start delay -1", "port 99999", "publisher port 99999", "square inf",
+                 "radius a string", "scenario radius -1", "scenario 1.5 rocks",
+                 "scenario range far-near", "scenario arm unknown"]  # fmt: skip
 
 
 def test_the_library_cases_are_all_listed():

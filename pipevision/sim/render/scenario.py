@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipevision.errors import ConfigError
+from pipevision.errors import ConfigError, check_count, check_positive
 from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
 from pipevision.robot import Q_ARM_GRASP
 from pipevision.sim.render.clutter import random_clutter
@@ -43,6 +43,25 @@ class ScenarioConfig:
     rocks: int = 0  # rocks on the floor in view
     cables: int = 0  # cables and ropes on the floor in view
     parts: int = 0  # vehicle parts (boxes) on the floor in view
+
+    def __post_init__(self) -> None:
+        """Check the lengths and counts (a wrong one would fail deep inside the draw)."""
+        for name in ("floor_depth_m", "pipe_length_m", "pipe_radius_m"):
+            check_positive(f"ScenarioConfig.{name}", getattr(self, name))
+        if self.clearance_m != 0:
+            check_positive("ScenarioConfig.clearance_m", self.clearance_m, " (or 0)")
+        lo, hi = self.range_m
+        check_positive("ScenarioConfig.range_m[0]", lo)
+        check_positive("ScenarioConfig.range_m[1]", hi)
+        if lo > hi:
+            raise ConfigError(f"ScenarioConfig.range_m must be (near, far), got {self.range_m}")
+        for name in ("rocks", "cables", "parts"):
+            check_count(f"ScenarioConfig.{name}", getattr(self, name))
+        if self.arm is not None and self.arm not in ARM_POSTURES:
+            raise ConfigError(
+                f"ScenarioConfig.arm {self.arm!r} unknown; expected one of "
+                f"{sorted(ARM_POSTURES)} or None"
+            )
 
 
 def random_scene(
