@@ -306,6 +306,12 @@ def test_perpendicular_basis_is_orthonormal_and_right_handed():
         np.testing.assert_allclose(np.cross(B[:, 0], B[:, 1]), u, atol=1e-12)
 
 
+def _iso(N):
+    from pipevision.vision.pose.cylinder import isotropic_shapes
+
+    return np.ascontiguousarray(isotropic_shapes(N))
+
+
 def _numpy_refinement(N, dd, C, w, radius, sigma, ref, p, u, huber_k, max_iter):
     """The Gauss-Newton of `fit_axis` written with the module's numpy functions (reference)."""
     from pipevision.vision.pose.cylinder import _jacobian, _whitened
@@ -346,7 +352,7 @@ def test_compiled_refinement_is_the_numpy_gauss_newton(seed):
     u0 /= np.linalg.norm(u0)
     p0 = p_true + rng.normal(scale=0.01, size=3)
     args = (N, dd, C, w, R_PIPE, 1e-3, ref, p0, u0)
-    p, u, omega, e, H = refine_axis(*args, True, 2.0, 20)
+    p, u, omega, e, H = refine_axis(*args, True, 2.0, 20, _iso(N))
     p_ref, u_ref, omega_ref = _numpy_refinement(*args, 2.0, 20)
     np.testing.assert_allclose(p, p_ref, atol=1e-12)
     np.testing.assert_allclose(u, u_ref, atol=1e-12)
@@ -380,7 +386,7 @@ def test_a_pivot_on_the_axis_gives_no_axis_not_an_error():
     with pytest.raises(np.linalg.LinAlgError):
         _numpy_refinement(*args, 2.0, 20)
     with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
-        refine_axis(*args, True, 2.0, 20)
+        refine_axis(*args, True, 2.0, 20, _iso(N))
     start = fit_axis(planes, R_PIPE, centres=C, max_iter=0)  # the closed-form start point
     assert start is not None
     C_bad = C.copy()

@@ -10,7 +10,7 @@ the end-pose tracker (`pose_tracking`).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -22,6 +22,7 @@ from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
 from pipevision.transforms import check_T
 from pipevision.vision.detection import Detection
+from pipevision.vision.edges.types import Line2D
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.image.detect2d import (
     Detect2DConfig,
@@ -30,6 +31,8 @@ from pipevision.vision.image.detect2d import (
     StereoDetector2D,
 )
 from pipevision.vision.pose.cylinder import Axis, fit_axis, plane_from_line, transform_plane
+from pipevision.vision.pose.cylinder_rays import with_covariance_of
+from pipevision.vision.pose.observable import axis_point_covariance, observable_covariance
 from pipevision.vision.pose.pipe_frame import (
     EndPoint,
     PipeFrameConfig,
@@ -38,10 +41,13 @@ from pipevision.vision.pose.pipe_frame import (
     pose_covariance,
 )
 from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
+from pipevision.vision.pose.plane_noise import LineNoise, line_noise, plane_normal_cov
 from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackerConfig, TrackState
+from pipevision.vision.pose.radius_nuisance import radius_sigma_of, with_radius_uncertainty
 from pipevision.vision.pose.refractive import (
     PortGeometry,
     axis_from_rays,
+    line_points,
     terminal_plane_from_rays,
 )
 from pipevision.vision.tracking import SequenceTracker, TrackingConfig
@@ -54,7 +60,18 @@ class PipelineConfig:
     radius_m: float = PIPE_RADIUS_M  # known pipe radius [m]
     frames: PipeFrameConfig = field(default_factory=PipeFrameConfig)  # length, grasp offset
     detect2d: Detect2DConfig = field(default_factory=Detect2DConfig)
-    line_sigma_px: float = 0.3  # standard deviation of a fitted limb line [px]
+    line_sigma_px: float = 0.3  # a fitted limb line's sigma [px] when not line_sigma_from_fit
+    # each line's noise from its own fit (pose.plane_noise: residual MAD, independent samples)
+    line_sigma_from_fit: bool = True
+    edge_corr_px: float = 2.0  # correlation length of a line's edge samples along it [px]
+    line_sigma_floor_px: float = 0.0  # lower bound on a sample's scale beyond quantisation [px]
+    edge_bias_factor: float = 1.5  # a line's common offset bias, in its sample scales
+    edge_tilt_bias_factor: float = 0.5  # its ends' bias from a tilt, in sample scales
+    # the known radius as a nuisance (pose.radius_nuisance): its sigma when the frame has no
+    # free-radius fit (one camera, tracked frames), and a floor on the measured one [m]
+    radius_model_sigma_m: float = 0.001
+    radius_model_floor_m: float = 0.00005
+    scale_by_chi2: bool = True  # scale the axis covariance by chi2 / dof when above 1 (Birge)
     track: bool = False  # run the end-pose tracker (bags and streams; off for one-shot detect)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     max_axis_rms_m: float = 0.01  # reject an axis whose planes miss it by more (RMS) [m]
@@ -191,6 +208,10 @@ class Pipeline:
                     axis, end, 0.5 * self.cfg.frames.length_m, frames.T_cam_pipe[:3, :3],
                     np.radians(self.cfg.roll_sigma_deg),
                 )  # fmt: skip
+        cov_axis = cov_obs = basis = None
+        if axis is not None and point is not None:
+            d_pub, cov_axis = axis_point_covariance(axis, end, point, self.cfg.frames.length_m)
+            basis, cov_obs = observable_covariance(d_pub, cov_axis, end is not None)
         times["end_frames"] = (time.perf_counter() - t2) * 1e3
         track = self._track(axis, end, frame.stamp_ns)
         if self.sequence is not None:
@@ -201,9 +222,23 @@ class Pipeline:
         return Detection(
             frame.stamp_ns, frame.seq, s2d, axis, end, frames, point, track, failed, reason, times,
             self.cfg.radius_m, cov, mode, note, "pinhole" if self.ports is None else "flat_port",
+            cov_axis, cov_obs, basis,
         )  # fmt: skip
 
     # -- stages -------------------------------------------------------------------------------
+
+    def _noise(self, ln: Line2D) -> LineNoise:
+        cfg = self.cfg
+        return line_noise(
+            ln, corr_px=cfg.edge_corr_px, floor_px=cfg.line_sigma_floor_px,
+            bias_factor=cfg.edge_bias_factor, tilt_bias_factor=cfg.edge_tilt_bias_factor,
+        )  # fmt: skip
+
+    def _normal_cov(self, ln: Line2D, right: bool) -> np.ndarray:
+        """(3, 3) covariance in `cam` of the plane normal of a line, from its own fit."""
+        K = (self.rig.right if right else self.rig.left).K
+        R = self.T_cam_right[:3, :3] if right else None
+        return plane_normal_cov(ln.line, K, self._noise(ln), R)
 
     def _plane(self, line: np.ndarray, right: bool) -> np.ndarray:
         """The (4,) plane in `cam` of a line of the left or right image (T checked once)."""
@@ -228,10 +263,29 @@ class Pipeline:
             why = f"left: {s2d.left.diagnostics.reason}; right: {s2d.right.diagnostics.reason}"
             return None, "lines", why
         f = self.rig.left.fx
+        covs = None
+        if self.cfg.line_sigma_from_fit:
+            covs = np.array([
+                self._normal_cov(ln, right)
+                for right, d in ((False, s2d.left), (True, s2d.right))
+                if d.found and d.lines is not None
+                for ln in (d.lines.upper, d.lines.lower)
+            ])  # fmt: skip
+        P, Cs = np.array(planes), np.array(centres)
         axis = fit_axis(
-            np.array(planes), self.cfg.radius_m, centres=np.array(centres),
-            sigma_rad=self.cfg.line_sigma_px / f, refit_radius=refit_radius,
+            P, self.cfg.radius_m, centres=Cs, sigma_rad=self.cfg.line_sigma_px / f,
+            normal_covs=covs, refit_radius=refit_radius,
         )  # fmt: skip
+        if axis is not None and covs is not None:
+
+            def refit(r: float) -> Axis | None:
+                return fit_axis(P, r, centres=Cs, normal_covs=covs, refit_radius=False)
+
+            cfg = self.cfg
+            if cfg.scale_by_chi2 and axis.dof > 0:  # planes that disagree beyond their noise
+                axis = replace(axis, cov=axis.cov * max(1.0, axis.chi2 / axis.dof))
+            sig_r = radius_sigma_of(axis, cfg.radius_model_sigma_m, cfg.radius_model_floor_m)
+            axis = with_radius_uncertainty(axis, refit, sig_r)
         if axis is None:
             why = "the limb planes do not define an axis (parallel normals, or degenerate)"
             return None, "axis", why
@@ -252,9 +306,20 @@ class Pipeline:
             for ln in (d.lines.upper, d.lines.lower)
         ]
         sigma = self.cfg.line_sigma_px / self.rig.left.fx
-        axis = axis_from_rays(self.ports, limbs, start, sigma, self.cfg.port_radius_sigma_m)
+        weights = None
+        if self.cfg.line_sigma_from_fit:  # one edge point's ray: s / f, n / n_eff of them alike
+            sigma = 1.0 / self.rig.left.fx
+            weights = []
+            for ln, _ in limbs:
+                nz = self._noise(ln)
+                weights.append(nz.n_eff / (len(line_points(ln)) * nz.sigma_px**2))
+        axis = axis_from_rays(
+            self.ports, limbs, start, sigma, self.cfg.port_radius_sigma_m, weights
+        )
         if axis is None:
             return None, "axis", "the limb rays do not define an axis"
+        if self.cfg.line_sigma_from_fit:  # the rays' weights hold no bias: the planes' do
+            axis = with_covariance_of(start, axis)
         return axis, None, None
 
     def _end(self, axis: Axis, s2d: StereoDetection2D) -> EndPoint | None:
@@ -267,10 +332,11 @@ class Pipeline:
             centre = self.T_cam_right[:3, 3] if right else np.zeros(3)
             for ln in d.lines.terminals:
                 plane = self._plane(ln.line, right)
+                cov_n = self._normal_cov(ln, right) if self.cfg.line_sigma_from_fit else None
                 if self.ports is not None:
                     plane, centre = terminal_plane_from_rays(self.ports, ln, right, plane)
                 e = end_point(
-                    axis, plane, centre=centre, sigma_rad=sigma,
+                    axis, plane, centre=centre, sigma_rad=sigma, normal_cov=cov_n,
                     max_incidence_rad=self.cfg.frames.max_end_incidence_rad,
                 )  # fmt: skip
                 if e is not None:

@@ -40,19 +40,26 @@ def basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _whiten(
     N: np.ndarray, dd: np.ndarray, C: np.ndarray, w: np.ndarray, radius: float, sigma: float,
     p: np.ndarray, u: np.ndarray, b1: np.ndarray, b2: np.ndarray, e: np.ndarray, J: np.ndarray,
+    S: np.ndarray,
 ) -> None:  # fmt: skip
     """Whitened residuals e (k, 2) and Jacobian J (k, 2, 4) at (p, u), written in place.
 
-    The arithmetic of `cylinder._whitened` and `cylinder._jacobian`.
+    The arithmetic of `cylinder._whitened` and `cylinder._jacobian`; S (k, 3, 3) is each
+    normal's covariance shape (I - n n^T when isotropic), scaled by sigma^2 / w.
     """
     for i in range(N.shape[0]):
         ax, ay, az = p[0] - C[i, 0], p[1] - C[i, 1], p[2] - C[i, 2]
         n0, n1, n2 = N[i, 0], N[i, 1], N[i, 2]
-        na = n0 * ax + n1 * ay + n2 * az
         nu = n0 * u[0] + n1 * u[1] + n2 * u[2]
-        s_aa = ax * ax + ay * ay + az * az - na * na
-        s_au = ax * u[0] + ay * u[1] + az * u[2] - na * nu
-        s_uu = 1.0 - nu * nu
+        Sa0 = S[i, 0, 0] * ax + S[i, 0, 1] * ay + S[i, 0, 2] * az
+        Sa1 = S[i, 1, 0] * ax + S[i, 1, 1] * ay + S[i, 1, 2] * az
+        Sa2 = S[i, 2, 0] * ax + S[i, 2, 1] * ay + S[i, 2, 2] * az
+        Su0 = S[i, 0, 0] * u[0] + S[i, 0, 1] * u[1] + S[i, 0, 2] * u[2]
+        Su1 = S[i, 1, 0] * u[0] + S[i, 1, 1] * u[1] + S[i, 1, 2] * u[2]
+        Su2 = S[i, 2, 0] * u[0] + S[i, 2, 1] * u[1] + S[i, 2, 2] * u[2]
+        s_aa = ax * Sa0 + ay * Sa1 + az * Sa2
+        s_au = u[0] * Sa0 + u[1] * Sa1 + u[2] * Sa2
+        s_uu = u[0] * Su0 + u[1] * Su1 + u[2] * Su2
         var = sigma * sigma / max(w[i], 1e-300)
         c00 = s_aa * var * (1.0 + 1e-12)
         c01, c11 = s_au * var, s_uu * var
@@ -103,6 +110,7 @@ def refine_axis(
     huber: bool,
     huber_k: float,
     max_iter: int,
+    S: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(point, unit direction, robust weights, e, H) after at most `max_iter` Gauss-Newton steps.
 
@@ -125,6 +133,8 @@ def refine_axis(
         huber: Huber weights (IRLS) or none.
         huber_k: the Huber threshold on each plane's whitened residual norm.
         max_iter: the most iterations.
+        S: (k, 3, 3) each normal's covariance shape, scaled by sigma^2 / w (isotropic:
+            I - n n^T; a limb's own fit: `plane_noise.plane_normal_cov` / sigma^2).
     """
     k = N.shape[0]
     p, u = p0.copy(), u0.copy()
@@ -133,7 +143,7 @@ def refine_axis(
     e = np.empty((k, 2))
     J = np.empty((k, 2, 4))
     for _ in range(max_iter):
-        _whiten(N, dd, C, w, radius, sigma, p, u, b1, b2, e, J)
+        _whiten(N, dd, C, w, radius, sigma, p, u, b1, b2, e, J, S)
         if huber:
             for i in range(k):
                 m = np.sqrt(e[i, 0] * e[i, 0] + e[i, 1] * e[i, 1])
@@ -151,6 +161,6 @@ def refine_axis(
         b1, b2 = basis(u)
         if np.sqrt(step @ step) < 1e-13:
             break
-    _whiten(N, dd, C, w, radius, sigma, p, u, b1, b2, e, J)
+    _whiten(N, dd, C, w, radius, sigma, p, u, b1, b2, e, J, S)
     H, _g = _normal_equations(J, e, omega)
     return p, u, omega, e, H

@@ -130,6 +130,7 @@ def fit_axis(
     centres: npt.ArrayLike | None = None,
     weights: npt.ArrayLike | None = None,
     sigma_rad: float = 1e-3,
+    normal_covs: npt.ArrayLike | None = None,
     reference: npt.ArrayLike | None = None,
     robust: str = "huber",
     huber_k: float = 2.0,
@@ -154,6 +155,9 @@ def fit_axis(
             `cam` origin (exact for left-camera planes) and `cameras_used` = "unknown".
         weights: (k,) relative confidences (information multipliers); default all 1.
         sigma_rad: standard deviation of a weight-1 plane's normal [rad] (~ sigma_px / f).
+        normal_covs: (k, 3, 3) each plane's own normal covariance [rad^2] (rank 2, orthogonal
+            to its normal; `plane_noise.plane_normal_cov` from its line's fit), divided by
+            `weights`; replaces the isotropic `sigma_rad`.
         reference: (3,) point [m] the returned axis point is closest to; default the origin.
         robust: "huber" or "none".
         huber_k: Huber threshold on each plane's whitened residual norm [sigma].
@@ -197,9 +201,13 @@ def fit_axis(
     p = ref + B @ y
 
     # the robust Gauss-Newton, compiled (axis_kernel; the numpy helpers below are its arithmetic)
-    N, dd, C, w = (np.ascontiguousarray(a) for a in (N, dd, C, w))
+    if normal_covs is None:
+        S = isotropic_shapes(N)
+    else:
+        S, sigma_rad = np.asarray(normal_covs, float).reshape(k, 3, 3), 1.0
+    N, dd, C, w, S = (np.ascontiguousarray(a) for a in (N, dd, C, w, S))
     huber = robust == "huber"  # floats and ints: one compiled signature
-    args = (float(radius), float(sigma_rad), ref, p, u, huber, float(huber_k), int(max_iter))
+    args = (float(radius), float(sigma_rad), ref, p, u, huber, float(huber_k), int(max_iter), S)
     try:  # (e and H at the returned axis, from the same compiled arithmetic)
         p, u, omega, e, H = refine_axis(N, dd, C, w, *args)
         cov_theta = np.linalg.inv(H)
@@ -208,7 +216,7 @@ def fit_axis(
     chi2 = float(np.einsum("ki,ki,k->", e, e, omega))
     cov = axis_covariance(cov_theta, p, u, perpendicular_basis(u), ref)
     r_fit, r_sigma, note = (
-        _free_radius(N, dd, C, p, u, radius, w, omega, sigma_rad, radius_vif_max)
+        _free_radius(N, dd, C, p, u, radius, w, omega, sigma_rad, radius_vif_max, S)
         if refit_radius
         else (None, None, "not re-fitted (tracked frame)")
     )
@@ -233,14 +241,18 @@ def fit_axis(
     )
 
 
+def isotropic_shapes(N: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) I - n n^T of (k, 3) unit normals: an isotropic normal noise's shape."""
+    return np.eye(3)[None] - N[:, :, None] * N[:, None, :]
+
+
 def axis_covariance(
     cov_theta: np.ndarray, p: np.ndarray, u: np.ndarray, B: np.ndarray, ref: np.ndarray
 ) -> np.ndarray:
     """(6, 6) covariance of [point; direction] from that (4, 4) of theta = [beta, alpha].
 
     theta moves the point by B beta and the direction by B alpha (B = perpendicular_basis(u));
-    the foot point closest to `ref` also slides along u as u turns:
-    d p = B beta + ((ref - p) . B alpha) u.
+    the foot point closest to `ref` slides along u as u turns: dp = B beta + ((ref-p).B alpha) u.
     """
     J_out = np.zeros((6, 4))
     J_out[:3, :2] = B
@@ -285,17 +297,19 @@ def _whitened(
     radius: float,
     w: np.ndarray,
     sigma: float,
+    S: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Whitened (k, 2) residuals [offset, tilt] and the (k, 2, 2) whitening matrices."""
+    """Whitened (k, 2) residuals [offset, tilt] and the (k, 2, 2) whitening matrices.
+
+    S (k, 3, 3): each normal's covariance shape, scaled by sigma^2 / w (None: I - n n^T).
+    """
     a = p - C
-    na, nu = np.sum(N * a, axis=1), N @ u
-    # a^T P a, a^T P u, u^T P u with P = I - n n^T.
-    s_aa = np.sum(a * a, axis=1) - na**2
-    s_au = a @ u - na * nu
-    s_uu = 1.0 - nu**2
+    nu = N @ u
+    Sn = isotropic_shapes(N) if S is None else S
+    Sa, Su = np.einsum("kij,kj->ki", Sn, a), Sn @ u
+    s_aa, s_au, s_uu = np.sum(a * Sa, axis=1), Sa @ u, Su @ u  # a^T S a, a^T S u, u^T S u
     var = sigma**2 / np.maximum(w, 1e-300)
-    # the 2x2 covariance [[c00, c01], [c01, c11]] per plane, its Cholesky factor l and L = l^-1
-    # in closed form (np.linalg on stacks of 2x2 matrices costs more than the arithmetic)
+    # the 2x2 covariance per plane, its Cholesky factor l and L = l^-1 in closed form
     c00 = s_aa * var * (1.0 + 1e-12)  # keeps it positive definite when P a is parallel to P u
     c01, c11 = s_au * var, s_uu * var
     if not np.all(c00 > 0.0):  # (NaN too) a pivot on the cylinder: no offset variance
@@ -335,6 +349,7 @@ def _free_radius(
     omega: np.ndarray,
     sigma: float,
     vif_max: float,
+    S: np.ndarray | None = None,
 ) -> tuple[float | None, float | None, str]:
     """Re-fit with the radius free: (radius [m], its sigma [m], note) or (None, None, reason)."""
     if len(dd) < 3:
@@ -343,7 +358,7 @@ def _free_radius(
     for _ in range(10):
         B = perpendicular_basis(u)
         try:
-            e, L = _whitened(N, dd, C, p, u, r, w, sigma)
+            e, L = _whitened(N, dd, C, p, u, r, w, sigma, S)
         except np.linalg.LinAlgError:  # an iterate with a pivot on the cylinder (fit_axis)
             return None, None, "the radius re-fit reached a degenerate axis (a pivot on it)"
         J = np.zeros((len(dd), 2, 5))

@@ -22,6 +22,7 @@ in place, while a fixed radius turns that narrowing into depth (an error growing
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -187,6 +188,23 @@ def fit_axis_to_rays(
         + ("huber" if robust == "huber" else "least-squares"),
         reference=ref,
     )
+
+
+def with_covariance_of(start: Axis, axis: Axis) -> Axis:
+    """The ray fit `axis` with the covariance of the pinhole fit `start`, moved to its point.
+
+    The rays' per-point weights hold the edges' noise but not their bias, which does not
+    average down (`plane_noise`); the pinhole fit's covariance has it, and the radius nuisance
+    (`radius_nuisance`): the same edges, in a geometry the ports change by well under 1 %.
+    """
+    s = float((axis.point - start.point) @ start.direction)
+    J = np.eye(6)
+    J[:3, 3:] = s * np.eye(3)
+    cov = J @ start.cov @ J.T
+    if axis.direction @ start.direction < 0:
+        cov[:3, 3:] *= -1
+        cov[3:, :3] *= -1
+    return replace(axis, cov=0.5 * (cov + cov.T))
 
 
 def _free_radius(

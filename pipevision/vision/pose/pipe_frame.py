@@ -101,6 +101,7 @@ def end_point(
     *,
     centre: npt.ArrayLike | None = None,
     sigma_rad: float = 2e-3,
+    normal_cov: npt.ArrayLike | None = None,
     max_incidence_rad: float = 1.22,
     rim_correction: bool = True,
 ) -> EndPoint | None:
@@ -110,7 +111,9 @@ def end_point(
         axis: the fitted axis (`cam`).
         terminal_plane: (4,) [m; delta] in `cam`, pipe on its positive side.
         centre: (3,) the plane's camera centre in `cam` [m] (its noise pivot); default origin.
-        sigma_rad: standard deviation of the terminal plane's normal [rad].
+        sigma_rad: standard deviation of the terminal plane's normal [rad] (isotropic).
+        normal_cov: (3, 3) the terminal plane normal's own covariance [rad^2] (from its line's
+            fit, `plane_noise.plane_normal_cov`), in place of `sigma_rad`.
         max_incidence_rad: None is returned when the plane normal is farther than this from
             the axis (the plane near parallel to the axis: the crossing is ill-defined).
         rim_correction: move the crossing r tan(phi) into the pipe (the plane touches the rim).
@@ -135,7 +138,11 @@ def end_point(
     x = u if cu > 0 else -u
     E = X + axis.radius * np.tan(incidence) * x if rim_correction else X
     J = _crossing_jacobian(u, m, s)
-    var_plane = sigma_rad**2 * float(np.sum((X - c0) ** 2) - ((X - c0) @ m) ** 2) / cu**2
+    if normal_cov is None:
+        var_plane = sigma_rad**2 * float(np.sum((X - c0) ** 2) - ((X - c0) @ m) ** 2) / cu**2
+    else:  # ds = -(dm . (X - c0)) / (m . u) for a turn dm of the normal about the pivot c0
+        a = X - c0
+        var_plane = float(a @ np.asarray(normal_cov, float).reshape(3, 3) @ a) / cu**2
     cov = J @ axis.cov @ J.T + var_plane * np.outer(u, u)
     return EndPoint(
         point=E,

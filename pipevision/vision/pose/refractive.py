@@ -65,6 +65,7 @@ def axis_from_rays(
     start: Axis,
     sigma_rad: float,
     radius_sigma: float | None = None,
+    line_weights: list[float] | None = None,
 ) -> Axis | None:
     """Refit an axis (started from the pinhole one) to the water rays of limb lines.
 
@@ -75,20 +76,24 @@ def axis_from_rays(
         sigma_rad: standard deviation of one edge point's ray [rad] (~ sigma_px / f).
         radius_sigma: prior sigma of the radius [m] when both cameras see limbs (the radius is
             then estimated, `fit_axis_to_rays`); None keeps `start.radius` fixed.
+        line_weights: per limb, the weight of each of its rays (its own fit's information,
+            `plane_noise`: n_eff / (n s^2) with s in px and `sigma_rad` = 1 / f); None: all 1.
     """
-    Os, Ds, cams = [], [], []
-    for line, right in limbs:
+    Os, Ds, cams, Ws = [], [], [], []
+    for i, (line, right) in enumerate(limbs):
         o, d = geometry.rays(line_points(line), right)
         ok = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
         Os.append(o[ok])
         Ds.append(d[ok])
         cams.append(np.full(int(ok.sum()), int(right)))
+        Ws.append(np.full(int(ok.sum()), 1.0 if line_weights is None else line_weights[i]))
     O_all, D_all = np.vstack(Os), np.vstack(Ds)
     if len(O_all) < 4:
         return None
     return fit_axis_to_rays(
         O_all, D_all, start.radius, start.point, start.direction, cameras=np.concatenate(cams),
-        sigma_rad=sigma_rad, reference=start.reference, radius_sigma=radius_sigma,
+        weights=np.concatenate(Ws), sigma_rad=sigma_rad, reference=start.reference,
+        radius_sigma=radius_sigma,
     )  # fmt: skip
 
 

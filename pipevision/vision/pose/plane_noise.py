@@ -1,0 +1,145 @@
+"""Each fitted image line's own uncertainty, and that of its back-projected plane's normal.
+
+A limb or terminal line is a robust (Tukey) fit to n edge samples, one per profile. Its noise:
+
+- the scale s [px] of one sample's distance from the line: the residuals' MAD (1.4826 median
+  |r|, times sqrt(n / (n - 2)) for the two fitted parameters) when the line keeps its points,
+  else its RMS; floored by the 8-bit quantisation of the edge's own slope (1 / sqrt(12) grey
+  level over the line's contrast [grey level / px]), the one floor the physics gives;
+- the number of independent samples n_eff = min(n, 1 + span / ell): samples closer than the
+  correlation length ell [px] share their noise (the profiles read the image bilinearly and
+  the blur spreads an edge over ~sqrt(2 pi) sigma_b); ell = max(`corr_px`, sqrt(2 pi)
+  `blur_sigma_px`);
+- the line's offset at the samples' centroid, variance s^2 / n_eff, and its angle, variance
+  s^2 / (n_eff / n sum (t_i - t_mean)^2) (t along the line), uncorrelated with the offset;
+- a bias that does not average down (the blurred edge of a shaded cylinder is not a symmetric
+  step: its gradient peak moves with the shading, which varies slowly along the pipe): a
+  common offset of sigma `bias_factor` s and a tilt that moves the span's ends (length l) by
+  +-`tilt_bias_factor` s, adding (bias_factor s)^2 to the offset's variance and
+  (2 tilt_bias_factor s / l)^2 to the angle's. The factors are empirical
+  (tools/bench_consistency.py, docs/pose.md).
+
+The plane [n; d] of a line l through the camera has n = K^T l / |K^T l|, so a line change dl
+moves it by dn = (I - n n^T) K^T dl / |K^T l|; `plane_normal_cov` gives that (3, 3) covariance
+(rank 2) in `cam`, which `cylinder.fit_axis` (`normal_covs`) and `pipe_frame.end_point`
+(`normal_cov`) take in place of an isotropic sigma.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipevision.vision.edges.types import Line2D
+
+_MAD = 1.4826  # MAD -> sigma of a Gaussian
+_QUANT = 1.0 / math.sqrt(12.0)  # quantisation's sigma [grey level]
+
+
+@dataclass(frozen=True)
+class LineNoise:
+    """One line's noise, from its own fit (module docstring); pixels of the camera's K."""
+
+    sigma_px: float  # robust scale of one sample's residual [px]
+    n_points: int  # samples the fit kept
+    n_eff: float  # independent samples among them
+    centroid: np.ndarray  # (2,) the samples' centroid on the line [px]
+    sigma_offset_px: float  # the line's offset at the centroid [px]
+    sigma_angle_rad: float  # the line's angle [rad]
+
+
+def line_noise(
+    line: Line2D,
+    *,
+    corr_px: float = 2.0,
+    blur_sigma_px: float = 0.0,
+    floor_px: float = 0.0,
+    bias_factor: float = 0.0,
+    tilt_bias_factor: float = 0.0,
+) -> LineNoise:
+    """The line's noise from its kept samples' residuals (or RMS and extent without them).
+
+    Args:
+        line: the fitted line (`Line2D`, undistorted pixels).
+        corr_px: correlation length of the sample noise along the line [px].
+        blur_sigma_px: the image's blur (Gaussian sigma) [px]; ell >= sqrt(2 pi) sigma_b.
+        floor_px: a lower bound on the per-sample scale [px] (besides the quantisation's).
+        bias_factor: the common offset's sigma, in s (module docstring).
+        tilt_bias_factor: the span's ends' sigma from a tilt, in s.
+    """
+    lv = np.asarray(line.line, float)
+    m = lv[:2] / np.hypot(lv[0], lv[1])
+    along = np.array([-m[1], m[0]])
+    if line.points is not None and len(line.points) >= 3:
+        pts = np.asarray(line.points, float)
+        n = len(pts)
+        r = (pts @ lv[:2] + lv[2]) / np.hypot(lv[0], lv[1])
+        s = _MAD * float(np.median(np.abs(r))) * math.sqrt(n / (n - 2))
+        t = pts @ along
+        t_mean = float(t.mean())
+        stt = float(np.sum((t - t_mean) ** 2))
+        centroid = pts.mean(axis=0) - float(pts.mean(axis=0) @ lv[:2] + lv[2]) * m
+    else:
+        n = max(int(line.n_points), 3)
+        s = float(line.rms_px) * math.sqrt(n / (n - 2))
+        a, b = np.asarray(line.endpoints, float)
+        span = float(np.linalg.norm(b - a))
+        stt = n * span**2 / 12.0
+        centroid = 0.5 * (a + b)
+    span = math.sqrt(12.0 * stt / n)  # the extent of uniformly spread samples with this spread
+    quant = _QUANT / max(float(line.contrast), 1e-6)
+    s = max(s, quant, floor_px, 1e-6)
+    ell = max(corr_px, math.sqrt(2.0 * math.pi) * blur_sigma_px, 1e-9)
+    n_eff = min(float(n), 1.0 + span / ell)
+    bias, tilt = bias_factor * s, 2.0 * tilt_bias_factor * s / max(span, 1.0)
+    return LineNoise(
+        sigma_px=s,
+        n_points=n,
+        n_eff=n_eff,
+        centroid=centroid,
+        sigma_offset_px=math.sqrt(s**2 / n_eff + bias**2),
+        sigma_angle_rad=math.sqrt(s**2 / max(n_eff / n * stt, 1e-12) + tilt**2),
+    )
+
+
+def line_covariance(line: np.ndarray, noise: LineNoise) -> np.ndarray:
+    """(3, 3) covariance of the line (a, b, c) (a^2 + b^2 = 1) from its offset and angle noise.
+
+    An offset delta along the normal m = (a, b) changes c by -delta; a turn phi about the
+    centroid x_c changes (a, b, c) by phi (-b, a, b u_c - a v_c).
+    """
+    a, b = np.asarray(line, float)[:2] / np.hypot(line[0], line[1])
+    uc, vc = noise.centroid
+    j_off = np.array([0.0, 0.0, -1.0])
+    j_ang = np.array([-b, a, b * uc - a * vc])
+    return noise.sigma_offset_px**2 * np.outer(j_off, j_off) + noise.sigma_angle_rad**2 * np.outer(
+        j_ang, j_ang
+    )
+
+
+def normal_jacobian(line: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """(3, 3) Jacobian of the plane normal n = K^T l / |K^T l| w.r.t. the line l."""
+    n_raw = np.asarray(K, float).T @ np.asarray(line, float)
+    norm = float(np.linalg.norm(n_raw))
+    n = n_raw / norm
+    return (np.eye(3) - np.outer(n, n)) @ np.asarray(K, float).T / norm
+
+
+def plane_normal_cov(
+    line: np.ndarray, K: np.ndarray, noise: LineNoise, R_cam_camX: np.ndarray | None = None
+) -> np.ndarray:
+    """(3, 3) covariance [rad^2] of the line's plane normal, in `cam` (rank 2, _|_ n).
+
+    Args:
+        line: (3,) the line in camera X's undistorted pixels.
+        K: (3, 3) camera X's intrinsic matrix.
+        noise: the line's `LineNoise`.
+        R_cam_camX: (3, 3) camera X's orientation in `cam` (None: the left camera).
+    """
+    G = normal_jacobian(line, K)
+    if R_cam_camX is not None:
+        G = np.asarray(R_cam_camX, float) @ G
+    cov = G @ line_covariance(line, noise) @ G.T
+    return 0.5 * (cov + cov.T)
