@@ -38,6 +38,11 @@ class Detection:
     mode: str = "detect"  # "track" (both images searched near the prediction) or "detect"
     mode_note: str | None = None  # why a sequence fell back to the full-frame detection
     camera_model: str = "pinhole"  # "pinhole", or "flat_port" (housing.yaml: rays, not planes)
+    # what is observable without gravity (pose.observable): (6, 6) of [axis_point; axis_dir],
+    # (5, 5) / (4, 4) (no end) in observable_basis (2, 3), all in `cam`
+    cov_axis: np.ndarray | None = None
+    cov_observable: np.ndarray | None = None
+    observable_basis: np.ndarray | None = None
 
     @property
     def detected(self) -> bool:
@@ -67,6 +72,9 @@ class Detection:
             "end_point": None if end is None else vec(end.point),
             "T_cam_pipe": vec(self.T_cam_pipe),
             "covariance": vec(self.covariance),
+            "cov_axis": vec(self.cov_axis),
+            "cov_observable": vec(self.cov_observable),
+            "observable_basis": vec(self.observable_basis),
             "radius": self.radius,
             "diagnostics": self._diagnostics(),
         }

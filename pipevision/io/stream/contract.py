@@ -144,6 +144,10 @@ def check_pose(doc: Any) -> dict[str, Any]:
     for key in ("covariance", "cov_axis"):
         if doc.get(key) is not None:
             vec(doc, key, (6, 6), t)
+    if doc.get("cov_observable") is not None:
+        k = len(doc["cov_observable"]) if isinstance(doc["cov_observable"], list) else 0
+        vec(doc, "cov_observable", (5, 5) if k == 5 else (4, 4), t)
+        vec(doc, "observable_basis", (2, 3), t, 2.0)
     for key in ("axis_point", "end_point"):
         if doc.get(key) is not None:
             vec(doc, key, (3,), t, MAX_POSITION_M)

@@ -6,6 +6,11 @@ Wire format (DESIGN.md section 2): single-frame messages `b"pose " + JSON` with
     valid, detected           a pose (T_cam_pipe) is given; the pipe (or its axis) was seen
     T_cam_pipe                (4, 4) rows, position (3,) [m], quat_xyzw (4,), or null
     covariance                (6, 6) rows of (x, y, z, rx, ry, rz) [m, rad], or null
+    cov_axis                  (6, 6) of [axis_point; axis_dir] in `cam`, or null (no gravity
+                              needed; docs/pose.md)
+    cov_observable            (5, 5) [across-axis position (2) [m], direction (2) [rad], end
+                              along the axis (1) [m]] in observable_basis, (4, 4) without an
+                              end, or null; observable_basis (2, 3) rows b1, b2 in `cam`
     axis_point, axis_dir, end_point, radius   as in `pipevision detect --json`
     publish_ns                wall-clock time of publishing [ns] (time.time_ns)
     session                   random id of the publisher's run (a restart: a new session)
@@ -121,6 +126,8 @@ def pose_message(
         msg["position"] = T[:3, 3].tolist()
         msg["quat_xyzw"] = quat_xyzw(T[:3, :3]).tolist()
     for key in ("axis_point", "axis_dir", "end_point", "radius"):
+        msg[key] = plain_json(result.get(key))
+    for key in ("cov_axis", "cov_observable", "observable_basis"):
         msg[key] = plain_json(result.get(key))
     msg["publish_ns"] = time.time_ns()
     msg["age_s"] = float(age_s)
