@@ -354,16 +354,17 @@ class Pipeline:
         group = [cands[j] for j in best]
         if len(group) == 1:
             return group[0]
-        # Fuse along the axis by inverse variance; keep the best-determined one's other terms.
-        W = np.array([1.0 / max(e.sigma_along**2, 1e-12) for e in group])
+        # Fuse along the axis by the terminal planes' inverse variance (the axis' part of their
+        # variance is common to all); keep the best-determined one's other terms.
+        W = np.array([1.0 / max(e.var_terminal, 1e-18) for e in group])
         p = (W[:, None] * np.array([e.point for e in group])).sum(axis=0) / W.sum()
         strongest = group[int(np.argmax(W))]
-        var = 1.0 / float(W.sum())
+        var_t = 1.0 / float(W.sum())
         u = strongest.direction
-        cov = strongest.cov - (strongest.sigma_along**2 - var) * np.outer(u, u)
+        cov = strongest.cov - (strongest.var_terminal - var_t) * np.outer(u, u)
         return EndPoint(
-            p, cov, float(np.sqrt(var)), u, strongest.crossing, strongest.incidence_rad,
-            strongest.terminal_plane, strongest.var_terminal,
+            p, cov, float(np.sqrt(u @ cov @ u)), u, strongest.crossing, strongest.incidence_rad,
+            strongest.terminal_plane, var_t,
         )  # fmt: skip
 
     def _axis_point(self, axis: Axis, end: EndPoint | None, s2d: StereoDetection2D) -> np.ndarray:
