@@ -61,12 +61,11 @@ class PipelineConfig:
     frames: PipeFrameConfig = field(default_factory=PipeFrameConfig)  # length, grasp offset
     detect2d: Detect2DConfig = field(default_factory=Detect2DConfig)
     line_sigma_px: float = 0.3  # a fitted limb line's sigma [px] when not line_sigma_from_fit
-    # each line's noise from its own fit (pose.plane_noise: residual MAD, independent samples)
-    line_sigma_from_fit: bool = True
+    line_sigma_from_fit: bool = True  # each line's noise from its own fit (pose.plane_noise)
     edge_corr_px: float = 2.0  # correlation length of a line's edge samples along it [px]
     line_sigma_floor_px: float = 0.0  # lower bound on a sample's scale beyond quantisation [px]
-    edge_bias_factor: float = 1.5  # a line's common offset bias, in its sample scales
-    edge_tilt_bias_factor: float = 0.5  # its ends' bias from a tilt, in sample scales
+    edge_bias_factor: float = 1.1  # a line's common offset bias, in its sample scales
+    edge_tilt_bias_factor: float = 0.35  # its ends' bias from a tilt, in sample scales
     # the known radius as a nuisance (pose.radius_nuisance): its sigma when the frame has no
     # free-radius fit (one camera, tracked frames), and a floor on the measured one [m]
     radius_model_sigma_m: float = 0.001
@@ -276,7 +275,7 @@ class Pipeline:
             P, self.cfg.radius_m, centres=Cs, sigma_rad=self.cfg.line_sigma_px / f,
             normal_covs=covs, refit_radius=refit_radius,
         )  # fmt: skip
-        if axis is not None and covs is not None:
+        if axis is not None and covs is not None:  # (ports: the ray fit estimates the radius)
 
             def refit(r: float) -> Axis | None:
                 return fit_axis(P, r, centres=Cs, normal_covs=covs, refit_radius=False)
@@ -284,8 +283,9 @@ class Pipeline:
             cfg = self.cfg
             if cfg.scale_by_chi2 and axis.dof > 0:  # planes that disagree beyond their noise
                 axis = replace(axis, cov=axis.cov * max(1.0, axis.chi2 / axis.dof))
-            sig_r = radius_sigma_of(axis, cfg.radius_model_sigma_m, cfg.radius_model_floor_m)
-            axis = with_radius_uncertainty(axis, refit, sig_r)
+            if self.ports is None:
+                sig_r = radius_sigma_of(axis, cfg.radius_model_sigma_m, cfg.radius_model_floor_m)
+                axis = with_radius_uncertainty(axis, refit, sig_r)
         if axis is None:
             why = "the limb planes do not define an axis (parallel normals, or degenerate)"
             return None, "axis", why

@@ -191,11 +191,12 @@ def fit_axis_to_rays(
 
 
 def with_covariance_of(start: Axis, axis: Axis) -> Axis:
-    """The ray fit `axis` with the covariance of the pinhole fit `start`, moved to its point.
+    """The ray fit `axis`, its covariance plus the pinhole fit `start`'s moved to its point.
 
     The rays' per-point weights hold the edges' noise but not their bias, which does not
-    average down (`plane_noise`); the pinhole fit's covariance has it, and the radius nuisance
-    (`radius_nuisance`): the same edges, in a geometry the ports change by well under 1 %.
+    average down (`plane_noise`); the pinhole fit's covariance has it (the same edges, in a
+    geometry the ports change by well under 1 %); the ray fit's own covariance holds its
+    radius' uncertainty (it is estimated about the nominal one with both cameras).
     """
     s = float((axis.point - start.point) @ start.direction)
     J = np.eye(6)
@@ -204,6 +205,7 @@ def with_covariance_of(start: Axis, axis: Axis) -> Axis:
     if axis.direction @ start.direction < 0:
         cov[:3, 3:] *= -1
         cov[3:, :3] *= -1
+    cov = cov + axis.cov
     return replace(axis, cov=0.5 * (cov + cov.T))
 
 

@@ -75,12 +75,11 @@ def line_noise(
     if line.points is not None and len(line.points) >= 3:
         pts = np.asarray(line.points, float)
         n = len(pts)
-        r = (pts @ lv[:2] + lv[2]) / np.hypot(lv[0], lv[1])
-        s = _MAD * float(np.median(np.abs(r))) * math.sqrt(n / (n - 2))
-        t = pts @ along
-        t_mean = float(t.mean())
-        stt = float(np.sum((t - t_mean) ** 2))
-        centroid = pts.mean(axis=0) - float(pts.mean(axis=0) @ lv[:2] + lv[2]) * m
+        r = np.abs(pts @ lv[:2] + lv[2]) / math.hypot(lv[0], lv[1])
+        s = _MAD * float(np.median(r)) * math.sqrt(n / (n - 2))
+        stt = float((pts @ along).var()) * n
+        c = pts.mean(axis=0)
+        centroid = c - float(c @ lv[:2] + lv[2]) / math.hypot(lv[0], lv[1]) * m
     else:
         n = max(int(line.n_points), 3)
         s = float(line.rms_px) * math.sqrt(n / (n - 2))

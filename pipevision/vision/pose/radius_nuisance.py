@@ -8,7 +8,7 @@ frame itself when both cameras see the limbs: the fit with the radius free (ster
 range) gives r_fit, and the effective radius error's variance is estimated by the method of
 moments as (r_fit - r)^2 - sigma_r_fit^2 (r_fit's own noise removed: in clear water it is
 larger than the bias), at least floor^2; otherwise a configured sigma. The axis covariance
-then gains g g^T sigma^2, g = d[point; direction] / dr by a central difference of the
+then gains g g^T sigma^2, g = d[point; direction] / dr by a forward difference of the
 known-radius fit.
 """
 
@@ -31,7 +31,7 @@ def radius_sigma_of(axis: Axis, default_m: float, floor_m: float) -> float:
 
 
 def with_radius_uncertainty(
-    axis: Axis, refit: Callable[[float], Axis | None], sigma_m: float, step_m: float = 1e-4
+    axis: Axis, refit: Callable[[float], Axis | None], sigma_m: float, step_m: float = 1e-5
 ) -> Axis:
     """The axis with g g^T sigma_m^2 added to its covariance (module docstring).
 
@@ -39,13 +39,12 @@ def with_radius_uncertainty(
         axis: the known-radius fit.
         refit: the same fit at another radius [m] (None when it fails: the axis is returned).
         sigma_m: the effective radius error's sigma [m].
-        step_m: the central difference's half step [m].
+        step_m: the forward difference's step [m] (one refit: the fit is smooth in r).
     """
-    plus, minus = refit(axis.radius + step_m), refit(axis.radius - step_m)
-    if plus is None or minus is None or sigma_m <= 0:
+    plus = refit(axis.radius + step_m)
+    if plus is None or sigma_m <= 0:
         return axis
     d_plus = plus.direction if plus.direction @ axis.direction >= 0 else -plus.direction
-    d_minus = minus.direction if minus.direction @ axis.direction >= 0 else -minus.direction
-    g = np.concatenate([plus.point - minus.point, d_plus - d_minus]) / (2.0 * step_m)
+    g = np.concatenate([plus.point - axis.point, d_plus - axis.direction]) / step_m
     cov = axis.cov + sigma_m**2 * np.outer(g, g)
     return replace(axis, cov=0.5 * (cov + cov.T))
