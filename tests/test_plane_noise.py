@@ -18,7 +18,11 @@ from pipevision.vision.pose.plane_noise import (
     normal_jacobian,
     plane_normal_cov,
 )
-from pipevision.vision.pose.radius_nuisance import radius_sigma_of, with_radius_uncertainty
+from pipevision.vision.pose.radius_nuisance import (
+    radius_sigma_of,
+    refit_from,
+    with_radius_uncertainty,
+)
 
 K = np.array([[640.0, 0.0, 330.0], [0.0, 642.0, 238.0], [0.0, 0.0, 1.0]])
 
@@ -159,7 +163,10 @@ def test_radius_nuisance_adds_the_fits_radius_derivative():
         return fit_axis(planes, r, centres=C, sigma_rad=1e-4, refit_radius=False)
 
     axis = fit(0.05)
-    out = with_radius_uncertainty(axis, fit, 1e-3)
+    N = planes[:, :3] / np.linalg.norm(planes[:, :3], axis=1, keepdims=True)
+    out = with_radius_uncertainty(
+        axis, refit_from(axis, planes, C, 1e-8 * isotropic_shapes(N)), 1e-3
+    )
     a, b = fit(0.05 + 1e-6), fit(0.05 - 1e-6)
     g = np.concatenate([a.point - b.point, a.direction - b.direction]) / 2e-6
     np.testing.assert_allclose(out.cov - axis.cov, 1e-6 * np.outer(g, g), rtol=1e-3, atol=1e-15)

@@ -43,11 +43,11 @@ from pipevision.vision.pose.pipe_frame import (
 from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
 from pipevision.vision.pose.plane_noise import LineNoise, line_noise, plane_normal_cov
 from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackerConfig, TrackState
-from pipevision.vision.pose.radius_nuisance import radius_sigma_of, with_radius_uncertainty
+from pipevision.vision.pose.radius_nuisance import radius_sigma_of as _sigma_r
+from pipevision.vision.pose.radius_nuisance import refit_from, with_radius_uncertainty
 from pipevision.vision.pose.refractive import (
     PortGeometry,
     axis_from_rays,
-    line_points,
     terminal_plane_from_rays,
 )
 from pipevision.vision.tracking import SequenceTracker, TrackingConfig
@@ -276,15 +276,12 @@ class Pipeline:
             normal_covs=covs, refit_radius=refit_radius,
         )  # fmt: skip
         if axis is not None and covs is not None:  # (ports: the ray fit estimates the radius)
-
-            def refit(r: float) -> Axis | None:
-                return fit_axis(P, r, centres=Cs, normal_covs=covs, refit_radius=False)
-
             cfg = self.cfg
             if cfg.scale_by_chi2 and axis.dof > 0:  # planes that disagree beyond their noise
                 axis = replace(axis, cov=axis.cov * max(1.0, axis.chi2 / axis.dof))
             if self.ports is None:
-                sig_r = radius_sigma_of(axis, cfg.radius_model_sigma_m, cfg.radius_model_floor_m)
+                sig_r = _sigma_r(axis, cfg.radius_model_sigma_m, cfg.radius_model_floor_m)
+                refit = refit_from(axis, P, Cs, covs)
                 axis = with_radius_uncertainty(axis, refit, sig_r)
         if axis is None:
             why = "the limb planes do not define an axis (parallel normals, or degenerate)"
@@ -305,17 +302,10 @@ class Pipeline:
             if d.found and d.lines is not None
             for ln in (d.lines.upper, d.lines.lower)
         ]
+        # the rays keep the fixed sigma: weights from each line's fit made this Huber fit 3x
+        # less accurate (tools/bench_consistency.py); the covariance is then the planes' too
         sigma = self.cfg.line_sigma_px / self.rig.left.fx
-        weights = None
-        if self.cfg.line_sigma_from_fit:  # one edge point's ray: s / f, n / n_eff of them alike
-            sigma = 1.0 / self.rig.left.fx
-            weights = []
-            for ln, _ in limbs:
-                nz = self._noise(ln)
-                weights.append(nz.n_eff / (len(line_points(ln)) * nz.sigma_px**2))
-        axis = axis_from_rays(
-            self.ports, limbs, start, sigma, self.cfg.port_radius_sigma_m, weights
-        )
+        axis = axis_from_rays(self.ports, limbs, start, sigma, self.cfg.port_radius_sigma_m)
         if axis is None:
             return None, "axis", "the limb rays do not define an axis"
         if self.cfg.line_sigma_from_fit:  # the rays' weights hold no bias: the planes' do

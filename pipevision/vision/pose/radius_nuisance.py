@@ -19,6 +19,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from pipevision.vision.pose.axis_kernel import refine_axis
 from pipevision.vision.pose.cylinder import Axis
 
 
@@ -30,21 +31,52 @@ def radius_sigma_of(axis: Axis, default_m: float, floor_m: float) -> float:
     return float(np.sqrt(max(s2, floor_m**2)))
 
 
+def refit_from(
+    axis: Axis, planes: np.ndarray, centres: np.ndarray, normal_covs: np.ndarray
+) -> Callable[[float], tuple[np.ndarray, np.ndarray] | None]:
+    """The known-radius fit's (point, direction) at another radius, by the compiled loop.
+
+    A few Gauss-Newton steps from `axis`: what `fit_axis` would return, without its set-up.
+    """
+    P = np.asarray(planes, float)
+    nrm = np.linalg.norm(P[:, :3], axis=1)
+    N, dd = np.ascontiguousarray(P[:, :3] / nrm[:, None]), np.ascontiguousarray(P[:, 3] / nrm)
+    C, S = np.ascontiguousarray(centres, float), np.ascontiguousarray(normal_covs, float)
+    w = np.ones(len(dd))
+
+    def refit(r: float) -> tuple[np.ndarray, np.ndarray] | None:
+        try:
+            p, u, *_ = refine_axis(
+                N, dd, C, w, float(r), 1.0, axis.reference, axis.point, axis.direction, True,
+                2.0, 4, S,
+            )  # fmt: skip
+        except np.linalg.LinAlgError:
+            return None
+        return p, u
+
+    return refit
+
+
 def with_radius_uncertainty(
-    axis: Axis, refit: Callable[[float], Axis | None], sigma_m: float, step_m: float = 1e-5
+    axis: Axis,
+    refit: Callable[[float], tuple[np.ndarray, np.ndarray] | None],
+    sigma_m: float,
+    step_m: float = 1e-5,
 ) -> Axis:
     """The axis with g g^T sigma_m^2 added to its covariance (module docstring).
 
     Args:
         axis: the known-radius fit.
-        refit: the same fit at another radius [m] (None when it fails: the axis is returned).
+        refit: the same fit's (point, direction) at another radius [m] (`refit_from`; None
+            when it fails: the axis is returned).
         sigma_m: the effective radius error's sigma [m].
         step_m: the forward difference's step [m] (one refit: the fit is smooth in r).
     """
     plus = refit(axis.radius + step_m)
     if plus is None or sigma_m <= 0:
         return axis
-    d_plus = plus.direction if plus.direction @ axis.direction >= 0 else -plus.direction
-    g = np.concatenate([plus.point - axis.point, d_plus - axis.direction]) / step_m
+    p_plus, d_plus = plus
+    d_plus = d_plus if d_plus @ axis.direction >= 0 else -d_plus
+    g = np.concatenate([p_plus - axis.point, d_plus - axis.direction]) / step_m
     cov = axis.cov + sigma_m**2 * np.outer(g, g)
     return replace(axis, cov=0.5 * (cov + cov.T))
