@@ -307,9 +307,7 @@ def test_perpendicular_basis_is_orthonormal_and_right_handed():
 
 
 def _iso(N):
-    from pipevision.vision.pose.cylinder import isotropic_shapes
-
-    return np.ascontiguousarray(isotropic_shapes(N))
+    return np.ascontiguousarray(np.eye(3)[None] - N[:, :, None] * N[:, None, :])
 
 
 def _numpy_refinement(N, dd, C, w, radius, sigma, ref, p, u, huber_k, max_iter):
