@@ -11,15 +11,18 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from pipevision.errors import (
+    ArgumentError,
     BagFormatError,
     CalibrationError,
     ConfigError,
+    DegenerateGeometry,
     ImageError,
     ImplausibleCalibration,
     ModelError,
     OutputError,
     PipevisionError,
     ProvenanceError,
+    TransformError,
     UsageError,
 )
 
@@ -32,6 +35,7 @@ if TYPE_CHECKING:
     from pipevision.io.stream.poses import PosePublisher, PoseSubscriber
     from pipevision.mission.loop import closed_loop
     from pipevision.mission.trial import TrialConfig, TrialResult
+    from pipevision.package_data import SIM_CALIB
     from pipevision.pipe_spec import PIPE_LENGTH_M, PIPE_RADIUS_M
     from pipevision.robot import RobotModel
     from pipevision.robot_protocol import RobotLike
@@ -42,8 +46,10 @@ if TYPE_CHECKING:
     from pipevision.stereo import StereoRig
     from pipevision.vision.config_file import dump_pipeline_config, load_pipeline_config
     from pipevision.vision.detection import Detection
-    from pipevision.vision.frame import FrameSource, StereoFrame
+    from pipevision.vision.frame import StereoFrame
+    from pipevision.vision.frame_source import FrameSource
     from pipevision.vision.pipeline import Pipeline, PipelineConfig
+    from pipevision.vision.processor import Processor
 
 # public name -> the module that defines it (imported on first use)
 _LAZY: dict[str, str] = {
@@ -52,11 +58,13 @@ _LAZY: dict[str, str] = {
     "PipelineConfig": "pipevision.vision.pipeline",
     "Detection": "pipevision.vision.detection",
     "StereoFrame": "pipevision.vision.frame",
-    "FrameSource": "pipevision.vision.frame",
+    "FrameSource": "pipevision.vision.frame_source",
+    "Processor": "pipevision.vision.processor",
     "load_pipeline_config": "pipevision.vision.config_file",
     "dump_pipeline_config": "pipevision.vision.config_file",
     "PIPE_RADIUS_M": "pipevision.pipe_spec",
     "PIPE_LENGTH_M": "pipevision.pipe_spec",
+    "SIM_CALIB": "pipevision.package_data",
     # cameras and calibration files
     "CameraModel": "pipevision.camera",
     "StereoRig": "pipevision.stereo",
@@ -88,15 +96,18 @@ _LAZY: dict[str, str] = {
 
 __all__ = [
     # errors (eager: pipevision.errors imports nothing)
+    "ArgumentError",
     "BagFormatError",
     "CalibrationError",
     "ConfigError",
+    "DegenerateGeometry",
     "ImageError",
     "ImplausibleCalibration",
     "ModelError",
     "OutputError",
     "PipevisionError",
     "ProvenanceError",
+    "TransformError",
     "UsageError",
     # the lazy names of _LAZY, in its order
     "Pipeline",
@@ -104,10 +115,12 @@ __all__ = [
     "Detection",
     "StereoFrame",
     "FrameSource",
+    "Processor",
     "load_pipeline_config",
     "dump_pipeline_config",
     "PIPE_RADIUS_M",
     "PIPE_LENGTH_M",
+    "SIM_CALIB",
     "CameraModel",
     "StereoRig",
     "load_stereo",

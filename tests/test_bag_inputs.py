@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from conftest import REPO, SHARED_DATA, needs_shared, require_shared
 from rosbags.highlevel import AnyReader
+from stand_ins import StandIn
 
 from pipevision.cli.bags import format_reports
 from pipevision.errors import EXIT_INPUT, BagFormatError
@@ -50,7 +51,7 @@ def stereo_truth_processor(calib_dir: Path):
             },
         }
 
-    return process
+    return StandIn(process)
 
 
 def _no_signals(topic: str, msg, seq: int):
@@ -299,7 +300,7 @@ def test_sample_bags_longer_than_the_truth_cache(tmp_path):
 @pytest.mark.slow
 def test_stereo_only_bag_with_the_real_pipeline(tmp_path):
     """No joints, no IMU: the axis is found (no arm mask), the pose is not (no roll)."""
-    from pipevision.runs.process_bag import pipeline_processor
+    from pipevision.runs.processor_factory import pipeline_processor
 
     bag = make_sample_bag(
         tmp_path / "so_db", 3, fmt="sqlite3", seed=4, scale=0.5, tamper=_no_signals
@@ -315,6 +316,7 @@ def test_stereo_only_bag_with_the_real_pipeline(tmp_path):
 
 def test_stream_max_frames_must_be_positive():
     from pipevision.errors import UsageError
+    from pipevision.io.sources import ListSource
     from pipevision.runs.stream_run import run_stream
 
     def never(frame):
@@ -322,7 +324,7 @@ def test_stream_max_frames_must_be_positive():
 
     for bad in (0, -1):
         with pytest.raises(UsageError, match=r"--max-frames: expected an integer >= 1"):
-            run_stream(iter([]), never, None, max_frames=bad)  # type: ignore[arg-type]
+            run_stream(ListSource([]), StandIn(never), None, max_frames=bad)  # type: ignore[arg-type]
 
 
 def test_camera_info_stamped_late_or_latched_is_not_missing(tmp_path):

@@ -32,20 +32,21 @@ import cv2
 import numpy as np
 
 from pipevision.calib_files import load_stereo, save_stereo
+from pipevision.io.sources import ListSource
 from pipevision.io.stream.poses import PosePublisher
-from pipevision.runs.process_bag import pipeline_processor
+from pipevision.runs.processor_factory import pipeline_processor
 from pipevision.runs.stream_run import run_stream
 from pipevision.sim.render.approach import ApproachConfig, approach_scenes
 from pipevision.sim.render.files import DEFAULT_CALIB
 from pipevision.sim.render.renderer import Renderer
 from pipevision.vision.frame import StereoFrame
+from pipevision.vision.line_tracking import LineTrackingConfig
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
-from pipevision.vision.tracking import TrackingConfig
 
 MODES = {
-    "detect": TrackingConfig(enabled=False),
-    "track": TrackingConfig(enabled=True, use_motion=False),
-    "track+odom": TrackingConfig(enabled=True, use_motion=True),
+    "detect": LineTrackingConfig(enabled=False),
+    "track": LineTrackingConfig(enabled=True, use_motion=False),
+    "track+odom": LineTrackingConfig(enabled=True, use_motion=True),
 }
 
 
@@ -105,7 +106,9 @@ def run_modes(
     names = list(MODES)
     runs: list[dict[str, list[dict]]] = []
     for _ in range(max(1, repeats)):
-        pipes = {name: Pipeline(rig, PipelineConfig(tracking=tc)) for name, tc in MODES.items()}
+        pipes = {
+            name: Pipeline(rig, PipelineConfig(line_tracking=tc)) for name, tc in MODES.items()
+        }
         rows: dict[str, list[dict]] = {name: [] for name in MODES}
         for i, (f, truth) in enumerate(zip(frames, truths, strict=True)):
             order = names if i % 2 == 0 else names[::-1]
@@ -136,7 +139,7 @@ def stream_latency(rig: Any, frames: list[StereoFrame], tracking: bool) -> tuple
         save_stereo(rig, tmp)
         process = pipeline_processor(Path(tmp), tracking=tracking)
         with PosePublisher("tcp://127.0.0.1:*") as pub:
-            s = run_stream(frames, process, pub)
+            s = run_stream(ListSource(frames), process, pub)
     return s.latency_median_s * 1e3, s.latency_p95_s * 1e3
 
 

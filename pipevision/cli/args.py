@@ -14,8 +14,8 @@ from pathlib import Path
 from pipevision.errors import ConfigError
 
 # The names a --condition flag takes: a mission condition (Table I: sensors, water, start; the
-# keys of mission.conditions.CONDITIONS) or a water condition (the renderer's, of
-# sim.render.conditions.CONDITIONS). Written here so that building the parser imports neither
+# keys of mission.conditions.MISSION_CONDITIONS) or a water condition (the renderer's, of
+# sim.render.water.WATERS). Written here so that building the parser imports neither
 # package (tests/test_cli_voice.py holds them equal to the registries).
 MISSION_CONDITIONS = (
     "bad_visibility_manual",
@@ -23,9 +23,9 @@ MISSION_CONDITIONS = (
     "dvl_filtered_compensation",
     "dvl_unfiltered_compensation",
 )
-WATER_CONDITIONS = ("clear", "night", "slightly_turbid", "very_turbid")
+WATERS = ("clear", "night", "slightly_turbid", "very_turbid")
 MISSION_NAMES = ", ".join(MISSION_CONDITIONS)
-WATER_NAMES = ", ".join(WATER_CONDITIONS)
+WATER_NAMES = ", ".join(WATERS)
 
 
 def _number(text: str) -> float:
@@ -91,6 +91,22 @@ def port(text: str) -> int:
     """Type: a TCP port, 1-65535."""
     x = _integer(text)
     _require(1 <= x <= 65535, "a port in 1-65535", text)
+    return x
+
+
+def image_scale(text: str) -> float:
+    """Type: an image scale of the 1292x964 cameras, 0.05-2 (1: full size; 0.05: 65x48)."""
+    x = _number(text)
+    _require(
+        0.05 <= x <= 2.0, "an image scale in 0.05-2 of 1292x964 (1: full size, 0.5: 646x482)", text
+    )
+    return x
+
+
+def web_port(text: str) -> int:
+    """Type: a web viewer's TCP port, 1-65534 (its gRPC server takes the next one)."""
+    x = _integer(text)
+    _require(1 <= x <= 65534, "a port in 1-65534 (the gRPC server takes the next port)", text)
     return x
 
 

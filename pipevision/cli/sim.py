@@ -19,7 +19,7 @@ def add(sub: argparse._SubParsersAction) -> None:
     ssub = p.add_subparsers(dest="sim_command", metavar="WHAT")
 
     def common(q: argparse.ArgumentParser) -> None:
-        q.add_argument("--scale", type=types.positive, default=0.125, help="0.125: 162x120")
+        q.add_argument("--scale", type=types.image_scale, default=0.125, help="0.125: 162x120")
         q.add_argument("--perception", default="truth", choices=("truth", "pipeline"),
                        help="truth: the renderer's pipe pose with noise; pipeline: the vision "
                        "pipeline on rendered pairs")  # fmt: skip
@@ -93,7 +93,7 @@ def add_plant(ssub: argparse._SubParsersAction) -> None:
                    help="mission condition (default dvl_filtered_compensation): "
                    + types.MISSION_NAMES)  # fmt: skip
     q.add_argument("--seed", type=types.seed, default=0, help="seed of the world and noise")
-    q.add_argument("--scale", type=types.positive, default=0.5,
+    q.add_argument("--scale", type=types.image_scale, default=0.5,
                    help="rendered image scale of 1292x964: 1, 0.5, 0.25, 0.125")  # fmt: skip
     q.add_argument(
         "--start",
@@ -153,7 +153,7 @@ def run_campaign(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from pipevision.errors import UsageError
-    from pipevision.mission.conditions import CONDITIONS, started
+    from pipevision.mission.conditions import MISSION_CONDITIONS, started
     from pipevision.mission.trial import TrialResult
     from pipevision.runs.campaign import run_campaign as campaign
 
@@ -161,7 +161,7 @@ def run_campaign(args: argparse.Namespace) -> int:
         raise UsageError(
             "--workers N runs local processes, --scheduler the cluster's workers: give one"
         )
-    names = list(CONDITIONS) if args.conditions == "all" else args.conditions.split(",")
+    names = list(MISSION_CONDITIONS) if args.conditions == "all" else args.conditions.split(",")
     conds = [started(name, args.start) for name in names]
 
     def progress(i: int, n: int, r: TrialResult) -> None:
@@ -179,12 +179,12 @@ def run_campaign(args: argparse.Namespace) -> int:
 
 def run_plant(args: argparse.Namespace) -> int:
     """Run the plant until SIGTERM/SIGINT or --duration."""
-    from pipevision.mission.conditions import DEFAULT_CONDITION, get_condition, started
+    from pipevision.mission.conditions import DEFAULT_CONDITION, mission_condition, started
     from pipevision.mission.plant_process import PlantProcessConfig
     from pipevision.mission.plant_process import run_plant as plant
     from pipevision.mission.trial import TrialConfig
 
-    condition = started(get_condition(args.condition or DEFAULT_CONDITION).name, args.start)
+    condition = started(mission_condition(args.condition or DEFAULT_CONDITION).name, args.start)
     config = PlantProcessConfig(
         rate=args.rate, refs_max_age_s=args.refs_max_age, duration_s=args.duration
     )

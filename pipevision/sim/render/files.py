@@ -5,17 +5,17 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
 
 from pipevision.calib_files import load_stereo, save_stereo
 from pipevision.errors import ConfigError, OutputError
+from pipevision.package_data import SIM_CALIB
 from pipevision.sim.render.renderer import RenderedPair, Renderer
 from pipevision.sim.render.scenario import ScenarioConfig, random_scene
 
-DEFAULT_CALIB = Path(__file__).resolve().parents[3] / "calib" / "sim"
+DEFAULT_CALIB = SIM_CALIB  # the packaged simulated rig
 
 
 def render_seeded(
@@ -57,7 +57,7 @@ def write_pair(pair: RenderedPair, out: str | Path) -> Path:
     return out
 
 
-def dumps_compact(doc: Any) -> str:
+def dumps_compact(doc: object) -> str:
     """JSON with one line per innermost list (matrix rows stay on a line)."""
     text = json.dumps(doc, indent=1)
     return re.sub(
@@ -71,6 +71,7 @@ def render_to_folder(
     seed: int = 0,
     calib: str | Path | None = None,
     binning: int = 1,
+    cfg: ScenarioConfig | None = None,
 ) -> Path:
     """Render one seeded pair and write it (see `write_pair`); returns the folder."""
-    return write_pair(render_seeded(condition, seed, calib, binning), out)
+    return write_pair(render_seeded(condition, seed, calib, binning, cfg), out)
