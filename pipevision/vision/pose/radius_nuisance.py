@@ -1,0 +1,82 @@
+"""The known radius as an uncertain nuisance: what an edge bias common to the limbs does.
+
+With the radius known, the limbs' width fixes the range; a bias of every limb edge inwards or
+outwards (the blurred edge of a shaded cylinder sits where the shading puts its gradient
+peak) acts exactly as a radius error and moves the axis along the line of sight by
+(range / radius) x that error, far more than the edges' noise. Its size is measured in the
+frame itself when both cameras see the limbs: the fit with the radius free (stereo fixes the
+range) gives r_fit, and the effective radius error's variance is estimated by the method of
+moments as (r_fit - r)^2 - sigma_r_fit^2 (r_fit's own noise removed: in clear water it is
+larger than the bias), at least floor^2; otherwise a configured sigma. The axis covariance
+then gains g g^T sigma^2, g = d[point; direction] / dr by a forward difference of the
+known-radius fit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+
+import numpy as np
+
+from pipevision.vision.pose.axis_kernel import refine_axis
+from pipevision.vision.pose.cylinder import Axis
+
+
+def radius_sigma_of(axis: Axis, default_m: float, floor_m: float) -> float:
+    """The effective radius error's sigma [m]: (r_fit - r)^2 less its noise, or the default."""
+    if axis.radius_fit is None or axis.radius_sigma is None:
+        return float(max(default_m, floor_m))
+    s2 = (axis.radius_fit - axis.radius) ** 2 - axis.radius_sigma**2
+    return float(np.sqrt(max(s2, floor_m**2)))
+
+
+def refit_from(
+    axis: Axis, planes: np.ndarray, centres: np.ndarray, normal_covs: np.ndarray
+) -> Callable[[float], tuple[np.ndarray, np.ndarray] | None]:
+    """The known-radius fit's (point, direction) at another radius, by the compiled loop.
+
+    A few Gauss-Newton steps from `axis`: what `fit_axis` would return, without its set-up.
+    """
+    P = np.asarray(planes, float)
+    nrm = np.linalg.norm(P[:, :3], axis=1)
+    N, dd = np.ascontiguousarray(P[:, :3] / nrm[:, None]), np.ascontiguousarray(P[:, 3] / nrm)
+    C, S = np.ascontiguousarray(centres, float), np.ascontiguousarray(normal_covs, float)
+    w = np.ones(len(dd))
+
+    def refit(r: float) -> tuple[np.ndarray, np.ndarray] | None:
+        try:
+            p, u, *_ = refine_axis(
+                N, dd, C, w, float(r), 1.0, axis.reference, axis.point, axis.direction, True,
+                2.0, 4, S,
+            )  # fmt: skip
+        except np.linalg.LinAlgError:
+            return None
+        return p, u
+
+    return refit
+
+
+def with_radius_uncertainty(
+    axis: Axis,
+    refit: Callable[[float], tuple[np.ndarray, np.ndarray] | None],
+    sigma_m: float,
+    step_m: float = 1e-5,
+) -> Axis:
+    """The axis with g g^T sigma_m^2 added to its covariance (module docstring).
+
+    Args:
+        axis: the known-radius fit.
+        refit: the same fit's (point, direction) at another radius [m] (`refit_from`; None
+            when it fails: the axis is returned).
+        sigma_m: the effective radius error's sigma [m].
+        step_m: the forward difference's step [m] (one refit: the fit is smooth in r).
+    """
+    plus = refit(axis.radius + step_m)
+    if plus is None or sigma_m <= 0:
+        return axis
+    p_plus, d_plus = plus
+    d_plus = d_plus if d_plus @ axis.direction >= 0 else -d_plus
+    g = np.concatenate([p_plus - axis.point, d_plus - axis.direction]) / step_m
+    cov = axis.cov + sigma_m**2 * np.outer(g, g)
+    return replace(axis, cov=0.5 * (cov + cov.T))
