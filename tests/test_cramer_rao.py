@@ -12,13 +12,14 @@ import pytest
 from scipy.stats import norm
 
 from pipevision.transforms import invert_T, make_T
+from pipevision.vision.pose.axis_basis import perpendicular_basis
 from pipevision.vision.pose.cramer_rao import (
     EdgeLine,
     axis_bound,
     edge_noise,
     edge_variance_px2,
 )
-from pipevision.vision.pose.cylinder import fit_axis, perpendicular_basis, plane_from_line
+from pipevision.vision.pose.cylinder import fit_axis, plane_from_line
 from pipevision.vision.pose.pipe_frame import terminal_plane
 from pipevision.vision.pose.true_lines import axis_in_camera, true_limb_lines
 

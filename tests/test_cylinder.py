@@ -10,9 +10,9 @@ from scipy.spatial.transform import Rotation
 from pipevision.sim.render.renderer import Renderer
 from pipevision.transforms import invert_T, make_T
 from pipevision.vision.image.detect2d import StereoDetector2D
+from pipevision.vision.pose.axis_basis import perpendicular_basis
 from pipevision.vision.pose.cylinder import (
     fit_axis,
-    perpendicular_basis,
     plane_from_line,
     tangent_planes,
     transform_plane,

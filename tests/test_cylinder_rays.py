@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipevision.vision.pose.cylinder import perpendicular_basis, tangent_planes
+from pipevision.vision.pose.axis_basis import perpendicular_basis
+from pipevision.vision.pose.cylinder import tangent_planes
 from pipevision.vision.pose.cylinder_rays import fit_axis_to_rays, ray_axis_distance
 
 R = 0.05

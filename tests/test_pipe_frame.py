@@ -7,7 +7,8 @@ import pytest
 from conftest import expected_T_cam_pipe, scene_truth
 
 from pipevision.transforms import check_T
-from pipevision.vision.pose.cylinder import fit_axis, perpendicular_basis, tangent_planes
+from pipevision.vision.pose.axis_basis import perpendicular_basis
+from pipevision.vision.pose.cylinder import fit_axis, tangent_planes
 from pipevision.vision.pose.pipe_frame import (
     PipeFrameConfig,
     along_axis,

@@ -74,7 +74,7 @@ def _setup(condition: str, binning: int, fixed: bool = False) -> dict[str, Any]:
 
 def _perturbed(g: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Gravity tilted by the IMU's error (sigma ROLL_SIGMA_RAD about each axis across it)."""
-    from pipevision.vision.pose.cylinder import perpendicular_basis
+    from pipevision.vision.pose.axis_basis import perpendicular_basis
 
     g = g / np.linalg.norm(g)
     B = perpendicular_basis(g)
@@ -205,7 +205,7 @@ def _errors(det: Any, truth: Any, g_true: np.ndarray, bound: Any) -> dict[str, A
     from scipy.spatial.transform import Rotation
 
     from pipevision.transforms import frame_from_axis_and_gravity
-    from pipevision.vision.pose.cylinder import perpendicular_basis
+    from pipevision.vision.pose.axis_basis import perpendicular_basis
 
     d_t = truth.axis_dir
     d = np.asarray(det.to_json()["axis_dir"], float) if det.end is None else det.end.direction

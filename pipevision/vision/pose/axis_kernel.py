@@ -5,7 +5,7 @@
 k = 2..4 planes each iteration is a few dozen operations on 4x4 and 2x2 matrices, which numpy
 spends ~0.15 ms of call overhead on; `refine_axis` runs the whole loop in one compiled call
 (~0.7 ms -> ~0.02 ms per fit). The arithmetic is that of `cylinder._whitened`,
-`cylinder._jacobian` and `cylinder.perpendicular_basis` (the 2x2 covariance's Cholesky
+`cylinder._jacobian` and `axis_basis.perpendicular_basis` (the 2x2 covariance's Cholesky
 factor inverted in closed form); `tests/test_cylinder.py` checks the compiled loop against the
 same loop written with those numpy functions.
 """

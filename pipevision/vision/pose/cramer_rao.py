@@ -25,14 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from pipevision.vision.pose.cylinder import (
-    Axis,
-    _jacobian,
-    _whitened,
-    axis_covariance,
-    perpendicular_basis,
-    plane_from_line,
-)
+from pipevision.vision.pose.axis_basis import axis_covariance, perpendicular_basis
+from pipevision.vision.pose.cylinder import Axis, _jacobian, _whitened, plane_from_line
 from pipevision.vision.pose.pipe_frame import end_point
 from pipevision.vision.pose.plane_noise import LineNoise, plane_normal_cov
 

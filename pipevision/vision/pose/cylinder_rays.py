@@ -29,12 +29,12 @@ import numpy as np
 import numpy.typing as npt
 
 from pipevision.errors import ArgumentError
-from pipevision.vision.pose.cylinder import (
-    Axis,
+from pipevision.vision.pose.axis_basis import (
     axis_covariance,
     canonical_direction,
     perpendicular_basis,
 )
+from pipevision.vision.pose.cylinder import Axis
 
 
 def ray_axis_distance(

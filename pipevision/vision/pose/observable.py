@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipevision.vision.pose.cylinder import Axis, perpendicular_basis
+from pipevision.vision.pose.axis_basis import perpendicular_basis
+from pipevision.vision.pose.cylinder import Axis
 from pipevision.vision.pose.pipe_frame import EndPoint, along_axis
 
 

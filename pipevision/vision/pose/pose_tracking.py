@@ -24,7 +24,8 @@ import numpy.typing as npt
 from scipy.stats import chi2
 
 from pipevision.transforms import check_T, frame_from_axis_and_gravity, invert_T, make_T
-from pipevision.vision.pose.cylinder import Axis, perpendicular_basis
+from pipevision.vision.pose.axis_basis import perpendicular_basis
+from pipevision.vision.pose.cylinder import Axis
 
 
 @dataclass(frozen=True)
