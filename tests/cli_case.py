@@ -14,5 +14,6 @@ class Case:
     code: int  # expected exit code
     words: tuple[str, ...] = ()  # words the error line (or, for code 0, stdout) must hold
     stdout: tuple[str, ...] = ()  # words stdout must hold (a result kept despite an error)
-    setup: str | None = None  # "ipc_busy": another publisher holds {tmp}/busy.ipc
+    # "ipc_busy": another publisher holds {tmp}/busy.ipc; "no_display": DISPLAY etc. unset
+    setup: str | None = None
     render: bool = False  # needs a rendered pair (a pipe in view); the others take blank images

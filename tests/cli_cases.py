@@ -42,7 +42,8 @@ CASES: tuple[Case, ...] = (
     C("seed not a number", "render --seed abc --out {tmp}/r", 2, ("--seed", "whole number")),
     C("--out is an existing file", "render --out {file}", 2, ("--out", "existing file")),
     C("--out below a file", "render --out {file}/sub", 2, ("--out", "is a file")),
-    C("unknown condition", "render --condition murky --out {tmp}/r", 2, ("murky", "clear")),
+    C("unknown water", "render --water murky --out {tmp}/r", 2, ("murky", "clear")),
+    C("water given as --condition", "render --condition night --out {tmp}/r", 2, ("--water",)),
     C("binning 3", "render --binning 3 --out {tmp}/r", 2, ("--binning", "invalid choice")),
     C("no --out", "render", 2, ("--out", "required")),
     C("missing calibration", "render --calib {tmp}/nope --out {tmp}/r", 3, ("nope",)),
@@ -446,6 +447,13 @@ CASES: tuple[Case, ...] = (
     C("missing recording", "view {tmp}/none.rrd --verify", 3, ("none.rrd", "not found")),
     C("not a recording", "view {file} --verify", 3, ("truth.json", "not a rerun recording")),
     C("view port 0", "view x.rrd --web --port 0", 2, ("--port", "1-65534")),
+    C(
+        "view a window without a display",
+        "view {wrong}/empty.rrd",
+        2,
+        ("no screen", "--web"),
+        setup="no_display",
+    ),  # fmt: skip
     C("view port 70000", "view x.rrd --web --port 70000", 2, ("--port", "1-65534")),
     # config (settings files)
     C("config without what", "config", 2, ("--defaults",)),
@@ -578,6 +586,14 @@ class Outcome:
 
 @contextlib.contextmanager
 def _setup(name: str | None, tmp: Path) -> Iterator[None]:
+    if name == "no_display":
+        import os
+        from unittest import mock
+
+        gone = {k: "" for k in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")}
+        with mock.patch.dict(os.environ, gone):
+            yield
+        return
     if name != "ipc_busy":
         yield
         return

@@ -184,6 +184,7 @@ def make_wrong_files(root: Path, pair: Path) -> Path:
     (wrong / "photo.jpg").write_bytes(jpg)
     (wrong / "folder").mkdir()
     (wrong / "folder.rrd").mkdir()
+    (wrong / "empty.rrd").write_bytes(b"RRF2")  # only the magic: enough to be taken for one
     (wrong / "nul.yaml").write_bytes(b"radius_m: 0.05\n\x00\x00\n")
     (wrong / "ros1.bag").write_bytes(ros1)
     with zipfile.ZipFile(wrong / "archive.zip", "w") as z:

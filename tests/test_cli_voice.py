@@ -25,7 +25,10 @@ def _options() -> list[tuple[str, argparse.Action]]:
         (p.prog, a)
         for p in parsers(build_parser())
         for a in p._actions
-        if a.option_strings and not isinstance(a, argparse._HelpAction)
+        # a renamed flag is hidden (SUPPRESS): it only says its new name
+        if a.option_strings
+        and not isinstance(a, argparse._HelpAction)
+        and a.help != argparse.SUPPRESS
     ]
 
 
@@ -70,18 +73,25 @@ def test_the_cli_knows_the_registries_names():
 
 
 def test_condition_flags_list_their_names():
+    """--water is the water a scene is rendered in, --condition(s) the mission's: one meaning."""
+    seen = set()
     for prog, action in OPTIONS:
         flag = max(action.option_strings, key=len)
-        if flag not in ("--condition", "--conditions"):
+        if flag not in ("--condition", "--conditions", "--water"):
             continue
-        names = (
-            MISSION_CONDITIONS
-            if prog.startswith(("pipevision sim", "pipevision control", "pipevision demo"))
-            else WATERS
-        )
+        seen.add(flag)
+        names = WATERS if flag == "--water" else MISSION_CONDITIONS
         text = _shown_help(prog, action) + " ".join(action.choices or ())
         missing = [n for n in names if n not in text]
         assert not missing, f"{prog} {flag} does not name {missing}"
+    assert seen == {"--condition", "--conditions", "--water"}
+
+
+def test_a_renamed_flag_names_its_new_name(capsys):
+    from pipevision.cli import main
+
+    assert main(["render", "--condition", "night", "--out", "x"]) == 2
+    assert "--condition was renamed --water: pass --water night" in capsys.readouterr().err
 
 
 def test_every_help_page_renders():

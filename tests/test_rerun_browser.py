@@ -133,7 +133,7 @@ def test_web_viewer_in_a_real_browser(tmp_path):
         wait_listening(port)
         wait_listening(port + 1)
         with Chromium(WIDTH, HEIGHT) as browser:
-            grpc = f"rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{port + 1}%2Fproxy"
+            grpc = f"rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{port + 1}%2Frelay"
             browser.open(f"http://127.0.0.1:{port}/?url={grpc}")
             deadline = time.monotonic() + LOAD_TIMEOUT_S
             previous = None

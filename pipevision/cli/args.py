@@ -199,3 +199,31 @@ def factory_spec(text: str) -> str:
             f"expected MODULE:FUNCTION, e.g. mypkg.vision:make_processor; got {text!r}"
         )
     return text
+
+
+class _Renamed(argparse.Action):
+    """A flag that was renamed: using it is a usage error naming the new flag."""
+
+    def __init__(self, option_strings: list[str], dest: str, new: str = "", **kw: object) -> None:
+        super().__init__(option_strings, dest, nargs="?", help=argparse.SUPPRESS)
+        self.new = new
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: object,
+        option_string: str | None = None,
+    ) -> None:
+        parser.error(f"{option_string} was renamed {self.new}: pass {self.new} {values or 'NAME'}")
+
+
+def add_water(p: argparse.ArgumentParser, what: str = "water condition") -> None:
+    """`--water NAME` (the water a scene is rendered in), and the old `--condition` refused.
+
+    A mission condition (`sim trial`, `demo`, `control`) keeps `--condition`: one name, one
+    meaning.
+    """
+    p.add_argument("--water", default="clear", choices=WATERS, metavar="NAME",
+                   help=f"{what}: {WATER_NAMES}")  # fmt: skip
+    p.add_argument("--condition", action=_Renamed, new="--water", dest="_renamed_condition")

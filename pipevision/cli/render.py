@@ -28,13 +28,7 @@ def _how_many(text: str) -> int:
 def add(sub: argparse._SubParsersAction) -> None:
     """Declare `render`."""
     p = sub.add_parser("render", help="render one synthetic underwater stereo pair with its truth")
-    p.add_argument(
-        "--condition",
-        default="clear",
-        choices=types.WATERS,
-        metavar="NAME",
-        help="water condition: " + types.WATER_NAMES,
-    )
+    types.add_water(p)
     p.add_argument("--seed", type=types.seed, default=0, help="seed of the scene and the noise")
     p.add_argument("--calib", default=None, help="calibration folder (default: calib/sim)")
     p.add_argument("--binning", type=int, default=1, choices=(1, 2), help="2 for 2x2 binning")
@@ -98,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     )
     out = render_to_folder(
         args.out,
-        condition=args.condition,
+        condition=args.water,
         seed=args.seed,
         calib=args.calib,
         binning=args.binning,

@@ -33,8 +33,7 @@ def add(sub: argparse._SubParsersAction) -> None:
                    help="time for subscribers to join before the first pose [s]")  # fmt: skip
     p.add_argument("--n", type=types.count, default=100, help="render: number of frames")
     p.add_argument("--seed", type=types.seed, default=0, help="render: scene seed")
-    p.add_argument("--condition", default="clear", choices=types.WATERS, metavar="NAME",
-                   help="render: water condition: " + types.WATER_NAMES)  # fmt: skip
+    types.add_water(p, "render: water condition")
     p.add_argument(
         "--scale",
         type=types.image_scale,
@@ -77,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         max_age_s=args.max_age,
         start_delay_s=args.start_delay,
         rerun=args.rerun,
-        render={"n": args.n, "seed": args.seed, "condition": args.condition, "scale": args.scale},
+        render={"n": args.n, "seed": args.seed, "condition": args.water, "scale": args.scale},
         sim={"scale": args.scale, "idle_timeout_s": args.idle_timeout},
         bag={
             "config": BagConfig(tolerance_s=args.tolerance_ms * 1e-3),

@@ -168,9 +168,15 @@ def view_recording(
 
     Raises:
         OutputError: a port is already in use.
-        UsageError: the gRPC port (`port` + 1) is beyond 65535.
+        UsageError: the gRPC port (`port` + 1) is beyond 65535, or a window is asked for where
+            there is no display.
     """
     cmd = [rerun_executable(), str(_existing(path))]
+    if not web and no_display():
+        raise UsageError(
+            f"{path}: no screen to open the viewer's window on (DISPLAY and WAYLAND_DISPLAY are "
+            f"unset); serve it to a browser instead: pipevision view {path} --web"
+        )
     if web:
         port = WEB_PORT if port is None else int(port)
         grpc_port = (
@@ -186,11 +192,18 @@ def view_recording(
         cmd += ["--web-viewer", "--bind", host, "--web-viewer-port", str(port)]
         cmd += ["--port", str(grpc_port)]
         shown = "127.0.0.1" if host == LOCALHOST else socket.gethostname()
-        grpc_url = quote(f"rerun+http://{shown}:{grpc_port}/proxy", safe="")
+        grpc_url = quote(f"rerun+http://{shown}:{grpc_port}/relay", safe="")
         where = "this machine only" if host == LOCALHOST else f"{host}: the network can read it"
         print(f"web viewer ({where}): http://{shown}:{port}/?url={grpc_url}  (Ctrl-C stops it)")
         sys.stdout.flush()
     return run_until_stopped(cmd, on_start)
+
+
+def no_display() -> bool:
+    """True on Linux without an X11 or Wayland display (a server, a container, ssh without -X)."""
+    if not sys.platform.startswith("linux"):
+        return False
+    return not any(os.environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"))
 
 
 class _Stopped(Exception):
@@ -254,7 +267,7 @@ def serve_web(
                 f"the rerun server on {host}:{grpc_port} did not start (exit {proc.returncode})"
             )
         time.sleep(0.1)
-    grpc_url = f"rerun+http://{shown}:{grpc_port}/proxy"
+    grpc_url = f"rerun+http://{shown}:{grpc_port}/relay"
     return proc, grpc_url, f"http://{shown}:{port}/?url={quote(grpc_url, safe='')}"
 
 
