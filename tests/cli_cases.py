@@ -322,7 +322,7 @@ CASES: tuple[Case, ...] = (
     C("stream: zero frames to render", "stream render --n 0", 2, ("--n", ">= 1")),
     C("stream: negative seed", "stream render --seed -1", 2, ("--seed", ">= 0")),
     C("stream: zero tolerance", "stream render --tolerance-ms 0", 2, ("--tolerance-ms",)),
-    C("image folder without --calib", "stream {pair}", 2, ("--calib",)),
+    C("image folder without --calib", "stream {pair}", 2, ("image folder needs --calib",)),
     C("unknown source", "stream {tmp}/nope.txt --calib {pair}/calib", 3, ("nope.txt", "render")),
     C(
         "a bug in a processor",

@@ -144,6 +144,11 @@ def test_stereo_only_bag_through_the_cli(tmp_path, stereo_only, capsys):
          "--processor", "test_bag_inputs:stereo_truth_processor"], capsys)  # fmt: skip
     assert code == 0, err
     assert "linear_acceleration" not in err
+    # stream, like process-bag, takes the bag's own camera_info when --calib is left out
+    code, err = _cli(
+        ["stream", str(bag), "--endpoint", f"ipc://{tmp_path}/s2.ipc", "--start-delay", "0",
+         "--processor", "test_bag_inputs:stereo_truth_processor"], capsys)  # fmt: skip
+    assert code == 0, err
 
 
 # -- third-party bags ------------------------------------------------------------------------

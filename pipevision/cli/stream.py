@@ -19,7 +19,8 @@ def add(sub: argparse._SubParsersAction) -> None:
         "plant --bind ENDPOINT`), a bag (.bag or ROS 2 folder) or an image folder",
     )
     p.add_argument("--calib", default=None,
-                   help="calibration folder (render: the rendered rig; sim: the plant's, "
+                   help="calibration folder (a bag: its own camera_info when left out; an "
+                   "image folder: required; render: the rendered rig; sim: the plant's, "
                    "calib/sim, at --scale)")  # fmt: skip
     p.add_argument("--endpoint", type=types.endpoint, default="tcp://127.0.0.1:5556",
                    help="ZeroMQ endpoint to bind: tcp://HOST:PORT (1-65535, * for a free one) "

@@ -14,7 +14,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from pipevision.errors import BagFormatError, ProvenanceError
+from pipevision.errors import ProvenanceError
 from pipevision.io.bags.source import BagSource
 from pipevision.provenance import (
     MANIFEST_NAME,
@@ -29,7 +29,7 @@ from pipevision.provenance import (
     write_json_atomic,
 )
 from pipevision.runs.bag_config import ProcessBagConfig
-from pipevision.runs.bag_outputs import BagOutputs
+from pipevision.runs.bag_outputs import BagOutputs, check_camera_infos
 from pipevision.runs.processor_factory import factory_name
 from pipevision.vision.processor import Processor
 
@@ -56,17 +56,9 @@ def calibration_of(source: BagSource, cfg: ProcessBagConfig) -> dict[str, Any]:
     """
     if cfg.calib is not None:
         return calibration_record(cfg.calib)
-    infos = source.camera_infos
-    if set(infos) != {"left", "right"}:
-        t = source.topics
-        raise BagFormatError(
-            f"{source.path}: no camera_info for both cameras (found "
-            f"{', '.join(sorted(infos)) or 'none'}; topics {t.left_info} / {t.right_info}) and "
-            "no --calib; pass --calib DIR (left.yaml + right.yaml) or name the camera_info "
-            "topics with --left-info / --right-info"
-        )
+    check_camera_infos(source)
     return camera_info_record(
-        infos, {"left": source.topics.left_info, "right": source.topics.right_info}
+        source.camera_infos, {"left": source.topics.left_info, "right": source.topics.right_info}
     )
 
 

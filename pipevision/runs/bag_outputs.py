@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pipevision.errors import BagFormatError
 from pipevision.io.bags.pair_faults import row_fault
 from pipevision.io.bags.source import BagSource
 from pipevision.io.results import read_rows
@@ -61,15 +62,38 @@ def write_calibration(source: BagSource, cfg: ProcessBagConfig, out: BagOutputs)
     """The calibration folder: --calib, else the bag's camera_info written to OUT/<name>_calib."""
     if cfg.calib is not None:
         return Path(cfg.calib)
+    return write_camera_infos(source, out.calib)
+
+
+def check_camera_infos(source: BagSource) -> None:
+    """BagFormatError unless the bag has a camera_info on both sides (else --calib is needed)."""
+    infos = source.camera_infos
+    if set(infos) != {"left", "right"}:
+        t = source.topics
+        raise BagFormatError(
+            f"{source.path}: no camera_info for both cameras (found "
+            f"{', '.join(sorted(infos)) or 'none'}; topics {t.left_info} / {t.right_info}) and "
+            "no --calib; pass --calib DIR (left.yaml + right.yaml) or name the camera_info "
+            "topics with --left-info / --right-info"
+        )
+
+
+def write_camera_infos(source: BagSource, folder: Path) -> Path:
+    """Write the bag's first CameraInfo of each side as left.yaml and right.yaml in `folder`.
+
+    Raises:
+        BagFormatError: the bag lacks a camera_info on a side (then --calib is needed).
+    """
     from pipevision.calib_files import save_ros_camera
     from pipevision.camera import CameraModel
 
+    check_camera_infos(source)
     for side, info in source.camera_infos.items():
         cam = CameraModel(
             info["width"], info["height"], info["K"], info["D"], info["distortion_model"], side
         )
-        save_ros_camera(out.calib / f"{side}.yaml", cam, info["R"], info["P"])
-    return out.calib
+        save_ros_camera(folder / f"{side}.yaml", cam, info["R"], info["P"])
+    return folder
 
 
 def has_earlier(rows: Path) -> bool:

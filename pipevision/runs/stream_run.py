@@ -197,6 +197,8 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
         ConfigError: no calibration for a bag or folder source.
         OutputError: the endpoint cannot be bound.
     """
+    from pipevision.io.bags.source import BagSource
+    from pipevision.runs.bag_outputs import write_camera_infos
     from pipevision.runs.processor_factory import build_processor, load_factory
 
     sim = job.source.startswith(SIM_PREFIX)
@@ -212,8 +214,9 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
         kwargs = {k: v for k, v in job.sim.items() if k != "scale"}
     elif is_bag(job.source):
         kwargs = dict(job.bag)
-    if job.calib is None and not (job.source == "render" or sim):
-        raise ConfigError(f"stream {job.source}: a bag or image folder needs --calib DIR")
+    bag = is_bag(job.source)
+    if job.calib is None and not (job.source == "render" or sim or bag):
+        raise ConfigError(f"stream {job.source}: an image folder needs --calib DIR")
     scale = float(job.sim.get("scale", 0.5))
     if sim:
         kwargs["rig"] = sim_rig(scale, job.calib)  # ConfigError before binding
@@ -223,7 +226,9 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
         tempfile.TemporaryDirectory() as tmp,
     ):
         calib = Path(job.calib) if job.calib is not None and not sim else Path(tmp)
-        if job.calib is None or sim:
+        if job.calib is None and bag and isinstance(opened, BagSource):
+            write_camera_infos(opened, calib)  # a bag's own camera_info, as process-bag's
+        elif job.calib is None or sim:
             from pipevision.calib_files import save_stereo
 
             if opened.rig is None:
