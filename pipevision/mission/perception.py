@@ -274,7 +274,7 @@ def measurement_from_detection(det: Detection, t_s: float, rig: StereoRig) -> Pi
         return PipeMeasurement(t_s, False, reason=why[:200])
     direction = det.axis.direction if det.end is None else det.end.direction
     end = None if det.end is None else det.end.point
-    return _measurement(t_s, det.axis_point, direction, None, end, det.T_cam_pipe, rig)
+    return _measurement(t_s, det.axis_point, direction, det.cov_axis, end, det.T_cam_pipe, rig)
 
 
 def measurement_from_json(doc: dict[str, Any], t_s: float, rig: StereoRig) -> PipeMeasurement:
