@@ -65,3 +65,15 @@ def test_sketch_compiles_and_its_pipevision_names_exist(block):
             module = importlib.import_module(node.module or "")
             for alias in node.names:
                 assert hasattr(module, alias.name), f"{node.module} has no {alias.name}"
+
+
+def test_no_doc_names_a_file_outside_the_repository():
+    """docs/ stands alone: a user has the repository, not the team's design notes or data."""
+    outside = re.compile(r"\.\./shared|DESIGN\.md|STYLE\.md|/work/|\.\./\.\./")
+    found = [
+        f"{doc.relative_to(REPO)}:{i}: {line.strip()}"
+        for doc in DOCS
+        for i, line in enumerate(doc.read_text().splitlines(), start=1)
+        if outside.search(line)
+    ]
+    assert not found, "\n".join(found)
