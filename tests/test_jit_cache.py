@@ -37,8 +37,12 @@ def test_numba_cache_dir_is_searched(tmp_path, monkeypatch):
     assert jit.is_cached(source)
 
 
-def test_the_edge_kernels_are_cached_after_a_warm_up():
-    from pipevision.vision.edges import band_kernels, profiles
+def test_the_edge_kernels_are_cached_after_a_warm_up(monkeypatch, capsys):
+    """No notice once the kernels are compiled: every source it watches gets a cache index."""
+    from pipevision.vision.edges import profiles
 
     profiles.warm_up()
-    assert jit.is_cached(Path(band_kernels.__file__))
+    monkeypatch.setattr(jit, "_SAID", set())
+    assert all(jit.is_cached(Path(f)) for f in profiles.kernel_sources())
+    profiles.warm_up()
+    assert "compiling" not in capsys.readouterr().err

@@ -102,6 +102,15 @@ def offsets_of(window: tuple[float, float], step: float) -> np.ndarray:
     return np.arange(window[0] - 2 * step, window[1] + 2 * step + 1e-9, step)
 
 
+def kernel_sources() -> list[str]:
+    """The edge stage's modules whose kernels numba caches (each has its own cache index)."""
+    from pipevision import lens_kernel
+    from pipevision.vision.edges import band_fits as bf
+    from pipevision.vision.edges import band_terminals as bt
+
+    return [m.__file__ for m in (bf, bt, bk, kern, lens_kernel) if m.__file__]
+
+
 def warm_up() -> None:
     """Load (or compile) every kernel for the argument types the edge stage passes.
 
@@ -115,8 +124,7 @@ def warm_up() -> None:
     from pipevision.vision.edges import band_terminals as bt
     from pipevision.vision.edges.find import _fractions
 
-    kernel_files = [m.__file__ for m in (bf, bt, bk, kern) if m.__file__]
-    note_compiling([*kernel_files, __file__], "edge kernels")
+    note_compiling(kernel_sources(), "edge kernels")
 
     cam = CameraModel(8, 8, np.array([[8.0, 0, 4], [0, 8.0, 4], [0, 0, 1]]), np.zeros(5))
     roi = np.zeros((4, 4), bool)
