@@ -103,6 +103,16 @@ def image_scale(text: str) -> float:
     return x
 
 
+def image_file(text: str) -> str:
+    """Type: an image file to write, FILE.png or FILE.jpg (not an existing folder)."""
+    _require(
+        Path(text).suffix.lower() in (".png", ".jpg", ".jpeg") and not Path(text).is_dir(),
+        "an image file to write, FILE.png or FILE.jpg",
+        text,
+    )
+    return text
+
+
 def web_port(text: str) -> int:
     """Type: a web viewer's TCP port, 1-65534 (its gRPC server takes the next one)."""
     x = _integer(text)

@@ -48,12 +48,20 @@ def add(sub: argparse._SubParsersAction) -> None:
         metavar="TARGET",
         help="also log to FILE.rrd or 'web'",
     )
+    p.add_argument(
+        "--save-overlay",
+        type=types.image_file,
+        default=None,
+        metavar="FILE.png",
+        help="draw the ROI, the arm mask, the edges, the lines and the axis on both images",
+    )
     p.set_defaults(run=run, parser=p)
 
 
 def run(args: argparse.Namespace) -> int:
     """Detect, print the result, then log it (a logging failure leaves the result printed)."""
     from pipevision.runs.detect_files import check_rerun_file, detect_files, log_detection
+    from pipevision.runs.overlay import save_overlay, settings_hint
     from pipevision.vision.detection_text import format_detection
 
     cfg = pipeline_config(args)
@@ -70,6 +78,11 @@ def run(args: argparse.Namespace) -> int:
     )
     doc = result.detection.to_json()
     print(json.dumps(doc) if args.json else format_detection(doc), flush=True)
+    if not args.json and (hint := settings_hint(result.detection)):
+        print(f"settings that decide it: {hint}", flush=True)
+    if args.save_overlay:
+        where = save_overlay(args.save_overlay, result.frame, result.detection, result.pipeline.rig)
+        print(f"overlay: {where}", file=sys.stderr)
     if args.rerun:
         print(f"rerun: {log_detection(args.rerun, result)}", file=sys.stderr)
     return 0
