@@ -151,6 +151,24 @@ def test_stereo_only_bag_through_the_cli(tmp_path, stereo_only, capsys):
     assert code == 0, err
 
 
+def test_rows_in_the_other_format_are_refused_on_resume_and_cleaned_without(
+    tmp_path, stereo_only, capsys
+):
+    """A folder never holds a bag's rows in two formats (issue 28: the jsonl/csv mixed state)."""
+    bag = stereo_only["ros1"]
+    argv = ["process-bag", str(bag), "--out", str(tmp_path), "--no-progress",
+            "--processor", "test_bag_inputs:stereo_truth_processor"]  # fmt: skip
+    code, err = _cli(argv, capsys)
+    assert code == 0, err
+    before = (tmp_path / "s.jsonl").read_bytes()
+    code, err = _cli([*argv, "--format", "csv"], capsys)
+    assert code == 2 and "wrote its rows as jsonl (s.jsonl); pass --format jsonl" in err
+    assert (tmp_path / "s.jsonl").read_bytes() == before and not (tmp_path / "s.csv").exists()
+    code, err = _cli([*argv, "--format", "csv", "--no-resume"], capsys)
+    assert code == 0, err
+    assert (tmp_path / "s.csv").is_file() and not (tmp_path / "s.jsonl").exists()
+
+
 # -- third-party bags ------------------------------------------------------------------------
 
 REAL_CASES = {

@@ -33,6 +33,7 @@ class BagOutputs:
     name: str  # its output name (`bag_name`)
     out_dir: Path  # the output folder
     rows: Path  # <name>.jsonl or .csv
+    other_rows: Path  # the rows file of the other format (an earlier run's, if any)
     poses: Path  # <name>_poses.bag (ROS 1) or <name>_poses/ (ROS 2)
     summary: Path  # <name>.summary.json
     calib: Path  # <name>_calib/ (the bag's camera_info, without --calib)
@@ -45,11 +46,13 @@ def bag_outputs(bag: str | Path, cfg: ProcessBagConfig) -> BagOutputs:
     name, out = bag_name(bag), Path(cfg.out_dir)
     ros1 = Path(bag).suffix == ".bag"
     rows = out / f"{name}.{cfg.results_format}"
+    other = "csv" if cfg.results_format == "jsonl" else "jsonl"
     return BagOutputs(
         bag=Path(bag),
         name=name,
         out_dir=out,
         rows=rows,
+        other_rows=out / f"{name}.{other}",
         poses=out / (f"{name}_poses.bag" if ros1 else f"{name}_poses"),
         summary=out / f"{name}.summary.json",
         calib=out / f"{name}_calib",
@@ -107,7 +110,7 @@ def has_earlier(rows: Path) -> bool:
 
 def remove_outputs(out: BagOutputs) -> None:
     """Remove a bag's earlier outputs (--no-resume)."""
-    for target in (out.rows, out.summary, out.rrd, out.poses, out.calib):
+    for target in (out.rows, out.other_rows, out.summary, out.rrd, out.poses, out.calib):
         if target.is_dir():
             shutil.rmtree(target)
         else:

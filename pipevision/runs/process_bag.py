@@ -54,6 +54,7 @@ from pipevision.runs.bag_outputs import (
     BagOutputs,
     bag_name,
     bag_outputs,
+    has_earlier,
     remove_outputs,
     write_calibration,
     write_poses,
@@ -99,9 +100,19 @@ def _prepare(
         (calibration folder, processor, this run's provenance record, saved in the manifest).
 
     Raises:
-        ProvenanceError: earlier results of this bag were made with other inputs (resume).
+        ProvenanceError: earlier results of this bag were made with other inputs, or written
+            in the other rows format (resume).
     """
     calibration = calibration_of(probe, cfg)
+    if has_earlier(out.other_rows):  # rows in the other format: never two formats in a folder
+        if cfg.resume:
+            old, new = out.other_rows.suffix[1:], cfg.results_format
+            raise ProvenanceError(
+                f"{out.out_dir}: an earlier run of {out.name} wrote its rows as {old} "
+                f"({out.other_rows.name}); pass --format {old} to resume it, or --no-resume to "
+                f"start over as {new}"
+            )
+        remove_outputs(out)
     resume = cfg.resume and out.earlier
     if resume:  # before anything is written: calibration, config, inputs
         check_resume(cfg.out_dir, out.name, bag_record(out, cfg, calibration), False)
