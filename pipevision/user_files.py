@@ -17,15 +17,30 @@ import yaml
 from pipevision.errors import PipevisionError
 
 _SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's when PyYAML has it
-_BINARY_MAGICS = (
+ROS1_MAGIC = b"#ROSBAG V2.0"
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+SQLITE_MAGIC = b"SQLite format 3\x00"
+#: the first bytes of the file formats a user may give where another is expected
+FILE_MAGICS = (
+    (ROS1_MAGIC, "a ROS 1 bag"),
+    (MCAP_MAGIC, "an mcap file"),
+    (SQLITE_MAGIC, "an SQLite database"),
     (b"\x89PNG\r\n\x1a\n", "a PNG image"),
     (b"\xff\xd8\xff", "a JPEG image"),
-    (b"#ROSBAG", "a ROS 1 bag"),
-    (b"\x89MCAP", "an mcap file"),
-    (b"SQLite format 3", "an SQLite database"),
+    (b"II*\x00", "a TIFF image"),
+    (b"MM\x00*", "a TIFF image"),
+    (b"BM", "a BMP image"),
     (b"PK\x03\x04", "a zip archive"),
     (b"\x1f\x8b", "a gzip file"),
+    (b"BZh", "a bzip2 file"),
+    (b"\xfd7zXZ\x00", "an xz file"),
+    (b"\x28\xb5\x2f\xfd", "a zstd file"),
 )
+
+
+def file_kind(head: bytes) -> str | None:
+    """What a file is by its first bytes ("a PNG image", ...), None for none of FILE_MAGICS."""
+    return next((what for magic, what in FILE_MAGICS if head.startswith(magic)), None)
 
 
 def link_loop(path: Path) -> bool:
@@ -81,16 +96,20 @@ def read_text_file(
         data = p.read_bytes()
     except OSError as err:
         raise error(f"{what} {p}: cannot be read ({err.strerror or err})") from err
-    for magic, kind in _BINARY_MAGICS:
-        if data.startswith(magic):
-            raise error(f"{what} {p}: is {kind}, not a text file")
+    bad: UnicodeDecodeError | None = None
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as err:
-        raise error(
-            f"{what} {p}: not a text file (byte {err.start} is not UTF-8); pass a text file"
-        ) from err
-    if "\x00" in text:
+        text, bad = "", err
+    if bad is not None or "\x00" in text:
+        # named by its first bytes only once it is not text: "BM..." may begin a YAML file
+        kind = file_kind(data)
+        if kind is not None:
+            raise error(f"{what} {p}: is {kind}, not a text file")
+        if bad is not None:
+            raise error(
+                f"{what} {p}: not a text file (byte {bad.start} is not UTF-8); pass a text file"
+            ) from bad
         raise error(f"{what} {p}: holds NUL bytes, so it is binary, not a text file")
     return text
 

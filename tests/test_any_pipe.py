@@ -13,22 +13,14 @@ import numpy as np
 import pytest
 from conftest import make_scene
 
+from pipevision.sim.render.materials import PIPE_COLOURS
 from pipevision.sim.render.renderer import Renderer
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.line_tracking import LineTrackingConfig
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
 
-#: albedos of the pipes a user meets (the renderer's `Pipe.rgb`)
-COLOURS = {
-    "yellow": (0.85, 0.62, 0.04),
-    "orange": (0.90, 0.35, 0.05),
-    "grey": (0.45, 0.45, 0.45),
-    "white": (0.85, 0.85, 0.85),
-    "black": (0.06, 0.06, 0.06),
-    "green": (0.10, 0.50, 0.15),
-    "red": (0.70, 0.06, 0.05),
-    "blue": (0.05, 0.15, 0.60),
-}
+#: the pipes a user meets: the renderer's named albedos (`Pipe.rgb`)
+COLOURS = PIPE_COLOURS
 
 
 @pytest.fixture(scope="module")

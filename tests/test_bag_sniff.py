@@ -86,3 +86,15 @@ def test_links_and_folders(tmp_path):
     assert "not found" in (why_not_a_bag(tmp_path / "none.bag") or "")
     assert path_problem(tmp_path / "empty") == "is a folder, not a file"
     assert path_problem(tmp_path / "pics" / "a.png") is None
+
+
+def test_a_text_file_is_never_named_by_a_magic_it_happens_to_start_with(tmp_path):
+    """ "BM" opens a BMP, "BZh" a bzip2 file, yet "BMW: 1" is YAML: magics name non-text only."""
+    from pipevision.errors import ConfigError
+    from pipevision.user_files import read_yaml_file
+
+    (tmp_path / "a.yaml").write_text("BMW: 1\nBZh: 2\n")
+    assert read_yaml_file(tmp_path / "a.yaml", ConfigError, "config file") == {"BMW": 1, "BZh": 2}
+    (tmp_path / "b.yaml").write_bytes(b"BM" + bytes(range(128, 160)))
+    with pytest.raises(ConfigError, match="is a BMP image, not a text file"):
+        read_yaml_file(tmp_path / "b.yaml", ConfigError, "config file")

@@ -12,25 +12,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from pipevision.user_files import link_loop
+from pipevision.user_files import MCAP_MAGIC, ROS1_MAGIC, SQLITE_MAGIC, file_kind, link_loop
 
-ROS1_MAGIC = b"#ROSBAG V2.0"
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-SQLITE_MAGIC = b"SQLite format 3\x00"
-_IMAGE_MAGICS = (
-    (b"\x89PNG\r\n\x1a\n", "a PNG image"),
-    (b"\xff\xd8\xff", "a JPEG image"),
-    (b"II*\x00", "a TIFF image"),
-    (b"MM\x00*", "a TIFF image"),
-    (b"BM", "a BMP image"),
-)
-_ARCHIVE_MAGICS = (
-    (b"PK\x03\x04", "a zip archive"),
-    (b"\x1f\x8b", "a gzip file"),
-    (b"BZh", "a bzip2 file"),
-    (b"\xfd7zXZ\x00", "an xz file"),
-    (b"\x28\xb5\x2f\xfd", "a zstd file"),
-)
 _REPAIR = {
     "ros1": "`rosbag reindex` repairs a ROS 1 bag cut short",
     "mcap": "`mcap recover` repairs an mcap file cut short",
@@ -63,9 +46,9 @@ def bag_kind(path: Path) -> str:
     for magic, kind in ((ROS1_MAGIC, "ros1"), (MCAP_MAGIC, "mcap"), (SQLITE_MAGIC, "sqlite")):
         if head.startswith(magic):
             return kind
-    for magic, what in _IMAGE_MAGICS + _ARCHIVE_MAGICS:
-        if head.startswith(magic):
-            return f"other:{what}"
+    what = file_kind(head)
+    if what is not None:
+        return f"other:{what}"
     if head and all(32 <= b < 127 or b in b"\t\r\n" for b in head):
         return "other:a text file"
     return "other:a file of unknown format"
