@@ -31,6 +31,14 @@ def require_shared(path: Path) -> Path:
     return path
 
 
+def require_extra(path: Path, source: str) -> Path:
+    """`path` of a data set that neither the project nor ../shared ships (one a developer
+    brought beside ../shared/data from `source`): skipped wherever it is absent, CI included."""
+    if not path.exists():
+        pytest.skip(f"{path} not present: an extra data set, from {source}")
+    return path
+
+
 @pytest.fixture(scope="session")
 def sim_rig():
     """The full-resolution (1292x964) simulated stereo rig of calib/sim."""

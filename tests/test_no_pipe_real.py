@@ -1,7 +1,9 @@
 """Real underwater images without a pipe: the detector must find none (issue 25 part 5).
 
 The 23 images (`../shared/data/underwater_no_pipe`, SOURCE.md there: FUnIE-GAN's EUVP samples,
-MIT) are single 256x256 photographs of reefs, sand, rays, turtles and divers. Each is made a
+MIT) are not part of ../shared's data: a developer brings them from the FUnIE-GAN repository
+(data/test/A), and the test is skipped where they are absent, CI included.
+They are single 256x256 photographs of reefs, sand, rays, turtles and divers. Each is made a
 stereo pair for the 0.25-scaled simulated rig (323x241): resized to (323 + d) x 241 and cut
 into a left image (the first 323 columns) and a right one (the last 323), so that every pixel
 has the disparity d = fx B / 3 m of a fronto-parallel scene 3 m away. The default pipeline runs
@@ -13,7 +15,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from conftest import SHARED_DATA, require_shared
+from conftest import SHARED_DATA, require_extra
 
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.pipeline import Pipeline
@@ -38,7 +40,7 @@ KNOWN_FALSE = {"funie_A_18.jpg", "funie_A_20.jpg"}
 
 @pytest.fixture(scope="module")
 def pipeline(small_rig):
-    folder = require_shared(FOLDER)
+    folder = require_extra(FOLDER, "github:xahidbuffon/FUnIE-GAN data/test/A")
     assert (folder / "SOURCE.md").exists() and len(list(folder.glob("*.jpg"))) == len(NAMES)
     return Pipeline(small_rig, robot=False)
 
