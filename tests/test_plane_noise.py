@@ -192,3 +192,35 @@ def test_observable_covariance_convention():
     assert C5[0, 2] == pytest.approx(B[0] @ cov[:3, 3:] @ B[0])
     _, C4 = observable_covariance(d, cov, False)
     np.testing.assert_allclose(C4, C5[:4, :4])
+
+
+def test_compiled_noise_equals_its_numpy_algebra():
+    """`line_noise`'s compiled sums and `plane_normal_cov`'s compiled 3x3 algebra equal the
+    same quantities written in numpy (median, variance, G C_l G^T with `normal_jacobian` and
+    `line_covariance`), for seeded random lines, intrinsics and camera rotations."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(7)
+    for trial in range(20):
+        n = int(rng.integers(5, 80))
+        pts = rng.uniform(0, 600, 2) + np.outer(np.arange(n), rng.normal(size=2) * 3)
+        pts += rng.normal(scale=0.3, size=(n, 2))
+        ln = _line2d(pts)
+        scale = rng.uniform(0.5, 3.0)  # an unnormalised line must give the same noise
+        ln = Line2D(ln.line * scale, ln.endpoints, ln.n_points, ln.rms_px, 25.0, ln.points)
+        nz = line_noise(ln, corr_px=1.5, bias_factor=0.3, tilt_bias_factor=0.2)
+        m = ln.line[:2] / np.hypot(*ln.line[:2])
+        r = np.abs(pts @ ln.line[:2] + ln.line[2]) / np.hypot(*ln.line[:2])
+        s = max(1.4826 * np.median(r) * np.sqrt(n / (n - 2)), 1 / np.sqrt(12) / 25.0)
+        assert nz.sigma_px == pytest.approx(s, rel=1e-12)
+        c = pts.mean(axis=0)
+        assert nz.centroid == pytest.approx(c - (m @ c + ln.line[2] / np.hypot(*ln.line[:2])) * m)
+        Kr = K.copy()
+        Kr[0, 0], Kr[1, 1] = rng.uniform(300, 1500, 2)
+        R = Rotation.from_rotvec(rng.normal(scale=0.3, size=3)).as_matrix() if trial % 2 else None
+        G = normal_jacobian(ln.line, Kr)
+        G = G if R is None else R @ G
+        expected = G @ line_covariance(ln.line, nz) @ G.T
+        got = plane_normal_cov(ln.line, Kr, nz, R)
+        assert np.allclose(got, expected, rtol=1e-10, atol=1e-18)
+        assert np.array_equal(got, got.T)
