@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 
 import numpy as np
@@ -12,6 +13,7 @@ from pipevision.control.icat import (
     decreasing_bell,
     icat_pinv,
     increasing_bell,
+    level_is_inactive,
     raised_cosine,
     regularized_inverse,
     regularized_reciprocal,
@@ -20,7 +22,10 @@ from pipevision.control.icat import (
     tpik_literal,
     tpik_with_free_dofs,
 )
+from pipevision.control.kcl import KclConfig
 from pipevision.control.symmetric_eig import symmetric_eig
+
+DEFAULT_ETA = KclConfig().eta  # ours; the lab's C++ has eta 1
 
 GOLDEN = SHARED / "reference" / "icat-golden.json"
 # rho of the golden file (the lab's own implementation, MATLAB under Octave), kept here so that
@@ -132,6 +137,12 @@ def test_negative_activation_or_limit_named():
     levels = [(np.ones((2, 4)), np.ones(2), np.ones(2)), (np.ones((2, 4)), [1.0, -0.5], np.ones(2))]
     with pytest.raises(ValueError, match="level 1: activations must be >= 0"):
         tpik(levels, 4)
+    nan = [levels[0], (np.ones((2, 4)), [1.0, np.nan], np.ones(2))]
+    with pytest.raises(ValueError, match="level 1: activations must be >= 0"):
+        tpik(nan, 4)
+    for bad in (levels, nan):  # the reference rejects them as tpik does
+        with pytest.raises(ValueError, match="activations must be >= 0"):
+            tpik_literal(bad, 4)
     with pytest.raises(ValueError, match="limits must be"):
         tpik(levels[:1], 4, limits=np.array([1.0, -1.0, 1.0, 1.0]))
 
@@ -233,21 +244,35 @@ def test_inactive_inequality_task_changes_nothing():
         np.testing.assert_array_equal(icat_pinv(X, idle[1], P), np.zeros((n, 7)))
 
 
-@pytest.mark.parametrize("eta", [1.0, 10.0])
-def test_literal_reference_skips_zero_activation_levels_as_tpik_does(monkeypatch, eta):
-    """tpik_literal decomposes only the levels with some activation > 0 (two SVDs each), its
-    result does not depend on the Jacobian of a level at A = 0, and it agrees with `tpik`."""
-    rng = np.random.default_rng(11)
+def test_default_eta_is_the_controllers():
+    """The eta `tpik` (and so the bench's 'ours') defaults to is the one KinematicControl uses."""
+    for fn in (tpik, tpik_literal, tpik_with_free_dofs, icat_pinv):
+        assert inspect.signature(fn).parameters["eta"].default == DEFAULT_ETA
+
+
+@pytest.mark.parametrize("eta", [1.0, DEFAULT_ETA])  # the lab's (GRAAL-Lab tpik) and ours
+@pytest.mark.parametrize("seed", [11, 12, 13, 14])
+def test_literal_reference_skips_zero_activation_levels_as_tpik_does(monkeypatch, seed, eta):
+    """tpik_literal (the reference of tools/bench_tpik.py) decomposes only the levels with some
+    activation > 0 (two SVDs each), skips the very levels `tpik` skips, its result does not depend
+    on the Jacobian of a level at A = 0, and it agrees with `tpik`."""
+    rng = np.random.default_rng(seed)
     n = 13
     dims = [6, 7, 1, 1, 2, 3, 3, 7]
     levels = random_problem(rng, n, dims, act_choices=(0.0, 0.4, 1.0, None))
-    off = [1, 3, 6]  # levels of all-zero activation, some of them between active ones
+    # levels of all-zero activation, some of them between active ones (always level 1)
+    off = sorted({1, *(int(k) for k in rng.choice(np.arange(2, len(dims)), 2, replace=False))})
     for k in off:
         J, _, x = levels[k]
         levels[k] = (J, np.zeros(dims[k]), x)
     levels[0] = (levels[0][0], np.ones(dims[0]), levels[0][2])  # some level active for certain
-    active = [k for k, (_, a, _) in enumerate(levels) if np.any(a > 0.0)]
-    assert len(active) == len(levels) - len(off)
+    for k in set(range(1, len(dims))) - set(off):  # the others active, some rows at 0
+        J, a, x = levels[k]
+        a = a.copy()
+        a[int(rng.integers(dims[k]))] = rng.uniform(0.1, 1.0)
+        levels[k] = (J, a, x)
+    active = [k for k, (_, a, _) in enumerate(levels) if not level_is_inactive(a)]
+    assert active == [k for k in range(len(levels)) if k not in off]
     _, free = tpik_with_free_dofs(levels, n, eta=eta)
     assert [k for k in range(len(levels)) if free[k] < 0] == off  # tpik skips the same levels
 

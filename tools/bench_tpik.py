@@ -1,16 +1,19 @@
 """Benchmark one full iCAT TPIK solve for the 13-DOF UVMS (7 arm joints + 6 vehicle DOFs).
 
-Prints, per hierarchy, the median time of one solve of the project's `tpik` (the compiled kernel of
-`pipevision.control.tpik_kernel`) and of the plain numpy reference `tpik_literal` (the literal n x n
-recursion: `icat_pinv` twice per level whose activations are not all 0, SVDs of 13 x 13 matrices;
-levels at activation 0 are skipped, as `tpik` skips them) on the same hierarchy, and the ratio of
-their CPU times, at two settings of eta, the weight of the higher-priority term:
-- eta 1, the value the lab's C++ (GRAAL-Lab tpik) has fixed in its iCAT level;
-- the project's eta, `KclConfig.eta` (pipevision/control/kcl.py, the default of `tpik`).
+Prints one table, a row per problem set and eta: the median CPU time of one solve of the project's
+`tpik` (the compiled kernel of `pipevision.control.tpik_kernel`) and of the plain numpy reference
+`tpik_literal` (the literal n x n recursion: `icat_pinv` twice per level, SVDs of 13 x 13 matrices)
+on the same problem, their ratio, and their agreement (max |tpik - tpik_literal| over rho; above
+1e-9 the bench fails). The reference skips the levels whose activations are all 0 by `tpik`'s own
+rule (`icat.level_is_inactive`); the bench prints the levels each skips and fails if the reference
+skips one `tpik` decomposes. Two settings of eta, the weight of the higher-priority term:
+- eta 1, the lab's setting (GRAAL-Lab tpik's iCAT level adds (I - Q)^T (I - Q) unweighted);
+- the project's eta, `KclConfig.eta` (pipevision/control/kcl.py, also the default of `tpik`).
 The four (tpik and tpik_literal at either eta) are timed in alternating batches in the same run, so
-that every ratio compares things timed side by side. One core: the process is pinned to one CPU and
-BLAS to one thread. The ratio uses CPU time (time.process_time), the steadier measure on a shared
-machine. Everything printed is measured in this run; the bench builds and times no C++. Hierarchies:
+that every ratio compares things timed side by side; the ratio is the comparison, the absolute
+times only an indication of this machine's state. One core: the process is pinned to one CPU and
+BLAS to one thread. CPU time (time.process_time) is the steadier measure on a shared machine.
+Everything printed is measured in this run; the bench builds and times no C++. Problem sets:
 - the generic hierarchy of issue 16: dense random Jacobians of dims 6, 7, 1, 1, 2, 3, 3, 7 plus
   the final level (I, I, 0), activations uniform in [0.2, 1] (nothing to exploit);
 - the MARIS grasp action's full hierarchy on the UVMS model (underactuation on top, then joint
@@ -35,7 +38,13 @@ from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from pipevision.control.icat import tpik, tpik_literal, tpik_with_free_dofs  # noqa: E402
+from pipevision.control.icat import (  # noqa: E402
+    activation_vector,
+    level_is_inactive,
+    tpik,
+    tpik_literal,
+    tpik_with_free_dofs,
+)
 from pipevision.control.kcl import KclConfig, KinematicControl  # noqa: E402
 from pipevision.control.maris import Q_ARM_STOW, maris_actions  # noqa: E402
 from pipevision.control.tasks import TaskContext  # noqa: E402
@@ -122,13 +131,22 @@ def grasp_levels() -> dict[str, tuple[list, np.ndarray]]:
     return out
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--solves", type=int, default=2000, help="tpik solves per measurement")
-    args = parser.parse_args()
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    print(f"load average at the start (/proc/loadavg): {load_average()}")
+AGREEMENT = 1e-9  # max |tpik - tpik_literal| allowed (the tests hold them to 1e-9 too)
+
+
+def skipped_levels(hier: list, lim: np.ndarray | None, eta: float) -> tuple[list[int], list[int]]:
+    """The levels tpik_literal skips (`level_is_inactive`) and those tpik skips (-1 free DOFs).
+
+    tpik may skip more: a level left with only frozen DOFs (X = 0) changes nothing either.
+    """
+    literal = [
+        k for k, (J, a, _) in enumerate(hier) if level_is_inactive(activation_vector(a, len(J)))
+    ]
+    free = tpik_with_free_dofs(hier, N, eta=eta, limits=lim)[1]
+    return literal, [k for k in range(len(hier)) if free[k] < 0]
+
+
+def problem_sets() -> list[tuple[str, list, np.ndarray | None]]:
     rows = [("generic 13-DOF, dims 6,7,1,1,2,3,3,7 + final", generic_levels(), None)]
     print("grasp hierarchy on the UVMS model:")
     for name, (hier, lim) in grasp_levels().items():
@@ -136,23 +154,31 @@ def main() -> None:
         # every action level half active, as in the middle of an action change
         forced = hier[:1] + [(J, np.full_like(a, 0.5), x) for J, a, x in hier[1:-1]] + hier[-1:]
         rows.append((f"grasp {name}, every level at activation 0.5, Sat on", forced, lim))
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--solves", type=int, default=2000, help="tpik solves per measurement")
+    args = parser.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    print(f"load average at the start (/proc/loadavg): {load_average()}")
+    rows = problem_sets()
     ours = KclConfig().eta
     etas = [(1.0, "1 (the lab's)"), (ours, f"{ours:g} (ours)")]
     batch, plain_batch = 50, 10
     rounds = max(1, args.solves // batch)
-    print(
-        f"\nmedian time of one TPIK solve, one core: {rounds} rounds, each a batch of {batch} tpik "
-        f"and one of {plain_batch} tpik_literal solves\nat eta 1 and at eta {ours:g} "
-        "(ours, KclConfig.eta), the four alternating; ratio: tpik / tpik_literal CPU time"
-    )
-    worst = {eta: 0.0 for eta, _ in etas}
-    best = {eta: np.inf for eta, _ in etas}
+    table, failed = [], []
+    print("\nlevels skipped (0-based) by tpik_literal / by tpik:")
     for label, hier, lim in rows:
-        zero = sum(not np.any(np.asarray(a) > 0.0) for _, a, _ in hier)
-        skipped = int(np.count_nonzero(tpik_with_free_dofs(hier, N, limits=lim)[1] < 0))
         fns: list[tuple[Callable[[], object], int]] = []
         errs = []
-        for eta, _ in etas:
+        for eta, name in etas:
+            literal, fast = skipped_levels(hier, lim, eta)
+            if not set(literal) <= set(fast):
+                failed.append(f"{label}, eta {name}: tpik_literal skips {literal}, tpik {fast}")
+            print(f"  {label}, eta {name}: {literal} / {fast} of {len(hier)} levels")
             ref = tpik_literal(hier, N, eta=eta, limits=lim)
             errs.append(float(np.abs(tpik(hier, N, eta=eta, limits=lim) - ref).max()))
             fns.append((lambda h=hier, li=lim, e=eta: tpik(h, N, eta=e, limits=li), batch))
@@ -160,25 +186,31 @@ def main() -> None:
                 (lambda h=hier, li=lim, e=eta: tpik_literal(h, N, eta=e, limits=li), plain_batch)
             )
         times = interleaved_median_times(fns, rounds)
+        for i, (_, name) in enumerate(etas):
+            fast_t, plain_t = times[2 * i][1], times[2 * i + 1][1]
+            table.append((label, name, fast_t, plain_t, fast_t / plain_t, errs[i]))
+            if not errs[i] <= AGREEMENT:
+                failed.append(f"{label}, eta {name}: max |diff| {errs[i]:.1e} > {AGREEMENT:g}")
+    print(
+        f"\nmedian CPU time of one TPIK solve, one core: {rounds} rounds, each a batch of {batch} "
+        f"tpik and one of {plain_batch} tpik_literal solves, the four (two solvers x two etas) of "
+        "a problem set alternating;\nratio: tpik / tpik_literal (the comparison; times [ms] only "
+        "as indication); agreement: max |tpik - tpik_literal| over rho\n"
+    )
+    print("| problem set | eta | tpik [ms] | tpik_literal [ms] | ratio | agreement |")
+    print("|---|---|---|---|---|---|")
+    for label, name, fast_t, plain_t, ratio, err in table:
         print(
-            f"\n{label}: {len(hier)} levels, {zero} at activation 0; "
-            f"levels skipped: tpik_literal {zero}, tpik {skipped}\n"
-            "  eta             tpik wall/CPU [ms]  literal wall/CPU [ms]  ratio (CPU)  max |diff|"
+            f"| {label} | {name} | {fast_t * 1e3:.3f} | {plain_t * 1e3:.3f} | {ratio:.3f} "
+            f"| {err:.1e} |"
         )
-        for i, (eta, name) in enumerate(etas):
-            fast, plain = times[2 * i], times[2 * i + 1]
-            ratio = fast[1] / plain[1]
-            worst[eta] = max(worst[eta], ratio)
-            best[eta] = min(best[eta], ratio)
-            print(
-                f"  {name:15s} {fast[0] * 1e3:7.3f} {fast[1] * 1e3:7.3f}"
-                f"       {plain[0] * 1e3:7.3f} {plain[1] * 1e3:7.3f}      {ratio:6.3f}"
-                f"      {errs[i]:.1e}"
-            )
     print()
-    for eta, name in etas:
-        print(f"ratio at eta {name}: {best[eta]:.3f}-{worst[eta]:.3f} over {len(rows)} hierarchies")
+    for _, name in etas:
+        r = [row[4] for row in table if row[1] == name]
+        print(f"ratio at eta {name}: {min(r):.3f}-{max(r):.3f} over {len(rows)} problem sets")
     print(f"load average at the end (/proc/loadavg): {load_average()}")
+    if failed:
+        raise SystemExit("tpik and tpik_literal disagree:\n" + "\n".join(failed))
 
 
 if __name__ == "__main__":

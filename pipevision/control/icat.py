@@ -78,9 +78,20 @@ def activation_vector(A: np.ndarray, m: int) -> np.ndarray:
         A = np.diagonal(A)
     elif A.shape != (m,):
         raise ArgumentError(f"activation vector must have shape ({m},), got {A.shape}")
-    if m and A.min() < 0.0:
+    if m and not A.min() >= 0.0:  # NaN too, as `tpik` rejects it
         raise ArgumentError(f"activations must be >= 0 (they lie in [0, 1]), got min {A.min():g}")
     return A
+
+
+def level_is_inactive(a: np.ndarray) -> bool:
+    """The skip rule of `tpik` and `tpik_literal`: no activation of the level is > 0.
+
+    `a` are a level's (m,) activations, already checked >= 0 (`activation_vector`): all exactly 0
+    then. The kernel (`tpik_kernel.solve_stacked`) keeps a level's rows with a > 0 and skips the
+    level where there are none. With A = 0, X^{#,A,Q} = M^reg X^T A A = 0, so T = 0 and W = 0 and
+    the level changes neither rho nor Q.
+    """
+    return not bool(np.any(a > 0.0))
 
 
 def icat_pinv(
@@ -257,15 +268,15 @@ def tpik_literal(
     """The TPIK recursion written out with `icat_pinv`, n x n everywhere: the plain reference.
 
     Same arguments and result as `tpik` (up to rounding); two SVDs of (n, n) matrices per level.
-    A level whose activations are all exactly 0 is skipped, by the rule of `tpik` (the lab's C++,
-    GRAAL-Lab tpik, skips a level where Eigen's `A.isZero()`, all |a| <= 1e-12): with A = 0,
-    X^{#,A,Q} = M^reg X^T A A = 0, so T = 0 and W = 0 and the level changes neither rho nor Q.
+    A level whose activations are all exactly 0 is skipped, by the rule of `tpik`
+    (`level_is_inactive`; the lab's C++, GRAAL-Lab tpik, skips a level where Eigen's `A.isZero()`,
+    all |a| <= 1e-12, a slightly wider rule): it would change neither rho nor Q.
     """
     kw = {"lam": lam, "threshold": threshold, "eta": eta}
     eye = np.eye(n)
     rho, Q = np.zeros(n), eye
     for J, A, xdot in levels:
-        if not activation_vector(A, np.shape(J)[0]).any():
+        if level_is_inactive(activation_vector(A, np.shape(J)[0])):
             continue  # A = 0: T = 0 and W = 0
         X = J @ Q
         W = X @ icat_pinv(X, A, Q, **kw)
