@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -135,6 +136,29 @@ def R_from_quat_wxyz(q: Sequence[float]) -> list[float]:
     return [1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
             2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
             2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)]  # fmt: skip
+
+
+def quat_wxyz_from_rpy(rpy: Sequence[float] | np.ndarray) -> list[float]:
+    """Unit quaternion (w, x, y, z) of ZYX Euler angles roll, pitch, yaw [rad]."""
+    cr, sr = math.cos(0.5 * rpy[0]), math.sin(0.5 * rpy[0])
+    cp, sp = math.cos(0.5 * rpy[1]), math.sin(0.5 * rpy[1])
+    cy, sy = math.cos(0.5 * rpy[2]), math.sin(0.5 * rpy[2])
+    return [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]  # fmt: skip
+
+
+def rpy_from_quat_wxyz(q: Sequence[float]) -> list[float]:
+    """ZYX Euler angles roll, pitch, yaw [rad] of a unit quaternion (w, x, y, z)."""
+    r = R_from_quat_wxyz(q)
+    return [math.atan2(r[7], r[8]), -math.asin(max(-1.0, min(1.0, r[6]))), math.atan2(r[3], r[0])]
+
+
+def R_from_rpy(rpy: Sequence[float] | np.ndarray) -> np.ndarray:
+    """(3, 3) rotation of fixed-axis roll, pitch, yaw [rad]: R = Rz(yaw) Ry(pitch) Rx(roll).
+
+    (scipy's `Rotation.from_euler("xyz", rpy).as_matrix()`, without importing scipy.)
+    """
+    return np.array(R_from_quat_wxyz(quat_wxyz_from_rpy(rpy))).reshape(3, 3)
 
 
 def quat_xyzw(R: ArrayLike) -> np.ndarray:

@@ -54,6 +54,19 @@ def small_rig(sim_rig):
 
 
 @pytest.fixture(scope="session")
+def cli_pair(tmp_path_factory, small_rig):
+    """`pipevision render` of a 323x241 pair, seed 2 (the render command's real run)."""
+    from pipevision.calib_files import save_stereo
+    from pipevision.cli import main
+
+    root = tmp_path_factory.mktemp("cli_pair")
+    save_stereo(small_rig, root / "calib")
+    out = root / "pair"
+    assert main(["render", "--calib", str(root / "calib"), "--seed", "2", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="session")
 def robot():
     from pipevision.robot import RobotModel
 

@@ -15,9 +15,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from pipevision.calib_files import load_stereo, save_stereo
+from pipevision.calib_files import load_stereo
 from pipevision.cli import build_parser, main
-from pipevision.sim.render.files import DEFAULT_CALIB
 
 SUBCOMMANDS = (
     ["render"], ["detect"], ["demo"], ["sim"], ["sim", "trial"], ["sim", "campaign"],
@@ -56,13 +55,8 @@ def test_no_command_prints_help_and_fails(capsys):
 
 
 @pytest.fixture(scope="module")
-def pair(tmp_path_factory):
-    """`pipevision render` of a 323x241 pair (the render command's real run)."""
-    root = tmp_path_factory.mktemp("cli_pair")
-    save_stereo(load_stereo(DEFAULT_CALIB).scaled(0.25), root / "calib")
-    out = root / "pair"
-    assert main(["render", "--calib", str(root / "calib"), "--seed", "2", "--out", str(out)]) == 0
-    return out
+def pair(cli_pair):
+    return cli_pair
 
 
 def test_render_writes_images_truth_and_calibration(pair):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from pipevision.transforms import quat_xyzw, rot_x, rot_y, rot_z, wrap_pi
+from pipevision.transforms import R_from_rpy, quat_xyzw, rot_x, rot_y, rot_z, wrap_pi
 
 
 def test_quat_xyzw_is_scipys_canonical_quaternion():
@@ -23,6 +23,16 @@ def test_quat_xyzw_is_scipys_canonical_quaternion():
             q = q * np.sign(q @ ref)
         np.testing.assert_allclose(q, ref, atol=1e-12)
         np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), R, atol=1e-12)
+
+
+def test_R_from_rpy_is_scipys_fixed_axis_xyz():
+    """The grasp's roll-pitch-yaw (PipeFrameConfig) without scipy: Rz(yaw) Ry(pitch) Rx(roll)."""
+    rng = np.random.default_rng(3)
+    for rpy in [*rng.uniform(-4.0, 4.0, (300, 3)), (0.0, 0.0, 0.0), (0.0, np.pi / 2, 0.0)]:
+        ref = Rotation.from_euler("xyz", rpy).as_matrix()
+        np.testing.assert_allclose(R_from_rpy(rpy), ref, atol=1e-14)
+    r, p, y = 0.3, -1.1, 2.5
+    np.testing.assert_allclose(R_from_rpy((r, p, y)), rot_z(y) @ rot_y(p) @ rot_x(r), atol=1e-14)
 
 
 def test_wrap_pi_is_closed_at_plus_pi_and_open_at_minus_pi():

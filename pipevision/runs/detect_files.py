@@ -57,7 +57,9 @@ def detect_files(
         gravity_cam=gravity_cam,
         source=str(left),
     )
-    pipeline = Pipeline.from_calib(calib, config)
+    # without joint angles nothing is masked: the arm's model (Pinocchio, a start-up cost of
+    # its own) is loaded only for a pair given them
+    pipeline = Pipeline.from_calib(calib, config, robot=None if q_arm is not None else False)
     return DetectRun(pipeline.process(frame), frame, pipeline)
 
 

@@ -13,11 +13,12 @@ from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
-import rerun as rr
 
 from pipevision.errors import ImageError
 
 if TYPE_CHECKING:
+    import rerun as rr
+
     from pipevision.camera import CameraModel
     from pipevision.stereo import StereoRig
     from pipevision.vision.detection import Detection
@@ -159,6 +160,8 @@ def cylinder(
     center: np.ndarray, d: np.ndarray, length: float, radius: float, color: tuple
 ) -> rr.Cylinders3D:
     """A wireframe cylinder of `length` and `radius` [m] about the direction `d` at `center`."""
+    import rerun as rr  # here only: `pipevision detect --save-overlay` draws without rerun
+
     d = np.asarray(d, float) / np.linalg.norm(d)
     return rr.Cylinders3D(
         lengths=[length],

@@ -25,7 +25,7 @@ import numpy as np
 
 from pipevision.errors import ConfigError
 from pipevision.sim.plant.clock import get_integrator
-from pipevision.transforms import R_from_quat_wxyz
+from pipevision.transforms import R_from_quat_wxyz, quat_wxyz_from_rpy, rpy_from_quat_wxyz
 from pipevision.vehicle_params import VehicleParams
 
 
@@ -49,21 +49,6 @@ class VehicleState:
         """(3,) roll, pitch, yaw (ZYX Euler) [rad]."""
         x, y, z, w = self.quat_xyzw
         return np.array(rpy_from_quat_wxyz((w, x, y, z)))
-
-
-def quat_wxyz_from_rpy(rpy: Sequence[float] | np.ndarray) -> list[float]:
-    """Unit quaternion (w, x, y, z) of ZYX Euler angles roll, pitch, yaw [rad]."""
-    cr, sr = math.cos(0.5 * rpy[0]), math.sin(0.5 * rpy[0])
-    cp, sp = math.cos(0.5 * rpy[1]), math.sin(0.5 * rpy[1])
-    cy, sy = math.cos(0.5 * rpy[2]), math.sin(0.5 * rpy[2])
-    return [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]  # fmt: skip
-
-
-def rpy_from_quat_wxyz(q: Sequence[float]) -> list[float]:
-    """ZYX Euler angles roll, pitch, yaw [rad] of a unit quaternion (w, x, y, z)."""
-    r = R_from_quat_wxyz(q)
-    return [math.atan2(r[7], r[8]), -math.asin(max(-1.0, min(1.0, r[6]))), math.atan2(r[3], r[0])]
 
 
 class VehicleModel:

@@ -23,7 +23,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from pipevision.errors import ArgumentError, ConfigError
 from pipevision.transforms import wrap_pi
@@ -215,6 +214,8 @@ class KalmanLineTracker(_LineTrack):
 
     def __init__(self, cfg: LineTrackerConfig | None = None, ref_uv=(0.0, 0.0)) -> None:
         super().__init__(cfg, ref_uv)
+        from filterpy.kalman import KalmanFilter  # on first use: it pulls in scipy.stats
+
         kf = KalmanFilter(dim_x=4, dim_z=2)  # x = (theta, theta_dot, rho, rho_dot)
         kf.H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
         c = self.cfg

@@ -12,11 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial.transform import Rotation
 
 from pipevision.errors import ArgumentError, DegenerateGeometry, check_positive
 from pipevision.pipe_spec import PIPE_LENGTH_M
-from pipevision.transforms import frame_from_axis_and_gravity, make_T
+from pipevision.transforms import R_from_rpy, frame_from_axis_and_gravity, make_T
 from pipevision.vision.pose.cylinder import Axis
 
 
@@ -38,8 +37,7 @@ class PipeFrameConfig:
     @property
     def T_pipe_grasp(self) -> np.ndarray:
         """(4, 4) grasp pose in `pipe`."""
-        R = Rotation.from_euler("xyz", self.grasp_rpy_rad).as_matrix()
-        return make_T(R, self.grasp_xyz_m)
+        return make_T(R_from_rpy(self.grasp_rpy_rad), self.grasp_xyz_m)
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.stats import chi2
 
 from pipevision.transforms import check_T, frame_from_axis_and_gravity, invert_T, make_T
 from pipevision.vision.pose.axis_basis import perpendicular_basis
@@ -72,7 +71,9 @@ class _PointAxisFilter:
 
     def __init__(self, cfg: TrackerConfig) -> None:
         self.cfg = cfg
-        from filterpy.kalman import KalmanFilter  # on first use: it pulls in scipy.stats
+        # on first use: filterpy and scipy.stats cost seconds of a command's start-up
+        from filterpy.kalman import KalmanFilter
+        from scipy.stats import chi2
 
         self.kf = KalmanFilter(dim_x=6, dim_z=5)
         self._chi2_full = float(chi2.ppf(cfg.gate_prob, 5))
