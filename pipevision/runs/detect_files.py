@@ -43,7 +43,8 @@ def detect_files(
         right: the right image file.
         config: pipeline settings (default PipelineConfig()).
         gravity_cam: (3,) gravity direction in `cam` (gives T_cam_pipe), or None.
-        q_arm: (7,) arm joint angles [rad] (masks the arm), or None.
+        q_arm: (7,) arm joint angles [rad] (masks the arm), or None (the returned pipeline
+            then has no arm model: it masks no later frame either).
         bit_depth: bits actually used by 16-bit images (None: guessed by `read_bgr`).
     """
     # every input is read before the pipeline is built: a wrong file is reported at once, not
