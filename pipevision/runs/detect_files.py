@@ -43,7 +43,8 @@ def detect_files(
         right: the right image file.
         config: pipeline settings (default PipelineConfig()).
         gravity_cam: (3,) gravity direction in `cam` (gives T_cam_pipe), or None.
-        q_arm: (7,) arm joint angles [rad] (masks the arm), or None.
+        q_arm: (7,) arm joint angles [rad] (masks the arm), or None (the returned pipeline
+            then has no arm model: it masks no later frame either).
         bit_depth: bits actually used by 16-bit images (None: guessed by `read_bgr`).
     """
     # every input is read before the pipeline is built: a wrong file is reported at once, not
@@ -57,7 +58,9 @@ def detect_files(
         gravity_cam=gravity_cam,
         source=str(left),
     )
-    pipeline = Pipeline.from_calib(calib, config)
+    # without joint angles nothing is masked: the arm's model (Pinocchio, a start-up cost of
+    # its own) is loaded only for a pair given them
+    pipeline = Pipeline.from_calib(calib, config, robot=None if q_arm is not None else False)
     return DetectRun(pipeline.process(frame), frame, pipeline)
 
 
