@@ -15,7 +15,7 @@ UV := $(UV_HOME)/bin/uv
 export UV_PYTHON_DOWNLOADS := never
 export UV_PROJECT_ENVIRONMENT := $(VENV)
 
-.PHONY: demo test lint typecheck pytest setup system-packages numba-caches upgrade clean
+.PHONY: demo test lint typecheck pytest setup system-packages numba-caches bytecode upgrade clean
 
 setup: system-packages $(STAMP)
 
@@ -40,16 +40,22 @@ $(UV): tools/uv-requirements.txt
 
 # A changed lock (or pyproject.toml) reinstalls. --locked refuses a lock that is out of date
 # with pyproject.toml instead of quietly re-resolving it; the sync removes what the lock lacks.
+# --compile-bytecode writes the dependencies' .pyc once: where PYTHONDONTWRITEBYTECODE is set
+# every command would otherwise compile ~650 modules from source at start (+1.5-3 s).
 $(STAMP): uv.lock pyproject.toml $(UV) | system-packages
-	$(UV) sync --locked --extra dev --python $(PYTHON)
+	$(UV) sync --locked --extra dev --compile-bytecode --python $(PYTHON)
 	@touch $(STAMP)
 
 # numba invalidates a cached kernel only when its own file changes, and the edge kernels
 # call each other across files (vision/edges/band_*.py -> band_kernels.py -> kernels.py):
 # caches older than the newest of those files are dropped (compiled again on first use).
 KERNELS := $(wildcard pipevision/lens_kernel.py pipevision/vision/edges/kernels.py pipevision/vision/edges/band_*.py)
-numba-caches:
+numba-caches: bytecode
 	@newest=$$(ls -t $(KERNELS) | head -1); find pipevision -name '*.nb[ic]' ! -newer $$newest -delete
+
+# The package's own .pyc (the editable install is not compiled by uv); up to date: ~1 s.
+bytecode: $(STAMP)
+	@$(BIN)/python -m compileall -q pipevision tools >/dev/null
 
 demo: $(STAMP) numba-caches
 	$(BIN)/pipevision demo
