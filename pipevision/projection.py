@@ -75,12 +75,24 @@ def clip_polygon_to_box(poly: np.ndarray, box: tuple[float, float, float, float]
 
 def densify(poly: np.ndarray, step: float) -> np.ndarray:
     """(M, 2) points along a closed polygon's edges, at most `step` apart."""
-    seg = np.roll(poly, -1, axis=0) - poly
+    return densify_all([poly], step)[0]
+
+
+def densify_all(polys: list[np.ndarray], step: float) -> list[np.ndarray]:
+    """`densify` of every closed polygon, in one pass over all their edges."""
+    sizes = np.array([len(p) for p in polys])
+    P = np.concatenate(polys)
+    first = np.repeat(np.cumsum(sizes) - sizes, sizes)  # each vertex's polygon's first vertex
+    nxt = np.arange(len(P)) + 1
+    nxt = np.where(nxt - first >= np.repeat(sizes, sizes), first, nxt)  # closes each polygon
+    seg = P[nxt] - P
     n = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / step).astype(int), 1)
-    edge = np.repeat(np.arange(len(poly)), n)
+    edge = np.repeat(np.arange(len(P)), n)
     start = np.cumsum(n) - n
     frac = (np.arange(n.sum()) - np.repeat(start, n)) / np.repeat(n, n)
-    return poly[edge] + seg[edge] * frac[:, None]
+    out = P[edge] + seg[edge] * frac[:, None]
+    per_poly = np.add.reduceat(n, np.cumsum(sizes) - sizes) if len(P) else n
+    return np.split(out, np.cumsum(per_poly)[:-1])
 
 
 def convex_outline(
@@ -103,21 +115,31 @@ def convex_outline(
     return hull if len(hull) >= 3 else None
 
 
-def fill_outlines(outlines: list[np.ndarray], camera: CameraModel, step: float) -> np.ndarray:
+def fill_outlines(
+    outlines: list[np.ndarray],
+    camera: CameraModel,
+    step: float,
+    region: tuple[int, int, int, int] | None = None,
+) -> np.ndarray:
     """(H, W) uint8 mask (255 inside) of normalised-coordinate outlines in `camera`'s image.
 
     Each outline is re-sampled every `step` (normalised units), distorted and filled on its own:
     convex before the distortion, only nearly so after, and fillPoly of several polygons at
-    once would use the even-odd rule.
+    once would use the even-odd rule. `region` (x0, y0, x1, y1), x1 and y1 exclusive: only
+    those pixels, as a (y1 - y0, x1 - x0) mask (the same pixels as the whole image's there:
+    the fixed-point vertices are shifted by whole pixels).
     """
-    mask = np.zeros((camera.height, camera.width), np.uint8)
+    x0, y0, x1, y1 = (0, 0, camera.width, camera.height) if region is None else region
+    mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
     if not outlines:
         return mask
-    dense = [densify(poly, step) for poly in outlines]
+    dense = densify_all(outlines, step)
     xy_d = camera.distort(np.concatenate(dense))  # one lens-model call for all outlines
     uv = np.column_stack([camera.fx * xy_d[:, 0] + camera.cx, camera.fy * xy_d[:, 1] + camera.cy])
+    shift = np.array([x0 * 16, y0 * 16], np.int64)
     for part in np.split(uv, np.cumsum([len(d) for d in dense])[:-1]):
         part = part[np.isfinite(part).all(axis=1)]
         if len(part) >= 3:
-            cv2.fillPoly(mask, [np.round(part * 16.0).astype(np.int32)], 255, cv2.LINE_8, shift=4)
+            fixed = (np.round(part * 16.0).astype(np.int64) - shift).astype(np.int32)
+            cv2.fillPoly(mask, [fixed], 255, cv2.LINE_8, shift=4)
     return mask

@@ -11,6 +11,10 @@
    pipeline alone on the same frames in memory.
 3. The stream: publish -> receive latency over tcp://127.0.0.1 (transport), and frame arrival ->
    publish with the pipeline (what a controller waits for).
+4. The arm moving (`--arm moving` or `both`, the default): the pairs rendered with every joint
+   turning 0.003 rad per frame (as in every grasp and real bag: the arm mask is recomputed
+   every frame), a ROS 1 raw bag of them through the same runs; every pipeline line prints
+   the arm mask's median ms per pair.
 """
 
 from __future__ import annotations
@@ -72,9 +76,19 @@ def _pipeline_or_none(calib: Path) -> Any:
         return None
 
 
-def sample_frames(n: int, repeat: int, scale: float) -> tuple[list[StereoFrame], Any]:
-    """The `n` rendered pairs repeated `repeat` times, stamped every 0.1 s, and the rig."""
-    src = RenderSource(n=n, seed=0, scale=scale, condition="clear", arm="reach")
+ARM_STEP_RAD = 0.003  # the moving arm: every joint turns by this per frame
+
+
+def sample_frames(
+    n: int, repeat: int, scale: float, arm_step_rad: float = 0.0
+) -> tuple[list[StereoFrame], Any]:
+    """The `n` rendered pairs repeated `repeat` times, stamped every 0.1 s, and the rig.
+
+    `arm_step_rad`: every joint turns by this per rendered frame (back at each repeat).
+    """
+    src = RenderSource(
+        n=n, seed=0, scale=scale, condition="clear", arm="reach", arm_step_rad=arm_step_rad
+    )
     one = list(src)
     frames = []
     for r in range(repeat):
@@ -86,16 +100,19 @@ def sample_frames(n: int, repeat: int, scale: float) -> tuple[list[StereoFrame],
 
 def _alone_rate(
     calib: Path, frames: list[StereoFrame], tracking: bool = True
-) -> tuple[float, float]:
+) -> tuple[float, float, float]:
     """Pairs per second of a fresh pipeline (as process-bag builds it) on decoded frames.
 
-    Returns (pairs per wall second, pairs per CPU second of this thread).
+    Returns (pairs per wall second, pairs per CPU second of this thread, the arm mask's
+    median ms per pair).
     """
     process = pipeline_processor(calib, tracking=tracking)
+    arm = []
     t, c = time.perf_counter(), time.thread_time()
     for f in frames:
-        process.process(f)
-    return len(frames) / (time.perf_counter() - t), len(frames) / (time.thread_time() - c)
+        arm.append(process.process(f).times_ms.get("arm_mask", 0.0))
+    wall, cpu = len(frames) / (time.perf_counter() - t), len(frames) / (time.thread_time() - c)
+    return wall, cpu, float(np.median(arm))
 
 
 def bench_bags(
@@ -105,16 +122,26 @@ def bench_bags(
     repeat: int = 1,
     repeats: int = 1,
     modes: tuple[bool, ...] = (True,),
+    arm: str = "still",
 ) -> None:
-    """Pairs per second of process-bag, with and without the pipeline (tracking on/off)."""
-    kinds = (
+    """Pairs per second of process-bag, with and without the pipeline (tracking on/off).
+
+    `arm` "moving": the pairs rendered with the arm moving, the ROS 1 raw bag only.
+    """
+    kinds: tuple[tuple[str, str, str], ...] = (
         ("ros1", "raw", "ros1_raw.bag"),
         ("mcap", "raw", "mcap_raw"),
         ("mcap", "compressed", "mcap_jpeg"),
     )
-    rendered, rig = sample_frames(n, repeat, scale)
+    step = ARM_STEP_RAD if arm == "moving" else 0.0
+    if arm == "moving":
+        kinds = (("ros1", "raw", "ros1_raw_arm_moving.bag"),)
+    rendered, rig = sample_frames(n, repeat, scale, step)
     n = len(rendered)
-    print(f"process-bag, {n} pairs per bag ({n // repeat} rendered x {repeat}), scale {scale}:")
+    print(
+        f"process-bag, {n} pairs per bag ({n // repeat} rendered x {repeat}), scale {scale}, "
+        f"arm {arm}" + (f" ({step} rad per joint per frame):" if step else ":")
+    )
     R_vehicle_cam = RobotModel.load().T_vehicle_cam[:3, :3]
     for fmt, image, name in kinds:
         bag = write_stereo_bag(
@@ -203,7 +230,7 @@ def _bench_pipeline(
         f"process-bag with pipeline {whole:7.2f} pairs/s whole command "
         f"({whole / pipeline_rate:.2f}), {steady:7.2f} pairs/s first to last row "
         f"({steady / pipeline_rate:.2f}) ({r.detected}/{r.pairs} detected); per-bag cost "
-        f"{fixed:.3f} s"
+        f"{fixed:.3f} s; arm mask {min(a[2] for a in alone):.2f} ms per pair (median)"
     )
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     pipe_s = 1.0 / cpu_rate
@@ -264,6 +291,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scale", type=float, default=1.0, help="image scale of calib/sim")
     p.add_argument("--messages", type=int, default=2000, help="poses for the stream latency")
     p.add_argument(
+        "--arm",
+        choices=("still", "moving", "both"),
+        default="both",
+        help="the arm still, moving (0.003 rad per joint per frame; ROS 1 raw bag), or both",
+    )
+    p.add_argument(
         "--tracking",
         choices=("on", "off", "both"),
         default="on",
@@ -272,7 +305,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         modes = {"on": (True,), "off": (False,), "both": (True, False)}[args.tracking]
-        bench_bags(Path(tmp), args.n, args.scale, args.repeat, args.repeats, modes)
+        arms = ("still", "moving") if args.arm == "both" else (args.arm,)
+        for arm in arms:
+            bench_bags(Path(tmp), args.n, args.scale, args.repeat, args.repeats, modes, arm)
     bench_stream(args.messages)
     return 0
 

@@ -17,7 +17,6 @@ image), when the axis fails its test, and every `redetect_every` frames (a secon
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,6 +29,7 @@ from pipevision.vision.edges.band_search import BandConfig, PredictedLines
 from pipevision.vision.edges.line_filters import LineTrackerConfig, PipeLinesTracker
 from pipevision.vision.edges.types import PipeLines
 from pipevision.vision.frame import StereoFrame
+from pipevision.vision.image.arm_views import ArmView
 from pipevision.vision.image.detect2d import Detection2D, StereoDetection2D, StereoDetector2D
 from pipevision.vision.image.roi_modes import colour_free_pass
 from pipevision.vision.pose.true_lines import axis_in_camera, true_limb_lines, true_terminal_line
@@ -243,26 +243,27 @@ class SequenceTracker:
         preds = self.predictions(frame)
         if isinstance(preds, str):
             return detector.detect(frame.left, frame.right, frame.q_arm), "detect", preds
-        t0 = time.perf_counter()
-        masks: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
+        views: tuple[ArmView | None, ArmView | None] = (None, None)
         if frame.q_arm is not None and detector.masker is not None:
-            masks = detector.arm_masks(frame.q_arm)
-        arm_ms = (time.perf_counter() - t0) * 1e3
+            views = detector.arm_views(frame.q_arm)  # each mask computed where it is needed
         out: list[Detection2D] = []
         why = []
-        for side, img, det, mask, pred, track in zip(
-            ("left", "right"), (frame.left, frame.right), detector.detectors, masks, preds,
+        for side, img, det, view, pred, track in zip(
+            ("left", "right"), (frame.left, frame.right), detector.detectors, views, preds,
             self.tracks, strict=True,
         ):  # fmt: skip
-            d = det.track(img, mask, pred, self.cfg.band, track.gains)
+            d = det.track(img, view, pred, self.cfg.band, track.gains)
             if not d.found:
                 why.append(f"{side}: {d.diagnostics.reason}")
-                d = det.detect(img, mask)
+                d = det.detect(img, None if view is None else view.full())
             out.append(d)
         if detector.shape is not None and not all(d.found for d in out):  # roi.mode auto
             sh = detector.shape.find(frame.left, frame.right)
             pair = (frame.left, frame.right)
-            out = [d for d in colour_free_pass(detector.detectors, sh, masks, list(out), pair) if d]
+            full = (_full(views[0]), _full(views[1]))
+            out = [d for d in colour_free_pass(detector.detectors, sh, full, list(out), pair) if d]
+        masks = (_used(views[0]), _used(views[1]))  # the masks computed (boxes or whole)
+        arm_ms = sum(0.0 if v is None else v.ms for v in views)
         s2d = StereoDetection2D(out[0], out[1], arm_ms, masks)
         return s2d, ("detect" if why else "track"), ("; ".join(why) or None)
 
@@ -288,3 +289,11 @@ class SequenceTracker:
             self._axis, self._end = axis, end
         self._stamp_ns = frame.stamp_ns
         self._T_world_cam = frame.T_world_cam
+
+
+def _full(view: ArmView | None) -> np.ndarray | None:
+    return None if view is None else view.full()
+
+
+def _used(view: ArmView | None) -> np.ndarray | None:
+    return None if view is None else view.used

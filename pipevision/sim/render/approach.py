@@ -4,7 +4,8 @@ The vehicle starts where `random_scene` puts it (the pipe in view) and moves by 
 step every frame, in the LEFT camera frame `cam`: a translation of `step_m` along a fixed
 direction (mostly towards the floor, partly sideways) and a rotation of `step_deg` about a
 fixed axis (mostly yaw). The arm is stowed in the first frames and reaches into the view in
-the frames `arm_in_view` selects; `pipe=False` gives the same camera path without the pipe
+the frames `arm_in_view` selects, every joint turning by `arm_step_rad` per frame (a moving
+arm, as in every grasp; 0: still); `pipe=False` gives the same camera path without the pipe
 (for false-track tests).
 """
 
@@ -33,6 +34,7 @@ class ApproachConfig:
     arm_from: float = 0.5  # the arm reaches into view from this fraction of the frames on
     period_s: float = 1.0 / 15.0  # time between frames [s]
     range_m: tuple[float, float] = (1.3, 1.8)  # first frame: camera-to-pipe-centre distance [m]
+    arm_step_rad: float = 0.0  # every arm joint turns by this per frame [rad] (0: the arm still)
 
 
 def approach_scenes(
@@ -65,13 +67,13 @@ def approach_scenes(
     scenes = []
     i_arm = int(round(cfg.arm_from * cfg.n_frames))
     for i in range(cfg.n_frames):
-        q = ARM_POSTURES["reach" if i >= i_arm else "stowed"]
+        q = np.array(ARM_POSTURES["reach" if i >= i_arm else "stowed"]) + cfg.arm_step_rad * i
         scenes.append(
             dataclasses.replace(
                 first,
                 pipes=first.pipes if pipe else (),
                 T_world_vehicle=T_world_cam @ T_cam_vehicle,
-                q_arm=np.array(q),
+                q_arm=q,
             )
         )
         T_world_cam = T_world_cam @ T_step

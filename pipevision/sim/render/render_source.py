@@ -41,6 +41,7 @@ class RenderSource:
         period_ns: time between frames [ns]; stamps start at `start_ns`.
         sway_m, sway_deg: amplitude of the vehicle's motion [m], [deg].
         keep_truths: how many recent frames' truths `truths` holds.
+        arm_step_rad: every arm joint turns by this per frame [rad] (0: the arm still).
         scenario: `ScenarioConfig` overrides (e.g. arm="reach").
     """
 
@@ -56,6 +57,7 @@ class RenderSource:
         sway_m: float = 0.03,
         sway_deg: float = 1.5,
         keep_truths: int = 64,
+        arm_step_rad: float = 0.0,
         **scenario: Any,
     ) -> None:
         from pipevision.calib_files import load_stereo
@@ -76,6 +78,7 @@ class RenderSource:
         self.sway_m, self.sway_rad = sway_m, np.deg2rad(sway_deg)
         self.truths: OrderedDict[int, Truth] = OrderedDict()
         self.keep_truths = keep_truths
+        self.arm_step_rad = arm_step_rad
         self.faults: tuple[SkippedPair, ...] = ()  # every frame renders
 
     def close(self) -> None:
@@ -99,7 +102,11 @@ class RenderSource:
         s = 2 * np.pi * i / 40.0
         dx, dy = self.sway_m * np.sin(s), self.sway_m * np.sin(0.7 * s + 1.0)
         T_move = make_T(rot_z(self.sway_rad * np.sin(0.5 * s)), [dx, dy, 0.0])
-        return dataclasses.replace(self.scene, T_world_vehicle=self.scene.T_world_vehicle @ T_move)
+        T_world_vehicle = self.scene.T_world_vehicle @ T_move
+        q = self.scene.q_arm
+        if q is not None and self.arm_step_rad:
+            q = np.asarray(q, float) + self.arm_step_rad * i
+        return dataclasses.replace(self.scene, T_world_vehicle=T_world_vehicle, q_arm=q)
 
     def __iter__(self) -> Iterator[StereoFrame]:
         """Render and yield the frames (the truth of each is stored in `truths`)."""

@@ -34,6 +34,7 @@ from pipevision.vision.edges.find import (
 from pipevision.vision.edges.profiles import SearchFrame, undistortion_table
 from pipevision.vision.edges.profiles import warm_up as _warm_up_edge_kernels
 from pipevision.vision.image import roi_modes as modes
+from pipevision.vision.image.arm_views import ArmMasks, ArmView, arm_at_roi, as_view
 from pipevision.vision.image.armmask import ArmMaskConfig, ArmMasker
 from pipevision.vision.image.color import GreyWorldConfig, apply_gains, grey_world_gains
 from pipevision.vision.image.roi import RoiConfig, RoiResult, find_roi, roi_from_band
@@ -146,7 +147,7 @@ class PipeDetector2D:
         """
         cam, rc = self.camera, self.roi_camera
         bgr = self._check(bgr)
-        arm = self._arm_at_roi(arm_mask)
+        arm = arm_at_roi(arm_mask, cam, rc)
         times: dict[str, float] = {}
         t0 = time.perf_counter()
         small = bgr
@@ -180,7 +181,7 @@ class PipeDetector2D:
     def track(
         self,
         bgr: np.ndarray,
-        arm_mask: np.ndarray | None,
+        arm_mask: np.ndarray | ArmView | None,
         pred: PredictedLines,
         band: BandConfig | None = None,
         gains: np.ndarray | None = None,
@@ -192,12 +193,13 @@ class PipeDetector2D:
         box's (placed by `RoiResult.origin`). `gains`: the grey-world gains to apply (those of
         the last full-frame detection: a box full of pipe would bias its own); None: from
         every 8th pixel, the arm left out. `reason` says why the search failed. Raises
-        ImageError when the image or mask does not have the camera's size.
+        ImageError when the image or mask does not have the camera's size. `arm_mask` may be
+        an `ArmView`: only the box's mask is computed (the whole one only when `gains` is None).
         """
         cam, rc, cfg = self.camera, self.roi_camera, self.cfg
         band = band or BandConfig()
         bgr = self._check(bgr)
-        arm = self._arm_at_roi(arm_mask)
+        view = as_view(arm_mask, cam, rc)
         t0 = time.perf_counter()
         edges = cfg.edges
         reach = max(edges.terminal_search_px, edges.terminal_search_width * 40.0)
@@ -211,6 +213,9 @@ class PipeDetector2D:
             diag = Diagnostics("track", roi.reason, np.ones(3), 0, -1, times)
             return Detection2D(None, roi, diag)
         x0, y0, x1, y1 = box
+        ms = 0.0 if view is None else view.ms
+        arm_box = None if view is None else view.box(box)  # its time is the view's, not a stage's
+        t0 += 0.0 if view is None else (view.ms - ms) * 1e-3
         f = cam.width / rc.width
         X0, Y0 = int(round(x0 * f)), int(round(y0 * f))
         X1, Y1 = min(int(round(x1 * f)), cam.width), min(int(round(y1 * f)), cam.height)
@@ -218,10 +223,12 @@ class PipeDetector2D:
         if (X1 - X0, Y1 - Y0) != (x1 - x0, y1 - y0):
             crop = cv2.resize(crop, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
         t1 = time.perf_counter()
-        gains = self._sparse_gains(bgr, arm) if gains is None else np.asarray(gains, float)
+        if gains is None:
+            gains = self._sparse_gains(bgr, None if view is None else view.full())
+        gains = np.asarray(gains, float)
         restored = apply_gains(crop, gains)
         t2 = time.perf_counter()
-        arm_box = None if arm is None else np.ascontiguousarray(arm[y0:y1, x0:x1])
+        arm_box = None if arm_box is None else np.ascontiguousarray(arm_box)
         if not modes.roi_box_has(arm_box):
             arm_box = None
         lut_box = undistortion_table(cam, round(scale, 6))[y0:y1, x0:x1]
@@ -243,7 +250,7 @@ class PipeDetector2D:
             return Detection2D(None, roi, Diagnostics("track", reason, gains, 0, -1, times, kind))
         # the arm matters only where the search looks: no arm in the box, no arm tests (the
         # arm's neighbourhood `arm_near` is only for the detection's blob outlines)
-        arm_in_box = None if arm is None or arm_box is None else self._box_only(arm, box)
+        arm_in_box = None if arm_box is None else self._box_only(arm_box, box, size)
         roi_at = (*roi.origin, *size)  # the box's ROI where it is
         frame = SearchFrame(bgr, gains, cam, scale, roi.mask, arm_in_box, None, roi_at)
         lut = undistortion_table(cam, round(scale, 6))
@@ -253,10 +260,12 @@ class PipeDetector2D:
         return Detection2D(res.lines, roi, diag)
 
     @staticmethod
-    def _box_only(mask: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
-        """A copy of a ROI-resolution mask, cleared outside the box."""
-        out, (x0, y0, x1, y1) = np.zeros(mask.shape, bool), box
-        out[y0:y1, x0:x1] = mask[y0:y1, x0:x1]
+    def _box_only(
+        mask_box: np.ndarray, box: tuple[int, int, int, int], size: tuple[int, int]
+    ) -> np.ndarray:
+        """A (h, w) ROI-resolution mask: the box's mask there, False elsewhere."""
+        out, (x0, y0, x1, y1) = np.zeros((size[1], size[0]), bool), box
+        out[y0:y1, x0:x1] = mask_box
         return out
 
     def _sparse_gains(self, bgr: np.ndarray, arm: np.ndarray | None) -> np.ndarray:
@@ -288,23 +297,6 @@ class PipeDetector2D:
                 f"shape {bgr.shape} {bgr.dtype}; pass the matching calibration"
             )
         return bgr
-
-    def _arm_at_roi(self, arm_mask: np.ndarray | None) -> np.ndarray | None:
-        if arm_mask is None:
-            return None
-        m = np.asarray(arm_mask, dtype=bool)
-        rc, cam = self.roi_camera, self.camera
-        if m.shape == (rc.height, rc.width):
-            return m
-        if m.shape == (cam.height, cam.width):
-            small = cv2.resize(
-                m.astype(np.uint8), (rc.width, rc.height), interpolation=cv2.INTER_AREA
-            )
-            return small > 0
-        raise ImageError(
-            f"arm mask is {m.shape[1]}x{m.shape[0]}; expected {rc.width}x{rc.height} (ROI) "
-            f"or {cam.width}x{cam.height} (full resolution)"
-        )
 
 
 @dataclass(frozen=True)
@@ -349,7 +341,9 @@ class StereoDetector2D:
         colour = self.cfg.roi.mode == "colour"  # the stereo height ROI not needed
         self.shape = None if colour else ShapeRoiFinder(rig, self.cfg.roi_scale, self.cfg.shape)
         self._T_cam_camx = (np.eye(4), rig.T_left_right)
-        self._masks: tuple[tuple[bytes, bytes | None], tuple[np.ndarray, np.ndarray]] | None = None
+        cams = (self.detectors[0].roi_camera, self.detectors[1].roi_camera)
+        self._arm_masks = None if self.masker is None else ArmMasks(
+            self.masker, cams, self._T_cam_camx, self.cfg.roi_scale)  # fmt: skip
 
     def arm_masks(
         self, q_arm: np.ndarray, q_fingers: np.ndarray | float | None = None
@@ -359,21 +353,22 @@ class StereoDetector2D:
         The arm is rigid on the vehicle, as are the cameras: the same joint state gives the
         same masks, so the last ones are kept and reused (read-only arrays).
         """
-        if self.masker is None:
+        return self._arm().masks(q_arm, q_fingers)
+
+    def arm_views(
+        self, q_arm: np.ndarray, q_fingers: np.ndarray | float | None = None
+    ) -> tuple[ArmView, ArmView]:
+        """Both images' arm masks (ROI resolution), computed only where asked (`ArmView`).
+
+        A joint state seen on the frame before (the arm still): the whole masks, computed once
+        and kept (`arm_masks`); a new one (the arm moving): each mask only in the boxes asked.
+        """
+        return self._arm().views(q_arm, q_fingers)
+
+    def _arm(self) -> ArmMasks:
+        if self._arm_masks is None:
             raise ConfigError("no robot model given: pass robot= to mask the arm")
-        q = np.asarray(q_arm, float)
-        key = (q.tobytes(), None if q_fingers is None else np.asarray(q_fingers, float).tobytes())
-        if self._masks is not None and self._masks[0] == key:
-            return self._masks[1]
-        s = self.cfg.roi_scale
-        ml, mr = (
-            self.masker.mask(q, d.roi_camera, T, q_fingers, scale=s)
-            for d, T in zip(self.detectors, self._T_cam_camx, strict=True)
-        )
-        for m in (ml, mr):
-            m.setflags(write=False)
-        self._masks = (key, (ml, mr))
-        return ml, mr
+        return self._arm_masks
 
     def detect(
         self,
