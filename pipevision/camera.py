@@ -17,12 +17,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 
 from pipevision import lens
+from pipevision.array_cache import load_or_compute
 from pipevision.errors import ArgumentError, CalibrationError, DegenerateGeometry
 from pipevision.lens import DISTORTION_MODELS
 
@@ -251,11 +253,22 @@ class CameraModel:
 
 @lru_cache(maxsize=4)
 def _pixel_rays(camera: CameraModel) -> np.ndarray:
-    u, v = np.meshgrid(np.arange(camera.width, dtype=float), np.arange(camera.height, dtype=float))
-    rays = camera.unproject(np.column_stack([u.ravel(), v.ravel()]))
-    rays = rays.reshape(camera.height, camera.width, 3).astype(np.float32)
+    """The rays of every pixel: from the disk cache (`array_cache`) or computed."""
+    w, h = camera.width, camera.height
+
+    def compute() -> np.ndarray:
+        u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+        rays = camera.unproject(np.column_stack([u.ravel(), v.ravel()]))
+        return rays.reshape(h, w, 3).astype(np.float32)
+
+    key = repr((w, h, camera.distortion_model)).encode() + camera.K.tobytes() + camera.D.tobytes()
+    sources = (__file__, lens.__file__, _LENS_KERNEL)
+    rays = load_or_compute("rays", key, sources, compute, (h, w, 3), np.float32)
     rays.setflags(write=False)
     return rays
+
+
+_LENS_KERNEL = str(Path(lens.__file__).with_name("lens_kernel.py"))
 
 
 def normalize_line(line: npt.ArrayLike) -> np.ndarray:

@@ -82,11 +82,17 @@ def _fold_radius(model: str, D_bytes: bytes) -> float:
         grid = theta
     else:
         grid = np.linspace(0.0, 20.0, 200001)  # r = 20: 87 deg off axis
-        zeros = np.zeros_like(grid)
-        _, J = radial_tangential(
-            np.append(D[:2], [0.0, 0.0, *D[4:]]), np.column_stack([grid, zeros])
-        )
-        slope = J[:, 0, 0]  # d(r g(r^2)) / dr along the x axis, tangential terms dropped
+        # d(r g(r^2)) / dr = g + 2 r^2 dg/d(r^2): `radial_tangential`'s J[0, 0] on the x axis
+        # with the tangential terms dropped (its distorted points are not needed here)
+        k1, k2, k3 = D[0], D[1], D[4]
+        k4, k5, k6 = D[5:8] if D.size == 8 else (0.0, 0.0, 0.0)
+        r2 = grid * grid
+        num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
+        dg = (k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)) / den - num * (
+            k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2)
+        ) / (den * den)
+        slope = num / den + 2.0 * r2 * dg
     bad = np.flatnonzero(~(slope > 0))
     return float(grid[bad[0]]) if bad.size else np.inf
 

@@ -54,6 +54,7 @@ PACKAGE_OF: dict[str, str] = {
     **{
         f"pipevision.{name}": "core"
         for name in (
+            "array_cache",
             "calib_files",
             "camera",
             "dataclass_yaml",

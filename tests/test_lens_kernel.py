@@ -65,3 +65,23 @@ def test_nan_stays_nan_and_the_jacobian_is_the_derivative():
         num = lens.radial_tangential(D, xy + step)[0] - lens.radial_tangential(D, xy - step)[0]
         assert np.allclose(J[:, :, k], num / (2 * h), atol=1e-7)
     assert np.array_equal(f, lens.distort("rational_polynomial", D, xy))
+
+
+@pytest.mark.parametrize("model", ["plumb_bob", "rational_polynomial"])
+def test_the_fold_radius_is_where_the_radial_slope_first_stops_rising(model):
+    """`lens._fold_radius` (its slope in closed form) against the slope of OpenCV's own
+    projection along the x axis, tangential terms dropped, and the first grid point where
+    `radial_tangential`'s Jacobian stops rising."""
+    for k1 in (-0.28, -0.6, 0.1):
+        D = MODELS[model].copy()
+        D[0], D[2], D[3] = k1, 0.0, 0.0
+        r_fold = lens._fold_radius(model, D.tobytes())
+        grid = np.linspace(0.0, 20.0, 200001)
+        J = lens.radial_tangential(D, np.column_stack([grid, np.zeros_like(grid)]))[1]
+        bad = np.flatnonzero(~(J[:, 0, 0] > 0))
+        assert r_fold == (grid[bad[0]] if bad.size else np.inf)
+        if np.isfinite(r_fold):  # OpenCV's image of x just inside and beyond the fold
+            u = _opencv_px(model, D, np.array([[r_fold - 2e-3, 0.0], [r_fold - 1e-3, 0.0]]))
+            assert u[1, 0] > u[0, 0]
+            u = _opencv_px(model, D, np.array([[r_fold + 1e-3, 0.0], [r_fold + 2e-3, 0.0]]))
+            assert u[1, 0] <= u[0, 0]

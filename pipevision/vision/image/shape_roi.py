@@ -108,7 +108,16 @@ class ShapeRoiFinder:
     """
 
     def __init__(self, rig: StereoRig, roi_scale: float, cfg: ShapeRoiConfig | None = None):
-        self.cfg = cfg = cfg or ShapeRoiConfig()
+        self.cfg = cfg or ShapeRoiConfig()
+        self._rig, self._roi_scale, self._built = rig, roi_scale, False
+
+    def _build(self) -> None:
+        """The rectification maps, the matcher and the maps back, on the first `find`.
+
+        A pair the colour ROI finds never needs them, and they take ~0.5 s.
+        """
+        rig, roi_scale, cfg = self._rig, self._roi_scale, self.cfg
+        self._built = True
         s = min(1.0, cfg.width_px / rig.left.width)
         self.scale = s
         small = rig.scaled(s)
@@ -159,6 +168,8 @@ class ShapeRoiFinder:
     def find(self, left_bgr: np.ndarray, right_bgr: np.ndarray) -> ShapeRoi:
         """The ROI bands of one raw (distorted) pair at full (or any) resolution."""
         t0 = time.perf_counter()
+        if not self._built:
+            self._build()
         res = self._find(left_bgr, right_bgr)
         return replace(res, ms=(time.perf_counter() - t0) * 1e3)
 
