@@ -280,6 +280,33 @@ CASES: tuple[Case, ...] = (
     ),  # fmt: skip
     C("bag: imu frame up", f"{BAG} --imu-frame up", 2, ("--imu-frame", "invalid choice")),
     C("bag: no bag given", "process-bag --out {tmp}/out", 2, ("BAG",)),
+    C("bag: --rerun without a target", f"{BAG} --rerun", 2, ("--rerun takes a TARGET", "{bag}")),
+    C("bag: --rerun not .rrd", f"{BAG} --rerun out.txt", 2, ("--rerun", "FILE.rrd", "web")),
+    C(
+        "bag: one --rerun file for two bags",
+        "process-bag {tmp}/a.bag {tmp}/b.bag --out {tmp}/out --rerun {tmp}/x.rrd",
+        2,
+        ("--rerun", "one recording file for 2 bags", "{bag}"),
+    ),  # fmt: skip
+    C(
+        "bag: --rerun web for two bags",
+        "process-bag {tmp}/a.bag {tmp}/b.bag --out {tmp}/out --rerun web",
+        2,
+        ("--rerun web", "one bag", "rerun+http://"),
+    ),  # fmt: skip
+    C(
+        "bag: --rerun below a file",
+        f"{BAG} --rerun {{file}}/x.rrd",
+        4,
+        ("--rerun", "cannot write", "is a file"),
+    ),  # fmt: skip
+    C(
+        "bag: --save-overlays every:0",
+        f"{BAG} --save-overlays every:0",
+        2,
+        ("--save-overlays", "misses, all or every:N"),
+    ),  # fmt: skip
+    C("bag: --save-overlays some", f"{BAG} --save-overlays some", 2, ("--save-overlays",)),
     C(
         "bag: --scheduler not tcp://",
         f"{BAG} --scheduler 10.0.0.5:8786",

@@ -201,6 +201,17 @@ def rerun_target(text: str) -> str:
     return text
 
 
+def overlay_rows(text: str) -> str:
+    """Type: which rows process-bag draws (`runs.overlay.OVERLAY_ROWS`): misses, all, every:N."""
+    from pipevision.runs.overlay import parse_overlay_rows
+
+    try:
+        parse_overlay_rows(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
+
+
 def factory_spec(text: str) -> str:
     """Type: a processor factory named MODULE:FUNCTION (imported when the command runs)."""
     module, _, name = text.partition(":")

@@ -71,7 +71,16 @@ def add(sub: argparse._SubParsersAction) -> None:
                    "bag; they must see the bags and --out at the same paths "
                    "(docs/scale-out.md)")  # fmt: skip
     p.add_argument("--no-resume", action="store_true", help="start afresh, ignore earlier rows")
-    p.add_argument("--rerun", action="store_true", help="also write OUT/<bag>.rrd")
+    p.add_argument("--rerun", type=types.rerun_target, default=None, metavar="TARGET",
+                   nargs="?", const=True,  # the old switch: told the new form in `run`
+                   help="also log to FILE.rrd (several bags: {bag} in the name, e.g. "
+                   "'out/{bag}.rrd', one file per bag), 'web' (one bag) or a rerun+http:// "
+                   "viewer URL")  # fmt: skip
+    p.add_argument("--save-overlays", type=types.overlay_rows, default=None,
+                   metavar="ROWS",
+                   help="draw what the pipeline saw (as `detect --save-overlay`) into "
+                   "OUT/<bag>.overlays/<seq>.png for ROWS: misses (the pairs without a "
+                   "detection), all, or every:N (seq %% N == 0)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_topic_arguments(p)
     p.set_defaults(run=run, parser=p)
@@ -94,6 +103,13 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(
             "--workers N runs local processes, --scheduler the cluster's workers: give one"
         )
+    if args.rerun is True:
+        from pipevision.errors import UsageError
+
+        raise UsageError(
+            "--rerun takes a TARGET: FILE.rrd (several bags: {bag} in the name), 'web' or a "
+            f"rerun+http:// URL; for the old OUT/<bag>.rrd pass --rerun '{args.out}/{{bag}}.rrd'"
+        )
     cfg = ProcessBagConfig(
         out_dir=Path(args.out),
         calib=Path(args.calib) if args.calib else None,
@@ -103,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
         imu_frame=args.imu_frame,
         topics=topic_overrides(args),
         rerun=args.rerun,
+        save_overlays=args.save_overlays,
     )
     config = pipeline_config(args) if args.config else None
     factory = load_factory(args.processor, tracking=not args.no_tracking, config=config)

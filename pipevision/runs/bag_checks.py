@@ -9,11 +9,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from pipevision.errors import BagFormatError, OutputError
+from pipevision.errors import BagFormatError, OutputError, UsageError
 from pipevision.io.bags.source import BagSource
 from pipevision.runs.bag_config import ProcessBagConfig
 from pipevision.runs.bag_manifest import bag_record, calibration_of, check_resume
-from pipevision.runs.bag_outputs import bag_outputs
+from pipevision.runs.bag_outputs import BAG_FIELD, bag_name, bag_outputs, rerun_file
 
 
 def make_out_dir(out: Path) -> None:
@@ -26,6 +26,38 @@ def make_out_dir(out: Path) -> None:
         (out / ".pipevision-write-test").unlink()
     except OSError as err:
         raise OutputError(f"--out {out}: cannot write there ({err}); choose another --out") from err
+
+
+def check_rerun_target(bags: Sequence[str | Path], target: str | None) -> None:
+    """Refuse a --rerun TARGET that cannot take these bags, before anything is written.
+
+    FILE.rrd takes one bag; with several, the name holds {bag} (each bag's name: one file per
+    bag). `web` serves a viewer for one bag; several bags go to a running viewer's URL.
+
+    Raises:
+        UsageError: a FILE.rrd without {bag}, or `web`, given with several bags.
+        OutputError: a recording file cannot be written where it points.
+    """
+    if target is None:
+        return
+    from pipevision.runs.detect_files import check_rerun_file
+
+    several = len(bags) > 1
+    if several and target.endswith(".rrd") and BAG_FIELD not in target:
+        raise UsageError(
+            f"--rerun {target}: one recording file for {len(bags)} bags; put {BAG_FIELD} in "
+            f"the name for one file per bag (it becomes the bag's name), e.g. --rerun "
+            f"'{Path(target).parent / (BAG_FIELD + '.rrd')}'"
+        )
+    if several and target == "web":
+        raise UsageError(
+            f"--rerun web serves a viewer for one bag, not {len(bags)}; pass FILE.rrd with "
+            f"{BAG_FIELD} in its name (one file per bag) or a running viewer's rerun+http:// URL"
+        )
+    for bag in bags:
+        path = rerun_file(target, bag_name(bag))
+        if path is not None:
+            check_rerun_file(path)
 
 
 def check_bags(bags: Sequence[str | Path], cfg: ProcessBagConfig) -> int:

@@ -19,4 +19,5 @@ class ProcessBagConfig:
     bag: BagConfig = field(default_factory=BagConfig)  # stamp tolerance, signal windows
     imu_frame: str = "vehicle"  # axes of the IMU: "cam", "vehicle" (FRD), "vehicle_flu"
     topics: tuple[tuple[str, str], ...] = ()  # explicit topics: (("left", "/cam/l/img"), ...)
-    rerun: bool = False  # also write <name>.rrd
+    save_overlays: str | None = None  # misses, all or every:N: OUT/<name>.overlays/<seq>.png
+    rerun: str | None = None  # --rerun TARGET: FILE.rrd ({bag}: the bag's name), web, a URL

@@ -36,7 +36,7 @@ from pipevision.vision.processor import Processor
 KIND = "process-bag"
 # ProcessBagConfig fields that do not change what a row holds (the calibration's content is
 # compared by its hash, not by the folder's name).
-NOT_COMPARED = ("out_dir", "resume", "rerun", "results_format", "calib")
+NOT_COMPARED = ("out_dir", "resume", "rerun", "save_overlays", "results_format", "calib")
 
 
 def processor_info(factory: Callable[[Path], Processor], process: Processor) -> dict[str, Any]:

@@ -25,6 +25,16 @@ def bag_name(bag: str | Path) -> str:
     return p.stem if p.suffix == ".bag" else p.name
 
 
+BAG_FIELD = "{bag}"  # in --rerun FILE.rrd: replaced by each bag's name
+
+
+def rerun_file(target: str | None, name: str) -> Path | None:
+    """The recording file of bag `name` for `--rerun TARGET` (None: no file; web or a URL)."""
+    if target is None or not target.endswith(".rrd"):
+        return None
+    return Path(target.replace(BAG_FIELD, name))
+
+
 @dataclass(frozen=True)
 class BagOutputs:
     """One bag and its output files in a process-bag folder (see `pipevision.runs.process_bag`)."""
@@ -37,7 +47,8 @@ class BagOutputs:
     poses: Path  # <name>_poses.bag (ROS 1) or <name>_poses/ (ROS 2)
     summary: Path  # <name>.summary.json
     calib: Path  # <name>_calib/ (the bag's camera_info, without --calib)
-    rrd: Path  # <name>.rrd
+    overlays: Path  # <name>.overlays/ (--save-overlays: <seq>.png, `overlay_file`)
+    rrd: Path | None  # the recording (--rerun FILE.rrd, `rerun_file`); None without one
     earlier: bool  # an earlier run left results: a non-empty rows file (`has_earlier`)
 
 
@@ -56,9 +67,15 @@ def bag_outputs(bag: str | Path, cfg: ProcessBagConfig) -> BagOutputs:
         poses=out / (f"{name}_poses.bag" if ros1 else f"{name}_poses"),
         summary=out / f"{name}.summary.json",
         calib=out / f"{name}_calib",
-        rrd=out / f"{name}.rrd",
+        overlays=out / f"{name}.overlays",
+        rrd=rerun_file(cfg.rerun, name),
         earlier=has_earlier(rows),
     )
+
+
+def overlay_file(out: BagOutputs, seq: int) -> Path:
+    """The --save-overlays image of pair `seq`: <name>.overlays/<seq, 6 digits>.png."""
+    return out.overlays / f"{seq:06d}.png"
 
 
 def write_calibration(source: BagSource, cfg: ProcessBagConfig, out: BagOutputs) -> Path:
@@ -110,7 +127,10 @@ def has_earlier(rows: Path) -> bool:
 
 def remove_outputs(out: BagOutputs) -> None:
     """Remove a bag's earlier outputs (--no-resume)."""
-    for target in (out.rows, out.other_rows, out.summary, out.rrd, out.poses, out.calib):
+    outputs = (out.rows, out.other_rows, out.summary, out.rrd, out.poses, out.calib, out.overlays)
+    for target in outputs:
+        if target is None:
+            continue
         if target.is_dir():
             shutil.rmtree(target)
         else:

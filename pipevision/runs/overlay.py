@@ -70,7 +70,11 @@ def overlay_image(frame: StereoFrame, detection: Detection, rig: StereoRig) -> n
 
 
 def save_overlay(
-    path: str | Path, frame: StereoFrame, detection: Detection, rig: StereoRig
+    path: str | Path,
+    frame: StereoFrame,
+    detection: Detection,
+    rig: StereoRig,
+    flag: str = "--save-overlay",
 ) -> Path:
     """Write `overlay_image` to `path` (a .png or .jpg); returns the path.
 
@@ -82,12 +86,39 @@ def save_overlay(
         p.parent.mkdir(parents=True, exist_ok=True)
         ok = cv2.imwrite(str(p), overlay_image(frame, detection, rig))
     except (OSError, cv2.error) as err:
-        raise OutputError(f"--save-overlay {p}: cannot write it ({err})") from err
+        raise OutputError(f"{flag} {p}: cannot write it ({err})") from err
     if not ok:
-        raise OutputError(
-            f"--save-overlay {p}: cannot write it (a .png or .jpg in a writable folder)"
-        )
+        raise OutputError(f"{flag} {p}: cannot write it (a .png or .jpg in a writable folder)")
     return p
+
+
+OVERLAY_ROWS = "misses, all or every:N"  # process-bag --save-overlays
+
+
+def parse_overlay_rows(text: str) -> int:
+    """process-bag --save-overlays ROWS as N: draw every N-th pair (all: 1; 0: the misses).
+
+    `misses` draws the pairs without a detection; `every:N` those with seq % N == 0.
+
+    Raises:
+        ValueError: not one of OVERLAY_ROWS.
+    """
+    if text == "misses":
+        return 0
+    if text == "all":
+        return 1
+    kind, _, n = text.partition(":")
+    if kind == "every" and n.isdigit() and int(n) >= 1:
+        return int(n)
+    raise ValueError(f"expected {OVERLAY_ROWS} (N >= 1, e.g. every:10), got {text!r}")
+
+
+def overlay_wanted(rows: str | None, seq: int, detected: bool) -> bool:
+    """Whether process-bag --save-overlays ROWS draws the pair `seq` (`parse_overlay_rows`)."""
+    if rows is None:
+        return False
+    every = parse_overlay_rows(rows)
+    return not detected if every == 0 else seq % every == 0
 
 
 def settings_hint(detection: Detection) -> str:

@@ -6,8 +6,12 @@ For each input bag `<name>` (a ROS 1 .bag file or a ROS 2 folder) the output fol
     <name>_poses.bag or _poses/   PoseStamped + DiagnosticStatus (ROS 1, or ROS 2 mcap)
     <name>.summary.json      counts (pairs, unmatched, detected, faults, ...) and the error
     <name>_calib/            left.yaml / right.yaml from the bag's camera_info (without --calib)
-    <name>.rrd               the rerun recording (with rerun=True)
+    <name>.overlays/         <seq>.png: what the pipeline saw (--save-overlays misses|all|every:N)
     manifest.json            how each bag's results were made (`pipevision.runs.bag_manifest`)
+
+and with `--rerun TARGET` the pairs processed in this run go to a rerun recording: FILE.rrd
+(anywhere; with several bags `{bag}` in the name, replaced by each bag's name), `web` or a
+viewer's URL (`pipevision.runs.bag_checks.check_rerun_target` holds the rule).
 
 A rerun resumes when the bag's manifest record matches (same calibration, config and bag): rows
 already written are kept and their pairs are not decoded again; a bag whose summary says it
@@ -41,7 +45,7 @@ from pipevision.io.bags.source import BagSource
 from pipevision.io.results import ResultsWriter
 from pipevision.output_lock import output_lock
 from pipevision.provenance import check_owner
-from pipevision.runs.bag_checks import check_bags, make_out_dir
+from pipevision.runs.bag_checks import check_bags, check_rerun_target, make_out_dir
 from pipevision.runs.bag_config import ProcessBagConfig
 from pipevision.runs.bag_manifest import (
     bag_record,
@@ -55,10 +59,12 @@ from pipevision.runs.bag_outputs import (
     bag_name,
     bag_outputs,
     has_earlier,
+    overlay_file,
     remove_outputs,
     write_calibration,
     write_poses,
 )
+from pipevision.runs.overlay import overlay_wanted, save_overlay
 from pipevision.runs.processor_factory import (
     ProcessorFactory,
     build_processor,
@@ -173,7 +179,7 @@ def process_bag(
         if cfg.rerun:
             from pipevision.io.rerun.log import RerunLogger, detection_overlays
 
-            logger = RerunLogger(out.rrd, rig=rig, app_id=out.name)
+            logger = RerunLogger(out.rrd or cfg.rerun, rig=rig, app_id=out.name)
         for frame in prefetched_pairs(source):  # read ahead; compressed: decoded by a pool
             if isinstance(frame, PairFault):  # skipped; the reason goes into its row
                 writer.write(fault_result(frame), frame.stamp_ns, frame.seq)
@@ -184,6 +190,8 @@ def process_bag(
             detection = process.process(frame)
             result = detection.to_json()
             writer.write(result, frame.stamp_ns, frame.seq)
+            if overlay_wanted(cfg.save_overlays, frame.seq, bool(result.get("detected"))):
+                save_overlay(overlay_file(out, frame.seq), frame, detection, rig, "--save-overlays")
             if logger is not None:
                 masks, lines = detection_overlays(detection, frame.left.shape[:2])
                 logger.log_frame(frame, result, masks=masks, lines=lines or None)
@@ -248,6 +256,7 @@ def process_bags(
             f"bags with the same name would share outputs: {names}; process them into "
             "separate --out folders"
         )
+    check_rerun_target(bags, cfg.rerun)
     if scheduler is not None:
         from pipevision.runs.cluster import probe
 
@@ -325,4 +334,7 @@ def _cluster_bags(
 def _absolute(cfg: ProcessBagConfig) -> ProcessBagConfig:
     """`cfg` with absolute output and calibration paths (a worker's working folder differs)."""
     calib = None if cfg.calib is None else Path(cfg.calib).resolve()
-    return dataclasses.replace(cfg, out_dir=Path(cfg.out_dir).resolve(), calib=calib)
+    rrd = cfg.rerun
+    if rrd is not None and rrd.endswith(".rrd"):
+        rrd = str(Path(rrd).resolve())
+    return dataclasses.replace(cfg, out_dir=Path(cfg.out_dir).resolve(), calib=calib, rerun=rrd)
