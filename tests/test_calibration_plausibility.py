@@ -18,9 +18,7 @@ import pytest
 import test_calibration_cli
 from conftest import SHARED_DATA, needs_shared
 
-from pipevision.calibration.board_images import (
-    SyntheticSetConfig,
-)
+from pipevision.calibration.board_images import SyntheticSetConfig, write_board_stereo_set
 from pipevision.calibration.plausibility import (
     MAX_PORT_DISTANCE_M,
     flat_port_doubts,
@@ -133,3 +131,45 @@ def test_n_water_fit_needs_lenses_from_air(stereo_set, tmp_path, capsys):
     assert "--n-water fit: needs the lenses from air (--air-calib DIR)" in capsys.readouterr().err
     assert main([*args[:-1], "fat"]) == 2
     assert "--n-water: expected a finite number > 0 or 'fit', got 'fat'" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def port_water_set(tmp_path_factory):
+    """8 in-water board pairs drawn through calib/sim_port's true ports (at 1292x964)."""
+    from conftest import REPO
+
+    from pipevision.calib_files.housing import load_housing
+    from pipevision.calibration.port_views import port_board_views
+
+    cfg = SyntheticSetConfig(range_m=(0.6, 1.2), margin=0.03)
+    truth = load_housing(REPO / "calib" / "sim_port")
+    rng = np.random.default_rng(5)
+    folder = tmp_path_factory.mktemp("port_water")
+    write_board_stereo_set(truth, port_board_views(truth, cfg, 8, rng), cfg, folder, rng, 1)
+    return folder, cfg, REPO / "calib" / "sim"
+
+
+def test_flat_port_fit_with_another_rigs_air_calib_is_refused(port_water_set, tmp_path, capsys):
+    """The issue's case: --air-calib of another rig (calib/sim) gave a poor fit, exit 0 and a
+    housing.yaml that detect then used. Now: exit 1, the figures and the likely cause, nothing
+    written; --accept-implausible writes it, with the doubts and the fit's 'poor' verdict."""
+    folder, cfg, other_rig = port_water_set
+    out = tmp_path / "port"
+    args = ["calibrate", "stereo", "--left", str(folder / "left_*.png"),
+            "--right", str(folder / "right_*.png"), "--pattern", f"{cfg.cols}x{cfg.rows}",
+            "--square", str(cfg.square_m), "--out", str(out), "--no-progress",
+            "--housing", "flat", "--air-calib", str(other_rig)]  # fmt: skip
+    assert main(args) == EXIT_FAILED_RUN
+    err = capsys.readouterr().err
+    assert re.search(r"fits worse than the in-water pinhole \(refracted RMS [\d.]+ px against", err)
+    assert re.search(r"port distance -?[\d.]+ mm is outside 0-100 mm", err)
+    assert "are the in-air images (--air-calib) of this rig, with the same lenses" in err
+    assert "nothing was written; --accept-implausible writes it anyway" in err
+    assert not out.exists()
+    assert main([*args, "--accept-implausible"]) == 0
+    text = capsys.readouterr().out
+    assert re.search(r"flat ports \(lenses from air\): refracted RMS [\d.]+ px \(poor;", text)
+    assert text.count("WARNING (accepted):") >= 2
+    doc = json.loads((out / "report.json").read_text())
+    assert doc["flat_port"]["verdict"] == "poor" and len(doc["implausible"]) >= 2
+    assert (out / "housing.yaml").is_file()
