@@ -26,6 +26,7 @@ import json
 import multiprocessing as mp
 import multiprocessing.queues as mpq
 import queue
+import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -180,6 +181,8 @@ def process_bag(
             from pipevision.io.rerun.log import RerunLogger, detection_overlays
 
             logger = RerunLogger(out.rrd or cfg.rerun, rig=rig, app_id=out.name)
+            if logger.url:  # --rerun web: where to look
+                print(f"{out.name}: rerun viewer at {logger.url}", file=sys.stderr, flush=True)
         for frame in prefetched_pairs(source):  # read ahead; compressed: decoded by a pool
             if isinstance(frame, PairFault):  # skipped; the reason goes into its row
                 writer.write(fault_result(frame), frame.stamp_ns, frame.seq)
