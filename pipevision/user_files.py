@@ -9,12 +9,13 @@ UnicodeDecodeError from deep inside PyYAML.
 from __future__ import annotations
 
 import errno
+import os
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from pipevision.errors import PipevisionError
+from pipevision.errors import OutputError, PipevisionError
 
 _SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's when PyYAML has it
 ROS1_MAGIC = b"#ROSBAG V2.0"
@@ -132,3 +133,29 @@ def read_yaml_file(
     # nesting, besides its own YAMLError
     except (yaml.YAMLError, ValueError, OverflowError, RecursionError) as err:
         raise error(f"{what} {path}: not valid YAML: {err}") from err
+
+
+def check_output_file(path: Path, flag: str, hint: str) -> None:
+    """OutputError (naming `flag`, suggesting `hint`) unless a file can be written at `path`."""
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    why = None
+    if path.is_dir():
+        why = "it is a folder"
+    elif not folder.is_dir():
+        why = f"{folder} is a file, not a folder"
+    elif not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        why = f"{folder} is not writable"
+    elif _special_filesystem(folder):
+        why = f"{folder} is a kernel file system, not a place for files"
+    if why is not None:
+        raise OutputError(f"{flag} {path}: cannot write there ({why}); pass {hint}")
+
+
+def _special_filesystem(folder: Path) -> bool:
+    """True under /proc, /sys and /dev, where a root user passes os.access but cannot create."""
+    resolved = folder.resolve()
+    return any(
+        resolved == Path(p) or Path(p) in resolved.parents for p in ("/proc", "/sys", "/dev")
+    )

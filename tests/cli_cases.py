@@ -499,6 +499,87 @@ CASES: tuple[Case, ...] = (
     C("settings file missing", f"detect {PAIR} --config {{tmp}}/none.yaml", 2, ("none.yaml",)),
     C("settings file not a mapping", "config --check {pair}/list.yaml", 2, ("list.yaml",)),
     C("settings file checked", "config --check {pair}/bad_type.yaml", 2, ("radius_m", "big")),
+    # tried as a new user (issue 28): values beyond sense, an input as output, wrong kinds
+    C(
+        "render: more clutter than labels",
+        "render --rocks 100000 --out {tmp}/r",
+        2,
+        ("at most 156 clutter items",),
+    ),
+    C(
+        "campaign: 1e20 trials",
+        "sim campaign --n 99999999999999999999 --out {tmp}/c",
+        2,
+        ("--n", "at most 100000"),
+    ),
+    C(
+        "campaign: no scheme",
+        "sim campaign --n 1 --schemes '' --out {tmp}/c",
+        2,
+        ("--schemes names no scheme", "icat"),
+    ),
+    C(
+        "bag: tolerance 1e308 ms",
+        f"{BAG} --tolerance-ms 1e308",
+        2,
+        ("--tolerance-ms", "at most 1000"),
+    ),
+    C(
+        "stream: start delay 1e308 s",
+        "stream render --start-delay 1e308",
+        2,
+        ("--start-delay", "at most 3600"),
+    ),
+    C(
+        "tune: a box outside the images",
+        "tune --calib {pair}/calib {pair} --out {tmp}/t.yaml --box 0,0,99999,99999",
+        2,
+        ("the box", "not inside the 323x241"),
+    ),
+    C(
+        "tune: a box of the whole image",
+        "tune --calib {pair}/calib {pair} --out {tmp}/t.yaml --box 0,0,323,241",
+        2,
+        ("covers most of", "round the pipe"),
+    ),
+    C(
+        "tune: an image file as the folder",
+        "tune --calib {pair}/calib {pair}/left.png --out {tmp}/t.yaml",
+        3,
+        ("is a file", "folder holding the left"),
+    ),
+    C(
+        "detect: overlay onto the left image",
+        f"detect {PAIR} --save-overlay {{pair}}/left.png",
+        2,
+        ("--save-overlay", "is an input image"),
+    ),
+    C(
+        "detect: overlay under /proc",
+        f"detect {PAIR} --save-overlay /proc/o.png",
+        4,
+        ("--save-overlay", "kernel file system"),
+    ),
+    C(
+        "config: --defaults and --check",
+        "config --defaults --check {pair}/bad_key.yaml",
+        2,
+        ("one of --defaults", "--check"),
+    ),
+    C("render: an empty --out", "render --out ''", 2, ("--out", "empty")),
+    C("view: a folder", "view {tmp} --verify", 3, ("is a folder", ".rrd")),
+    C(
+        "stream: a capitalised source",
+        "stream Render --n 1 --start-delay 0 --endpoint tcp://127.0.0.1:*",
+        3,
+        ("no such file or folder", "did you mean render"),
+    ),
+    C(
+        "system: neither joints nor poses",
+        f"calibrate system --images '{{pair}}/left*.png' {CAL} --calib {{pair}}/calib",
+        2,
+        ("exactly one of --joints FILE and --poses FILE",),
+    ),
     *FILE_CASES,
 )
 

@@ -18,7 +18,7 @@ from pipevision.calibration.board_images import BoardImager, SyntheticSetConfig
 from pipevision.calibration.corners import Board
 from pipevision.calibration.system_calib import SystemConfig
 from pipevision.calibration.workflow import ArmInput, run_system
-from pipevision.errors import CalibrationError
+from pipevision.errors import CalibrationError, ConfigError
 from pipevision.robot import RobotModel
 from pipevision.sim.render.calibration_set import board_mount as mount
 from pipevision.sim.render.calibration_set import plan_arm_poses
@@ -135,7 +135,7 @@ def test_system_input_errors_are_clear(eye_to_hand_set, tmp_path):
     with pytest.raises(CalibrationError, match="needs the board-to-wrist transform"):
         run_system(str(folder / "view_*.png"), joints, BOARD, out, SystemConfig(method="chain"),
                    calib=str(folder / "calib"), progress=False)  # fmt: skip
-    with pytest.raises(CalibrationError, match="exactly one of --joints FILE and --poses FILE"):
+    with pytest.raises(ConfigError, match="exactly one of --joints FILE and --poses FILE"):
         run_system(str(folder / "view_*.png"), ArmInput(), BOARD, out, progress=False)
     with pytest.raises(CalibrationError, match=r"no calibration images match"):
         run_system(str(folder / "nothing_*.png"), joints, BOARD, out, progress=False)

@@ -33,7 +33,7 @@ from pipevision.calibration.intrinsics import (
     outlier_views,
 )
 from pipevision.camera import CameraModel
-from pipevision.errors import CalibrationError
+from pipevision.errors import CalibrationError, ConfigError
 from pipevision.transforms import rotation_angle
 
 
@@ -50,11 +50,11 @@ class SystemConfig:
 
     def __post_init__(self) -> None:
         if self.arrangement not in ARRANGEMENTS:
-            raise CalibrationError(
+            raise ConfigError(
                 f"arrangement must be one of {ARRANGEMENTS}, got {self.arrangement!r}"
             )
         if self.method not in METHODS:
-            raise CalibrationError(f"method must be one of {METHODS}, got {self.method!r}")
+            raise ConfigError(f"method must be one of {METHODS}, got {self.method!r}")
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,7 @@ from pipevision.calibration.system_calib import (
     calibrate_system_files,
 )
 from pipevision.camera import CameraModel
-from pipevision.errors import CalibrationError, PipevisionError
+from pipevision.errors import CalibrationError, ConfigError, PipevisionError
 from pipevision.json_types import plain_json
 from pipevision.provenance import calibration_record
 from pipevision.robot_protocol import RobotLike
@@ -214,7 +214,7 @@ class ArmInput:
 
 def _arm_poses(images: list[str], arm: ArmInput, robot: RobotLike | None) -> np.ndarray:
     if (arm.joints is None) == (arm.poses is None):
-        raise CalibrationError("give exactly one of --joints FILE and --poses FILE")
+        raise ConfigError("give exactly one of --joints FILE and --poses FILE")
     if arm.poses is not None:
         return load_pose_file(arm.poses, arm.poses_convention, arm.poses_unit)
     assert arm.joints is not None and robot is not None

@@ -9,9 +9,13 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 from pipevision.errors import ConfigError
+
+_N = TypeVar("_N", int, float)
 
 # The names a --condition flag takes: a mission condition (Table I: sensors, water, start; the
 # keys of mission.conditions.MISSION_CONDITIONS) or a water condition (the renderer's, of
@@ -71,6 +75,18 @@ def non_negative(text: str) -> float:
     x = _number(text)
     _require(math.isfinite(x) and x >= 0, "a finite number >= 0", text)
     return x
+
+
+def at_most(kind: Callable[[str], _N], limit: float, why: str) -> Callable[[str], _N]:
+    """Type: a value of `kind` no larger than `limit` (`why`: what a larger one would mean)."""
+
+    def parse(text: str) -> _N:
+        x = kind(text)
+        _require(x <= limit, f"at most {limit:g} ({why})", text)
+        return x
+
+    parse.__name__ = kind.__name__  # argparse names the type by it in some messages
+    return parse
 
 
 def seed(text: str) -> int:
@@ -166,6 +182,8 @@ def connect_endpoint(text: str) -> str:
 
 def out_dir(text: str) -> str:
     """Type: an output folder: it may exist as a folder, it must not be a file."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a folder name, got an empty one")
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise argparse.ArgumentTypeError(

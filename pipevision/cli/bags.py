@@ -28,7 +28,8 @@ def add_topic_arguments(p: argparse.ArgumentParser) -> None:
     ):  # fmt: skip
         flag = "--" + name.replace("_", "-")
         p.add_argument(flag, metavar="TOPIC", help=f"{what} (default: found by convention)")
-    p.add_argument("--tolerance-ms", type=types.positive, default=5.0,
+    p.add_argument("--tolerance-ms", default=5.0,
+                   type=types.at_most(types.positive, 1000.0, "longer than any frame period"),
                    help="largest left/right stamp difference of a pair [ms]")  # fmt: skip
     p.add_argument(
         "--imu-frame",

@@ -29,6 +29,8 @@ def run(args: argparse.Namespace) -> int:
     """Print the default settings file, or check one."""
     from pipevision.vision.config_file import dump_pipeline_config, load_pipeline_config
 
+    if args.check and args.defaults:
+        raise UsageError("give one of --defaults (print every setting) and --check FILE.yaml")
     if args.check:
         load_pipeline_config(args.check)
         print(f"{args.check}: ok")

@@ -61,12 +61,14 @@ def add(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Detect, print the result, then log it (a logging failure leaves the result printed)."""
     from pipevision.runs.detect_files import check_rerun_file, detect_files, log_detection
-    from pipevision.runs.overlay import save_overlay, settings_hint
+    from pipevision.runs.overlay import check_overlay_file, save_overlay, settings_hint
     from pipevision.vision.detection_text import format_detection
 
     cfg = pipeline_config(args)
     if args.rerun and args.rerun.endswith(".rrd"):
         check_rerun_file(Path(args.rerun))
+    if args.save_overlay:
+        check_overlay_file(Path(args.save_overlay), [args.left, args.right])
     result = detect_files(
         args.calib,
         args.left,

@@ -6,7 +6,7 @@ import argparse
 from typing import TYPE_CHECKING
 
 from pipevision.cli import args as types
-from pipevision.errors import EXIT_FAILED_RUN, EXIT_USAGE
+from pipevision.errors import EXIT_FAILED_RUN, EXIT_USAGE, ConfigError
 
 if TYPE_CHECKING:
     from pipevision.mission.trial import TrialConfig
@@ -53,7 +53,12 @@ def add(sub: argparse._SubParsersAction) -> None:
         default="icat",
         help="comma-separated control schemes, or all; each runs the same seeds",
     )
-    c.add_argument("--n", type=types.count, default=20, help="trials per condition")
+    c.add_argument(
+        "--n",
+        default=20,
+        help="trials per condition",
+        type=types.at_most(types.count, 100_000, "trials of a few seconds each"),
+    )
     c.add_argument("--seed", type=types.seed, default=0, help="seed of trial 0 (trial i: seed + i)")
     c.add_argument("--workers", type=types.count, default=None,
                    help="local worker processes on this machine (2)")  # fmt: skip
@@ -130,6 +135,8 @@ def _schemes(text: str) -> list[str]:
     from pipevision.mission.schemes import SCHEMES, check_scheme
 
     names = list(SCHEMES) if text == "all" else [x.strip() for x in text.split(",") if x.strip()]
+    if not names:
+        raise ConfigError(f"--schemes names no scheme: give one or more of {', '.join(SCHEMES)}")
     return [check_scheme(x) for x in names]
 
 

@@ -30,7 +30,8 @@ def add(sub: argparse._SubParsersAction) -> None:
                    help="stop after this many frames (>= 1; default: all)")  # fmt: skip
     p.add_argument("--max-age", type=types.positive, default=0.5,
                    help="poses older than this are flagged stale [s]")  # fmt: skip
-    p.add_argument("--start-delay", type=types.non_negative, default=0.5,
+    p.add_argument("--start-delay", default=0.5,
+                   type=types.at_most(types.non_negative, 3600.0, "an hour; longer is a mistake"),
                    help="time for subscribers to join before the first pose [s]")  # fmt: skip
     p.add_argument("--n", type=types.count, default=100, help="render: number of frames")
     p.add_argument("--seed", type=types.seed, default=0, help="render: scene seed")

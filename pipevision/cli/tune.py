@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from pipevision.cli import args as types
 from pipevision.cli.config import add_config, pipeline_config
 
 
@@ -18,13 +19,6 @@ def _box(text: str) -> tuple[int, int, int, int]:
     return x0, y0, x1, y1
 
 
-def _count(text: str) -> int:
-    n = int(text)
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"expected a count >= 1, got {text!r}")
-    return n
-
-
 def add(sub: argparse._SubParsersAction) -> None:
     """Declare `tune`."""
     p = sub.add_parser(
@@ -36,7 +30,7 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--box", type=_box, metavar="X0,Y0,X1,Y1", help="the pipe's box in the left images [px]"
     )
-    p.add_argument("--frames", type=_count, default=10, help="frames read from the source")
+    p.add_argument("--frames", type=types.count, default=10, help="frames read from the source")
     add_config(p)
     p.set_defaults(run=run, parser=p)
 

@@ -52,6 +52,11 @@ class ImageFolderSource:
         bit_depth: int | None = None,
     ) -> None:
         self.folder = Path(folder)
+        if self.folder.is_file():
+            raise ImageError(
+                f"{self.folder} is a file: pass the folder holding the left*/right* images "
+                "(`pipevision detect` takes one pair of files)"
+            )
         if not self.folder.is_dir():
             raise ImageError(f"{self.folder}: image folder not found")
         if (self.folder / "left").is_dir() and (self.folder / "right").is_dir():

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -11,6 +10,7 @@ import numpy as np
 from pipevision.calib_files import load_stereo
 from pipevision.errors import OutputError
 from pipevision.io.images import read_bgr
+from pipevision.user_files import check_output_file
 from pipevision.vision.detection import Detection
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
@@ -90,27 +90,4 @@ def check_rerun_file(path: Path) -> None:
 
     Called before the work, so that `--rerun /proc/x.rrd` fails at once rather than after it.
     """
-    folder = path.parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
-    why = None
-    if path.is_dir():
-        why = "it is a folder"
-    elif not folder.is_dir():
-        why = f"{folder} is a file, not a folder"
-    elif not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
-        why = f"{folder} is not writable"
-    elif _special_filesystem(folder):
-        why = f"{folder} is a kernel file system, not a place for files"
-    if why is not None:
-        raise OutputError(
-            f"--rerun {path}: cannot write there ({why}); pass a .rrd path in a writable folder"
-        )
-
-
-def _special_filesystem(folder: Path) -> bool:
-    """True under /proc, /sys and /dev, where a root user passes os.access but cannot create."""
-    resolved = folder.resolve()
-    return any(
-        resolved == Path(p) or Path(p) in resolved.parents for p in ("/proc", "/sys", "/dev")
-    )
+    check_output_file(path, "--rerun", "a .rrd path in a writable folder")

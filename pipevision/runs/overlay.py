@@ -13,8 +13,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipevision.errors import OutputError
+from pipevision.errors import OutputError, UsageError
 from pipevision.stereo import StereoRig
+from pipevision.user_files import check_output_file
 from pipevision.vision.detection import Detection
 from pipevision.vision.frame import StereoFrame
 
@@ -67,6 +68,21 @@ def overlay_image(frame: StereoFrame, detection: Detection, rig: StereoRig) -> n
                     font, (255, 255, 255), thick, cv2.LINE_AA)  # fmt: skip
         panels.append(out8)
     return np.hstack(panels)
+
+
+def check_overlay_file(path: Path, inputs: list[str], flag: str = "--save-overlay") -> None:
+    """Check an overlay's path before the work.
+
+    Raises:
+        UsageError: the path is one of the `inputs`, or not a .png or .jpg name.
+        OutputError: it cannot be written.
+    """
+    if path.suffix.lower() not in (".png", ".jpg", ".jpeg"):
+        raise UsageError(f"{flag} {path}: give a .png or .jpg file name")
+    for name in inputs:
+        if Path(name).exists() and path.exists() and path.samefile(name):
+            raise UsageError(f"{flag} {path} is an input image: it would be overwritten")
+    check_output_file(path, flag, "a .png or .jpg path in a writable folder")
 
 
 def save_overlay(

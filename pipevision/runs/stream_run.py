@@ -215,6 +215,12 @@ def stream_source(job: StreamJob, say: Callable[[str], None] = print) -> StreamS
     elif is_bag(job.source):
         kwargs = dict(job.bag)
     bag = is_bag(job.source)
+    if not (job.source == "render" or sim or Path(job.source).exists()):
+        guess = " (did you mean render?)" if job.source.lower() == "render" else ""
+        raise PipevisionError(
+            f"stream {job.source}: no such file or folder{guess}; a source is render, "
+            "sim:ENDPOINT, a bag or a folder of image pairs"
+        )
     if job.calib is None and not (job.source == "render" or sim or bag):
         raise ConfigError(f"stream {job.source}: an image folder needs --calib DIR")
     scale = float(job.sim.get("scale", 0.5))

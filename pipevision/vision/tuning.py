@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from pipevision.errors import EXIT_FAILED_RUN, PipevisionError
+from pipevision.errors import EXIT_FAILED_RUN, ArgumentError, PipevisionError
 from pipevision.stereo import StereoRig
 from pipevision.vision.edges.band_search import PredictedLines
 from pipevision.vision.edges.profiles import undistortion_table
@@ -89,6 +89,8 @@ def tune_settings(
     Raises:
         NoPipeFound: the pipe is found in none of the frames (nor given by a box).
     """
+    if box is not None:
+        _check_box(box, rig.left.size)
     cfg = cfg or PipelineConfig()
     before = Pipeline(rig, cfg, **pipeline_kwargs)  # type: ignore[arg-type]
     rate_before = detection_rate(before, frames)
@@ -211,3 +213,15 @@ def _chroma(hsv: np.ndarray) -> np.ndarray:
     bgr = cv2.cvtColor(hsv.reshape(-1, 1, 3).astype(np.uint8), cv2.COLOR_HSV2BGR_FULL)
     c = bgr.reshape(-1, 3).astype(float) + 1.0
     return (c / np.linalg.norm(c, axis=1, keepdims=True)).mean(axis=0)
+
+
+def _check_box(box: tuple[int, int, int, int], size: tuple[int, int]) -> None:
+    """ArgumentError unless the box lies in the image and leaves background round the pipe."""
+    (x0, y0, x1, y1), (w, h) = box, size
+    if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
+        raise ArgumentError(f"the box {x0},{y0},{x1},{y1} is not inside the {w}x{h} left images")
+    if (x1 - x0) * (y1 - y0) > 0.8 * w * h:
+        raise ArgumentError(
+            f"the box {x0},{y0},{x1},{y1} covers most of the {w}x{h} image: draw it round the "
+            "pipe, so that the background round it can be learnt too"
+        )

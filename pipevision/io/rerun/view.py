@@ -63,6 +63,8 @@ _RRD_MAGIC = b"RRF2"  # the first bytes of every rerun recording
 
 def _existing(path: str | Path) -> Path:
     """`path` if it is a rerun recording file; PipevisionError naming what it is otherwise."""
+    if Path(path).is_dir():
+        raise PipevisionError(f"{path} is a folder: pass a .rrd file written with --rerun")
     if not Path(path).is_file():
         raise PipevisionError(f"{path}: recording not found; pass a .rrd written with --rerun")
     with open(path, "rb") as f:

@@ -14,6 +14,7 @@ from pipevision.robot import Q_ARM_GRASP
 from pipevision.sim.render.clutter import random_clutter
 from pipevision.sim.render.materials import pipe_colour, pipe_material
 from pipevision.sim.render.scene import Clutter, Floor, Pipe, Scene, vehicle_pose
+from pipevision.sim.render.truth import LABEL_CLUTTER
 
 # Arm postures [rad] (arm_joint_1..7). "stowed" keeps the arm folded out of the cameras' view;
 # "reach" is the robot model's grasp posture: the gripper in front of the cameras, over the floor.
@@ -21,6 +22,9 @@ ARM_POSTURES: dict[str, tuple[float, ...]] = {
     "stowed": (0.0, 1.2, -2.2, 0.0, 1.0, 0.0, 0.0),
     "reach": tuple(float(q) for q in Q_ARM_GRASP),
 }
+
+
+MAX_CLUTTER = 256 - LABEL_CLUTTER  # clutter items of one scene: labels 100-255 of the albedo table
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,12 @@ class ScenarioConfig:
             raise ConfigError(f"ScenarioConfig.range_m must be (near, far), got {self.range_m}")
         for name in ("rocks", "cables", "parts"):
             check_count(f"ScenarioConfig.{name}", getattr(self, name))
+        n_clutter = self.rocks + self.cables + self.parts
+        if n_clutter > MAX_CLUTTER:  # each item has its own label, 100-255 of the uint8 map
+            raise ConfigError(
+                f"at most {MAX_CLUTTER} clutter items fit one scene (rocks + cables + parts), "
+                f"got {n_clutter}"
+            )
         if self.arm is not None and self.arm not in ARM_POSTURES:
             raise ConfigError(
                 f"ScenarioConfig.arm {self.arm!r} unknown; expected one of "
