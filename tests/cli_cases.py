@@ -580,6 +580,36 @@ CASES: tuple[Case, ...] = (
         2,
         ("exactly one of --joints FILE and --poses FILE",),
     ),
+    C(
+        "detect: one image as both",
+        "detect --calib {pair}/calib {pair}/left.png {pair}/left.png",
+        3,
+        ("the same picture",),
+    ),
+    C(
+        "detect: joints in degrees",
+        f"detect {PAIR} --joints 0,45,90,0,30,0,0",
+        2,
+        ("--joints", "radians"),
+    ),
+    C(
+        "config: a key given twice",
+        "config --check {pair}/twice.yaml",
+        2,
+        ("radius_m", "given twice"),
+    ),
+    C(
+        "stream: host 256.1.1.1",
+        "stream render --endpoint tcp://256.1.1.1:17052",
+        2,
+        ("--endpoint", "not an IPv4 address"),
+    ),
+    C(
+        "stream: an ipc path too long",
+        "stream render --endpoint ipc:///tmp/" + "a" * 150,
+        2,
+        ("--endpoint", "at most 107"),
+    ),
     *FILE_CASES,
 )
 
@@ -661,6 +691,7 @@ def make_fixtures(root: Path, render: bool = True) -> dict[str, str]:
     (pair / "bad_key.yaml").write_text("radius_mm: 0.05\n")
     (pair / "bad_type.yaml").write_text("radius_m: big\n")
     (pair / "list.yaml").write_text("- radius_m\n")
+    (pair / "twice.yaml").write_text("radius_m: 0.05\nradius_m: 50\n")
     _write_bad_images(pair, rig.left.width, rig.left.height)
     (pair / "run[1]").mkdir()
     (pair / "views").mkdir()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -27,7 +28,8 @@ def add(sub: argparse._SubParsersAction) -> None:
         "negative values work as written: --gravity -0.03,0.6,0.8",
         nonzero=True,
     )
-    add_vector(p, "--joints", 7, "arm joint angles q1,...,q7 [rad] (masks the arm)")
+    add_vector(p, "--joints", 7, "arm joint angles q1,...,q7 [rad] (masks the arm)",
+               max_abs=2 * math.pi, unit="radians (degrees are larger than 2 pi)")  # fmt: skip
     add_config(p)
     p.add_argument("--radius", type=types.positive, default=None,
                    help=f"pipe radius [m] (default: the config's, {PIPE_RADIUS_M})")  # fmt: skip

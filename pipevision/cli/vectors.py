@@ -41,8 +41,15 @@ def attach_vector_values(argv: Sequence[str]) -> list[str]:
     return out
 
 
-def vector(n: int, nonzero: bool = False) -> Callable[[str], np.ndarray]:
-    """Type: `n` comma-separated finite numbers (and not all zero when `nonzero`)."""
+def vector(
+    n: int, nonzero: bool = False, max_abs: float | None = None, unit: str = ""
+) -> Callable[[str], np.ndarray]:
+    """Type: `n` comma-separated finite numbers.
+
+    With `nonzero` they are a direction: not all zero, and scaled to a largest component of 1
+    (so that 1e308,1e308,0 stays finite). With `max_abs` each is at most that in size, `unit`
+    named in the refusal.
+    """
 
     def parse(text: str) -> np.ndarray:
         import numpy as np  # here, not at the top: `pipevision --help` needs no numpy
@@ -57,12 +64,16 @@ def vector(n: int, nonzero: bool = False) -> Callable[[str], np.ndarray]:
             raise argparse.ArgumentTypeError(
                 f"expected {n} comma-separated finite numbers such as {_example(n)}, got {text!r}"
             )
-        if nonzero and not np.linalg.norm(v) > 0:
+        if nonzero and not np.any(v != 0):
             raise argparse.ArgumentTypeError(
                 f"got the zero vector {text!r}; a direction needs a non-zero vector, "
                 "e.g. 0,1,0 (gravity along the camera's y, image down)"
             )
-        return v
+        if max_abs is not None and np.max(np.abs(v)) > max_abs:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} has a value beyond {max_abs:.4g}: are these {unit}?"
+            )
+        return v / np.max(np.abs(v)) if nonzero else v
 
     return parse
 
@@ -72,9 +83,15 @@ def _example(n: int) -> str:
 
 
 def add_vector(
-    p: argparse.ArgumentParser, flag: str, n: int, help: str, nonzero: bool = False
+    p: argparse.ArgumentParser,
+    flag: str,
+    n: int,
+    help: str,
+    nonzero: bool = False,
+    max_abs: float | None = None,
+    unit: str = "",
 ) -> None:
     """Declare a vector-valued option whose value may start with a minus sign."""
     VECTOR_OPTIONS.add(flag)
     metavar = "GX,GY,GZ" if n == 3 else ",".join(f"Q{i + 1}" for i in range(n))
-    p.add_argument(flag, type=vector(n, nonzero), metavar=metavar, help=help)
+    p.add_argument(flag, type=vector(n, nonzero, max_abs, unit), metavar=metavar, help=help)

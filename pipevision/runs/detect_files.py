@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from pipevision.calib_files import load_stereo
-from pipevision.errors import OutputError
+from pipevision.errors import ImageError, OutputError
 from pipevision.io.images import read_bgr
 from pipevision.user_files import check_output_file
 from pipevision.vision.detection import Detection
@@ -58,6 +58,11 @@ def detect_files(
         gravity_cam=gravity_cam,
         source=str(left),
     )
+    if np.array_equal(frame.left, frame.right):
+        raise ImageError(
+            f"{left} and {right} are the same picture: pass the left and the right camera's "
+            "images of one moment"
+        )
     # without joint angles nothing is masked: the arm's model (Pinocchio, a start-up cost of
     # its own) is loaded only for a pair given them
     pipeline = Pipeline.from_calib(calib, config, robot=None if q_arm is not None else False)

@@ -72,7 +72,18 @@ def check_endpoint(endpoint: str) -> str:
                 f"endpoint {endpoint!r}: expected tcp://HOST:PORT with PORT 1-65535 (or * for a "
                 f"free one), got {repr(port) if colon else 'no port'}"
             )
+        parts = host.split(".")
+        if len(parts) == 4 and all(x.isdigit() for x in parts) and max(map(int, parts)) > 255:
+            raise ConfigError(f"endpoint {endpoint!r}: {host} is not an IPv4 address (0-255 each)")
+    if scheme == "ipc" and len(rest.encode()) > _IPC_PATH_MAX:
+        raise ConfigError(
+            f"endpoint ipc://...: its path is {len(rest.encode())} bytes, at most {_IPC_PATH_MAX} "
+            "fit a Unix socket: use a shorter path (e.g. under /tmp)"
+        )
     return endpoint
+
+
+_IPC_PATH_MAX = 107  # bytes of a Unix socket's path (sockaddr_un.sun_path less its NUL)
 
 
 def _check_ipc_free(endpoint: str, what: str) -> None:

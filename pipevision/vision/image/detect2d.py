@@ -291,6 +291,9 @@ class PipeDetector2D:
     def _check(self, bgr: np.ndarray) -> np.ndarray:
         cam = self.camera
         bgr = np.asarray(bgr)
+        if bgr.shape == (cam.height, cam.width, 4):
+            raise ImageError("images must be BGR, this one has 4 channels (BGRA): convert it "
+                             "first, cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)")  # fmt: skip
         if bgr.shape != (cam.height, cam.width, 3) or bgr.dtype != np.uint8:
             raise ImageError(
                 f"camera {cam.name!r} takes {cam.width}x{cam.height} uint8 BGR images, got "
