@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import signal
 import sys
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -88,6 +90,7 @@ class ControlAdapter:
         self.rig = self.mission.renderer.out_rig
         self.poses = PoseSubscriber(poses, max_age_s=c.pose_max_age_s)
         self.pose_gate = SequenceGate(c.pose_max_age_s)
+        self.stop = False  # set by SIGTERM / SIGINT (`run_control`)
         self.state = MessageSubscriber(
             state, STATE_TOPIC, c.state_max_age_s, check=RobotState.from_json
         )
@@ -211,6 +214,9 @@ class ControlAdapter:
             if max_wall_s is not None and time.monotonic() - wall0 > max_wall_s:
                 m.sup.abort("wall_timeout", m.sup.t_phase)
                 break
+            if self.stop:  # SIGTERM / SIGINT: the mission ends here, with its summary
+                m.sup.abort("stopped", m.sup.t_phase)
+                break
             docs = self.state.poll(0.05)
             if not docs:
                 continue
@@ -264,5 +270,12 @@ def run_control(
     """`pipevision control`: run the adapter until the mission ends; prints JSON lines."""
     out = stream if stream is not None else sys.stdout
     adapter = ControlAdapter(poses, state, bind, condition, trial, config)
+
+    def _stop(*_: object) -> None:
+        adapter.stop = True
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _stop)
+        signal.signal(signal.SIGINT, _stop)
     hello = {"refs": adapter.pub.endpoint}
     return run_reporting(out, hello, lambda: adapter.run(out, max_wall_s), adapter.close)

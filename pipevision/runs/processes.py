@@ -226,19 +226,22 @@ def format_summary(
         return f"{head}\nFAILED: the {missing} gave no summary (it crashed or was killed){why}"
     outcome = "SUCCESS" if ctrl["success"] else f"FAILED ({ctrl['reason']})"
 
-    def s(x: float) -> str:
-        return "-" if x is None or math.isnan(x) else f"{x:.1f} s"
+    def num(x: float | None, scale: float = 1.0, fmt: str = ".1f", unit: str = " s") -> str:
+        """A summary's number (null where the part had none: JSON has no NaN) as text."""
+        return "-" if x is None or math.isnan(x) else f"{x * scale:{fmt}}{unit}"
 
+    s = num
     lat = plant.get("latency", {})
     links = ", ".join(
-        f"{k.replace('_to_', ' -> ')} {v[0] * 1e3:.0f} ms (p95 {v[1] * 1e3:.0f})"
+        f"{k.replace('_to_', ' -> ')} {num(v[0], 1e3, '.0f', ' ms')} "
+        f"(p95 {num(v[1], 1e3, '.0f', '')})"
         for k, v in lat.items()
     )
     return (
         f"{head}\n{outcome}: detected {s(ctrl['t_detected_s'])}, closing {s(ctrl['t_close_s'])}, "
         f"grasped {s(ctrl['t_grasped_s'])}, end {s(ctrl['t_end_s'])}; ee-to-axis error at "
-        f"closure {plant['ee_error_m'] * 100:.1f} cm, "
-        f"{math.degrees(plant['ee_angle_rad']):.1f} deg; "
+        f"closure {num(plant['ee_error_m'], 100.0, '.1f', ' cm')}, "
+        f"{num(plant['ee_angle_rad'], 180.0 / math.pi, '.1f', ' deg')}; "
         f"poses {ctrl['poses_accepted']} ({ctrl['poses_dropped']} dropped), held steps "
         f"{ctrl['held_steps']}, plant steps on zero references {plant['stale_steps']}\n"
         f"vision stream: {vision or '-'}\n"

@@ -44,6 +44,7 @@ import zmq
 from pipevision.io.stream import contract as c
 from pipevision.io.stream.contract import Drops, MessageError
 from pipevision.io.stream.poses import bind_publisher
+from pipevision.json_types import plain_json
 
 STATE_TOPIC = b"state "
 REFS_TOPIC = b"refs "
@@ -338,6 +339,6 @@ def run_reporting(
         summary = run()
     finally:
         close()
-    out.write(json.dumps({"summary": summary}) + "\n")
+    out.write(json.dumps({"summary": plain_json(summary)}, allow_nan=False) + "\n")  # NaN: null
     out.flush()
     return summary
