@@ -610,6 +610,18 @@ CASES: tuple[Case, ...] = (
         2,
         ("--endpoint", "at most 107"),
     ),
+    C(
+        "trial: a recording of another kind",
+        "sim trial --rerun {tmp}/t.txt",
+        2,
+        ("--rerun", "FILE.rrd", "web"),
+    ),
+    C(
+        "trial: a recording under /proc",
+        "sim trial --rerun /proc/t.rrd",
+        4,
+        ("--rerun", "kernel file system"),
+    ),
     *FILE_CASES,
 )
 

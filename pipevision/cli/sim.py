@@ -40,8 +40,10 @@ def add(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--scheme", default="icat",
                    help="control scheme: icat, sequential, no_activations or single_tpik "
                    "(docs/mission.md, control schemes)")  # fmt: skip
-    t.add_argument("--rerun", "--record", dest="record", default=None, metavar="FILE.rrd",
-                   help="write the trial's rerun recording to this .rrd")  # fmt: skip
+    t.add_argument("--rerun", "--record", dest="record", default=None, metavar="TARGET",
+                   type=types.rerun_target,
+                   help="log the trial to rerun: FILE.rrd, web (a viewer served here) or a "
+                   "rerun+http:// viewer URL")  # fmt: skip
     common(t)
     t.set_defaults(run=run_trial, parser=t)
     c = ssub.add_parser("campaign", help="N seeded trials per condition, CSV + table + plot")
@@ -147,6 +149,12 @@ def run_trial(args: argparse.Namespace) -> int:
     from pipevision.mission.recording import TrialRecorder
 
     config = _config(args, seed=args.seed)
+    if args.record and args.record.endswith(".rrd"):
+        from pathlib import Path
+
+        from pipevision.runs.detect_files import check_rerun_file
+
+        check_rerun_file(Path(args.record))
     recorder = TrialRecorder(args.record) if args.record else None
     result = closed_loop(started(args.condition, args.start), config, recorder=recorder)
     print(result.summary())

@@ -73,12 +73,16 @@ def measurement_json(m: PipeMeasurement, radius_m: float) -> dict[str, Any]:
 
 
 class TrialRecorder:
-    """Logs a trial to `path` (.rrd); the `RerunLogger` opens at the trial's first call."""
+    """Logs a trial to rerun; the `RerunLogger` opens at the trial's first call.
+
+    `path`: a .rrd file, "web" (a viewer served here) or a rerun+http:// viewer's URL.
+    """
 
     def __init__(
         self, path: str | Path, application_id: str = "pipevision_mission", jpeg_quality: int = 75
     ) -> None:
-        self.path = Path(path)
+        text = str(path)
+        self.path: str | Path = Path(path) if text.endswith(".rrd") else text
         self.application_id, self.jpeg_quality = application_id, jpeg_quality
         self.log: RerunLogger | None = None
         self._path_vehicle: list[np.ndarray] = []
@@ -205,8 +209,12 @@ class TrialRecorder:
             self._phase = phase
             log.log_text("status/phase", phase)
 
-    def close(self) -> Path:
-        """Flush and compact the recording (an empty one if the trial never logged); its path."""
+    def close(self) -> str | Path:
+        """Flush and compact the recording (an empty one if the trial never logged).
+
+        Returns:
+            Its path, or the viewer's target.
+        """
         if self.log is None:
             self.log = RerunLogger(self.path, app_id=self.application_id, root=CAM_ROOT)
         self.log.close()
@@ -214,6 +222,8 @@ class TrialRecorder:
 
     def size_summary(self) -> str:
         """The closed recording's size, e.g. "14.2 MB, 257 stereo pairs, 55 kB per pair"."""
+        if not isinstance(self.path, Path):
+            return f"{self._seq} stereo pairs, streamed to {self.path}"
         size_B = self.path.stat().st_size
         per_pair = f", {size_B / 1e3 / self._seq:.0f} kB per pair" if self._seq else ""
         return f"{size_B / 1e6:.1f} MB, {self._seq} stereo pairs{per_pair}"
