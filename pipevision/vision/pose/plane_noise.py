@@ -75,16 +75,13 @@ def line_noise(
         bias_factor: the common offset's sigma, in s (module docstring).
         tilt_bias_factor: the span's ends' sigma from a tilt, in s.
     """
-    lv = np.asarray(line.line, float)
-    m = lv[:2] / np.hypot(lv[0], lv[1])
     if line.points is not None and len(line.points) >= 3:
         pts = np.ascontiguousarray(line.points, dtype=float)
         n = len(pts)
-        h = math.hypot(lv[0], lv[1])
-        med, stt, cu, cv = _fit_sums(pts, m[0], m[1], lv[2] / h)
+        a, b, c = (float(x) for x in line.line)
+        med, stt, cu, cv = _fit_sums(pts, a, b, c)
         s = _MAD * med * math.sqrt(n / (n - 2))
-        c = np.array([cu, cv])
-        centroid = c - float(c @ lv[:2] + lv[2]) / h * m
+        centroid = np.array((cu, cv))
     else:
         n = max(int(line.n_points), 3)
         s = float(line.rms_px) * math.sqrt(n / (n - 2))
@@ -155,7 +152,12 @@ _EYE = np.eye(3)
 
 @njit(cache=True, nogil=True)
 def _fit_sums(pts: np.ndarray, a: float, b: float, c: float) -> tuple[float, float, float, float]:
-    """(median |r|, sum (t - t_mean)^2, centroid u, v) of samples about a unit line (a, b, c)."""
+    """(median |r|, sum (t - t_mean)^2, the centroid's foot on the line u, v) of samples.
+
+    The line (a, b, c) is normalised here (a^2 + b^2 = 1).
+    """
+    h = np.sqrt(a * a + b * b)
+    a, b, c = a / h, b / h, c / h
     n = pts.shape[0]
     r = np.empty(n)
     t = np.empty(n)
@@ -170,7 +172,9 @@ def _fit_sums(pts: np.ndarray, a: float, b: float, c: float) -> tuple[float, flo
     stt = 0.0
     for i in range(n):
         stt += (t[i] - t_mean) ** 2
-    return np.median(r), stt, su / n, sv / n
+    cu, cv = su / n, sv / n
+    off = a * cu + b * cv + c  # the centroid's signed distance from the line
+    return np.median(r), stt, cu - off * a, cv - off * b
 
 
 @njit(cache=True, nogil=True)
