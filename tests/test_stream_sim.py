@@ -53,3 +53,37 @@ def test_a_stream_that_got_no_frame_fails_and_says_why(monkeypatch, capsys):
     )
     out = capsys.readouterr().out
     assert "0 frames: the source gave none" in out and "nan" not in out
+
+
+def test_a_malformed_frame_message_does_not_end_the_stream(tmp_path) -> None:
+    """#140: a poll whose only message was dropped is not the idle timeout."""
+    import threading
+    import time
+
+    from pipevision.io.stream.frames import FRAME_TOPIC, SimSource, publish_frame
+    from pipevision.io.stream.messages import MessagePublisher
+
+    pub = MessagePublisher(f"ipc://{tmp_path}/frames.ipc", FRAME_TOPIC)
+    img = np.full((4, 6, 3), 7, np.uint8)
+    stop = threading.Event()
+
+    def send() -> None:
+        t0 = time.monotonic()
+        while not stop.is_set() and time.monotonic() - t0 < 0.6:  # the bad ones first
+            pub.publish({"stamp_ns": 1, "shape": [4, 6, 3]}, topic=FRAME_TOPIC)  # no image bytes
+            time.sleep(0.02)
+        while not stop.is_set():
+            publish_frame(pub, StereoFrame(img, img, 5), render_ns=0)
+            time.sleep(0.02)
+
+    thread = threading.Thread(target=send, daemon=True)
+    with SimSource(pub.endpoint, idle_timeout_s=3.0, first_timeout_s=3.0, n=1) as source:
+        thread.start()
+        try:
+            frames = list(source)
+        finally:
+            stop.set()
+            thread.join()
+        assert source._sub.drops.total >= 1
+    pub.close()
+    assert len(frames) == 1 and frames[0].stamp_ns == 5

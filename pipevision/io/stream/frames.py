@@ -13,6 +13,7 @@ the plant's frames and the pipeline that `stream` runs on them are the applicati
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator, Mapping
 from typing import Any, Self
 
@@ -135,7 +136,7 @@ class SimSource:
         """Yield the frames as they arrive."""
         count = 0
         while self.n is None or count < self.n:
-            docs = self._sub.poll(self.idle_timeout_s if count else self.first_timeout_s)
+            docs = self._next(self.idle_timeout_s if count else self.first_timeout_s)
             if not docs:
                 return
             doc = docs[-1]  # behind: the newest pair only, the way a live camera drops frames
@@ -144,6 +145,18 @@ class SimSource:
                 self.render_ns.pop(next(iter(self.render_ns)))
             yield frame_from_message(doc, f"sim:{self.endpoint}")
             count += 1
+
+    def _next(self, timeout_s: float) -> list[dict[str, Any]]:
+        """The accepted frames of the first poll that has any, or [] after `timeout_s`.
+
+        A poll whose messages were all dropped (malformed, old) is not the idle timeout: the
+        reading goes on until the deadline (one bad message must not end the stream).
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            docs = self._sub.poll(max(0.0, deadline - time.monotonic()))
+            if docs or time.monotonic() >= deadline:
+                return docs
 
     def close(self) -> None:
         """Close the socket."""
