@@ -9,7 +9,9 @@ import pytest
 
 from pipevision.io.stream.frames import FRAME_TOPIC, frame_from_message, publish_frame
 from pipevision.io.stream.messages import (
+    MAX_SEQ_JUMP,
     REFS_TOPIC,
+    RESYNC_AFTER,
     STATE_TOPIC,
     MessageError,
     MessagePublisher,
@@ -72,6 +74,40 @@ def test_alternating_sessions_cannot_replay_old_messages() -> None:
     real = [g.accept("real", k, now_ns=k * 10_000_000) for k in range(100)]
     fake = [g.accept(f"x{k}", 0, now_ns=k * 10_000_000 + 5_000_000) for k in range(100)]
     assert all(real) and not any(fake) and g.session == "real"
+
+
+def test_a_hostile_seq_far_ahead_does_not_silence_the_publisher() -> None:
+    """#139: one message with seq 2^62 in the live session is refused, the gate not moved."""
+    g = SequenceGate(max_age_s=0.2)
+    ms = 10_000_000
+    assert all(g.accept("s", k, now_ns=k * ms) for k in range(5))
+    assert not g.accept("s", 2**62, now_ns=5 * ms)
+    assert not g.accept("s", 4 + MAX_SEQ_JUMP + 1, now_ns=5 * ms)
+    assert all(g.accept("s", k, now_ns=k * ms) for k in range(5, 25))
+    assert (g.n_invalid, g.n_accepted, g.last_seq) == (2, 25, 24)
+    assert not any(g.accept("s", k, now_ns=30 * ms) for k in (3, 10, 24))  # replays: refused
+
+
+def test_a_seq_ahead_within_the_bound_resyncs_once_the_stream_is_stale() -> None:
+    g = SequenceGate(max_age_s=0.2)
+    ms = 10_000_000
+    assert all(g.accept("s", k, now_ns=k * ms) for k in range(5))
+    assert g.accept("s", 900_000, now_ns=5 * ms)  # within the bound: accepted
+    got = [g.accept("s", k, now_ns=k * ms) for k in range(6, 60)]
+    # refused while the gate is fresh (< 0.2 s after seq 900000), then resynced once
+    first = got.index(True)
+    assert 0.2 < (6 + first - 5) * 0.01 <= 0.22 and all(got[first:]) and g.n_resyncs == 1
+    assert g.last_seq == 59
+
+
+def test_old_messages_replayed_among_live_ones_never_resync() -> None:
+    g = SequenceGate(max_age_s=0.2)
+    ms = 10_000_000
+    for k in range(100, 200):  # live at 100 Hz, and a replay of 0..99 in order between
+        assert g.accept("s", k, now_ns=k * ms)
+        assert not g.accept("s", k - 100, now_ns=k * ms + 1)
+    late = [g.accept("s", k, now_ns=(300 + k) * ms) for k in range(RESYNC_AFTER - 1)]
+    assert not any(late) and g.n_resyncs == 0  # stale, but fewer than RESYNC_AFTER
 
 
 def test_gate_stale_after_max_age() -> None:

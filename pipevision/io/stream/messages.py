@@ -147,8 +147,26 @@ class References:
         )
 
 
+MAX_SEQ_JUMP = 1_000_000  # a seq further ahead of the last accepted one is invalid
+RESYNC_AFTER = 5  # in-order "old" messages of a stale session that restart its seq
+
+
 class SequenceGate:
     """Accepts messages in order per session; the freshness of the last accepted one.
+
+    A message is new if its seq is newer than the last accepted one of the current session, or
+    it is the first of another session once the current one is stale (a restarted publisher).
+    Two rules keep one hostile or corrupt message from silencing a live publisher:
+
+    - a seq more than `MAX_SEQ_JUMP` (10^6) ahead of the last accepted one is invalid: refused
+      (`n_invalid`) without advancing the gate;
+    - once the session is stale (nothing accepted for `max_age_s`), `RESYNC_AFTER` (5)
+      consecutive messages of it in increasing seq that are all "old" restart its seq: the
+      last of them is accepted (`n_resyncs`), e.g. after a seq that jumped ahead by less than
+      the bound, while the publisher went on counting from where it was.
+
+    Replayed or reordered old messages are still refused while the stream is live (an accepted
+    message ends an old run), and a few of them never resync.
 
     Args:
         max_age_s: the stream is stale when nothing was accepted for this long [s].
@@ -160,15 +178,18 @@ class SequenceGate:
         self.last_seq = -1
         self.last_ns: int | None = None  # time.monotonic_ns() of the last accepted message
         self.n_accepted = self.n_dropped = self.n_sessions = self.n_refused_sessions = 0
+        self.n_invalid = self.n_resyncs = 0
+        self._old_run = 0  # consecutive in-order old messages of the current session
+        self._old_seq = -1  # the newest of them
 
     def accept(self, session: str, seq: int, now_ns: int | None = None) -> bool:
-        """True (and remembered) if the message is new.
-
-        New: a newer seq of the current session, or the first of another session once the
-        current one is stale (a restarted publisher).
-        """
+        """True (and remembered) if the message is new (see the class)."""
         now = time.monotonic_ns() if now_ns is None else now_ns
-        if session == self.session and seq <= self.last_seq:
+        if session == self.session and seq > self.last_seq + MAX_SEQ_JUMP:
+            self.n_dropped += 1
+            self.n_invalid += 1
+            return False
+        if session == self.session and seq <= self.last_seq and not self._resync(seq, now):
             self.n_dropped += 1
             return False
         if session != self.session:
@@ -184,6 +205,19 @@ class SequenceGate:
         self.last_seq = seq
         self.last_ns = now
         self.n_accepted += 1
+        self._old_run, self._old_seq = 0, -1
+        return True
+
+    def _resync(self, seq: int, now: int) -> bool:
+        """Count an old seq of the current session; True when it restarts the session's seq."""
+        self._old_run = self._old_run + 1 if seq > self._old_seq else 1
+        self._old_seq = seq
+        if self._old_run < RESYNC_AFTER or not self.stale(now):
+            return False
+        print(f"session {self.session}: seq {self.last_seq} -> {seq}: {RESYNC_AFTER} messages in "
+              "order below the last accepted seq while the stream was stale: resynced (was "
+              "that seq corrupt or hostile?)", file=sys.stderr)  # fmt: skip
+        self.n_resyncs += 1
         return True
 
     def age_s(self, now_ns: int | None = None) -> float:
