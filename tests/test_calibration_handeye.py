@@ -95,6 +95,20 @@ def test_bad_inputs_are_rejected():
         calibrate_hand_eye(C, Ts, "eye-to-hand", "magic")
 
 
+def test_a_solver_without_an_answer_names_the_likely_cause(monkeypatch):
+    """#161: joints in degrees made OpenCV return NaN and the averaging SVD fail (exit 70)."""
+    import cv2
+
+    _, _, Ts, C = _problem("eye-to-hand")
+    nan = (np.full((3, 3), np.nan), np.zeros((3, 1)))
+    monkeypatch.setattr(cv2, "calibrateHandEye", lambda *a, **k: nan)
+    with pytest.raises(CalibrationError, match="found no answer.*joint angles in degrees.*radians"):
+        calibrate_hand_eye(C, Ts, "eye-to-hand", "park")
+    monkeypatch.setattr(cv2, "calibrateRobotWorldHandEye", lambda *a, **k: (*nan, *nan))
+    with pytest.raises(CalibrationError, match="non-finite answer.*degrees"):
+        calibrate_hand_eye(C, Ts, "eye-to-hand", "shah")
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_consistent_labels_undo_random_flips(seed):
     _, _, Ts, C = _problem("eye-to-hand", n=15, seed=seed)

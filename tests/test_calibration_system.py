@@ -50,6 +50,10 @@ def test_joint_states_from_csv_and_yaml(tmp_path):
         ("image,q1,q2,q3\na.png,1,2\n", r"joints.csv:2: expected 3 joint values, got 2"),
         ("image,q1,q2,q3\na.png,1,x,3\n", "not numbers"),
         ("image,q1,q2,q3\n", "no joint states"),
+        (
+            "image,q1,q2,q3\na.png,0,45,-90\n",
+            r"must be radians; those of a.png reach 90 rad.*degrees",
+        ),
     ],
 )
 def test_bad_joint_files_say_what_is_wrong(tmp_path, text, match):

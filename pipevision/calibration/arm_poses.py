@@ -26,10 +26,14 @@ from pipevision.user_files import read_text_file, read_yaml_file
 
 POSE_CONVENTIONS = ("T_base_gripper", "T_gripper_base")
 UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
+MAX_JOINT_RAD = 2 * np.pi  # a joint state beyond this is in degrees, no arm's radians
 
 
 def load_joint_states(path: str | Path, n_joints: int = 7) -> dict[str, np.ndarray]:
-    """Read per-image joint states (CSV or YAML) as {image file name: (n_joints,) [rad]}."""
+    """Read per-image joint states (CSV or YAML) as {image file name: (n_joints,) [rad]}.
+
+    A joint angle beyond 2 pi is refused (CalibrationError): degrees, not radians.
+    """
     path = Path(path)
     rows: dict[str, list] = {}
     if path.suffix.lower() in (".yaml", ".yml"):
@@ -61,6 +65,11 @@ def load_joint_states(path: str | Path, n_joints: int = 7) -> dict[str, np.ndarr
         if arr.shape != (n_joints,) or not np.all(np.isfinite(arr)):
             raise CalibrationError(
                 f"{path}: {name} needs {n_joints} finite joint angles [rad], got {q}"
+            )
+        if np.max(np.abs(arr)) > MAX_JOINT_RAD:
+            raise CalibrationError(
+                f"{path}: joint angles must be radians; those of {name} reach "
+                f"{np.max(np.abs(arr)):.3g} rad (beyond 2 pi): are they in degrees?"
             )
         out[os.path.basename(name)] = arr
     if not out:

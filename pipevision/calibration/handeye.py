@@ -18,8 +18,9 @@ Either way a final least-squares fit of all corners' reprojection errors refines
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -170,6 +171,24 @@ def solve_hand_eye(
     raise CalibrationError(f"unknown hand-eye method {method!r}; expected one of {METHODS}")
 
 
+_Answer = TypeVar("_Answer", bound=tuple[np.ndarray, ...])
+NO_FIT = (
+    "the arm poses do not fit the board views: are the joint angles in degrees (they must be "
+    "radians), the poses in another unit (--poses-unit) or convention (--poses-convention)?"
+)
+
+
+def _no_answer_is_an_error(solve: Callable[[], _Answer], what: str) -> _Answer:
+    """The solver's answer, or a CalibrationError naming the likely cause when it has none."""
+    try:
+        out = solve()
+    except np.linalg.LinAlgError as err:
+        raise CalibrationError(f"hand-eye {what} found no answer ({err}): {NO_FIT}") from err
+    if not all(np.all(np.isfinite(a)) for a in out[:2]):
+        raise CalibrationError(f"hand-eye {what} gave a non-finite answer: {NO_FIT}")
+    return out
+
+
 def _pose_vec(T: np.ndarray) -> np.ndarray:
     return np.concatenate([cv2.Rodrigues(T[:3, :3])[0].ravel(), T[:3, 3]])
 
@@ -286,14 +305,17 @@ def calibrate_hand_eye(
         W = np.asarray(T_mount_board, float)
         X = solve_chain(C, H, W)
     else:
-        X, W = solve_hand_eye(C, H, method)
+        X, W = _no_answer_is_an_error(lambda: solve_hand_eye(C, H, method), method)
         if T_mount_board is not None:
             W = np.asarray(T_mount_board, float)
     std = np.full(6, np.nan)
     refined = refine_fit and camera is not None and board is not None and corners is not None
     if refined:
         assert camera is not None and board is not None and corners is not None
-        X, W, std = refine(corners, H, camera, board, X, W, fix_board=T_mount_board is not None)
+        X, W, std = _no_answer_is_an_error(
+            lambda: refine(corners, H, camera, board, X, W, fix_board=T_mount_board is not None),
+            "the refinement",
+        )
     return _evaluate(arrangement, method, X, W, C, H, camera, board, corners, refined, std)
 
 
