@@ -109,6 +109,21 @@ class StereoRig:
         return Rectification(R1, R2, P1, P2, Q, lc.size, lc, rc)
 
 
+MAX_BASELINE_M = 5.0  # no stereo rig's baseline is longer (millimetres written as metres)
+
+
+def swapped_cameras(rig: StereoRig) -> float:
+    """How far [m] the right camera sits to the LEFT of the left one (0.0 when it does not).
+
+    The convention: the right camera's centre in the left camera frame, T_left_right's
+    translation, has x > 0 (ROS: right.yaml's projection Tx = -fx' * baseline < 0). A rig
+    whose centre is mostly along -x has its cameras swapped; a vertical rig (|y| > |x|) is
+    not judged.
+    """
+    x, y = rig.T_left_right[:2, 3]
+    return float(-x) if x < 0 and abs(x) >= abs(y) else 0.0
+
+
 @dataclass(frozen=True, eq=False)
 class Rectification:
     """Rectifying rotations and projections of a stereo pair (as cv2.stereoRectify returns them)."""

@@ -56,6 +56,14 @@ def link_loop(path: Path) -> bool:
     return False
 
 
+def kernel_filesystem(folder: Path) -> bool:
+    """True under /proc, /sys and /dev, where a root user passes os.access but cannot create."""
+    resolved = folder.resolve()
+    return any(
+        resolved == Path(p) or Path(p) in resolved.parents for p in ("/proc", "/sys", "/dev")
+    )
+
+
 def path_problem(path: Path) -> str | None:
     """Why `path` is not a readable regular file (a few words), or None when it is one."""
     if link_loop(path):

@@ -173,3 +173,15 @@ def test_flat_port_fit_with_another_rigs_air_calib_is_refused(port_water_set, tm
     doc = json.loads((out / "report.json").read_text())
     assert doc["flat_port"]["verdict"] == "poor" and len(doc["implausible"]) >= 2
     assert (out / "housing.yaml").is_file()
+
+
+def test_swapped_left_and_right_images_are_refused(stereo_set, tmp_path, capsys):
+    """#145: --left and --right globs swapped put the right camera 0.1 m to the left."""
+    out = tmp_path / "swapped"
+    args = ["calibrate", "stereo", "--left", str(stereo_set / "right_*.png"),
+            "--right", str(stereo_set / "left_*.png"), "--pattern", "7x5", "--square", "0.03",
+            "--out", str(out), "--no-progress"]  # fmt: skip
+    assert main(args) == EXIT_FAILED_RUN
+    err = capsys.readouterr().err
+    assert re.search(r"the right camera is 0\.(099|100)\d* m to the left", err), err
+    assert "are --left and --right swapped?" in err and not out.exists()

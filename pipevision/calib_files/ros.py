@@ -26,10 +26,10 @@ from pipevision.calib_files._fields import (
 )
 from pipevision.calib_files.kalibr import load_kalibr
 from pipevision.camera import CameraModel
-from pipevision.errors import CalibrationError
-from pipevision.stereo import Rectification, StereoRig
+from pipevision.errors import ArgumentError, CalibrationError, OutputError
+from pipevision.stereo import MAX_BASELINE_M, Rectification, StereoRig, swapped_cameras
 from pipevision.transforms import make_T
-from pipevision.user_files import path_problem
+from pipevision.user_files import kernel_filesystem, path_problem
 
 _ROS_N_COEFFS = {"plumb_bob": (4, 5), "rational_polynomial": (8,), "equidistant": (4,)}
 
@@ -156,8 +156,39 @@ def load_stereo(folder: str | Path) -> StereoRig:
 
     From a ROS pair the relative pose is recovered from the rectification:
     X_right = R2^T R1 X_left + R2^T (Tx / fx', Ty / fy', 0).
+
+    Raises:
+        CalibrationError: the folder is missing or unusable, or its rig is no stereo rig's: the
+            right camera left of the left one (the files swapped) or a baseline > 5 m (Tx in
+            millimetres).
     """
-    folder = Path(folder)
+    if not isinstance(folder, (str, Path)):
+        raise ArgumentError(
+            f"load_stereo takes a calibration folder (str or Path), got {type(folder).__name__}"
+        )
+    if not str(folder).strip():
+        raise CalibrationError(
+            f"calibration folder {str(folder)!r} is an empty path: pass the folder holding "
+            "left.yaml and right.yaml, or a Kalibr camchain.yaml"
+        )
+    rig = _read_stereo(Path(folder))
+    left_by = swapped_cameras(rig)
+    if left_by:
+        raise CalibrationError(
+            f"{folder}: the right camera is {left_by:.4g} m to the left of the left camera "
+            "(right.yaml's projection Tx > 0, or camchain's T_cn_cnm1 x > 0): are left and "
+            "right swapped (the files, or --left/--right when calibrating)? recalibrate"
+        )
+    if rig.baseline > MAX_BASELINE_M:
+        raise CalibrationError(
+            f"{folder}: baseline {rig.baseline:.4g} m is beyond any stereo rig's "
+            f"(> {MAX_BASELINE_M:g} m): is projection_matrix Tx (-fx' * baseline) in millimetres? "
+            "it must be in metres"
+        )
+    return rig
+
+
+def _read_stereo(folder: Path) -> StereoRig:
     if folder.is_file() and folder.suffix.lower() in (".yaml", ".yml"):
         return load_kalibr(folder)  # a camchain.yaml named directly
     if not folder.is_dir():
@@ -232,8 +263,33 @@ def load_stereo_rectification(folder: str | Path) -> Rectification:
 
 
 def save_stereo(rig: StereoRig, folder: str | Path) -> None:
-    """Write `left.yaml` and `right.yaml` (ROS format) with the rectification rig.rectify(0)."""
-    rect = rig.rectify(0.0)
+    """Write `left.yaml` and `right.yaml` (ROS format) with the rectification rig.rectify(0).
+
+    Raises:
+        ArgumentError: `rig` is not a StereoRig, `folder` not a path or empty.
+        OutputError: the folder cannot be written (an existing file, a kernel file system such
+            as /proc, no permission).
+    """
+    if not isinstance(rig, StereoRig):
+        raise ArgumentError(
+            f"save_stereo takes a StereoRig (e.g. load_stereo(DIR)), got {type(rig).__name__}"
+        )
+    if not isinstance(folder, (str, Path)) or not str(folder).strip():
+        raise ArgumentError(f"save_stereo takes a folder path, got {folder!r}")
     folder = Path(folder)
-    save_ros_camera(folder / "left.yaml", rig.left, rect.R1, rect.P1)
-    save_ros_camera(folder / "right.yaml", rig.right, rect.R2, rect.P2)
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"{folder} is an existing file: pass a folder for left.yaml/right.yaml")
+    if kernel_filesystem(folder):
+        raise OutputError(
+            f"{folder} is on a kernel file system (/proc, /sys, /dev), not a place for files: "
+            "pass another folder"
+        )
+    rect = rig.rectify(0.0)
+    try:
+        save_ros_camera(folder / "left.yaml", rig.left, rect.R1, rect.P1)
+        save_ros_camera(folder / "right.yaml", rig.right, rect.R2, rect.P2)
+    except OSError as err:
+        raise OutputError(
+            f"{folder}: cannot write the calibration ({err.strerror or err}); pass a writable "
+            "folder"
+        ) from err

@@ -21,8 +21,9 @@ from pipevision.calibration.flat_port import FlatPortCalibration
 from pipevision.calibration.stereo_calib import StereoCalibration
 from pipevision.calibration.system_calib import SystemCalibration
 from pipevision.errors import ImplausibleCalibration
+from pipevision.stereo import MAX_BASELINE_M, swapped_cameras
 
-MAX_BASELINE_M = 5.0  # a stereo rig's baseline (under 1 mm: stereo_calib refuses it)
+# MAX_BASELINE_M: a stereo rig's baseline (under 1 mm: stereo_calib refuses it)
 MAX_BOARD_ERROR_M = 0.05  # hand-eye: median board centre error (good is a few mm)
 MAX_MOUNT_DISTANCE_M = 10.0  # hand-eye: the camera's distance from its mount's origin
 MAX_PORT_DISTANCE_M = 0.1  # flat ports: the lens centre's distance d0 from the glass
@@ -58,6 +59,12 @@ def stereo_doubts(cal: StereoCalibration, board: Board) -> list[str]:
         doubts.append(
             f"baseline {rig.baseline:.4g} m is beyond any stereo rig's (> {MAX_BASELINE_M:g} m): "
             + (hint or "is --square the side of one square in metres?")
+        )
+    left_by = swapped_cameras(rig)
+    if left_by:
+        doubts.append(
+            f"the right camera is {left_by:.4g} m to the left of the left camera (right.yaml's "
+            "projection Tx > 0): are --left and --right swapped?"
         )
     return doubts  # a baseline under 1 mm is refused by the calibration itself (one camera twice)
 

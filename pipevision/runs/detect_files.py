@@ -11,6 +11,7 @@ import numpy as np
 from pipevision.calib_files import load_stereo
 from pipevision.errors import OutputError
 from pipevision.io.images import read_bgr
+from pipevision.user_files import kernel_filesystem
 from pipevision.vision.detection import Detection
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
@@ -100,17 +101,9 @@ def check_rerun_file(path: Path) -> None:
         why = f"{folder} is a file, not a folder"
     elif not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
         why = f"{folder} is not writable"
-    elif _special_filesystem(folder):
+    elif kernel_filesystem(folder):
         why = f"{folder} is a kernel file system, not a place for files"
     if why is not None:
         raise OutputError(
             f"--rerun {path}: cannot write there ({why}); pass a .rrd path in a writable folder"
         )
-
-
-def _special_filesystem(folder: Path) -> bool:
-    """True under /proc, /sys and /dev, where a root user passes os.access but cannot create."""
-    resolved = folder.resolve()
-    return any(
-        resolved == Path(p) or Path(p) in resolved.parents for p in ("/proc", "/sys", "/dev")
-    )
