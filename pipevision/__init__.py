@@ -48,14 +48,15 @@ if TYPE_CHECKING:
     from pipevision.vision.detection import Detection
     from pipevision.vision.frame import StereoFrame
     from pipevision.vision.frame_source import FrameSource
-    from pipevision.vision.pipeline import Pipeline, PipelineConfig
+    from pipevision.vision.pipeline import Pipeline
+    from pipevision.vision.pipeline_config import PipelineConfig
     from pipevision.vision.processor import Processor
 
 # public name -> the module that defines it (imported on first use)
 _LAZY: dict[str, str] = {
     # vision
     "Pipeline": "pipevision.vision.pipeline",
-    "PipelineConfig": "pipevision.vision.pipeline",
+    "PipelineConfig": "pipevision.vision.pipeline_config",
     "Detection": "pipevision.vision.detection",
     "StereoFrame": "pipevision.vision.frame",
     "FrameSource": "pipevision.vision.frame_source",

@@ -70,6 +70,26 @@ def dump_config(cfg: Any) -> str:
     return "\n".join(out) + "\n"
 
 
+def check_nested_configs(cfg: Any, name: str = "") -> None:
+    """ConfigError unless every field of `cfg` annotated as a dataclass holds one (nested).
+
+    For a config's `__post_init__`: `PipelineConfig(frames=5)` is refused where it is built,
+    not deep inside the first frame processed ("'int' object has no attribute ...").
+    """
+    name = name or type(cfg).__name__
+    hints = _hints(type(cfg))
+    for f in _init_fields(type(cfg)):
+        t, value = hints.get(f.name), getattr(cfg, f.name)
+        if not (isinstance(t, type) and dataclasses.is_dataclass(t)):
+            continue
+        if not isinstance(value, t):
+            raise ConfigError(
+                f"{name}.{f.name} must be a {t.__name__} (e.g. {t.__name__}()), got the "
+                f"{type(value).__name__} {value!r}"
+            )
+        check_nested_configs(value, f"{name}.{f.name}")
+
+
 def _init_fields(cls: type) -> list[dataclasses.Field]:
     return [f for f in dataclasses.fields(cls) if f.init]
 

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from pipevision.dataclass_yaml import config_from_dict, config_to_dict, dump_config, load_config
-from pipevision.vision.pipeline import PipelineConfig
+from pipevision.vision.pipeline_config import PipelineConfig
 
 
 def load_pipeline_config(path: str | Path) -> PipelineConfig:

@@ -11,7 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipevision.errors import ImageError
+from pipevision.errors import ArgumentError, ImageError
+
+MAX_STAMP_NS = 2**63 - 1  # the wire format's bound (a signed 64-bit time in ns)
 
 
 @dataclass(frozen=True)
@@ -43,7 +45,7 @@ class StereoFrame:
                 f"StereoFrame: left is {self.left.shape} but right is {self.right.shape}; "
                 "a stereo pair needs equal image sizes"
             )
-        object.__setattr__(self, "stamp_ns", int(self.stamp_ns))
+        object.__setattr__(self, "stamp_ns", _stamp(self.stamp_ns))
         for name, n in (("q_arm", 7), ("gravity_cam", 3)):
             v = getattr(self, name)
             if v is not None:
@@ -65,3 +67,23 @@ class StereoFrame:
     def size(self) -> tuple[int, int]:
         """(width, height) of the images [px]."""
         return int(self.left.shape[1]), int(self.left.shape[0])
+
+
+def _stamp(value: object) -> int:
+    """`value` as a stamp [ns]: a whole number in [0, 2^63 - 1] (ArgumentError otherwise)."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ArgumentError(
+            f"StereoFrame.stamp_ns must be a whole number of ns, got the {type(value).__name__} "
+            f"{value!r}"
+        )
+    if not isinstance(value, int | np.integer) and not float(value).is_integer():
+        raise ArgumentError(
+            f"StereoFrame.stamp_ns must be a whole number of ns, got {value!r}: pass an int "
+            "(round(t_s * 1e9))"
+        )
+    stamp = int(value)
+    if not 0 <= stamp <= MAX_STAMP_NS:
+        raise ArgumentError(
+            f"StereoFrame.stamp_ns must be in [0, 2^63 - 1] ns (as on the wire), got {stamp}"
+        )
+    return stamp

@@ -10,15 +10,14 @@ the end-pose tracker (`pose_tracking`).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
-from typing import Any, ClassVar, Literal
+from typing import Any, Literal
 
 import numpy as np
 
-from pipevision.errors import ImageError, check_positive
+from pipevision.errors import ArgumentError, ImageError
 from pipevision.housing import RefractiveRig
-from pipevision.pipe_spec import PIPE_RADIUS_M
 from pipevision.robot_protocol import RobotLike
 from pipevision.stereo import StereoRig
 from pipevision.transforms import check_T
@@ -26,25 +25,24 @@ from pipevision.vision.detection import Detection
 from pipevision.vision.edges.types import Line2D
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.image.detect2d import (
-    Detect2DConfig,
     Detection2D,
     StereoDetection2D,
     StereoDetector2D,
 )
-from pipevision.vision.line_tracking import LineTrackingConfig, SequenceTracker
+from pipevision.vision.line_tracking import SequenceTracker
+from pipevision.vision.pipeline_config import PipelineConfig
 from pipevision.vision.pose.cylinder import Axis, fit_axis, plane_from_line, transform_plane
 from pipevision.vision.pose.cylinder_rays import with_covariance_of
 from pipevision.vision.pose.observable import axis_point_covariance, observable_covariance
 from pipevision.vision.pose.pipe_frame import (
     EndPoint,
-    PipeFrameConfig,
     along_axis,
     end_point,
     pose_covariance,
 )
 from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
 from pipevision.vision.pose.plane_noise import LineNoise, line_noise, plane_normal_cov
-from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackerConfig, TrackState
+from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackState
 from pipevision.vision.pose.radius_nuisance import radius_sigma_of as _sigma_r
 from pipevision.vision.pose.radius_nuisance import refit_from, with_radius_uncertainty
 from pipevision.vision.pose.refractive import (
@@ -52,51 +50,6 @@ from pipevision.vision.pose.refractive import (
     axis_from_rays,
     terminal_plane_from_rays,
 )
-
-
-@dataclass(frozen=True)
-class PipelineConfig:
-    """Settings of the whole pipeline."""
-
-    radius_m: float = PIPE_RADIUS_M  # known pipe radius [m]
-    frames: PipeFrameConfig = field(default_factory=PipeFrameConfig)  # length, grasp offset
-    detect2d: Detect2DConfig = field(default_factory=Detect2DConfig)
-    line_sigma_px: float = 0.3  # a fitted limb line's sigma [px] when not line_sigma_from_fit
-    line_sigma_from_fit: bool = True  # each line's noise from its own fit (pose.plane_noise)
-    edge_corr_px: float = 2.0  # correlation length of a line's edge samples along it [px]
-    line_sigma_floor_px: float = 0.0  # lower bound on a sample's scale beyond quantisation [px]
-    edge_bias_factor: float = 1.1  # a line's common offset bias, in its sample scales
-    edge_tilt_bias_factor: float = 0.35  # its ends' bias from a tilt, in sample scales
-    # the known radius as a nuisance (pose.radius_nuisance): its sigma when the frame has no
-    # free-radius fit (one camera, tracked frames), and a floor on the measured one [m]
-    radius_model_sigma_m: float = 0.001
-    radius_model_floor_m: float = 0.00005
-    scale_by_chi2: bool = True  # scale the axis covariance by chi2 / dof when above 1 (Birge)
-    track_pose: bool = False  # run the end-pose tracker (bags, streams; off for one-shot detect)
-    pose_tracker: TrackerConfig = field(default_factory=TrackerConfig)  # its gates and noise
-    max_axis_rms_m: float = 0.01  # reject an axis whose planes miss it by more (RMS) [m]
-    roll_sigma_deg: float = 0.5  # error of gravity's direction (IMU tilt), the pose's roll [deg]
-    end_cluster_m: float = 0.05  # terminal crossings this close belong to the same end [m]
-    # search each image near the lines predicted from the last frames (sequences)
-    line_tracking: LineTrackingConfig = field(default_factory=LineTrackingConfig)
-    # flat ports (housing.yaml), both cameras: the radius is estimated about radius_m with this
-    # prior sigma [m] (stereo cancels the edges' common inward bias; None: radius_m fixed)
-    port_radius_sigma_m: float | None = 0.0005
-
-    #: Keys of older settings files, and the key that replaced each (a ConfigError names it).
-    RENAMED_KEYS: ClassVar[dict[str, str]] = {
-        "track": "track_pose",
-        "tracker": "pose_tracker",
-        "tracking": "line_tracking",
-    }
-
-    def __post_init__(self) -> None:
-        """Check the lengths (a zero or negative radius has no cylinder)."""
-        check_positive("PipelineConfig.radius_m", self.radius_m, " (the pipe radius [m])")
-        check_positive("PipelineConfig.line_sigma_px", self.line_sigma_px)
-        check_positive("PipelineConfig.max_axis_rms_m", self.max_axis_rms_m)
-        if self.port_radius_sigma_m is not None:
-            check_positive("PipelineConfig.port_radius_sigma_m", self.port_radius_sigma_m)
 
 
 class Pipeline:
@@ -120,6 +73,15 @@ class Pipeline:
         T_base_cam: np.ndarray | None = None,
         housing: RefractiveRig | None = None,
     ) -> None:
+        if not isinstance(rig, StereoRig):
+            raise ArgumentError(
+                f"Pipeline: rig must be a StereoRig (load_stereo(DIR)), got {type(rig).__name__}"
+            )
+        if cfg is not None and not isinstance(cfg, PipelineConfig):
+            raise ArgumentError(
+                "Pipeline: cfg must be a PipelineConfig (load_pipeline_config(FILE)), got "
+                f"{type(cfg).__name__}"
+            )
         self.rig = rig
         self.ports = None if housing is None else PortGeometry(rig, housing)
         self.cfg = cfg or PipelineConfig()
@@ -163,8 +125,14 @@ class Pipeline:
         """Run every stage on one stereo frame.
 
         Raises:
+            ArgumentError: `frame` is not a StereoFrame.
             ImageError: the images do not have the calibration's size.
         """
+        if not isinstance(frame, StereoFrame):
+            raise ArgumentError(
+                f"process takes a StereoFrame (StereoFrame(left, right, stamp_ns)), got "
+                f"{type(frame).__name__}"
+            )
         w, h = self.rig.left.width, self.rig.left.height
         if frame.size != (w, h):
             raise ImageError(
