@@ -84,6 +84,14 @@ def link_loop(path: Path) -> bool:
     return False
 
 
+def kernel_filesystem(folder: Path) -> bool:
+    """True under /proc, /sys and /dev, where a root user passes os.access but cannot create."""
+    resolved = folder.resolve()
+    return any(
+        resolved == Path(p) or Path(p) in resolved.parents for p in ("/proc", "/sys", "/dev")
+    )
+
+
 def path_problem(path: Path) -> str | None:
     """Why `path` is not a readable regular file (a few words), or None when it is one."""
     if link_loop(path):
@@ -174,15 +182,7 @@ def check_output_file(path: Path, flag: str, hint: str) -> None:
         why = f"{folder} is a file, not a folder"
     elif not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
         why = f"{folder} is not writable"
-    elif _special_filesystem(folder):
+    elif kernel_filesystem(folder):
         why = f"{folder} is a kernel file system, not a place for files"
     if why is not None:
         raise OutputError(f"{flag} {path}: cannot write there ({why}); pass {hint}")
-
-
-def _special_filesystem(folder: Path) -> bool:
-    """True under /proc, /sys and /dev, where a root user passes os.access but cannot create."""
-    resolved = folder.resolve()
-    return any(
-        resolved == Path(p) or Path(p) in resolved.parents for p in ("/proc", "/sys", "/dev")
-    )
