@@ -16,6 +16,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
 from cli_case import Case
 from cli_cases_files import FILE_CASES, make_wrong_files
 
@@ -622,6 +623,18 @@ CASES: tuple[Case, ...] = (
         4,
         ("--rerun", "kernel file system"),
     ),
+    C(
+        "detect: the right camera on the left",
+        "detect --calib {pair}/calib_swapped {pair}/left.png {pair}/right.png",
+        3,
+        ("swapped",),
+    ),
+    C(
+        "detect: a baseline in millimetres",
+        "detect --calib {pair}/calib_mm {pair}/left.png {pair}/right.png",
+        3,
+        ("baseline", "5 m"),
+    ),
     *FILE_CASES,
 )
 
@@ -705,6 +718,12 @@ def make_fixtures(root: Path, render: bool = True) -> dict[str, str]:
     (pair / "list.yaml").write_text("- radius_m\n")
     (pair / "twice.yaml").write_text("radius_m: 0.05\nradius_m: 50\n")
     _write_bad_images(pair, rig.left.width, rig.left.height)
+    for name, factor in (("calib_swapped", -1.0), ("calib_mm", 1000.0)):  # right on the left;
+        shutil.copytree(pair / "calib", pair / name)  # the baseline written in millimetres
+        yml = pair / name / "right.yaml"
+        doc = yaml.safe_load(yml.read_text())
+        doc["projection_matrix"]["data"][3] *= factor
+        yml.write_text(yaml.safe_dump(doc))
     (pair / "run[1]").mkdir()
     (pair / "views").mkdir()
     for side in ("left", "right"):
