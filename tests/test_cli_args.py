@@ -30,7 +30,7 @@ def test_gravity_with_any_signs_parses_in_the_space_and_equals_forms(v):
     assert np.array_equal(spaced, np.array(v)) and np.array_equal(joined, spaced)
 
 
-@given(st.lists(finite, min_size=7, max_size=7))
+@given(st.lists(st.floats(-6.28, 6.28), min_size=7, max_size=7))
 def test_joints_with_negative_angles_parse(q):
     text = ",".join(repr(x) for x in q)
     assert np.array_equal(_parse_detect("--joints", text).joints, np.array(q))
@@ -86,3 +86,16 @@ def test_the_glob_hint_rebuilds_the_quoted_glob(argv, extras, expected):
 
 def test_no_glob_hint_for_a_mistyped_flag():
     assert unrecognized_hint(["--colour", "red"], ["--colour", "red"]) is None
+
+
+@pytest.mark.parametrize("text", ["0,45,90,0,30,0,0", "0,0,0,0,0,0,-6.3", "1e308,0,0,0,0,0,0"])
+def test_joints_beyond_a_turn_are_refused_as_degrees(text, capsys):
+    with pytest.raises(SystemExit):
+        _parse_detect(f"--joints={text}")
+    assert "radians" in capsys.readouterr().err
+
+
+def test_a_huge_gravity_is_scaled_to_a_direction_and_a_sane_one_kept():
+    g = _parse_detect("--gravity", "1e308,1e308,-1e308").gravity
+    assert np.all(np.isfinite(g)) and np.array_equal(g, [1.0, 1.0, -1.0])
+    assert np.array_equal(_parse_detect("--gravity", "0,9.81,0").gravity, [0.0, 9.81, 0.0])

@@ -47,8 +47,8 @@ def vector(
     """Type: `n` comma-separated finite numbers.
 
     With `nonzero` they are a direction: not all zero, and scaled to a largest component of 1
-    (so that 1e308,1e308,0 stays finite). With `max_abs` each is at most that in size, `unit`
-    named in the refusal.
+    where their norm would overflow (1e308,1e308,0). With `max_abs` each is at most that in
+    size, `unit` named in the refusal.
     """
 
     def parse(text: str) -> np.ndarray:
@@ -73,7 +73,9 @@ def vector(
             raise argparse.ArgumentTypeError(
                 f"{text!r} has a value beyond {max_abs:.4g}: are these {unit}?"
             )
-        return v / np.max(np.abs(v)) if nonzero else v
+        if nonzero and np.max(np.abs(v)) > 1e150:  # its norm would overflow: the direction
+            v = v / np.max(np.abs(v))
+        return v
 
     return parse
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipevision.errors import OutputError, UsageError
+from pipevision.errors import ArgumentError, OutputError, UsageError
 from pipevision.stereo import StereoRig
 from pipevision.user_files import check_output_file
 from pipevision.vision.detection import Detection
@@ -117,7 +117,7 @@ def parse_overlay_rows(text: str) -> int:
     `misses` draws the pairs without a detection; `every:N` those with seq % N == 0.
 
     Raises:
-        ValueError: not one of OVERLAY_ROWS.
+        ArgumentError: not one of OVERLAY_ROWS.
     """
     if text == "misses":
         return 0
@@ -126,7 +126,7 @@ def parse_overlay_rows(text: str) -> int:
     kind, _, n = text.partition(":")
     if kind == "every" and n.isdigit() and int(n) >= 1:
         return int(n)
-    raise ValueError(f"expected {OVERLAY_ROWS} (N >= 1, e.g. every:10), got {text!r}")
+    raise ArgumentError(f"expected {OVERLAY_ROWS} (N >= 1, e.g. every:10), got {text!r}")
 
 
 def overlay_wanted(rows: str | None, seq: int, detected: bool) -> bool:
