@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import signal
 import subprocess
 import sys
@@ -23,6 +24,7 @@ import zmq
 from test_message_fuzz import _garbage, _pose_doc, _refs_doc, _state_doc
 
 from pipevision.io.stream.contract import check_pose
+from pipevision.io.stream.frames import FRAME_TOPIC
 from pipevision.io.stream.messages import REFS_TOPIC, STATE_TOPIC, References, RobotState
 from pipevision.io.stream.poses import POSE_TOPIC
 
@@ -162,3 +164,75 @@ def test_the_control_process_survives_hostile_poses_and_states():
         References.from_json(doc)
         assert _finite(doc)
     check_pose(good_pose)  # (the valid pose the test sends is one)
+
+
+def _free_port() -> int:
+    sock = zmq.Context.instance().socket(zmq.PUB)
+    port = sock.bind_to_random_port("tcp://127.0.0.1")
+    sock.close(0)
+    return port
+
+
+def test_the_stream_of_a_sim_source_survives_hostile_frames():
+    """`pipevision stream sim:EP` (the vision process of the grasp) fed frames of every wrong
+    kind among valid ones: it streams on, publishes only contract-valid poses, and ends by its
+    idle timeout with exit 0, the valid frames counted."""
+    ctx = zmq.Context.instance()
+    frames = ctx.socket(zmq.PUB)
+    port = frames.bind_to_random_port("tcp://127.0.0.1")
+    out_port = _free_port()
+    proc = subprocess.Popen(
+        PV + ["stream", f"sim:tcp://127.0.0.1:{port}", "--scale", "0.125", "--endpoint",
+              f"tcp://127.0.0.1:{out_port}", "--idle-timeout", "6", "--start-delay", "0"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    poses = _listen(ctx, f"tcp://127.0.0.1:{out_port}", POSE_TOPIC)
+    h, w = 120, 162  # the 0.125-scaled cameras
+    rng = np.random.default_rng(2)
+    good = {"stamp_ns": 1, "frame_id": "cam", "shape": [h, w, 3], "q_arm": [0.0] * 7,
+            "gravity_cam": [0.0, 0.6, 0.8], "T_world_cam": np.eye(4).tolist(), "render_ns": 1,
+            "session": "fuzz"}  # fmt: skip
+    images = rng.integers(0, 255, 2 * h * w * 3, dtype=np.uint8).tobytes()
+    got: list[dict] = []
+
+    def frame(doc: dict, payload: bytes) -> bytes:
+        return (
+            FRAME_TOPIC
+            + json.dumps({**doc, "publish_ns": time.time_ns()}).encode()
+            + (b"\n" + payload if payload else b"")
+        )
+
+    try:
+        seq, n_valid = 0, 0
+        deadline = time.monotonic() + 60.0
+        while not got and time.monotonic() < deadline:  # until the stream answers
+            seq += 1
+            frames.send(frame({**good, "seq": seq, "stamp_ns": seq * 10**8}, images))
+            n_valid += 1
+            _drain(poses, POSE_TOPIC, got, wait_ms=200)
+        assert got, f"the stream published nothing: {proc.stderr.read() if proc.poll() else ''}"
+        for i in range(300):
+            if i % 10 == 0:
+                seq += 1
+                frames.send(frame({**good, "seq": seq, "stamp_ns": seq * 10**8}, images))
+                n_valid += 1
+            else:
+                body = _garbage(rng, {**good, "seq": seq + 1, "publish_ns": time.time_ns()})
+                cut = images[: int(rng.integers(0, len(images)))] if i % 2 else images
+                frames.send(FRAME_TOPIC + body + b"\n" + cut)
+            time.sleep(0.01)
+            _drain(poses, POSE_TOPIC, got)
+        out, err = proc.communicate(timeout=60)  # it ends by its idle timeout
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        poses.close(0)
+        frames.close(0)
+    assert proc.returncode == 0, err[-2000:]
+    assert "internal error" not in err and "Traceback" not in err, err[-2000:]
+    assert "dropped" in err  # the hostile ones were seen and counted
+    streamed = re.search(r"(\d+) frames", out + err)
+    assert streamed and int(streamed.group(1)) >= 10, (out + err)[-2000:]  # it streamed on
+    for doc in got:
+        check_pose(doc)
+        assert _finite(doc)

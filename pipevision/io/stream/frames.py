@@ -71,6 +71,7 @@ def check_frame(doc: Mapping[str, Any]) -> dict[str, Any]:
         )
     out: dict[str, Any] = {"shape": dims, "stamp_ns": c.integer(doc, "stamp_ns", 0, t)}
     out["seq"] = c.integer(doc, "seq", 0, t)
+    out["render_ns"] = c.integer(doc, "render_ns", 0, t)  # (read after the check: bool, 1e300)
     out["frame_id"] = c.text(doc, "frame_id", "cam", t)
     out["q_arm"] = None if doc.get("q_arm") is None else c.vec(doc, "q_arm", (7,), t, 2 * np.pi)
     g = None if doc.get("gravity_cam") is None else c.vec(doc, "gravity_cam", (3,), t, 100.0)
