@@ -240,3 +240,29 @@ def test_the_pose_subscriber_drops_hostile_poses():
     finally:
         sub.close()
         pub.close(0)
+
+
+@pytest.mark.parametrize("session", [None, "", 7, ["s"]], ids=["missing", "empty", "int", "list"])
+def test_a_message_without_a_session_is_dropped(session):
+    """The gate orders messages by (session, seq): one without a session has no order."""
+    ctx = zmq.Context.instance()
+    pub = ctx.socket(zmq.PUB)
+    port = pub.bind_to_random_port("tcp://127.0.0.1")
+    sub = MessageSubscriber(f"tcp://127.0.0.1:{port}", STATE_TOPIC, check=RobotState.from_json)
+    try:
+        good = {**_state_doc(), "session": "s"}
+        for k in range(200):  # the slow joiner
+            pub.send(STATE_TOPIC + json.dumps({**good, "seq": k}).encode())
+            if sub.poll(0.01):
+                break
+        bad = {**good, "seq": 500}
+        if session is None:
+            del bad["session"]
+        else:
+            bad["session"] = session
+        pub.send(STATE_TOPIC + json.dumps(bad).encode())
+        got = sub.poll(0.5)
+        assert got == [] and sub.drops.total == 1 and sub.gate.n_accepted >= 1
+    finally:
+        sub.close()
+        pub.close(0)

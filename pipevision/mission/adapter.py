@@ -111,7 +111,11 @@ class ControlAdapter:
         m = self.mission
         last = None
         while (msg := self.poses.recv(0.001)) is not None:
-            if not self.pose_gate.accept(str(msg.data.get("session", "")), msg.seq):
+            session = msg.data.get("session")
+            if not isinstance(session, str) or not session:  # no order without one
+                self.pose_gate.n_dropped += 1
+                continue
+            if not self.pose_gate.accept(session, msg.seq):
                 continue
             meas = measurement_from_json(msg.data, msg.stamp_ns * 1e-9, self.rig)
             m.target.update(meas, self._nav_at(msg.stamp_ns))

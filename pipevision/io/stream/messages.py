@@ -336,6 +336,8 @@ class MessageSubscriber:
                 if not isinstance(doc, dict):
                     raise MessageError("not a JSON object")
                 session = c.text(doc, "session", "", "")
+                if not session:  # the gate orders by (session, seq): none, no order
+                    raise MessageError("no session (the publisher's run id): not a pipevision link")
                 seq = c.integer(doc, "seq", -1, "", 0)
                 doc.pop("_payload", None)  # only the binary part is the payload, never JSON's
                 if payload:
