@@ -635,6 +635,12 @@ CASES: tuple[Case, ...] = (
         3,
         ("baseline", "5 m"),
     ),
+    C(
+        "demo: --rate without --processes",
+        "demo --rate 2 --no-record",
+        2,
+        ("--rate", "--processes"),
+    ),
     *FILE_CASES,
 )
 

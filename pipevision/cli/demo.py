@@ -35,11 +35,14 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--rate",
         type=types.positive,
-        default=0.25,
-        help="--processes: plant seconds per wall second (0.25: vision and control keep up on "
-        "a loaded machine)",
+        default=None,
+        help="--processes: plant seconds per wall second (default 0.25: vision and control keep "
+        "up on a loaded machine)",
     )
     p.set_defaults(run=run, parser=p)
+
+
+_RATE = 0.25  # --processes: plant seconds per wall second
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,6 +52,11 @@ def run(args: argparse.Namespace) -> int:
     from pipevision.mission.trial import TrialConfig
     from pipevision.runs.demo import run_demo
 
+    if args.rate is not None and not args.processes:
+        raise UsageError(
+            "--rate paces the three processes of --processes; without it the trial runs in "
+            "one process as fast as it can: add --processes or leave out --rate"
+        )
     if args.processes:
         from pipevision.runs.processes import run_demo_processes
 
@@ -60,7 +68,12 @@ def run(args: argparse.Namespace) -> int:
         condition = mission_condition(args.condition or DEFAULT_CONDITION).name
         TrialConfig(seed=args.seed, image_scale=args.scale)  # ConfigError before starting
         text, success = run_demo_processes(
-            args.out, args.seed, args.scale, condition, args.rate, record=not args.no_record
+            args.out,
+            args.seed,
+            args.scale,
+            condition,
+            args.rate or _RATE,
+            record=not args.no_record,
         )
         print(text)
         return 0 if success else EXIT_FAILED_RUN
