@@ -99,3 +99,28 @@ def test_a_huge_gravity_is_scaled_to_a_direction_and_a_sane_one_kept():
     g = _parse_detect("--gravity", "1e308,1e308,-1e308").gravity
     assert np.all(np.isfinite(g)) and np.array_equal(g, [1.0, 1.0, -1.0])
     assert np.array_equal(_parse_detect("--gravity", "0,9.81,0").gravity, [0.0, 9.81, 0.0])
+
+
+def test_a_warning_is_one_line_and_one_made_an_error_is_a_usage_error(monkeypatch, capsys):
+    """The command prints a warning as one line (not Python's file:line and source), and one
+    that `-W error` made an exception exits 2 with its words, not as an internal error."""
+    import warnings
+
+    from pipevision.cli import config
+    from pipevision.cli.main import _warning_line, main
+
+    _warning_line("pipevision detect", UserWarning("look"), UserWarning)
+    _warning_line("pipevision detect", RuntimeWarning("overflow"), RuntimeWarning)
+    assert capsys.readouterr().err.splitlines() == [
+        "pipevision detect: warning: look",
+        "pipevision detect: warning (RuntimeWarning): overflow",
+    ]
+
+    def warn_as_error(args):
+        raise UserWarning("a 16-bit image")
+
+    monkeypatch.setattr(config, "run", warn_as_error)
+    with warnings.catch_warnings():
+        assert main(["config", "--defaults"]) == 2
+    err = capsys.readouterr().err
+    assert "a 16-bit image" in err and "PYTHONWARNINGS" in err and "internal" not in err

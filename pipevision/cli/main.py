@@ -9,9 +9,11 @@ traceback as well.
 from __future__ import annotations
 
 import argparse
+import errno
 import functools
 import sys
 import traceback
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -103,6 +105,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     prog = args.parser.prog
+    if not debug:  # a warning in one line, not Python's file:line and source line
+        warnings.showwarning = functools.partial(_warning_line, prog)
     swallowed: list[BaseException] = []  # a Ctrl-C that C code, calling Python back, caught
     hook, sys.unraisablehook = sys.unraisablehook, functools.partial(_unraisable, swallowed)
     try:
@@ -114,7 +118,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     except OSError as err:  # an I/O failure the library did not wrap: name the file
         where = f"{err.filename}: " if err.filename else ""
+        if not err.filename and err.errno in (errno.ENOSPC, errno.EPIPE, errno.EIO):
+            where = "cannot write to standard output: "  # (the library names its files)
         return _fail(prog, f"{where}{err.strerror or err}", EXIT_IO, debug)
+    except Warning as err:  # python -W error / PYTHONWARNINGS=error made a warning an error
+        return _fail(prog, f"{err} (a warning, made an error by -W / PYTHONWARNINGS)",
+                     EXIT_USAGE, debug)  # fmt: skip
     except Exception as err:
         if swallowed:  # e.g. numba compiling: llvmlite's callback caught the Ctrl-C, numba then
             if debug:  # failed with "no compiled object yet": the user's interrupt, not a bug
@@ -148,3 +157,10 @@ def _fail(prog: str, message: str, code: int, debug: bool) -> int:
         traceback.print_exc()
     print(f"{prog}: error: {message}", file=sys.stderr)
     return code
+
+
+def _warning_line(prog: str, message: Warning | str, category: type[Warning], *_: object,
+                  **__: object) -> None:  # fmt: skip
+    """`warnings.showwarning` of the command: "pipevision detect: warning: ..." on stderr."""
+    kind = "" if category is UserWarning else f" ({category.__name__})"
+    print(f"{prog}: warning{kind}: {message}", file=sys.stderr)
