@@ -641,6 +641,12 @@ CASES: tuple[Case, ...] = (
         2,
         ("--rate", "--processes"),
     ),
+    C(
+        "detect: an empty left.yaml",
+        "detect --calib {pair}/calib_empty {pair}/left.png {pair}/right.png",
+        3,
+        ("left.yaml is empty",),
+    ),
     *FILE_CASES,
 )
 
@@ -730,6 +736,8 @@ def make_fixtures(root: Path, render: bool = True) -> dict[str, str]:
         doc = yaml.safe_load(yml.read_text())
         doc["projection_matrix"]["data"][3] *= factor
         yml.write_text(yaml.safe_dump(doc))
+    shutil.copytree(pair / "calib", pair / "calib_empty")
+    (pair / "calib_empty" / "left.yaml").write_text("")
     (pair / "run[1]").mkdir()
     (pair / "views").mkdir()
     for side in ("left", "right"):

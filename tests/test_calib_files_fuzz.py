@@ -231,7 +231,7 @@ def test_every_field_replaced_by_every_nasty_value(tmp_path, name):
         ("left.yaml", "image_width: 8\nimage_height: 6\ncamera_matrix: [1, 2]\n", "mapping"),
         ("left.yaml", b"\x80\x81garbage: [", "not UTF-8"),
         ("left.yaml", "a: 2001-13-45\n", "not valid YAML"),
-        ("left.yaml", "", "expected a YAML mapping"),
+        ("left.yaml", "", "left.yaml is empty"),
         ("left.yaml", "- 1\n- 2\n", "got list"),
         ("system.yaml", "T_vehicle_cam: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n", "4x4"),
         ("camchain.yaml", "cam0: [1, 2]\n", "cam0 must be a mapping"),

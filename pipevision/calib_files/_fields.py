@@ -29,6 +29,8 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     doc = read_yaml_file(
         path, CalibrationError, "calibration file", "pass the folder or file of a calibration"
     )
+    if doc is None:
+        raise CalibrationError(f"{path} is empty: write the camera's calibration into it")
     if not isinstance(doc, dict):
         raise CalibrationError(
             f"{path}: expected a YAML mapping of fields, got {type(doc).__name__}"
