@@ -647,6 +647,12 @@ CASES: tuple[Case, ...] = (
         3,
         ("left.yaml is empty",),
     ),
+    C(
+        "render: --out under /proc",
+        "render --out /proc/rel_out",
+        2,
+        ("--out", "cannot be created in /proc"),
+    ),
     *FILE_CASES,
 )
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
@@ -195,6 +196,13 @@ def out_dir(text: str) -> str:
             if not parent.is_dir():
                 raise argparse.ArgumentTypeError(
                     f"{text!r}: {parent} is a file, so the folder cannot be created"
+                )
+            from pipevision.user_files import kernel_filesystem  # (yaml: not for --help)
+
+            if not path.exists() and (not os.access(parent, os.W_OK) or kernel_filesystem(parent)):
+                raise argparse.ArgumentTypeError(
+                    f"{text!r}: the folder cannot be created in {parent} (not writable); pass "
+                    "a folder in a writable place"
                 )
             break
     return text
