@@ -44,7 +44,6 @@ class _SafeLoader(_BASE_LOADER):  # type: ignore[misc, valid-type]
         return super().construct_mapping(node, deep=deep)
 
 
-_SAFE_LOADER = _SafeLoader
 ROS1_MAGIC = b"#ROSBAG V2.0"
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -90,6 +89,17 @@ def kernel_filesystem(folder: Path) -> bool:
     return any(
         resolved == Path(p) or Path(p) in resolved.parents for p in ("/proc", "/sys", "/dev")
     )
+
+
+def write_problem(folder: Path, path: Path | None = None) -> str | None:
+    """Why nothing can be written in the existing `folder` (or over its file `path`), or None."""
+    if not os.access(folder, os.W_OK) or (
+        path is not None and path.exists() and not os.access(path, os.W_OK)
+    ):
+        return f"{folder} is not writable"
+    if kernel_filesystem(folder):
+        return f"{folder} is a kernel file system, not a place for files"
+    return None
 
 
 def path_problem(path: Path) -> str | None:
@@ -163,7 +173,7 @@ def read_yaml_file(
     """
     text = read_text_file(path, error, what, hint)
     try:
-        return yaml.load(text, Loader=_SAFE_LOADER)
+        return yaml.load(text, Loader=_SafeLoader)
     # PyYAML raises ValueError for impossible dates (2001-13-45) and RecursionError for deep
     # nesting, besides its own YAMLError
     except (yaml.YAMLError, ValueError, OverflowError, RecursionError) as err:
@@ -180,9 +190,7 @@ def check_output_file(path: Path, flag: str, hint: str) -> None:
         why = "it is a folder"
     elif not folder.is_dir():
         why = f"{folder} is a file, not a folder"
-    elif not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
-        why = f"{folder} is not writable"
-    elif kernel_filesystem(folder):
-        why = f"{folder} is a kernel file system, not a place for files"
+    else:
+        why = write_problem(folder, path)
     if why is not None:
         raise OutputError(f"{flag} {path}: cannot write there ({why}); pass {hint}")

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
@@ -197,9 +196,9 @@ def out_dir(text: str) -> str:
                 raise argparse.ArgumentTypeError(
                     f"{text!r}: {parent} is a file, so the folder cannot be created"
                 )
-            from pipevision.user_files import kernel_filesystem  # (yaml: not for --help)
+            from pipevision.user_files import write_problem  # (yaml: not for --help)
 
-            if not path.exists() and (not os.access(parent, os.W_OK) or kernel_filesystem(parent)):
+            if not path.exists() and write_problem(parent) is not None:
                 raise argparse.ArgumentTypeError(
                     f"{text!r}: the folder cannot be created in {parent} (not writable); pass "
                     "a folder in a writable place"

@@ -105,6 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     prog = args.parser.prog
+    show = warnings.showwarning
     if not debug:  # a warning in one line, not Python's file:line and source line
         warnings.showwarning = functools.partial(_warning_line, prog)
     swallowed: list[BaseException] = []  # a Ctrl-C that C code, calling Python back, caught
@@ -135,7 +136,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             text += ": rerun with --debug to see the traceback, and report it"
         return _fail(prog, text, EXIT_INTERNAL, debug)
     finally:
-        sys.unraisablehook = hook
+        sys.unraisablehook, warnings.showwarning = hook, show
 
 
 def _unraisable(swallowed: list[BaseException], info: Any) -> None:
