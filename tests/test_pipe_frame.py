@@ -85,6 +85,42 @@ def test_end_point_is_none_when_the_plane_is_near_parallel_to_the_axis():
         end_point(axis, np.zeros(4))
 
 
+def test_crossing_jacobian_matches_finite_differences():
+    """d(p + s u)/d[p; u], s = -(m . p + delta) / (m . u), against central differences."""
+    from pipevision.vision.pose.end_kernel import crossing_jacobian
+
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        p, u = rng.normal(size=3), rng.normal(size=3)
+        m = rng.normal(size=3)
+        m, delta = m / np.linalg.norm(m), rng.normal()
+
+        def crossing(x, m=m, delta=delta):
+            q, v = x[:3], x[3:]
+            return q - (m @ q + delta) / (m @ v) * v
+
+        x0, h = np.concatenate([p, u]), 1e-6
+        fd = np.column_stack([(crossing(x0 + h * e) - crossing(x0 - h * e)) / (2 * h)
+                              for e in np.eye(6)])  # fmt: skip
+        s = -(m @ p + delta) / (m @ u)
+        assert np.allclose(crossing_jacobian(u, m, s), fd, rtol=1e-6, atol=1e-6)
+
+
+def test_end_point_normal_cov_of_an_isotropic_noise_is_the_sigma_fit():
+    """A terminal normal covariance sigma^2 (I - m m^T) gives the end the covariance of the
+    isotropic `sigma_rad` (the two branches of the plane's variance along the axis agree)."""
+    rng = np.random.default_rng(8)
+    mid, u, E = _pipe(rng)
+    axis = _axis(mid, u)
+    term = terminal_plane(E, u, R_PIPE, C_RIGHT)
+    m = term[:3] / np.linalg.norm(term[:3])
+    a = end_point(axis, term, centre=C_RIGHT, sigma_rad=2e-3)
+    b = end_point(axis, term, centre=C_RIGHT, normal_cov=4e-6 * (np.eye(3) - np.outer(m, m)))
+    assert a is not None and b is not None
+    assert b.var_terminal == pytest.approx(a.var_terminal, rel=1e-12)
+    assert np.allclose(b.cov, a.cov, rtol=1e-12, atol=1e-20)
+
+
 def test_end_and_mid_point_covariances_match_noisy_fits():
     """Noisy limb and terminal planes: NEES of the 3D end and mid-pipe points ~ 3."""
     rng = np.random.default_rng(2)

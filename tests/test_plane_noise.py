@@ -224,3 +224,24 @@ def test_compiled_noise_equals_its_numpy_algebra():
         got = plane_normal_cov(ln.line, Kr, nz, R)
         assert np.allclose(got, expected, rtol=1e-10, atol=1e-18)
         assert np.array_equal(got, got.T)
+
+
+def test_line_plane_cov_is_plane_normal_cov_of_line_noise():
+    """The tracked frames' one compiled call equals the two documented steps, for lines with
+    their kept points and without them (the RMS and extent path), left and right camera."""
+    from scipy.spatial.transform import Rotation
+
+    from pipevision.vision.pose.plane_noise import line_plane_cov, noise_params
+
+    rng = np.random.default_rng(11)
+    for trial in range(20):
+        n = int(rng.integers(5, 60))
+        pts = rng.uniform(0, 600, 2) + np.outer(np.arange(n), rng.normal(size=2) * 3)
+        ln = _line2d(pts + rng.normal(scale=0.4, size=(n, 2)))
+        if trial % 3 == 0:  # a terminal: no points kept
+            ln = Line2D(ln.line, ln.endpoints, ln.n_points, ln.rms_px, 12.0, None)
+        kw = dict(corr_px=rng.uniform(1, 4), floor_px=0.02, bias_factor=1.1, tilt_bias_factor=0.35)
+        R = Rotation.from_rotvec(rng.normal(scale=0.2, size=3)).as_matrix() if trial % 2 else None
+        expected = plane_normal_cov(ln.line, K, line_noise(ln, **kw), R)
+        got = line_plane_cov(ln, K, noise_params(**kw), R)
+        assert np.allclose(got, expected, rtol=1e-12, atol=1e-20), trial

@@ -41,7 +41,7 @@ from pipevision.vision.pose.pipe_frame import (
     pose_covariance,
 )
 from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
-from pipevision.vision.pose.plane_noise import LineNoise, line_noise, plane_normal_cov
+from pipevision.vision.pose.plane_noise import line_plane_cov, noise_params
 from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackState
 from pipevision.vision.pose.radius_nuisance import radius_sigma_of as _sigma_r
 from pipevision.vision.pose.radius_nuisance import refit_from, with_radius_uncertainty
@@ -203,18 +203,15 @@ class Pipeline:
 
     # -- stages -------------------------------------------------------------------------------
 
-    def _noise(self, ln: Line2D) -> LineNoise:
-        cfg = self.cfg
-        return line_noise(
-            ln, corr_px=cfg.edge_corr_px, floor_px=cfg.line_sigma_floor_px,
-            bias_factor=cfg.edge_bias_factor, tilt_bias_factor=cfg.edge_tilt_bias_factor,
-        )  # fmt: skip
-
     def _normal_cov(self, ln: Line2D, right: bool) -> np.ndarray:
         """(3, 3) covariance in `cam` of the plane normal of a line, from its own fit."""
+        cfg = self.cfg
+        params = noise_params(
+            corr_px=cfg.edge_corr_px, floor_px=cfg.line_sigma_floor_px,
+            bias_factor=cfg.edge_bias_factor, tilt_bias_factor=cfg.edge_tilt_bias_factor,
+        )  # fmt: skip
         K = (self.rig.right if right else self.rig.left).K
-        R = self.T_cam_right[:3, :3] if right else None
-        return plane_normal_cov(ln.line, K, self._noise(ln), R)
+        return line_plane_cov(ln, K, params, self.T_cam_right[:3, :3] if right else None)
 
     def _plane(self, line: np.ndarray, right: bool) -> np.ndarray:
         """The (4,) plane in `cam` of a line of the left or right image (T checked once)."""

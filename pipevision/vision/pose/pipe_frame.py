@@ -8,6 +8,7 @@ and the axis), so the cap centre is the crossing moved r tan(phi) into the pipe.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,7 @@ from pipevision.errors import ArgumentError, DegenerateGeometry, check_positive
 from pipevision.pipe_spec import PIPE_LENGTH_M
 from pipevision.transforms import R_from_rpy, frame_from_axis_and_gravity, make_T
 from pipevision.vision.pose.cylinder import Axis
+from pipevision.vision.pose.end_kernel import along_cov, end_crossing
 
 
 @dataclass(frozen=True)
@@ -122,38 +124,40 @@ def end_point(
         The EndPoint, or None when the plane is near parallel to the axis.
     """
     pl = np.asarray(terminal_plane, float).reshape(4)
-    norm = np.linalg.norm(pl[:3])
-    if not np.isfinite(pl).all() or norm == 0:
+    norm = math.sqrt(pl[0] ** 2 + pl[1] ** 2 + pl[2] ** 2)
+    if not (math.isfinite(pl[0] + pl[1] + pl[2] + pl[3]) and norm > 0):
         raise ArgumentError(f"terminal_plane must be a finite (4,) plane, got {pl}")
     pl = pl / norm
-    m, delta = pl[:3], pl[3]
-    c0 = np.zeros(3) if centre is None else np.asarray(centre, float).reshape(3)
-    u = axis.direction
-    cu = float(m @ u)
-    incidence = float(np.arccos(min(abs(cu), 1.0)))
-    if incidence > max_incidence_rad:
+    c0 = _ORIGIN if centre is None else np.ascontiguousarray(centre, dtype=float).reshape(3)
+    use_cov = normal_cov is not None
+    ncov = _NO_COV if normal_cov is None else np.ascontiguousarray(normal_cov, dtype=float)
+    p, u, cov6 = _axis_arrays(axis)
+    ok, E, X, x, incidence, var_plane, cov = end_crossing(
+        pl, c0, p, u, float(axis.radius), cov6, ncov.reshape(3, 3), use_cov, float(sigma_rad),
+        float(max_incidence_rad), bool(rim_correction),
+    )  # fmt: skip
+    if not ok:
         return None
-    s = -(m @ axis.point + delta) / cu
-    X = axis.point + s * u
-    x = u if cu > 0 else -u
-    E = X + axis.radius * np.tan(incidence) * x if rim_correction else X
-    J = _crossing_jacobian(u, m, s)
-    if normal_cov is None:
-        var_plane = sigma_rad**2 * float(np.sum((X - c0) ** 2) - ((X - c0) @ m) ** 2) / cu**2
-    else:  # ds = -(dm . (X - c0)) / (m . u) for a turn dm of the normal about the pivot c0
-        a = X - c0
-        var_plane = float(a @ np.asarray(normal_cov, float).reshape(3, 3) @ a) / cu**2
-    cov = J @ axis.cov @ J.T + var_plane * np.outer(u, u)
     return EndPoint(
         point=E,
         cov=cov,
-        sigma_along=float(np.sqrt(u @ cov @ u)),
+        sigma_along=math.sqrt(u @ cov @ u),
         direction=x,
         crossing=X,
         incidence_rad=incidence,
         terminal_plane=pl,
         var_terminal=var_plane,
     )
+
+
+_ORIGIN = np.zeros(3)
+_NO_COV = np.zeros((3, 3))
+
+
+def _axis_arrays(axis: Axis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The axis' point, direction and (6, 6) covariance as the kernels take them."""
+    c = np.ascontiguousarray
+    return c(axis.point, dtype=float), c(axis.direction, dtype=float), c(axis.cov, dtype=float)
 
 
 def pipe_frames(
@@ -215,26 +219,17 @@ def along_axis(axis: Axis, end: EndPoint, h: float) -> tuple[np.ndarray, np.ndar
         the axis covariance propagated through the terminal crossing, plus the terminal plane's
         noise along the axis (the rim correction's own sensitivity, O(r dphi), is neglected).
     """
-    u, m = axis.direction, end.terminal_plane[:3]
+    p, u, cov6 = _axis_arrays(axis)
+    m = np.ascontiguousarray(end.terminal_plane[:3], dtype=float)
     sign = float(np.sign(end.direction @ u))
-    J = np.zeros((6, 6))
-    J[:3] = _crossing_jacobian(u, m, float((end.crossing - axis.point) @ u))
-    J[:3, 3:] += h * sign * np.eye(3)
-    J[3:, 3:] = sign * np.eye(3)
-    cov = J @ axis.cov @ J.T
-    cov[:3, :3] += end.var_terminal * np.outer(u, u)
-    return end.point + h * end.direction, end.direction.copy(), 0.5 * (cov + cov.T)
+    X = np.ascontiguousarray(end.crossing, dtype=float)
+    cov = along_cov(p, u, m, X, sign, float(h), cov6, float(end.var_terminal))
+    return end.point + h * end.direction, end.direction.copy(), cov
 
 
 def point_cov(axis: Axis, end: EndPoint, h: float) -> np.ndarray:
     """(3, 3) covariance [m^2] of the axis point h [m] from the end centre into the pipe."""
     return along_axis(axis, end, h)[2][:3, :3]
-
-
-def _crossing_jacobian(u: np.ndarray, m: np.ndarray, s: float) -> np.ndarray:
-    """(3, 6) Jacobian of the crossing p + s u (s = -(m . p + delta) / m . u) w.r.t. [p; u]."""
-    A = np.eye(3) - np.outer(u, m) / (m @ u)
-    return np.hstack([A, s * A])
 
 
 def _none(reason: str) -> PipeFrames:

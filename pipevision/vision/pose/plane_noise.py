@@ -75,33 +75,54 @@ def line_noise(
         bias_factor: the common offset's sigma, in s (module docstring).
         tilt_bias_factor: the span's ends' sigma from a tilt, in s.
     """
-    if line.points is not None and len(line.points) >= 3:
-        pts = np.ascontiguousarray(line.points, dtype=float)
-        n = len(pts)
-        a, b, c = (float(x) for x in line.line)
-        med, stt, cu, cv = _fit_sums(pts, a, b, c)
-        s = _MAD * med * math.sqrt(n / (n - 2))
-        centroid = np.array((cu, cv))
-    else:
-        n = max(int(line.n_points), 3)
-        s = float(line.rms_px) * math.sqrt(n / (n - 2))
-        a, b = np.asarray(line.endpoints, float)
-        span = float(np.linalg.norm(b - a))
-        stt = n * span**2 / 12.0
-        centroid = 0.5 * (a + b)
-    span = math.sqrt(12.0 * stt / n)  # the extent of uniformly spread samples with this spread
-    quant = _QUANT / max(float(line.contrast), 1e-6)
-    s = max(s, quant, floor_px, 1e-6)
-    ell = max(corr_px, math.sqrt(2.0 * math.pi) * blur_sigma_px, 1e-9)
-    n_eff = min(float(n), 1.0 + span / ell)
-    bias, tilt = bias_factor * s, 2.0 * tilt_bias_factor * s / max(span, 1.0)
+    params = noise_params(corr_px, blur_sigma_px, floor_px, bias_factor, tilt_bias_factor)
+    s, n, n_eff, cu, cv, sigma_offset, sigma_angle = _noise_terms(*_line_args(line), params)
     return LineNoise(
         sigma_px=s,
         n_points=n,
         n_eff=n_eff,
-        centroid=centroid,
-        sigma_offset_px=math.sqrt(s**2 / n_eff + bias**2),
-        sigma_angle_rad=math.sqrt(s**2 / max(n_eff / n * stt, 1e-12) + tilt**2),
+        centroid=np.array((cu, cv)),
+        sigma_offset_px=sigma_offset,
+        sigma_angle_rad=sigma_angle,
+    )
+
+
+def line_plane_cov(
+    line: Line2D, K: np.ndarray, params: np.ndarray, R_cam_camX: np.ndarray | None = None
+) -> np.ndarray:
+    """`plane_normal_cov(line.line, K, line_noise(line, ...), R)` in one compiled call.
+
+    `params`: (corr_px, blur_sigma_px, floor_px, bias_factor, tilt_bias_factor) of
+    `line_noise`, a float array (`noise_params`). A tracked pair's 8 lines pay this each frame.
+    """
+    R = _EYE if R_cam_camX is None else np.ascontiguousarray(R_cam_camX, dtype=float)
+    return _line_plane_cov(*_line_args(line), params, np.ascontiguousarray(K, dtype=float), R)
+
+
+def noise_params(
+    corr_px: float = 2.0,
+    blur_sigma_px: float = 0.0,
+    floor_px: float = 0.0,
+    bias_factor: float = 0.0,
+    tilt_bias_factor: float = 0.0,
+) -> np.ndarray:
+    """The (5,) settings of `line_noise` as `line_plane_cov` takes them."""
+    return np.array((corr_px, blur_sigma_px, floor_px, bias_factor, tilt_bias_factor), float)
+
+
+_NO_POINTS = np.zeros((0, 2))
+
+
+def _line_args(line: Line2D) -> tuple[np.ndarray, np.ndarray, int, float, np.ndarray, float]:
+    """The fields of `line` the kernels read, as arrays of one compiled signature."""
+    pts = _NO_POINTS if line.points is None else np.ascontiguousarray(line.points, dtype=float)
+    return (
+        pts,
+        np.ascontiguousarray(line.line, dtype=float),
+        int(line.n_points),
+        float(line.rms_px),
+        np.ascontiguousarray(line.endpoints, dtype=float),
+        float(line.contrast),
     )
 
 
@@ -198,3 +219,42 @@ def _normal_cov(
             for q in range(3):
                 cov[p, q] += g[p] * g[q]  # (symmetric to the last bit)
     return cov
+
+
+@njit(cache=True, nogil=True)
+def _noise_terms(
+    pts: np.ndarray, line: np.ndarray, n_points: int, rms_px: float, ends: np.ndarray,
+    contrast: float, params: np.ndarray,
+) -> tuple[float, int, float, float, float, float, float]:  # fmt: skip
+    """(s, n, n_eff, u_c, v_c, sigma_offset, sigma_angle) of `line_noise`."""
+    corr_px, blur_sigma_px, floor_px, bias_factor, tilt_bias_factor = params
+    if pts.shape[0] >= 3:
+        n = pts.shape[0]
+        med, stt, cu, cv = _fit_sums(pts, line[0], line[1], line[2])
+        s = _MAD * med * math.sqrt(n / (n - 2))
+    else:
+        n = max(n_points, 3)
+        s = rms_px * math.sqrt(n / (n - 2))
+        du, dv = ends[1, 0] - ends[0, 0], ends[1, 1] - ends[0, 1]
+        stt = n * (du * du + dv * dv) / 12.0
+        cu, cv = 0.5 * (ends[0, 0] + ends[1, 0]), 0.5 * (ends[0, 1] + ends[1, 1])
+    span = math.sqrt(12.0 * stt / n)  # the extent of uniformly spread samples with this spread
+    quant = _QUANT / max(contrast, 1e-6)
+    s = max(max(s, quant), max(floor_px, 1e-6))
+    ell = max(max(corr_px, math.sqrt(2.0 * math.pi) * blur_sigma_px), 1e-9)
+    n_eff = min(float(n), 1.0 + span / ell)
+    bias, tilt = bias_factor * s, 2.0 * tilt_bias_factor * s / max(span, 1.0)
+    sigma_offset = math.sqrt(s**2 / n_eff + bias**2)
+    sigma_angle = math.sqrt(s**2 / max(n_eff / n * stt, 1e-12) + tilt**2)
+    return s, n, n_eff, cu, cv, sigma_offset, sigma_angle
+
+
+@njit(cache=True, nogil=True)
+def _line_plane_cov(
+    pts: np.ndarray, line: np.ndarray, n_points: int, rms_px: float, ends: np.ndarray,
+    contrast: float, params: np.ndarray, K: np.ndarray, R: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """`_normal_cov` of the line's `_noise_terms`."""
+    terms = _noise_terms(pts, line, n_points, rms_px, ends, contrast, params)
+    _, _, _, cu, cv, s_off, s_ang = terms
+    return _normal_cov(line, K, R, s_off**2, s_ang**2, cu, cv)
