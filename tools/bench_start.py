@@ -13,6 +13,10 @@ caches and the bytecode caches are warm (a user's second run). Rows:
 - detect's parts, in-process clocks of one fresh process: its imports, the pipeline's set-up
   (undistortion tables, the stereo ROI's maps, loading the cached kernels) and the detection;
 - `python -c "import numpy, cv2"`, the floor any detect pays, and `python -c pass`;
+- the numba floor: numpy and cv2 imported and one trivial cached kernel called (numba's import,
+  its CPU target's set-up on the first kernel, which imports scipy.linalg through
+  `numba.np.arraymath`'s BLAS check, and a cache load): what any process running a compiled
+  kernel pays before pipevision's own code; the line under the table gives detect less it;
 - each big import alone (`python -c "import X"`): what detect still imports (numpy, cv2,
   numba, scipy.linalg, which numba's linear algebra loads with the kernels, yaml) and what it
   no longer does (scipy.stats, scipy.spatial.transform, filterpy, pinocchio, rerun, open3d).
@@ -38,6 +42,20 @@ TARGETS_S = {"pipevision --help": 0.3, "pipevision detect (one pair)": 1.0}
 STILL = ("numpy", "cv2", "numba", "scipy.linalg", "yaml")
 AVOIDED = ("scipy.stats", "scipy.spatial.transform", "filterpy.kalman", "pinocchio", "rerun")
 AVOIDED += ("open3d",)
+
+NUMBA_ROW = "numpy, cv2 and one cached numba kernel (numba floor)"
+TRIVIAL_KERNEL = """
+from numba import njit
+
+
+@njit(cache=True)
+def total(x):
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i]
+    return s
+"""
+NUMBA_FLOOR = "import numpy, cv2, trivial; trivial.total(numpy.ones(3))"
 
 # detect_files' three phases, timed inside one fresh process
 PARTS = """
@@ -106,12 +124,17 @@ def main(argv: list[str] | None = None) -> int:
         pyc, pair = Path(tmp) / "pyc", _pair(args.pair, Path(tmp))
         files = [str(REPO / "calib" / "sim"), str(pair / "left.png"), str(pair / "right.png")]
         warm, cold = _env(pyc, write=True), _env(Path(tmp) / "no-pyc", write=False)
+        kernel = Path(tmp) / "floor_kernel"
+        kernel.mkdir()
+        (kernel / "trivial.py").write_text(TRIVIAL_KERNEL)
+        numba_floor = f"import sys; sys.path.insert(0, {str(kernel)!r}); " + NUMBA_FLOOR
         rows: dict[str, tuple[list[str], dict[str, str]]] = {
             "pipevision --help": ([pv, "--help"], warm),
             "pipevision detect (one pair)": ([pv, "detect", "--calib", *files], warm),
             "pipevision detect, no .pyc": ([pv, "detect", "--calib", *files], cold),
             'python -c "import numpy, cv2" (floor)': ([py, "-c", "import numpy, cv2"], warm),
             'python -c "pass"': ([py, "-c", "pass"], warm),
+            NUMBA_ROW: ([py, "-c", numba_floor], warm),
         }
         if not args.no_imports:
             for name in STILL + AVOIDED:
@@ -141,6 +164,8 @@ def main(argv: list[str] | None = None) -> int:
             for k, v in parts.items():
                 print(f"| detect's {k} (in-process) | {statistics.median(v):.2f} | {min(v):.2f} "
                       f"| {max(v):.2f} | | | |")  # fmt: skip
+    own = med["pipevision detect (one pair)"] - med[NUMBA_ROW]
+    print(f"\npipevision's own share of detect (detect less the numba floor): {own:.2f} s")
     return 0
 
 
