@@ -171,6 +171,18 @@ def test_every_module_has_a_layer():
     assert not unmapped, f"add these modules to PACKAGE_OF (and the docs' layers): {unmapped}"
 
 
+MAX_MODULE_LINES = 400  # one concept per module: past this, split it
+
+
+def test_no_module_is_longer_than_the_limit():
+    long = {
+        str(path.relative_to(REPO)): n
+        for path in sorted(PACKAGE_DIR.rglob("*.py"))
+        if (n := len(path.read_text().splitlines())) > MAX_MODULE_LINES
+    }
+    assert not long, f"modules over {MAX_MODULE_LINES} lines (split them): {long}"
+
+
 def test_the_graph_sees_lazy_and_relative_imports():
     """Sanity of the parser: a function-level import and a `_LAZY` string are edges."""
     graph = module_graph()

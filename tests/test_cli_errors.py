@@ -171,7 +171,8 @@ def test_make_sample_bag_writes_more_pairs_than_the_renderer_keeps_truths_of(tmp
 def _library_calls():
     from pipevision.calibration.corners import Board
     from pipevision.calibration.intrinsics import CalibConfig
-    from pipevision.io.stream.poses import PosePublisher, check_endpoint
+    from pipevision.io.stream.endpoints import check_endpoint
+    from pipevision.io.stream.poses import PosePublisher
     from pipevision.mission.trial import TrialConfig
     from pipevision.runs.campaign import run_campaign
     from pipevision.runs.stream_run import StreamJob

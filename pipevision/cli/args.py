@@ -145,7 +145,7 @@ def bit_depth(text: str) -> int:
 
 def endpoint(text: str) -> str:
     """Type: a ZeroMQ endpoint to bind (tcp://HOST:PORT with PORT 1-65535 or *, ipc://PATH)."""
-    from pipevision.io.stream.poses import check_endpoint  # imports zmq: only when it is needed
+    from pipevision.io.stream.endpoints import check_endpoint
 
     try:
         return check_endpoint(text)

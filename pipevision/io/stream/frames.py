@@ -181,7 +181,7 @@ def open_sim_source(
     Raises:
         ConfigError: the endpoint is not one to connect to (`tcp://HOST:PORT`, `ipc://PATH`).
     """
-    from pipevision.io.stream.poses import check_endpoint
+    from pipevision.io.stream.endpoints import check_endpoint
 
     endpoint = spec[len(SIM_PREFIX) :]
     try:

@@ -43,7 +43,7 @@ import zmq
 
 from pipevision.io.stream import contract as c
 from pipevision.io.stream.contract import Drops, MessageError
-from pipevision.io.stream.poses import bind_publisher
+from pipevision.io.stream.endpoints import bind_publisher
 from pipevision.json_types import plain_json
 
 STATE_TOPIC = b"state "
