@@ -55,7 +55,9 @@ def test_rows_round_trip_exactly(tmp_path, suffix):
     results = _results(9)
     path = tmp_path / f"rows{suffix}"
     with ResultsWriter(path) as w:
-        written = [w.write(r, 1000 + i, i) for i, r in enumerate(results)]
+        for i, r in enumerate(results):
+            w.write(r, 1000 + i, i)
+    written = [json_row(r, 1000 + i, i) for i, r in enumerate(results)]
     back = read_rows(path)
     assert len(back) == 9
     for a, b in zip(written, back, strict=True):

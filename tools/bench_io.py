@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
-import os
 import sys
 import tempfile
 import threading
@@ -31,7 +30,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from io_bound import TABLE_HEADER, Marks, Terms, available_cores, nominal_cores, read_decode_cpu
 
+from pipevision.calib_files import load_stereo
 from pipevision.io.bags.motion import bag_motion
 from pipevision.io.bags.source import BagSource
 from pipevision.io.bags.writer import write_stereo_bag
@@ -100,19 +101,23 @@ def sample_frames(
 
 def _alone_rate(
     calib: Path, frames: list[StereoFrame], tracking: bool = True
-) -> tuple[float, float, float]:
+) -> tuple[float, float, float, float]:
     """Pairs per second of a fresh pipeline (as process-bag builds it) on decoded frames.
 
-    Returns (pairs per wall second, pairs per CPU second of this thread, the arm mask's
-    median ms per pair).
+    Returns (pairs per wall second, pairs per CPU second of this thread after the first pair
+    (which detects without a track), the arm mask's median ms per pair, the first pair's CPU
+    seconds).
     """
     process = pipeline_processor(calib, tracking=tracking)
     arm = []
     t, c = time.perf_counter(), time.thread_time()
-    for f in frames:
+    for k, f in enumerate(frames):
         arm.append(process.process(f).times_ms.get("arm_mask", 0.0))
-    wall, cpu = len(frames) / (time.perf_counter() - t), len(frames) / (time.thread_time() - c)
-    return wall, cpu, float(np.median(arm))
+        if k == 0:
+            c1 = time.thread_time()
+    wall = len(frames) / (time.perf_counter() - t)
+    cpu = max(1, len(frames) - 1) / (time.thread_time() - (c1 if len(frames) > 1 else c))
+    return wall, cpu, float(np.median(arm)), c1 - c
 
 
 def bench_bags(
@@ -143,30 +148,31 @@ def bench_bags(
         f"arm {arm}" + (f" ({step} rad per joint per frame):" if step else ":")
     )
     R_vehicle_cam = RobotModel.load().T_vehicle_cam[:3, :3]
+    table: list[str] = []
     for fmt, image, name in kinds:
         bag = write_stereo_bag(
             root / name, rendered, rig, fmt=fmt, image=image, R_imu_cam=R_vehicle_cam
         )
-        opened = BagSource(bag)  # (the open's fixed cost is counted in process-bag's per bag)
-        t, c = time.perf_counter(), time.thread_time()
-        size = None
-        for f in opened:  # read and decoded on this thread alone (not kept: 7.5 MB a raw pair)
-            size = size or f.size
-        read, read_cpu_s = n / (time.perf_counter() - t), (time.thread_time() - c) / n
         cfg = ProcessBagConfig(out_dir=root / f"out_null_{name}")
         r = process_bag(bag, null_processor, cfg)
-        assert size is not None
-        w, h = size
+        calib = bag_outputs(bag, cfg).calib
+        # read and decoded on this thread alone, as process-bag reads them (gravity from the
+        # IMU, the size checked); not kept: 7.5 MB a raw pair
+        probe = BagSource(bag)
+        motion = bag_motion(probe.topics, cfg.imu_frame, calib)
+        src = BagSource(bag, motion=motion, image_size=load_stereo(calib).left.size, opened=probe)
+        t = time.perf_counter()
+        *rdg, _ = read_decode_cpu(src.pending(), src.compressed)
+        read = n / (time.perf_counter() - t)
+        w, h = load_stereo(calib).left.size
         print(
             f"  {name:12s} {w}x{h}: read+decode {read:7.1f} pairs/s, "
             f"process-bag (null processor) {r.pairs / r.seconds:7.1f} pairs/s"
         )
-        calib = bag_outputs(bag, cfg).calib
         if _pipeline_or_none(calib) is None:
             continue
         probe = BagSource(bag)  # the frames as process-bag makes them (gravity from the IMU)
-        src = BagSource(bag, motion=bag_motion(probe.topics, cfg.imu_frame, calib), opened=probe)
-        frames = list(src)
+        frames = list(BagSource(bag, motion=motion, opened=probe))
         if name == kinds[0][2]:
             with PosePublisher("tcp://127.0.0.1:*") as pub:
                 s = run_stream(ListSource(frames), pipeline_processor(calib), pub)
@@ -175,7 +181,15 @@ def bench_bags(
                 f"{s.latency_median_s * 1e3:.1f} ms, p95 {s.latency_p95_s * 1e3:.1f} ms"
             )
         for tracking in modes:
-            _bench_pipeline(root, name, bag, calib, frames, tracking, repeats, read_cpu_s)
+            terms = _bench_pipeline(
+                root, name, bag, calib, frames, tracking, repeats, (rdg[0], rdg[1], rdg[2])
+            )
+            table.append(
+                terms.row(f"{name}, {'tracking' if tracking else 'per-frame'}", nominal_cores())
+            )
+    if table:
+        print(f"the bound (tools/io_bound.py), {n} pairs per bag:\n{TABLE_HEADER}")
+        print("\n".join(table))
 
 
 def _bench_pipeline(
@@ -186,64 +200,75 @@ def _bench_pipeline(
     frames: list[StereoFrame],
     tracking: bool,
     repeats: int,
-    read_cpu_s: float,
-) -> None:
+    read: tuple[float, float, float],
+) -> Terms:
     """process-bag with the pipeline against the pipeline alone on the same frames.
 
-    Also prints the bound the machine sets: with `read_cpu_s` of reading and decoding per pair
-    beside the pipeline's CPU, c cores give at most pipeline / max(pipeline, (pipeline +
-    reading) / c) of the pipeline's rate (the GIL aside).
+    `read`: (R, D, G) of the bag (`io_bound.read_decode_cpu`). Returns the bound's terms of
+    the fastest process-bag run (`io_bound`): P from the pipeline alone, O and F from the run,
+    the cores measured before and after it.
     """
     make = functools.partial(pipeline_processor, tracking=tracking)
     alone = [_alone_rate(calib, frames, tracking)]
-    best: tuple[float, Any, list[float], float, float] | None = None
+    best: tuple[float, Any, Marks, float, float] | None = None
     for k in range(max(1, repeats)):  # alternating with the pipeline alone; the best run
         if k:
             alone.append(_alone_rate(calib, frames, tracking))
-        stamps: list[float] = []
-        c0, p0, t0 = time.thread_time(), time.process_time(), time.perf_counter()
+        marks = Marks()
+        cores = available_cores()
+        t0 = time.perf_counter()
         r = process_bag(
             bag,
-            make,
+            marks.factory(make),
             ProcessBagConfig(out_dir=root / f"out_pipe_{name}", resume=False),
-            progress=lambda _, s=stamps: s.append(time.perf_counter()),
+            progress=marks.row,
         )
-        run = (time.perf_counter() - t0, r, stamps, time.thread_time() - c0,
-               time.process_time() - p0)  # fmt: skip
+        t1 = time.perf_counter()
+        run = (t1 - t0, r, marks, (cores + available_cores()) / 2, marks.fixed(t0, t1))
         best = run if best is None or run[0] < best[0] else best
     assert best is not None
-    _, r, stamps, main_cpu, all_cpu = best
+    whole_s, r, marks, cores, fixed = best
     alone.append(_alone_rate(calib, frames, tracking))  # before and after: the load drifts
     how = "best" if repeats > 1 else "mean"
     pipeline_rate = (
         max(a[0] for a in alone) if repeats > 1 else float(np.mean([a[0] for a in alone]))
     )
     cpu_rate = max(a[1] for a in alone) if repeats > 1 else float(np.mean([a[1] for a in alone]))
-    # steady state: from the first row to the last (the bag opened, the pipeline built)
-    steady = (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) > 1 else float("nan")
-    whole = r.pairs / r.seconds
-    fixed = r.seconds - r.pairs / steady  # opening, calibration files, manifest, pose bag
+    wall, main_cpu, all_cpu, pipe_cpu = marks.steady()  # first to last row, per pair
+    steady = 1.0 / wall
+    whole = r.pairs / whole_s
     mode = "tracking" if tracking else "per-frame detection (--no-tracking)"
     print(
         f"  {'':12s} {mode}: pipeline alone {pipeline_rate:7.2f} pairs/s ({how} of "
         f"{', '.join(f'{a[0]:.2f}' for a in alone)}), "
         f"process-bag with pipeline {whole:7.2f} pairs/s whole command "
         f"({whole / pipeline_rate:.2f}), {steady:7.2f} pairs/s first to last row "
-        f"({steady / pipeline_rate:.2f}) ({r.detected}/{r.pairs} detected); per-bag cost "
-        f"{fixed:.3f} s; arm mask {min(a[2] for a in alone):.2f} ms per pair (median)"
+        f"({steady / pipeline_rate:.2f}) ({r.detected}/{r.pairs} detected); "
+        f"arm mask {min(a[2] for a in alone):.2f} ms per pair (median)"
     )
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    pipe_s = 1.0 / cpu_rate
-    bound = pipe_s / max(pipe_s, (pipe_s + read_cpu_s) / max(1, cores or 1))
+    terms = Terms(
+        P=1.0 / cpu_rate,
+        O=main_cpu - pipe_cpu,
+        R=read[0],
+        D=read[1],
+        G=read[2],
+        F=fixed,  # opening, calibration files, manifest, building the pipeline, pose bag
+        warm_up=max(0.0, min(a[3] for a in alone) - 1.0 / cpu_rate),
+        c=cores,
+        n=r.pairs,
+        pipeline_rate=pipeline_rate,
+        whole_s=whole_s,
+    )
     print(
-        f"  {'':12s} reading+decoding {read_cpu_s * 1e3:.2f} ms CPU per pair beside the "
-        f"pipeline's {pipe_s * 1e3:.2f}: at most {bound:.2f} on {cores} cores"
+        f"  {'':12s} per pair: P {terms.P * 1e3:.2f} ms (in process-bag {pipe_cpu * 1e3:.2f}), "
+        f"O {terms.O * 1e3:.2f}, R {terms.R * 1e3:.2f}, D {terms.D * 1e3:.2f}, G "
+        f"{terms.G * 1e3:.2f}; F {terms.F:.3f} s, warm-up {terms.warm_up:.3f} s; "
+        f"{cores:.2f} of {nominal_cores()} cores; "
+        f"all threads {all_cpu * 1e3:.2f} ms CPU per pair; bound {terms.bound_rate:.2f} pairs/s "
+        f"({terms.bound_rate / pipeline_rate:.2f}), whole command / bound "
+        f"{whole / terms.bound_rate:.2f}"
     )
-    print(
-        f"  {'':12s} CPU: pipeline alone {cpu_rate:7.2f} pairs per CPU s; process-bag's "
-        f"main thread {r.pairs / main_cpu:7.2f} ({r.pairs / main_cpu / cpu_rate:.2f}), all "
-        f"its threads {r.pairs / all_cpu:7.2f} ({r.pairs / all_cpu / cpu_rate:.2f})"
-    )
+    return terms
 
 
 def bench_stream(n: int) -> None:

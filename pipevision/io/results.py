@@ -44,6 +44,30 @@ def json_row(result: Mapping[str, Any], stamp_ns: int, seq: int) -> dict[str, An
     return {"stamp_ns": int(stamp_ns), "seq": int(seq), **plain_json(dict(result))}
 
 
+def json_line(row: Mapping[str, Any]) -> str:
+    """`json.dumps(plain_json(row))`, compact, without walking a row that needs no conversion.
+
+    json encodes lists, tuples, str keys and floats itself (numpy's float64 is a float);
+    arrays and numpy scalars are converted as they come (`_as_json`). Only a row holding a
+    non-finite number (plain_json makes it null) or an unusual key goes through plain_json.
+    """
+    if all(type(k) is str for k in row):
+        try:
+            return json.dumps(row, separators=(",", ":"), allow_nan=False, default=_as_json)
+        except (ValueError, TypeError):  # nan / inf, or a nested non-str key
+            pass
+    return json.dumps(plain_json(dict(row)), separators=(",", ":"))
+
+
+def _as_json(value: Any) -> Any:
+    """What json.dumps cannot encode itself, as plain_json converts it."""
+    if isinstance(value, np.ndarray | np.generic):
+        return value.tolist()
+    if isinstance(value, Mapping):
+        return dict(value)
+    raise TypeError(f"{type(value).__name__} is not JSON")
+
+
 def pose_row(result: Mapping[str, Any]) -> dict[str, Any]:
     """The CSV row of a result (or of a JSON row): vectors and T_cam_pipe flattened.
 
@@ -163,17 +187,16 @@ class ResultsWriter:
                 self._csv.writeheader()
                 self._file.flush()
 
-    def write(self, result: Mapping[str, Any], stamp_ns: int, seq: int) -> dict[str, Any]:
-        """Append the row of one pair and flush it; returns the JSON row."""
-        row = json_row({**result, **self.fields}, stamp_ns, seq)
+    def write(self, result: Mapping[str, Any], stamp_ns: int, seq: int) -> None:
+        """Append the row of one pair (`json_row`'s row of it) and flush it."""
         if self._csv is not None:
-            self._csv.writerow(pose_row(row))
+            self._csv.writerow(pose_row(json_row({**result, **self.fields}, stamp_ns, seq)))
         else:
-            self._file.write(json.dumps(row, separators=(",", ":")) + "\n")
+            row = {"stamp_ns": int(stamp_ns), "seq": int(seq), **result, **self.fields}
+            self._file.write(json_line(row) + "\n")
         self._file.flush()
         self.done.add(int(stamp_ns))
         self.n_written += 1
-        return row
 
     def close(self) -> None:
         """Flush and close the file."""
