@@ -209,6 +209,7 @@ def _bench_pipeline(
     the cores measured before and after it.
     """
     make = functools.partial(pipeline_processor, tracking=tracking)
+    make(calib).process(frames[0])  # numba's kernels for these frames: compiled or loaded once
     alone = [_alone_rate(calib, frames, tracking)]
     best: tuple[float, Any, Marks, float, float] | None = None
     for k in range(max(1, repeats)):  # alternating with the pipeline alone; the best run

@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
             for _ in range(args.runs):
                 for name, prefetch in readers.items():
                     pb.prefetched_pairs = prefetch
-                    alone, _cpu = _alone_rate(calib, frames)
+                    alone, *_ = _alone_rate(calib, frames)
                     stamps: list[float] = []
                     t0 = time.perf_counter()
                     pb.process_bag(
