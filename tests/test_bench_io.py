@@ -18,7 +18,7 @@ from io_bound import TABLE_HEADER, Terms  # noqa: E402
 def _terms(**kw: float) -> Terms:
     base = dict(P=0.006, O=0.001, R=0.001, D=0.0, G=0.001, F=0.1, warm_up=0.01, c=2.0)
     base.update(kw)
-    return Terms(**base, n=100, pipeline_rate=100.0, whole_s=1.0)  # type: ignore[arg-type]
+    return Terms(**base, n=100, pipeline_rate=100.0, whole_s=1.0)
 
 
 def test_the_bound_is_the_main_thread_or_the_cpu_whichever_is_slower():

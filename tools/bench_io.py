@@ -8,7 +8,10 @@
    against a realistic length of bag.
 2. process-bag with a null processor (reading, matching, decoding, rows, pose bag: the I/O
    cost alone), then with the pipeline (if `pipevision.vision.pipeline` is there), against the
-   pipeline alone on the same frames in memory.
+   pipeline alone on the same frames in memory, and the bound the machine sets on it: each term
+   per pair (the pipeline, the command's other work, reading, decoding, the GIL's share, the
+   per-bag cost, the cores free; `io_bound`), a table of them per bag kind, the whole command
+   against the bound (docs/io.md, "The bound, counted honestly").
 3. The stream: publish -> receive latency over tcp://127.0.0.1 (transport), and frame arrival ->
    publish with the pipeline (what a controller waits for).
 4. The arm moving (`--arm moving` or `both`, the default): the pairs rendered with every joint
