@@ -48,8 +48,11 @@ def json_line(row: Mapping[str, Any]) -> str:
     """`json.dumps(plain_json(row))`, compact, without walking a row that needs no conversion.
 
     json encodes lists, tuples, str keys and floats itself (numpy's float64 is a float);
-    arrays and numpy scalars are converted as they come (`_as_json`). Only a row holding a
-    non-finite number (plain_json makes it null) or an unusual key goes through plain_json.
+    arrays and numpy scalars are converted as they come (`_as_json`). A row holding a
+    non-finite number (plain_json makes it null), a key that is not a str at the top or one
+    json refuses further down goes through plain_json. The one difference left: a nested key
+    True, False or None is written "true", "false", "null" (plain_json: "True", ...); no row
+    has one (the detection's keys are names).
     """
     if all(type(k) is str for k in row):
         try:
