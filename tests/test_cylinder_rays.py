@@ -175,3 +175,40 @@ def test_radius_prior_needs_both_cameras_and_a_positive_sigma():
     assert mono is not None and mono.radius == R and mono.cameras_used == "left"
     with pytest.raises(ValueError, match="radius_sigma must be > 0"):
         fit_axis_to_rays(Org, D, R, p, u, radius_sigma=0.0)
+
+
+def test_covariance_of_correlated_line_noise_matches_the_spread():
+    """Each 'line' (camera x limb) of rays turned together by a common offset and tilt (the
+    edges' bias, which does not average down): the sandwich covariance (`noise`) follows the
+    spread over draws; the independent per-ray sigma is far too small for it."""
+    rng = np.random.default_rng(12)
+    p, u = _axis(rng)
+    n = 30
+    Org, D, cams = _stereo_rays(rng, p, u, n=n)
+    group = 2 * cams + np.tile(np.arange(n) % 2, 2)  # the rays of one limb of one camera
+    plane_n = np.array([tangent_planes(p, u, R, o)[i % 2][:3] for i, o in enumerate(Org)])
+    step = plane_n - np.sum(plane_n * D, axis=1)[:, None] * D  # across the ray, in its plane
+    step = 1e-3 * step / np.linalg.norm(step, axis=1)[:, None]  # "1 px": 1 mrad
+    t = ((Org + D) @ u) - np.array([((Org + D) @ u)[group == g].mean() for g in group])
+    sig_off, sig_tilt = 0.3, 0.5  # [px] and [px per m along the axis]
+    F = np.zeros((len(D), 8))
+    F[np.arange(len(D)), 2 * group] = sig_off
+    F[np.arange(len(D)), 2 * group + 1] = sig_tilt * t
+    sigma = 1e-4
+    kw = dict(cameras=cams, sigma_rad=sigma, robust="none")
+    ax0 = fit_axis_to_rays(Org, D, R, p, u, noise=(Org, D + step, F), **kw)
+    plain = fit_axis_to_rays(Org, D, R, p, u, **kw)
+    assert ax0 is not None and plain is not None
+    pts, dirs = [], []
+    for _ in range(150):
+        Dn = D + (F @ rng.normal(0, 1, F.shape[1]))[:, None] * step
+        ax = fit_axis_to_rays(Org, Dn, R, p, u, **kw)
+        pts.append(ax.point_at(ax0.point)[0])
+        dirs.append(ax.direction * np.sign(ax.direction @ ax0.direction))
+    B = perpendicular_basis(ax0.direction)
+    for got, C in ((np.array(pts), ax0.cov[:3, :3]), (np.array(dirs), ax0.cov[3:, 3:])):
+        ratio = (got @ B).std(axis=0) / np.sqrt(np.diag(B.T @ C @ B))
+        assert np.all((ratio > 0.75) & (ratio < 1.3)), ratio
+    assert np.trace(plain.cov[:3, :3]) < 0.2 * np.trace(ax0.cov[:3, :3])
+    with pytest.raises(ValueError, match="noise"):
+        fit_axis_to_rays(Org, D, R, p, u, noise=(Org[:3], D, F), **kw)

@@ -32,7 +32,6 @@ from pipevision.vision.image.detect2d import (
 from pipevision.vision.line_tracking import SequenceTracker
 from pipevision.vision.pipeline_config import PipelineConfig
 from pipevision.vision.pose.cylinder import Axis, fit_axis, plane_from_line, transform_plane
-from pipevision.vision.pose.cylinder_rays import with_covariance_of
 from pipevision.vision.pose.observable import axis_point_covariance, observable_covariance
 from pipevision.vision.pose.pipe_frame import (
     EndPoint,
@@ -41,10 +40,19 @@ from pipevision.vision.pose.pipe_frame import (
     pose_covariance,
 )
 from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
-from pipevision.vision.pose.plane_noise import line_plane_cov, noise_params
+from pipevision.vision.pose.plane_noise import (
+    LineNoise,
+    line_noise,
+    line_plane_cov,
+    noise_params,
+)
 from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackState
+from pipevision.vision.pose.radius_nuisance import (
+    covariance_at,
+    refit_from,
+    with_radius_uncertainty,
+)
 from pipevision.vision.pose.radius_nuisance import radius_sigma_of as _sigma_r
-from pipevision.vision.pose.radius_nuisance import refit_from, with_radius_uncertainty
 from pipevision.vision.pose.refractive import (
     PortGeometry,
     axis_from_rays,
@@ -203,15 +211,49 @@ class Pipeline:
 
     # -- stages -------------------------------------------------------------------------------
 
-    def _normal_cov(self, ln: Line2D, right: bool) -> np.ndarray:
-        """(3, 3) covariance in `cam` of the plane normal of a line, from its own fit."""
+    def _noise_params(self, bias_scale_px: float = 0.0) -> np.ndarray:
+        """The settings of each line's own noise (`plane_noise.noise_params`)."""
         cfg = self.cfg
-        params = noise_params(
+        return noise_params(
             corr_px=cfg.edge_corr_px, floor_px=cfg.line_sigma_floor_px,
             bias_factor=cfg.edge_bias_factor, tilt_bias_factor=cfg.edge_tilt_bias_factor,
+            bias_scale_px=bias_scale_px,
         )  # fmt: skip
+
+    def _line_noise(self, ln: Line2D) -> LineNoise:
+        """A line's own noise, from its fit (`plane_noise.line_noise`)."""
+        corr, blur, floor, bias, tilt, _ = (float(x) for x in self._noise_params())
+        return line_noise(
+            ln, corr_px=corr, blur_sigma_px=blur, floor_px=floor, bias_factor=bias,
+            tilt_bias_factor=tilt,
+        )  # fmt: skip
+
+    def _normal_cov(self, ln: Line2D, right: bool, bias_scale_px: float = 0.0) -> np.ndarray:
+        """(3, 3) covariance in `cam` of the plane normal of a line, from its own fit."""
         K = (self.rig.right if right else self.rig.left).K
+        params = self._noise_params(bias_scale_px)
         return line_plane_cov(ln, K, params, self.T_cam_right[:3, :3] if right else None)
+
+    def _limb_covs(
+        self, s2d: StereoDetection2D, axis: Axis | None = None, sigma_r: float = 0.0
+    ) -> np.ndarray:
+        """(k, 3, 3) the limbs' normal covariances, in the order of their planes.
+
+        With an axis, each line's bias terms are at least the limbs' common bias [px] that a
+        radius error sigma_r [m] makes in its camera: a tangent plane turned by b / f about
+        the camera moves by b / f times the camera's distance from the axis.
+        """
+        covs = []
+        for right, d in ((False, s2d.left), (True, s2d.right)):
+            if not d.found or d.lines is None:
+                continue
+            b_px = 0.0
+            if axis is not None:
+                w = (self.T_cam_right[:3, 3] if right else np.zeros(3)) - axis.point
+                dist = float(np.linalg.norm(w - (w @ axis.direction) * axis.direction))
+                b_px = (self.rig.right if right else self.rig.left).fx * sigma_r / max(dist, 1e-6)
+            covs += [self._normal_cov(ln, right, b_px) for ln in (d.lines.upper, d.lines.lower)]
+        return np.array(covs)
 
     def _plane(self, line: np.ndarray, right: bool) -> np.ndarray:
         """The (4,) plane in `cam` of a line of the left or right image (T checked once)."""
@@ -236,14 +278,7 @@ class Pipeline:
             why = f"left: {s2d.left.diagnostics.reason}; right: {s2d.right.diagnostics.reason}"
             return None, "lines", why
         f = self.rig.left.fx
-        covs = None
-        if self.cfg.line_sigma_from_fit:
-            covs = np.array([
-                self._normal_cov(ln, right)
-                for right, d in ((False, s2d.left), (True, s2d.right))
-                if d.found and d.lines is not None
-                for ln in (d.lines.upper, d.lines.lower)
-            ])  # fmt: skip
+        covs = self._limb_covs(s2d) if self.cfg.line_sigma_from_fit else None
         P, Cs = np.array(planes), np.array(centres)
         axis = fit_axis(
             P, self.cfg.radius_m, centres=Cs, sigma_rad=self.cfg.line_sigma_px / f,
@@ -251,11 +286,14 @@ class Pipeline:
         )  # fmt: skip
         if axis is not None and covs is not None:  # (ports: the ray fit estimates the radius)
             cfg = self.cfg
+            sig_r = _sigma_r(axis, cfg.radius_model_sigma_m, cfg.radius_model_floor_m)
+            k_b = cfg.edge_bias_radius_factor
+            if self.ports is None and k_b > 0:  # the estimate stays
+                axis = covariance_at(axis, P, Cs, self._limb_covs(s2d, axis, k_b * sig_r))
             if cfg.scale_by_chi2 and axis.dof > 0:  # planes that disagree beyond their noise
                 axis = replace(axis, cov=axis.cov * max(1.0, axis.chi2 / axis.dof))
             if self.ports is None:
-                sig_r = _sigma_r(axis, cfg.radius_model_sigma_m, cfg.radius_model_floor_m)
-                refit = refit_from(axis, P, Cs, covs)
+                refit = refit_from(axis, P, Cs, covs)  # (the estimate's own weights)
                 axis = with_radius_uncertainty(axis, refit, sig_r)
         if axis is None:
             why = "the limb planes do not define an axis (parallel normals, or degenerate)"
@@ -277,13 +315,15 @@ class Pipeline:
             for ln in (d.lines.upper, d.lines.lower)
         ]
         # the rays keep the fixed sigma: weights from each line's fit made this Huber fit 3x
-        # less accurate (tools/bench_consistency.py); the covariance is then the planes' too
+        # less accurate (tools/bench_consistency.py); its covariance is that of each line's
+        # own noise, bias included, moving the line's rays together (counted once)
         sigma = self.cfg.line_sigma_px / self.rig.left.fx
-        axis = axis_from_rays(self.ports, limbs, start, sigma, self.cfg.port_radius_sigma_m)
+        noises = [self._line_noise(ln) for ln, _ in limbs] if self.cfg.line_sigma_from_fit else None
+        axis = axis_from_rays(
+            self.ports, limbs, start, sigma, self.cfg.port_radius_sigma_m, line_noises=noises
+        )
         if axis is None:
             return None, "axis", "the limb rays do not define an axis"
-        if self.cfg.line_sigma_from_fit:  # the rays' weights hold no bias: the planes' do
-            axis = with_covariance_of(start, axis)
         return axis, None, None
 
     def _end(self, axis: Axis, s2d: StereoDetection2D) -> EndPoint | None:
@@ -324,6 +364,12 @@ class Pipeline:
         p = (W[:, None] * np.array([e.point for e in group])).sum(axis=0) / W.sum()
         strongest = group[int(np.argmax(W))]
         var_t = 1.0 / float(W.sum())
+        # crossings that disagree by many sigma: a terminal on a wrong edge a few cm off, which
+        # the clustering cannot tell apart: the fused variance takes their scatter (Birge)
+        s_fused = (p - axis.point) @ axis.direction
+        birge = float(W @ (s[best] - s_fused) ** 2) / (len(group) - 1)
+        if birge > self.cfg.end_consistency_sigma**2:
+            var_t *= birge
         u = strongest.direction
         cov = strongest.cov - (strongest.var_terminal - var_t) * np.outer(u, u)
         return EndPoint(

@@ -37,12 +37,19 @@ class PipelineConfig:
     # free-radius fit (one camera, tracked frames), and a floor on the measured one [m]
     radius_model_sigma_m: float = 0.001
     radius_model_floor_m: float = 0.00005
+    # each limb's bias terms' scale at least this times the limbs' common bias that the
+    # free-radius fit measures (its radius sigma in px at the camera: pose.plane_noise
+    # `bias_scale_px`; the lamps' shading); 0: off
+    edge_bias_radius_factor: float = 1.0
     scale_by_chi2: bool = True  # scale the axis covariance by chi2 / dof when above 1 (Birge)
     track_pose: bool = False  # run the end-pose tracker (bags, streams; off for one-shot detect)
     pose_tracker: TrackerConfig = field(default_factory=TrackerConfig)  # its gates and noise
     max_axis_rms_m: float = 0.01  # reject an axis whose planes miss it by more (RMS) [m]
     roll_sigma_deg: float = 0.5  # error of gravity's direction (IMU tilt), the pose's roll [deg]
     end_cluster_m: float = 0.05  # terminal crossings this close belong to the same end [m]
+    # ... and when they disagree by more than this many sigma (RMS), the end's variance along
+    # the axis is scaled by their chi2 / dof (a terminal on a wrong edge)
+    end_consistency_sigma: float = 3.0
     # search each image near the lines predicted from the last frames (sequences)
     line_tracking: LineTrackingConfig = field(default_factory=LineTrackingConfig)
     # flat ports (housing.yaml), both cameras: the radius is estimated about radius_m with this
@@ -67,5 +74,6 @@ class PipelineConfig:
             )
         check_positive("PipelineConfig.line_sigma_px", self.line_sigma_px)
         check_positive("PipelineConfig.max_axis_rms_m", self.max_axis_rms_m)
+        check_positive("PipelineConfig.end_consistency_sigma", self.end_consistency_sigma)
         if self.port_radius_sigma_m is not None:
             check_positive("PipelineConfig.port_radius_sigma_m", self.port_radius_sigma_m)

@@ -22,7 +22,6 @@ in place, while a fixed radius turns that narrowing into depth (an error growing
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -80,6 +79,7 @@ def fit_axis_to_rays(
     max_iter: int = 30,
     radius_vif_max: float = 1e3,
     radius_sigma: float | None = None,
+    noise: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> Axis | None:
     """Fit the axis of a cylinder of known radius to k >= 4 tangent rays, from a start.
 
@@ -100,6 +100,12 @@ def fit_axis_to_rays(
         radius_sigma: prior standard deviation of the radius [m] (with rays of both cameras the
             radius is estimated about `radius`; the axis covariance includes its uncertainty);
             None keeps it fixed.
+        noise: (origins, directions, factors) for the covariance only: the rays of the same
+            pixels moved 1 px along their line's normal (k, 3) each, and (k, m) the pixels'
+            shifts [px] per unit of m independent unit-variance sources (a line's offset and
+            tilt, bias included: `pose.plane_noise`). The covariance is then the fit's
+            sandwich for that correlated noise (each ray's residual moves by its 1 px
+            difference times its shift) in place of the independent `sigma_rad` per ray.
 
     Returns:
         The Axis (`n_planes` counts the rays, `tilt_residuals` are zeros, `radius` the radius
@@ -166,7 +172,10 @@ def fit_axis_to_rays(
         if np.linalg.norm(step) < 1e-12:
             break
     H, _, e, sig, B = normal(p, u, r, omega)
-    cov = axis_covariance(np.linalg.inv(H)[:4, :4], p, u, B, ref)
+    H_inv = np.linalg.inv(H)
+    if noise is not None:
+        H_inv = _sandwich(H_inv, system, p, u, r, omega, sign, noise, free_r, radius_sigma)
+    cov = axis_covariance(H_inv[:4, :4], p, u, B, ref)
     r_fit, r_sigma, note = _free_radius(system, p, u, r, omega, radius_vif_max)
     u, cov = canonical_direction(u, cov)
     used = sorted(set(cam_ids.tolist()))
@@ -191,23 +200,33 @@ def fit_axis_to_rays(
     )
 
 
-def with_covariance_of(start: Axis, axis: Axis) -> Axis:
-    """The ray fit `axis`, its covariance plus the pinhole fit `start`'s moved to its point.
+def _sandwich(
+    H_inv: np.ndarray, system, p: np.ndarray, u: np.ndarray, r: float, omega: np.ndarray,
+    sign: np.ndarray, noise: tuple[np.ndarray, np.ndarray, np.ndarray], free_r: bool,
+    radius_sigma: float | None,
+) -> np.ndarray:  # fmt: skip
+    """H^-1 (J^T W F F^T W J + prior) H^-1: the fit's covariance for correlated ray noise.
 
-    The rays' per-point weights hold the edges' noise but not their bias, which does not
-    average down (`plane_noise`); the pinhole fit's covariance has it (the same edges, in a
-    geometry the ports change by well under 1 %); the ray fit's own covariance holds its
-    radius' uncertainty (it is estimated about the nominal one with both cameras).
+    F: the whitened residuals' response to the noise sources (`fit_axis_to_rays`'s `noise`).
     """
-    s = float((axis.point - start.point) @ start.direction)
-    J = np.eye(6)
-    J[:3, 3:] = s * np.eye(3)
-    cov = J @ start.cov @ J.T
-    if axis.direction @ start.direction < 0:
-        cov[:3, 3:] *= -1
-        cov[3:, :3] *= -1
-    cov = cov + axis.cov
-    return replace(axis, cov=0.5 * (cov + cov.T))
+    O_s, D_s, factors = (np.asarray(a, float) for a in noise)
+    k = len(omega)
+    if O_s.shape != (k, 3) or D_s.shape != (k, 3) or factors.ndim != 2 or len(factors) != k:
+        raise ArgumentError(
+            f"noise: (k, 3) shifted origins and directions and (k, m) factors for k = {k} rays, "
+            f"got {O_s.shape}, {D_s.shape}, {factors.shape}"
+        )
+    e, J, sig, _ = system(p, u, r)
+    D_s = D_s / np.linalg.norm(D_s, axis=1, keepdims=True)
+    moved = (sign * ray_axis_distance(O_s, D_s, p, u)[0] - r) / sig - e  # per px
+    if free_r:
+        J = np.column_stack([J, -1.0 / sig])
+    M = J.T @ ((omega * moved)[:, None] * factors)
+    meat = M @ M.T
+    if free_r:
+        assert radius_sigma is not None
+        meat[4, 4] += 1.0 / radius_sigma**2
+    return H_inv @ meat @ H_inv
 
 
 def _free_radius(

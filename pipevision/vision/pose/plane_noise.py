@@ -17,7 +17,10 @@ A limb or terminal line is a robust (Tukey) fit to n edge samples, one per profi
   common offset of sigma `bias_factor` s and a tilt that moves the span's ends (length l) by
   +-`tilt_bias_factor` s, adding (bias_factor s)^2 to the offset's variance and
   (2 tilt_bias_factor s / l)^2 to the angle's. The factors are empirical
-  (tools/bench_consistency.py, docs/pose.md).
+  (tools/bench_consistency.py, docs/pose.md). A bias measured elsewhere, `bias_scale_px`
+  (the limbs' common bias that the free-radius fit sees, `pipeline`), replaces s as these
+  terms' scale when it is beyond the 2-sigma point of their prediction, 2 bias_factor s: the
+  lamps' shading biases an edge far more than its scatter tells.
 
 The plane [n; d] of a line l through the camera has n = K^T l / |K^T l|, so a line change dl
 moves it by dn = (I - n n^T) K^T dl / |K^T l|; `plane_normal_cov` gives that (3, 3) covariance
@@ -42,6 +45,7 @@ from pipevision.vision.edges.types import Line2D
 
 _MAD = 1.4826  # MAD -> sigma of a Gaussian
 _QUANT = 1.0 / math.sqrt(12.0)  # quantisation's sigma [grey level]
+_BIAS_GATE = 2.0  # a measured bias beyond this many of the predicted sigmas replaces it
 
 
 @dataclass(frozen=True)
@@ -64,6 +68,7 @@ def line_noise(
     floor_px: float = 0.0,
     bias_factor: float = 0.0,
     tilt_bias_factor: float = 0.0,
+    bias_scale_px: float = 0.0,
 ) -> LineNoise:
     """The line's noise from its kept samples' residuals (or RMS and extent without them).
 
@@ -74,8 +79,12 @@ def line_noise(
         floor_px: a lower bound on the per-sample scale [px] (besides the quantisation's).
         bias_factor: the common offset's sigma, in s (module docstring).
         tilt_bias_factor: the span's ends' sigma from a tilt, in s.
+        bias_scale_px: a measured bias [px]: the bias terms' scale when it is beyond their
+            prediction (module docstring).
     """
-    params = noise_params(corr_px, blur_sigma_px, floor_px, bias_factor, tilt_bias_factor)
+    params = noise_params(
+        corr_px, blur_sigma_px, floor_px, bias_factor, tilt_bias_factor, bias_scale_px
+    )
     s, n, n_eff, cu, cv, sigma_offset, sigma_angle = _noise_terms(*_line_args(line), params)
     return LineNoise(
         sigma_px=s,
@@ -92,7 +101,7 @@ def line_plane_cov(
 ) -> np.ndarray:
     """`plane_normal_cov(line.line, K, line_noise(line, ...), R)` in one compiled call.
 
-    `params`: (corr_px, blur_sigma_px, floor_px, bias_factor, tilt_bias_factor) of
+    `params`: (corr_px, blur_sigma_px, floor_px, bias_factor, tilt_bias_factor, bias_scale_px) of
     `line_noise`, a float array (`noise_params`). A tracked pair's 8 lines pay this each frame.
     """
     R = _EYE if R_cam_camX is None else np.ascontiguousarray(R_cam_camX, dtype=float)
@@ -105,9 +114,12 @@ def noise_params(
     floor_px: float = 0.0,
     bias_factor: float = 0.0,
     tilt_bias_factor: float = 0.0,
+    bias_scale_px: float = 0.0,
 ) -> np.ndarray:
-    """The (5,) settings of `line_noise` as `line_plane_cov` takes them."""
-    return np.array((corr_px, blur_sigma_px, floor_px, bias_factor, tilt_bias_factor), float)
+    """The (6,) settings of `line_noise` as `line_plane_cov` takes them."""
+    return np.array(
+        (corr_px, blur_sigma_px, floor_px, bias_factor, tilt_bias_factor, bias_scale_px), float
+    )
 
 
 _NO_POINTS = np.zeros((0, 2))
@@ -227,7 +239,7 @@ def _noise_terms(
     contrast: float, params: np.ndarray,
 ) -> tuple[float, int, float, float, float, float, float]:  # fmt: skip
     """(s, n, n_eff, u_c, v_c, sigma_offset, sigma_angle) of `line_noise`."""
-    corr_px, blur_sigma_px, floor_px, bias_factor, tilt_bias_factor = params
+    corr_px, blur_sigma_px, floor_px, bias_factor, tilt_bias_factor, bias_scale_px = params
     if pts.shape[0] >= 3:
         n = pts.shape[0]
         med, stt, cu, cv = _fit_sums(pts, line[0], line[1], line[2])
@@ -243,7 +255,8 @@ def _noise_terms(
     s = max(max(s, quant), max(floor_px, 1e-6))
     ell = max(max(corr_px, math.sqrt(2.0 * math.pi) * blur_sigma_px), 1e-9)
     n_eff = min(float(n), 1.0 + span / ell)
-    bias, tilt = bias_factor * s, 2.0 * tilt_bias_factor * s / max(span, 1.0)
+    scale = bias_scale_px if bias_scale_px > _BIAS_GATE * bias_factor * s else s
+    bias, tilt = bias_factor * scale, 2.0 * tilt_bias_factor * scale / max(span, 1.0)
     sigma_offset = math.sqrt(s**2 / n_eff + bias**2)
     sigma_angle = math.sqrt(s**2 / max(n_eff / n * stt, 1e-12) + tilt**2)
     return s, n, n_eff, cu, cv, sigma_offset, sigma_angle

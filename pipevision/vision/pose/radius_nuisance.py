@@ -19,6 +19,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from pipevision.vision.pose.axis_basis import axis_covariance, perpendicular_basis
 from pipevision.vision.pose.axis_kernel import refine_axis
 from pipevision.vision.pose.cylinder import Axis
 
@@ -55,6 +56,32 @@ def refit_from(
         return p, u
 
     return refit
+
+
+def covariance_at(
+    axis: Axis, planes: np.ndarray, centres: np.ndarray, normal_covs: np.ndarray
+) -> Axis:
+    """The known-radius fit `axis` with the covariance and chi2 of other normal covariances.
+
+    The normal matrix at the fitted axis, its robust weights kept: not a refit, the estimate
+    stays and only its noise model changes (`pipeline`: the lines' bias from the radius').
+    """
+    P = np.asarray(planes, float)
+    nrm = np.linalg.norm(P[:, :3], axis=1)
+    N, dd = np.ascontiguousarray(P[:, :3] / nrm[:, None]), np.ascontiguousarray(P[:, 3] / nrm)
+    C, S = np.ascontiguousarray(centres, float), np.ascontiguousarray(normal_covs, float)
+    w = np.ascontiguousarray(axis.weights, float)
+    try:
+        _, _, _, e, H = refine_axis(
+            N, dd, C, w, float(axis.radius), 1.0, axis.reference, axis.point, axis.direction,
+            False, 2.0, 0, S,
+        )  # fmt: skip
+        cov_theta = np.linalg.inv(H)
+    except np.linalg.LinAlgError:
+        return axis
+    u = axis.direction
+    cov = axis_covariance(cov_theta, axis.point, u, perpendicular_basis(u), axis.reference)
+    return replace(axis, cov=0.5 * (cov + cov.T), chi2=float(np.sum(e * e)))
 
 
 def with_radius_uncertainty(

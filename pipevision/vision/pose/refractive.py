@@ -20,6 +20,7 @@ from pipevision.stereo import StereoRig
 from pipevision.vision.edges.types import Line2D
 from pipevision.vision.pose.cylinder import Axis
 from pipevision.vision.pose.cylinder_rays import fit_axis_to_rays
+from pipevision.vision.pose.plane_noise import LineNoise
 
 _LINE_STEP_PX = 4.0  # edge points along a line without stored points
 _PLANE_RANGES_M = (0.5, 1.0, 2.0, 4.0)  # points along each terminal ray for its plane
@@ -66,6 +67,7 @@ def axis_from_rays(
     sigma_rad: float,
     radius_sigma: float | None = None,
     line_weights: list[float] | None = None,
+    line_noises: list[LineNoise] | None = None,
 ) -> Axis | None:
     """Refit an axis (started from the pinhole one) to the water rays of limb lines.
 
@@ -78,11 +80,22 @@ def axis_from_rays(
             then estimated, `fit_axis_to_rays`); None keeps `start.radius` fixed.
         line_weights: per limb, the weight of each of its rays (its own fit's information,
             `plane_noise`: n_eff / (n s^2) with s in px and `sigma_rad` = 1 / f); None: all 1.
+        line_noises: per limb, its own fit's noise (`plane_noise.line_noise`, bias included):
+            the covariance is then the fit's for that noise (each line's offset and tilt moving
+            all its rays together, `fit_axis_to_rays`'s `noise`); None: `sigma_rad` per ray.
     """
-    Os, Ds, cams, Ws = [], [], [], []
+    Os, Ds, cams, Ws, shifted, factors = [], [], [], [], [], []
     for i, (line, right) in enumerate(limbs):
-        o, d = geometry.rays(line_points(line), right)
+        pts = line_points(line)
+        normal = line.line[:2] / np.hypot(line.line[0], line.line[1])
+        both = pts if line_noises is None else np.vstack([pts, pts + normal])  # one call
+        o, d = geometry.rays(both, right)
         ok = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
+        if line_noises is not None:
+            n = len(pts)
+            o, d, o_s, d_s, ok = o[:n], d[:n], o[n:], d[n:], ok[:n] & ok[n:]
+            shifted.append((o_s[ok], d_s[ok]))
+            factors.append((i, _shift_factors(pts[ok], normal, line_noises[i])))
         Os.append(o[ok])
         Ds.append(d[ok])
         cams.append(np.full(int(ok.sum()), int(right)))
@@ -90,11 +103,29 @@ def axis_from_rays(
     O_all, D_all = np.vstack(Os), np.vstack(Ds)
     if len(O_all) < 4:
         return None
+    noise = None
+    if line_noises is not None:
+        F = np.zeros((len(O_all), 2 * len(limbs)))
+        row = 0
+        for i, f in factors:
+            F[row : row + len(f), 2 * i : 2 * i + 2] = f
+            row += len(f)
+        noise = (np.vstack([a for a, _ in shifted]), np.vstack([b for _, b in shifted]), F)
     return fit_axis_to_rays(
         O_all, D_all, start.radius, start.point, start.direction, cameras=np.concatenate(cams),
         weights=np.concatenate(Ws), sigma_rad=sigma_rad, reference=start.reference,
-        radius_sigma=radius_sigma,
+        radius_sigma=radius_sigma, noise=noise,
     )  # fmt: skip
+
+
+def _shift_factors(pts: np.ndarray, normal: np.ndarray, noise: LineNoise) -> np.ndarray:
+    """(n, 2) each point's shift along the line's normal [px] per unit offset and tilt source.
+
+    The line's offset (sigma_offset, at its centroid) moves every point alike; its turn (sigma
+    angle) moves a point t px along the line from the centroid by t times it.
+    """
+    t = (pts - noise.centroid) @ np.array([-normal[1], normal[0]])
+    return np.column_stack([np.full(len(pts), noise.sigma_offset_px), t * noise.sigma_angle_rad])
 
 
 def terminal_plane_from_rays(
