@@ -55,10 +55,11 @@ def test_without_gravity_the_json_has_the_observable_covariance(clear):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("condition", ["clear", "slightly_turbid"])
+@pytest.mark.parametrize("condition", ["clear", "slightly_turbid", "flat_ports"])
 def test_nees_on_seeded_renders_is_near_its_degrees_of_freedom(condition):
     """A quick benchmark: 6 scenes x 2 noise draws; the mean NEES of the 2-DOF blocks in a
-    band that fails when the sigmas are 3x off (NEES 9x off)."""
+    band that fails when the sigmas are 3x off (NEES 9x off). Flat ports: the ray fit's own
+    covariance plus the pinhole fit's (direction NEES 0.3) failed it."""
     res = []
     for i in range(6):
         res += bench._scene_job((condition, i, 2, 2, False))

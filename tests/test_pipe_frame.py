@@ -13,6 +13,7 @@ from pipevision.vision.pose.pipe_frame import (
     PipeFrameConfig,
     along_axis,
     end_point,
+    fuse_crossings,
     pipe_frames,
     point_cov,
     terminal_plane,
@@ -247,3 +248,33 @@ def test_renderer_truth_frame_follows_docs_frames(sim_rig, robot):
                 T, expected_T_cam_pipe(pipe.end_points, truth.gravity_cam), atol=1e-12
             )
             assert T[:3, 2] @ truth.gravity_cam > 0  # z points down, with gravity
+
+
+def test_fused_crossings_that_disagree_by_many_sigma_take_their_scatter():
+    """Two terminals of one end: consistent, the fused variance is their inverse-variance
+    sum's; 4 cm apart (a terminal on a wrong edge), the fused variance covers the gap."""
+    rng = np.random.default_rng(3)
+    mid, u, E = _pipe(rng)
+    axis = _axis(mid, u)
+    cands = []
+    for c in (np.zeros(3), C_RIGHT):
+        plane = _rotate_normal(terminal_plane(E, u, R_PIPE, c), c, 1e-3, rng)
+        cands.append(end_point(axis, plane, centre=c, sigma_rad=1e-3))
+    a, b = cands
+    assert a is not None and b is not None
+    var_fused = 1.0 / (1.0 / a.var_terminal + 1.0 / b.var_terminal)
+    ok = fuse_crossings(axis, [a, b])
+    assert ok.var_terminal == pytest.approx(var_fused, rel=1e-9)
+    assert fuse_crossings(axis, [a]) is a
+    d = axis.direction
+    far = type(b)(
+        b.point + 0.04 * d, b.cov, b.sigma_along, b.direction, b.crossing, b.incidence_rad,
+        b.terminal_plane, b.var_terminal,
+    )  # fmt: skip
+    bad = fuse_crossings(axis, [a, far])
+    gap = float((far.point - a.point) @ d)
+    assert bad.var_terminal > var_fused * 10
+    # the error of the fused point from either candidate is within ~1 sigma of the fused end
+    for x in (a, far):
+        assert abs((bad.point - x.point) @ d) < 1.5 * bad.sigma_along
+    assert 0.03 < abs(gap) < 0.05

@@ -245,3 +245,49 @@ def test_line_plane_cov_is_plane_normal_cov_of_line_noise():
         expected = plane_normal_cov(ln.line, K, line_noise(ln, **kw), R)
         got = line_plane_cov(ln, K, noise_params(**kw), R)
         assert np.allclose(got, expected, rtol=1e-12, atol=1e-20), trial
+
+
+def test_a_measured_bias_beyond_its_prediction_replaces_the_bias_scale():
+    """`bias_scale_px` (the limbs' common bias of the free-radius fit): below twice the bias
+    terms' prediction (2 bias_factor s) nothing changes; beyond it, it is their scale."""
+    rng = np.random.default_rng(4)
+    n = 60
+    pts = np.column_stack([np.arange(n) * 4.0, 200.0 + 0.05 * np.arange(n)])
+    ln = _line2d(pts + np.column_stack([np.zeros(n), rng.normal(scale=0.1, size=n)]))
+    kw = dict(corr_px=2.0, bias_factor=1.1, tilt_bias_factor=0.35)
+    base = line_noise(ln, **kw)
+    s = base.sigma_px
+    same = line_noise(ln, **kw, bias_scale_px=2.1 * s)  # within its prediction
+    assert (same.sigma_offset_px, same.sigma_angle_rad) == (
+        base.sigma_offset_px,
+        base.sigma_angle_rad,
+    )
+    b = 3.0 * s
+    big = line_noise(ln, **kw, bias_scale_px=b)
+    t = ln.points @ np.array([-ln.line[1], ln.line[0]])
+    span = float(np.sqrt(12.0 * np.var(t)))  # the extent of uniform samples of that spread
+    var_off = base.sigma_offset_px**2 - (1.1 * s) ** 2 + (1.1 * b) ** 2
+    assert big.sigma_offset_px == pytest.approx(np.sqrt(var_off), rel=1e-9)
+    var_ang = base.sigma_angle_rad**2 - (0.7 * s / span) ** 2 + (0.7 * b / span) ** 2
+    assert big.sigma_angle_rad == pytest.approx(np.sqrt(var_ang), rel=1e-9)
+
+
+def test_covariance_at_keeps_the_estimate_and_takes_the_new_noise():
+    from pipevision.vision.pose.radius_nuisance import covariance_at
+
+    p, u = np.array([0.1, 0.2, 1.8]), np.array([0.8, 0.1, 0.3])
+    u /= np.linalg.norm(u)
+    c_r = np.array([0.12, 0.0, 0.0])
+    planes = np.vstack([tangent_planes(p, u, 0.05, np.zeros(3)), tangent_planes(p, u, 0.05, c_r)])
+    planes[:, 3] += np.array([1e-4, -2e-4, 0.5e-4, 1e-4])  # the planes disagree a little
+    C = np.array([np.zeros(3), np.zeros(3), c_r, c_r])
+    N = planes[:, :3] / np.linalg.norm(planes[:, :3], axis=1, keepdims=True)
+    S = 1e-8 * isotropic_shapes(N)
+    axis = fit_axis(planes, 0.05, centres=C, normal_covs=S, refit_radius=False)
+    same = covariance_at(axis, planes, C, S)
+    np.testing.assert_allclose(same.cov, axis.cov, rtol=1e-6, atol=1e-18)
+    assert same.chi2 == pytest.approx(axis.chi2, rel=1e-6)
+    wider = covariance_at(axis, planes, C, 4.0 * S)
+    np.testing.assert_allclose(wider.cov, 4.0 * axis.cov, rtol=1e-6, atol=1e-18)
+    assert wider.chi2 == pytest.approx(axis.chi2 / 4.0, rel=1e-6)
+    np.testing.assert_array_equal(wider.point, axis.point)

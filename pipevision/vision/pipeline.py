@@ -37,6 +37,7 @@ from pipevision.vision.pose.pipe_frame import (
     EndPoint,
     along_axis,
     end_point,
+    fuse_crossings,
     pose_covariance,
 )
 from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
@@ -354,28 +355,8 @@ class Pipeline:
             range(len(cands)),
             key=lambda i: (len(groups[i]), -float(np.linalg.norm(cands[i].point))),
         )
-        best = groups[i_best]
-        group = [cands[j] for j in best]
-        if len(group) == 1:
-            return group[0]
-        # Fuse along the axis by the terminal planes' inverse variance (the axis' part of their
-        # variance is common to all); keep the best-determined one's other terms.
-        W = np.array([1.0 / max(e.var_terminal, 1e-18) for e in group])
-        p = (W[:, None] * np.array([e.point for e in group])).sum(axis=0) / W.sum()
-        strongest = group[int(np.argmax(W))]
-        var_t = 1.0 / float(W.sum())
-        # crossings that disagree by many sigma: a terminal on a wrong edge a few cm off, which
-        # the clustering cannot tell apart: the fused variance takes their scatter (Birge)
-        s_fused = (p - axis.point) @ axis.direction
-        birge = float(W @ (s[best] - s_fused) ** 2) / (len(group) - 1)
-        if birge > self.cfg.end_consistency_sigma**2:
-            var_t *= birge
-        u = strongest.direction
-        cov = strongest.cov - (strongest.var_terminal - var_t) * np.outer(u, u)
-        return EndPoint(
-            p, cov, float(np.sqrt(u @ cov @ u)), u, strongest.crossing, strongest.incidence_rad,
-            strongest.terminal_plane, var_t,
-        )  # fmt: skip
+        group = [cands[j] for j in groups[i_best]]
+        return fuse_crossings(axis, group, self.cfg.end_consistency_sigma)
 
     def _axis_point(self, axis: Axis, end: EndPoint | None, s2d: StereoDetection2D) -> np.ndarray:
         """Mid-pipe when an end is seen; else the axis point under the seen limbs' middle."""

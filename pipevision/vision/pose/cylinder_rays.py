@@ -152,14 +152,14 @@ def fit_axis_to_rays(
             assert radius_sigma is not None
             H[4, 4] += 1.0 / radius_sigma**2  # the prior's residual (r - radius) / radius_sigma
             g[4] += (r - radius) / radius_sigma**2
-        return H, g, e, sig, B
+        return H, g, e, sig, B, J
 
     omega = np.ones(k)
     for _ in range(max_iter):
         e = system(p, u, r)[0]
         if robust == "huber":
             omega = np.where(np.abs(e) <= huber_k, 1.0, huber_k / np.maximum(np.abs(e), 1e-300))
-        H, g, e, _, B = normal(p, u, r, omega)
+        H, g, e, _, B, _ = normal(p, u, r, omega)
         if np.linalg.cond(H) > 1e14:
             return None
         step = -np.linalg.solve(H, g)
@@ -171,10 +171,10 @@ def fit_axis_to_rays(
         p = p + ((ref - p) @ u) * u
         if np.linalg.norm(step) < 1e-12:
             break
-    H, _, e, sig, B = normal(p, u, r, omega)
+    H, _, e, sig, B, J = normal(p, u, r, omega)
     H_inv = np.linalg.inv(H)
     if noise is not None:
-        H_inv = _sandwich(H_inv, system, p, u, r, omega, sign, noise, free_r, radius_sigma)
+        H_inv = _sandwich(H_inv, J, e, sig, p, u, r, omega, sign, noise, radius_sigma)
     cov = axis_covariance(H_inv[:4, :4], p, u, B, ref)
     r_fit, r_sigma, note = _free_radius(system, p, u, r, omega, radius_vif_max)
     u, cov = canonical_direction(u, cov)
@@ -201,12 +201,13 @@ def fit_axis_to_rays(
 
 
 def _sandwich(
-    H_inv: np.ndarray, system, p: np.ndarray, u: np.ndarray, r: float, omega: np.ndarray,
-    sign: np.ndarray, noise: tuple[np.ndarray, np.ndarray, np.ndarray], free_r: bool,
-    radius_sigma: float | None,
+    H_inv: np.ndarray, J: np.ndarray, e: np.ndarray, sig: np.ndarray, p: np.ndarray,
+    u: np.ndarray, r: float, omega: np.ndarray, sign: np.ndarray,
+    noise: tuple[np.ndarray, np.ndarray, np.ndarray], radius_sigma: float | None,
 ) -> np.ndarray:  # fmt: skip
     """H^-1 (J^T W F F^T W J + prior) H^-1: the fit's covariance for correlated ray noise.
 
+    J, e, sig: the whitened system at the fit (J with the radius' column when it is free);
     F: the whitened residuals' response to the noise sources (`fit_axis_to_rays`'s `noise`).
     """
     O_s, D_s, factors = (np.asarray(a, float) for a in noise)
@@ -216,14 +217,11 @@ def _sandwich(
             f"noise: (k, 3) shifted origins and directions and (k, m) factors for k = {k} rays, "
             f"got {O_s.shape}, {D_s.shape}, {factors.shape}"
         )
-    e, J, sig, _ = system(p, u, r)
     D_s = D_s / np.linalg.norm(D_s, axis=1, keepdims=True)
     moved = (sign * ray_axis_distance(O_s, D_s, p, u)[0] - r) / sig - e  # per px
-    if free_r:
-        J = np.column_stack([J, -1.0 / sig])
     M = J.T @ ((omega * moved)[:, None] * factors)
     meat = M @ M.T
-    if free_r:
+    if J.shape[1] == 5:  # the radius prior's residual
         assert radius_sigma is not None
         meat[4, 4] += 1.0 / radius_sigma**2
     return H_inv @ meat @ H_inv

@@ -154,6 +154,33 @@ _ORIGIN = np.zeros(3)
 _NO_COV = np.zeros((3, 3))
 
 
+def fuse_crossings(axis: Axis, group: list[EndPoint], gate_sigma: float = 3.0) -> EndPoint:
+    """One end from the crossings of its terminal planes with the axis (one cluster).
+
+    Fused along the axis by the terminal planes' inverse variance (the axis' part of their
+    variance is common to all); the best-determined one's other terms kept. When they disagree
+    by more than `gate_sigma` (RMS, in their sigmas: a terminal on a wrong edge a few cm off,
+    which the clustering cannot tell apart) the fused variance along the axis is scaled by
+    their chi2 / dof (Birge).
+    """
+    if len(group) == 1:
+        return group[0]
+    W = np.array([1.0 / max(e.var_terminal, 1e-18) for e in group])
+    P = np.array([e.point for e in group])
+    p = (W[:, None] * P).sum(axis=0) / W.sum()
+    strongest = group[int(np.argmax(W))]
+    var_t = 1.0 / float(W.sum())
+    birge = float(W @ (((P - p) @ axis.direction) ** 2)) / (len(group) - 1)
+    if birge > gate_sigma**2:
+        var_t *= birge
+    u = strongest.direction
+    cov = strongest.cov - (strongest.var_terminal - var_t) * np.outer(u, u)
+    return EndPoint(
+        p, cov, float(np.sqrt(u @ cov @ u)), u, strongest.crossing, strongest.incidence_rad,
+        strongest.terminal_plane, var_t,
+    )  # fmt: skip
+
+
 def _axis_arrays(axis: Axis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The axis' point, direction and (6, 6) covariance as the kernels take them."""
     c = np.ascontiguousarray
