@@ -173,6 +173,12 @@ def test_radius_nuisance_adds_the_fits_radius_derivative():
     # a larger radius puts the axis farther along the line of sight
     assert g[:3] @ (p / np.linalg.norm(p)) > 0
     assert radius_sigma_of(axis, 1e-3, 1e-5) == 1e-3  # no free-radius fit: the default
+    from dataclasses import replace
+
+    seen = replace(axis, radius_fit=0.05 + 5e-4, radius_sigma=1e-4)
+    assert radius_sigma_of(seen, 1e-3, 1e-5) == pytest.approx(np.sqrt(25e-8 - 1e-8))
+    vague = replace(axis, radius_fit=0.05 + 5e-4, radius_sigma=2e-3)  # less certain than 1 mm
+    assert radius_sigma_of(vague, 1e-3, 1e-5) == 1e-3
 
 
 def test_observable_covariance_convention():

@@ -50,6 +50,7 @@ from pipevision.vision.pose.plane_noise import (
 from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackState
 from pipevision.vision.pose.radius_nuisance import (
     covariance_at,
+    radius_measured,
     refit_from,
     with_radius_uncertainty,
 )
@@ -289,7 +290,8 @@ class Pipeline:
             cfg = self.cfg
             sig_r = _sigma_r(axis, cfg.radius_model_sigma_m, cfg.radius_model_floor_m)
             k_b = cfg.edge_bias_radius_factor
-            if self.ports is None and k_b > 0:  # the estimate stays
+            measured = radius_measured(axis, cfg.radius_model_sigma_m)  # (not the default)
+            if self.ports is None and k_b > 0 and measured:  # the estimate stays
                 axis = covariance_at(axis, P, Cs, self._limb_covs(s2d, axis, k_b * sig_r))
             if cfg.scale_by_chi2 and axis.dof > 0:  # planes that disagree beyond their noise
                 axis = replace(axis, cov=axis.cov * max(1.0, axis.chi2 / axis.dof))

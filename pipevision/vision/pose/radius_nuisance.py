@@ -25,11 +25,25 @@ from pipevision.vision.pose.cylinder import Axis
 
 
 def radius_sigma_of(axis: Axis, default_m: float, floor_m: float) -> float:
-    """The effective radius error's sigma [m]: (r_fit - r)^2 less its noise, or the default."""
-    if axis.radius_fit is None or axis.radius_sigma is None:
+    """The effective radius error's sigma [m]: (r_fit - r)^2 less its noise, or the default.
+
+    The default also when the free radius is less certain than it (its sigma above
+    `default_m`: a far pipe, a short baseline): its r_fit then says nothing of the bias.
+    """
+    if not radius_measured(axis, default_m):
         return float(max(default_m, floor_m))
+    assert axis.radius_fit is not None and axis.radius_sigma is not None
     s2 = (axis.radius_fit - axis.radius) ** 2 - axis.radius_sigma**2
     return float(np.sqrt(max(s2, floor_m**2)))
+
+
+def radius_measured(axis: Axis, default_m: float) -> bool:
+    """Whether the free-radius fit measured the radius to within the default's sigma."""
+    return (
+        axis.radius_fit is not None
+        and axis.radius_sigma is not None
+        and (axis.radius_sigma <= default_m)
+    )
 
 
 def refit_from(
