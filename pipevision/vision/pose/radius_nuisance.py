@@ -19,16 +19,31 @@ from dataclasses import replace
 
 import numpy as np
 
+from pipevision.vision.pose.axis_basis import axis_covariance, perpendicular_basis
 from pipevision.vision.pose.axis_kernel import refine_axis
 from pipevision.vision.pose.cylinder import Axis
 
 
 def radius_sigma_of(axis: Axis, default_m: float, floor_m: float) -> float:
-    """The effective radius error's sigma [m]: (r_fit - r)^2 less its noise, or the default."""
-    if axis.radius_fit is None or axis.radius_sigma is None:
+    """The effective radius error's sigma [m]: (r_fit - r)^2 less its noise, or the default.
+
+    The default also when the free radius is less certain than it (its sigma above
+    `default_m`: a far pipe, a short baseline): its r_fit then says nothing of the bias.
+    """
+    if not radius_measured(axis, default_m):
         return float(max(default_m, floor_m))
+    assert axis.radius_fit is not None and axis.radius_sigma is not None
     s2 = (axis.radius_fit - axis.radius) ** 2 - axis.radius_sigma**2
     return float(np.sqrt(max(s2, floor_m**2)))
+
+
+def radius_measured(axis: Axis, default_m: float) -> bool:
+    """Whether the free-radius fit measured the radius to within the default's sigma."""
+    return (
+        axis.radius_fit is not None
+        and axis.radius_sigma is not None
+        and (axis.radius_sigma <= default_m)
+    )
 
 
 def refit_from(
@@ -55,6 +70,32 @@ def refit_from(
         return p, u
 
     return refit
+
+
+def covariance_at(
+    axis: Axis, planes: np.ndarray, centres: np.ndarray, normal_covs: np.ndarray
+) -> Axis:
+    """The known-radius fit `axis` with the covariance and chi2 of other normal covariances.
+
+    The normal matrix at the fitted axis, its robust weights kept: not a refit, the estimate
+    stays and only its noise model changes (`pipeline`: the lines' bias from the radius').
+    """
+    P = np.asarray(planes, float)
+    nrm = np.linalg.norm(P[:, :3], axis=1)
+    N, dd = np.ascontiguousarray(P[:, :3] / nrm[:, None]), np.ascontiguousarray(P[:, 3] / nrm)
+    C, S = np.ascontiguousarray(centres, float), np.ascontiguousarray(normal_covs, float)
+    w = np.ascontiguousarray(axis.weights, float)
+    try:
+        _, _, _, e, H = refine_axis(
+            N, dd, C, w, float(axis.radius), 1.0, axis.reference, axis.point, axis.direction,
+            False, 2.0, 0, S,
+        )  # fmt: skip
+        cov_theta = np.linalg.inv(H)
+    except np.linalg.LinAlgError:
+        return axis
+    u = axis.direction
+    cov = axis_covariance(cov_theta, axis.point, u, perpendicular_basis(u), axis.reference)
+    return replace(axis, cov=0.5 * (cov + cov.T), chi2=float(np.sum(e * e)))
 
 
 def with_radius_uncertainty(
