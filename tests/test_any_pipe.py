@@ -74,14 +74,18 @@ def colour_detections(half_rig, robot, clear):
     return out
 
 
-@pytest.mark.parametrize("floor", ["tiles", "sand"])
+#: (floor, colour) found in fewer than 2 of SEEDS (docs/detection.md, what fails)
+WEAK = {("sand", "grey"), ("tiles", "white")}
+
+
 @pytest.mark.parametrize(
-    "colour",
+    ("floor", "colour"),
     [
-        pytest.param(c, marks=pytest.mark.xfail(reason=f"{c}: docs/detection.md, what fails"))
-        if c in ("grey", "white")
-        else c
+        pytest.param(f, c, marks=pytest.mark.xfail(reason=f"{c}: docs/detection.md, what fails"))
+        if (f, c) in WEAK
+        else (f, c)
         for c in COLOURS
+        for f in ("tiles", "sand")
     ],
 )
 def test_every_colour_is_found_within_1_deg_and_2_cm(colour_detections, floor, colour):

@@ -217,9 +217,11 @@ def refine_limb(
     for half in halves:
         offsets = -(centres[:, 0] * line[0] + centres[:, 1] * line[1] + line[2])
         k = arange(-half - 2 * step, half + 2 * step + 1e-9, step)
-        p, st, ok = edge_pass(im, centres, normals, offsets, k, s.min_chroma, True)
+        p, st, ok = edge_pass(im, centres, normals, offsets, k, s.min_chroma, True, s.rim_onset,
+                              s.rim_reach_px)  # fmt: skip
+        # (a rim move shifts the edges by more than the Tukey cut-off: recentred first)
         found, n_keep, line, pts, strength = _fit_pass(p, st, ok, line, n_in, n_try, need,
-                                                       (1.0,), False, s)  # fmt: skip
+                                                       (1.0,), s.rim_onset > 0, s)  # fmt: skip
         if not found:
             return Outcome.FEW_EDGES, n_keep, line, np.zeros((0, 2)), np.zeros((2, 2)), np.zeros(3)
     code, inl, ends, info = limb_stats(pts, strength, line, s)
@@ -272,7 +274,9 @@ def track_limbs(
     N = np.empty((n0 + n1 + 1, 2))
     C[:n0], C[n0 + 1 :] = stations[0], stations[1]
     N[: n0 + 1], N[n0 + 1 :] = limbs[0, :2], limbs[1, :2]
-    p, st, ok = edge_pass(im, C, N, np.zeros(n0 + n1 + 1), k, s.min_chroma, True)
+    p, st, ok = edge_pass(
+        im, C, N, np.zeros(n0 + n1 + 1), k, s.min_chroma, True, s.rim_onset, s.rim_reach_px
+    )
     pts_all = np.empty((0, 2))
     for j, (i0, i1) in enumerate(((0, n0), (n0 + 1, n0 + 1 + n1))):
         n_in, n_try = limbs[j, :2].copy(), i1 - i0

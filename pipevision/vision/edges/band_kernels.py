@@ -100,6 +100,8 @@ class Settings(NamedTuple):
     terminal_rel_gradient: float
     border_px: float
     arm_px: float
+    rim_onset: float
+    rim_reach_px: float
 
 
 @numba.njit(cache=True, nogil=True)

@@ -18,6 +18,7 @@ import numba
 import numpy as np
 
 from pipevision.vision.edges.band_kernels import Image, distort
+from pipevision.vision.edges.rim import rim_onset
 
 _F32 = np.float32
 _U = np.uint64
@@ -325,13 +326,14 @@ def profiles(
 @numba.njit(cache=True, nogil=True)
 def edge_pass(
     im: Image, centres: np.ndarray, normals: np.ndarray, offsets: np.ndarray, k: np.ndarray,
-    min_chroma: float, smooth: bool,
+    min_chroma: float, smooth: bool, rim: float = 0.0, rim_reach_px: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """The strongest material edge of each profile: points (N, 2), strengths (N,), valid (N,).
 
     The arguments are those of `profiles`; the gradient counts only where `material_mask`
     passes, and with `smooth` each profile's is averaged with its valid neighbours'
-    (`smooth_across`: stations along a line) before the largest peak is taken.
+    (`smooth_across`: stations along a line) before the largest peak is taken; with `rim` > 0
+    an edge on a shaded cylinder's ramp moves to the rim outside it (`rim.rim_onset`).
     """
     n, K = centres.shape[0], k.shape[0]
     vals, g, valid = profiles(im, centres, normals, offsets, k)
@@ -341,10 +343,12 @@ def edge_pass(
         for j in range(g.shape[1]):
             gm[i, j] = g[i, j] if allowed[i, j] else _F32(0.0)
     if smooth and n >= 3:  # (float64 after the smoothing, float32 without)
-        t, strength, ok = pick_peaks(k[2 : K - 2], smooth_across(gm, valid), MAX, 1.0, 2, 0.0,
-                                     allowed, False)  # fmt: skip
+        gs = smooth_across(gm, valid)
+        t, strength, ok = pick_peaks(k[2 : K - 2], gs, MAX, 1.0, 2, 0.0, allowed, False)
+        rim_onset(k[2 : K - 2], gs, vals, t, ok, rim, rim_reach_px)
     else:
         t, strength, ok = pick_peaks(k[2 : K - 2], gm, MAX, 1.0, 2, 0.0, allowed, False)
+        rim_onset(k[2 : K - 2], gm, vals, t, ok, rim, rim_reach_px)
     pts = np.empty((n, 2))
     for i in range(n):
         for c in range(2):

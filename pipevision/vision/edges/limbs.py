@@ -15,6 +15,7 @@ from pipevision.errors import ArgumentError
 from pipevision.vision.edges import band_fits as bf
 from pipevision.vision.edges import band_kernels as bk
 from pipevision.vision.edges import kernels as kern
+from pipevision.vision.edges import rim
 from pipevision.vision.edges.profiles import SearchFrame, offsets_of, settings_of
 from pipevision.vision.edges.types import EdgeConfig, Line2D
 
@@ -46,7 +47,8 @@ def aggregate_offsets(
 
     Profile i covers centres[i] + k * normal for k in `window` = (k_out, k_in) [px]. Summing
     the aligned profiles of a segment (MARIS' histogram) averages noise and smears grout lines
-    that cross at an angle; the limb is the innermost strong peak of the sum. Returns (points
+    that cross at an angle; the limb is the innermost strong peak of the sum (on a shaded
+    cylinder's ramp: the rim's darkening outside it, `rim.rim_onset`). Returns (points
     (S, 2) on the edge at each segment's middle, their strengths) or None.
     """
     k, n = offsets_of(window, cfg.sample_step_px), len(centres)
@@ -64,6 +66,7 @@ def aggregate_offsets(
     t, strength, ok = kern.pick_peaks(
         k, G, kern.INNER, cfg.strong_fraction, 4, cfg.noise_factor, allowed, True
     )
+    rim.rim_onset(k, G, V, t, ok, cfg.rim_onset, cfg.rim_reach_px)
     if not ok.any():
         return None
     mids = np.array([centres[grp].mean(axis=0) for grp in groups])

@@ -82,6 +82,11 @@ class EdgeConfig:
     terminal_rel_gradient: float = 0.3  # end edge / limb edge strength
     border_px: float = 4.0  # an end this close to the image border is cut by it
     arm_px: float = 6.0  # an end this close to the arm mask may be hidden by it
+    # a brightening into the pipe with a darkening this strong (of it) within rim_reach_px
+    # outside is a shaded cylinder's ramp inside its dark rim: the limb is that darkening
+    # (`pipevision.vision.edges.rim`; 0: off, the colour path; the height ROI's shape.edge_rim)
+    rim_onset: float = 0.0
+    rim_reach_px: float = 3.0
 
 
 @dataclass(frozen=True)

@@ -125,8 +125,8 @@ class PipeDetector2D:
         undistortion_table(camera, round(self.roi_camera.width / camera.width, 6))
         self._grey_sparse = replace(self.cfg.grey, stride_px=1)
         sh = self.cfg.shape  # the edge test around an achromatic pipe's height ROI
-        self.shape_edges = replace(self.cfg.edges, min_chroma=sh.edge_min_chroma)
-        self.shape_edges = replace(self.shape_edges, inner_px=sh.edge_inner_px)
+        self.shape_edges = replace(self.cfg.edges, min_chroma=sh.edge_min_chroma,
+                                   inner_px=sh.edge_inner_px, rim_onset=sh.edge_rim)  # fmt: skip
         self._gain_index: tuple[np.ndarray, np.ndarray] | None = None
         self.tracked_roi = "colour"  # the ROI ("colour", "shape") of the last lines detected
 

@@ -101,6 +101,27 @@ def colour_free_pass(
         times = {**new.diagnostics.times_ms, "shape": shape.ms / 2.0}
         diag = replace(new.diagnostics, reason=None if new.found else why, times_ms=times)
         out.append(replace(new, diagnostics=diag))
+    return _seen_by_both(out)
+
+
+def _seen_by_both(dets: list[Detection2D | None]) -> list[Detection2D | None]:
+    """The pair's detections, without height-ROI lines that only one image has.
+
+    The height ROI is what both cameras see standing above the floor: lines from it in one
+    image only, the other finding nothing, are not checked by the pair (one image's two limb
+    planes give an axis for any band of the right width: a box's face, a rope), so they are
+    dropped. Colour lines in one image (MARIS' path) are kept.
+    """
+    found = [d is not None and d.found for d in dets]
+    if sum(found) != 1:
+        return dets
+    i = found.index(True)
+    d = dets[i]
+    if d is None or d.diagnostics.roi_mode != "shape":
+        return dets
+    why = "shape: limbs in this image only, none in the other (not checked by the pair)"
+    out = list(dets)
+    out[i] = replace(d, lines=None, diagnostics=replace(d.diagnostics, reason=why))
     return out
 
 

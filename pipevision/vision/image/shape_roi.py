@@ -36,12 +36,17 @@ from pipevision.errors import ConfigError
 from pipevision.stereo import Rectification, StereoRig
 from pipevision.vision.edges.band_search import PredictedLines
 
+NOTHING_RAISED = "no shape ROI: nothing long stands above the floor"
+
 
 @dataclass(frozen=True)
 class ShapeRoiConfig:
     """Settings of the stereo-height ROI (lengths in metres, pixels of the disparity pair)."""
 
     width_px: int = 256  # width of the rectified pair the disparity is computed on [px]
+    # ... and of a second, finer pair when the first finds no region (0: none): a pipe along
+    # the baseline gives the matcher its limbs along the rows, and only a finer pair its height
+    retry_width_px: int = 384
     min_range_m: float = 0.7  # nearest point the disparity search covers [m]
     max_range_m: float = 5.0  # farthest point it covers (the floor beyond is not used) [m]
     block_px: int = 3  # matcher block size (odd) [px]
@@ -61,6 +66,8 @@ class ShapeRoiConfig:
     max_regions: int = 3  # keep at most this many regions, largest first
     edge_min_chroma: float = 0.0  # the edge stage's `min_chroma` around a shape ROI
     edge_inner_px: float = 10.0  # ... and its `inner_px` (the rectangle's edge may lie outside)
+    # ... and its `rim_onset`: a shaded achromatic pipe's limb is the darkening outside its ramp
+    edge_rim: float = 0.25
     # a pipe whose ROI pixels are this saturated (median, 0-255) gets a hue band of its own,
     # the arc of `learn_keep` of their hues, within `learn_reach_px` of the ROI (0: never)
     learn_min_sat: int = 60
@@ -79,6 +86,10 @@ class ShapeRoiConfig:
             raise ConfigError(f"shape.matcher must be 'sgbm' or 'bm', got {self.matcher!r}")
         if self.block_px < 1 or self.block_px % 2 == 0:
             raise ConfigError(f"shape.block_px must be odd and positive, got {self.block_px}")
+        if self.retry_width_px and self.retry_width_px < 64:
+            raise ConfigError(f"shape.retry_width_px must be 0 or >= 64, got {self.retry_width_px}")
+        if self.edge_rim < 0.0:
+            raise ConfigError(f"shape.edge_rim must be >= 0, got {self.edge_rim}")
         if not 0.0 <= self.min_height_m < self.max_height_m:
             raise ConfigError(
                 f"shape heights must satisfy 0 <= min_height_m < max_height_m, got "
@@ -110,6 +121,11 @@ class ShapeRoiFinder:
     def __init__(self, rig: StereoRig, roi_scale: float, cfg: ShapeRoiConfig | None = None):
         self.cfg = cfg or ShapeRoiConfig()
         self._rig, self._roi_scale, self._built = rig, roi_scale, False
+        retry = self.cfg.retry_width_px
+        self._retry = None
+        if retry > self.cfg.width_px and retry < rig.left.width:
+            finer = replace(self.cfg, width_px=retry, retry_width_px=0)
+            self._retry = ShapeRoiFinder(rig, roi_scale, finer)
 
     def _build(self) -> None:
         """The rectification maps, the matcher and the maps back, on the first `find`.
@@ -163,7 +179,6 @@ class ShapeRoiFinder:
             p = rect.rectify_points(uv_s, side).astype(np.float32)
             p = np.nan_to_num(p, nan=-1.0)
             self._back.append((p[:, 0].reshape(h, w).copy(), p[:, 1].reshape(h, w).copy()))
-        self._rng = np.random.default_rng(0)
 
     def find(self, left_bgr: np.ndarray, right_bgr: np.ndarray) -> ShapeRoi:
         """The ROI bands of one raw (distorted) pair at full (or any) resolution."""
@@ -171,6 +186,8 @@ class ShapeRoiFinder:
         if not self._built:
             self._build()
         res = self._find(left_bgr, right_bgr)
+        if res.reason == NOTHING_RAISED and self._retry is not None:
+            res = self._retry.find(left_bgr, right_bgr)  # a floor, but nothing on it
         return replace(res, ms=(time.perf_counter() - t0) * 1e3)
 
     def _find(self, left_bgr: np.ndarray, right_bgr: np.ndarray) -> ShapeRoi:
@@ -200,8 +217,7 @@ class ShapeRoiFinder:
         raised = valid & (height > floor_min) & (height < cfg.max_height_m)
         boxes = self._regions(raised.astype(np.uint8), P[..., 2], disp)
         if not boxes:
-            why = "no shape ROI: nothing long stands above the floor"
-            return ShapeRoi(None, None, why, plane, 0)
+            return ShapeRoi(None, None, NOTHING_RAISED, plane, 0)
         left: np.ndarray = np.zeros(disp.shape, np.uint8)
         right: np.ndarray = np.zeros(disp.shape, np.uint8)
         for box_l, box_r in boxes:
@@ -222,8 +238,9 @@ class ShapeRoiFinder:
         """(4,) plane (unit n towards the camera, c) and the fraction of points on it."""
         cfg = self.cfg
         n_pts = len(pts)
-        sample = pts[self._rng.integers(0, n_pts, min(n_pts, 800))]
-        tri = sample[self._rng.integers(0, len(sample), (cfg.ransac_iters, 3))]
+        rng = np.random.default_rng(0)  # the same draws for every pair: no history in a result
+        sample = pts[rng.integers(0, n_pts, min(n_pts, 800))]
+        tri = sample[rng.integers(0, len(sample), (cfg.ransac_iters, 3))]
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         norm = np.linalg.norm(n, axis=1)
         ok = norm > 1e-9
