@@ -46,10 +46,11 @@ $(STAMP): uv.lock pyproject.toml $(UV) | system-packages
 	$(UV) sync --locked --extra dev --compile-bytecode --python $(PYTHON)
 	@touch $(STAMP)
 
-# numba invalidates a cached kernel only when its own file changes, and the edge kernels
-# call each other across files (vision/edges/band_*.py -> band_kernels.py -> kernels.py):
-# caches older than the newest of those files are dropped (compiled again on first use).
-KERNELS := $(wildcard pipevision/lens_kernel.py pipevision/vision/edges/kernels.py pipevision/vision/edges/band_*.py)
+# numba invalidates a cached kernel only when its own file changes, and kernels call each
+# other across files (vision/edges/band_*.py -> band_kernels.py -> kernels.py, rim.py ->
+# lens_kernel.py): caches older than the newest file holding a kernel are dropped (compiled
+# again on first use). Every such file counts: a pattern of names misses the next new one.
+KERNELS := $(shell grep -rl --include='*.py' 'njit.cache=True' pipevision)
 numba-caches: bytecode
 	@newest=$$(ls -t $(KERNELS) | head -1); find pipevision -name '*.nb[ic]' ! -newer $$newest -delete
 

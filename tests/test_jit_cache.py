@@ -46,3 +46,16 @@ def test_the_edge_kernels_are_cached_after_a_warm_up(monkeypatch, capsys):
     assert all(jit.is_cached(Path(f)) for f in profiles.kernel_sources())
     profiles.warm_up()
     assert "compiling" not in capsys.readouterr().err
+
+
+def test_every_edge_kernel_module_is_watched():
+    """The compile notice watches every vision/edges module holding a kernel (rim.py was
+    missed once), and `make numba-caches` drops stale caches of every kernel file."""
+    from pipevision.vision.edges import profiles
+
+    edges = Path(profiles.__file__).parent
+    holding = {p.resolve() for p in edges.glob("*.py") if "njit(cache=True" in p.read_text()}
+    watched = {Path(f).resolve() for f in profiles.kernel_sources()}
+    assert holding <= watched, f"not in kernel_sources(): {sorted(map(str, holding - watched))}"
+    makefile = (edges.parents[2] / "Makefile").read_text()
+    assert "KERNELS := $(shell grep -rl --include='*.py' 'njit.cache=True' pipevision)" in makefile

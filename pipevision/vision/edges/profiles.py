@@ -107,8 +107,9 @@ def kernel_sources() -> list[str]:
     from pipevision import lens_kernel
     from pipevision.vision.edges import band_fits as bf
     from pipevision.vision.edges import band_terminals as bt
+    from pipevision.vision.edges import rim
 
-    return [m.__file__ for m in (bf, bt, bk, kern, lens_kernel) if m.__file__]
+    return [m.__file__ for m in (bf, bt, bk, kern, rim, lens_kernel) if m.__file__]
 
 
 def warm_up() -> None:
