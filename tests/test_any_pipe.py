@@ -75,7 +75,7 @@ def colour_detections(half_rig, robot, clear):
 
 
 #: (floor, colour) found in fewer than 2 of SEEDS (docs/detection.md, what fails)
-WEAK = {("sand", "grey"), ("tiles", "white")}
+WEAK = {("sand", "white"), ("tiles", "white")}
 
 
 @pytest.mark.parametrize(
