@@ -37,6 +37,9 @@ ALLOWED = {
     ("vision/edges/line_filters.py", "_predict", "NotImplementedError"),
     ("vision/edges/line_filters.py", "_start", "NotImplementedError"),
     ("vision/edges/line_filters.py", "state", "NotImplementedError"),
+    # json.dumps' `default` hook: TypeError is its protocol for "cannot encode" (json_line
+    # catches it and takes the plain_json path)
+    ("io/results.py", "_as_json", "TypeError"),
     # caught on the next line up (decode_image), which raises BagFormatError with the topic
     ("io/bags/reader.py", "_unpadded", "ValueError"),
     # internal invariant: the band search is only given the frame its own box made

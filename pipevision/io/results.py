@@ -62,7 +62,7 @@ def json_line(row: Mapping[str, Any]) -> str:
     return json.dumps(plain_json(dict(row)), separators=(",", ":"))
 
 
-def _as_json(value: Any) -> Any:
+def _as_json(value: object) -> object:
     """What json.dumps cannot encode itself, as plain_json converts it."""
     if isinstance(value, np.ndarray | np.generic):
         return value.tolist()
