@@ -118,16 +118,14 @@ def compare(trees: dict[str, Path], frames_npz: Path, repeats: int) -> dict[str,
 
     def ask(name: str, cmd: str) -> dict[str, Any]:
         p = procs[name]
-        assert p.stdin is not None and p.stdout is not None
+        assert p.stdin is not None
         p.stdin.write(cmd + "\n")
         p.stdin.flush()
-        reply = p.stdout.readline()
-        if not reply:
-            raise RuntimeError(f"the {name} version's worker ended (see its error above)")
-        return dict(json.loads(reply))
+        return reply_of(p, f"the {name} version's worker ended (see its error above)")
 
     try:
-        hello = {name: ask_first(p) for name, p in procs.items()}
+        ready = "a worker ended before it was ready (see its error above)"
+        hello = {name: reply_of(p, ready) for name, p in procs.items()}
         n = min(h["n"] for h in hello.values())
         cpu = {(k, m): np.full((repeats, n), np.inf) for k in procs for m in MODES}
         stages: dict[str, dict[str, list[float]]] = {k: {} for k in procs}
@@ -155,12 +153,12 @@ def compare(trees: dict[str, Path], frames_npz: Path, repeats: int) -> dict[str,
     return {"hello": hello, "median": med, "stages": stages}
 
 
-def ask_first(p: subprocess.Popen[str]) -> dict[str, Any]:
-    """A worker's first line: its frame count and where its pipevision is."""
+def reply_of(p: subprocess.Popen[str], ended: str) -> dict[str, Any]:
+    """A worker's next line, as JSON; RuntimeError(`ended`) when it has ended instead."""
     assert p.stdout is not None
     line = p.stdout.readline()
     if not line:
-        raise RuntimeError("a worker ended before it was ready (see its error above)")
+        raise RuntimeError(ended)
     return dict(json.loads(line))
 
 

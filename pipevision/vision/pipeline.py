@@ -43,7 +43,7 @@ from pipevision.vision.pose.pipe_frame import (
 from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
 from pipevision.vision.pose.plane_noise import (
     LineNoise,
-    line_noise,
+    line_noise_of,
     line_plane_cov,
     noise_params,
 )
@@ -224,11 +224,7 @@ class Pipeline:
 
     def _line_noise(self, ln: Line2D) -> LineNoise:
         """A line's own noise, from its fit (`plane_noise.line_noise`)."""
-        corr, blur, floor, bias, tilt, _ = (float(x) for x in self._noise_params())
-        return line_noise(
-            ln, corr_px=corr, blur_sigma_px=blur, floor_px=floor, bias_factor=bias,
-            tilt_bias_factor=tilt,
-        )  # fmt: skip
+        return line_noise_of(ln, self._noise_params())
 
     def _normal_cov(self, ln: Line2D, right: bool, bias_scale_px: float = 0.0) -> np.ndarray:
         """(3, 3) covariance in `cam` of the plane normal of a line, from its own fit."""

@@ -85,6 +85,11 @@ def line_noise(
     params = noise_params(
         corr_px, blur_sigma_px, floor_px, bias_factor, tilt_bias_factor, bias_scale_px
     )
+    return line_noise_of(line, params)
+
+
+def line_noise_of(line: Line2D, params: np.ndarray) -> LineNoise:
+    """`line_noise` with its settings as `noise_params` gives them (as `line_plane_cov`)."""
     s, n, n_eff, cu, cv, sigma_offset, sigma_angle = _noise_terms(*_line_args(line), params)
     return LineNoise(
         sigma_px=s,

@@ -53,10 +53,7 @@ def refit_from(
 
     A few Gauss-Newton steps from `axis`: what `fit_axis` would return, without its set-up.
     """
-    P = np.asarray(planes, float)
-    nrm = np.linalg.norm(P[:, :3], axis=1)
-    N, dd = np.ascontiguousarray(P[:, :3] / nrm[:, None]), np.ascontiguousarray(P[:, 3] / nrm)
-    C, S = np.ascontiguousarray(centres, float), np.ascontiguousarray(normal_covs, float)
+    N, dd, C, S = _kernel_arrays(planes, centres, normal_covs)
     w = np.ones(len(dd))
 
     def refit(r: float) -> tuple[np.ndarray, np.ndarray] | None:
@@ -80,10 +77,7 @@ def covariance_at(
     The normal matrix at the fitted axis, its robust weights kept: not a refit, the estimate
     stays and only its noise model changes (`pipeline`: the lines' bias from the radius').
     """
-    P = np.asarray(planes, float)
-    nrm = np.linalg.norm(P[:, :3], axis=1)
-    N, dd = np.ascontiguousarray(P[:, :3] / nrm[:, None]), np.ascontiguousarray(P[:, 3] / nrm)
-    C, S = np.ascontiguousarray(centres, float), np.ascontiguousarray(normal_covs, float)
+    N, dd, C, S = _kernel_arrays(planes, centres, normal_covs)
     w = np.ascontiguousarray(axis.weights, float)
     try:
         _, _, _, e, H = refine_axis(
@@ -96,6 +90,16 @@ def covariance_at(
     u = axis.direction
     cov = axis_covariance(cov_theta, axis.point, u, perpendicular_basis(u), axis.reference)
     return replace(axis, cov=0.5 * (cov + cov.T), chi2=float(np.sum(e * e)))
+
+
+def _kernel_arrays(
+    planes: np.ndarray, centres: np.ndarray, normal_covs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(unit normals, offsets, centres, normal covariances) as `refine_axis` takes them."""
+    P = np.asarray(planes, float)
+    nrm = np.linalg.norm(P[:, :3], axis=1)
+    N, dd = np.ascontiguousarray(P[:, :3] / nrm[:, None]), np.ascontiguousarray(P[:, 3] / nrm)
+    return N, dd, np.ascontiguousarray(centres, float), np.ascontiguousarray(normal_covs, float)
 
 
 def with_radius_uncertainty(
