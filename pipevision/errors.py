@@ -98,6 +98,18 @@ class OutputError(PipevisionError):
 
 def check_positive(name: str, value: float, hint: str = "") -> None:
     """ConfigError unless `value` is a finite number > 0; `name` says whose value it is."""
+    if not _number(name, value, hint) > 0:
+        raise ConfigError(f"{name} must be a finite number > 0, got {value!r}{hint}")
+
+
+def check_non_negative(name: str, value: float, hint: str = "") -> None:
+    """ConfigError unless `value` is a finite number >= 0 (0: a setting turned off)."""
+    if not _number(name, value, hint) >= 0:
+        raise ConfigError(f"{name} must be a finite number >= 0, got {value!r}{hint}")
+
+
+def _number(name: str, value: float, hint: str) -> float:
+    """`value` as a float, NaN when it is no finite number; ConfigError for a text or a bool."""
     if isinstance(value, (str, bytes, bool)):  # float("0.05") works, and fails deep inside later
         raise ConfigError(
             f"{name} must be a number, got the {type(value).__name__} {value!r}{hint}"
@@ -105,9 +117,8 @@ def check_positive(name: str, value: float, hint: str = "") -> None:
     try:
         x = float(value)
     except (TypeError, ValueError):
-        x = math.nan
-    if not (math.isfinite(x) and x > 0):
-        raise ConfigError(f"{name} must be a finite number > 0, got {value!r}{hint}")
+        return math.nan
+    return x if math.isfinite(x) else math.nan
 
 
 def check_count(name: str, value: int) -> None:

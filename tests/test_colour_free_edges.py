@@ -73,6 +73,22 @@ def test_bad_shape_settings_are_config_errors(field):
         ShapeRoiConfig(**{field: -1})
 
 
+@pytest.mark.parametrize("value", [-0.5, float("nan"), "0.25"])
+@pytest.mark.parametrize("field", ["rim_onset", "rim_reach_px"])
+def test_bad_rim_settings_are_config_errors(field, value):
+    """A negative rim setting would turn the test off without a word; a NaN or a text too."""
+    from pipevision.vision.edges.types import EdgeConfig
+
+    with pytest.raises(ConfigError, match=f"edges.{field}"):
+        EdgeConfig(**{field: value})
+
+
+@pytest.mark.parametrize("value", [-1.0, float("inf")])
+def test_a_bad_bias_radius_factor_is_a_config_error(value):
+    with pytest.raises(ConfigError, match="edge_bias_radius_factor must be a finite number >= 0"):
+        PipelineConfig(edge_bias_radius_factor=value)
+
+
 # -- rendered scenes -------------------------------------------------------------------------
 
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 from pipevision.dataclass_yaml import check_nested_configs
-from pipevision.errors import ConfigError, check_positive
+from pipevision.errors import ConfigError, check_non_negative, check_positive
 from pipevision.pipe_spec import PIPE_RADIUS_M
 from pipevision.vision.image.detect2d import Detect2DConfig
 from pipevision.vision.line_tracking import LineTrackingConfig
@@ -75,5 +75,8 @@ class PipelineConfig:
         check_positive("PipelineConfig.line_sigma_px", self.line_sigma_px)
         check_positive("PipelineConfig.max_axis_rms_m", self.max_axis_rms_m)
         check_positive("PipelineConfig.end_consistency_sigma", self.end_consistency_sigma)
+        check_non_negative(
+            "PipelineConfig.edge_bias_radius_factor", self.edge_bias_radius_factor, " (0: off)"
+        )
         if self.port_radius_sigma_m is not None:
             check_positive("PipelineConfig.port_radius_sigma_m", self.port_radius_sigma_m)

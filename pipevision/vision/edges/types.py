@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipevision.errors import check_non_negative
+
 
 @dataclass(frozen=True)
 class Line2D:
@@ -87,6 +89,11 @@ class EdgeConfig:
     # (`pipevision.vision.edges.rim`; 0: off, the colour path; the height ROI's shape.edge_rim)
     rim_onset: float = 0.0
     rim_reach_px: float = 3.0
+
+    def __post_init__(self) -> None:
+        """Check the rim test's settings (negative ones would silently turn it off)."""
+        check_non_negative("edges.rim_onset", self.rim_onset, " (0: off)")
+        check_non_negative("edges.rim_reach_px", self.rim_reach_px)
 
 
 @dataclass(frozen=True)

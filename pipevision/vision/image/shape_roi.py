@@ -32,7 +32,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from pipevision.errors import ConfigError
+from pipevision.errors import ConfigError, check_non_negative
 from pipevision.stereo import Rectification, StereoRig
 from pipevision.vision.edges.band_search import PredictedLines
 
@@ -88,8 +88,7 @@ class ShapeRoiConfig:
             raise ConfigError(f"shape.block_px must be odd and positive, got {self.block_px}")
         if self.retry_width_px and self.retry_width_px < 64:
             raise ConfigError(f"shape.retry_width_px must be 0 or >= 64, got {self.retry_width_px}")
-        if self.edge_rim < 0.0:
-            raise ConfigError(f"shape.edge_rim must be >= 0, got {self.edge_rim}")
+        check_non_negative("shape.edge_rim", self.edge_rim, " (0: off)")
         if not 0.0 <= self.min_height_m < self.max_height_m:
             raise ConfigError(
                 f"shape heights must satisfy 0 <= min_height_m < max_height_m, got "
