@@ -21,9 +21,8 @@ from pipevision.vision.edges import band_terminals as bt
 from pipevision.vision.edges import kernels as kern
 from pipevision.vision.edges.band_search import PredictedLines
 from pipevision.vision.edges.limbs import roi_points
-from pipevision.vision.edges.line_geometry import angle_between_lines_deg
 from pipevision.vision.edges.profiles import SearchFrame, distort_px, settings_of
-from pipevision.vision.edges.types import EdgeConfig
+from pipevision.vision.edges.types import EdgeConfig, angle_between_lines_deg
 from pipevision.vision.image.detect2d import PipeDetector2D
 from pipevision.vision.pose.true_lines import axis_in_camera, true_limb_lines
 

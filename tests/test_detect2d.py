@@ -12,7 +12,7 @@ from conftest import make_scene
 from pipevision.errors import ImageError
 from pipevision.sim.render.renderer import Renderer
 from pipevision.transforms import invert_T
-from pipevision.vision.edges.line_geometry import terminal_point
+from pipevision.vision.edges.types import terminal_point
 from pipevision.vision.image.detect2d import Detect2DConfig, PipeDetector2D, StereoDetector2D
 from pipevision.vision.image.roi import RoiConfig
 from pipevision.vision.pose.true_lines import (

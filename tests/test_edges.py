@@ -7,8 +7,8 @@ import pytest
 
 from pipevision.camera import CameraModel, line_through_points
 from pipevision.vision.edges.find import fit_line_robust, undistortion_table
-from pipevision.vision.edges.line_geometry import split_upper_lower, terminal_point
 from pipevision.vision.edges.profiles import distort_px
+from pipevision.vision.edges.types import split_upper_lower, terminal_point
 from pipevision.vision.image.detect2d import PipeDetector2D
 from pipevision.vision.pose.true_lines import line_errors
 

@@ -32,11 +32,10 @@ ALLOWED = {
     # len() of an endless source: Python's protocol for "no length" is TypeError
     ("sim/render/render_source.py", "__len__", "TypeError"),
     # the abstract methods of the line filters' base class
-    ("vision/edges/line_filters.py", "_ahead", "NotImplementedError"),
     ("vision/edges/line_filters.py", "_correct", "NotImplementedError"),
     ("vision/edges/line_filters.py", "_predict", "NotImplementedError"),
     ("vision/edges/line_filters.py", "_start", "NotImplementedError"),
-    ("vision/edges/line_filters.py", "state", "NotImplementedError"),
+    ("vision/edges/line_filters.py", "_state_rates", "NotImplementedError"),
     # json.dumps' `default` hook: TypeError is its protocol for "cannot encode" (json_line
     # catches it and takes the plain_json path)
     ("io/results.py", "_as_json", "TypeError"),

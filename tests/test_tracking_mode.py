@@ -18,7 +18,7 @@ from pipevision.vision.edges.line_filters import (
     KalmanLineTracker,
     theta_rho_to_line,
 )
-from pipevision.vision.edges.line_geometry import angle_between_lines_deg
+from pipevision.vision.edges.types import angle_between_lines_deg
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.line_tracking import LineTrackingConfig
 from pipevision.vision.pipeline import Pipeline, PipelineConfig

@@ -10,7 +10,7 @@ from conftest import make_scene
 from pipevision.camera import back_project_line, line_distance
 from pipevision.sim.render.renderer import Renderer
 from pipevision.transforms import invert_T
-from pipevision.vision.edges.line_geometry import (
+from pipevision.vision.edges.types import (
     angle_between_lines_deg,
     split_upper_lower,
     terminal_point,

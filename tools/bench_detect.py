@@ -32,7 +32,7 @@ from pipevision.robot import RobotModel  # noqa: E402
 from pipevision.sim.render.renderer import Renderer  # noqa: E402
 from pipevision.sim.render.scenario import ScenarioConfig, random_scene  # noqa: E402
 from pipevision.transforms import invert_T  # noqa: E402
-from pipevision.vision.edges.line_geometry import terminal_point  # noqa: E402
+from pipevision.vision.edges.types import terminal_point  # noqa: E402
 from pipevision.vision.image.detect2d import StereoDetector2D  # noqa: E402
 from pipevision.vision.pose.true_lines import (  # noqa: E402
     axis_in_camera,

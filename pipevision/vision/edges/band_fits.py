@@ -106,8 +106,7 @@ def solve_quadratic(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[np.nda
     x2 = z2 / L22
     x1 = (z1 - L21 * x2) / L11
     x0 = (z0 - L10 * x1 - L20 * x2) / L00
-    sol = (x0, x1, x2)
-    return np.array([sol[0] / (sc * sc), sol[1] / sc, sol[2]]), True
+    return np.array([x0 / (sc * sc), x1 / sc, x2]), True
 
 
 @numba.njit(cache=True, nogil=True)
@@ -285,9 +284,8 @@ def track_limbs(
             limbs[j].copy(), n_in, n_try, need, (2.0, 1.0), True, s)  # fmt: skip
         code, inl, e, inf = Outcome.FEW_EDGES.value, np.zeros((0, 2)), np.zeros((2, 2)), np.zeros(3)
         if found and refine:  # a wide first band: one more narrow pass around the fit
-            halves = np.array([s.final_px])
             code, n_keep, fitted, inl, e, inf = refine_limb(
-                im, stations[j], n_in, fitted, halves, n_try, s.min_points, s
+                im, stations[j], n_in, fitted, np.array([s.final_px]), n_try, s.min_points, s
             )
         elif found:
             code, inl, e, inf = limb_stats(pts, strength, fitted, s)

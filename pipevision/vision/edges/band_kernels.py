@@ -141,10 +141,7 @@ def mask_points(mask: np.ndarray, lut: np.ndarray, most: int) -> np.ndarray:
     Row by row as np.nonzero orders them; step = max(1, count // most) (`limbs.roi_points`).
     """
     h, w = mask.shape
-    count = 0
-    for v in range(h):
-        for u in range(w):
-            count += mask[v, u]
+    count = mask.sum()
     step = max(1, count // most)
     out = np.empty(((count + step - 1) // step, 2))
     idx = 0
@@ -209,14 +206,8 @@ def axis_frame(limbs: np.ndarray, pts: np.ndarray) -> tuple[bool, np.ndarray, np
         c += pts[i]
     c /= pts.shape[0]
     off = mid[0] * c[0] + mid[1] * c[1] + mid[2]
-    oa[0], oa[1], oa[2], oa[3], oa[4], oa[5] = (
-        c[0] - off * mid[0],
-        c[1] - off * mid[1],
-        t[0],
-        t[1],
-        -t[1],
-        t[0],
-    )
+    oa[0], oa[1] = c[0] - off * mid[0], c[1] - off * mid[1]
+    oa[2], oa[3], oa[4], oa[5] = t[0], t[1], -t[1], t[0]
     for j in range(2):
         ln = limbs[j]
         den = ln[0] * oa[4] + ln[1] * oa[5]

@@ -88,16 +88,9 @@ def band_box(
 ) -> tuple[int, int, int, int] | None:
     """(x0, y0, x1, y1) at ROI resolution of the predicted pipe with its bands, or None.
 
-    Args:
-        pred: the predicted lines.
-        camera: the full-resolution camera.
-        roi_size: (width, height) of the ROI-resolution image [px].
-        cfg: band settings.
-        reach_px: how far beyond an end the terminal search looks [px].
-
-    Returns:
-        The box (clipped to the image; x1, y1 exclusive), or None when the prediction is
-        degenerate or leaves the image.
+    The box is clipped to the image of `roi_size` (width, height) [ROI px]; x1, y1 exclusive;
+    it reaches `reach_px` beyond the ends (the terminal search's). None: the prediction is
+    degenerate or leaves the image.
     """
     if pred.axis is None:
         return None
@@ -114,11 +107,8 @@ def band_box(
     x0, y0 = math.floor(lo_uv[0]) - 2, math.floor(lo_uv[1]) - 2
     x1, y1 = math.ceil(hi_uv[0]) + 3, math.ceil(hi_uv[1]) + 3
     x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
-    if x1 - x0 < 4 or y1 - y0 < 4:
-        return None
-    # the predicted pipe's middle must be in the image
-    if not (0 <= mid[0] < w and 0 <= mid[1] < h):
-        return None
+    if x1 - x0 < 4 or y1 - y0 < 4 or not (0 <= mid[0] < w and 0 <= mid[1] < h):
+        return None  # too small, or the predicted pipe's middle is not in the image
     return x0, y0, x1, y1
 
 
@@ -132,16 +122,8 @@ def search_bands(
 ) -> EdgeResult:
     """The pipe's lines near their prediction (module docstring), or why they were not found.
 
-    Args:
-        frame: the image searched; its ROI is that of the band box only (zero elsewhere).
-        pred: the predicted lines.
-        box: the band box (x0, y0, x1, y1) at ROI resolution (`band_box`).
-        lut: the undistortion table of the ROI resolution (`undistortion_table`).
-        edge_cfg: the edge stage's settings (passes, gradients, pair test, terminals).
-        cfg: band settings.
-
-    Returns:
-        An `EdgeResult` (blob index 0 when found).
+    `frame`'s ROI is that of the band `box` only (`band_box`), `lut` the undistortion table
+    of the ROI resolution (`undistortion_table`). The `EdgeResult` has blob index 0 when found.
     """
     if pred.axis is None:
         return EdgeResult(None, "prediction: the limbs are not near parallel", -1)

@@ -84,23 +84,20 @@ def _end_checks(im: Image, oa: np.ndarray, s_mid: float, half: float, s: Setting
 
 @numba.njit(cache=True, nogil=True)
 def _outline(
-    im: Image, oa: np.ndarray, st_s: np.ndarray, s_mid: float, half: float, a_fit: np.ndarray,
-    mean_abs: float, halves: np.ndarray, weakest: float, s: Settings,
+    im: Image, oa: np.ndarray, st_s: np.ndarray, centres: np.ndarray, normals: np.ndarray,
+    s_mid: float, half: float, a_fit: np.ndarray, mean_abs: float, halves: np.ndarray,
+    weakest: float, s: Settings,
 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Passes around the outline estimate a_fit (S,), the robust quadratic, the apex tangent.
 
-    `st_s` (S,) are the stations across the pipe, `s_mid` and `half` its middle and half
+    `st_s` (S,) are the stations across the pipe (`centres` (S, 2) at the end, their
+    profiles along `normals`, -t_out), `s_mid` and `half` its middle and half
     width there; `halves` the passes' half-lengths [px]; `mean_abs` the background gradient
     the end must stand above (0: no such test), `weakest` the least strength. Returns the
     outcome, the line (3,), its ends (2, 2) and (n_inliers, rms [px], strength).
     """
     o, t, m, a_end = oa[0:2], oa[2:4], oa[4:6], oa[6]
     line, ends, info = np.zeros(3), np.zeros((2, 2)), np.zeros(3)
-    S = st_s.shape[0]
-    centres, normals = np.empty((S, 2)), np.empty((S, 2))
-    for i in range(S):  # the stations at the end, their profiles along -t_out
-        for c in range(2):
-            centres[i, c], normals[i, c] = o[c] + a_end * t[c] + st_s[i] * m[c], -t[c]
     fit = a_fit.copy()
     step = s.sample_step_px
     coef = np.zeros(3)
@@ -165,15 +162,15 @@ def _end(
     if code != Outcome.FOUND:
         return code, np.zeros(3), np.zeros((2, 2)), np.zeros(3)
     S = st_s.shape[0]
-    if band_px > 0:
-        halves = np.array([band_px])
-        return _outline(im, oa, st_s, s_mid, half, np.full(S, a_end), 0.0, halves, weakest, s)
-    step = s.sample_step_px
-    reach = max(s.terminal_search_px, s.terminal_search_width * 2.0 * half)
     centres, normals = np.empty((S, 2)), np.empty((S, 2))
     for i in range(S):  # the stations at the end, their profiles along -t_out
         for c in range(2):
             centres[i, c], normals[i, c] = o[c] + a_end * t[c] + st_s[i] * m[c], -t[c]
+    at = (st_s, centres, normals, s_mid, half)
+    if band_px > 0:
+        return _outline(im, oa, *at, np.full(S, a_end), 0.0, np.array([band_px]), weakest, s)
+    step = s.sample_step_px
+    reach = max(s.terminal_search_px, s.terminal_search_width * 2.0 * half)
     k = arange(-reach - 2 * step, s.inner_px + 2 * step + 1e-9, step)
     vals, g, valid = profiles(im, centres, normals, np.zeros(S), k)
     n_valid = valid.sum()
@@ -195,7 +192,7 @@ def _end(
     mean_abs = np.median(G[0].astype(np.float64))  # the background the end must stand above
     a_fit = np.full(S, a_end - t0[0])
     halves = np.array([s.refine_px, s.final_px])
-    return _outline(im, oa, st_s, s_mid, half, a_fit, mean_abs, halves, weakest, s)
+    return _outline(im, oa, *at, a_fit, mean_abs, halves, weakest, s)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -8,7 +8,7 @@ signed with the pipe on their positive side. Per candidate ROI blob, best first:
    image through the lens model (`pipevision.vision.edges.profiles`); the innermost strong material
    edge of the summed profiles, then two narrow per-profile passes and a Tukey line fit.
 3. The two limbs checked against each other (near parallel, enclosing a pipe), split into
-   upper and lower (`pipevision.vision.edges.line_geometry.split_upper_lower`).
+   upper and lower (`pipevision.vision.edges.types.split_upper_lower`).
 4. Terminals at the ends that are neither at the border nor next to the arm: the apex tangent
    of the end cap's outline (`pair_limbs`, compiled in `band_terminals`).
 
@@ -32,13 +32,16 @@ from pipevision.vision.edges.limbs import (
     hull_points,
     roi_points,
 )
-from pipevision.vision.edges.line_geometry import (
+from pipevision.vision.edges.profiles import SearchFrame, settings_of, undistortion_table
+from pipevision.vision.edges.types import (
+    EdgeConfig,
+    EdgeResult,
+    Line2D,
+    PipeLines,
     angle_between_lines_deg,
     canonical_axis_direction,
     split_upper_lower,
 )
-from pipevision.vision.edges.profiles import SearchFrame, settings_of, undistortion_table
-from pipevision.vision.edges.types import EdgeConfig, EdgeResult, Line2D, PipeLines
 
 __all__ = [
     "EdgeConfig",

@@ -35,8 +35,7 @@ def profile_map(
     model [px]; the others are interpolated by the quadratic through them (Lagrange weights
     in the sample index). A profile is in the image when all its samples are.
     """
-    n = ends_px.shape[0]
-    K = n_samples
+    n, K = ends_px.shape[0], n_samples
     j0, j1, j2 = 0.0, (K - 1) / 2.0, K - 1.0
     basis = np.empty((3, K))
     for k in range(K):
@@ -223,19 +222,12 @@ def smooth_across(g: np.ndarray, valid: np.ndarray) -> np.ndarray:
     out = np.empty((n, G), np.float64)
     for i in range(n):
         wi = 1.0 if valid[i] else 0.0
-        wl = 1.0 if i > 0 and valid[i - 1] else 0.0
-        wr = 1.0 if i < n - 1 and valid[i + 1] else 0.0
+        wl = i > 0 and valid[i - 1]
+        wr = i < n - 1 and valid[i + 1]
         den = 2.0 * wi + wl + wr
         for j in range(G):
-            if den > 0:
-                num = 2.0 * g[i, j] * wi
-                if wl > 0:
-                    num += g[i - 1, j]
-                if wr > 0:
-                    num += g[i + 1, j]
-                out[i, j] = num / max(den, 1e-9)
-            else:
-                out[i, j] = g[i, j]
+            num = 2.0 * g[i, j] * wi + (g[i - 1, j] if wl else 0.0) + (g[i + 1, j] if wr else 0.0)
+            out[i, j] = num / den if den > 0 else g[i, j]
     return out
 
 

@@ -107,36 +107,10 @@ def fit_limb(
         line = np.array([n_in[0], n_in[1], -n_in @ (x0 + mid * n_in)])
     if line[:2] @ n_in < 0:
         line = -line
-    return refine_limb(frame, centres, n_in, line, (cfg.refine_px, cfg.final_px), n_try, cfg)
-
-
-def refine_limb(
-    frame: SearchFrame,
-    centres: np.ndarray,
-    n_in: np.ndarray,
-    line: np.ndarray,
-    halves_px: tuple[float, ...],
-    n_try: int,
-    cfg: EdgeConfig,
-) -> tuple[Line2D | None, str]:
-    """Per-profile passes around a limb line, each followed by a Tukey line fit.
-
-    Args:
-        frame: the image searched.
-        centres: (N, 2) profile stations near the limb (undistorted px).
-        n_in: (2,) unit normal towards the pipe.
-        line: (3,) the current line (pipe on its positive side); each profile is centred on it.
-        halves_px: half-lengths of the passes [px], widest first.
-        n_try: the profiles tried (the coverage test's denominator).
-        cfg: edge settings.
-
-    Returns:
-        The fitted `Line2D`, or None and why not (`band_fits.refine_limb`).
-    """
+    # the narrow passes around it (`band_fits.refine_limb`)
     found = bf.refine_limb(
-        frame.image, np.ascontiguousarray(centres, dtype=float), np.asarray(n_in, float),
-        np.asarray(line, float), np.array(halves_px, float), n_try, cfg.min_points,
-        settings_of(cfg),
+        frame.image, np.ascontiguousarray(centres, dtype=float), np.asarray(n_in, float), line,
+        np.array((cfg.refine_px, cfg.final_px)), n_try, cfg.min_points, settings_of(cfg),
     )  # fmt: skip
     return limb_of(*found, n_try)
 

@@ -84,7 +84,11 @@ class TrackedLine:
 
 
 class _LineTrack:
-    """Shared life cycle of a line track; subclasses filter (theta, rho)."""
+    """Shared life cycle of a line track; subclasses filter (theta, rho).
+
+    `cfg`: gates, gains, noise levels and life counters; `ref_uv` (2,): the reference pixel
+    of rho (the image centre) [px].
+    """
 
     def __init__(self, cfg: LineTrackerConfig | None = None, ref_uv=(0.0, 0.0)) -> None:
         self.cfg = cfg or LineTrackerConfig()
@@ -101,24 +105,21 @@ class _LineTrack:
         accepted = False
         if self.active:
             self._predict(dt)
-        if line is not None:
-            z = np.array(line_to_theta_rho(line, self.ref_uv))
-            if not self.active:
-                self._start(z)
-                self.active, self.hits, self.misses, accepted = True, 1, 0, True
-            elif self._gate(z):
-                self._correct(z, dt)
-                self.hits += 1
-                self.misses = 0
-                accepted = True
+        z = None if line is None else np.array(line_to_theta_rho(line, self.ref_uv))
+        if z is not None and not self.active:
+            self._start(z)
+            self.active, self.hits, self.misses, accepted = True, 1, 0, True
+        elif z is not None and self._gate(z):
+            self._correct(z, dt)
+            self.hits, self.misses, accepted = self.hits + 1, 0, True
         if self.active and not accepted:
             self.misses += 1
             confirmed = self.hits >= cfg.n_confirm
             if not confirmed or self.misses > cfg.max_coast:
                 self.active = False
                 status = "lost"
-                if line is not None:  # a line that failed the gate of a dead track starts anew
-                    self._start(np.array(line_to_theta_rho(line, self.ref_uv)))
+                if z is not None:  # a line that failed the gate of a dead track starts anew
+                    self._start(z)
                     self.active, self.hits, self.misses, accepted = True, 1, 0, True
                     status = "tentative" if cfg.n_confirm > 1 else "confirmed"
                 return self._out(status, accepted)
@@ -131,11 +132,8 @@ class _LineTrack:
         """(3,) the line predicted dt [s] ahead (the state is not changed); None without a track."""
         if not self.active:
             return None
-        th, rho = self._ahead(dt)
-        return theta_rho_to_line(float(wrap_pi(th)), rho, self.ref_uv)
-
-    def _ahead(self, dt: float) -> tuple[float, float]:
-        raise NotImplementedError
+        (th, rho), (d_th, d_rho) = self._state_rates()
+        return theta_rho_to_line(float(wrap_pi(th + d_th * dt)), rho + d_rho * dt, self.ref_uv)
 
     def _out(self, status: str, accepted: bool) -> TrackedLine:
         th, rho = self.state
@@ -144,14 +142,19 @@ class _LineTrack:
 
     def _fixed_gate(self, z: np.ndarray) -> bool:
         th, rho = self.state
-        d_th = abs(float(wrap_pi(z[0] - th)))
-        return (
-            d_th <= np.radians(self.cfg.gate_theta_deg) and abs(z[1] - rho) <= self.cfg.gate_rho_px
-        )
+        gate_th, gate_rho = np.radians(self.cfg.gate_theta_deg), self.cfg.gate_rho_px
+        return abs(float(wrap_pi(z[0] - th))) <= gate_th and abs(z[1] - rho) <= gate_rho
 
     @property
     def state(self) -> tuple[float, float]:
         """(theta [rad], rho [px]) of the current estimate."""
+        return self._state_rates()[0]
+
+    def _gate(self, z: np.ndarray) -> bool:
+        return self._fixed_gate(z)
+
+    # a filter's own: its estimate and rates, its start, prediction and correction
+    def _state_rates(self) -> tuple[tuple[float, float], tuple[float, float]]:
         raise NotImplementedError
 
     def _start(self, z: np.ndarray) -> None:
@@ -160,37 +163,25 @@ class _LineTrack:
     def _predict(self, dt: float) -> None:
         raise NotImplementedError
 
-    def _gate(self, z: np.ndarray) -> bool:
-        return self._fixed_gate(z)
-
     def _correct(self, z: np.ndarray, dt: float) -> None:
         raise NotImplementedError
 
 
 class AlphaBetaLineTracker(_LineTrack):
-    """MARIS' alpha-beta filter on (theta, rho) and their rates, with the wrap-around handled.
-
-    Args:
-        cfg: gains, gates and life counters.
-        ref_uv: (2,) reference pixel of rho (the image centre) [px].
-    """
+    """MARIS' alpha-beta filter on (theta, rho) and their rates, with the wrap-around handled."""
 
     def __init__(self, cfg: LineTrackerConfig | None = None, ref_uv=(0.0, 0.0)) -> None:
         super().__init__(cfg, ref_uv)
         self.x = np.zeros(2)  # (theta, rho)
         self.v = np.zeros(2)  # their rates [rad/s, px/s]
 
-    @property
-    def state(self) -> tuple[float, float]:
-        """(theta [rad], rho [px]) of the current estimate."""
-        return float(self.x[0]), float(self.x[1])
+    def _state_rates(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        (th, rho), (d_th, d_rho) = self.x.tolist(), self.v.tolist()
+        return (th, rho), (d_th, d_rho)
 
     def _start(self, z: np.ndarray) -> None:
         self.x = z.copy()
         self.v = np.zeros(2)
-
-    def _ahead(self, dt: float) -> tuple[float, float]:
-        return float(self.x[0] + self.v[0] * dt), float(self.x[1] + self.v[1] * dt)
 
     def _predict(self, dt: float) -> None:
         self.x = self.x + self.v * dt
@@ -205,12 +196,7 @@ class AlphaBetaLineTracker(_LineTrack):
 
 
 class KalmanLineTracker(_LineTrack):
-    """Constant-velocity Kalman filter (filterpy) on (theta, rho) with a Mahalanobis gate.
-
-    Args:
-        cfg: noise levels, gates and life counters.
-        ref_uv: (2,) reference pixel of rho (the image centre) [px].
-    """
+    """Constant-velocity Kalman filter (filterpy) on (theta, rho) with a Mahalanobis gate."""
 
     def __init__(self, cfg: LineTrackerConfig | None = None, ref_uv=(0.0, 0.0)) -> None:
         super().__init__(cfg, ref_uv)
@@ -222,34 +208,22 @@ class KalmanLineTracker(_LineTrack):
         kf.R = np.diag([np.radians(c.sigma_theta_deg) ** 2, c.sigma_rho_px**2])
         self.kf = kf
 
-    @property
-    def state(self) -> tuple[float, float]:
-        """(theta [rad], rho [px]) of the current estimate."""
-        return float(self.kf.x[0, 0]), float(self.kf.x[2, 0])
+    def _state_rates(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        th, d_th, rho, d_rho = self.kf.x[:, 0].tolist()
+        return (th, rho), (d_th, d_rho)
 
     def _start(self, z: np.ndarray) -> None:
         kf = self.kf
         kf.x = np.array([[z[0]], [0.0], [z[1]], [0.0]])
-        c = self.cfg
-        kf.P = np.diag(
-            [np.radians(c.sigma_theta_deg) ** 2, np.radians(10.0) ** 2, c.sigma_rho_px**2, 100.0**2]
-        )
-
-    def _ahead(self, dt: float) -> tuple[float, float]:
-        x = self.kf.x[:, 0]
-        return float(x[0] + x[1] * dt), float(x[2] + x[3] * dt)
+        # the measurement's variances on theta and rho, wide ones on their rates
+        kf.P = np.diag([kf.R[0, 0], np.radians(10.0) ** 2, kf.R[1, 1], 100.0**2])
 
     def _predict(self, dt: float) -> None:
         kf, c = self.kf, self.cfg
         F1 = np.array([[1.0, dt], [0.0, 1.0]])
         kf.F = np.kron(np.eye(2), F1)
         q1 = np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
-        kf.Q = np.block(
-            [
-                [q1 * np.radians(c.accel_theta_deg) ** 2, np.zeros((2, 2))],
-                [np.zeros((2, 2)), q1 * c.accel_rho_px**2],
-            ]
-        )
+        kf.Q = np.kron(np.diag([np.radians(c.accel_theta_deg) ** 2, c.accel_rho_px**2]), q1)
         kf.predict()
         kf.x[0, 0] = wrap_pi(kf.x[0, 0])
 
@@ -300,17 +274,13 @@ class PipeLinesTracker:
         out = {"upper": self.tracks["upper"].update(up, dt)}
         out["lower"] = self.tracks["lower"].update(lo, dt)
         ta, tb = self.tracks["end_a"], self.tracks["end_b"]
-        za = zb = None
-        if len(terms) == 1:
-            za, zb = (
-                (terms[0], None)
-                if self._cost(ta, terms[0]) <= self._cost(tb, terms[0])
-                else (None, terms[0])
-            )
-        elif len(terms) >= 2:
-            keep = self._cost(ta, terms[0]) + self._cost(tb, terms[1])
-            swap = self._cost(ta, terms[1]) + self._cost(tb, terms[0])
-            za, zb = (terms[0], terms[1]) if keep <= swap else (terms[1], terms[0])
+        pair = (*terms, None, None)[:2]  # the strongest two, kept or swapped: the cheaper
+
+        def cost(z: tuple[np.ndarray | None, ...]) -> float:
+            pairs = zip((ta, tb), z, strict=True)
+            return sum(self._cost(tr, ln) for tr, ln in pairs if ln is not None)
+
+        za, zb = min((pair, pair[::-1]), key=cost)
         out["end_a"] = ta.update(za, dt)
         out["end_b"] = tb.update(zb, dt)
         return out

@@ -19,20 +19,23 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
+from pipevision import lens_kernel
 from pipevision.camera import CameraModel
 from pipevision.jit_cache import note_compiling
+from pipevision.vision.edges import band_fits as bf
 from pipevision.vision.edges import band_kernels as bk
+from pipevision.vision.edges import band_terminals as bt
 from pipevision.vision.edges import kernels as kern
+from pipevision.vision.edges import rim
 from pipevision.vision.edges.types import EdgeConfig
 
 _NO_ARM = np.zeros((1, 1), bool)
 
 
-@lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=8)
 def undistortion_table(camera: CameraModel, scale: float) -> np.ndarray:
     """(h, w, 2) float32 undistorted full-resolution pixels of each pixel of a scaled image.
 
@@ -47,7 +50,7 @@ def undistortion_table(camera: CameraModel, scale: float) -> np.ndarray:
     return uv
 
 
-@lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=8)
 def lens_of(camera: CameraModel) -> bk.Lens:
     """The camera's pinhole and distortion as the kernels take them."""
     D = np.array(camera.D, float)  # a writable copy: one compiled signature
@@ -55,7 +58,7 @@ def lens_of(camera: CameraModel) -> bk.Lens:
     return bk.Lens(camera.fx, camera.fy, camera.cx, camera.cy, D, fisheye)
 
 
-@lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=8)
 def settings_of(cfg: EdgeConfig) -> bk.Settings:
     """The fields of `cfg` the compiled stages read, by name."""
     values = (getattr(cfg, name) for name in bk.Settings._fields)
@@ -104,11 +107,6 @@ def offsets_of(window: tuple[float, float], step: float) -> np.ndarray:
 
 def kernel_sources() -> list[str]:
     """The edge stage's modules whose kernels numba caches (each has its own cache index)."""
-    from pipevision import lens_kernel
-    from pipevision.vision.edges import band_fits as bf
-    from pipevision.vision.edges import band_terminals as bt
-    from pipevision.vision.edges import rim
-
     return [m.__file__ for m in (bf, bt, bk, kern, rim, lens_kernel) if m.__file__]
 
 
@@ -121,9 +119,7 @@ def warm_up() -> None:
     numba invalidates a cached kernel only when its own file changes: after editing one the
     older caches of the others are stale (`make numba-caches` drops them).
     """
-    from pipevision.vision.edges import band_fits as bf
-    from pipevision.vision.edges import band_terminals as bt
-    from pipevision.vision.edges.find import _fractions
+    from pipevision.vision.edges.find import _fractions  # (find imports this module)
 
     note_compiling(kernel_sources(), "edge kernels")
 

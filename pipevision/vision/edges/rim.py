@@ -19,23 +19,18 @@ import numpy as np
 
 
 @numba.njit(cache=True, nogil=True)
-def _brightening(vals: np.ndarray, i: int, j: int) -> float:
-    """The brightness change into the pipe at gradient sample j of profile i (smoothed)."""
-    d = 0.0
-    for c in range(3):
-        hi = 0.25 * vals[i, j + 2, c] + 0.5 * vals[i, j + 3, c] + 0.25 * vals[i, j + 4, c]
-        lo = 0.25 * vals[i, j, c] + 0.5 * vals[i, j + 1, c] + 0.25 * vals[i, j + 2, c]
-        d += hi - lo
-    return d
-
-
-@numba.njit(cache=True, nogil=True)
 def _brightness(vals: np.ndarray, i: int, m: int) -> float:
     """The channel sum of profile i at sample m, smoothed [1, 2, 1] / 4 along the profile."""
     d = 0.0
     for c in range(3):
         d += 0.25 * vals[i, m - 1, c] + 0.5 * vals[i, m, c] + 0.25 * vals[i, m + 1, c]
     return d
+
+
+@numba.njit(cache=True, nogil=True)
+def _brightening(vals: np.ndarray, i: int, j: int) -> float:
+    """The brightness change into the pipe at gradient sample j of profile i (smoothed)."""
+    return _brightness(vals, i, j + 3) - _brightness(vals, i, j + 1)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -29,7 +29,7 @@ import numpy.typing as npt
 from pipevision.camera import line_distance, normalize_line
 from pipevision.errors import ArgumentError, DegenerateGeometry
 from pipevision.transforms import cross3
-from pipevision.vision.edges.line_geometry import angle_between_lines_deg, split_upper_lower
+from pipevision.vision.edges.types import angle_between_lines_deg, split_upper_lower
 
 
 def _unit(v: np.ndarray, what: str) -> np.ndarray:
