@@ -20,7 +20,7 @@ from pipevision.vision.edges import kernels as kern
 from pipevision.vision.edges.rim import rim_onset
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.image.detect2d import Detect2DConfig
-from pipevision.vision.image.shape_roi import ShapeRoiConfig
+from pipevision.vision.image.shape_roi import ShapeRoiConfig, ShapeRoiFinder
 from pipevision.vision.pipeline import Pipeline, PipelineConfig
 from pipevision.vision.pose.true_lines import true_limb_lines
 
@@ -67,10 +67,18 @@ def test_the_colour_path_has_no_rim_test():
     assert ShapeRoiConfig().edge_rim > 0.0
 
 
-@pytest.mark.parametrize("field", ["edge_rim", "retry_width_px"])
+@pytest.mark.parametrize(
+    "field", ["edge_rim", "retry_width_px", "retry_min_area_px", "retry_margin_px"]
+)
 def test_bad_shape_settings_are_config_errors(field):
     with pytest.raises(ConfigError, match=field):
         ShapeRoiConfig(**{field: -1})
+
+
+@pytest.mark.parametrize("field", ["retry_min_area_px", "retry_margin_px"])
+def test_a_fractional_retry_setting_is_a_config_error(field):
+    with pytest.raises(ConfigError, match=field):
+        ShapeRoiConfig(**{field: 1.5})
 
 
 @pytest.mark.parametrize("value", [-0.5, float("nan"), "0.25"])
@@ -130,15 +138,47 @@ def test_a_white_pipe_is_found_at_its_rim(binned, robot, floor, seed):
     assert not found(off_det, truth.pipes[0])  # the test can fail: the cause is the rim
 
 
-def test_a_pipe_along_the_baseline_is_found_in_the_finer_pair(binned, robot):
-    """A black pipe nearly along the rows: the 256 px pair's matcher sees no height on it."""
+def _retry_spy(monkeypatch) -> list:
+    """The `rows` of every retry matched from now on (the finer pair's `_find` calls)."""
+    calls: list = []
+    real = ShapeRoiFinder._find
+
+    def spy(self, left, right, rows=None, floor=None):
+        if self.cfg.retry_width_px == 0 and self.cfg.width_px == ShapeRoiConfig().retry_width_px:
+            calls.append(rows)
+        return real(self, left, right, rows, floor)
+
+    monkeypatch.setattr(ShapeRoiFinder, "_find", spy)
+    return calls
+
+
+def test_a_pipe_along_the_baseline_is_found_in_the_finer_pair(binned, robot, monkeypatch):
+    """A black pipe nearly along the rows: the 256 px pair's matcher sees no height on it.
+
+    The finer pair is matched only in the rows of the coarse pair's near-miss (its fragment).
+    """
     scene = make_scene(
         robot, 1009, floor_kind="ripples", pipe_colour="black", pipe_material="matte"
     )
+    calls = _retry_spy(monkeypatch)
     det, truth = _run(binned, robot, scene, 1009)
     assert found(det, truth.pipes[0]), det.reason
+    assert len(calls) == 1 and calls[0] is not None
+    first, end = calls[0]
+    assert 0 < end - first < 0.6 * 287  # of the finer pair's 287 rows
     coarse, _ = _run(binned, robot, scene, 1009, _shape(retry_width_px=0))
     assert coarse.axis is None and "nothing long stands above the floor" in coarse.reason
+
+
+def test_a_bare_floor_pays_no_retry(binned, robot, monkeypatch):
+    """Tiles with nothing on them (bench pair 5000's kind): no near-miss, no finer pair."""
+    scene = make_scene(robot, 5001, floor_kind="tiles", with_pipe=False)
+    calls = _retry_spy(monkeypatch)
+    det, _ = _run(binned, robot, scene, 5001, _shape())
+    assert det.axis is None and "nothing long stands above the floor" in det.reason
+    assert calls == []
+    always, _ = _run(binned, robot, scene, 5001, _shape(retry_min_area_px=0))
+    assert always.axis is None and calls == [(0, 287)]  # no gate: the whole finer pair
 
 
 def test_a_vehicle_part_in_one_image_is_no_pipe(binned, robot):

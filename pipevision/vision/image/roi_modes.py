@@ -57,10 +57,15 @@ def learned_band(restored: np.ndarray, band: np.ndarray, cfg: ShapeRoiConfig) ->
         (h, w) uint8 0/255, or None when the ROI's pixels are not saturated enough to have a
         hue (a grey, white or black pipe), or the band holds too few of them.
     """
-    inside = band > 0
-    if cfg.learn_min_sat <= 0 or int(inside.sum()) < 20:
+    if cfg.learn_min_sat <= 0 or cv2.countNonZero(band) < 20:
         return None
-    hsv = cv2.cvtColor(restored, cv2.COLOR_BGR2HSV_FULL)
+    # only the band's bounding box and the reach around it: outside it the result is empty
+    bx, by, bw, bh = cv2.boundingRect(band)
+    r = cfg.learn_reach_px + 1
+    x0, y0 = max(bx - r, 0), max(by - r, 0)
+    box = np.s_[y0 : by + bh + r, x0 : bx + bw + r]
+    inside = band[box] > 0
+    hsv = cv2.cvtColor(restored[box], cv2.COLOR_BGR2HSV_FULL)
     px = hsv[inside]
     sat = float(np.median(px[:, 1]))
     if sat < cfg.learn_min_sat:
@@ -69,8 +74,9 @@ def learned_band(restored: np.ndarray, band: np.ndarray, cfg: ShapeRoiConfig) ->
     own = RoiConfig(hue_min=max(lo - 2.0, 0.0) if lo <= hi else lo, hue_max=min(hi + 2.0, 255.0),
                     sat_min=int(0.5 * sat), val_min=10)  # fmt: skip
     k = 2 * cfg.learn_reach_px + 1
-    near = cv2.dilate(band, np.ones((k, k), np.uint8))
-    out = cv2.bitwise_and(band_mask(restored, own), near)
+    near = cv2.dilate(band[box], np.ones((k, k), np.uint8))
+    out = np.zeros_like(band)
+    out[box] = cv2.bitwise_and(band_mask(restored[box], own), near)
     return out if cv2.countNonZero(out) >= 0.5 * inside.sum() else None
 
 

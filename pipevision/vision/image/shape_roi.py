@@ -32,7 +32,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from pipevision.errors import ConfigError, check_non_negative
+from pipevision.errors import ConfigError, check_count, check_non_negative
 from pipevision.stereo import Rectification, StereoRig
 from pipevision.vision.edges.band_search import PredictedLines
 
@@ -47,6 +47,12 @@ class ShapeRoiConfig:
     # ... and of a second, finer pair when the first finds no region (0: none): a pipe along
     # the baseline gives the matcher its limbs along the rows, and only a finer pair its height
     retry_width_px: int = 384
+    # ... only when the first pass rejected a raised region of at least this many pixels (a
+    # near-miss: a pipe fragment the finer pair may complete; a bare floor has none; 0: always,
+    # every row) [px of the first pair]
+    retry_min_area_px: int = 20
+    # ... and matched only in the rows of those regions, this far beyond them [px of the retry]
+    retry_margin_px: int = 24
     min_range_m: float = 0.7  # nearest point the disparity search covers [m]
     max_range_m: float = 5.0  # farthest point it covers (the floor beyond is not used) [m]
     block_px: int = 3  # matcher block size (odd) [px]
@@ -89,6 +95,8 @@ class ShapeRoiConfig:
         if self.retry_width_px and self.retry_width_px < 64:
             raise ConfigError(f"shape.retry_width_px must be 0 or >= 64, got {self.retry_width_px}")
         check_non_negative("shape.edge_rim", self.edge_rim, " (0: off)")
+        check_count("shape.retry_min_area_px", self.retry_min_area_px)
+        check_count("shape.retry_margin_px", self.retry_margin_px)
         if not 0.0 <= self.min_height_m < self.max_height_m:
             raise ConfigError(
                 f"shape heights must satisfy 0 <= min_height_m < max_height_m, got "
@@ -184,15 +192,34 @@ class ShapeRoiFinder:
         t0 = time.perf_counter()
         if not self._built:
             self._build()
-        res = self._find(left_bgr, right_bgr)
-        if res.reason == NOTHING_RAISED and self._retry is not None:
-            res = self._retry.find(left_bgr, right_bgr)  # a floor, but nothing on it
+        res, near = self._find(left_bgr, right_bgr)
+        if res.reason == NOTHING_RAISED and self._retry is not None and near is not None:
+            # a floor, and on it a region too short or too thin to keep: the finer pair, in
+            # that region's rows, on the same floor (the rectified frame is that of every scale)
+            retry = self._retry
+            if not retry._built:
+                retry._build()
+            k = retry.size[1] / self.size[1]
+            m = retry.cfg.retry_margin_px
+            rows = (max(0, int(near[0] * k) - m), min(retry.size[1], int(np.ceil(near[1] * k)) + m))
+            res, _ = retry._find(left_bgr, right_bgr, rows, res.floor)
         return replace(res, ms=(time.perf_counter() - t0) * 1e3)
 
-    def _find(self, left_bgr: np.ndarray, right_bgr: np.ndarray) -> ShapeRoi:
+    def _find(
+        self,
+        left_bgr: np.ndarray,
+        right_bgr: np.ndarray,
+        rows: tuple[int, int] | None = None,
+        floor: np.ndarray | None = None,
+    ) -> tuple[ShapeRoi, tuple[int, int] | None]:
+        """The ROI of the pair, and the rows its near-misses span (`_regions`).
+
+        The retry passes `rows` (first, end) to match only those, and the coarse pair's `floor`.
+        """
         cfg = self.cfg
-        gl = self._grey_rect(left_bgr, self._lx, self._ly)
-        gr = self._grey_rect(right_bgr, self._rx, self._ry)
+        y0, y1 = rows or (0, self.size[1])
+        gl = self._grey_rect(left_bgr, self._lx[y0:y1], self._ly[y0:y1])
+        gr = self._grey_rect(right_bgr, self._rx[y0:y1], self._ry[y0:y1])
         pad = self.pad
         gl = cv2.copyMakeBorder(gl, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
         gr = cv2.copyMakeBorder(gr, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
@@ -200,31 +227,34 @@ class ShapeRoiFinder:
         valid = disp > self.d_min
         if int(valid.sum()) < 200:
             why = f"no shape ROI: {int(valid.sum())} px of disparity"
-            return ShapeRoi(None, None, why, None, 0)
-        P = cv2.reprojectImageTo3D(disp, self.Q)
-        pts = P[valid].astype(float)
-        plane, frac = self._floor(pts)
+            return ShapeRoi(None, None, why, None, 0), None
+        Q = self.Q.copy()
+        Q[:, 3] += y0 * Q[:, 1]  # the band's row 0 is the pair's row y0
+        P = cv2.reprojectImageTo3D(disp, Q)
+        plane, frac = (floor, 1.0) if floor is not None else self._floor(P[valid])
         if plane is None or frac < cfg.min_floor_fraction:
             why = f"no shape ROI: no floor plane ({frac:.0%} of the points on the best one)"
-            return ShapeRoi(None, None, why, plane, 0)
-        height: np.ndarray = np.zeros(disp.shape, np.float32)  # no disparity: taken for floor
-        height[valid] = (pts @ plane[:3] + plane[3]).astype(np.float32)
+            return ShapeRoi(None, None, why, plane, 0), None
+        n, c = plane[:3].astype(np.float32), np.float32(plane[3])
+        height = np.where(valid, P @ n + c, np.float32(0.0))  # no disparity: taken for floor
         # the matcher's sub-pixel steps stripe the floor's height: averaged over a few pixels
         height = cv2.GaussianBlur(height, (0, 0), 1.0)
         z = np.where(valid, P[..., 2], 0.0)
         floor_min = np.maximum(cfg.min_height_m, cfg.noise_px * z * z / (self.f * self.baseline))
         raised = valid & (height > floor_min) & (height < cfg.max_height_m)
-        boxes = self._regions(raised.astype(np.uint8), P[..., 2], disp)
+        boxes, near = self._regions(raised.astype(np.uint8), P[..., 2], disp)
         if not boxes:
-            return ShapeRoi(None, None, NOTHING_RAISED, plane, 0)
-        left: np.ndarray = np.zeros(disp.shape, np.uint8)
-        right: np.ndarray = np.zeros(disp.shape, np.uint8)
+            return ShapeRoi(None, None, NOTHING_RAISED, plane, 0), near
+        w, h = self.size
+        left: np.ndarray = np.zeros((h, w), np.uint8)
+        right: np.ndarray = np.zeros((h, w), np.uint8)
         for box_l, box_r in boxes:
-            cv2.fillConvexPoly(left, np.round(box_l).astype(np.int32), 255)
-            cv2.fillConvexPoly(right, np.round(box_r).astype(np.int32), 255)
+            to_pair = np.array([0.0, y0])
+            cv2.fillConvexPoly(left, np.round(box_l + to_pair).astype(np.int32), 255)
+            cv2.fillConvexPoly(right, np.round(box_r + to_pair).astype(np.int32), 255)
         bl = cv2.remap(left, *self._back[0], cv2.INTER_NEAREST)
         br = cv2.remap(right, *self._back[1], cv2.INTER_NEAREST)
-        return ShapeRoi(bl, br, None, plane, len(boxes))
+        return ShapeRoi(bl, br, None, plane, len(boxes)), None
 
     def _grey_rect(self, bgr: np.ndarray, mx: np.ndarray, my: np.ndarray) -> np.ndarray:
         w, h = self.size
@@ -234,11 +264,11 @@ class ShapeRoiFinder:
         return cv2.remap(grey, mx, my, cv2.INTER_LINEAR)
 
     def _floor(self, pts: np.ndarray) -> tuple[np.ndarray | None, float]:
-        """(4,) plane (unit n towards the camera, c) and the fraction of points on it."""
+        """(4,) plane (unit n towards the camera, c) and the fraction of `pts` (float32) on it."""
         cfg = self.cfg
         n_pts = len(pts)
         rng = np.random.default_rng(0)  # the same draws for every pair: no history in a result
-        sample = pts[rng.integers(0, n_pts, min(n_pts, 800))]
+        sample = pts[rng.integers(0, n_pts, min(n_pts, 800))].astype(float)
         tri = sample[rng.integers(0, len(sample), (cfg.ransac_iters, 3))]
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         norm = np.linalg.norm(n, axis=1)
@@ -257,14 +287,17 @@ class ShapeRoiFinder:
         cc = -float(normal @ centre)
         if cc < 0:  # the camera (the origin) on the positive side
             normal, cc = -normal, -cc
-        frac = float(np.mean(np.abs(pts @ normal + cc) < cfg.plane_tol_m))
+        on = np.abs(pts @ normal.astype(np.float32) + np.float32(cc)) < cfg.plane_tol_m
+        frac = float(np.mean(on))
         return np.append(normal, cc), frac
 
     def _regions(
         self, raised: np.ndarray, depth: np.ndarray, disp: np.ndarray
-    ) -> list[tuple[np.ndarray, np.ndarray]]:
+    ) -> tuple[list[tuple[np.ndarray, np.ndarray]], tuple[int, int] | None]:
         """The long, pipe-wide regions of `raised` as ((4, 2) left, (4, 2) right) rectangles.
 
+        With none kept, also the rows (first, end) spanned by the regions of at least
+        `retry_min_area_px` (the near-misses; None when there is none; all rows when it is 0).
         Each region becomes the rectangle along its principal axis (2-98% of its extent),
         `inset` of its width across (the matcher's ragged, widened outline left out); the right
         image's corners are moved by the disparity fitted along the axis.
@@ -274,6 +307,8 @@ class ShapeRoiFinder:
         n, labels, stats, _ = cv2.connectedComponentsWithStats(raised, connectivity=8)
         order = np.argsort(-stats[1:, cv2.CC_STAT_AREA]) + 1
         kept = []
+        near = [i for i in order[: 4 * cfg.max_regions]
+                if stats[i, cv2.CC_STAT_AREA] >= max(cfg.retry_min_area_px, 1)]  # fmt: skip
         for i in order[: 4 * cfg.max_regions]:
             if stats[i, cv2.CC_STAT_AREA] < cfg.min_area_px:
                 break
@@ -301,7 +336,12 @@ class ShapeRoiFinder:
             kept.append((box_l, box_l - shift))
             if len(kept) == cfg.max_regions:
                 break
-        return kept
+        if not kept and cfg.retry_min_area_px == 0:
+            return kept, (0, raised.shape[0])  # no gate: every row of the pair, every time
+        if kept or not near:
+            return kept, None
+        top, bottom = stats[near, cv2.CC_STAT_TOP], stats[near, cv2.CC_STAT_HEIGHT]
+        return kept, (int(top.min()), int((top + bottom).max()))
 
 
 def predicted_pipe_mask(pred: PredictedLines, lut: np.ndarray, inset: float = 0.15) -> np.ndarray:
