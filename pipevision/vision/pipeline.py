@@ -25,13 +25,13 @@ from pipevision.vision.detection import Detection
 from pipevision.vision.edges.types import Line2D
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.image.detect2d import (
-    Detection2D,
     StereoDetection2D,
     StereoDetector2D,
 )
 from pipevision.vision.line_tracking import SequenceTracker
 from pipevision.vision.pipeline_config import PipelineConfig
-from pipevision.vision.pose.cylinder import Axis, fit_axis, plane_from_line, transform_plane
+from pipevision.vision.pose.cylinder import Axis, fit_axis
+from pipevision.vision.pose.line_plane import CameraPlanes, line_plane
 from pipevision.vision.pose.observable import axis_point_covariance, observable_covariance
 from pipevision.vision.pose.pipe_frame import (
     EndPoint,
@@ -44,7 +44,6 @@ from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
 from pipevision.vision.pose.plane_noise import (
     LineNoise,
     line_noise_of,
-    line_plane_cov,
     noise_params,
 )
 from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackState
@@ -101,6 +100,7 @@ class Pipeline:
             robot = RobotModel.load()
         self.detector = StereoDetector2D(rig, robot or None, self.cfg.detect2d, T_base_cam)
         self.T_cam_right = check_T(rig.T_left_right, "rig.T_left_right")
+        self._cams = (CameraPlanes(rig.left.K), CameraPlanes(rig.right.K, self.T_cam_right))
         self.pose_tracker = EndPoseTracker(self.cfg.pose_tracker) if self.cfg.track_pose else None
         tc = self.cfg.line_tracking
         self.sequence = SequenceTracker(rig, tc, self.cfg.radius_m) if tc.enabled else None
@@ -226,11 +226,15 @@ class Pipeline:
         """A line's own noise, from its fit (`plane_noise.line_noise`)."""
         return line_noise_of(ln, self._noise_params())
 
-    def _normal_cov(self, ln: Line2D, right: bool, bias_scale_px: float = 0.0) -> np.ndarray:
-        """(3, 3) covariance in `cam` of the plane normal of a line, from its own fit."""
-        K = (self.rig.right if right else self.rig.left).K
-        params = self._noise_params(bias_scale_px)
-        return line_plane_cov(ln, K, params, self.T_cam_right[:3, :3] if right else None)
+    def _plane_cov(
+        self, ln: Line2D, right: bool, bias_scale_px: float | None = 0.0
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """A line's (4,) plane in `cam` and its normal's (3, 3) covariance from its own fit.
+
+        bias_scale_px: the measured bias (`plane_noise.line_noise`); None: no covariance.
+        """
+        params = None if bias_scale_px is None else self._noise_params(bias_scale_px)
+        return line_plane(ln, self._cams[right], params)
 
     def _limb_covs(
         self, s2d: StereoDetection2D, axis: Axis | None = None, sigma_r: float = 0.0
@@ -250,33 +254,28 @@ class Pipeline:
                 w = (self.T_cam_right[:3, 3] if right else np.zeros(3)) - axis.point
                 dist = float(np.linalg.norm(w - (w @ axis.direction) * axis.direction))
                 b_px = (self.rig.right if right else self.rig.left).fx * sigma_r / max(dist, 1e-6)
-            covs += [self._normal_cov(ln, right, b_px) for ln in (d.lines.upper, d.lines.lower)]
+            covs += [self._plane_cov(ln, right, b_px)[1] for ln in (d.lines.upper, d.lines.lower)]
         return np.array(covs)
-
-    def _plane(self, line: np.ndarray, right: bool) -> np.ndarray:
-        """The (4,) plane in `cam` of a line of the left or right image (T checked once)."""
-        if not right:
-            return plane_from_line(line, self.rig.left.K)
-        return transform_plane(self.T_cam_right, plane_from_line(line, self.rig.right.K))
-
-    def _planes(self, d: Detection2D, right: bool) -> list[np.ndarray]:
-        assert d.lines is not None
-        return [self._plane(ln.line, right) for ln in (d.lines.upper, d.lines.lower)]
 
     def _axis(
         self, s2d: StereoDetection2D, refit_radius: bool = True
     ) -> tuple[Axis | None, str | None, str | None]:
-        planes, centres = [], []
+        planes, centres, cov_list = [], [], []
+        bias = 0.0 if self.cfg.line_sigma_from_fit else None  # (the limbs' own noise, or none)
         for right, d in ((False, s2d.left), (True, s2d.right)):
             if d.found:
-                planes += self._planes(d, right)
-                c = self.T_cam_right[:3, 3] if right else np.zeros(3)
+                assert d.lines is not None
+                for ln in (d.lines.upper, d.lines.lower):
+                    plane, cov_n = self._plane_cov(ln, right, bias)
+                    planes.append(plane)
+                    cov_list.append(cov_n)
+                c = self._cams[right].centre
                 centres += [c, c]
         if not planes:
             why = f"left: {s2d.left.diagnostics.reason}; right: {s2d.right.diagnostics.reason}"
             return None, "lines", why
         f = self.rig.left.fx
-        covs = self._limb_covs(s2d) if self.cfg.line_sigma_from_fit else None
+        covs = np.array(cov_list) if bias is not None else None
         P, Cs = np.array(planes), np.array(centres)
         axis = fit_axis(
             P, self.cfg.radius_m, centres=Cs, sigma_rad=self.cfg.line_sigma_px / f,
@@ -329,13 +328,13 @@ class Pipeline:
         """The seen terminal: crossings of the axis with every terminal plane, clustered."""
         cands: list[EndPoint] = []
         sigma = self.cfg.frames.end_sigma_rad
+        bias = 0.0 if self.cfg.line_sigma_from_fit else None  # (its own noise, or sigma's)
         for right, d in ((False, s2d.left), (True, s2d.right)):
             if d.lines is None:
                 continue
-            centre = self.T_cam_right[:3, 3] if right else np.zeros(3)
+            centre = self._cams[right].centre
             for ln in d.lines.terminals:
-                plane = self._plane(ln.line, right)
-                cov_n = self._normal_cov(ln, right) if self.cfg.line_sigma_from_fit else None
+                plane, cov_n = self._plane_cov(ln, right, bias)
                 if self.ports is not None:
                     plane, centre = terminal_plane_from_rays(self.ports, ln, right, plane)
                 e = end_point(
