@@ -288,11 +288,14 @@ class Pipeline:
             measured = radius_measured(axis, cfg.radius_model_sigma_m)  # (not the default)
             if self.ports is None and k_b > 0 and measured:  # the estimate stays
                 axis = covariance_at(axis, P, Cs, self._limb_covs(s2d, axis, k_b * sig_r))
-            if cfg.scale_by_chi2 and axis.dof > 0:  # planes that disagree beyond their noise
-                axis = replace(axis, cov=axis.cov * max(1.0, axis.chi2 / axis.dof))
+            scale = 1.0  # planes that disagree beyond their noise: chi2 / dof
+            if cfg.scale_by_chi2 and axis.dof > 0:
+                scale = max(1.0, axis.chi2 / axis.dof)
             if self.ports is None:
                 refit = refit_from(axis, P, Cs, covs)  # (the estimate's own weights)
-                axis = with_radius_uncertainty(axis, refit, sig_r)
+                axis = with_radius_uncertainty(axis, refit, sig_r, cov_scale=scale)
+            elif scale != 1.0:
+                axis = replace(axis, cov=axis.cov * scale)
         if axis is None:
             why = "the limb planes do not define an axis (parallel normals, or degenerate)"
             return None, "axis", why

@@ -7,13 +7,17 @@ spends ~0.15 ms of call overhead on; `refine_axis` runs the whole loop in one co
 (~0.7 ms -> ~0.02 ms per fit). The arithmetic is that of `cylinder._whitened`,
 `cylinder._jacobian` and `axis_basis.perpendicular_basis` (the 2x2 covariance's Cholesky
 factor inverted in closed form); `tests/test_cylinder.py` checks the compiled loop against the
-same loop written with those numpy functions.
+same loop written with those numpy functions. `fitted_axis` adds the closed-form start before
+it and the covariance after it (~60 us of numpy calls on a tracked pair's 4 planes), with
+numpy's operations in numpy's order: `tests/test_compiled_axis.py` checks them equal.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+_EPS = float(np.finfo(np.float64).eps)  # (np.linalg.lstsq's rcond=None: eps max(M, N))
 
 
 @njit(cache=True, nogil=True)
@@ -164,3 +168,60 @@ def refine_axis(
     _whiten(N, dd, C, w, radius, sigma, p, u, b1, b2, e, J, S)
     H, _g = _normal_equations(J, e, omega)
     return p, u, omega, e, H
+
+
+@njit(cache=True, nogil=True)
+def fitted_axis(
+    N: np.ndarray, dd: np.ndarray, C: np.ndarray, w: np.ndarray, radius: float, sigma: float,
+    ref: np.ndarray, huber: bool, huber_k: float, max_iter: int, S: np.ndarray,
+    min_spread: float,
+) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, np.ndarray,
+           np.ndarray, np.ndarray]:  # fmt: skip
+    """`fit_axis`'s arithmetic: (ok, p, u, omega, chi2, cov, d, off, tilt).
+
+    The start: u the eigenvector of the least eigenvalue of sum w n n^T, p the weighted least
+    squares (np.linalg.lstsq, numpy's rcond) of n . p + d = r orthogonal to it; ok False (the
+    rest zeros) when the normals' spread sqrt(lambda_1 / trace) is below `min_spread`. Then
+    `refine_axis` from it: p, u, omega its point, direction and robust weights; chi2 =
+    sum omega e^2; cov (6, 6) `axis_basis.axis_covariance` of H^-1 (np.linalg.solve(H, I),
+    as numpy's inv) for d, u with the sign of `axis_basis.canonical_direction`, symmetrised;
+    the residuals off (k,) = N p + dd - radius [m] and tilt (k,) = N d [rad]. The numpy
+    functions' operations in their order (matrix products as products, LAPACK's eigh,
+    lstsq and solve), so their numbers (tests/test_compiled_axis.py). Raises
+    np.linalg.LinAlgError as `refine_axis` does, and for a singular H as np.linalg.inv.
+    """
+    k = N.shape[0]
+    lam, V = np.linalg.eigh((N * w.reshape(-1, 1)).T @ N)
+    if np.sqrt(max(lam[1], 0.0) / lam.sum()) < min_spread:
+        z = np.zeros(3)
+        return False, z, z, np.zeros(k), 0.0, np.zeros((6, 6)), z, np.zeros(k), np.zeros(k)
+    u0 = np.ascontiguousarray(V[:, 0])
+    B = np.empty((3, 2))
+    B[:, 0], B[:, 1] = basis(u0)
+    sw = np.sqrt(w)
+    A = (N @ B) * sw.reshape(-1, 1)
+    y = np.linalg.lstsq(A, (radius - dd - N @ ref) * sw, rcond=_EPS * max(k, 2))[0]
+    p0 = ref + B @ y
+    p, u, omega, e, H = refine_axis(
+        N, dd, C, w, radius, sigma, ref, p0, u0, huber, huber_k, max_iter, S
+    )
+    cov_theta = np.linalg.solve(H, np.eye(4))
+    chi2 = 0.0
+    for i in range(e.shape[0]):
+        for j in range(2):
+            chi2 += e[i, j] * e[i, j] * omega[i]
+    B[:, 0], B[:, 1] = basis(u)
+    J = np.zeros((6, 4))  # axis_covariance's J_out
+    J[:3, :2] = B
+    slide = (ref - p) @ B
+    for i in range(3):
+        for j in range(2):
+            J[i, 2 + j] = u[i] * slide[j]
+    J[3:, 2:] = B
+    cov = J @ cov_theta @ J.T
+    d = u.copy()
+    if u[np.argmax(np.abs(u))] < 0:
+        d = -u
+        cov[3:, :3] *= -1
+        cov[:3, 3:] *= -1
+    return True, p, u, omega, chi2, 0.5 * (cov + cov.T), d, N @ p + dd - radius, N @ d

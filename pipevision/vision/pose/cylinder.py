@@ -22,12 +22,8 @@ import numpy.typing as npt
 
 from pipevision.errors import ArgumentError, DegenerateGeometry
 from pipevision.transforms import check_T
-from pipevision.vision.pose.axis_basis import (
-    axis_covariance,
-    canonical_direction,
-    perpendicular_basis,
-)
-from pipevision.vision.pose.axis_kernel import refine_axis
+from pipevision.vision.pose.axis_basis import perpendicular_basis
+from pipevision.vision.pose.axis_kernel import fitted_axis
 
 _MIN_NORMAL_SPREAD = 1e-9  # sqrt(lambda_1 / trace): below it the planes share one normal
 
@@ -197,44 +193,35 @@ def fit_axis(
     C = np.zeros((k, 3)) if centres is None else np.asarray(centres, float).reshape(k, 3)
     ref = np.zeros(3) if reference is None else np.asarray(reference, float).reshape(3)
 
-    # Initial direction and point (the closed-form estimate).
-    lam, V = np.linalg.eigh((N * w[:, None]).T @ N)
-    if np.sqrt(max(lam[1], 0.0) / lam.sum()) < _MIN_NORMAL_SPREAD:
-        return None
-    u = V[:, 0]
-    B = perpendicular_basis(u)
-    A = N @ B
-    sw = np.sqrt(w)
-    y = np.linalg.lstsq(A * sw[:, None], (radius - dd - N @ ref) * sw, rcond=None)[0]
-    p = ref + B @ y
-
-    # the robust Gauss-Newton, compiled (axis_kernel; the numpy helpers below are its arithmetic)
+    # the closed-form start (direction: the eigenvector; point: least squares), then the
+    # robust Gauss-Newton and the covariance, compiled (axis_kernel: the numpy helpers below
+    # are its arithmetic)
     if normal_covs is None:
         S = isotropic_shapes(N)
     else:
         S, sigma_rad = np.asarray(normal_covs, float).reshape(k, 3, 3), 1.0
     N, dd, C, w, S = (np.ascontiguousarray(a) for a in (N, dd, C, w, S))
     huber = robust == "huber"  # floats and ints: one compiled signature
-    args = (float(radius), float(sigma_rad), ref, p, u, huber, float(huber_k), int(max_iter), S)
-    try:  # (e and H at the returned axis, from the same compiled arithmetic)
-        p, u, omega, e, H = refine_axis(N, dd, C, w, *args)
-        cov_theta = np.linalg.inv(H)
+    args = (float(radius), float(sigma_rad), ref, huber, float(huber_k), int(max_iter), S)
+    try:
+        ok, p, u, omega, chi2, cov, d, off, tilt = fitted_axis(
+            N, dd, C, w, *args, _MIN_NORMAL_SPREAD
+        )
     except np.linalg.LinAlgError:  # a pivot on the cylinder, a singular step: no axis
         return None
-    chi2 = float(np.einsum("ki,ki,k->", e, e, omega))
-    cov = axis_covariance(cov_theta, p, u, perpendicular_basis(u), ref)
+    if not ok:  # the normals' spread below _MIN_NORMAL_SPREAD
+        return None
     r_fit, r_sigma, note = (
         _free_radius(N, dd, C, p, u, radius, w, omega, sigma_rad, radius_vif_max, S)
         if refit_radius
         else (None, None, "not re-fitted (tracked frame)")
     )
-    u, cov = canonical_direction(u, cov)
     return Axis(
         point=p,
-        direction=u,
-        cov=0.5 * (cov + cov.T),
-        residuals=N @ p + dd - radius,
-        tilt_residuals=N @ u,
+        direction=d,
+        cov=cov,
+        residuals=off,
+        tilt_residuals=tilt,
         weights=omega,
         chi2=chi2,
         dof=2 * k - 4,

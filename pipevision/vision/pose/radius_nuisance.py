@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
+from numba import njit
 
 from pipevision.vision.pose.axis_basis import axis_covariance, perpendicular_basis
 from pipevision.vision.pose.axis_kernel import refine_axis
@@ -107,21 +108,47 @@ def with_radius_uncertainty(
     refit: Callable[[float], tuple[np.ndarray, np.ndarray] | None],
     sigma_m: float,
     step_m: float = 1e-5,
+    cov_scale: float = 1.0,
 ) -> Axis:
-    """The axis with g g^T sigma_m^2 added to its covariance (module docstring).
+    """The axis with its covariance times `cov_scale`, plus g g^T sigma_m^2 (module docstring).
 
     Args:
         axis: the known-radius fit.
         refit: the same fit's (point, direction) at another radius [m] (`refit_from`; None
-            when it fails: the axis is returned).
+            when it fails: the axis is returned, its covariance scaled).
         sigma_m: the effective radius error's sigma [m].
         step_m: the forward difference's step [m] (one refit: the fit is smooth in r).
+        cov_scale: a factor on the fit's own covariance, before the radius term (`pipeline`:
+            chi2 / dof when the planes disagree beyond their noise); 1: none.
     """
     plus = refit(axis.radius + step_m)
     if plus is None or sigma_m <= 0:
-        return axis
+        return axis if cov_scale == 1.0 else replace(axis, cov=axis.cov * cov_scale)
     p_plus, d_plus = plus
-    d_plus = d_plus if d_plus @ axis.direction >= 0 else -d_plus
-    g = np.concatenate([p_plus - axis.point, d_plus - axis.direction]) / step_m
-    cov = axis.cov + sigma_m**2 * np.outer(g, g)
-    return replace(axis, cov=0.5 * (cov + cov.T))
+    cov = _plus_radius_term(
+        axis.cov, float(cov_scale), axis.point, axis.direction, p_plus, d_plus, float(step_m),
+        float(sigma_m**2),
+    )  # fmt: skip
+    return replace(axis, cov=cov)
+
+
+@njit(cache=True, nogil=True)
+def _plus_radius_term(
+    cov: np.ndarray, scale: float, p: np.ndarray, u: np.ndarray, p_plus: np.ndarray,
+    u_plus: np.ndarray, step: float, var: float,
+) -> np.ndarray:  # fmt: skip
+    """(6, 6) symmetrised cov scale + var g g^T, g = ([p+; u+] - [p; u]) / step, u+ turned to u.
+
+    `with_radius_uncertainty`'s arithmetic, element by element as numpy's (np.outer, the sums):
+    the same numbers (tests/test_compiled_axis.py).
+    """
+    sign = 1.0 if u_plus @ u >= 0 else -1.0
+    g = np.empty(6)
+    for i in range(3):
+        g[i] = (p_plus[i] - p[i]) / step
+        g[3 + i] = (sign * u_plus[i] - u[i]) / step
+    out = np.empty((6, 6))
+    for i in range(6):
+        for j in range(6):
+            out[i, j] = cov[i, j] * scale + var * (g[i] * g[j])
+    return 0.5 * (out + out.T)
