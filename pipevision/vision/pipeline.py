@@ -101,6 +101,7 @@ class Pipeline:
         self.detector = StereoDetector2D(rig, robot or None, self.cfg.detect2d, T_base_cam)
         self.T_cam_right = check_T(rig.T_left_right, "rig.T_left_right")
         self._cams = (CameraPlanes(rig.left.K), CameraPlanes(rig.right.K, self.T_cam_right))
+        self._params0 = self._noise_params()  # (no measured bias: every line, every frame)
         self.pose_tracker = EndPoseTracker(self.cfg.pose_tracker) if self.cfg.track_pose else None
         tc = self.cfg.line_tracking
         self.sequence = SequenceTracker(rig, tc, self.cfg.radius_m) if tc.enabled else None
@@ -224,7 +225,7 @@ class Pipeline:
 
     def _line_noise(self, ln: Line2D) -> LineNoise:
         """A line's own noise, from its fit (`plane_noise.line_noise`)."""
-        return line_noise_of(ln, self._noise_params())
+        return line_noise_of(ln, self._params0)
 
     def _plane_cov(
         self, ln: Line2D, right: bool, bias_scale_px: float | None = 0.0
@@ -233,7 +234,9 @@ class Pipeline:
 
         bias_scale_px: the measured bias (`plane_noise.line_noise`); None: no covariance.
         """
-        params = None if bias_scale_px is None else self._noise_params(bias_scale_px)
+        params = None
+        if bias_scale_px is not None:
+            params = self._params0 if bias_scale_px == 0 else self._noise_params(bias_scale_px)
         return line_plane(ln, self._cams[right], params)
 
     def _limb_covs(

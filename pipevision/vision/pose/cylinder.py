@@ -175,7 +175,7 @@ def fit_axis(
         degenerate fit (a plane's pivot on the cylinder: its residuals have no covariance).
     """
     P = np.asarray(planes, float)
-    if P.ndim != 2 or P.shape[1] != 4 or P.shape[0] < 2 or not np.all(np.isfinite(P)):
+    if P.ndim != 2 or P.shape[1] != 4 or P.shape[0] < 2 or not np.isfinite(P).all():
         raise ArgumentError(f"planes must be a finite (k, 4) array with k >= 2, got {P.shape}")
     if not radius > 0:
         raise ArgumentError(f"radius must be > 0 [m], got {radius}")
@@ -183,12 +183,12 @@ def fit_axis(
         raise ArgumentError(f"robust must be 'huber' or 'none', got {robust!r}")
     k = P.shape[0]
     norms = np.linalg.norm(P[:, :3], axis=1)
-    if np.any(norms == 0):
+    if (norms == 0).any():
         raise ArgumentError("a plane has a zero normal")
     P = P / norms[:, None]
     N, dd = P[:, :3], P[:, 3]
     w = np.ones(k) if weights is None else np.asarray(weights, float).reshape(k)
-    if np.any(w < 0) or not np.any(w > 0):
+    if (w < 0).any() or not (w > 0).any():
         raise ArgumentError("weights must be >= 0 and not all zero")
     C = np.zeros((k, 3)) if centres is None else np.asarray(centres, float).reshape(k, 3)
     ref = np.zeros(3) if reference is None else np.asarray(reference, float).reshape(3)
