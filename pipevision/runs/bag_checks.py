@@ -12,8 +12,15 @@ from pathlib import Path
 from pipevision.errors import BagFormatError, OutputError, UsageError
 from pipevision.io.bags.source import BagSource
 from pipevision.runs.bag_config import ProcessBagConfig
-from pipevision.runs.bag_manifest import bag_record, calibration_of, check_resume
-from pipevision.runs.bag_outputs import BAG_FIELD, bag_name, bag_outputs, rerun_file
+from pipevision.runs.bag_outputs import (
+    BAG_FIELD,
+    bag_name,
+    bag_outputs,
+    bag_record,
+    calibration_of,
+    check_resume,
+    rerun_file,
+)
 
 
 def make_out_dir(out: Path) -> None:

@@ -7,7 +7,7 @@ For each input bag `<name>` (a ROS 1 .bag file or a ROS 2 folder) the output fol
     <name>.summary.json      counts (pairs, unmatched, detected, faults, ...) and the error
     <name>_calib/            left.yaml / right.yaml from the bag's camera_info (without --calib)
     <name>.overlays/         <seq>.png: what the pipeline saw (--save-overlays misses|all|every:N)
-    manifest.json            how each bag's results were made (`pipevision.runs.bag_manifest`)
+    manifest.json            how each bag's results were made (`pipevision.runs.bag_outputs`)
 
 and with `--rerun TARGET` the pairs processed in this run go to a rerun recording: FILE.rrd
 (anywhere; with several bags `{bag}` in the name, replaced by each bag's name), `web` or a
@@ -48,29 +48,18 @@ from pipevision.output_lock import output_lock
 from pipevision.provenance import check_owner
 from pipevision.runs.bag_checks import check_bags, check_rerun_target, make_out_dir
 from pipevision.runs.bag_config import ProcessBagConfig
-from pipevision.runs.bag_manifest import (
-    bag_record,
-    calibration_of,
-    check_resume,
-    processor_info,
-    save_entry,
-)
 from pipevision.runs.bag_outputs import (
     BagOutputs,
     bag_name,
     bag_outputs,
-    has_earlier,
     overlay_file,
-    remove_outputs,
-    write_calibration,
+    prepare_outputs,
     write_poses,
 )
 from pipevision.runs.overlay import overlay_wanted, save_overlay
 from pipevision.runs.processor_factory import (
     ProcessorFactory,
-    build_processor,
 )
-from pipevision.vision.processor import Processor
 
 if TYPE_CHECKING:
     pass
@@ -98,42 +87,6 @@ class BagReport:
     error: str | None = None
 
 
-def _prepare(
-    out: BagOutputs, probe: BagSource, factory: ProcessorFactory, cfg: ProcessBagConfig
-) -> tuple[Path, Processor, dict[str, Any]]:
-    """Check the provenance of earlier results, write the calibration, build the processor.
-
-    Returns:
-        (calibration folder, processor, this run's provenance record, saved in the manifest).
-
-    Raises:
-        ProvenanceError: earlier results of this bag were made with other inputs, or written
-            in the other rows format (resume).
-    """
-    calibration = calibration_of(probe, cfg)
-    if has_earlier(out.other_rows):  # rows in the other format: never two formats in a folder
-        if cfg.resume:
-            old, new = out.other_rows.suffix[1:], cfg.results_format
-            raise ProvenanceError(
-                f"{out.out_dir}: an earlier run of {out.name} wrote its rows as {old} "
-                f"({out.other_rows.name}); pass --format {old} to resume it, or --no-resume to "
-                f"start over as {new}"
-            )
-        remove_outputs(out)
-    resume = cfg.resume and out.earlier
-    if resume:  # before anything is written: calibration, config, inputs
-        check_resume(cfg.out_dir, out.name, bag_record(out, cfg, calibration), False)
-    elif out.earlier:
-        remove_outputs(out)
-    calib = write_calibration(probe, cfg, out)
-    process = build_processor(factory, calib)  # fresh per bag: the trackers keep state
-    record = bag_record(out, cfg, calibration, processor_info(factory, process))
-    if resume:
-        check_resume(cfg.out_dir, out.name, record, with_processor=True)
-    save_entry(cfg.out_dir, out.name, record)
-    return calib, process, record
-
-
 def process_bag(
     bag: str | Path,
     make_processor: ProcessorFactory,
@@ -151,7 +104,7 @@ def process_bag(
     report: dict[str, Any] = {"bag": str(bag), "rows": str(out.rows), "poses_bag": None}
     try:
         probe = BagSource(bag, cfg.bag, topics=dict(cfg.topics))  # its camera_info, topics
-        calib, process, record = _prepare(out, probe, make_processor, cfg)
+        calib, process, record = prepare_outputs(out, probe, make_processor, cfg)
     except ProvenanceError:
         raise
     except PipevisionError as err:
