@@ -228,35 +228,32 @@ class Pipeline:
         return line_noise_of(ln, self._params0)
 
     def _plane_cov(
-        self, ln: Line2D, right: bool, bias_scale_px: float | None = 0.0
+        self, ln: Line2D, right: bool, bias_scale_px: float = 0.0
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """A line's (4,) plane in `cam` and its normal's (3, 3) covariance from its own fit.
 
-        bias_scale_px: the measured bias (`plane_noise.line_noise`); None: no covariance.
+        bias_scale_px: a measured bias (`plane_noise.line_noise`). The covariance is None
+        unless `line_sigma_from_fit` (the fixed `line_sigma_px` serves then).
         """
         params = None
-        if bias_scale_px is not None:
-            params = self._params0 if bias_scale_px == 0 else self._noise_params(bias_scale_px)
+        if self.cfg.line_sigma_from_fit:
+            params = self._noise_params(bias_scale_px) if bias_scale_px else self._params0
         return line_plane(ln, self._cams[right], params)
 
-    def _limb_covs(
-        self, s2d: StereoDetection2D, axis: Axis | None = None, sigma_r: float = 0.0
-    ) -> np.ndarray:
+    def _limb_covs(self, s2d: StereoDetection2D, axis: Axis, sigma_r: float) -> np.ndarray:
         """(k, 3, 3) the limbs' normal covariances, in the order of their planes.
 
-        With an axis, each line's bias terms are at least the limbs' common bias [px] that a
-        radius error sigma_r [m] makes in its camera: a tangent plane turned by b / f about
-        the camera moves by b / f times the camera's distance from the axis.
+        Each line's bias terms are at least the limbs' common bias [px] that a radius error
+        sigma_r [m] makes in its camera: a tangent plane turned by b / f about the camera
+        moves by b / f times the camera's distance from the axis.
         """
         covs = []
         for right, d in ((False, s2d.left), (True, s2d.right)):
             if not d.found or d.lines is None:
                 continue
-            b_px = 0.0
-            if axis is not None:
-                w = (self.T_cam_right[:3, 3] if right else np.zeros(3)) - axis.point
-                dist = float(np.linalg.norm(w - (w @ axis.direction) * axis.direction))
-                b_px = (self.rig.right if right else self.rig.left).fx * sigma_r / max(dist, 1e-6)
+            w = self._cams[right].centre - axis.point
+            dist = float(np.linalg.norm(w - (w @ axis.direction) * axis.direction))
+            b_px = (self.rig.right if right else self.rig.left).fx * sigma_r / max(dist, 1e-6)
             covs += [self._plane_cov(ln, right, b_px)[1] for ln in (d.lines.upper, d.lines.lower)]
         return np.array(covs)
 
@@ -264,12 +261,11 @@ class Pipeline:
         self, s2d: StereoDetection2D, refit_radius: bool = True
     ) -> tuple[Axis | None, str | None, str | None]:
         planes, centres, cov_list = [], [], []
-        bias = 0.0 if self.cfg.line_sigma_from_fit else None  # (the limbs' own noise, or none)
         for right, d in ((False, s2d.left), (True, s2d.right)):
             if d.found:
                 assert d.lines is not None
                 for ln in (d.lines.upper, d.lines.lower):
-                    plane, cov_n = self._plane_cov(ln, right, bias)
+                    plane, cov_n = self._plane_cov(ln, right)
                     planes.append(plane)
                     cov_list.append(cov_n)
                 c = self._cams[right].centre
@@ -278,7 +274,7 @@ class Pipeline:
             why = f"left: {s2d.left.diagnostics.reason}; right: {s2d.right.diagnostics.reason}"
             return None, "lines", why
         f = self.rig.left.fx
-        covs = np.array(cov_list) if bias is not None else None
+        covs = np.array(cov_list) if self.cfg.line_sigma_from_fit else None
         P, Cs = np.array(planes), np.array(centres)
         axis = fit_axis(
             P, self.cfg.radius_m, centres=Cs, sigma_rad=self.cfg.line_sigma_px / f,
@@ -334,13 +330,12 @@ class Pipeline:
         """The seen terminal: crossings of the axis with every terminal plane, clustered."""
         cands: list[EndPoint] = []
         sigma = self.cfg.frames.end_sigma_rad
-        bias = 0.0 if self.cfg.line_sigma_from_fit else None  # (its own noise, or sigma's)
         for right, d in ((False, s2d.left), (True, s2d.right)):
             if d.lines is None:
                 continue
             centre = self._cams[right].centre
             for ln in d.lines.terminals:
-                plane, cov_n = self._plane_cov(ln, right, bias)
+                plane, cov_n = self._plane_cov(ln, right)  # (None: end_sigma_rad serves)
                 if self.ports is not None:
                     plane, centre = terminal_plane_from_rays(self.ports, ln, right, plane)
                 e = end_point(
