@@ -74,20 +74,7 @@ def colour_detections(half_rig, robot, clear):
     return out
 
 
-#: (floor, colour) found in fewer than 2 of SEEDS (docs/detection.md, what fails)
-WEAK = {("sand", "white"), ("tiles", "white")}
-
-
-@pytest.mark.parametrize(
-    ("floor", "colour"),
-    [
-        pytest.param(f, c, marks=pytest.mark.xfail(reason=f"{c}: docs/detection.md, what fails"))
-        if (f, c) in WEAK
-        else (f, c)
-        for c in COLOURS
-        for f in ("tiles", "sand")
-    ],
-)
+@pytest.mark.parametrize(("floor", "colour"), [(f, c) for c in COLOURS for f in ("tiles", "sand")])
 def test_every_colour_is_found_within_1_deg_and_2_cm(colour_detections, floor, colour):
     """Default settings (roi.mode auto): found in at least 2 of the 3 seeded scenes."""
     runs = colour_detections[(floor, colour)]

@@ -134,8 +134,11 @@ def test_a_white_pipe_is_found_at_its_rim(binned, robot, floor, seed):
                         pipe.axis_dir, pipe.radius), strict=True):  # fmt: skip
         off = [float(true @ np.append(e, 1.0)) for e in ln.endpoints]
         assert abs(np.mean(off)) < 0.7, off
-    off_det, _ = _run(binned, robot, scene, seed, _shape(edge_rim=0.0))
-    assert not found(off_det, truth.pipes[0])  # the test can fail: the cause is the rim
+    # the test can fail: the cause is the rim (at the known radius: the radius pool takes up
+    # much of a width error common to the limbs, `tests/test_radius_pool.py`)
+    off = dataclasses.replace(_shape(edge_rim=0.0), pool_radius=False)
+    off_det, _ = _run(binned, robot, scene, seed, off)
+    assert not found(off_det, truth.pipes[0])
 
 
 def _retry_spy(monkeypatch) -> list:

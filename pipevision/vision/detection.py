@@ -107,6 +107,7 @@ class Detection:
                 "planes": a.n_planes,
                 "rms_m": float(np.sqrt(np.mean(a.residuals**2))),
                 "radius_fit": a.radius_fit,
+                "radius_axis": a.radius,  # the radius the axis is at (the pool, `pool_radius`)
                 "radius_note": a.radius_note,
                 "point_sigma_m": np.sqrt(np.diag(a.cov_point)).tolist(),
             }

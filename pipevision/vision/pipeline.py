@@ -49,6 +49,8 @@ from pipevision.vision.pose.plane_noise import (
 from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackState
 from pipevision.vision.pose.radius_nuisance import (
     covariance_at,
+    moved_to,
+    pooled_radius,
     radius_measured,
     refit_from,
     with_radius_uncertainty,
@@ -106,6 +108,7 @@ class Pipeline:
         tc = self.cfg.line_tracking
         self.sequence = SequenceTracker(rig, tc, self.cfg.radius_m) if tc.enabled else None
         self._last_stamp_ns: int | None = None
+        self._radius_pool = self.cfg.radius_m  # the last detection's (tracked frames fit at it)
 
     @classmethod
     def from_calib(
@@ -276,15 +279,20 @@ class Pipeline:
         f = self.rig.left.fx
         covs = np.array(cov_list) if self.cfg.line_sigma_from_fit else None
         P, Cs = np.array(planes), np.array(centres)
+        r = self.cfg.radius_m if refit_radius else self._radius_pool
         axis = fit_axis(
-            P, self.cfg.radius_m, centres=Cs, sigma_rad=self.cfg.line_sigma_px / f,
-            normal_covs=covs, refit_radius=refit_radius,
+            P, r, centres=Cs, sigma_rad=self.cfg.line_sigma_px / f, normal_covs=covs,
+            refit_radius=refit_radius,
         )  # fmt: skip
         if axis is not None and covs is not None:  # (ports: the ray fit estimates the radius)
             cfg = self.cfg
             sig_r = _sigma_r(axis, cfg.radius_model_sigma_m, cfg.radius_model_floor_m)
             k_b = cfg.edge_bias_radius_factor
             measured = radius_measured(axis, cfg.radius_model_sigma_m)  # (not the default)
+            sig_pool = sig_r  # (the limbs' bias terms keep sig_r: a side's share is not pooled)
+            if self.ports is None and cfg.pool_radius and refit_radius:
+                self._radius_pool, sig_pool = pooled_radius(axis, sig_r)
+                axis = moved_to(axis, refit_from(axis, P, Cs, covs), self._radius_pool)
             if self.ports is None and k_b > 0 and measured:  # the estimate stays
                 axis = covariance_at(axis, P, Cs, self._limb_covs(s2d, axis, k_b * sig_r))
             scale = 1.0  # planes that disagree beyond their noise: chi2 / dof
@@ -292,7 +300,7 @@ class Pipeline:
                 scale = max(1.0, axis.chi2 / axis.dof)
             if self.ports is None:
                 refit = refit_from(axis, P, Cs, covs)  # (the estimate's own weights)
-                axis = with_radius_uncertainty(axis, refit, sig_r, cov_scale=scale)
+                axis = with_radius_uncertainty(axis, refit, sig_pool, cov_scale=scale)
             elif scale != 1.0:
                 axis = replace(axis, cov=axis.cov * scale)
         if axis is None:

@@ -41,6 +41,9 @@ class PipelineConfig:
     # free-radius fit measures (its radius sigma in px at the camera: pose.plane_noise
     # `bias_scale_px`; the lamps' shading); 0: off
     edge_bias_radius_factor: float = 1.0
+    # the axis at the radius the limbs' width and radius_m agree on (their inverse-variance
+    # pool, pose.radius_nuisance.pooled_radius) when the free-radius fit measured one
+    pool_radius: bool = True
     scale_by_chi2: bool = True  # scale the axis covariance by chi2 / dof when above 1 (Birge)
     track_pose: bool = False  # run the end-pose tracker (bags, streams; off for one-shot detect)
     pose_tracker: TrackerConfig = field(default_factory=TrackerConfig)  # its gates and noise

@@ -47,6 +47,34 @@ def radius_measured(axis: Axis, default_m: float) -> bool:
     )
 
 
+def pooled_radius(axis: Axis, sigma_m: float) -> tuple[float, float]:
+    """The radius the known one and the limbs' width agree on, and its error's sigma [m].
+
+    The known radius, whose effective error has sigma `sigma_m` (`radius_sigma_of`), and the
+    free fit's `radius_fit` with its own sigma pooled by inverse variance. Where the edges are
+    biased outwards together (a lamp's shadow on the floor beside each limb, less than the blur
+    wide) r_fit measures the bias and the pool follows it: the range stays that of stereo, not
+    (range / radius) x the bias away. Where r_fit is noise, the floor on `sigma_m` keeps the
+    known radius. Without a free fit: the known radius and `sigma_m`.
+    """
+    if axis.radius_fit is None or axis.radius_sigma is None or not sigma_m > 0:
+        return axis.radius, sigma_m
+    w_known, w_fit = sigma_m**-2, axis.radius_sigma**-2
+    r = (w_known * axis.radius + w_fit * axis.radius_fit) / (w_known + w_fit)
+    return float(r), float((w_known + w_fit) ** -0.5)
+
+
+def moved_to(
+    axis: Axis, refit: Callable[[float], tuple[np.ndarray, np.ndarray] | None], r: float
+) -> Axis:
+    """`axis` refitted at radius r (`refit_from`), its direction kept; as it was if that fails."""
+    out = refit(r)
+    if out is None:
+        return axis
+    p, u = out
+    return replace(axis, point=p, direction=u if u @ axis.direction >= 0 else -u, radius=r)
+
+
 def refit_from(
     axis: Axis, planes: np.ndarray, centres: np.ndarray, normal_covs: np.ndarray
 ) -> Callable[[float], tuple[np.ndarray, np.ndarray] | None]:
