@@ -24,10 +24,8 @@ from pipevision.transforms import check_T
 from pipevision.vision.detection import Detection
 from pipevision.vision.edges.types import Line2D
 from pipevision.vision.frame import StereoFrame
-from pipevision.vision.image.detect2d import (
-    StereoDetection2D,
-    StereoDetector2D,
-)
+from pipevision.vision.image.detect2d import StereoDetection2D, StereoDetector2D
+from pipevision.vision.limb_repair import needs_repair, repair_limbs
 from pipevision.vision.line_tracking import SequenceTracker
 from pipevision.vision.pipeline_config import PipelineConfig
 from pipevision.vision.pose.cylinder import Axis, fit_axis
@@ -41,11 +39,7 @@ from pipevision.vision.pose.pipe_frame import (
     pose_covariance,
 )
 from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
-from pipevision.vision.pose.plane_noise import (
-    LineNoise,
-    line_noise_of,
-    noise_params,
-)
+from pipevision.vision.pose.plane_noise import LineNoise, line_noise_of, noise_params
 from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackState
 from pipevision.vision.pose.radius_nuisance import (
     covariance_at,
@@ -158,7 +152,10 @@ class Pipeline:
         else:
             s2d, mode, note = self.sequence.detect2d(self.detector, frame)
         t1 = time.perf_counter()
-        axis, failed, reason = self._axis(s2d, refit_radius=mode != "track")
+        if mode == "track":
+            axis, failed, reason = self._axis(s2d, refit_radius=False)
+        else:
+            s2d, axis, failed, reason = self._axis_or_repair(frame, s2d)
         if mode == "track" and axis is None:  # the tracked lines fail the axis test
             times["fallback"] = (time.perf_counter() - t0) * 1e3
             mode, note = "detect", f"axis: {reason}"
@@ -166,7 +163,7 @@ class Pipeline:
             s2d = self.detector.detect(frame.left, frame.right, frame.q_arm)
             t1 = time.perf_counter()
             times["fallback"] += (t1 - t_f) * 1e3
-            axis, failed, reason = self._axis(s2d)
+            s2d, axis, failed, reason = self._axis_or_repair(frame, s2d)
         times["arm_mask"] = s2d.arm_mask_ms
         for side, d in (("left", s2d.left), ("right", s2d.right)):
             for stage, ms in d.diagnostics.times_ms.items():
@@ -302,6 +299,19 @@ class Pipeline:
         if len(planes) == 4 and rms > self.cfg.max_axis_rms_m:
             return None, "axis", f"the planes miss the fitted axis by {rms:.3f} m RMS"
         return axis, None, None
+
+    def _axis_or_repair(
+        self, frame: StereoFrame, s2d: StereoDetection2D
+    ) -> tuple[StereoDetection2D, Axis | None, str | None, str | None]:
+        """`_axis`; when it rejects the four limbs (or fits them loosely), the pair repaired."""
+        axis, failed, reason = self._axis(s2d)
+        cfg = self.cfg
+        if not needs_repair(axis, failed, s2d, cfg.limb_repair_band_px, cfg.max_axis_rms_m):
+            return s2d, axis, failed, reason
+        images, rms = (frame.left, frame.right), cfg.limb_repair_rms_m
+        fixed = repair_limbs(self.detector, images, s2d, self._cams, cfg.radius_m, rms,
+                             cfg.limb_repair_band_px, self._axis)  # fmt: skip
+        return (s2d, axis, failed, reason) if fixed is None else (*fixed, None, None)
 
     def _axis_rays(
         self, s2d: StereoDetection2D, start: Axis

@@ -55,6 +55,10 @@ class PipelineConfig:
     # flat ports (housing.yaml), both cameras: the radius is estimated about radius_m with this
     # prior sigma [m] (stereo cancels the edges' common inward bias; None: radius_m fixed)
     port_radius_sigma_m: float | None = 0.0005
+    # four limbs the axis test rejects (or accepts loosely): one limb, or two, found again
+    # within this many px of where the others put it (`limb_repair`) [px]; 0: no repair
+    limb_repair_band_px: float = 3.0
+    limb_repair_rms_m: float = 0.002  # the kept planes' and the repaired four's RMS, at most
 
     #: Keys of older settings files, and the key that replaced each (a ConfigError names it).
     RENAMED_KEYS: ClassVar[dict[str, str]] = {
@@ -74,6 +78,8 @@ class PipelineConfig:
             )
         check_positive("PipelineConfig.line_sigma_px", self.line_sigma_px)
         check_positive("PipelineConfig.max_axis_rms_m", self.max_axis_rms_m)
+        check_non_negative("PipelineConfig.limb_repair_band_px", self.limb_repair_band_px)
+        check_positive("PipelineConfig.limb_repair_rms_m", self.limb_repair_rms_m)
         check_positive("PipelineConfig.end_consistency_sigma", self.end_consistency_sigma)
         check_non_negative(
             "PipelineConfig.edge_bias_radius_factor", self.edge_bias_radius_factor, " (0: off)"
