@@ -24,10 +24,8 @@ from pipevision.transforms import check_T
 from pipevision.vision.detection import Detection
 from pipevision.vision.edges.types import Line2D
 from pipevision.vision.frame import StereoFrame
-from pipevision.vision.image.detect2d import (
-    StereoDetection2D,
-    StereoDetector2D,
-)
+from pipevision.vision.image.detect2d import StereoDetection2D, StereoDetector2D
+from pipevision.vision.limb_repair import needs_repair, repair_limbs
 from pipevision.vision.line_tracking import SequenceTracker
 from pipevision.vision.pipeline_config import PipelineConfig
 from pipevision.vision.pose.cylinder import Axis, fit_axis
@@ -41,11 +39,7 @@ from pipevision.vision.pose.pipe_frame import (
     pose_covariance,
 )
 from pipevision.vision.pose.pipe_frame import pipe_frames as make_pipe_frames
-from pipevision.vision.pose.plane_noise import (
-    LineNoise,
-    line_noise_of,
-    noise_params,
-)
+from pipevision.vision.pose.plane_noise import LineNoise, line_noise_of, noise_params
 from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackState
 from pipevision.vision.pose.radius_nuisance import (
     covariance_at,
@@ -108,7 +102,7 @@ class Pipeline:
         tc = self.cfg.line_tracking
         self.sequence = SequenceTracker(rig, tc, self.cfg.radius_m) if tc.enabled else None
         self._last_stamp_ns: int | None = None
-        self._radius_pool = self.cfg.radius_m  # the last detection's (tracked frames fit at it)
+        self._radius_pool = self.cfg.radius_m  # the last detection's axis radius
 
     @classmethod
     def from_calib(
@@ -161,7 +155,10 @@ class Pipeline:
         else:
             s2d, mode, note = self.sequence.detect2d(self.detector, frame)
         t1 = time.perf_counter()
-        axis, failed, reason = self._axis(s2d, refit_radius=mode != "track")
+        if mode == "track":
+            axis, failed, reason = self._axis(s2d, refit_radius=False)
+        else:
+            s2d, axis, failed, reason = self._axis_or_repair(frame, s2d)
         if mode == "track" and axis is None:  # the tracked lines fail the axis test
             times["fallback"] = (time.perf_counter() - t0) * 1e3
             mode, note = "detect", f"axis: {reason}"
@@ -169,7 +166,7 @@ class Pipeline:
             s2d = self.detector.detect(frame.left, frame.right, frame.q_arm)
             t1 = time.perf_counter()
             times["fallback"] += (t1 - t_f) * 1e3
-            axis, failed, reason = self._axis(s2d)
+            s2d, axis, failed, reason = self._axis_or_repair(frame, s2d)
         times["arm_mask"] = s2d.arm_mask_ms
         for side, d in (("left", s2d.left), ("right", s2d.right)):
             for stage, ms in d.diagnostics.times_ms.items():
@@ -179,19 +176,14 @@ class Pipeline:
         t2 = time.perf_counter()
         times["axis"] = (t2 - t1) * 1e3
         end = None if axis is None else self._end(axis, s2d)
-        frames = None
-        point = None
+        frames = point = cov = None
         if axis is not None:
-            frames = make_pipe_frames(
-                axis,
-                end,
-                frame.gravity_cam,
-                self.cfg.frames.length_m,
-                self.cfg.frames.T_pipe_grasp,
-                min_gravity_angle_rad=self.cfg.frames.min_gravity_angle_rad,
-            )
+            fc = self.cfg.frames
+            frames = make_pipe_frames(axis, end, frame.gravity_cam, fc.length_m, fc.T_pipe_grasp,
+                                      min_gravity_angle_rad=fc.min_gravity_angle_rad)  # fmt: skip
             point = self._axis_point(axis, end, s2d)
-        cov = None
+            if mode != "track" and self.ports is None:  # (tracked frames fit at it)
+                self._radius_pool = axis.radius
         if axis is not None and end is not None and frames is not None:
             if frames.T_cam_pipe is not None:
                 cov = pose_covariance(
@@ -291,8 +283,8 @@ class Pipeline:
             measured = radius_measured(axis, cfg.radius_model_sigma_m)  # (not the default)
             sig_pool = sig_r  # (the limbs' bias terms keep sig_r: a side's share is not pooled)
             if self.ports is None and cfg.pool_radius and refit_radius:
-                self._radius_pool, sig_pool = pooled_radius(axis, sig_r)
-                axis = moved_to(axis, refit_from(axis, P, Cs, covs), self._radius_pool)
+                r_pool, sig_pool = pooled_radius(axis, sig_r)
+                axis = moved_to(axis, refit_from(axis, P, Cs, covs), r_pool)
             if self.ports is None and k_b > 0 and measured:  # the estimate stays
                 axis = covariance_at(axis, P, Cs, self._limb_covs(s2d, axis, k_b * sig_r))
             scale = 1.0  # planes that disagree beyond their noise: chi2 / dof
@@ -310,6 +302,19 @@ class Pipeline:
         if len(planes) == 4 and rms > self.cfg.max_axis_rms_m:
             return None, "axis", f"the planes miss the fitted axis by {rms:.3f} m RMS"
         return axis, None, None
+
+    def _axis_or_repair(
+        self, frame: StereoFrame, s2d: StereoDetection2D
+    ) -> tuple[StereoDetection2D, Axis | None, str | None, str | None]:
+        """`_axis`; when it rejects the four limbs (or fits them loosely), the pair repaired."""
+        axis, failed, reason = self._axis(s2d)
+        cfg = self.cfg
+        if not needs_repair(axis, failed, s2d, cfg.limb_repair_band_px, cfg.max_axis_rms_m):
+            return s2d, axis, failed, reason
+        images, rms = (frame.left, frame.right), cfg.limb_repair_rms_m
+        fixed = repair_limbs(self.detector, images, s2d, self._cams, cfg.radius_m, rms,
+                             cfg.limb_repair_band_px, self._axis)  # fmt: skip
+        return (s2d, axis, failed, reason) if fixed is None else (*fixed, None, None)
 
     def _axis_rays(
         self, s2d: StereoDetection2D, start: Axis
@@ -357,11 +362,8 @@ class Pipeline:
         s = np.array([(e.point - axis.point) @ axis.direction for e in cands])
         groups = [np.flatnonzero(np.abs(s - si) < self.cfg.end_cluster_m) for si in s]
         # The end seen in most planes; on a tie, the one nearer the camera.
-        i_best = max(
-            range(len(cands)),
-            key=lambda i: (len(groups[i]), -float(np.linalg.norm(cands[i].point))),
-        )
-        group = [cands[j] for j in groups[i_best]]
+        rank = [(len(groups[i]), -float(np.linalg.norm(e.point))) for i, e in enumerate(cands)]
+        group = [cands[j] for j in groups[rank.index(max(rank))]]
         return fuse_crossings(axis, group, self.cfg.end_consistency_sigma)
 
     def _axis_point(self, axis: Axis, end: EndPoint | None, s2d: StereoDetection2D) -> np.ndarray:
