@@ -693,6 +693,17 @@ def interrupted_in_c_factory(calib_dir: Path) -> object:
     raise RuntimeError("no compiled object yet for <Library 'band_pass'>")
 
 
+def interrupted_in_a_kernel_factory(calib_dir: Path) -> object:
+    """A Ctrl-C that comes as a compiled kernel returns: CPython raises SystemError ("returned a
+    result with an exception set") with the KeyboardInterrupt as its cause (seen in
+    process-bag, find_terminals)."""
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt as err:
+        message = "CPUDispatcher(<function find_terminals>) returned a result with an exception set"
+        raise SystemError(message) from err
+
+
 def _write_bad_images(pair: Path, w: int, h: int) -> None:
     """{pair}/grey.png (one channel), cut.jpg (truncated), deep.png (16-bit, values > 4095)."""
     import cv2

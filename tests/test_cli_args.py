@@ -86,6 +86,10 @@ def test_the_glob_hint_rebuilds_the_quoted_glob(argv, extras, expected):
 
 def test_no_glob_hint_for_a_mistyped_flag():
     assert unrecognized_hint(["--colour", "red"], ["--colour", "red"]) is None
+    # an unknown option with a value that has a dot is no file from a glob either
+    argv = ["render", "--scale", "0.5", "--out", "pair"]
+    assert unrecognized_hint(argv, ["--scale", "0.5"]) is None
+    assert unrecognized_hint(["--lft", "d/left1.png"], ["--lft", "d/left1.png"]) is None
 
 
 @pytest.mark.parametrize("text", ["0,45,90,0,30,0,0", "0,0,0,0,0,0,-6.3", "1e308,0,0,0,0,0,0"])

@@ -113,6 +113,8 @@ def _pipevision() -> list[str]:
           "cli_cases:broken_factory"], 70),
         (["stream", "{pair}", "--calib", "{pair}/calib", "--processor",
           "cli_cases:interrupted_in_c_factory"], 130),  # Ctrl-C while numba compiles
+        (["stream", "{pair}", "--calib", "{pair}/calib", "--processor",
+          "cli_cases:interrupted_in_a_kernel_factory"], 130),  # Ctrl-C as a kernel returns
     ],
 )  # fmt: skip
 def test_the_installed_command_prints_no_traceback(argv, code, fixtures):

@@ -13,6 +13,8 @@ def unrecognized_hint(argv: Sequence[str], extras: Sequence[str]) -> str | None:
     argparse gives the first file to `--left` and calls the others unrecognized. The hint
     names the option and the quoted glob rebuilt from the files.
     """
+    if any(e.startswith("--") for e in extras):
+        return None  # an option the command does not have (`--scale 0.5`): argparse says so
     pathlike = [e for e in extras if _pathlike(e)]
     if not pathlike or len(pathlike) < len(extras) / 2:
         return None

@@ -126,8 +126,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(prog, f"{err} (a warning, made an error by -W / PYTHONWARNINGS)",
                      EXIT_USAGE, debug)  # fmt: skip
     except Exception as err:
-        if swallowed:  # e.g. numba compiling: llvmlite's callback caught the Ctrl-C, numba then
-            if debug:  # failed with "no compiled object yet": the user's interrupt, not a bug
+        if swallowed or _from_interrupt(err):  # numba compiling: llvmlite's callback caught
+            if debug:  # the Ctrl-C, numba then failed with "no compiled object yet"; or a
+                # Ctrl-C as a compiled kernel returned (SystemError: "returned a result with an
+                # exception set"): the user's interrupt, not a bug
                 traceback.print_exc()
             print(f"{prog}: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
@@ -137,6 +139,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(prog, text, EXIT_INTERNAL, debug)
     finally:
         sys.unraisablehook, warnings.showwarning = hook, show
+
+
+def _from_interrupt(err: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is in the exception's chain (its causes and contexts)."""
+    seen: set[int] = set()
+    e: BaseException | None = err
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
 
 
 def _unraisable(swallowed: list[BaseException], info: Any) -> None:
