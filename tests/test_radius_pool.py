@@ -15,7 +15,7 @@ from pipevision.sim.render.scenario import ScenarioConfig, random_scene
 from pipevision.vision.frame import StereoFrame
 from pipevision.vision.pipeline import Pipeline
 from pipevision.vision.pose.cylinder import fit_axis, isotropic_shapes
-from pipevision.vision.pose.radius_nuisance import moved_to, pooled_radius, refit_from
+from pipevision.vision.pose.radius_nuisance import moved_to, pooled, pooled_radius, refit_from
 from pipevision.vision.pose.true_lines import limb_planes
 
 sys.path.insert(0, str(REPO / "tools"))
@@ -56,6 +56,20 @@ def test_moved_to_refits_at_the_radius_the_planes_were_made_with():
     assert moved.radius == 0.052 and moved.direction @ axis.direction > 0
     assert np.linalg.norm(np.cross(moved.point - p_true, moved.direction)) < 1e-6
     assert moved_to(axis, lambda r: None, 0.052) is axis  # a failed refit: unchanged
+
+
+def test_pooled_moves_the_axis_only_when_there_is_a_free_fit_to_pool():
+    axis, P, C = _stereo_axis(radius=0.05, true_radius=0.052)
+    covs = 1e-8 * isotropic_shapes(P[:, :3])
+    none = replace(axis, radius_fit=None)
+    assert pooled(none, 0.001, P, C, covs) == (none, 0.001)  # the same object: no refit
+    fitted = replace(axis, radius_fit=0.052, radius_sigma=0.001)
+    moved, s = pooled(fitted, 0.001, P, C, covs)
+    r, s_expected = pooled_radius(fitted, 0.001)
+    assert moved.radius == r == pytest.approx(0.051) and s == s_expected
+    p_true = np.array([0.1, 0.05, 2.0])
+    off = [np.linalg.norm(np.cross(a.point - p_true, a.direction)) for a in (axis, moved)]
+    assert off[1] < 0.6 * off[0]  # halfway to the planes' radius: much nearer the truth
 
 
 @pytest.mark.slow

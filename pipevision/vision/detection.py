@@ -105,7 +105,7 @@ class Detection:
             diag["axis"] = {
                 "cameras": a.cameras_used,
                 "planes": a.n_planes,
-                "rms_m": float(np.sqrt(np.mean(a.residuals**2))),
+                "rms_m": a.rms_m,
                 "radius_fit": a.radius_fit,
                 "radius_axis": a.radius,  # the radius the axis is at (the pool, `pool_radius`)
                 "radius_note": a.radius_note,

@@ -31,6 +31,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pipevision.errors import DegenerateGeometry
 from pipevision.vision.edges.band_search import BandConfig, PredictedLines
 from pipevision.vision.edges.types import PipeLines
 from pipevision.vision.image.detect2d import StereoDetection2D, StereoDetector2D
@@ -40,10 +41,6 @@ from pipevision.vision.pose.true_lines import axis_in_camera, true_limb_lines
 
 #: the pipeline's axis test of a pair's lines: (axis or None, failed stage, reason)
 AxisTest = Callable[[StereoDetection2D], tuple[Axis | None, str | None, str | None]]
-
-
-def _rms(axis: Axis) -> float:
-    return float(np.sqrt(np.mean(axis.residuals**2)))
 
 
 #: the limbs (image: 0 left, 1 right; limb: 0 upper, 1 lower) each repair finds again: one of
@@ -73,7 +70,7 @@ class _Pair:
         p, u = axis_in_camera(T_camx_cam, axis.point, axis.direction)
         try:
             up, lo = true_limb_lines(cam.K, p, u, self.radius_m)
-        except ValueError:
+        except DegenerateGeometry:  # (the camera inside the cylinder)
             return None
         extent = np.vstack([d.lines.upper.endpoints, d.lines.lower.endpoints])
         terminals = tuple(t.line for t in d.lines.terminals)
@@ -99,7 +96,7 @@ def needs_repair(
     """
     if band_px <= 0 or not s2d.found:
         return False
-    loose = axis is not None and axis.n_planes == 4 and _rms(axis) > LOOSE * max_rms_m
+    loose = axis is not None and axis.n_planes == 4 and axis.rms_m > LOOSE * max_rms_m
     return failed == "axis" or loose
 
 
@@ -139,7 +136,7 @@ def repair_limbs(
     for drop in DROPS:
         keep = [k for k, rj in enumerate(limbs) if rj not in drop]
         kept = fit_axis(P[keep], radius_m, centres=C[keep], refit_radius=False)
-        if kept is None or _rms(kept) > max_rms_m:
+        if kept is None or kept.rms_m > max_rms_m:
             continue
         new, gain = list(dets), 0.0
         found = {r: pair.search(kept, r) for r in {r for r, _ in drop}}
@@ -158,7 +155,7 @@ def repair_limbs(
                 continue  # found limbs must be stronger edges than those they replace
             cand = replace(s2d, left=new[0], right=new[1])
             axis, _, _ = test(cand)
-            if axis is not None and _rms(axis) <= max_rms_m:
-                if best is None or _rms(axis) < best[0]:
-                    best = (_rms(axis), cand, axis)
+            if axis is not None and axis.rms_m <= max_rms_m:
+                if best is None or axis.rms_m < best[0]:
+                    best = (axis.rms_m, cand, axis)
     return None if best is None else (best[1], best[2])

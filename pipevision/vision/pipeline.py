@@ -43,8 +43,7 @@ from pipevision.vision.pose.plane_noise import LineNoise, line_noise_of, noise_p
 from pipevision.vision.pose.pose_tracking import EndPoseTracker, TrackState
 from pipevision.vision.pose.radius_nuisance import (
     covariance_at,
-    moved_to,
-    pooled_radius,
+    pooled,
     radius_measured,
     refit_from,
     with_radius_uncertainty,
@@ -283,8 +282,7 @@ class Pipeline:
             measured = radius_measured(axis, cfg.radius_model_sigma_m)  # (not the default)
             sig_pool = sig_r  # (the limbs' bias terms keep sig_r: a side's share is not pooled)
             if self.ports is None and cfg.pool_radius and refit_radius:
-                r_pool, sig_pool = pooled_radius(axis, sig_r)
-                axis = moved_to(axis, refit_from(axis, P, Cs, covs), r_pool)
+                axis, sig_pool = pooled(axis, sig_r, P, Cs, covs)
             if self.ports is None and k_b > 0 and measured:  # the estimate stays
                 axis = covariance_at(axis, P, Cs, self._limb_covs(s2d, axis, k_b * sig_r))
             scale = 1.0  # planes that disagree beyond their noise: chi2 / dof
@@ -298,7 +296,7 @@ class Pipeline:
         if axis is None:
             why = "the limb planes do not define an axis (parallel normals, or degenerate)"
             return None, "axis", why
-        rms = float(np.sqrt(np.mean(axis.residuals**2)))
+        rms = axis.rms_m
         if len(planes) == 4 and rms > self.cfg.max_axis_rms_m:
             return None, "axis", f"the planes miss the fitted axis by {rms:.3f} m RMS"
         return axis, None, None

@@ -50,6 +50,11 @@ class Axis:
     reference: np.ndarray  # (3,) [m] the point `point` is closest to
 
     @property
+    def rms_m(self) -> float:
+        """RMS of the planes' offsets from the axis [m] (the pipeline's axis test)."""
+        return float(np.sqrt(np.mean(self.residuals**2)))
+
+    @property
     def cov_point(self) -> np.ndarray:
         """(3, 3) covariance of `point` [m^2]."""
         return self.cov[:3, :3]

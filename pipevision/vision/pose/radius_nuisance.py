@@ -75,6 +75,20 @@ def moved_to(
     return replace(axis, point=p, direction=u if u @ axis.direction >= 0 else -u, radius=r)
 
 
+def pooled(
+    axis: Axis, sigma_m: float, planes: np.ndarray, centres: np.ndarray, normal_covs: np.ndarray
+) -> tuple[Axis, float]:
+    """The known-radius fit `axis` refitted at `pooled_radius`, and the pool's sigma [m].
+
+    As it was, and `sigma_m`, when there is nothing to pool (no free fit) or the refit fails.
+    """
+    r, s = pooled_radius(axis, sigma_m)
+    if r == axis.radius:
+        return axis, sigma_m
+    moved = moved_to(axis, refit_from(axis, planes, centres, normal_covs), r)
+    return (moved, s) if moved is not axis else (axis, sigma_m)
+
+
 def refit_from(
     axis: Axis, planes: np.ndarray, centres: np.ndarray, normal_covs: np.ndarray
 ) -> Callable[[float], tuple[np.ndarray, np.ndarray] | None]:
